@@ -1,0 +1,45 @@
+# armgen — every target bootstraps the virtual environment it needs.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.armgen-installed
+BENCH_STAMP := $(VENV)/.armgen-bench-installed
+
+.DEFAULT_GOAL := help
+.PHONY: help setup derive check-generated test lint demo bench clean
+
+help:  ## list the targets
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 18
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $@
+
+$(BENCH_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -e '.[test,bench]'
+	touch $@
+
+setup: $(STAMP)  ## create .venv and install armgen with its test dependencies
+
+derive: $(STAMP)  ## regenerate generated/ for every shipped robot
+	$(PY) -m armgen.derive
+
+check-generated: $(STAMP)  ## fail with a diff when generated/ is stale
+	$(PY) -m armgen.derive --check
+
+test: $(STAMP)  ## run the test suite
+	$(PY) -m pytest -q
+
+lint: $(STAMP)  ## ruff
+	$(PY) -m ruff check derive runtime tests bench
+
+demo: $(STAMP)  ## the main job on welding7: derive if needed, build, print poses and Jacobians
+	$(PY) -m armgen.runtime.cli demo
+
+bench: $(BENCH_STAMP)  ## benchmarks against CasADi SX C and Pinocchio (not part of test)
+	$(PY) -m bench
+
+clean:  ## remove the virtual environment and build caches (not generated/)
+	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache

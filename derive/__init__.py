@@ -1,0 +1,10 @@
+"""armgen.derive: robot model → SymPy derivation → generated C and CasADi.
+
+Imports SymPy and Jinja2; the runtime (``armgen.runtime``) never imports this
+package.
+"""
+
+from .model import Box, Inertial, Joint, Limits, ModelError, Pose, RobotBuilder, RobotModel, load_model, parse_model
+
+__all__ = ["Box", "Inertial", "Joint", "Limits", "ModelError", "Pose", "RobotBuilder", "RobotModel", "load_model",
+           "parse_model"]

@@ -1,0 +1,218 @@
+"""Render lowered functions through the Jinja templates into ``generated/<robot>/``.
+
+Output is a pure function of the model, the derive code, the templates and
+the pinned tool versions: no dates, hosts or absolute paths; every file ends in
+exactly one LF. Writes are atomic (temporary file + rename), so an interrupted
+``make derive`` never leaves a half-written file.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import jinja2
+
+from .functions import FunctionSpec
+from .lower import CasadiPrinter, CPrinter, Lowered, lower
+from .model import RobotModel
+
+ROOT = Path(__file__).resolve().parent.parent
+TEMPLATES = ROOT / "templates"
+ARMGEN_VERSION = "0.1.0"
+
+
+def tool_versions() -> dict[str, str]:
+    """Versions stamped into generated files (pinned in pyproject.toml)."""
+    return {"armgen": ARMGEN_VERSION, "sympy": metadata.version("sympy"), "casadi": metadata.version("casadi")}
+
+
+@dataclass(frozen=True)
+class GeneratedFile:
+    name: str
+    text: str
+
+
+def _environment() -> jinja2.Environment:
+    return jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(TEMPLATES)),
+        undefined=jinja2.StrictUndefined,
+        keep_trailing_newline=True,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        autoescape=False,
+    )
+
+
+def _arg_what(model: RobotModel, arg_name: str, doc: str, unit: str) -> str:
+    """Short description used in runtime error messages: 'q1..q7 of welding7 [rad]'."""
+    if arg_name == "q" or arg_name.startswith("q"):
+        names = [j.name for j in model.joints]
+        span = f"{names[0]}..{names[-1]}" if len(names) > 2 else ", ".join(names)
+        return f"{span} of {model.name} [{unit}]"
+    return f"{doc} of {model.name} [{unit}]"
+
+
+def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str, Any]:
+    spec = low.spec
+    c_print = CPrinter(low.names).doprint
+    py_print = CasadiPrinter(low.names).doprint
+    inputs = [
+        {"name": a.name, "size": a.size, "shape": list(a.shape), "unit": a.unit, "doc": a.doc,
+         "storage": a.storage, "what": _arg_what(model, a.name, a.doc, a.unit)}
+        for a in spec.inputs
+    ]
+    outputs = [
+        {"name": a.name, "size": a.size, "shape": list(a.shape), "unit": a.unit, "doc": a.doc,
+         "storage": a.storage}
+        for a in spec.outputs
+    ]
+    py_outputs: dict[str, list[str]] = {a.name: [] for a in spec.outputs}
+    for arg, _, expr in low.stores:
+        py_outputs[arg].append(py_print(expr))
+    params = [f"const double {a['name']}[{a['size']}]" for a in inputs]
+    params += [f"double {a['name']}[{a['size']}]" for a in outputs]
+    batch_params = ["size_t count"] + [f"const double *{a['name']}" for a in inputs]
+    batch_params += [f"double *{a['name']}" for a in outputs]
+    batch_call = [f"{a['name']} + k * {a['size']}" for a in inputs + outputs]
+    return {
+        "name": spec.name,
+        "doc": spec.doc,
+        "inputs": inputs,
+        "outputs": outputs,
+        "ops": low.ops,
+        "c_params": ", ".join(params),
+        "c_batch_params": ", ".join(batch_params),
+        "batch_call": ", ".join(batch_call),
+        "py_single_args": ", ".join(f"DATA(in[{i}])" for i in range(len(inputs)))
+        + "".join(f", DATA(out[{i}])" for i in range(len(outputs))),
+        "py_batch_args": ", ".join(f"DATA(in[{i}])" for i in range(len(inputs)))
+        + "".join(f", DATA(out[{i}])" for i in range(len(outputs))),
+        "loads": [{"local": loc, "arg": arg, "index": i} for loc, arg, i in low.loads],
+        "assigns": [{"name": n, "code": c_print(e)} for n, e in low.assigns],
+        "py_assigns": [{"name": n, "code": py_print(e)} for n, e in low.assigns],
+        "stores": [{"arg": a, "index": i, "code": c_print(e)} for a, i, e in low.stores],
+        "py_outputs": py_outputs,
+    }
+
+
+def inputs_sha256(model: RobotModel) -> str:
+    """What the generated files are a function of, besides the code: model and versions."""
+    text = json.dumps({"model": model.sha256(), "versions": tool_versions()}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] | None = None) -> list[GeneratedFile]:
+    """All generated files of one robot, as text (nothing is written)."""
+    prefix = f"{model.name}_"
+    lowered = lowered if lowered is not None else [lower(s) for s in specs]
+    functions = [_function_context(model, low, prefix) for low in lowered]
+    digest = inputs_sha256(model)
+    context = {
+        "robot": {"name": model.name, "dof": model.dof, "description": model.description or model.name},
+        "functions": functions,
+        "versions": tool_versions(),
+        "inputs_sha256": digest,
+        "prefix": prefix,
+        "guard": f"ARMGEN_{model.name.upper()}_H",
+        "module": f"_armgen_{model.name}",
+        "joint_names": [j.name for j in model.joints],
+        "q_unit": functions[0]["inputs"][0]["unit"] if functions else "",
+    }
+    env = _environment()
+    files = [
+        GeneratedFile(f"{model.name}.h", env.get_template("c/robot.h.jinja").render(context)),
+        GeneratedFile(f"{model.name}.c", env.get_template("c/robot.c.jinja").render(context)),
+        GeneratedFile(f"{model.name}_python.c", env.get_template("c/python_module.c.jinja").render(context)),
+        GeneratedFile(f"{model.name}_casadi.py", env.get_template("casadi/functions.py.jinja").render(context)),
+    ]
+    files = [GeneratedFile(f.name, _normalise(f.text)) for f in files]
+    files.append(GeneratedFile("manifest.json", _manifest(model, functions, digest, files)))
+    return files
+
+
+def _normalise(text: str) -> str:
+    lines = [line.rstrip() for line in text.splitlines()]
+    return "\n".join(lines).rstrip("\n") + "\n"
+
+
+def _manifest(model: RobotModel, functions: list[dict[str, Any]], digest: str, files: list[GeneratedFile]) -> str:
+    manifest = {
+        "generated_by": "armgen derive (`make derive`); do not edit by hand",
+        "robot": model.name,
+        "dof": model.dof,
+        "versions": tool_versions(),
+        "inputs_sha256": digest,
+        "c_prefix": f"{model.name}_",
+        "python_module": f"_armgen_{model.name}",
+        "storage": "row-major (C order) for every matrix",
+        "functions": [
+            {
+                "name": f["name"],
+                "doc": f["doc"],
+                "ops": f["ops"],
+                "inputs": [{k: a[k] for k in ("name", "shape", "unit", "doc", "what")} for a in f["inputs"]],
+                "outputs": [{k: a[k] for k in ("name", "shape", "unit", "doc")} for a in f["outputs"]],
+            }
+            for f in functions
+        ],
+        "model": model.to_dict(),
+        "files": {f.name: hashlib.sha256(f.text.encode()).hexdigest() for f in files},
+    }
+    return json.dumps(manifest, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` so that readers see the old or the new file, never a part."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; generated files are ordinary sources
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_tree(files: list[GeneratedFile], out_dir: Path) -> list[str]:
+    """Write the files; remove files of an older generation. Returns the names changed."""
+    changed = []
+    for f in files:
+        target = out_dir / f.name
+        if not target.exists() or target.read_text(encoding="utf-8") != f.text:
+            write_atomic(target, f.text)
+            changed.append(f.name)
+    keep = {f.name for f in files}
+    for old in sorted(out_dir.iterdir()):
+        if old.is_file() and old.name not in keep:
+            old.unlink()
+            changed.append(old.name)
+    return changed
+
+
+def diff_tree(files: list[GeneratedFile], out_dir: Path) -> str:
+    """Unified diff between ``out_dir`` and a fresh render; empty when up to date."""
+    chunks = []
+    keep = {f.name for f in files}
+    for f in files:
+        target = out_dir / f.name
+        old = target.read_text(encoding="utf-8") if target.exists() else ""
+        if old != f.text:
+            chunks.extend(difflib.unified_diff(
+                old.splitlines(keepends=True), f.text.splitlines(keepends=True),
+                fromfile=f"{out_dir.name}/{f.name} (committed)", tofile=f"{out_dir.name}/{f.name} (fresh)", n=1))
+    if out_dir.exists():
+        for extra in sorted(p.name for p in out_dir.iterdir() if p.is_file() and p.name not in keep):
+            chunks.append(f"--- {out_dir.name}/{extra}: not produced by derive (remove it)\n")
+    return "".join(chunks)

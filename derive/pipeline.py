@@ -1,0 +1,122 @@
+"""The derive pipeline: model → symbolic functions → lowered code → files."""
+
+from __future__ import annotations
+
+import random
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import sympy as sp
+
+from . import emit
+from . import kinematics as kin
+from .functions import FunctionSpec, kinematics_functions
+from .lower import Lowered, lower
+from .model import ModelError, RobotModel, load_model
+
+ROBOTS = emit.ROOT / "robots"
+GENERATED = emit.ROOT / "generated"
+
+
+def shipped_models() -> list[Path]:
+    """The robot files that ship with armgen, in name order."""
+    return sorted(ROBOTS.glob("*.toml"))
+
+
+def resolve_model(name_or_path: str) -> Path:
+    """A shipped robot's name (``welding7``) or a path to a model file."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        return path
+    shipped = ROBOTS / f"{name_or_path}.toml"
+    if shipped.exists():
+        return shipped
+    names = ", ".join(p.stem for p in shipped_models())
+    raise ModelError(f"{name_or_path}: not a model file nor a shipped robot (shipped: {names})")
+
+
+def check_elementary(model: RobotModel, samples: int = 16, tol: float = 1e-12) -> float:
+    """Check that the model's elementary-transform form equals its DH chain.
+
+    Evaluates both at seeded random q; returns the largest entry difference.
+
+    Raises:
+        ModelError: when they differ by more than ``tol``.
+    """
+    if not model.elementary:
+        return 0.0
+    q = kin.joint_symbols(model)
+    dh = sp.lambdify(q, kin.tool_pose(model, q), "numpy")
+    ets = sp.lambdify(q, kin.elementary_pose(model.elementary, q) * kin.pose_matrix(model.tool), "numpy")
+    rng = random.Random(0)
+    worst = 0.0
+    for _ in range(samples):
+        qv = [rng.uniform(-3.2, 3.2) for _ in q]
+        a, b = dh(*qv), ets(*qv)
+        worst = max(worst, max(abs(float(a[r, c]) - float(b[r, c])) for r in range(4) for c in range(4)))
+    if worst > tol:
+        raise ModelError(f"{model.name}: elementary: does not equal the DH chain "
+                         f"(largest difference {worst:.3g} over {samples} random configurations)")
+    return worst
+
+
+def derive_model(model: RobotModel, log: Callable[[str], None] | None = None) -> list[emit.GeneratedFile]:
+    """Derive, lower and render every function of ``model`` (nothing is written)."""
+    timings: list[tuple[str, float]] = []
+
+    def stage(name: str, start: float) -> float:
+        now = time.perf_counter()
+        timings.append((name, now - start))
+        if log:
+            log(f"  {model.name}: {name:<12} {now - start:6.2f} s")
+        return now
+
+    t = time.perf_counter()
+    check_elementary(model)
+    t = stage("check", t)
+    specs: list[FunctionSpec] = kinematics_functions(model)
+    t = stage("kinematics", t)
+    lowered: list[Lowered] = [lower(s) for s in specs]
+    t = stage("cse", t)
+    files = emit.render(model, specs, lowered)
+    stage("render", t)
+    return files
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="armgen derive", description="Derive robot models and generate code.")
+    parser.add_argument("models", nargs="*", help="shipped robot names or model files (default: every shipped robot)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="output folder; <out>/<robot>/ per model (default: the repository's generated/)")
+    parser.add_argument("--check", action="store_true", help="do not write; fail with a diff if anything is stale")
+    args = parser.parse_args(argv)
+    out_root = args.out or GENERATED
+    paths = [resolve_model(m) for m in args.models] if args.models else shipped_models()
+    stale = False
+    start = time.perf_counter()
+    for path in paths:
+        try:
+            model = load_model(path)
+        except ModelError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        print(f"{model.name} ({path.name}, {model.dof} joints)", flush=True)
+        files = derive_model(model, log=lambda line: print(line, flush=True))
+        out_dir = out_root / model.name
+        if args.check:
+            diff = emit.diff_tree(files, out_dir)
+            if diff:
+                sys.stdout.write(diff)
+                print(f"{out_dir} is stale (diff above): run `make derive` and commit.", file=sys.stderr)
+                stale = True
+        else:
+            changed = emit.write_tree(files, out_dir)
+            size = sum(len(f.text.encode()) for f in files if f.name.endswith((".c", ".h")))
+            print(f"  {model.name}: wrote {len(changed)} changed file(s) to {out_dir} "
+                  f"(C sources {size / 1024:.1f} KiB)", flush=True)
+    print(f"done in {time.perf_counter() - start:.2f} s", flush=True)
+    return 1 if stale else 0
