@@ -33,7 +33,7 @@ def tool_pose() -> ca.Function:
     t7 = t5 - t6
     t8 = c4*t7 + s4*t4
     t9 = c4*t4 - s4*t7
-    base_T_tool = ca.vertcat(
+    base_T_tool = ca.densify(ca.vertcat(
         t8,
         t9,
         0.0,
@@ -50,7 +50,7 @@ def tool_pose() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    )
+    ))
     return ca.Function(
         "tool_pose",
         [q],
@@ -75,7 +75,7 @@ def jacobian() -> ca.Function:
     t3 = s2*t2
     t4 = c2*t2
     t5 = s2*t0
-    base_J_tool = ca.vertcat(
+    base_J_tool = ca.densify(ca.vertcat(
         -0.16249999999999998*c1 - 0.2814582562299426*s1 - 0.275*t1 - 0.275*t3,
         -0.275*t1 - 0.275*t3,
         0.0,
@@ -100,7 +100,7 @@ def jacobian() -> ca.Function:
         1.0,
         0.0,
         -1.0,
-    )
+    ))
     return ca.Function(
         "jacobian",
         [q],
@@ -138,7 +138,7 @@ def link_poses() -> ca.Function:
     t12 = t3 + 0.275*t7 + 0.275*t8
     t13 = c4*t6 + s4*t9
     t14 = c4*t9 - s4*t6
-    base_T_link = ca.vertcat(
+    base_T_link = ca.densify(ca.vertcat(
         t0,
         -t1,
         0.0,
@@ -203,7 +203,7 @@ def link_poses() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    )
+    ))
     return ca.Function(
         "link_poses",
         [q],

@@ -99,7 +99,7 @@ input_array(PyObject *obj, const char *func, const char *arg, npy_intp n,
 }
 
 /* Same batch size for every input of one call. */
-static int
+static inline int
 same_batch(const char *func, const char *arg, npy_intp count0, int batched0, npy_intp count, int batched)
 {
     if (count != count0 || batched != batched0) {

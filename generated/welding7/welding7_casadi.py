@@ -64,7 +64,7 @@ def tool_pose() -> ca.Function:
     t27 = 0.4*s1
     t28 = s6*t13
     t29 = -t16
-    base_T_tool = ca.vertcat(
+    base_T_tool = ca.densify(ca.vertcat(
         c7*t18 - s7*t14,
         -c7*t14 - s7*t18,
         -t19 + t21,
@@ -81,7 +81,7 @@ def tool_pose() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    )
+    ))
     return ca.Function(
         "tool_pose",
         [q],
@@ -156,7 +156,7 @@ def jacobian() -> ca.Function:
     t41 = c1*t0 + t40
     t42 = c1*t35 - t38
     t43 = -s1
-    base_J_tool = ca.vertcat(
+    base_J_tool = ca.densify(ca.vertcat(
         -t21,
         -c1*t27,
         -c1*t26,
@@ -199,7 +199,7 @@ def jacobian() -> ca.Function:
         0.0,
         -c5*t23 - t15,
         -c6*t29,
-    )
+    ))
     return ca.Function(
         "jacobian",
         [q],
@@ -284,7 +284,7 @@ def link_poses() -> ca.Function:
     t48 = 0.4*s3
     t49 = 0.4*s4
     t50 = 0.4*c4
-    base_T_link = ca.vertcat(
+    base_T_link = ca.densify(ca.vertcat(
         c1,
         0.0,
         t0,
@@ -397,7 +397,7 @@ def link_poses() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    )
+    ))
     return ca.Function(
         "link_poses",
         [q],

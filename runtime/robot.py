@@ -1,0 +1,270 @@
+"""Load a generated robot and call its functions from numpy.
+
+``load("welding7")`` finds the shipped ``generated/welding7``; ``load(path)``
+takes any generated folder (one holding ``manifest.json``). The C backend
+compiles the generated sources once into the per-user cache and calls them
+through a CPython extension; the CasADi backend evaluates the generated
+CasADi Functions and needs no compiler.
+
+Every function accepts one configuration, shape ``(n,)``, or a batch, shape
+``(N, n)``, and returns arrays of the manifest's output shape, or that shape
+with a leading ``N``. Matrices are row-major numpy arrays.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+import math
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import build
+
+ROOT = Path(__file__).resolve().parent.parent
+GENERATED = ROOT / "generated"
+BACKENDS = ("c", "casadi")
+
+
+@dataclass(frozen=True)
+class ArgInfo:
+    name: str
+    shape: tuple[int, ...]
+    unit: str
+    doc: str
+
+
+@dataclass(frozen=True)
+class FunctionInfo:
+    """One generated function as the manifest describes it."""
+
+    name: str
+    doc: str
+    ops: int
+    inputs: tuple[ArgInfo, ...]
+    outputs: tuple[ArgInfo, ...]
+    what: tuple[str, ...]  # per input, for error messages
+
+
+@dataclass(frozen=True)
+class JointInfo:
+    """A joint as the runtime needs it. Limits in SI units (rad or m)."""
+
+    name: str
+    type: str
+    lower: float
+    upper: float
+    velocity: float
+    effort: float
+
+
+class Robot:
+    """A generated robot: its joints, limits and compiled functions.
+
+    Each generated function is an attribute (``robot.tool_pose(q)``). For the
+    C backend that attribute *is* the extension function: no Python frame
+    between the caller and the C call.
+    """
+
+    name: str
+    dof: int
+    backend: str
+    functions: dict[str, FunctionInfo]
+    joints: tuple[JointInfo, ...]
+    manifest: dict[str, Any]
+    path: Path
+
+    def __init__(self, path: Path, manifest: dict[str, Any], calls: dict[str, Callable[..., Any]],
+                 backend: str) -> None:
+        self.path = path
+        self.manifest = manifest
+        self.name = manifest["robot"]
+        self.dof = int(manifest["dof"])
+        self.backend = backend
+        self.functions = {f["name"]: _function_info(f) for f in manifest["functions"]}
+        self.joints = tuple(_joint_info(j) for j in manifest["model"]["joints"])
+        self.gravity = np.array(manifest["model"]["gravity"], dtype=float)
+        for name, call in calls.items():
+            setattr(self, name, call)
+
+    @property
+    def joint_names(self) -> list[str]:
+        return [j.name for j in self.joints]
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower position limits, shape (n,) [rad or m]."""
+        return np.array([j.lower for j in self.joints])
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Upper position limits, shape (n,) [rad or m]."""
+        return np.array([j.upper for j in self.joints])
+
+    def __repr__(self) -> str:
+        return f"<armgen Robot {self.name}: {self.dof} joints, backend {self.backend}, " \
+               f"functions {', '.join(self.functions)}>"
+
+    def __dir__(self) -> list[str]:
+        return sorted(set(super().__dir__()) | set(self.functions))
+
+
+def _function_info(f: dict[str, Any]) -> FunctionInfo:
+    def arg(a: dict[str, Any]) -> ArgInfo:
+        return ArgInfo(a["name"], tuple(a["shape"]), a["unit"], a["doc"])
+
+    return FunctionInfo(f["name"], f["doc"], int(f["ops"]), tuple(arg(a) for a in f["inputs"]),
+                        tuple(arg(a) for a in f["outputs"]), tuple(a["what"] for a in f["inputs"]))
+
+
+def _joint_info(j: dict[str, Any]) -> JointInfo:
+    def limit(value: float | None, default: float) -> float:
+        return default if value is None else float(value)
+
+    lim = j["limits"]
+    return JointInfo(j["name"], j["type"], limit(lim["position"][0], -math.inf), limit(lim["position"][1], math.inf),
+                     limit(lim["velocity"], math.inf), limit(lim["effort"], math.inf))
+
+
+def find_generated(robot: str | Path) -> Path:
+    """The generated folder of a shipped robot name, or ``robot`` itself if it is a folder."""
+    path = Path(robot)
+    if (path / "manifest.json").exists():
+        return path
+    if isinstance(robot, str) and "/" not in robot and (GENERATED / robot / "manifest.json").exists():
+        return GENERATED / robot
+    shipped = sorted(p.parent.name for p in GENERATED.glob("*/manifest.json"))
+    raise FileNotFoundError(
+        f"{robot}: no generated robot of that name and no manifest.json in that folder "
+        f"(shipped: {', '.join(shipped)}; run `armgen derive MODEL.toml --out DIR` for your own)"
+    )
+
+
+_warned_no_compiler = False
+
+
+def load(robot: str | Path = "welding7", *, backend: str | None = None) -> Robot:
+    """Load a generated robot.
+
+    Args:
+        robot: a shipped robot name (``"welding7"``) or a generated folder.
+        backend: ``"c"`` (compile and call the generated C), ``"casadi"``
+            (evaluate the generated CasADi Functions), or None: C when a
+            compiler is found (``$CC``, else ``cc``), else CasADi with a warning.
+
+    Raises:
+        FileNotFoundError: no such robot or folder.
+        ValueError: unknown backend.
+        CompileError: the C compiler failed (its output is in the message).
+    """
+    global _warned_no_compiler
+    if backend is not None and backend not in BACKENDS:
+        raise ValueError(f"load: backend must be one of {', '.join(map(repr, BACKENDS))} or None, got {backend!r}")
+    path = find_generated(robot)
+    manifest_bytes = (path / "manifest.json").read_bytes()
+    manifest = json.loads(manifest_bytes)
+    cc = build.compiler()
+    if backend is None:
+        if cc is None:
+            if not _warned_no_compiler:
+                warnings.warn("armgen: no C compiler found ($CC, else cc): using the CasADi backend, which is "
+                              "10-30x slower per call; install gcc or set CC to use the compiled C",
+                              RuntimeWarning, stacklevel=2)
+                _warned_no_compiler = True
+            backend = "casadi"
+        else:
+            backend = "c"
+    if backend == "c":
+        if cc is None:
+            raise build.CompileError("load(backend='c'): no C compiler found ($CC, else cc); "
+                                     "install one or use backend='casadi'")
+        library = build.build_extension(path, manifest_bytes, cc)
+        module = build.import_extension(library, manifest["python_module"])
+        calls = {f["name"]: getattr(module, f["name"]) for f in manifest["functions"]}
+    else:
+        calls = _casadi_calls(path, manifest)
+    return Robot(path, manifest, calls, backend)
+
+
+# ---------------------------------------------------------------------------
+# CasADi backend
+
+
+def check_input(value: Any, func: str, arg: str, n: int, what: str) -> tuple[np.ndarray, int, bool]:
+    """The same checks, with the same messages, as the compiled glue.
+
+    Returns a C-contiguous float64 array of shape (count, n), count, batched.
+    """
+    arr = np.asarray(value)
+    if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise TypeError(f"{func}: {arg} has dtype {arr.dtype}, expected real numbers (float64) - {what}")
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    if arr.ndim == 1 and arr.shape[0] == n:
+        count, batched = 1, False
+    elif arr.ndim == 2 and arr.shape[1] == n:
+        count, batched = arr.shape[0], True
+    else:
+        raise ValueError(f"{func}: {arg} has shape {arr.shape}, expected ({n},) or (N, {n}) - {what}")
+    flat = arr.reshape(-1)
+    bad = np.flatnonzero(~np.isfinite(flat))
+    if bad.size:
+        i = int(bad[0])
+        where = f"[{i // n}, {i % n}]" if batched else f"[{i}]"
+        raise ValueError(f"{func}: {arg}{where} is {float(flat[i])!r}, expected finite values - {what}")
+    return arr.reshape(count, n), count, batched
+
+
+def _casadi_calls(path: Path, manifest: dict[str, Any]) -> dict[str, Callable[..., Any]]:
+    name = f"{manifest['robot']}_casadi.py"
+    source = path / name
+    digest = hashlib.sha256(source.read_bytes()).hexdigest()
+    if digest != manifest["files"].get(name):
+        raise RuntimeError(f"{source} does not match its manifest (edited by hand?): run `make derive`")
+    spec = importlib.util.spec_from_file_location(f"_armgen_casadi_{manifest['robot']}_{digest[:12]}", source)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    functions = module.build()
+    return {f["name"]: _CasadiCall(functions[f["name"]], _function_info(f)) for f in manifest["functions"]}
+
+
+class _CasadiCall:
+    """Evaluate one CasADi Function on numpy arrays through its zero-copy buffer."""
+
+    def __init__(self, function: Any, info: FunctionInfo) -> None:
+        self.__name__ = info.name
+        self.__doc__ = info.doc
+        self._info = info
+        self._buffer, self._eval = function.buffer()
+        self._sizes_in = [math.prod(a.shape) for a in info.inputs]
+
+    def __call__(self, *args: Any) -> Any:
+        info = self._info
+        if len(args) != len(info.inputs):
+            names = ", ".join(a.name for a in info.inputs)
+            raise TypeError(f"{info.name}() takes {len(info.inputs)} argument(s) ({names}), got {len(args)}")
+        arrays = []
+        count0, batched0 = 1, False
+        for k, (value, a) in enumerate(zip(args, info.inputs, strict=True)):
+            arr, count, batched = check_input(value, info.name, a.name, self._sizes_in[k], info.what[k])
+            if k == 0:
+                count0, batched0 = count, batched
+            elif (count, batched) != (count0, batched0):
+                raise ValueError(f"{info.name}: {a.name} has {count} configuration(s), "
+                                 f"but the first argument has {count0}")
+            arrays.append(arr)
+        outs = [np.empty((count0, *a.shape)) for a in info.outputs]
+        for row in range(count0):
+            for k, arr in enumerate(arrays):
+                self._buffer.set_arg(k, memoryview(arr[row]))
+            for k, out in enumerate(outs):
+                self._buffer.set_res(k, memoryview(out[row].reshape(-1)))
+            self._eval()
+        results = [out if batched0 else out[0] for out in outs]
+        return results[0] if len(results) == 1 else tuple(results)
