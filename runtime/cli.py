@@ -39,8 +39,9 @@ def _demo(robot_name: str) -> int:
         print(f"\n{label}: q = {q_deg} deg")
         print(f"  tool position [m]: {base_T_tool[:3, 3]}")
         print(f"  tool axis z:       {base_T_tool[:3, 2]}")
+        condition = sigma[0] / sigma[-1] if sigma[-1] > 1e-12 * sigma[0] else np.inf
         print(f"  Jacobian singular values: {sigma}   "
-              f"(manipulability {np.prod(sigma):.3g}, condition {sigma[0] / sigma[-1]:.3g})")
+              f"(manipulability {np.prod(sigma):.3g}, condition {condition:.3g})")
     return 0
 
 
