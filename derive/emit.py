@@ -31,7 +31,8 @@ ARMGEN_VERSION = "0.1.0"
 
 def tool_versions() -> dict[str, str]:
     """Versions stamped into generated files (pinned in pyproject.toml)."""
-    return {"armgen": ARMGEN_VERSION, "sympy": metadata.version("sympy"), "casadi": metadata.version("casadi")}
+    return {"armgen": ARMGEN_VERSION, "sympy": metadata.version("sympy"), "symengine": metadata.version("symengine"),
+            "casadi": metadata.version("casadi")}
 
 
 @dataclass(frozen=True)

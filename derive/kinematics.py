@@ -1,68 +1,61 @@
 """Symbolic kinematics of a DH chain: link frames, tool pose, geometric Jacobian.
 
-All matrices are SymPy expressions in the joint symbols ``q1..qn``. Constants
-that are exactly 0 or ±1 (α, offsets and base/tool angles that are multiples
-of 90°, zero lengths) enter as exact integers, so the products fold them away
-before any code is emitted; other constants enter as binary-exact Floats.
+Expressions are SymEngine (SymPy's C++ core: the same algebra, 50-100x
+faster for this work) polynomials in the symbols ``s_i = sin(q_i)``,
+``c_i = cos(q_i)`` of revolute joints and ``q_i`` of prismatic ones. Keeping
+sin and cos as symbols makes each one computed once in the generated code,
+keeps derivatives polynomial (``d s_i / d q_i = c_i``, see ``Chain.diff``) and
+turns constant offsets into exact angle-sum identities. Constants that are
+exactly 0 or ±1 (α, offsets and base/tool angles that are multiples of 90°,
+zero lengths) enter as exact integers, so the products fold them away before
+any code is emitted; other constants enter as binary-exact doubles.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
-import sympy as sp
+import symengine as se
 
 from .model import ElementaryStep, Joint, Pose, RobotModel
 
-Matrix = sp.Matrix
+Expr = se.Basic
+Matrix = se.DenseMatrix
 
 
-def joint_symbols(model: RobotModel) -> list[sp.Symbol]:
-    """Joint coordinates ``q1..qn`` [rad or m], in chain order."""
-    return list(sp.symbols(f"q1:{model.dof + 1}", real=True))
-
-
-def constant(value: float) -> sp.Expr:
-    """A model number as a SymPy constant: exact when integral, else a Float."""
+def constant(value: float) -> Expr:
+    """A model number as an exact integer when integral, else a double."""
     if value == int(value):
-        return sp.Integer(int(value))
-    return sp.Float(value)
+        return se.Integer(int(value))
+    return se.RealDouble(value)
 
 
-def trig(angle: float) -> tuple[sp.Expr, sp.Expr]:
+def trig(angle: float) -> tuple[Expr, Expr]:
     """(cos, sin) of a constant angle [rad], exact at multiples of 90°."""
     quarter = angle / (math.pi / 2)
     k = round(quarter)
     if abs(quarter - k) < 1e-12:
-        return [(sp.Integer(1), sp.Integer(0)), (sp.Integer(0), sp.Integer(1)),
-                (sp.Integer(-1), sp.Integer(0)), (sp.Integer(0), sp.Integer(-1))][k % 4]
-    return sp.Float(math.cos(angle)), sp.Float(math.sin(angle))
+        one, zero = se.Integer(1), se.Integer(0)
+        return [(one, zero), (zero, one), (-one, zero), (zero, -one)][k % 4]
+    return se.RealDouble(math.cos(angle)), se.RealDouble(math.sin(angle))
 
 
-def _angle(value: sp.Expr | float) -> tuple[sp.Expr, sp.Expr]:
-    if isinstance(value, (int, float)):
-        return trig(float(value))
-    return sp.cos(value), sp.sin(value)
-
-
-def rot_x(angle: sp.Expr | float) -> Matrix:
-    c, s = _angle(angle)
+def rot_x(c: Expr, s: Expr) -> Matrix:
     return Matrix([[1, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1]])
 
 
-def rot_y(angle: sp.Expr | float) -> Matrix:
-    c, s = _angle(angle)
+def rot_y(c: Expr, s: Expr) -> Matrix:
     return Matrix([[c, 0, s, 0], [0, 1, 0, 0], [-s, 0, c, 0], [0, 0, 0, 1]])
 
 
-def rot_z(angle: sp.Expr | float) -> Matrix:
-    c, s = _angle(angle)
+def rot_z(c: Expr, s: Expr) -> Matrix:
     return Matrix([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
 
 
-def trans(x: sp.Expr | float = 0, y: sp.Expr | float = 0, z: sp.Expr | float = 0) -> Matrix:
-    def as_expr(v: sp.Expr | float) -> sp.Expr:
+def trans(x: Expr | float = 0, y: Expr | float = 0, z: Expr | float = 0) -> Matrix:
+    def as_expr(v: Expr | float) -> Expr:
         return constant(v) if isinstance(v, (int, float)) else v
 
     return Matrix([[1, 0, 0, as_expr(x)], [0, 1, 0, as_expr(y)], [0, 0, 1, as_expr(z)], [0, 0, 0, 1]])
@@ -71,87 +64,158 @@ def trans(x: sp.Expr | float = 0, y: sp.Expr | float = 0, z: sp.Expr | float = 0
 def pose_matrix(pose: Pose) -> Matrix:
     """4×4 transform of a ``Pose``: ``T(xyz) Rz(yaw) Ry(pitch) Rx(roll)``."""
     roll, pitch, yaw = pose.rpy
-    return trans(*pose.xyz) * rot_z(yaw) * rot_y(pitch) * rot_x(roll)
+    return trans(*pose.xyz) * rot_z(*trig(yaw)) * rot_y(*trig(pitch)) * rot_x(*trig(roll))
 
 
-def _theta(joint: Joint, q: sp.Symbol) -> sp.Expr | float:
-    """Rotation about z of a DH row; a SymPy sum folds exact offsets (q - π/2)."""
-    if joint.type == "prismatic":
-        return joint.theta
-    cos_off, sin_off = trig(joint.offset)
-    if sin_off.is_Integer and cos_off.is_Integer:
-        quarter = round(joint.offset / (math.pi / 2))
-        return q + quarter * sp.pi / 2
-    return q + sp.Float(joint.offset)
+def _sub(m: Matrix, rows: range, cols: range) -> Matrix:
+    return Matrix([[m[r, c] for c in cols] for r in rows])
 
 
-def dh_transform(joint: Joint, q: sp.Symbol, convention: str) -> Matrix:
-    """``link_{i-1}_T_link_i`` of one DH row, for joint coordinate ``q``."""
-    theta = _theta(joint, q)
-    d: sp.Expr = constant(joint.d)
-    if joint.type == "prismatic":
-        d = d + q + constant(joint.offset)
-    if convention == "standard":
-        return rot_z(theta) * trans(z=d) * trans(x=joint.a) * rot_x(joint.alpha)
-    return rot_x(joint.alpha) * trans(x=joint.a) * rot_z(theta) * trans(z=d)
+def rotation(m: Matrix) -> Matrix:
+    """Upper-left 3×3 block of a homogeneous transform."""
+    return _sub(m, range(3), range(3))
 
 
-def link_transforms(model: RobotModel, q: Sequence[sp.Symbol]) -> list[Matrix]:
-    """``base_T_link_i`` for i = 0..n (index 0 is the DH base frame, ``model.base``)."""
-    frames = [pose_matrix(model.base)]
-    for joint, qi in zip(model.joints, q, strict=True):
-        frames.append(frames[-1] * dh_transform(joint, qi, model.convention))
-    return frames
+def translation(m: Matrix) -> Matrix:
+    """Translation column (3×1) of a homogeneous transform."""
+    return _sub(m, range(3), range(3, 4))
 
 
-def tool_pose(model: RobotModel, q: Sequence[sp.Symbol]) -> Matrix:
-    """``base_T_tool``: the tool frame in the base frame, 4×4."""
-    return link_transforms(model, q)[-1] * pose_matrix(model.tool)
+def column(m: Matrix, c: int) -> Matrix:
+    return _sub(m, range(m.rows), range(c, c + 1))
 
 
-def joint_axes(model: RobotModel, q: Sequence[sp.Symbol]) -> list[tuple[Matrix, Matrix]]:
-    """(unit axis z, a point p on it) of every joint, in the base frame.
+def cross(a: Matrix, b: Matrix) -> Matrix:
+    return Matrix([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
-    Standard DH moves joint i about/along z of frame i-1; modified DH about/along
-    z of frame i itself (its ``Rz Tz`` factors come last).
+
+@dataclass(frozen=True)
+class TrigSymbol:
+    """``symbol = func(q)``, one per revolute joint and function."""
+
+    symbol: se.Symbol
+    func: str  # "sin" | "cos"
+    q: se.Symbol
+
+
+class Chain:
+    """The symbolic chain of one model: symbols, link transforms and frames.
+
+    ``q[i]`` is joint i+1's coordinate; ``sin[i]``/``cos[i]`` are its trig
+    symbols (None for prismatic joints). ``local[i]`` is
+    ``link_i_T_link_{i+1}`` and ``frames[i]`` is ``base_T_link_i`` (index 0:
+    the DH base frame, ``model.base``).
     """
-    frames = link_transforms(model, q)
-    if model.convention == "standard":
-        axis_frames = frames[:-1]
-    else:
-        axis_frames = [frames[i] * rot_x(j.alpha) * trans(x=j.a) for i, j in enumerate(model.joints)]
-    return [(f[:3, 2], f[:3, 3]) for f in axis_frames]
 
+    def __init__(self, model: RobotModel) -> None:
+        self.model = model
+        n = model.dof
+        self.q = [se.Symbol(f"q{i + 1}") for i in range(n)]
+        self.sin: list[se.Symbol | None] = []
+        self.cos: list[se.Symbol | None] = []
+        self.trig: list[TrigSymbol] = []
+        for joint, qi in zip(model.joints, self.q, strict=True):
+            if joint.type == "revolute":
+                s, c = se.Symbol(f"s{qi.name[1:]}"), se.Symbol(f"c{qi.name[1:]}")
+                self.sin.append(s)
+                self.cos.append(c)
+                self.trig += [TrigSymbol(s, "sin", qi), TrigSymbol(c, "cos", qi)]
+            else:
+                self.sin.append(None)
+                self.cos.append(None)
+        self.local = [self._dh_transform(i) for i in range(n)]
+        frames = [pose_matrix(model.base)]
+        for a in self.local:
+            frames.append(frames[-1] * a)
+        self.frames = frames
+        self.tool = pose_matrix(model.tool)
 
-def geometric_jacobian(model: RobotModel, q: Sequence[sp.Symbol], point: Matrix | None = None,
-                       upto: int | None = None) -> Matrix:
-    """Geometric Jacobian 6×n in the base frame, rows (v; ω).
+    def theta_trig(self, i: int) -> tuple[Expr, Expr]:
+        """(cos θ, sin θ) of row i as polynomials in the trig symbols."""
+        joint = self.model.joints[i]
+        if joint.type == "prismatic":
+            return trig(joint.theta)
+        co, so = trig(joint.offset)
+        c, s = self.cos[i], self.sin[i]
+        return c * co - s * so, s * co + c * so  # cos(q + o), sin(q + o)
 
-    ``v`` is the velocity of ``point`` (default the tool origin) [m/s per unit
-    q̇], ``ω`` the angular velocity [rad/s per unit q̇]. With ``upto = k`` only
-    joints 1..k move the point (columns k+1..n are zero): the Jacobian of a
-    point fixed to link k.
-    """
-    if point is None:
-        point = tool_pose(model, q)[:3, 3]
-    n = model.dof if upto is None else upto
-    columns = []
-    for i, (joint, (z, p)) in enumerate(zip(model.joints, joint_axes(model, q), strict=True)):
-        if i >= n:
-            columns.append(sp.zeros(6, 1))
-        elif joint.type == "revolute":
-            columns.append(Matrix.vstack(z.cross(point - p), z))
+    def dh_d(self, i: int) -> Expr:
+        """The z offset d of row i [m] (includes q for prismatic joints)."""
+        joint = self.model.joints[i]
+        d = constant(joint.d)
+        if joint.type == "prismatic":
+            d = d + self.q[i] + constant(joint.offset)
+        return d
+
+    def _dh_transform(self, i: int) -> Matrix:
+        joint: Joint = self.model.joints[i]
+        ct, st = self.theta_trig(i)
+        ca, sa = trig(joint.alpha)
+        d = self.dh_d(i)
+        if self.model.convention == "standard":
+            return rot_z(ct, st) * trans(z=d) * trans(x=joint.a) * rot_x(ca, sa)
+        return rot_x(ca, sa) * trans(x=joint.a) * rot_z(ct, st) * trans(z=d)
+
+    @property
+    def base_T_tool(self) -> Matrix:
+        return self.frames[-1] * self.tool
+
+    def joint_axes(self) -> list[tuple[Matrix, Matrix]]:
+        """(unit axis z, a point p on it) of every joint, in the base frame.
+
+        Standard DH moves joint i about/along z of frame i-1; modified DH about
+        z of frame i itself (its ``Rz Tz`` factors come last).
+        """
+        if self.model.convention == "standard":
+            axis_frames = self.frames[:-1]
         else:
-            columns.append(Matrix.vstack(z, sp.zeros(3, 1)))
-    return Matrix.hstack(*columns)
+            axis_frames = []
+            for i, joint in enumerate(self.model.joints):
+                axis_frames.append(self.frames[i] * rot_x(*trig(joint.alpha)) * trans(x=joint.a))
+        return [(_sub(f, range(3), range(2, 3)), translation(f)) for f in axis_frames]
+
+    def jacobian(self, point: Matrix, upto: int | None = None) -> Matrix:
+        """Geometric Jacobian 6×n of ``point`` (base frame), rows (v; ω).
+
+        With ``upto = k`` only joints 1..k move the point: the Jacobian of a
+        point fixed to link k (columns k+1..n are zero).
+        """
+        n = self.model.dof if upto is None else upto
+        cols = []
+        for i, (joint, (z, p)) in enumerate(zip(self.model.joints, self.joint_axes(), strict=True)):
+            if i >= n:
+                cols.append([0] * 6)
+            elif joint.type == "revolute":
+                v = cross(z, point - p)
+                cols.append([v[0], v[1], v[2], z[0], z[1], z[2]])
+            else:
+                cols.append([z[0], z[1], z[2], 0, 0, 0])
+        return Matrix([[cols[c][r] for c in range(len(cols))] for r in range(6)])
+
+    def diff(self, expr: Expr, i: int) -> Expr:
+        """d expr / d q_i, through the trig symbols (d s = c dq, d c = -s dq)."""
+        result = expr.diff(self.q[i])
+        if self.sin[i] is not None:
+            result = result + expr.diff(self.sin[i]) * self.cos[i] - expr.diff(self.cos[i]) * self.sin[i]
+        return result
 
 
-def elementary_pose(steps: Sequence[ElementaryStep], q: Sequence[sp.Symbol]) -> Matrix:
-    """Product of an elementary-transform sequence (the seed's second FK method)."""
-    ops = {"Rx": rot_x, "Ry": rot_y, "Rz": rot_z,
-           "Tx": lambda v: trans(x=v), "Ty": lambda v: trans(y=v), "Tz": lambda v: trans(z=v)}
-    result = sp.eye(4)
+def elementary_pose(steps: Sequence[ElementaryStep], chain: Chain) -> Matrix:
+    """Product of an elementary-transform sequence (the seed's second FK method),
+    in the same trig symbols as ``chain``."""
+    result = se.eye(4)
     for step in steps:
-        arg = q[step.joint - 1] if step.joint is not None else step.value
-        result = result * ops[step.op](arg)
+        if step.op.startswith("R"):
+            if step.joint is not None:
+                i = step.joint - 1
+                if chain.cos[i] is None:
+                    raise ValueError(f"elementary: {step.op} of prismatic joint {step.joint}")
+                c, s = chain.cos[i], chain.sin[i]
+            else:
+                c, s = trig(step.value)
+            result = result * {"Rx": rot_x, "Ry": rot_y, "Rz": rot_z}[step.op](c, s)
+        else:
+            value = chain.q[step.joint - 1] if step.joint is not None else step.value
+            axis = {"Tx": "x", "Ty": "y", "Tz": "z"}[step.op]
+            result = result * trans(**{axis: value})
     return result

@@ -13,8 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import symengine as se
 import sympy as sp
-from sympy.core.sorting import default_sort_key
 from sympy.printing.c import C99CodePrinter
 from sympy.printing.str import StrPrinter
 
@@ -23,81 +23,83 @@ from .functions import FunctionSpec
 
 @dataclass(frozen=True)
 class Lowered:
-    """Straight-line form of one function.
+    """Straight-line form of one function, as SymPy expressions for the printers.
 
     ``loads``: (local, argument, index) input reads; ``assigns``: (local,
-    expression) in evaluation order (trig first, then CSE temporaries);
-    ``stores``: (argument, index, expression).
+    expression) in evaluation order (trig, CSE temporaries, then the spec's
+    explicit steps); ``stores``: (argument, index, expression). ``names`` maps
+    symbol names to the locals printed for them.
     """
 
     spec: FunctionSpec
     loads: tuple[tuple[str, str, int], ...]
     assigns: tuple[tuple[str, sp.Expr], ...]
     stores: tuple[tuple[str, int, sp.Expr], ...]
-    names: dict[sp.Symbol, str]
-
-    @property
-    def ops(self) -> int:
-        """Arithmetic operation count (each sin/cos counts as one)."""
-        exprs = [e for _, e in self.assigns] + [e for _, _, e in self.stores]
-        return int(sum(sp.count_ops(e) for e in exprs))
+    names: dict[str, str]
+    ops: int
 
 
-def _trig_name(fn: str, arg: sp.Expr, index: dict[sp.Symbol, int], used: set[str]) -> str:
-    prefix = "s" if fn == "sin" else "c"
-    syms = sorted(arg.free_symbols, key=default_sort_key)
-    if len(syms) == 1 and syms[0] in index:
-        name = f"{prefix}{index[syms[0]]}"
-        if name not in used:
-            return name
-    k = 0
-    while f"{prefix}x{k}" in used:
-        k += 1
-    return f"{prefix}x{k}"
+def count_ops(expr: se.Basic) -> int:
+    """Arithmetic operations of one expression: +, -, ×, ÷, powers and calls."""
+    if not expr.args:
+        return 0
+    own = len(expr.args) - 1 if isinstance(expr, (se.Add, se.Mul)) else 1
+    return own + sum(count_ops(a) for a in expr.args)
+
+
+def _free(exprs: list[se.Basic]) -> set[se.Basic]:
+    out: set[se.Basic] = set()
+    for e in exprs:
+        out |= se.sympify(e).free_symbols
+    return out
 
 
 def lower(spec: FunctionSpec) -> Lowered:
-    names: dict[sp.Symbol, str] = {}
+    """Common subexpressions over the outputs (or the spec's prelude), then print order."""
+    outputs = [se.sympify(e) for arg in spec.outputs for e in arg.values]
+    prelude = [(sym, se.sympify(e)) for sym, e in spec.prelude]
+    cse_in = [e for _, e in prelude] + ([] if spec.steps else outputs)
+    replacements, reduced = se.cse(cse_in) if cse_in else ([], [])
+    names: dict[str, str] = {}
+    for k, (sym, _) in enumerate(replacements):
+        names[sym.name] = f"t{k}"
+
+    tail = [e for _, e in spec.steps] + (outputs if spec.steps else [])
+    used = _free([e for _, e in replacements] + list(reduced) + tail)
+    trig = [t for t in spec.trig if t.symbol in used]
+    used |= {t.q for t in trig}
+
     loads = []
-    index: dict[sp.Symbol, int] = {}
-    outputs = [e for arg in spec.outputs for e in arg.values]
-    free = set().union(*(sp.sympify(e).free_symbols for e in outputs)) if outputs else set()
     for arg in spec.inputs:
         for k, sym in enumerate(arg.values):
-            index[sym] = k + 1
-            if sym in free:
-                names[sym] = str(sym)
-                loads.append((str(sym), arg.name, k))
+            if sym in used:
+                names[sym.name] = sym.name
+                loads.append((sym.name, arg.name, k))
 
-    # One temporary per distinct sin/cos, in a canonical order.
-    atoms = set()
-    for e in outputs:
-        atoms |= sp.sympify(e).atoms(sp.sin, sp.cos)
-    trig_subs: dict[sp.Expr, sp.Symbol] = {}
-    assigns: list[tuple[str, sp.Expr]] = []
-    used: set[str] = set()
-    for atom in sorted(atoms, key=default_sort_key):
-        name = _trig_name(atom.func.__name__, atom.args[0], index, used)
-        used.add(name)
-        sym = sp.Symbol(name, real=True)
-        trig_subs[atom] = sym
-        names[sym] = name
-        assigns.append((name, atom))
-    reduced_in = [sp.sympify(e).xreplace(trig_subs) for e in outputs]
-
-    temps = sp.numbered_symbols("t", real=True)
-    replacements, reduced = sp.cse(reduced_in, symbols=temps, optimizations="basic", order="canonical")
-    for sym, expr in replacements:
-        names[sym] = str(sym)
-        assigns.append((str(sym), expr))
+    assigns: list[tuple[str, se.Basic]] = []
+    for t in trig:
+        names[t.symbol.name] = t.symbol.name
+        assigns.append((t.symbol.name, getattr(se, t.func)(t.q)))
+    assigns += [(names[sym.name], e) for sym, e in replacements]
+    reduced = list(reduced)
+    for sym, _ in prelude:
+        names[sym.name] = sym.name
+        assigns.append((sym.name, reduced.pop(0)))
+    for sym, e in spec.steps:
+        names[sym.name] = sym.name
+        assigns.append((sym.name, e))
+    final = outputs if spec.steps else reduced
 
     stores = []
     k = 0
     for arg in spec.outputs:
         for i in range(arg.size):
-            stores.append((arg.name, i, reduced[k]))
+            stores.append((arg.name, i, final[k]))
             k += 1
-    return Lowered(spec, tuple(loads), tuple(assigns), tuple(stores), names)
+    ops = sum(count_ops(e) for _, e in assigns) + sum(count_ops(e) for _, _, e in stores)
+    to_sympy = sp.sympify
+    return Lowered(spec, tuple(loads), tuple((n, to_sympy(e)) for n, e in assigns),
+                   tuple((a, i, to_sympy(e)) for a, i, e in stores), names, ops)
 
 
 def float_literal(value: float) -> str:
@@ -113,12 +115,12 @@ def float_literal(value: float) -> str:
 class CPrinter(C99CodePrinter):
     """C99 with locals' names, round-trip floats and multiplications for small powers."""
 
-    def __init__(self, names: dict[sp.Symbol, str]) -> None:
+    def __init__(self, names: dict[str, str]) -> None:
         super().__init__({"strict": False})
         self._names = names
 
     def _print_Symbol(self, expr: sp.Symbol) -> str:
-        return self._names[expr]
+        return self._names[expr.name]
 
     def _print_Float(self, expr: sp.Float) -> str:
         return float_literal(float(expr))
@@ -149,12 +151,12 @@ class CPrinter(C99CodePrinter):
 class CasadiPrinter(StrPrinter):
     """Python expressions over CasADi SX, mirroring ``CPrinter`` operation for operation."""
 
-    def __init__(self, names: dict[sp.Symbol, str]) -> None:
+    def __init__(self, names: dict[str, str]) -> None:
         super().__init__()
         self._names = names
 
     def _print_Symbol(self, expr: sp.Symbol) -> str:
-        return self._names[expr]
+        return self._names[expr.name]
 
     def _print_Float(self, expr: sp.Float) -> str:
         return float_literal(float(expr))

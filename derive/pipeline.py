@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+import math
 import random
 import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 
-import sympy as sp
+import symengine as se
 
 from . import emit
 from . import kinematics as kin
+from .kinematics import Chain
 from .functions import FunctionSpec, kinematics_functions
 from .lower import Lowered, lower
 from .model import ModelError, RobotModel, load_model
@@ -37,7 +39,7 @@ def resolve_model(name_or_path: str) -> Path:
     raise ModelError(f"{name_or_path}: not a model file nor a shipped robot (shipped: {names})")
 
 
-def check_elementary(model: RobotModel, samples: int = 16, tol: float = 1e-12) -> float:
+def check_elementary(chain: Chain, samples: int = 16, tol: float = 1e-12) -> float:
     """Check that the model's elementary-transform form equals its DH chain.
 
     Evaluates both at seeded random q; returns the largest entry difference.
@@ -45,17 +47,20 @@ def check_elementary(model: RobotModel, samples: int = 16, tol: float = 1e-12) -
     Raises:
         ModelError: when they differ by more than ``tol``.
     """
+    model = chain.model
     if not model.elementary:
         return 0.0
-    q = kin.joint_symbols(model)
-    dh = sp.lambdify(q, kin.tool_pose(model, q), "numpy")
-    ets = sp.lambdify(q, kin.elementary_pose(model.elementary, q) * kin.pose_matrix(model.tool), "numpy")
+    dh = chain.base_T_tool
+    ets = kin.elementary_pose(model.elementary, chain) * chain.tool
+    diff = [dh[r, c] - ets[r, c] for r in range(4) for c in range(4)]
+    symbols = chain.q + [t.symbol for t in chain.trig]
+    evaluate = se.Lambdify(symbols, diff)
     rng = random.Random(0)
     worst = 0.0
     for _ in range(samples):
-        qv = [rng.uniform(-3.2, 3.2) for _ in q]
-        a, b = dh(*qv), ets(*qv)
-        worst = max(worst, max(abs(float(a[r, c]) - float(b[r, c])) for r in range(4) for c in range(4)))
+        q = [rng.uniform(-3.2, 3.2) for _ in chain.q]
+        values = q + [getattr(math, t.func)(q[chain.q.index(t.q)]) for t in chain.trig]
+        worst = max(worst, max(abs(float(v)) for v in evaluate(values)))
     if worst > tol:
         raise ModelError(f"{model.name}: elementary: does not equal the DH chain "
                          f"(largest difference {worst:.3g} over {samples} random configurations)")
@@ -74,10 +79,11 @@ def derive_model(model: RobotModel, log: Callable[[str], None] | None = None) ->
         return now
 
     t = time.perf_counter()
-    check_elementary(model)
-    t = stage("check", t)
-    specs: list[FunctionSpec] = kinematics_functions(model)
+    chain = Chain(model)
+    specs: list[FunctionSpec] = kinematics_functions(chain)
     t = stage("kinematics", t)
+    check_elementary(chain)
+    t = stage("check", t)
     lowered: list[Lowered] = [lower(s) for s in specs]
     t = stage("cse", t)
     files = emit.render(model, specs, lowered)
