@@ -13,8 +13,8 @@ import symengine as se
 
 from . import emit
 from . import kinematics as kin
-from .kinematics import Chain
 from .functions import FunctionSpec, kinematics_functions
+from .kinematics import Chain
 from .lower import Lowered, lower
 from .model import ModelError, RobotModel, load_model
 
