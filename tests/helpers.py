@@ -1,0 +1,64 @@
+"""Constants and small helpers shared by the test modules (no fixtures: those are in conftest.py)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+ROBOTS = REPO / "robots"
+GENERATED = REPO / "generated"
+SHIPPED = ("scara4", "welding7")
+BACKENDS = ("c", "casadi")
+PYTHON = sys.executable
+KIN_FUNCTIONS = ("tool_pose", "jacobian", "link_poses")
+
+# Random robots checked by the kinematics tests: (n, convention, seed).
+RANDOM_CASES = [(n, conv, 1000 * n + k) for k, conv in enumerate(("standard", "modified")) for n in range(2, 9)]
+
+
+def random_case_id(case: tuple[int, str, int]) -> str:
+    n, conv, seed = case
+    return f"{conv}-n{n}-seed{seed}"
+
+
+def random_q(rng: np.random.Generator, robot: Any, count: int | None = None) -> np.ndarray:
+    """Random joint coordinates for a loaded robot (or model), shape (n,) or (count, n).
+
+    Revolute joints uniform in ±π [rad], prismatic in ±0.5 [m].
+    """
+    joints = robot.joints
+    spans = np.array([np.pi if j.type == "revolute" else 0.5 for j in joints])
+    shape = (len(joints),) if count is None else (count, len(joints))
+    return rng.uniform(-1.0, 1.0, shape) * spans
+
+
+def skew_vector(m: np.ndarray) -> np.ndarray:
+    """The vector w of the skew-symmetric part of a 3x3 matrix, (m - mᵀ)/2 = [w]×."""
+    a = 0.5 * (m - m.T)
+    return np.array([a[2, 1], a[0, 2], a[1, 0]])
+
+
+def fd_jacobian(tool_pose: Any, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    """Central finite-difference geometric Jacobian of a ``tool_pose`` function, shape (6, n).
+
+    Rows 0-2: ∂p/∂q_i. Rows 3-5: ω_i from skew(ω_i) = (∂R/∂q_i) Rᵀ.
+    """
+    n = q.shape[0]
+    rot = tool_pose(q)[:3, :3]
+    jac = np.zeros((6, n))
+    for i in range(n):
+        step = np.zeros(n)
+        step[i] = h
+        plus, minus = tool_pose(q + step), tool_pose(q - step)
+        jac[:3, i] = (plus[:3, 3] - minus[:3, 3]) / (2 * h)
+        jac[3:, i] = skew_vector((plus[:3, :3] - minus[:3, :3]) / (2 * h) @ rot.T)
+    return jac
+
+
+def assert_close(actual: np.ndarray, expected: np.ndarray, atol: float, what: str) -> None:
+    """``assert_allclose`` with an absolute tolerance only and a message naming the quantity."""
+    np.testing.assert_allclose(actual, expected, rtol=0.0, atol=atol, err_msg=what)

@@ -1,0 +1,98 @@
+"""Generated C against generated CasADi against the plain numpy DH reference; batches against single calls.
+
+Every robot of ``conftest.ROBOT_CASES``: welding7, scara4 and seeded random
+robots with 2..8 joints in both DH conventions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.helpers import BACKENDS, KIN_FUNCTIONS, assert_close, random_q
+from tests.references import dh_forward, dh_jacobian, pose_matrix
+
+TOL = 1e-12
+
+
+def reference(model, q: np.ndarray) -> dict[str, np.ndarray]:
+    links, tool = dh_forward(model, q)
+    return {"tool_pose": tool, "jacobian": dh_jacobian(model, q), "link_poses": np.stack(links)}
+
+
+def test_c_casadi_and_numpy_reference_agree(robot_case):
+    model, robots = robot_case
+    rng = np.random.default_rng(11)
+    for _ in range(10):
+        q = random_q(rng, model)
+        ref = reference(model, q)
+        for backend in BACKENDS:
+            for name in KIN_FUNCTIONS:
+                got = getattr(robots[backend], name)(q)
+                assert_close(got, ref[name], TOL, f"{model.name} {backend} {name} at q={q.tolist()}")
+        for name in KIN_FUNCTIONS:
+            assert_close(getattr(robots["c"], name)(q), getattr(robots["casadi"], name)(q), TOL,
+                         f"{model.name} C vs CasADi {name}")
+
+
+def test_batches_agree_with_reference(robot_case):
+    model, robots = robot_case
+    qs = random_q(np.random.default_rng(12), model, count=25)
+    refs = [reference(model, q) for q in qs]
+    for backend in BACKENDS:
+        for name in KIN_FUNCTIONS:
+            expected = np.stack([r[name] for r in refs])
+            assert_close(getattr(robots[backend], name)(qs), expected, TOL, f"{model.name} {backend} {name} batch")
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("count", [1, 7, 600])  # 600 >= 512: the C glue releases the GIL for such batches
+def test_batch_equals_stacked_single_calls_bit_for_bit(robot_case, backend, count):
+    model, robots = robot_case
+    qs = random_q(np.random.default_rng(13 + count), model, count=count)
+    for name in KIN_FUNCTIONS:
+        func = getattr(robots[backend], name)
+        batch = func(qs)
+        single = np.stack([func(q) for q in qs])
+        assert batch.shape == single.shape
+        assert np.array_equal(batch, single), (
+            f"{model.name} {backend} {name}: batch differs from single calls by "
+            f"{np.max(np.abs(batch - single)):.3g}")
+
+
+def test_output_shapes_and_dtypes(robot_case):
+    model, robots = robot_case
+    n = model.dof
+    q = np.zeros(n)
+    expected = {"tool_pose": (4, 4), "jacobian": (6, n), "link_poses": (n, 4, 4)}
+    for backend in BACKENDS:
+        for name, shape in expected.items():
+            func = getattr(robots[backend], name)
+            single, batch = func(q), func(np.zeros((3, n)))
+            assert single.shape == shape and single.dtype == np.float64, (backend, name)
+            assert batch.shape == (3, *shape) and batch.dtype == np.float64, (backend, name)
+            assert single.flags.c_contiguous and batch.flags.c_contiguous
+
+
+def test_tool_pose_is_a_rigid_transform_and_last_link_times_tool(robot_case):
+    """Properties of the outputs themselves, whatever the reference says."""
+    model, robots = robot_case
+    rng = np.random.default_rng(14)
+    tool = pose_matrix(model.tool)
+    for backend in BACKENDS:
+        robot = robots[backend]
+        for q in random_q(rng, model, count=5):
+            base_T_tool = robot.tool_pose(q)
+            assert np.array_equal(base_T_tool[3], [0.0, 0.0, 0.0, 1.0])
+            rot = base_T_tool[:3, :3]
+            assert_close(rot @ rot.T, np.eye(3), 1e-13, "rotation not orthonormal")
+            assert np.linalg.det(rot) == pytest.approx(1.0, abs=1e-13)
+            links = robot.link_poses(q)
+            for link in links:
+                assert np.array_equal(link[3], [0.0, 0.0, 0.0, 1.0])
+            assert_close(links[-1] @ tool, base_T_tool, TOL, "tool_pose != last link · tool")
+            # The angular rows of the Jacobian are unit joint axes (revolute) or zero (prismatic).
+            jac = robot.jacobian(q)
+            for i, joint in enumerate(model.joints):
+                norm = np.linalg.norm(jac[3:, i])
+                assert norm == pytest.approx(1.0 if joint.type == "revolute" else 0.0, abs=1e-13)
