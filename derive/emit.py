@@ -21,7 +21,7 @@ from typing import Any
 import jinja2
 
 from .functions import FunctionSpec
-from .lower import CasadiPrinter, CPrinter, Lowered, lower
+from .lower import Lowered, Printer, lower
 from .model import RobotModel
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -52,6 +52,12 @@ def _environment() -> jinja2.Environment:
     )
 
 
+SINGULAR_HINTS = {
+    "forward_dynamics": "the mass matrix D(q) is singular here (a joint that moves no mass and has no rotor "
+                        "inertia?)",
+}
+
+
 def _arg_what(model: RobotModel, arg_name: str, doc: str, unit: str) -> str:
     """Short description used in runtime error messages: 'q1..q7 of welding7 [rad]'."""
     if arg_name == "q" or arg_name.startswith("q"):
@@ -63,8 +69,8 @@ def _arg_what(model: RobotModel, arg_name: str, doc: str, unit: str) -> str:
 
 def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str, Any]:
     spec = low.spec
-    c_print = CPrinter(low.names).doprint
-    py_print = CasadiPrinter(low.names).doprint
+    c_print = Printer(low.names, "c")
+    py_print = Printer(low.names, "casadi")
     inputs = [
         {"name": a.name, "size": a.size, "shape": list(a.shape), "unit": a.unit, "doc": a.doc,
          "storage": a.storage, "what": _arg_what(model, a.name, a.doc, a.unit)}
@@ -101,6 +107,7 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
         "py_assigns": [{"name": n, "code": py_print(e)} for n, e in low.assigns],
         "stores": [{"arg": a, "index": i, "code": c_print(e)} for a, i, e in low.stores],
         "py_outputs": py_outputs,
+        "singular_hint": SINGULAR_HINTS.get(spec.name, "overflow in the generated expressions"),
     }
 
 
@@ -159,6 +166,7 @@ def _manifest(model: RobotModel, functions: list[dict[str, Any]], digest: str, f
                 "name": f["name"],
                 "doc": f["doc"],
                 "ops": f["ops"],
+                "non_finite_hint": f["singular_hint"],
                 "inputs": [{k: a[k] for k in ("name", "shape", "unit", "doc", "what")} for a in f["inputs"]],
                 "outputs": [{k: a[k] for k in ("name", "shape", "unit", "doc")} for a in f["outputs"]],
             }

@@ -115,3 +115,110 @@ def kinematics_functions(chain: Chain) -> list[FunctionSpec]:
             trig,
         ),
     ]
+
+
+def dynamics_functions(chain: Chain) -> list[FunctionSpec]:
+    """The dynamics functions: Euler–Lagrange quantities and Newton–Euler τ, q̈."""
+    from .dynamics import Dynamics
+
+    model = chain.model
+    n = model.dof
+    dyn = Dynamics(chain)
+    st = dyn.state
+    trig = tuple(chain.trig)
+    q_in = q_arg(model, chain.q)
+    rate_unit = joint_unit(model).replace("rad", "rad/s").replace(" m", " m/s") if model.dof else ""
+    if rate_unit == "m":
+        rate_unit = "m/s"
+    qd_in = Arg("qd", (n,), rate_unit, "joint velocities", tuple(st.qd))
+    qdd_in = Arg("qdd", (n,), rate_unit.replace("/s", "/s²"), "joint accelerations", tuple(st.qdd))
+    effort = "N·m" if all(j.type == "revolute" for j in model.joints) else "N·m or N"
+    tau_in = Arg("tau", (n,), effort, "joint torques/forces", tuple(st.tau))
+
+    D = dyn.mass_matrix()
+    g = dyn.gravity_vector()
+    c = dyn.christoffel()
+    friction = dyn.friction(st.qd)
+    nle = dyn.rnea(st.qd, None)
+    tau = dyn.rnea(st.qd, st.qdd) + friction
+
+    def spec(name: str, doc: str, inputs: tuple[Arg, ...], out: Arg, **kw: object) -> FunctionSpec:
+        return FunctionSpec(name, doc, inputs, (out,), trig, **kw)  # type: ignore[arg-type]
+
+    specs = [
+        spec("mass_matrix", "Joint-space inertia matrix D(q), Euler-Lagrange (includes reflected rotor inertia).",
+             (q_in,), Arg("D", (n, n), "kg·m² (revolute), kg (prismatic)", "mass matrix D(q), symmetric",
+                          flat([D]))),
+        spec("gravity_vector", "Gravity torques g(q) = dP/dq.", (q_in,),
+             Arg("g", (n,), effort, "generalized gravity", flat([g]))),
+        spec("christoffel_symbols", "Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j).",
+             (q_in,), Arg("c", (n, n, n), f"{effort}·s²", "c[i][j][k] = (dd_kj/dq_i + dd_ki/dq_j - dd_ij/dq_k)/2",
+                          tuple(c[i][j][k] for i in range(n) for j in range(n) for k in range(n)))),
+        spec("coriolis_matrix", "Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i].",
+             (q_in, qd_in), Arg("C", (n, n), f"{effort}·s", "D' - 2C is skew-symmetric",
+                                flat([dyn.coriolis_matrix()]))),
+        spec("coriolis_vector", "Coriolis and centrifugal torques C(q, qd) qd, recursive Newton-Euler.",
+             (q_in, qd_in),
+             Arg("Cqd", (n,), effort, "C(q, qd) qd", flat([dyn.rnea(st.qd, None, gravity=False)]))),
+        spec("nonlinear_effects", "C(q, qd) qd + g(q) by recursive Newton-Euler (no friction).",
+             (q_in, qd_in), Arg("h", (n,), effort, "C(q, qd) qd + g(q)", flat([nle]))),
+        spec("inverse_dynamics", "Joint torques tau = D qdd + C qd + g + friction, recursive Newton-Euler.",
+             (q_in, qd_in, qdd_in), Arg("tau", (n,), effort, "joint torques/forces", flat([tau]))),
+        _forward_dynamics(dyn, q_in, qd_in, tau_in, qdd_in, trig, D, nle + friction),
+        spec("kinetic_energy", "Kinetic energy qd' D qd / 2.", (q_in, qd_in),
+             Arg("T", (), "J", "kinetic energy", (dyn.kinetic_energy(),))),
+        spec("potential_energy", "Gravitational potential energy, zero at the base origin.", (q_in,),
+             Arg("P", (), "J", "potential energy", (dyn.potential_energy(),))),
+    ]
+    return specs
+
+
+def _forward_dynamics(dyn: object, q_in: Arg, qd_in: Arg, tau_in: Arg, qdd_in: Arg, trig: tuple[TrigSymbol, ...],
+                      D: se.DenseMatrix, h: se.DenseMatrix) -> FunctionSpec:
+    """q̈ = D⁻¹ (τ − h) by an unrolled LDLᵀ factorisation of the generated D (no inverse)."""
+    n = D.rows
+    zero = se.Integer(0)
+    prelude: list[tuple[se.Symbol, Expr]] = []
+    d_sym: dict[tuple[int, int], Expr] = {}
+    for a in range(n):
+        for b in range(a + 1):
+            entry = D[a, b]
+            if entry == 0:
+                d_sym[a, b] = zero
+            else:
+                s = se.Symbol(f"D{a}_{b}")
+                prelude.append((s, entry))
+                d_sym[a, b] = s
+    rhs = []
+    for k in range(n):
+        s = se.Symbol(f"r{k}")
+        prelude.append((s, tau_in.values[k] - h[k]))  # r = tau - h
+        rhs.append(s)
+    steps: list[tuple[se.Symbol, Expr]] = []
+    L: dict[tuple[int, int], Expr] = {}
+    E: dict[tuple[int, int], Expr] = {}  # E_ij = L_ij d_j, kept to save a product per term
+    inv_d: list[Expr] = []
+
+    def step(name: str, value: Expr) -> Expr:
+        if value == 0:
+            return zero
+        s = se.Symbol(name)
+        steps.append((s, value))
+        return s
+
+    for j in range(n):
+        dj = step(f"ldl_d{j}", d_sym[j, j] - sum((L[j, k] * E[j, k] for k in range(j)), zero))
+        inv_d.append(step(f"ldl_dinv{j}", 1 / dj))
+        for i in range(j + 1, n):
+            E[i, j] = step(f"ldl_e{i}_{j}", d_sym[i, j] - sum((L[i, k] * E[j, k] for k in range(j)), zero))
+            L[i, j] = step(f"ldl_l{i}_{j}", E[i, j] * inv_d[j])
+    y: list[Expr] = []
+    for i in range(n):
+        y.append(step(f"ldl_y{i}", rhs[i] - sum((L[i, k] * y[k] for k in range(i)), zero)))
+    x: list[Expr] = [zero] * n
+    for i in reversed(range(n)):
+        x[i] = step(f"ldl_x{i}", y[i] * inv_d[i] - sum((L[k, i] * x[k] for k in range(i + 1, n)), zero))
+    return FunctionSpec(
+        "forward_dynamics", "Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve.",
+        (q_in, qd_in, tau_in), (Arg("qdd", (n,), qdd_in.unit, "joint accelerations", tuple(x)),),
+        trig, tuple(prelude), tuple(steps))

@@ -1,6 +1,6 @@
 """Lower a ``FunctionSpec`` to straight-line code shared by every emitter.
 
-Steps: every distinct sin/cos becomes one named temporary (computed once);
+Steps: the sin/cos symbols that are used become one temporary each;
 common subexpressions become numbered temporaries ``t0, t1, …`` (SymPy's
 ``cse``, canonical order, so the result is deterministic); exact zeros and
 ones have already folded in the symbolic products. The C and CasADi printers
@@ -10,20 +10,16 @@ same operations.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import symengine as se
-import sympy as sp
-from sympy.printing.c import C99CodePrinter
-from sympy.printing.str import StrPrinter
 
 from .functions import FunctionSpec
 
 
 @dataclass(frozen=True)
 class Lowered:
-    """Straight-line form of one function, as SymPy expressions for the printers.
+    """Straight-line form of one function.
 
     ``loads``: (local, argument, index) input reads; ``assigns``: (local,
     expression) in evaluation order (trig, CSE temporaries, then the spec's
@@ -33,8 +29,8 @@ class Lowered:
 
     spec: FunctionSpec
     loads: tuple[tuple[str, str, int], ...]
-    assigns: tuple[tuple[str, sp.Expr], ...]
-    stores: tuple[tuple[str, int, sp.Expr], ...]
+    assigns: tuple[tuple[str, se.Basic], ...]
+    stores: tuple[tuple[str, int, se.Basic], ...]
     names: dict[str, str]
     ops: int
 
@@ -97,9 +93,7 @@ def lower(spec: FunctionSpec) -> Lowered:
             stores.append((arg.name, i, final[k]))
             k += 1
     ops = sum(count_ops(e) for _, e in assigns) + sum(count_ops(e) for _, _, e in stores)
-    to_sympy = sp.sympify
-    return Lowered(spec, tuple(loads), tuple((n, to_sympy(e)) for n, e in assigns),
-                   tuple((a, i, to_sympy(e)) for a, i, e in stores), names, ops)
+    return Lowered(spec, tuple(loads), tuple(assigns), tuple(stores), names, ops)
 
 
 def float_literal(value: float) -> str:
@@ -112,84 +106,130 @@ def float_literal(value: float) -> str:
     return text
 
 
-class CPrinter(C99CodePrinter):
-    """C99 with locals' names, round-trip floats and multiplications for small powers."""
+# Binding strength, for parentheses.
+_ATOM, _POW, _MUL, _ADD = 4, 3, 2, 1
 
-    def __init__(self, names: dict[str, str]) -> None:
-        super().__init__({"strict": False})
-        self._names = names
 
-    def _print_Symbol(self, expr: sp.Symbol) -> str:
-        return self._names[expr.name]
+class Printer:
+    """Prints SymEngine expressions as C99 (``lang="c"``) or as Python over
+    CasADi SX (``lang="casadi"``): the same operations in the same order.
 
-    def _print_Float(self, expr: sp.Float) -> str:
-        return float_literal(float(expr))
+    Terms of a sum and factors of a product are printed in sorted order, so
+    the text never depends on hash or memory order.
+    """
 
-    def _print_Rational(self, expr: sp.Rational) -> str:
-        return f"{float_literal(expr.p)}/{float_literal(expr.q)}"
+    def __init__(self, names: dict[str, str], lang: str) -> None:
+        self.names = names
+        self.lang = lang
+        self.fn = "ca." if lang == "casadi" else ""
 
-    def _print_Integer(self, expr: sp.Integer) -> str:
-        return float_literal(int(expr))
+    def __call__(self, expr: se.Basic) -> str:
+        return self._print(expr)[0]
 
-    def _print_Pi(self, expr: sp.Expr) -> str:
-        return float_literal(math.pi)
+    def _number(self, expr: se.Basic) -> str | None:
+        if isinstance(expr, se.Integer):
+            return float_literal(int(expr))
+        if isinstance(expr, se.Rational):
+            p, q = expr.get_num_den()
+            return f"({float_literal(int(p))}/{float_literal(int(q))})"
+        if isinstance(expr, se.RealDouble):
+            return float_literal(float(expr))
+        return None
 
-    def _print_Pow(self, expr: sp.Pow) -> str:
+    def _print(self, expr: se.Basic) -> tuple[str, int]:
+        num = self._number(expr)
+        if num is not None:
+            return num, (_ATOM if not num.startswith("-") else _ADD)
+        if isinstance(expr, se.Symbol):
+            return self.names[expr.name], _ATOM
+        if isinstance(expr, se.Add):
+            return self._add(expr), _ADD
+        if isinstance(expr, se.Mul):
+            return self._mul(expr)
+        if isinstance(expr, se.Pow):
+            return self._pow(expr)
+        name = type(expr).__name__.lower()
+        if name in ("sin", "cos", "tan", "atan2", "sqrt"):
+            return f"{self.fn}{name}({', '.join(self(a) for a in expr.args)})", _ATOM
+        if name == "sign":
+            arg = self(expr.args[0])
+            if self.lang == "c":
+                return f"((double)(({arg}) > 0.0) - (double)(({arg}) < 0.0))", _ATOM
+            return f"ca.sign({arg})", _ATOM
+        raise NotImplementedError(f"no printer for {type(expr).__name__}: {expr}")
+
+    def _wrap(self, expr: se.Basic, strength: int) -> str:
+        text, own = self._print(expr)
+        return text if own > strength else f"({text})"
+
+    def _add(self, expr: se.Add) -> str:
+        terms = []
+        for arg in expr.args:
+            negative, magnitude = _split_sign(arg)
+            text = self._wrap(magnitude, _ADD)
+            terms.append((negative, text))
+        terms.sort(key=lambda nt: (nt[0], nt[1]))  # positive terms first, then by text
+        out = ""
+        for k, (negative, text) in enumerate(terms):
+            if k == 0:
+                out = f"-{text}" if negative else text
+            else:
+                out += f" - {text}" if negative else f" + {text}"
+        return out
+
+    def _mul(self, expr: se.Mul) -> tuple[str, int]:
+        negative, magnitude = _split_sign(expr)
+        if negative:
+            return f"-{self._wrap(magnitude, _MUL)}", _ADD
+        num, den = [], []
+        for arg in expr.args:
+            if isinstance(arg, se.Pow) and isinstance(arg.args[1], se.Integer) and int(arg.args[1]) < 0:
+                base, exp = arg.args
+                den.append(self._wrap(base if int(exp) == -1 else se.Pow(base, -exp), _MUL))
+            elif isinstance(arg, se.Integer) and int(arg) == 1:
+                continue
+            else:
+                num.append(self._wrap(arg, _MUL))
+        coeff = [t for t in num if t[0].isdigit()]
+        rest = sorted(t for t in num if not t[0].isdigit())
+        text = "*".join(coeff + rest) or "1.0"
+        for d in sorted(den):
+            text += f"/{d}"
+        return text, _MUL
+
+    def _pow(self, expr: se.Pow) -> tuple[str, int]:
         base, exp = expr.args
-        b = self.parenthesize(base, 100)
-        if exp == 2:
-            return f"({b}*{b})"
-        if exp == 3:
-            return f"({b}*{b}*{b})"
-        if exp == -1:
-            return f"(1.0/{b})"
-        if exp == -2:
-            return f"(1.0/({b}*{b}))"
-        return super()._print_Pow(expr)
+        b = self._wrap(base, _POW)
+        if isinstance(exp, se.Integer):
+            k = int(exp)
+            if k == 2:
+                return f"{b}*{b}", _MUL
+            if k == 3:
+                return f"{b}*{b}*{b}", _MUL
+            if k == -1:
+                return f"1.0/{b}", _MUL
+            if k < 0:
+                return f"1.0/({self(se.Pow(base, -exp))})", _MUL
+        if exp == se.Rational(1, 2):
+            return f"{self.fn}sqrt({self(base)})", _ATOM
+        e = self(exp)
+        if self.lang == "c":
+            return f"pow({self(base)}, {e})", _ATOM
+        return f"ca.power({self(base)}, {e})", _ATOM
 
 
-class CasadiPrinter(StrPrinter):
-    """Python expressions over CasADi SX, mirroring ``CPrinter`` operation for operation."""
-
-    def __init__(self, names: dict[str, str]) -> None:
-        super().__init__()
-        self._names = names
-
-    def _print_Symbol(self, expr: sp.Symbol) -> str:
-        return self._names[expr.name]
-
-    def _print_Float(self, expr: sp.Float) -> str:
-        return float_literal(float(expr))
-
-    def _print_Rational(self, expr: sp.Rational) -> str:
-        return f"({float_literal(expr.p)}/{float_literal(expr.q)})"
-
-    def _print_Integer(self, expr: sp.Integer) -> str:
-        return float_literal(int(expr))
-
-    def _print_Pi(self, expr: sp.Expr) -> str:
-        return float_literal(math.pi)
-
-    def _print_Pow(self, expr: sp.Pow) -> str:
-        base, exp = expr.args
-        b = self.parenthesize(base, 100)
-        if exp == 2:
-            return f"({b}*{b})"
-        if exp == 3:
-            return f"({b}*{b}*{b})"
-        if exp == -1:
-            return f"(1.0/{b})"
-        if exp == -2:
-            return f"(1.0/({b}*{b}))"
-        if exp == sp.Rational(1, 2):
-            return f"ca.sqrt({b})"
-        return f"({b})**({self._print(exp)})"
-
-    def _print_Function(self, expr: sp.Expr) -> str:
-        fn = {"sin": "sin", "cos": "cos", "tan": "tan", "atan2": "atan2", "Abs": "fabs"}
-        name = expr.func.__name__
-        if name not in fn:
-            raise NotImplementedError(f"no CasADi mapping for {name}")
-        return f"ca.{fn[name]}({', '.join(self._print(a) for a in expr.args)})"
-
-    _print_Abs = _print_Function
+def _split_sign(expr: se.Basic) -> tuple[bool, se.Basic]:
+    """(True, -expr) when expr prints with a leading minus, else (False, expr)."""
+    if isinstance(expr, (se.Integer, se.Rational, se.RealDouble)):
+        return (float(expr) < 0, -expr if float(expr) < 0 else expr)
+    if isinstance(expr, se.Mul):
+        coeff = expr.args[0]
+        for arg in expr.args:
+            if isinstance(arg, (se.Integer, se.Rational, se.RealDouble)):
+                coeff = arg
+                break
+        else:
+            return False, expr
+        if float(coeff) < 0:
+            return True, -expr
+    return False, expr

@@ -100,6 +100,27 @@ class Inertial:
 
 
 @dataclass(frozen=True)
+class Drive:
+    """The joint's motor and transmission, and its friction.
+
+    ``rotor_inertia`` [kg·m²] of the motor, reflected through ``gear_ratio``
+    (motor turns per joint turn) as ``gear_ratio² · rotor_inertia`` on the
+    diagonal of D(q); ``viscous`` [N·m·s/rad or N·s/m] and ``coulomb``
+    [N·m or N] friction at the joint.
+    """
+
+    rotor_inertia: float = 0.0
+    gear_ratio: float = 1.0
+    viscous: float = 0.0
+    coulomb: float = 0.0
+
+    @property
+    def reflected_inertia(self) -> float:
+        """Armature on the joint side [kg·m² or kg]."""
+        return self.gear_ratio * self.gear_ratio * self.rotor_inertia
+
+
+@dataclass(frozen=True)
 class Joint:
     """One row of the DH table and the link it moves.
 
@@ -119,6 +140,7 @@ class Joint:
     theta: float = 0.0  # prismatic only: the fixed rotation about z [rad]
     limits: Limits = field(default_factory=Limits)
     link: Inertial = field(default_factory=Inertial)
+    drive: Drive = field(default_factory=Drive)
 
     @property
     def unit(self) -> str:
@@ -394,7 +416,7 @@ def _parse_pose(r: _Reader | None) -> Pose:
 
 
 def _parse_joint(r: _Reader, index: int) -> Joint:
-    r.check_keys(["name", "type", "a", "alpha", "d", "offset", "theta", "limits", "link"])
+    r.check_keys(["name", "type", "a", "alpha", "d", "offset", "theta", "limits", "link", "drive"])
     jtype = r.string("type", ["revolute", "prismatic"])
     revolute = jtype == "revolute"
     if revolute and r.has("theta"):
@@ -412,7 +434,26 @@ def _parse_joint(r: _Reader, index: int) -> Joint:
         theta=math.radians(r.number("theta", "deg", default=0.0)),
         limits=limits,
         link=_parse_link(link_reader) if link_reader else Inertial(),
+        drive=_parse_drive(r.sub("drive"), revolute),
     )
+
+
+def _parse_drive(r: _Reader | None, revolute: bool) -> Drive:
+    if r is None:
+        return Drive()
+    r.check_keys(["rotor_inertia", "gear_ratio", "viscous", "coulomb"])
+    drive = Drive(
+        rotor_inertia=r.number("rotor_inertia", "kg·m²", default=0.0),
+        gear_ratio=r.number("gear_ratio", "motor turns per joint turn", default=1.0),
+        viscous=r.number("viscous", "N·m·s/rad" if revolute else "N·s/m", default=0.0),
+        coulomb=r.number("coulomb", "N·m" if revolute else "N", default=0.0),
+    )
+    for key in ("rotor_inertia", "viscous", "coulomb"):
+        if getattr(drive, key) < 0:
+            raise r.error(key, f"expected a value >= 0, got {getattr(drive, key)}")
+    if drive.gear_ratio <= 0:
+        raise r.error("gear_ratio", f"expected a positive ratio, got {drive.gear_ratio}")
+    return drive
 
 
 def _parse_limits(r: _Reader | None, revolute: bool) -> Limits:
@@ -495,13 +536,13 @@ class RobotBuilder:
 
     def revolute(self, *, a: float, alpha: float, d: float, offset: float = 0.0,
                  limits: Limits | None = None, link: Inertial | Box | None = None,
-                 name: str | None = None) -> RobotBuilder:
-        return self._add("revolute", a, alpha, d, offset, 0.0, limits, link, name)
+                 drive: Drive | None = None, name: str | None = None) -> RobotBuilder:
+        return self._add("revolute", a, alpha, d, offset, 0.0, limits, link, drive, name)
 
     def prismatic(self, *, a: float, alpha: float, d: float = 0.0, offset: float = 0.0, theta: float = 0.0,
                   limits: Limits | None = None, link: Inertial | Box | None = None,
-                  name: str | None = None) -> RobotBuilder:
-        return self._add("prismatic", a, alpha, d, offset, theta, limits, link, name)
+                  drive: Drive | None = None, name: str | None = None) -> RobotBuilder:
+        return self._add("prismatic", a, alpha, d, offset, theta, limits, link, drive, name)
 
     def base(self, xyz: Vec3 = (0.0, 0.0, 0.0), rpy: Vec3 = (0.0, 0.0, 0.0)) -> RobotBuilder:
         self._base = Pose(tuple(map(float, xyz)), tuple(map(float, rpy)))  # type: ignore[arg-type]
@@ -512,7 +553,8 @@ class RobotBuilder:
         return self
 
     def _add(self, jtype: JointType, a: float, alpha: float, d: float, offset: float, theta: float,
-             limits: Limits | None, link: Inertial | Box | None, name: str | None) -> RobotBuilder:
+             limits: Limits | None, link: Inertial | Box | None, drive: Drive | None,
+             name: str | None) -> RobotBuilder:
         if isinstance(link, Box):
             link = Inertial.from_box(link)
         where = f"joints[{len(self._joints)}]"
@@ -522,7 +564,7 @@ class RobotBuilder:
         self._joints.append(Joint(
             name=name or f"q{len(self._joints) + 1}", type=jtype, a=float(a), alpha=float(alpha),
             d=float(d), offset=float(offset), theta=float(theta),
-            limits=limits or Limits(), link=link or Inertial(),
+            limits=limits or Limits(), link=link or Inertial(), drive=drive or Drive(),
         ))
         return self
 

@@ -13,7 +13,7 @@ import symengine as se
 
 from . import emit
 from . import kinematics as kin
-from .functions import FunctionSpec, kinematics_functions
+from .functions import FunctionSpec, dynamics_functions, kinematics_functions
 from .kinematics import Chain
 from .lower import Lowered, lower
 from .model import ModelError, RobotModel, load_model
@@ -84,6 +84,8 @@ def derive_model(model: RobotModel, log: Callable[[str], None] | None = None) ->
     t = stage("kinematics", t)
     check_elementary(chain)
     t = stage("check", t)
+    specs += dynamics_functions(chain)
+    t = stage("dynamics", t)
     lowered: list[Lowered] = [lower(s) for s in specs]
     t = stage("cse", t)
     files = emit.render(model, specs, lowered)

@@ -50,6 +50,7 @@ class FunctionInfo:
     inputs: tuple[ArgInfo, ...]
     outputs: tuple[ArgInfo, ...]
     what: tuple[str, ...]  # per input, for error messages
+    non_finite_hint: str
 
 
 @dataclass(frozen=True)
@@ -120,7 +121,8 @@ def _function_info(f: dict[str, Any]) -> FunctionInfo:
         return ArgInfo(a["name"], tuple(a["shape"]), a["unit"], a["doc"])
 
     return FunctionInfo(f["name"], f["doc"], int(f["ops"]), tuple(arg(a) for a in f["inputs"]),
-                        tuple(arg(a) for a in f["outputs"]), tuple(a["what"] for a in f["inputs"]))
+                        tuple(arg(a) for a in f["outputs"]), tuple(a["what"] for a in f["inputs"]),
+                        f["non_finite_hint"])
 
 
 def _joint_info(j: dict[str, Any]) -> JointInfo:
@@ -259,12 +261,18 @@ class _CasadiCall:
                 raise ValueError(f"{info.name}: {a.name} has {count} configuration(s), "
                                  f"but the first argument has {count0}")
             arrays.append(arr)
-        outs = [np.empty((count0, *a.shape)) for a in info.outputs]
+        flat_outs = [np.empty((count0, math.prod(a.shape))) for a in info.outputs]
         for row in range(count0):
             for k, arr in enumerate(arrays):
                 self._buffer.set_arg(k, memoryview(arr[row]))
-            for k, out in enumerate(outs):
-                self._buffer.set_res(k, memoryview(out[row].reshape(-1)))
+            for k, out in enumerate(flat_outs):
+                self._buffer.set_res(k, memoryview(out[row]))
             self._eval()
+        for out, a in zip(flat_outs, info.outputs, strict=True):
+            bad = np.flatnonzero(~np.isfinite(out.reshape(-1)))
+            if bad.size:
+                raise FloatingPointError(f"{info.name}: {a.name} is not finite for finite inputs (configuration "
+                                         f"{int(bad[0]) // out.shape[1]}): {info.non_finite_hint}")
+        outs = [out.reshape(count0, *a.shape) for out, a in zip(flat_outs, info.outputs, strict=True)]
         results = [out if batched0 else out[0] for out in outs]
         return results[0] if len(results) == 1 else tuple(results)
