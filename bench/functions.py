@@ -1,0 +1,122 @@
+"""The list of benchmarked functions and their benchmark inputs.
+
+A function is benchmarked when the robot's generated ``manifest.json`` lists
+it (C ``<robot>_<name>``, Python ``robot.<name>``) with as many inputs as its
+entry here. Adding a function to armgen's generator is therefore enough for
+it to appear in ``make bench``: the CasADi reference (``bench.casadi_ref``
+method ``SXModel.<name>``), the Pinocchio Python call
+(``bench.pinocchio_ref.PY_CALLS``) and the Pinocchio C++ call
+(``bench/cpp/pinocchio_bench.cpp``) of every entry below already exist.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+# Roles of inputs, in the order a function takes them, with their units.
+ROLE_UNITS = {"q": "rad or m", "qd": "rad/s or m/s", "qdd": "rad/s² or m/s²", "tau": "N·m or N"}
+
+
+@dataclass(frozen=True)
+class BenchFunction:
+    """One benchmarked function.
+
+    ``name``: armgen's name; ``group``: the results file it goes to
+    (``kinematics`` or ``dynamics``); ``inputs``: input roles in call order
+    (``"q"``, ``"qd"``, ``"qdd"``, ``"tau"``); ``pinocchio``: what the Pinocchio
+    columns call, for the tables. ``conditioned``: the result is a linear solve
+    with M(q), so implementations may differ by up to cond(M) × rounding; the
+    agreement check divides by cond(M(q)).
+    """
+
+    name: str
+    group: str
+    inputs: tuple[str, ...]
+    pinocchio: str
+    doc: str
+    conditioned: bool = False
+
+
+FUNCTIONS: tuple[BenchFunction, ...] = (
+    BenchFunction("tool_pose", "kinematics", ("q",), "forwardKinematics + updateFramePlacement",
+                  "tool pose base_T_tool, 4 × 4"),
+    BenchFunction("jacobian", "kinematics", ("q",), "computeFrameJacobian(LOCAL_WORLD_ALIGNED)",
+                  "geometric Jacobian of the tool origin, 6 × n, rows (v; ω)"),
+    BenchFunction("mass_matrix", "dynamics", ("q",), "crba", "joint-space inertia M(q), n × n"),
+    BenchFunction("nonlinear_effects", "dynamics", ("q", "qd"), "nonLinearEffects", "C(q, q̇) q̇ + g(q), n"),
+    BenchFunction("gravity_vector", "dynamics", ("q",), "computeGeneralizedGravity", "g(q), n"),
+    BenchFunction("inverse_dynamics", "dynamics", ("q", "qd", "qdd"), "rnea", "τ(q, q̇, q̈), n"),
+    BenchFunction("forward_dynamics", "dynamics", ("q", "qd", "tau"), "aba", "q̈(q, q̇, τ), n",
+                  conditioned=True),
+)
+
+
+@dataclass(frozen=True)
+class Selected:
+    """A registry entry matched with the robot's manifest entry."""
+
+    spec: BenchFunction
+    manifest: Mapping[str, Any]
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def out_size(self) -> int:
+        """Number of doubles the (single) output holds."""
+        return math.prod(self.manifest["outputs"][0]["shape"])
+
+    @property
+    def in_sizes(self) -> list[int]:
+        return [math.prod(a["shape"]) for a in self.manifest["inputs"]]
+
+
+def select(manifest: Mapping[str, Any], groups: tuple[str, ...] | None = None) -> tuple[list[Selected], list[str]]:
+    """The registry entries the generated robot provides, and notes on the ones skipped."""
+    by_name = {f["name"]: f for f in manifest["functions"]}
+    chosen, skipped = [], []
+    for spec in FUNCTIONS:
+        if groups is not None and spec.group not in groups:
+            continue
+        entry = by_name.get(spec.name)
+        if entry is None:
+            skipped.append(f"{spec.name}: not generated for {manifest['robot']} yet")
+        elif len(entry["inputs"]) != len(spec.inputs) or len(entry["outputs"]) != 1:
+            skipped.append(f"{spec.name}: generated with {len(entry['inputs'])} input(s) and "
+                           f"{len(entry['outputs'])} output(s), the benchmark expects {len(spec.inputs)} and 1")
+        else:
+            chosen.append(Selected(spec, entry))
+    return chosen, skipped
+
+
+def make_inputs(manifest: Mapping[str, Any], count: int, seed: int = 2024) -> dict[str, np.ndarray]:
+    """Random inputs for every role, each (count, n) float64, C order.
+
+    ``q`` uniform within the joint limits (±π rad / ±1 m where unlimited);
+    ``qd`` uniform within ±min(velocity limit, 3); ``qdd`` uniform in ±5;
+    ``tau`` uniform within ±min(effort limit / 2, 50). Seeded: every run uses
+    the same inputs.
+    """
+    rng = np.random.default_rng(seed)
+    joints = manifest["model"]["joints"]
+    n = len(joints)
+
+    def bound(value: float | None, default: float) -> float:
+        return default if value is None or not math.isfinite(value) else float(value)
+
+    lo = np.array([bound(j["limits"]["position"][0], -math.pi if j["type"] == "revolute" else -1.0) for j in joints])
+    hi = np.array([bound(j["limits"]["position"][1], math.pi if j["type"] == "revolute" else 1.0) for j in joints])
+    vel = np.array([min(bound(j["limits"]["velocity"], 3.0), 3.0) for j in joints])
+    eff = np.array([min(bound(j["limits"]["effort"], 100.0) / 2, 50.0) for j in joints])
+    return {
+        "q": np.ascontiguousarray(rng.uniform(lo, hi, (count, n))),
+        "qd": np.ascontiguousarray(rng.uniform(-vel, vel, (count, n))),
+        "qdd": np.ascontiguousarray(rng.uniform(-5.0, 5.0, (count, n))),
+        "tau": np.ascontiguousarray(rng.uniform(-eff, eff, (count, n))),
+    }
