@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import symengine as se
 
-from .kinematics import Chain, TrigSymbol
-from .model import RobotModel
+from .kinematics import Chain, TrigSymbol, constant
+from .model import ModelError, RobotModel
 
 Expr = se.Basic
 
@@ -43,14 +43,26 @@ class Arg:
 
 
 @dataclass(frozen=True)
+class Block:
+    """Named intermediate quantities, evaluated in order before the outputs.
+
+    With ``cse`` the block's expressions share one common-subexpression pass;
+    without, each assignment is emitted as written (a scalar algorithm such
+    as an LDLᵀ solve, already minimal).
+    """
+
+    assigns: tuple[tuple[se.Symbol, Expr], ...]
+    cse: bool = True
+
+
+@dataclass(frozen=True)
 class FunctionSpec:
     """A function to emit.
 
-    ``trig`` declares the sin/cos symbols the expressions may use. Usually the
-    outputs are expressions of the inputs, all sharing one CSE. A function
-    that ends in a scalar algorithm (forward dynamics: an LDLᵀ solve) gives a
-    ``prelude`` (symbol, expression) — CSE'd together — then ``steps``
-    evaluated one by one in order, and outputs in terms of those.
+    ``trig`` declares the sin/cos symbols the expressions may use. ``blocks``
+    define intermediate symbols evaluated before the outputs (forward
+    dynamics: D and τ − h, CSE'd together, then the LDLᵀ steps); the outputs
+    are CSE'd last. Anything the outputs do not need is dropped.
     """
 
     name: str
@@ -58,8 +70,7 @@ class FunctionSpec:
     inputs: tuple[Arg, ...]
     outputs: tuple[Arg, ...]
     trig: tuple[TrigSymbol, ...] = ()
-    prelude: tuple[tuple[se.Symbol, Expr], ...] = ()
-    steps: tuple[tuple[se.Symbol, Expr], ...] = ()
+    blocks: tuple[Block, ...] = ()
 
 
 def flat(matrices: list[se.DenseMatrix]) -> tuple[Expr, ...]:
@@ -67,11 +78,12 @@ def flat(matrices: list[se.DenseMatrix]) -> tuple[Expr, ...]:
     return tuple(m[r, c] for m in matrices for r in range(m.rows) for c in range(m.cols))
 
 
-def joint_unit(model: RobotModel) -> str:
-    units = {j.unit for j in model.joints}
+def joint_unit(model: RobotModel, per: str = "") -> str:
+    """Unit of the joint coordinates (``per="/s"``: rates, ``"/s²"``: accelerations)."""
+    units = {j.unit + per for j in model.joints}
     if len(units) == 1:
         return units.pop()
-    return "rad (revolute) or m (prismatic): " + ", ".join(f"{j.name} {j.unit}" for j in model.joints)
+    return f"rad{per} (revolute) or m{per} (prismatic): " + ", ".join(f"{j.name} {j.unit}{per}" for j in model.joints)
 
 
 def q_arg(model: RobotModel, q: list[se.Symbol]) -> Arg:
@@ -127,11 +139,8 @@ def dynamics_functions(chain: Chain) -> list[FunctionSpec]:
     st = dyn.state
     trig = tuple(chain.trig)
     q_in = q_arg(model, chain.q)
-    rate_unit = joint_unit(model).replace("rad", "rad/s").replace(" m", " m/s") if model.dof else ""
-    if rate_unit == "m":
-        rate_unit = "m/s"
-    qd_in = Arg("qd", (n,), rate_unit, "joint velocities", tuple(st.qd))
-    qdd_in = Arg("qdd", (n,), rate_unit.replace("/s", "/s²"), "joint accelerations", tuple(st.qdd))
+    qd_in = Arg("qd", (n,), joint_unit(model, "/s"), "joint velocities", tuple(st.qd))
+    qdd_in = Arg("qdd", (n,), joint_unit(model, "/s²"), "joint accelerations", tuple(st.qdd))
     effort = "N·m" if all(j.type == "revolute" for j in model.joints) else "N·m or N"
     tau_in = Arg("tau", (n,), effort, "joint torques/forces", tuple(st.tau))
 
@@ -140,10 +149,12 @@ def dynamics_functions(chain: Chain) -> list[FunctionSpec]:
     c = dyn.christoffel()
     friction = dyn.friction(st.qd)
     nle = dyn.rnea(st.qd, None)
-    tau = dyn.rnea(st.qd, st.qdd) + friction
+    armature = se.DenseMatrix([constant(j.drive.reflected_inertia) * a
+                               for j, a in zip(model.joints, st.qdd, strict=True)])
+    tau = dyn.rnea(st.qd, st.qdd) + armature + friction
 
-    def spec(name: str, doc: str, inputs: tuple[Arg, ...], out: Arg, **kw: object) -> FunctionSpec:
-        return FunctionSpec(name, doc, inputs, (out,), trig, **kw)  # type: ignore[arg-type]
+    def spec(name: str, doc: str, inputs: tuple[Arg, ...], out: Arg) -> FunctionSpec:
+        return FunctionSpec(name, doc, inputs, (out,), trig)
 
     specs = [
         spec("mass_matrix", "Joint-space inertia matrix D(q), Euler-Lagrange (includes reflected rotor inertia).",
@@ -164,7 +175,7 @@ def dynamics_functions(chain: Chain) -> list[FunctionSpec]:
              (q_in, qd_in), Arg("h", (n,), effort, "C(q, qd) qd + g(q)", flat([nle]))),
         spec("inverse_dynamics", "Joint torques tau = D qdd + C qd + g + friction, recursive Newton-Euler.",
              (q_in, qd_in, qdd_in), Arg("tau", (n,), effort, "joint torques/forces", flat([tau]))),
-        _forward_dynamics(dyn, q_in, qd_in, tau_in, qdd_in, trig, D, nle + friction),
+        _forward_dynamics(model, q_in, qd_in, tau_in, qdd_in, trig, D, nle + friction),
         spec("kinetic_energy", "Kinetic energy qd' D qd / 2.", (q_in, qd_in),
              Arg("T", (), "J", "kinetic energy", (dyn.kinetic_energy(),))),
         spec("potential_energy", "Gravitational potential energy, zero at the base origin.", (q_in,),
@@ -173,7 +184,7 @@ def dynamics_functions(chain: Chain) -> list[FunctionSpec]:
     return specs
 
 
-def _forward_dynamics(dyn: object, q_in: Arg, qd_in: Arg, tau_in: Arg, qdd_in: Arg, trig: tuple[TrigSymbol, ...],
+def _forward_dynamics(model: RobotModel, q_in: Arg, qd_in: Arg, tau_in: Arg, qdd_in: Arg, trig: tuple[TrigSymbol, ...],
                       D: se.DenseMatrix, h: se.DenseMatrix) -> FunctionSpec:
     """q̈ = D⁻¹ (τ − h) by an unrolled LDLᵀ factorisation of the generated D (no inverse)."""
     n = D.rows
@@ -208,6 +219,12 @@ def _forward_dynamics(dyn: object, q_in: Arg, qd_in: Arg, tau_in: Arg, qdd_in: A
 
     for j in range(n):
         dj = step(f"ldl_d{j}", d_sym[j, j] - sum((L[j, k] * E[j, k] for k in range(j)), zero))
+        if dj == 0:
+            joint = model.joints[j]
+            raise ModelError(
+                f"{model.name}: joints[{j}] ({joint.name}) moves no mass and has no rotor inertia, so D(q) is "
+                f"singular for every q and forward dynamics is undefined: give link {j + 1} or a later link "
+                f"mass and inertia, or the joint a drive.rotor_inertia")
         inv_d.append(step(f"ldl_dinv{j}", 1 / dj))
         for i in range(j + 1, n):
             E[i, j] = step(f"ldl_e{i}_{j}", d_sym[i, j] - sum((L[i, k] * E[j, k] for k in range(j)), zero))
@@ -221,4 +238,4 @@ def _forward_dynamics(dyn: object, q_in: Arg, qd_in: Arg, tau_in: Arg, qdd_in: A
     return FunctionSpec(
         "forward_dynamics", "Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve.",
         (q_in, qd_in, tau_in), (Arg("qdd", (n,), qdd_in.unit, "joint accelerations", tuple(x)),),
-        trig, tuple(prelude), tuple(steps))
+        trig, (Block(tuple(prelude)), Block(tuple(steps), cse=False)))

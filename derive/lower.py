@@ -43,48 +43,54 @@ def count_ops(expr: se.Basic) -> int:
     return own + sum(count_ops(a) for a in expr.args)
 
 
-def _free(exprs: list[se.Basic]) -> set[se.Basic]:
-    out: set[se.Basic] = set()
-    for e in exprs:
-        out |= se.sympify(e).free_symbols
-    return out
-
-
 def lower(spec: FunctionSpec) -> Lowered:
-    """Common subexpressions over the outputs (or the spec's prelude), then print order."""
-    outputs = [se.sympify(e) for arg in spec.outputs for e in arg.values]
-    prelude = [(sym, se.sympify(e)) for sym, e in spec.prelude]
-    cse_in = [e for _, e in prelude] + ([] if spec.steps else outputs)
-    replacements, reduced = se.cse(cse_in) if cse_in else ([], [])
+    """Blocks in order (CSE'd or verbatim), then the outputs CSE'd; dead code removed."""
+    assigns: list[tuple[se.Symbol, se.Basic]] = []
+    counter = 0
+
+    def run_cse(exprs: list[se.Basic]) -> list[se.Basic]:
+        nonlocal counter
+        if not exprs:
+            return []
+        replacements, reduced = se.cse(exprs)
+        rename = {sym: se.Symbol(f"t{counter + k}") for k, (sym, _) in enumerate(replacements)}
+        counter += len(replacements)
+        for sym, expr in replacements:
+            assigns.append((rename[sym], expr.xreplace(rename)))
+        return [e.xreplace(rename) for e in reduced]
+
+    for block in spec.blocks:
+        if block.cse:
+            values = run_cse([se.sympify(e) for _, e in block.assigns])
+            assigns.extend((sym, v) for (sym, _), v in zip(block.assigns, values, strict=True))
+        else:
+            assigns.extend((sym, se.sympify(e)) for sym, e in block.assigns)
+    final = run_cse([se.sympify(e) for arg in spec.outputs for e in arg.values])
+
+    # Dead-code elimination: keep what the outputs need, transitively.
+    needed: set[se.Basic] = set()
+    for e in final:
+        needed |= e.free_symbols
+    kept: list[tuple[se.Symbol, se.Basic]] = []
+    for sym, expr in reversed(assigns):
+        if sym in needed:
+            kept.append((sym, expr))
+            needed |= expr.free_symbols
+    kept.reverse()
+    trig = [t for t in spec.trig if t.symbol in needed]
+    needed |= {t.q for t in trig}
+
     names: dict[str, str] = {}
-    for k, (sym, _) in enumerate(replacements):
-        names[sym.name] = f"t{k}"
-
-    tail = [e for _, e in spec.steps] + (outputs if spec.steps else [])
-    used = _free([e for _, e in replacements] + list(reduced) + tail)
-    trig = [t for t in spec.trig if t.symbol in used]
-    used |= {t.q for t in trig}
-
     loads = []
     for arg in spec.inputs:
         for k, sym in enumerate(arg.values):
-            if sym in used:
-                names[sym.name] = sym.name
+            if sym in needed:
                 loads.append((sym.name, arg.name, k))
-
-    assigns: list[tuple[str, se.Basic]] = []
-    for t in trig:
-        names[t.symbol.name] = t.symbol.name
-        assigns.append((t.symbol.name, getattr(se, t.func)(t.q)))
-    assigns += [(names[sym.name], e) for sym, e in replacements]
-    reduced = list(reduced)
-    for sym, _ in prelude:
+    body = [(t.symbol, getattr(se, t.func)(t.q)) for t in trig] + kept
+    for sym, _ in body:
         names[sym.name] = sym.name
-        assigns.append((sym.name, reduced.pop(0)))
-    for sym, e in spec.steps:
-        names[sym.name] = sym.name
-        assigns.append((sym.name, e))
-    final = outputs if spec.steps else reduced
+    for name, _, _ in loads:
+        names[name] = name
 
     stores = []
     k = 0
@@ -92,8 +98,8 @@ def lower(spec: FunctionSpec) -> Lowered:
         for i in range(arg.size):
             stores.append((arg.name, i, final[k]))
             k += 1
-    ops = sum(count_ops(e) for _, e in assigns) + sum(count_ops(e) for _, _, e in stores)
-    return Lowered(spec, tuple(loads), tuple(assigns), tuple(stores), names, ops)
+    ops = sum(count_ops(e) for _, e in body) + sum(count_ops(e) for _, _, e in stores)
+    return Lowered(spec, tuple(loads), tuple((s.name, e) for s, e in body), tuple(stores), names, ops)
 
 
 def float_literal(value: float) -> str:

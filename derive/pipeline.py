@@ -109,11 +109,11 @@ def main(argv: list[str] | None = None) -> int:
     for path in paths:
         try:
             model = load_model(path)
+            print(f"{model.name} ({path.name}, {model.dof} joints)", flush=True)
+            files = derive_model(model, log=lambda line: print(line, flush=True))
         except ModelError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
-        print(f"{model.name} ({path.name}, {model.dof} joints)", flush=True)
-        files = derive_model(model, log=lambda line: print(line, flush=True))
         out_dir = out_root / model.name
         if args.check:
             diff = emit.diff_tree(files, out_dir)

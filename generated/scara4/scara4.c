@@ -341,7 +341,6 @@ void scara4_christoffel_symbols(const double q[4], double c[64])
     const double t32 = 0.2*(2.0*t29 - 2.0*t31);
     const double t33 = t22 - t17;
     const double t34 = t26 - t25;
-    const double t35 = 2.5195*t33 + 4.2*t34;
     const double t36 = 0.0;
     const double t37 = t20*t28;
     const double t38 = t16*t30;
@@ -485,7 +484,6 @@ void scara4_coriolis_matrix(const double q[4], const double qd[4], double C[16])
     const double t45 = 0.4*qd4;
     const double t46 = qd1*t23;
     const double t47 = (1.0/2.0)*(t37 - t39);
-    const double t48 = 2.5195*t41 + 4.2*t42;
     const double t49 = 0.0;
     const double t50 = 0.2*(2.0*t34 - 2.0*t35);
     const double t51 = qd2*t50;

@@ -62,7 +62,7 @@ void scara4_gravity_vector_batch(size_t count, const double *q, double *g);
 /* christoffel_symbols: Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j).
  *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
  *   out c[64]: c[i][j][k] = (dd_kj/dq_i + dd_ki/dq_j - dd_ij/dq_k)/2; 4 x 4 x 4, row-major (C order) [N·m or N·s²]
- *   115 operations. */
+ *   112 operations. */
 void scara4_christoffel_symbols(const double q[4], double c[64]);
 void scara4_christoffel_symbols_batch(size_t count, const double *q, double *c);
 
@@ -70,7 +70,7 @@ void scara4_christoffel_symbols_batch(size_t count, const double *q, double *c);
  *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
  *   in  qd[4]: joint velocities [rad/s (revolute) or m/s (prismatic): shoulder rad/s, elbow rad/s, quill m/s, wrist rad/s]
  *   out C[16]: D' - 2C is skew-symmetric; 4 x 4, row-major (C order) [N·m or N·s]
- *   143 operations. */
+ *   140 operations. */
 void scara4_coriolis_matrix(const double q[4], const double qd[4], double C[16]);
 void scara4_coriolis_matrix_batch(size_t count, const double *q, const double *qd, double *C);
 

@@ -361,7 +361,6 @@ def christoffel_symbols() -> ca.Function:
     t32 = 0.2*(2.0*t29 - 2.0*t31)
     t33 = t22 - t17
     t34 = t26 - t25
-    t35 = 2.5195*t33 + 4.2*t34
     t36 = 0.0
     t37 = t20*t28
     t38 = t16*t30
@@ -509,7 +508,6 @@ def coriolis_matrix() -> ca.Function:
     t45 = 0.4*qd4
     t46 = qd1*t23
     t47 = (1.0/2.0)*(t37 - t39)
-    t48 = 2.5195*t41 + 4.2*t42
     t49 = 0.0
     t50 = 0.2*(2.0*t34 - 2.0*t35)
     t51 = qd2*t50

@@ -1016,10 +1016,6 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double t234 = t231 - t233;
     const double t235 = t229 + t234;
     const double t236 = s1*t235;
-    const double t237 = t228 - t236;
-    const double t238 = t213 + t237 - t218;
-    const double t239 = t201 + t238 - t206;
-    const double t240 = 13.5*t167 + 13.5*t171 + 2.025*t175 + t189 + t239 - t194;
     const double t241 = 0.5850000000000001*t183;
     const double t242 = -t241;
     const double t243 = t192 - t182;
@@ -1040,7 +1036,6 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double t258 = t165*t257 - t166*t257;
     const double t259 = -c1*t16 - s1*t32;
     const double t260 = t169*t259 - t170*t259;
-    const double t261 = 13.5*t258 + 13.5*t260 + 2.025*t256 + t239;
     const double t262 = (1.0/2.0)*t250;
     const double t263 = -t48;
     const double t264 = -t59;
@@ -1048,11 +1043,9 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double t266 = t173*t265 - t174*t265;
     const double t267 = -(t263 + t51)*c1 - (t264 + t62)*s1;
     const double t268 = t165*t267 - t166*t267;
-    const double t269 = 13.5*t268 + 2.025*t266 + t238;
     const double t270 = (1.0/2.0)*t249;
     const double t271 = -c1*t141 - s1*t138;
     const double t272 = t173*t271 - t174*t271;
-    const double t273 = 2.025*t272 + t237;
     const double t274 = (1.0/2.0)*t248;
     const double t275 = s1*t69;
     const double t276 = t139*t275;
@@ -1168,7 +1161,6 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double t386 = t286*t97;
     const double t387 = t108*t292;
     const double t388 = t385 + t386 + t387;
-    const double t389 = 2.025*t384 + t388;
     const double t390 = t101*t147 + t101*t149 + t108*t291 + t108*t297 + t108*t298 + t285*t97 + t295*t97 - t300*t97;
     const double t391 = (1.0/2.0)*t390;
     const double t392 = t142*t152;
@@ -1198,7 +1190,6 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double t416 = t319*t79;
     const double t417 = t325*t72;
     const double t418 = t415 + t416 + t417;
-    const double t419 = 2.025*t414 + t418;
     const double t420 = t159*t67 + t161*t67 + t318*t79 + t324*t72 + t329*t72 + t330*t79 + t331*t72 - t333*t79;
     const double t421 = (1.0/2.0)*t420;
     const double t422 = 2.0*t228 - 2.0*t236;
@@ -1515,7 +1506,6 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double t733 = -t302;
     const double t734 = (1.0/2.0)*(t294 + t308 + t733);
     const double t735 = t542 + t544 - t539 - t546;
-    const double t736 = 2.025*t523 + t735;
     const double t737 = (1.0/2.0)*t535;
     const double t738 = t628 + t735;
     const double t739 = t632 + t735;
@@ -1538,8 +1528,6 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double t756 = t287 + t296 - (t290 - t289);
     const double t757 = t101*t756 + t108*t533 + t532*t97;
     const double t758 = s1*t757;
-    const double t759 = t755 - t758;
-    const double t760 = 2.025*t752 + t759;
     const double t761 = (t101*t219 + t527 + t529)*t305 + 2.025*(2.0*t748 + 2.0*t749 + 2.0*t750) + t101*t299 + t101*t301 + t101*t303 + t101*t306 + t108*t538 + t108*t545 + t541*t97 + t543*t97;
     const double t762 = (1.0/2.0)*t761;
     const double t763 = t279*t550 + t312*t516 + t312*t517;
@@ -1564,7 +1552,6 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double t782 = -t335;
     const double t783 = (1.0/2.0)*(t327 + t341 + t782);
     const double t784 = t571 + t574 - t569 - t576;
-    const double t785 = 2.025*t567 + t784;
     const double t786 = (1.0/2.0)*t565;
     const double t787 = t636 + t784;
     const double t788 = t642 + t784;
@@ -1585,8 +1572,6 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double t803 = c1*t802;
     const double t804 = t562*t79 + t563*t72 + t67*t768;
     const double t805 = s1*t804;
-    const double t806 = t803 - t805;
-    const double t807 = 2.025*t801 + t806;
     const double t808 = 2.0*t312;
     const double t809 = 2.025*(2.0*t798 + 2.0*t799 + t548*t808) + t332*t67 + t334*t67 + t337*t779 + t338*t67 + t339*t67 + t568*t72 + t570*t79 + t573*t79 + t575*t72;
     const double t810 = (1.0/2.0)*t809;
@@ -1636,7 +1621,6 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double t854 = s1*t382;
     const double t855 = c1*t125;
     const double t856 = t125*t854 + t255*t747 + t383*t855 + t751;
-    const double t857 = 2.025*t856 + t759;
     const double t858 = (1.0/2.0)*t761;
     const double t859 = t255*t764 + t343*t395 + t394*t855;
     const double t860 = 2.025*(t763 + t859) + t770;
@@ -1652,7 +1636,6 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double t870 = (1.0/2.0)*(t794 + t844 - t869);
     const double t871 = (1.0/2.0)*(t780 + t860 - t861);
     const double t872 = t255*t797 + t343*t412 + t413*t855 + t800;
-    const double t873 = 2.025*t872 + t806;
     const double t874 = (1.0/2.0)*t809;
     const double t875 = t463 - (t460 + t662);
     const double t876 = 2.025*(2.0*t667 + 2.0*t668 + 2.0*t669);
@@ -1681,7 +1664,6 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double t899 = (1.0/2.0)*(t745 + t888 - t898);
     const double t900 = c1*t133;
     const double t901 = t265*t747 + t356*t382 + t383*t900 + t751;
-    const double t902 = 2.025*t901 + t759;
     const double t903 = (1.0/2.0)*t761;
     const double t904 = t265*t764 + t356*t395 + t394*t900;
     const double t905 = 2.025*(t763 + t904) + t770;
@@ -1696,7 +1678,6 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double t914 = (1.0/2.0)*(t794 + t891 - t913);
     const double t915 = (1.0/2.0)*(t780 + t905 - t906);
     const double t916 = t265*t797 + t356*t412 + t413*t900 + t800;
-    const double t917 = 2.025*t916 + t806;
     const double t918 = (1.0/2.0)*t809;
     const double t919 = t462 - (t459 + t708);
     const double t920 = 2.025*(2.0*t713 + 2.0*t714 + 2.0*t715) + t534;
@@ -1709,7 +1690,6 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double t927 = (1.0/2.0)*(t745 + t920 + t923);
     const double t928 = c1*t136;
     const double t929 = t136*t854 + t271*t747 + t383*t928 + t751;
-    const double t930 = 2.025*t929 + t759;
     const double t931 = (1.0/2.0)*t761;
     const double t932 = t271*t764 + t367*t395 + t394*t928;
     const double t933 = 2.025*(t763 + t932) + t770;
@@ -1723,7 +1703,6 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double t941 = (1.0/2.0)*(t794 + t921 + t937);
     const double t942 = (1.0/2.0)*(t780 + t933 - t934);
     const double t943 = t271*t797 + t367*t412 + t413*t928 + t800;
-    const double t944 = 2.025*t943 + t806;
     const double t945 = (1.0/2.0)*t809;
     const double t946 = 2.0*t755 - 2.0*t758 - t761;
     const double t947 = t140*t383 + t143*t382 + t747*t814;
@@ -1747,7 +1726,6 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double t965 = (1.0/2.0)*(t860 + t861 + t963);
     const double t966 = (1.0/2.0)*(t905 + t906 + t963);
     const double t967 = (1.0/2.0)*(t933 + t934 + t963);
-    const double t968 = 2.025*t958 + t955 + t956 + t957 + t959 + t960 + t961;
     const double t969 = (1.0/2.0)*t954;
     const double t970 = t312*t764;
     const double t971 = t154*t395;
@@ -1756,7 +1734,6 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double t974 = t101*t418;
     const double t975 = t802*t97;
     const double t976 = t108*t804;
-    const double t977 = 2.025*t973 + t974 + t975 + t976;
     const double t978 = 2.025*(2.0*t970 + 2.0*t971 + 2.0*t972) + t331*t401 + t333*t402 + t399*t67 + t400*t779 + t403*t67 + t72*t773 + t72*t776 + t774*t79 + t775*t79;
     const double t979 = (1.0/2.0)*t978;
     const double t980 = 2.0*t803 - 2.0*t805 - t809;
@@ -2570,17 +2547,10 @@ void welding7_coriolis_matrix(const double q[7], const double qd[7], double C[49
     const double t421 = t364*t85;
     const double t422 = t309 + t321 - t327;
     const double t423 = t191 + t207 - t223;
-    const double t424 = t288 - t289;
-    const double t425 = t286 + t424 - t287;
-    const double t426 = t283 + t425 - t284;
-    const double t427 = 13.5*t272 + 13.5*t276 + 2.025*t278 + t280 + t426 - t281;
     const double t428 = t268;
-    const double t429 = 13.5*t335 + 13.5*t337 + 2.025*t333 + t426;
     const double t430 = t267;
-    const double t431 = 2.025*t340 + t424;
     const double t432 = t265;
     const double t433 = t108*t432;
-    const double t434 = 13.5*t348 + 2.025*t346 + t425;
     const double t435 = t266;
     const double t436 = t130*t435 + t433;
     const double t437 = t152*t430 + t436;
@@ -2626,7 +2596,6 @@ void welding7_coriolis_matrix(const double q[7], const double qd[7], double C[49
     const double t477 = c1*t476 + s1*t473 + t220*t79;
     const double t478 = s1*t477;
     const double t479 = t471 + t475 - t468 - t478;
-    const double t480 = 2.025*t464 + t479;
     const double t481 = 2.0*t197;
     const double t482 = -t473;
     const double t483 = t473 + t92 - (t482 + t91);
@@ -2683,7 +2652,6 @@ void welding7_coriolis_matrix(const double q[7], const double qd[7], double C[49
     const double t534 = t214*t47 + t216*t47 + t323*t79;
     const double t535 = s1*t534;
     const double t536 = t531 + t533 - t529 - t535;
-    const double t537 = 2.025*t527 + t536;
     const double t538 = t177*t47;
     const double t539 = -t538;
     const double t540 = t538 + t74 - (t539 + t73);
@@ -3059,15 +3027,12 @@ void welding7_coriolis_matrix(const double q[7], const double qd[7], double C[49
     const double t910 = t755 + t908 + t909;
     const double t911 = t339*t785 + t380*t418 + t55*t784 + t789;
     const double t912 = t395 + t396 + t397;
-    const double t913 = 2.025*t394 + t912;
     const double t914 = t391;
     const double t915 = t191 + t383 - t382;
     const double t916 = t191 + t375 - t374;
     const double t917 = (1.0/2.0)*(t398 + t405 - t411);
     const double t918 = t191 + t357 - t356;
     const double t919 = t191 + t223 - t207;
-    const double t920 = t779 - t782;
-    const double t921 = 2.025*t777 + t920;
     const double t922 = t780;
     const double t923 = t754 + t763 - t771;
     const double t924 = 2.0*t471 + 2.0*t475 - 2.0*t468 - 2.0*t478;
@@ -3077,16 +3042,13 @@ void welding7_coriolis_matrix(const double q[7], const double qd[7], double C[49
     const double t928 = t716 + t927 - t715;
     const double t929 = t615 + t619 + t924 - t618;
     const double t930 = (1.0/2.0)*(t754 + t843 - t844);
-    const double t931 = 2.025*t840 + t920;
     const double t932 = t780;
     const double t933 = t834 + t925 - t833;
     const double t934 = t822 + t927 - t821;
     const double t935 = t754 + t879 - t880;
     const double t936 = t874 + t925 - t873;
-    const double t937 = 2.025*t877 + t920;
     const double t938 = t780;
     const double t939 = t754 + t908 - t909;
-    const double t940 = 2.025*t906 + t920;
     const double t941 = t780;
     const double t942 = t62*t767;
     const double t943 = t406*t65;
@@ -3098,7 +3060,6 @@ void welding7_coriolis_matrix(const double q[7], const double qd[7], double C[49
     const double t949 = t410*t65;
     const double t950 = t62*t768;
     const double t951 = t75*t769;
-    const double t952 = 2.025*t948 + t942 + t943 + t944 + t949 + t950 + t951;
     const double t953 = 2.025*(2.0*t945 + 2.0*t946 + 2.0*t947) + t404*t65 + t62*t759 + t75*t761;
     const double t954 = t953;
     const double t955 = t392*t90 + t393*t88 + t481*t773;
@@ -3114,15 +3075,12 @@ void welding7_coriolis_matrix(const double q[7], const double qd[7], double C[49
     const double t965 = t65*t964;
     const double t966 = t62*t792;
     const double t967 = t75*t794;
-    const double t968 = 2.025*t419 + t964;
     const double t969 = t414;
     const double t970 = t398 + t411 - t405;
     const double t971 = t309 + t388 - t387;
     const double t972 = t309 + t327 - t321;
     const double t973 = t309 + t370 - t369;
     const double t974 = t309 + t362 - t361;
-    const double t975 = t793 - t795;
-    const double t976 = 2.025*t790 + t975;
     const double t977 = t791;
     const double t978 = t754 + t771 - t763;
     const double t979 = 2.0*t531 + 2.0*t533 - 2.0*t529 - 2.0*t535;
@@ -3131,19 +3089,15 @@ void welding7_coriolis_matrix(const double q[7], const double qd[7], double C[49
     const double t982 = t724 + t979;
     const double t983 = t728 + t982 - t727;
     const double t984 = t604 + t608 + t979 - t607;
-    const double t985 = 2.025*t846 + t975;
     const double t986 = t791;
     const double t987 = t830 + t982 - t829;
     const double t988 = t816 + t980 - t815;
     const double t989 = t754 + t844 - t843;
     const double t990 = t754 + t880 - t879;
     const double t991 = t869 + t982 - t868;
-    const double t992 = 2.025*t882 + t975;
     const double t993 = t791;
     const double t994 = t754 + t909 - t908;
-    const double t995 = 2.025*t911 + t975;
     const double t996 = t791;
-    const double t997 = 2.025*t963 + t965 + t966 + t967;
     const double t998 = t962;
     const double t999 = t417*t60 + t418*t57 + t785*t901;
     const double t1000 = t47*t964;

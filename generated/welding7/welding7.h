@@ -62,7 +62,7 @@ void welding7_gravity_vector_batch(size_t count, const double *q, double *g);
 /* christoffel_symbols: Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j).
  *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
  *   out c[343]: c[i][j][k] = (dd_kj/dq_i + dd_ki/dq_j - dd_ij/dq_k)/2; 7 x 7 x 7, row-major (C order) [N·m·s²]
- *   3227 operations. */
+ *   3159 operations. */
 void welding7_christoffel_symbols(const double q[7], double c[343]);
 void welding7_christoffel_symbols_batch(size_t count, const double *q, double *c);
 
@@ -70,7 +70,7 @@ void welding7_christoffel_symbols_batch(size_t count, const double *q, double *c
  *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
  *   in  qd[7]: joint velocities [rad/s]
  *   out C[49]: D' - 2C is skew-symmetric; 7 x 7, row-major (C order) [N·m·s]
- *   3668 operations. */
+ *   3600 operations. */
 void welding7_coriolis_matrix(const double q[7], const double qd[7], double C[49]);
 void welding7_coriolis_matrix_batch(size_t count, const double *q, const double *qd, double *C);
 
