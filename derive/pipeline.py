@@ -67,8 +67,13 @@ def check_elementary(chain: Chain, samples: int = 16, tol: float = 1e-12) -> flo
     return worst
 
 
-def derive_model(model: RobotModel, log: Callable[[str], None] | None = None) -> list[emit.GeneratedFile]:
-    """Derive, lower and render every function of ``model`` (nothing is written)."""
+def derive_model(model: RobotModel, log: Callable[[str], None] | None = None, *,
+                 dynamics: bool = True) -> list[emit.GeneratedFile]:
+    """Derive, lower and render every function of ``model`` (nothing is written).
+
+    ``dynamics=False`` emits the kinematic functions only (a model without
+    inertial data, or a quick kinematics-only build).
+    """
     timings: list[tuple[str, float]] = []
 
     def stage(name: str, start: float) -> float:
@@ -84,8 +89,9 @@ def derive_model(model: RobotModel, log: Callable[[str], None] | None = None) ->
     t = stage("kinematics", t)
     check_elementary(chain)
     t = stage("check", t)
-    specs += dynamics_functions(chain)
-    t = stage("dynamics", t)
+    if dynamics:
+        specs += dynamics_functions(chain)
+        t = stage("dynamics", t)
     lowered: list[Lowered] = [lower(s) for s in specs]
     t = stage("cse", t)
     files = emit.render(model, specs, lowered)
