@@ -27,7 +27,8 @@ DEMO_POSES_DEG = {
 def _demo(robot_name: str) -> int:
     start = time.perf_counter()
     robot = load(robot_name)
-    print(f"{robot!r}\n  loaded and compiled in {time.perf_counter() - start:.2f} s (cache: later runs are instant)")
+    print(f"{robot.name}: {robot.dof} joints, {len(robot.functions)} generated functions, backend {robot.backend}, "
+          f"ready in {time.perf_counter() - start:.2f} s (the first run compiles into the cache)")
     np.set_printoptions(precision=4, suppress=True, linewidth=120)
     for label, q_deg in DEMO_POSES_DEG.items():
         if len(q_deg) != robot.dof:
@@ -42,6 +43,9 @@ def _demo(robot_name: str) -> int:
         condition = sigma[0] / sigma[-1] if sigma[-1] > 1e-12 * sigma[0] else np.inf
         print(f"  Jacobian singular values: {sigma}   "
               f"(manipulability {np.prod(sigma):.3g}, condition {condition:.3g})")
+        if "mass_matrix" in robot.functions:
+            print(f"  mass matrix diagonal [kg·m²]: {np.diag(robot.mass_matrix(q))}")
+            print(f"  gravity torques g(q) [N·m]:   {robot.gravity_vector(q)}")
     return 0
 
 

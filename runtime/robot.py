@@ -109,8 +109,7 @@ class Robot:
         return np.array([j.upper for j in self.joints])
 
     def __repr__(self) -> str:
-        return f"<armgen Robot {self.name}: {self.dof} joints, backend {self.backend}, " \
-               f"functions {', '.join(self.functions)}>"
+        return f"<armgen Robot {self.name}: {self.dof} joints, backend {self.backend}, {len(self.functions)} functions>"
 
     def __dir__(self) -> list[str]:
         return sorted(set(super().__dir__()) | set(self.functions))
