@@ -62,3 +62,34 @@ def fd_jacobian(tool_pose: Any, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
 def assert_close(actual: np.ndarray, expected: np.ndarray, atol: float, what: str) -> None:
     """``assert_allclose`` with an absolute tolerance only and a message naming the quantity."""
     np.testing.assert_allclose(actual, expected, rtol=0.0, atol=atol, err_msg=what)
+
+
+def derive_files(model: Any, *, kinematics_only: bool = False) -> list[Any]:
+    """``derive_model(model)``; with ``kinematics_only`` the dynamics stage yields no functions.
+
+    The kinematics tests use ``kinematics_only`` for their own test robots: the
+    kinematic functions are lowered and emitted exactly as in a full derive
+    (each function is its own straight-line code), but the tree compiles in a
+    fraction of the time.
+    """
+    from unittest import mock
+
+    from armgen.derive import pipeline
+
+    if kinematics_only and hasattr(pipeline, "dynamics_functions"):
+        with mock.patch.object(pipeline, "dynamics_functions", lambda chain: []):
+            return pipeline.derive_model(model)
+    return pipeline.derive_model(model)
+
+
+def derive_and_build(model: Any, out: Path, kinematics_only: bool = False) -> Path:
+    """Derive ``model`` into ``out`` and compile its C extension into the cache (``$ARMGEN_CACHE_DIR``).
+
+    Runs in worker processes of ``conftest.Derived.prebuild``.
+    """
+    from armgen.derive.emit import write_tree
+    from armgen.runtime import load
+
+    write_tree(derive_files(model, kinematics_only=kinematics_only), out)
+    load(out, backend="c")
+    return out

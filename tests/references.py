@@ -283,8 +283,8 @@ def _random_pose(rng: np.random.Generator) -> tuple[tuple[float, ...], tuple[flo
     return xyz, rpy
 
 
-def _random_link(rng: np.random.Generator) -> Inertial | Box:
-    kind = rng.integers(3)
+def _random_link(rng: np.random.Generator, massive: bool = False) -> Inertial | Box:
+    kind = rng.integers(1, 3) if massive else rng.integers(3)
     if kind == 0:
         return Inertial()  # massless (a point)
     if kind == 1:
@@ -309,7 +309,9 @@ def random_model(rng: np.random.Generator, n: int, convention: str = "standard",
     a, d uniform in ±0.5 m or exactly 0; alpha and revolute offsets exactly 0,
     ±90°, 180° or uniform; each joint prismatic with probability ``prismatic``
     (its fixed theta random too); links massless, boxes or general rotated
-    inertias; base and tool poses identity or random.
+    inertias (the last link always has mass and a full inertia, so every joint
+    moves some inertia and D(q) is not structurally singular); base and tool
+    poses identity or random.
 
     Args:
         rng: e.g. ``np.random.default_rng(seed)``; the model is a pure function of its state.
@@ -324,7 +326,7 @@ def random_model(rng: np.random.Generator, n: int, convention: str = "standard",
     for i in range(n):
         a, d = _length(rng), _length(rng)
         alpha = _angle(rng)
-        link = _random_link(rng)
+        link = _random_link(rng, massive=i == n - 1)
         if rng.random() < prismatic:
             builder.prismatic(a=a, alpha=alpha, d=d, offset=_length(rng, 0.2), theta=_angle(rng),
                               limits=Limits(position=(-0.5, 0.5)), link=link, name=f"j{i + 1}")
