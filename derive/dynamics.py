@@ -73,9 +73,9 @@ class Dynamics:
     def com_positions(self) -> list[Matrix]:
         """Centre of mass of each link in the base frame [m]."""
         out = []
-        for i, joint in enumerate(self.model.joints):
+        for i in range(self.n):
             frame = self.chain.frames[i + 1]
-            com = vec(joint.link.com)
+            _, com, _ = self.chain.inertial(i)
             out.append(rotation(frame) * com + translation(frame))
         return out
 
@@ -97,8 +97,9 @@ class Dynamics:
             jv = [vec([jac[r, a] for r in range(3)]) for a in range(li + 1)]
             jw = [vec([jac[r + 3, a] for r in range(3)]) for a in range(li + 1)]
             rot = rotation(self.chain.frames[li + 1])
-            inertia = rot * mat3(link.inertia) * transpose(rot)  # R_l I_l R_lᵀ, base axes
-            links.append((li, constant(link.mass), jv, jw, inertia))
+            mass, _, inertia_local = self.chain.inertial(li)
+            inertia = rot * inertia_local * transpose(rot)  # R_l I_l R_lᵀ, base axes
+            links.append((li, mass, jv, jw, inertia))
         self._links = links
         return links
 
@@ -113,7 +114,8 @@ class Dynamics:
                 for b in range(a, li + 1):
                     entries[a][b] = entries[a][b] + m * dot(jv[a], jv[b]) + dot(jw[a], inertia * jw[b])
         for k, joint in enumerate(self.model.joints):
-            entries[k][k] = entries[k][k] + constant(joint.drive.reflected_inertia)
+            entries[k][k] = entries[k][k] + self.chain.value(joint.drive.reflected_inertia, f"armature{k + 1}",
+                                                             "kg·m²" if joint.type == "revolute" else "kg")
         for a in range(n):
             for b in range(a):
                 entries[a][b] = entries[b][a]
@@ -176,9 +178,9 @@ class Dynamics:
         """P(q) = -Σ m_i gᵀ p_ci [J], zero at the base-frame origin."""
         g = vec(self.model.gravity)
         total = se.Integer(0)
-        for joint, p in zip(self.model.joints, self.com_positions(), strict=True):
+        for i, (joint, p) in enumerate(zip(self.model.joints, self.com_positions(), strict=True)):
             if joint.link.mass:
-                total = total - constant(joint.link.mass) * dot(g, p)
+                total = total - self.chain.inertial(i)[0] * dot(g, p)
         return total
 
     def gravity_vector(self) -> Matrix:
@@ -235,12 +237,12 @@ class Dynamics:
     def friction(self, qd: list[Expr]) -> Matrix:
         """Joint friction torques: viscous b q̇ + Coulomb f_c sign(q̇) [N·m or N]."""
         out = []
-        for joint, v in zip(self.model.joints, qd, strict=True):
+        for i, (joint, v) in enumerate(zip(self.model.joints, qd, strict=True)):
             term = se.Integer(0)
             if joint.drive.viscous:
-                term = term + constant(joint.drive.viscous) * v
+                term = term + self.chain.value(joint.drive.viscous, f"viscous{i + 1}", "N·m·s/rad") * v
             if joint.drive.coulomb:
-                term = term + constant(joint.drive.coulomb) * se.sign(v)
+                term = term + self.chain.value(joint.drive.coulomb, f"coulomb{i + 1}", "N·m") * se.sign(v)
             out.append(term)
         return Matrix(out)
 
@@ -273,7 +275,7 @@ class Dynamics:
             if standard:
                 ca, sa = trig(joint.alpha)
                 d = self.chain.dh_d(i)
-                pstar = vec([constant(joint.a), d * sa, d * ca])  # o_{i-1} → o_i in frame i
+                pstar = vec([self.chain.link_a(i), d * sa, d * ca])  # o_{i-1} → o_i in frame i
                 if revolute:
                     w_new = rt * (w + z * qd[i])
                     wd_new = rt * (wd + z * qdd[i] + cross(w, z * qd[i]))
@@ -295,10 +297,7 @@ class Dynamics:
                     w, wd = w_rot, wd_rot
                     vd = vd + 2 * cross(w, z * qd[i]) + z * qdd[i]
                 pstar = p
-            link = joint.link
-            com = vec(link.com)
-            inertia = mat3(link.inertia)
-            m = constant(link.mass)
+            m, com, inertia = self.chain.inertial(i)
             acc = cross(wd, com) + cross(w, cross(w, com)) + vd
             forces.append(acc * m)
             moments.append(inertia * wd + cross(w, inertia * w))
@@ -309,7 +308,7 @@ class Dynamics:
         nn = vec((0.0, 0.0, 0.0))
         for i in reversed(range(n)):
             joint = self.model.joints[i]
-            com = vec(joint.link.com)
+            _, com, _ = self.chain.inertial(i)
             if standard:
                 rn = rots[i + 1] if i + 1 < n else None
                 f_child = rn * f if rn is not None else f

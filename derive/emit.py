@@ -13,6 +13,7 @@ import hashlib
 import json
 import os
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -21,7 +22,8 @@ from typing import Any
 import jinja2
 
 from .functions import FunctionSpec
-from .lower import Lowered, Printer, lower
+from .kinematics import Parameter
+from .lower import Lowered, Printer, float_literal, lower
 from .model import RobotModel
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -117,7 +119,8 @@ def inputs_sha256(model: RobotModel) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] | None = None) -> list[GeneratedFile]:
+def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] | None = None,
+           parameters: Sequence[Parameter] = ()) -> list[GeneratedFile]:
     """All generated files of one robot, as text (nothing is written)."""
     prefix = f"{model.name}_"
     lowered = lowered if lowered is not None else [lower(s) for s in specs]
@@ -133,6 +136,8 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         "module": f"_armgen_{model.name}",
         "joint_names": [j.name for j in model.joints],
         "q_unit": functions[0]["inputs"][0]["unit"] if functions else "",
+        "parameters": [{"index": k, "name": p.name, "value": float_literal(p.value), "unit": p.unit}
+                       for k, p in enumerate(parameters)],
     }
     env = _environment()
     files = [
@@ -142,7 +147,7 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         GeneratedFile(f"{model.name}_casadi.py", env.get_template("casadi/functions.py.jinja").render(context)),
     ]
     files = [GeneratedFile(f.name, _normalise(f.text)) for f in files]
-    files.append(GeneratedFile("manifest.json", _manifest(model, functions, digest, files)))
+    files.append(GeneratedFile("manifest.json", _manifest(model, functions, digest, files, parameters)))
     return files
 
 
@@ -151,7 +156,8 @@ def _normalise(text: str) -> str:
     return "\n".join(lines).rstrip("\n") + "\n"
 
 
-def _manifest(model: RobotModel, functions: list[dict[str, Any]], digest: str, files: list[GeneratedFile]) -> str:
+def _manifest(model: RobotModel, functions: list[dict[str, Any]], digest: str, files: list[GeneratedFile],
+              parameters: Sequence[Parameter]) -> str:
     manifest = {
         "generated_by": "armgen derive (`make derive`); do not edit by hand",
         "robot": model.name,
@@ -172,6 +178,7 @@ def _manifest(model: RobotModel, functions: list[dict[str, Any]], digest: str, f
             }
             for f in functions
         ],
+        "parameters": [{"name": p.name, "value": p.value, "unit": p.unit} for p in parameters],
         "model": model.to_dict(),
         "files": {f.name: hashlib.sha256(f.text.encode()).hexdigest() for f in files},
     }

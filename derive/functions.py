@@ -8,12 +8,13 @@ manifest and the runtime method.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import symengine as se
 
-from .kinematics import Chain, TrigSymbol, constant
+from .kinematics import Chain, TrigSymbol
 from .model import ModelError, RobotModel
 
 Expr = se.Basic
@@ -149,8 +150,9 @@ def dynamics_functions(chain: Chain) -> list[FunctionSpec]:
     c = dyn.christoffel()
     friction = dyn.friction(st.qd)
     nle = dyn.rnea(st.qd, None)
-    armature = se.DenseMatrix([constant(j.drive.reflected_inertia) * a
-                               for j, a in zip(model.joints, st.qdd, strict=True)])
+    armature = se.DenseMatrix([
+        chain.value(j.drive.reflected_inertia, f"armature{k + 1}", "kg·m²" if j.type == "revolute" else "kg") * a
+        for k, (j, a) in enumerate(zip(model.joints, st.qdd, strict=True))])
     tau = dyn.rnea(st.qd, st.qdd) + armature + friction
 
     def spec(name: str, doc: str, inputs: tuple[Arg, ...], out: Arg) -> FunctionSpec:
@@ -239,3 +241,13 @@ def _forward_dynamics(model: RobotModel, q_in: Arg, qd_in: Arg, tau_in: Arg, qdd
         "forward_dynamics", "Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve.",
         (q_in, qd_in, tau_in), (Arg("qdd", (n,), qdd_in.unit, "joint accelerations", tuple(x)),),
         trig, (Block(tuple(prelude)), Block(tuple(steps), cse=False)))
+
+
+def with_parameters(chain: Chain, specs: list[FunctionSpec]) -> list[FunctionSpec]:
+    """Append the parameter vector ``p`` (every symbol in ``chain.params``) to every function's inputs."""
+    if not chain.params:
+        return specs
+    names = ", ".join(p.name for p in chain.params[:4]) + (", ..." if len(chain.params) > 4 else "")
+    p_arg = Arg("p", (len(chain.params),), "m, kg, kg·m² (see the manifest's parameters)",
+                f"model parameters ({names})", tuple(p.symbol for p in chain.params))
+    return [dataclasses.replace(s, inputs=(*s.inputs, p_arg)) for s in specs]

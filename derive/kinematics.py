@@ -90,6 +90,16 @@ def cross(a: Matrix, b: Matrix) -> Matrix:
 
 
 @dataclass(frozen=True)
+class Parameter:
+    """One entry of a parametric model's parameter vector ``p``."""
+
+    symbol: se.Symbol
+    name: str
+    value: float  # the model's nominal value
+    unit: str
+
+
+@dataclass(frozen=True)
 class TrigSymbol:
     """``symbol = func(q)``, one per revolute joint and function."""
 
@@ -105,10 +115,18 @@ class Chain:
     symbols (None for prismatic joints). ``local[i]`` is
     ``link_i_T_link_{i+1}`` and ``frames[i]`` is ``base_T_link_i`` (index 0:
     the DH base frame, ``model.base``).
+
+    With ``parametric``, every nonzero DH length and inertial value becomes a
+    symbol of the parameter vector ``params`` instead of a folded constant
+    (exact zeros, angles and base/tool poses stay folded: they set the
+    structure).
     """
 
-    def __init__(self, model: RobotModel) -> None:
+    def __init__(self, model: RobotModel, parametric: bool = False) -> None:
         self.model = model
+        self.parametric = parametric
+        self.params: list[Parameter] = []
+        self._param_cache: dict[str, Expr] = {}
         n = model.dof
         self.q = [se.Symbol(f"q{i + 1}") for i in range(n)]
         self.sin: list[se.Symbol | None] = []
@@ -130,6 +148,31 @@ class Chain:
         self.frames = frames
         self.tool = pose_matrix(model.tool)
 
+    def value(self, value: float, name: str, unit: str) -> Expr:
+        """A model constant: a folded number, or in parametric mode a parameter symbol."""
+        if not self.parametric or value == 0:
+            return constant(value)
+        if name not in self._param_cache:
+            sym = se.Symbol(f"p_{name}")
+            self.params.append(Parameter(sym, name, float(value), unit))
+            self._param_cache[name] = sym
+        return self._param_cache[name]
+
+    def link_a(self, i: int) -> Expr:
+        """The DH length a of row i [m]."""
+        return self.value(self.model.joints[i].a, f"a{i + 1}", "m")
+
+    def inertial(self, i: int) -> tuple[Expr, Matrix, Matrix]:
+        """(mass [kg], centre of mass [m], inertia about it [kg·m²]) of link i, frame-i axes."""
+        link = self.model.joints[i].link
+        tag = f"link{i + 1}"
+        mass = self.value(link.mass, f"{tag}_mass", "kg")
+        com = Matrix([self.value(v, f"{tag}_com_{ax}", "m") for v, ax in zip(link.com, "xyz", strict=True)])
+        axes = "xyz"
+        inertia = Matrix([[self.value(link.inertia[r][c], f"{tag}_I{axes[min(r, c)]}{axes[max(r, c)]}", "kg·m²")
+                           for c in range(3)] for r in range(3)])
+        return mass, com, inertia
+
     def theta_trig(self, i: int) -> tuple[Expr, Expr]:
         """(cos θ, sin θ) of row i as polynomials in the trig symbols."""
         joint = self.model.joints[i]
@@ -142,7 +185,7 @@ class Chain:
     def dh_d(self, i: int) -> Expr:
         """The z offset d of row i [m] (includes q for prismatic joints)."""
         joint = self.model.joints[i]
-        d = constant(joint.d)
+        d = self.value(joint.d, f"d{i + 1}", "m")
         if joint.type == "prismatic":
             d = d + self.q[i] + constant(joint.offset)
         return d
@@ -152,9 +195,10 @@ class Chain:
         ct, st = self.theta_trig(i)
         ca, sa = trig(joint.alpha)
         d = self.dh_d(i)
+        a = self.link_a(i)
         if self.model.convention == "standard":
-            return rot_z(ct, st) * trans(z=d) * trans(x=joint.a) * rot_x(ca, sa)
-        return rot_x(ca, sa) * trans(x=joint.a) * rot_z(ct, st) * trans(z=d)
+            return rot_z(ct, st) * trans(z=d) * trans(x=a) * rot_x(ca, sa)
+        return rot_x(ca, sa) * trans(x=a) * rot_z(ct, st) * trans(z=d)
 
     @property
     def base_T_tool(self) -> Matrix:
@@ -171,7 +215,7 @@ class Chain:
         else:
             axis_frames = []
             for i, joint in enumerate(self.model.joints):
-                axis_frames.append(self.frames[i] * rot_x(*trig(joint.alpha)) * trans(x=joint.a))
+                axis_frames.append(self.frames[i] * rot_x(*trig(joint.alpha)) * trans(x=self.link_a(i)))
         return [(_sub(f, range(3), range(2, 3)), translation(f)) for f in axis_frames]
 
     def jacobian(self, point: Matrix, upto: int | None = None) -> Matrix:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import random
 import sys
@@ -13,12 +14,14 @@ import symengine as se
 
 from . import emit
 from . import kinematics as kin
-from .functions import FunctionSpec, dynamics_functions, kinematics_functions
+from .functions import FunctionSpec, dynamics_functions, kinematics_functions, with_parameters
 from .kinematics import Chain
 from .lower import Lowered, lower
 from .model import ModelError, RobotModel, load_model
 
 ROBOTS = emit.ROOT / "robots"
+# Shipped robots that also get a parametric build (generated/<name>_parametric/).
+SHIPPED_PARAMETRIC = ("welding7",)
 GENERATED = emit.ROOT / "generated"
 
 
@@ -48,7 +51,7 @@ def check_elementary(chain: Chain, samples: int = 16, tol: float = 1e-12) -> flo
         ModelError: when they differ by more than ``tol``.
     """
     model = chain.model
-    if not model.elementary:
+    if not model.elementary or chain.parametric:
         return 0.0
     dh = chain.base_T_tool
     ets = kin.elementary_pose(model.elementary, chain) * chain.tool
@@ -68,12 +71,18 @@ def check_elementary(chain: Chain, samples: int = 16, tol: float = 1e-12) -> flo
 
 
 def derive_model(model: RobotModel, log: Callable[[str], None] | None = None, *,
-                 dynamics: bool = True) -> list[emit.GeneratedFile]:
+                 dynamics: bool = True, parametric: bool = False) -> list[emit.GeneratedFile]:
     """Derive, lower and render every function of ``model`` (nothing is written).
 
     ``dynamics=False`` emits the kinematic functions only (a model without
-    inertial data, or a quick kinematics-only build).
+    inertial data, or a quick kinematics-only build). ``parametric=True``
+    emits the robot ``<name>_parametric``, whose functions take a last
+    argument ``p``: the model's nonzero lengths and inertial values, so one
+    build serves design studies (the manifest lists them with their nominal
+    values).
     """
+    if parametric:
+        model = dataclasses.replace(model, name=f"{model.name}_parametric")
     timings: list[tuple[str, float]] = []
 
     def stage(name: str, start: float) -> float:
@@ -84,7 +93,7 @@ def derive_model(model: RobotModel, log: Callable[[str], None] | None = None, *,
         return now
 
     t = time.perf_counter()
-    chain = Chain(model)
+    chain = Chain(model, parametric=parametric)
     specs: list[FunctionSpec] = kinematics_functions(chain)
     t = stage("kinematics", t)
     check_elementary(chain)
@@ -92,9 +101,10 @@ def derive_model(model: RobotModel, log: Callable[[str], None] | None = None, *,
     if dynamics:
         specs += dynamics_functions(chain)
         t = stage("dynamics", t)
+    specs = with_parameters(chain, specs)
     lowered: list[Lowered] = [lower(s) for s in specs]
     t = stage("cse", t)
-    files = emit.render(model, specs, lowered)
+    files = emit.render(model, specs, lowered, parameters=chain.params)
     stage("render", t)
     return files
 
@@ -107,20 +117,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None,
                         help="output folder; <out>/<robot>/ per model (default: the repository's generated/)")
     parser.add_argument("--check", action="store_true", help="do not write; fail with a diff if anything is stale")
+    parser.add_argument("--parametric", action="store_true",
+                        help="emit <name>_parametric: functions taking the model's lengths and inertias as p")
     args = parser.parse_args(argv)
     out_root = args.out or GENERATED
-    paths = [resolve_model(m) for m in args.models] if args.models else shipped_models()
+    if args.models:
+        jobs = [(resolve_model(m), args.parametric) for m in args.models]
+    else:
+        jobs = [(path, False) for path in shipped_models()]
+        jobs += [(ROBOTS / f"{name}.toml", True) for name in SHIPPED_PARAMETRIC]
     stale = False
     start = time.perf_counter()
-    for path in paths:
+    for path, parametric in jobs:
         try:
             model = load_model(path)
-            print(f"{model.name} ({path.name}, {model.dof} joints)", flush=True)
-            files = derive_model(model, log=lambda line: print(line, flush=True))
+            label = f"{model.name}_parametric" if parametric else model.name
+            print(f"{label} ({path.name}, {model.dof} joints)", flush=True)
+            files = derive_model(model, log=lambda line: print(line, flush=True), parametric=parametric)
         except ModelError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
-        out_dir = out_root / model.name
+        out_dir = out_root / label
         if args.check:
             diff = emit.diff_tree(files, out_dir)
             if diff:
@@ -130,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             changed = emit.write_tree(files, out_dir)
             size = sum(len(f.text.encode()) for f in files if f.name.endswith((".c", ".h")))
-            print(f"  {model.name}: wrote {len(changed)} changed file(s) to {out_dir} "
+            print(f"  {label}: wrote {len(changed)} changed file(s) to {out_dir} "
                   f"(C sources {size / 1024:.1f} KiB)", flush=True)
     print(f"done in {time.perf_counter() - start:.2f} s", flush=True)
     return 1 if stale else 0

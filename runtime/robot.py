@@ -91,6 +91,10 @@ class Robot:
         self.functions = {f["name"]: _function_info(f) for f in manifest["functions"]}
         self.joints = tuple(_joint_info(j) for j in manifest["model"]["joints"])
         self.gravity = np.array(manifest["model"]["gravity"], dtype=float)
+        # Parametric builds: the names, units and nominal values of the last argument p.
+        self.parameters = tuple(p["name"] for p in manifest.get("parameters", []))
+        self.parameter_units = tuple(p["unit"] for p in manifest.get("parameters", []))
+        self.nominal_parameters = np.array([p["value"] for p in manifest.get("parameters", [])], dtype=float)
         for name, call in calls.items():
             setattr(self, name, call)
 
