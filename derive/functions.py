@@ -130,6 +130,74 @@ def kinematics_functions(chain: Chain) -> list[FunctionSpec]:
     ]
 
 
+def velocity_functions(chain: Chain) -> list[FunctionSpec]:
+    """``jacobian_derivative`` J̇(q, q̇) and, for 7-joint arms, ``null_space_vector``."""
+    model = chain.model
+    n = model.dof
+    qd = [se.Symbol(f"qd{i + 1}") for i in range(n)]
+    q_in = q_arg(model, chain.q)
+    qd_in = Arg("qd", (n,), joint_unit(model, "/s"), "joint velocities", tuple(qd))
+    base_T_tool = chain.base_T_tool
+    point = se.DenseMatrix([base_T_tool[0, 3], base_T_tool[1, 3], base_T_tool[2, 3]])
+    jac = chain.jacobian(point)
+    jdot = [[sum((chain.diff(jac[r, c], k) * qd[k] for k in range(n)), se.Integer(0)) for c in range(n)]
+            for r in range(6)]
+    trig = tuple(chain.trig)
+    specs = [FunctionSpec(
+        "jacobian_derivative", "Time derivative of the geometric Jacobian, dJ/dt = sum_k dJ/dq_k qd_k.",
+        (q_in, qd_in),
+        (Arg("base_Jdot_tool", (6, n), "m/s and rad/s per unit joint rate, per second",
+             "J'(q, qd) of jacobian; J qdd + J' qd is the tool's spatial acceleration (v'; w')",
+             tuple(jdot[r][c] for r in range(6) for c in range(n))),),
+        trig)]
+    if n == 7:
+        specs.append(_null_space_vector(chain, q_in, jac, trig))
+    return specs
+
+
+def _null_space_vector(chain: Chain, q_in: Arg, jac: se.DenseMatrix, trig: tuple[TrigSymbol, ...]) -> FunctionSpec:
+    """n_i = (-1)^i det(J without column i): the generalized cross product of J's six rows.
+
+    All k×k minors of J's first k rows are built from the (k-1)×(k-1) ones by
+    Laplace expansion along row k (Σ_k C(7, k)·k ≈ 440 products), so the
+    seven 6×6 determinants share their work.
+    """
+    from itertools import combinations
+
+    zero = se.Integer(0)
+    entries: list[tuple[se.Symbol, Expr]] = []
+    j_sym: dict[tuple[int, int], Expr] = {}
+    for r in range(6):
+        for c in range(7):
+            if jac[r, c] == 0:
+                j_sym[r, c] = zero
+            else:
+                s = se.Symbol(f"j{r}_{c}")
+                entries.append((s, jac[r, c]))
+                j_sym[r, c] = s
+    steps: list[tuple[se.Symbol, Expr]] = []
+    minors: dict[tuple[int, ...], Expr] = {(): se.Integer(1)}
+    for k in range(1, 7):
+        row = k - 1
+        for cols in combinations(range(7), k):
+            value = sum(((-1) ** (row + j) * j_sym[row, c] * minors[cols[:j] + cols[j + 1:]]
+                         for j, c in enumerate(cols)), zero)
+            if value == 0:
+                minors[cols] = zero
+            else:
+                s = se.Symbol("m" + "".join(map(str, cols)))
+                steps.append((s, value))
+                minors[cols] = s
+    full = tuple(range(7))
+    out = tuple((-1) ** i * minors[tuple(c for c in full if c != i)] for i in range(7))
+    return FunctionSpec(
+        "null_space_vector", "Null-space vector of the 6x7 Jacobian: n_i = (-1)^i det(J without column i).",
+        (q_in,),
+        (Arg("n", (7,), "m³ (product of six Jacobian rows)",
+             "J n = 0; |n| = sqrt(det(J J')), zero where J loses rank", out),),
+        trig, (Block(tuple(entries)), Block(tuple(steps), cse=False)))
+
+
 def dynamics_functions(chain: Chain) -> list[FunctionSpec]:
     """The dynamics functions: Euler–Lagrange quantities and Newton–Euler τ, q̈."""
     from .dynamics import Dynamics

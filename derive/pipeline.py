@@ -14,7 +14,7 @@ import symengine as se
 
 from . import emit
 from . import kinematics as kin
-from .functions import FunctionSpec, dynamics_functions, kinematics_functions, with_parameters
+from .functions import FunctionSpec, dynamics_functions, kinematics_functions, velocity_functions, with_parameters
 from .kinematics import Chain
 from .lower import Lowered, lower
 from .model import ModelError, RobotModel, load_model
@@ -94,7 +94,7 @@ def derive_model(model: RobotModel, log: Callable[[str], None] | None = None, *,
 
     t = time.perf_counter()
     chain = Chain(model, parametric=parametric)
-    specs: list[FunctionSpec] = kinematics_functions(chain)
+    specs: list[FunctionSpec] = kinematics_functions(chain) + velocity_functions(chain)
     t = stage("kinematics", t)
     check_elementary(chain)
     t = stage("check", t)
