@@ -23,7 +23,7 @@ from armgen.runtime import build, load
 
 from . import CACHE_DIR, RESULTS_DIR, ROOT, charness, pinocchio_cpp, pybench, report, system
 from .casadi_ref import SXModel, generate_c, reference_function
-from .functions import FUNCTIONS, Selected, make_inputs, select
+from .functions import FUNCTIONS, Selected, make_inputs, select, unlisted
 from .pinocchio_ref import pinocchio_model, python_calls, write_model_text
 
 DUMP = 256  # configurations whose outputs every implementation is checked on
@@ -78,6 +78,9 @@ def check_model(model: RobotModel, manifest: dict[str, Any]) -> None:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     started = time.monotonic()
+
+    def phase(msg: str) -> None:
+        print(f"[{time.monotonic() - started:5.0f} s] {msg}", flush=True)
     cc = build.compiler()
     if cc is None:
         raise SystemExit("bench: no C compiler ($CC, else cc)")
@@ -92,6 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"bench {args.robot}: {', '.join(s.name for s in funcs)}", flush=True)
     for s in skipped:
         print(f"  skipped {s}")
+    if extra := unlisted(manifest):
+        print(f"  generated but not in the benchmark list: {', '.join(extra)}")
 
     work = CACHE_DIR / f"run-{args.robot}"
     if work.exists():
@@ -104,16 +109,17 @@ def main(argv: list[str] | None = None) -> int:
         arr.tofile(work / f"inputs_{role}.bin")
 
     # 1. CasADi SX reference → C.
+    phase("building the CasADi SX reference ...")
     sx = SXModel(model)
     cas_funcs = {s.name: reference_function(sx, s.name, s.spec.inputs) for s in funcs}
     cref_c = generate_c(list(cas_funcs.values()), work / "cref")
 
     # 2. The C harness: armgen and CasADi at every flag set, batch, libm floor.
     sets = charness.flag_sets()
-    print(f"compiling the C harness ({len(sets)} flag sets) ...", flush=True)
+    phase(f"compiling the C harness ({len(sets)} flag sets) ...")
     hb = charness.build_harness(work / "c", robot.path, args.robot, manifest["c_prefix"], n, cref_c, funcs, sets,
                                 cc)
-    print("timing C (no Python) ...", flush=True)
+    phase(f"timing C (no Python, {len(hb.variants)} variants) ...")
     c_json = charness.run_harness(hb, work, args.batch, args.samples, args.sample_ms * 1e6, DUMP, dumps)
     c_times = {v["name"]: v for v in c_json["variants"]}
 
@@ -128,13 +134,13 @@ def main(argv: list[str] | None = None) -> int:
     else:
         binary = pinocchio_cpp.ensure_built()
         write_model_text(pm, fid, work / "pinocchio_model.txt")
-        print("timing Pinocchio C++ ...", flush=True)
+        phase("timing Pinocchio C++ ...")
         cpp_json = pinocchio_cpp.run(binary, work / "pinocchio_model.txt", work, args.batch, args.samples,
                                      args.sample_ms * 1e6, DUMP, dumps, [s.name for s in funcs])
         pin_cpp = {v["name"].split("/", 1)[1]: v for v in cpp_json["variants"]}
 
     # 4. Python.
-    print("timing Python ...", flush=True)
+    phase("timing Python ...")
     pin_calls = python_calls(pm, fid)
     robot_cas = load(args.robot, backend="casadi")
     py_variants: dict[str, dict[str, pybench.PyVariant]] = {}
@@ -193,6 +199,7 @@ def new_results(group: str, args: argparse.Namespace, sets: list[charness.FlagSe
         "flag_sets": [{"key": fs.key, "label": fs.label, "flags": list(fs.flags), "is_math_flags": fs.is_math_flags,
                        "libm_calls": hb.libm_calls[fs.key]} for fs in sets],
         "libm_sincos": c_times.get(f"libm_sincos/all/{mkey}"),
+        "libm_sincos_n_inputs": c_times.get(f"libm_sincos_loopin/all/{mkey}"),
         "python_floor": pybench.summary(floor),
         "skipped": [x for x in skipped if x.split(":")[0] in {f.name for f in FUNCTIONS if f.group == group}],
         "not_run": not_run,
@@ -248,6 +255,14 @@ def function_results(s: Selected, sets: list[charness.FlagSet], c_times: dict[st
         "pinocchio_cpp": pin_cpp.get(name),
         "batch": c_times[f"armgen_batch/{name}/{mkey}"],
         "loop": c_times[f"armgen_loop/{name}/{mkey}"],
+        "loop_one_output": c_times[f"armgen_loopin/{name}/{mkey}"],
+    }
+    xt = charness.EXPERIMENT_KEY
+    experiment = {
+        "single": c_times[f"inline_trig/{name}/{xt}"],
+        "batch": c_times[f"inline_trig_batch/{name}/{xt}"],
+        "loop_one_output": c_times[f"inline_trig_loopin/{name}/{xt}"],
+        "max_dev_vs_libm": max_dev(dump(f"inline_trig/{name}/{xt}"), ref_c, scale),
     }
     python = {k: pybench.summary(v) for k, v in pv.items()}
     med = {k: (v or {}).get("median_ns") for k, v in c.items()}
@@ -257,7 +272,7 @@ def function_results(s: Selected, sets: list[charness.FlagSet], c_times: dict[st
         "python_vs_pinocchio": python["armgen"]["median_ns"] <= python["pinocchio"]["median_ns"],
     }
     return {"doc": s.spec.doc, "pinocchio_call": s.spec.pinocchio, "c": c, "python": python, "flags": flags,
-            "agreement": agreement, "targets": targets}
+            "agreement": agreement, "targets": targets, "inline_trig_experiment": experiment}
 
 
 if __name__ == "__main__":

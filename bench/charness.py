@@ -105,7 +105,7 @@ class Variant:
     """One timed thing in the harness (its name is ``impl/function/flagkey``)."""
 
     name: str
-    impl: str  # armgen | casadi | armgen_batch | armgen_loop | libm_sincos
+    impl: str  # armgen, casadi, inline_trig (+ _batch, _loop, _loopin), libm_sincos(_loopin)
     function: str
     flags: str
     out_size: int = 0  # doubles per output; > 0 when the harness dumps its outputs
@@ -115,79 +115,110 @@ def _args(sel: Selected, k: str) -> str:
     return ", ".join(f"in_{role} + {k} * DOF" for role in sel.spec.inputs)
 
 
-def generate(funcs: Sequence[Selected], robot: str, c_prefix: str, dof: int, sets: Sequence[FlagSet]
-             ) -> tuple[str, list[Variant]]:
-    """C source of the harness and the list of its variants."""
-    decls, runners, register, variants = [], [], [], []
-    math_key = math_flag_set(sets).key
-    max_out = max(s.out_size for s in funcs)
+# The "inline trig" experiment: armgen's C at MATH_FLAGS with bench/c/fast_trig.h force-included.
+EXPERIMENT_KEY = "xt"
 
-    def add(v: Variant, body: str, evals: str, dump_body: str | None) -> None:
+
+class _Writer:
+    """Accumulates the generated parts of the harness."""
+
+    def __init__(self) -> None:
+        self.decls: list[str] = []
+        self.runners: list[str] = []
+        self.register: list[str] = []
+        self.variants: list[Variant] = []
+
+    def add(self, v: Variant, body: str, evals: str, dump_body: str | None = None) -> None:
         ident = v.name.replace("/", "__")
-        runners.append(
+        self.runners.append(
             f"static double run_{ident}(long reps, void *ctx)\n{{\n    (void)ctx;\n    double acc = 0.0;\n"
             f"    double t0 = bench_now_ns();\n{body}    double t1 = bench_now_ns();\n    sink += acc;\n"
             f"    return t1 - t0;\n}}\n")
         if dump_body is not None:
-            runners.append(f"static void dump_{ident}(long count, double *dst)\n{{\n"
-                           f"    for (long k = 0; k < count; ++k) {{\n{dump_body}    }}\n}}\n")
-            register.append(
+            self.runners.append(f"static void dump_{ident}(long count, double *dst)\n{{\n"
+                                f"    for (long k = 0; k < count; ++k) {{\n{dump_body}    }}\n}}\n")
+            self.register.append(
                 "    {\n        double *d = (double *)malloc(sizeof(double) * (size_t)(dump > 0 ? dump : 1)"
                 " * MAX_OUT);\n"
                 f"        dump_{ident}(dump, d);\n"
                 f'        snprintf(path, sizeof path, "%s/{ident}.bin", out_dir);\n'
                 f"        bench_write_doubles(path, d, (size_t)dump * {v.out_size});\n"
                 f"        free(d);\n    }}\n")
-        register.append(f'    v[nv++] = (bench_variant){{"{v.name}", run_{ident}, NULL, {evals}, 0, NULL}};\n')
-        variants.append(v)
+        self.register.append(f'    v[nv++] = (bench_variant){{"{v.name}", run_{ident}, NULL, {evals}, 0, NULL}};\n')
+        self.variants.append(v)
 
+    def armgen(self, impl: str, sel: Selected, key: str, sym: str, batch: bool) -> None:
+        """Single calls (dumped) of ``sym``; with ``batch``, also the batch and the loops over N inputs."""
+        params = ", ".join(["const double *"] * len(sel.spec.inputs))
+        self.decls.append(f"void {sym}({params}, double *);")
+        self.decls.append(f"void {sym}_batch(size_t, {params}, double *);")
+        size = sel.out_size
+        self.add(Variant(f"{impl}/{sel.name}/{key}", impl, sel.name, key, size),
+                 "    for (long r = 0; r < reps; ++r) {\n        size_t k = (size_t)(r & (CYCLE - 1));\n"
+                 f"        {sym}({_args(sel, 'k')}, out_buf);\n        acc += out_buf[0];\n    }}\n",
+                 "1.0", f"        {sym}({_args(sel, 'k')}, dst + k * {size});\n")
+        if not batch:
+            return
+        batch_args = ", ".join(f"in_{role}" for role in sel.spec.inputs)
+        self.add(Variant(f"{impl}_batch/{sel.name}/{key}", f"{impl}_batch", sel.name, key),
+                 f"    for (long r = 0; r < reps; ++r) {{\n        {sym}_batch(n_batch, {batch_args}, big_out);\n"
+                 f"        acc += big_out[(size_t)r % n_batch];\n    }}\n",
+                 "(double)n_batch")
+        self.add(Variant(f"{impl}_loop/{sel.name}/{key}", f"{impl}_loop", sel.name, key),
+                 "    for (long r = 0; r < reps; ++r) {\n        for (size_t k = 0; k < n_batch; ++k) {\n"
+                 f"            {sym}({_args(sel, 'k')}, big_out + k * {size});\n        }}\n"
+                 "        acc += big_out[(size_t)r % n_batch];\n    }\n",
+                 "(double)n_batch")
+        self.add(Variant(f"{impl}_loopin/{sel.name}/{key}", f"{impl}_loopin", sel.name, key),
+                 "    for (long r = 0; r < reps; ++r) {\n        for (size_t k = 0; k < n_batch; ++k) {\n"
+                 f"            {sym}({_args(sel, 'k')}, out_buf);\n            acc += out_buf[0];\n        }}\n"
+                 "    }\n",
+                 "(double)n_batch")
+
+    def casadi(self, sel: Selected, key: str, csym: str) -> None:
+        self.decls.append(f"int {csym}(const double **, double **, casadi_int *, double *, int);")
+        self.decls.append(f"int {csym}_work(casadi_int *, casadi_int *, casadi_int *, casadi_int *);")
+        set_args = "".join(f"        cas_arg[{i}] = in_{role} + k * DOF;\n" for i, role in enumerate(sel.spec.inputs))
+        size = sel.out_size
+        self.register.append(f'    cas_check("{csym}", {csym}_work);\n')
+        self.add(Variant(f"casadi/{sel.name}/{key}", "casadi", sel.name, key, size),
+                 "    for (long r = 0; r < reps; ++r) {\n        size_t k = (size_t)(r & (CYCLE - 1));\n"
+                 f"{set_args}        cas_res[0] = out_buf;\n        {csym}(cas_arg, cas_res, cas_iw, cas_w, 0);\n"
+                 "        acc += out_buf[0];\n    }\n",
+                 "1.0",
+                 f"{set_args}        cas_res[0] = dst + k * {size};\n"
+                 f"        {csym}(cas_arg, cas_res, cas_iw, cas_w, 0);\n")
+
+
+def generate(funcs: Sequence[Selected], robot: str, c_prefix: str, dof: int, sets: Sequence[FlagSet]
+             ) -> tuple[str, list[Variant]]:
+    """C source of the harness and the list of its variants."""
+    w = _Writer()
+    math_key = math_flag_set(sets).key
+    max_out = max(s.out_size for s in funcs)
     for fs in sets:
         for sel in funcs:
-            sym = f"{fs.key}_{c_prefix}{sel.name}"
-            params = ", ".join(["const double *"] * len(sel.spec.inputs))
-            decls.append(f"void {sym}({params}, double *);")
-            decls.append(f"void {sym}_batch(size_t, {params}, double *);")
-            size = sel.out_size
-            add(Variant(f"armgen/{sel.name}/{fs.key}", "armgen", sel.name, fs.key, size),
-                "    for (long r = 0; r < reps; ++r) {\n        size_t k = (size_t)(r & (CYCLE - 1));\n"
-                f"        {sym}({_args(sel, 'k')}, out_buf);\n        acc += out_buf[0];\n    }}\n",
-                "1.0",
-                f"        {sym}({_args(sel, 'k')}, dst + k * {size});\n")
-            csym = f"{fs.key}_{C_PREFIX}{sel.name}"
-            decls.append(f"int {csym}(const double **, double **, casadi_int *, double *, int);")
-            decls.append(f"int {csym}_work(casadi_int *, casadi_int *, casadi_int *, casadi_int *);")
-            set_args = "".join(f"        cas_arg[{i}] = in_{role} + k * DOF;\n"
-                               for i, role in enumerate(sel.spec.inputs))
-            register.append(f'    cas_check("{csym}", {csym}_work);\n')
-            add(Variant(f"casadi/{sel.name}/{fs.key}", "casadi", sel.name, fs.key, size),
-                "    for (long r = 0; r < reps; ++r) {\n        size_t k = (size_t)(r & (CYCLE - 1));\n"
-                f"{set_args}        cas_res[0] = out_buf;\n        {csym}(cas_arg, cas_res, cas_iw, cas_w, 0);\n"
-                "        acc += out_buf[0];\n    }\n",
-                "1.0",
-                f"{set_args}        cas_res[0] = dst + k * {size};\n"
-                f"        {csym}(cas_arg, cas_res, cas_iw, cas_w, 0);\n")
-            if fs.key == math_key:
-                batch_args = ", ".join(f"in_{role}" for role in sel.spec.inputs)
-                add(Variant(f"armgen_batch/{sel.name}/{fs.key}", "armgen_batch", sel.name, fs.key),
-                    f"    for (long r = 0; r < reps; ++r) {{\n        {sym}_batch(n_batch, {batch_args}, big_out);\n"
-                    f"        acc += big_out[(size_t)r % n_batch];\n    }}\n",
-                    "(double)n_batch", None)
-                add(Variant(f"armgen_loop/{sel.name}/{fs.key}", "armgen_loop", sel.name, fs.key),
-                    "    for (long r = 0; r < reps; ++r) {\n        for (size_t k = 0; k < n_batch; ++k) {\n"
-                    f"            {sym}({_args(sel, 'k')}, big_out + k * {size});\n        }}\n"
-                    "        acc += big_out[(size_t)r % n_batch];\n    }\n",
-                    "(double)n_batch", None)
-    # The libm floor: only the sin/cos every kinematics function needs (one sincos per joint).
-    decls.append(f"void {math_key}_bench_sincos_floor(const double *, double *);")
-    add(Variant(f"libm_sincos/all/{math_key}", "libm_sincos", "all", math_key),
-        "    for (long r = 0; r < reps; ++r) {\n        size_t k = (size_t)(r & (CYCLE - 1));\n"
-        f"        {math_key}_bench_sincos_floor(in_q + k * DOF, out_buf);\n        acc += out_buf[0];\n    }}\n",
-        "1.0", None)
+            w.armgen("armgen", sel, fs.key, f"{fs.key}_{c_prefix}{sel.name}", batch=fs.key == math_key)
+            w.casadi(sel, fs.key, f"{fs.key}_{C_PREFIX}{sel.name}")
+    for sel in funcs:
+        w.armgen("inline_trig", sel, EXPERIMENT_KEY, f"{EXPERIMENT_KEY}_{c_prefix}{sel.name}", batch=True)
+    # The libm floor: only the sin/cos every kinematics function needs (one pair per joint),
+    # cycling over CYCLE configurations and over all N.
+    w.decls.append(f"void {math_key}_bench_sincos_floor(const double *, double *);")
+    w.add(Variant(f"libm_sincos/all/{math_key}", "libm_sincos", "all", math_key),
+          "    for (long r = 0; r < reps; ++r) {\n        size_t k = (size_t)(r & (CYCLE - 1));\n"
+          f"        {math_key}_bench_sincos_floor(in_q + k * DOF, out_buf);\n        acc += out_buf[0];\n    }}\n",
+          "1.0")
+    w.add(Variant(f"libm_sincos_loopin/all/{math_key}", "libm_sincos_loopin", "all", math_key),
+          "    for (long r = 0; r < reps; ++r) {\n        for (size_t k = 0; k < n_batch; ++k) {\n"
+          f"            {math_key}_bench_sincos_floor(in_q + k * DOF, out_buf);\n            acc += out_buf[0];\n"
+          "        }\n    }\n",
+          "(double)n_batch")
     template = (BENCH_DIR / "c" / "harness.c.in").read_text()
     source = (template.replace("@DOF@", str(dof)).replace("@MAX_OUT@", str(max(max_out, 2 * dof)))
-              .replace("@DECLS@", "\n".join(decls)).replace("@RUNNERS@", "\n".join(runners))
-              .replace("@REGISTER@", "".join(register)).replace("@NVARIANTS@", str(len(variants))))
-    return source, variants
+              .replace("@DECLS@", "\n".join(w.decls)).replace("@RUNNERS@", "\n".join(w.runners))
+              .replace("@REGISTER@", "".join(w.register)).replace("@NVARIANTS@", str(len(w.variants))))
+    return source, w.variants
 
 
 SINCOS_FLOOR = """/* bench: n sin/cos pairs and nothing else: the libm part of every kinematics function. */
@@ -228,7 +259,10 @@ def build_harness(work: Path, gen_dir: Path, robot: str, c_prefix: str, dof: int
         objects += [work / f"armgen_{fs.key}.o", work / f"cref_{fs.key}.o"]
     mf = math_flag_set(sets)
     compile_renamed(cc, floor, mf.flags, f"{mf.key}_", work / "sincos_floor.o")
-    objects.append(work / "sincos_floor.o")
+    trig = ("-include", str(BENCH_DIR / "c" / "fast_trig.h"))
+    libm[EXPERIMENT_KEY] = {"armgen": compile_renamed(cc, work / f"{robot}.c", (*mf.flags, *trig), f"{EXPERIMENT_KEY}_",
+                                                      work / f"armgen_{EXPERIMENT_KEY}.o")}
+    objects += [work / "sincos_floor.o", work / f"armgen_{EXPERIMENT_KEY}.o"]
     source, variants = generate(funcs, robot, c_prefix, dof, sets)
     (work / "harness.c").write_text(source)
     binary = work / "harness"

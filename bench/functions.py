@@ -95,6 +95,12 @@ def select(manifest: Mapping[str, Any], groups: tuple[str, ...] | None = None) -
     return chosen, skipped
 
 
+def unlisted(manifest: Mapping[str, Any]) -> list[str]:
+    """Generated functions that are not in the benchmark list."""
+    listed = {f.name for f in FUNCTIONS}
+    return [f["name"] for f in manifest["functions"] if f["name"] not in listed]
+
+
 def make_inputs(manifest: Mapping[str, Any], count: int, seed: int = 2024) -> dict[str, np.ndarray]:
     """Random inputs for every role, each (count, n) float64, C order.
 

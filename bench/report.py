@@ -64,12 +64,15 @@ def tables(res: dict[str, Any]) -> list[Table]:
     rows = []
     for name, f in funcs.items():
         c, p = f["c"], f["python"]
-        single, batch, loop, pyb = _med(c["armgen"]), _med(c["batch"]), _med(c["loop"]), _med(p["batch"])
-        rows.append([name, ns(single), ns(batch), ratio(batch, single), ns(loop), ns(pyb), ratio(pyb, single),
-                     _target(f["targets"]["batch_vs_single"])])
+        single, batch, pyb = _med(c["armgen"]), _med(c["batch"]), _med(p["batch"])
+        loop, loop1 = _med(c["loop"]), _med(c.get("loop_one_output"))
+        rows.append([name, ns(single), ns(batch), ratio(batch, single), ns(loop), ns(loop1), ratio(batch, loop1),
+                     ns(pyb), ratio(pyb, batch), _target(f["targets"]["batch_vs_single"])])
     out.append((f"Batch, N = {n_batch:,} configurations (ns per evaluation)",
-                ["function", "C single", "C batch", "batch/single", "C loop of single calls", "Python batch",
-                 "Python batch/C single", "target batch ≤ 1.5× single"], rows))
+                ["function", "C single", "C batch", "batch/single", "single calls over the N inputs",
+                 "same, one output buffer", "batch/that", "Python batch", "Python/C batch",
+                 "target batch ≤ 1.5× single"],
+                rows))
 
     rows = []
     for name, f in funcs.items():
@@ -108,6 +111,19 @@ def tables(res: dict[str, Any]) -> list[Table]:
 
     rows = []
     for name, f in funcs.items():
+        x, c = f["inline_trig_experiment"], f["c"]
+        a, xa = _med(c["armgen"]), _med(x["single"])
+        an, xn = _med(c.get("loop_one_output")), _med(x["loop_one_output"])
+        ab, xb = _med(c["batch"]), _med(x["batch"])
+        rows.append([name, ns(a), ns(xa), ratio(xa, a), ns(an), ns(xn), ratio(xn, an), ns(ab), ns(xb), ratio(xb, ab),
+                     dev(x["max_dev_vs_libm"])])
+    out.append(("Experiment, not shipped code: the generated C with sin/cos inlined branch-free (bench/c/fast_trig.h) "
+                "instead of libm calls (median ns per evaluation)",
+                ["function", "armgen C", "inline trig", "ratio", "over N inputs", "inline trig", "ratio", "batch",
+                 "inline trig", "ratio", "max dev from libm build"], rows))
+
+    rows = []
+    for name, f in funcs.items():
         ag = f["agreement"]
         rows.append([name, dev(ag.get("armgen_c_vs_casadi_c")), dev(ag.get("armgen_python_vs_c")),
                      dev(ag.get("casadi_python")), dev(ag.get("pinocchio_python")), dev(ag.get("pinocchio_cpp")),
@@ -132,7 +148,10 @@ def notes(res: dict[str, Any]) -> list[str]:
     floor = res.get("libm_sincos")
     if floor:
         lines.append(f"- libm floor: {res['dof']} × sin + cos (merged to sincos by gcc) alone cost "
-                     f"{ns(_med(floor))} ns per configuration at MATH_FLAGS.")
+                     f"{ns(_med(floor))} ns per configuration at MATH_FLAGS cycling over "
+                     f"{res['settings']['cycle']} configurations, {ns(_med(res.get('libm_sincos_n_inputs')))} ns "
+                     f"over the {res['settings']['n_batch']:,} batch inputs (libm's range branches are "
+                     "predictable in a short cycle, not over random inputs).")
     for s in res.get("skipped", []):
         lines.append(f"- skipped {s}")
     for s in res.get("not_run", []):
@@ -159,7 +178,7 @@ def render_markdown(res: dict[str, Any]) -> str:
         "",
     ]
     body = [markdown_table(*t) for t in tables(res)]
-    return "\n".join(head) + "\n".join(body) + "\n" + "\n".join(notes(res)) + "\n"
+    return "\n".join(head) + "\n" + "\n".join(body) + "\n" + "\n".join(notes(res)) + "\n"
 
 
 def print_tables(res: dict[str, Any]) -> None:
