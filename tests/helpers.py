@@ -65,21 +65,16 @@ def assert_close(actual: np.ndarray, expected: np.ndarray, atol: float, what: st
 
 
 def derive_files(model: Any, *, kinematics_only: bool = False) -> list[Any]:
-    """``derive_model(model)``; with ``kinematics_only`` the dynamics stage yields no functions.
+    """``derive_model(model)``, or ``derive_model(model, dynamics=False)`` with ``kinematics_only``.
 
     The kinematics tests use ``kinematics_only`` for their own test robots: the
-    kinematic functions are lowered and emitted exactly as in a full derive
-    (each function is its own straight-line code), but the tree compiles in a
+    kinematic functions are lowered and emitted as in a full derive (each
+    function is its own straight-line code), and the tree compiles in a
     fraction of the time.
     """
-    from unittest import mock
+    from armgen.derive.pipeline import derive_model
 
-    from armgen.derive import pipeline
-
-    if kinematics_only and hasattr(pipeline, "dynamics_functions"):
-        with mock.patch.object(pipeline, "dynamics_functions", lambda chain: []):
-            return pipeline.derive_model(model)
-    return pipeline.derive_model(model)
+    return derive_model(model, dynamics=False) if kinematics_only else derive_model(model)
 
 
 def derive_and_build(model: Any, out: Path, kinematics_only: bool = False) -> Path:

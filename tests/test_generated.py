@@ -1,0 +1,224 @@
+"""The committed generated/ tree: fresh, deterministic, warning-free C, stamped, and described by its manifest."""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import json
+import os
+import re
+import socket
+import subprocess
+import sysconfig
+import tomllib
+from concurrent.futures import ThreadPoolExecutor
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import pytest
+from armgen.derive import pipeline
+from armgen.derive.model import load_model
+
+from tests.helpers import GENERATED, KIN_FUNCTIONS, PYTHON, REPO, ROBOTS
+
+# Run in a subprocess per hash seed: the shipped robots through the CLI's own code
+# path (`make derive` = `python -m armgen.derive`), plus random robots with
+# generic angles (the ones most exposed to set/dict ordering).
+DERIVE_SCRIPT = """
+import sys
+from pathlib import Path
+sys.path.insert(0, {repo!r})
+import numpy as np
+from armgen.derive.emit import write_tree
+from armgen.derive.pipeline import derive_model, main
+from tests.references import random_model
+out = Path(sys.argv[1])
+rc = main(["--out", str(out / "shipped")])
+for conv in ("standard", "modified"):
+    model = random_model(np.random.default_rng(77), 5, conv, prismatic=0.4)
+    write_tree(derive_model(model), out / "random" / model.name)
+sys.exit(rc)
+"""
+HASH_SEEDS = ("0", "4242")
+
+
+def tree(root: Path) -> dict[str, bytes]:
+    """Every file under ``root`` by relative path."""
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def generated_dirs() -> list[Path]:
+    return sorted(p.parent for p in GENERATED.glob("*/manifest.json"))
+
+
+@pytest.fixture(scope="module")
+def fresh_derives(tmp_path_factory) -> dict[str, Path]:
+    """Two derives of everything, in parallel subprocesses with different PYTHONHASHSEED, run from a foreign cwd."""
+    root = tmp_path_factory.mktemp("derive")
+    procs = {}
+    for seed in HASH_SEEDS:
+        env = dict(os.environ, PYTHONHASHSEED=seed)
+        procs[seed] = subprocess.Popen(
+            [PYTHON, "-c", DERIVE_SCRIPT.format(repo=str(REPO)), str(root / f"seed{seed}")], cwd=root, env=env,
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    for seed, proc in procs.items():
+        out, _ = proc.communicate(timeout=300)
+        assert proc.returncode == 0, f"derive with PYTHONHASHSEED={seed} failed:\n{out}"
+    return {seed: root / f"seed{seed}" for seed in HASH_SEEDS}
+
+
+def test_generated_tree_is_not_stale(fresh_derives):
+    fresh = tree(fresh_derives[HASH_SEEDS[0]] / "shipped")
+    committed = tree(GENERATED)
+    committed = {k: v for k, v in committed.items() if "__pycache__" not in k}
+    chunks = []
+    for name in sorted(set(fresh) | set(committed)):
+        if name not in committed:
+            chunks.append(f"--- generated/{name}: missing (derive produces it)\n")
+        elif name not in fresh:
+            chunks.append(f"--- generated/{name}: not produced by derive (remove it)\n")
+        elif fresh[name] != committed[name]:
+            chunks.extend(difflib.unified_diff(
+                committed[name].decode().splitlines(keepends=True), fresh[name].decode().splitlines(keepends=True),
+                fromfile=f"generated/{name} (committed)", tofile=f"generated/{name} (fresh)", n=1))
+    if chunks:
+        diff = "".join(chunks)
+        if len(diff) > 6000:
+            diff = diff[:6000] + f"\n... ({len(diff) - 6000} more characters of diff)\n"
+        pytest.fail(f"{diff}\ngenerated/ is stale (diff above): run `make derive` and commit.", pytrace=False)
+
+
+def test_derive_is_deterministic_across_hash_seeds_and_processes(fresh_derives):
+    a, b = (tree(fresh_derives[s]) for s in HASH_SEEDS)
+    assert sorted(a) == sorted(b)
+    assert len([k for k in a if k.startswith("random/")]) == 10
+    different = [name for name in a if a[name] != b[name]]
+    assert not different, f"PYTHONHASHSEED changes the output of: {different}"
+
+
+def test_check_mode_reports_a_stale_tree(tmp_path, capsys):
+    """`python -m armgen.derive --check` passes on a fresh tree and fails, with a diff, on an edited one."""
+    out = tmp_path / "gen"
+    assert pipeline.main(["--out", str(out), "scara4"]) == 0
+    assert pipeline.main(["--check", "--out", str(out), "scara4"]) == 0
+    source = out / "scara4" / "scara4.c"
+    source.write_text(source.read_text().replace("#include <math.h>", "#include <math.h>\n/* local edit */", 1))
+    capsys.readouterr()
+    assert pipeline.main(["--check", "--out", str(out), "scara4"]) == 1
+    captured = capsys.readouterr()
+    assert "/* local edit */" in captured.out
+    assert "stale" in captured.err and "make derive" in captured.err
+
+
+def _cc(args: list[str], cwd: Path) -> tuple[list[str], subprocess.CompletedProcess]:
+    cmd = ["cc", *args]
+    return cmd, subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, check=False)
+
+
+def test_generated_c_compiles_without_warnings(tmp_path, fresh_derives):
+    includes = [f"-I{sysconfig.get_paths()['include']}", f"-I{np.get_include()}"]
+    folders = generated_dirs() + sorted((fresh_derives[HASH_SEEDS[0]] / "random").iterdir())
+    jobs = []
+    for folder in folders:
+        robot = json.loads((folder / "manifest.json").read_text())["robot"]
+        obj = tmp_path / robot
+        jobs.append((["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-c", f"{robot}.c",
+                      "-o", f"{obj}.o"], folder))
+        jobs.append((["-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", *includes, "-c", f"{robot}_python.c",
+                      "-o", f"{obj}_python.o"], folder))
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
+        results = list(pool.map(lambda job: _cc(*job), jobs))
+    failures = [f"{' '.join(cmd)} (in {job[1]}):\n{proc.stdout}{proc.stderr}"
+                for job, (cmd, proc) in zip(jobs, results, strict=True) if proc.returncode != 0 or proc.stderr]
+    assert not failures, "\n".join(failures)
+
+
+TEMPLATES = {".h": "c/robot.h.jinja", ".c": "c/robot.c.jinja", "_python.c": "c/python_module.c.jinja",
+             "_casadi.py": "casadi/functions.py.jinja"}
+
+
+def template_of(robot: str, filename: str) -> str:
+    suffix = filename[len(robot):]
+    return TEMPLATES[suffix]
+
+
+@pytest.mark.parametrize("folder", generated_dirs(), ids=lambda p: p.name)
+def test_every_generated_file_is_stamped(folder):
+    manifest = json.loads((folder / "manifest.json").read_text())
+    robot = manifest["robot"]
+    versions = manifest["versions"]
+    pyproject = tomllib.loads((REPO / "pyproject.toml").read_text())
+    assert versions["armgen"] == pyproject["project"]["version"]
+    for tool, version in versions.items():
+        if tool != "armgen":
+            assert version == metadata.version(tool), f"{tool} stamped {version}, installed {metadata.version(tool)}"
+    for name in manifest["files"]:
+        head = "\n".join((folder / name).read_text().splitlines()[:4])
+        template = template_of(robot, name)
+        assert (REPO / "templates" / template).is_file()
+        assert f"Generated by `make derive` from templates/{template}" in head, name
+        assert "Do not edit by hand" in head, name
+        assert f"robot: {robot} ({manifest['dof']} joints)" in head, name
+        for tool, version in versions.items():
+            assert f"{tool} {version}" in head, f"{name}: no {tool} version in the stamp"
+        assert f"inputs sha256: {manifest['inputs_sha256']}" in head, name
+    assert "do not edit by hand" in manifest["generated_by"]
+
+
+ABSOLUTE = re.compile(r"(?<![\w.])(/home/|/root/|/tmp/|/Users/|/usr/|/var/|/work/|[A-Z]:\\\\)")
+DATE = re.compile(r"\b(19|20)\d\d-[01]\d-[0-3]\d\b|\b\d\d:\d\d:\d\d\b")
+
+
+@pytest.mark.parametrize("folder", generated_dirs(), ids=lambda p: p.name)
+def test_generated_files_have_no_paths_dates_or_hosts(folder):
+    host = socket.gethostname()
+    for path in sorted(folder.iterdir()):
+        if not path.is_file():
+            continue
+        text = path.read_text(encoding="utf-8")
+        assert str(REPO) not in text and str(Path.home()) + "/" not in text, path.name
+        assert not ABSOLUTE.search(text), f"{path.name}: absolute path {ABSOLUTE.search(text).group(0)!r}"
+        assert not DATE.search(text), f"{path.name}: date or time {DATE.search(text).group(0)!r}"
+        if len(host) >= 4:
+            assert host not in text, f"{path.name}: host name"
+        assert "\r" not in text and text.endswith("\n") and not text.endswith("\n\n"), path.name
+        assert not any(line != line.rstrip() for line in text.splitlines()), f"{path.name}: trailing whitespace"
+
+
+@pytest.mark.parametrize("folder", generated_dirs(), ids=lambda p: p.name)
+def test_manifest_describes_the_folder(folder):
+    manifest = json.loads((folder / "manifest.json").read_text())
+    robot = manifest["robot"]
+    assert robot == folder.name
+    # Files: exactly the folder's sources, each with its sha256.
+    present = {p.name for p in folder.iterdir() if p.is_file()} - {"manifest.json"}
+    assert set(manifest["files"]) == present
+    for name, digest in manifest["files"].items():
+        assert hashlib.sha256((folder / name).read_bytes()).hexdigest() == digest, f"{name}: sha256 mismatch"
+    assert {f"{robot}.c", f"{robot}.h", f"{robot}_python.c", f"{robot}_casadi.py"} <= present
+    # Functions: names, argument shapes and units.
+    n = manifest["dof"]
+    functions = {f["name"]: f for f in manifest["functions"]}
+    assert set(KIN_FUNCTIONS) <= set(functions)
+    for f in manifest["functions"]:
+        for arg in f["inputs"] + f["outputs"]:
+            assert arg["name"].isidentifier()
+            assert isinstance(arg["shape"], list) and all(isinstance(s, int) and s > 0 for s in arg["shape"])
+            assert isinstance(arg["unit"], str) and arg["unit"], f"{f['name']}.{arg['name']}: no unit"
+        assert f["inputs"][0]["name"] == "q" and f["inputs"][0]["shape"] == [n]
+    shapes = {name: [a["shape"] for a in functions[name]["outputs"]] for name in KIN_FUNCTIONS}
+    assert shapes == {"tool_pose": [[4, 4]], "jacobian": [[6, n]], "link_poses": [[n, 4, 4]]}
+    # The model it was derived from.
+    source = ROBOTS / f"{robot}.toml"
+    if source.exists():
+        model = load_model(source)
+        assert manifest["model"] == json.loads(json.dumps(model.to_dict()))
+        assert n == model.dof
+        unit = functions["tool_pose"]["inputs"][0]["unit"]
+        if {j.type for j in model.joints} == {"revolute"}:
+            assert unit == "rad"
+        else:
+            assert all(f"{j.name} {j.unit}" in unit for j in model.joints), unit
+    else:
+        assert robot.endswith("_parametric") and (ROBOTS / f"{robot.removesuffix('_parametric')}.toml").exists()
