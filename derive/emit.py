@@ -138,6 +138,9 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         "q_unit": functions[0]["inputs"][0]["unit"] if functions else "",
         "parameters": [{"index": k, "name": p.name, "value": float_literal(p.value), "unit": p.unit}
                        for k, p in enumerate(parameters)],
+        # The compiled IK solver needs tool_pose and jacobian of q alone (not a parametric build).
+        "revolute_mask": sum(1 << i for i, j in enumerate(model.joints) if j.type == "revolute"),
+        "ik": not parameters and {"tool_pose", "jacobian"} <= {f["name"] for f in functions},
     }
     env = _environment()
     files = [
@@ -146,6 +149,8 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         GeneratedFile(f"{model.name}_python.c", env.get_template("c/python_module.c.jinja").render(context)),
         GeneratedFile(f"{model.name}_casadi.py", env.get_template("casadi/functions.py.jinja").render(context)),
     ]
+    if context["ik"]:
+        files.append(GeneratedFile(f"{model.name}_ik.c", env.get_template("c/ik.c.jinja").render(context)))
     files = [GeneratedFile(f.name, _normalise(f.text)) for f in files]
     files.append(GeneratedFile("manifest.json", _manifest(model, functions, digest, files, parameters)))
     return files
@@ -166,6 +171,7 @@ def _manifest(model: RobotModel, functions: list[dict[str, Any]], digest: str, f
         "inputs_sha256": digest,
         "c_prefix": f"{model.name}_",
         "python_module": f"_armgen_{model.name}",
+        "ik": bool(any(f.name.endswith("_ik.c") for f in files)),
         "storage": "row-major (C order) for every matrix",
         "functions": [
             {

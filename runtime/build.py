@@ -38,6 +38,8 @@ import numpy as np
 # by the glue, compiled without it, before the math runs.
 MATH_FLAGS = ("-O3", "-march=native", "-ffast-math", "-fPIC", "-std=c99")
 GLUE_FLAGS = ("-O2", "-fPIC", "-std=c99")
+# The IK solver handles infinite limits and compares residuals: no fast-math.
+IK_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fPIC", "-std=c99")
 STAMP = "armgen-build.json"
 
 
@@ -89,6 +91,7 @@ def cache_key(manifest_bytes: bytes, cc: list[str]) -> str:
         "cc_version": _compiler_version(cc),
         "math_flags": MATH_FLAGS,
         "glue_flags": GLUE_FLAGS,
+        "ik_flags": IK_FLAGS,
         "python": sys.implementation.cache_tag,
         "suffix": importlib.machinery.EXTENSION_SUFFIXES[0],
         "numpy": np.__version__,
@@ -148,9 +151,13 @@ def _compile(gen_dir: Path, manifest: dict, cc: list[str], out_dir: Path) -> Pat
     _run([*cc, *MATH_FLAGS, "-c", f"{robot}.c", "-o", f"{robot}.o"], out_dir, f"{gen_dir / robot}.c")
     _run([*cc, *GLUE_FLAGS, *includes, "-c", f"{robot}_python.c", "-o", f"{robot}_python.o"], out_dir,
          f"{gen_dir / robot}_python.c")
+    objects = [f"{robot}.o", f"{robot}_python.o"]
+    if manifest.get("ik"):
+        _run([*cc, *IK_FLAGS, "-c", f"{robot}_ik.c", "-o", f"{robot}_ik.o"], out_dir, f"{gen_dir / robot}_ik.c")
+        objects.append(f"{robot}_ik.o")
     library = f"{module}{importlib.machinery.EXTENSION_SUFFIXES[0]}"
     link = ["-shared"] + (["-undefined", "dynamic_lookup"] if sys.platform == "darwin" else [])
-    _run([*cc, *link, f"{robot}.o", f"{robot}_python.o", "-lm", "-o", library], out_dir, "the extension (link)")
+    _run([*cc, *link, *objects, "-lm", "-o", library], out_dir, "the extension (link)")
     (out_dir / STAMP).write_text(json.dumps({
         "library": library, "sha256": _sha256(out_dir / library), "cc": cc,
         "math_flags": MATH_FLAGS, "glue_flags": GLUE_FLAGS,

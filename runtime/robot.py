@@ -192,6 +192,8 @@ def load(robot: str | Path = "welding7", *, backend: str | None = None) -> Robot
         library = build.build_extension(path, manifest_bytes, cc)
         module = build.import_extension(library, manifest["python_module"])
         calls = {f["name"]: getattr(module, f["name"]) for f in manifest["functions"]}
+        if manifest.get("ik"):
+            calls["ik"] = module.ik  # raw solver; armgen.runtime.ik.solve is the API
     else:
         calls = _casadi_calls(path, manifest)
     return Robot(path, manifest, calls, backend)

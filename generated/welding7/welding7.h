@@ -138,6 +138,39 @@ void welding7_kinetic_energy_batch(size_t count, const double *q, const double *
 void welding7_potential_energy(const double q[7], double P[1]);
 void welding7_potential_energy_batch(size_t count, const double *q, double *P);
 
+
+/* Numeric inverse kinematics (welding7_ik.c): Levenberg-Marquardt on tool_pose and jacobian.
+ * Tasks: POSE, the full tool pose (residual: position error [m] and rotation vector [rad]);
+ * POSITION, the tool origin only; WELD, tool origin and tool axis z (rotation about z free). */
+#define WELDING7_IK_POSE 0
+#define WELDING7_IK_POSITION 1
+#define WELDING7_IK_WELD 2
+
+typedef struct {
+    int task;                 /* WELDING7_IK_POSE, _POSITION or _WELD */
+    int max_iterations;       /* per start */
+    int restarts;             /* random restarts after the first start from q0 */
+    double tolerance;         /* success when the residual norm is at or below this */
+    double lambda_min;        /* damping floor; lambda = |e|^2 / 2 + lambda_min (Sugihara) */
+    double time_limit;        /* CPU seconds for one solve; <= 0: none */
+    const double *lower;      /* joint limits [7], or NULL for none */
+    const double *upper;
+    const double *q_rest;     /* null-space pull toward q_rest with gain null_gain, or NULL */
+    double null_gain;
+    unsigned long long seed;  /* restart configurations */
+} welding7_ik_options;
+
+typedef struct {
+    int success;     /* residual <= tolerance */
+    int iterations;  /* over all starts */
+    int restart;     /* the start that gave q: 0 = q0 */
+    double residual; /* norm of the task error at q */
+} welding7_ik_result;
+
+/* Solve for q (out, 7) from the start q0; returns the best found when not successful. */
+welding7_ik_result welding7_ik(const double base_T_target[16], const double q0[7],
+                                     const welding7_ik_options *options, double q[7]);
+
 #ifdef __cplusplus
 }
 #endif

@@ -983,6 +983,129 @@ fail:
     return NULL;
 }
 
+
+/* Optional float64 vector of length n, or NULL for None. New reference in *out. */
+static int
+optional_vector(PyObject *obj, const char *arg, npy_intp n, PyArrayObject **out)
+{
+    *out = NULL;
+    if (obj == Py_None) {
+        return 0;
+    }
+    npy_intp count;
+    int batched;
+    *out = input_array(obj, "ik", arg, n, "[rad or m per joint]", &count, &batched);
+    if (*out == NULL) {
+        return -1;
+    }
+    if (batched) {
+        PyErr_Format(PyExc_ValueError, "ik: %s must be one vector of %zd values, not a batch", arg, (Py_ssize_t)n);
+        Py_CLEAR(*out);
+        return -1;
+    }
+    return 0;
+}
+
+/* ik(targets (N, 16), q0 (N, n), task, max_iterations, restarts, tolerance, lambda_min, time_limit,
+ *    lower|None, upper|None, q_rest|None, null_gain, seed) -> (q, success, iterations, restart, residual)
+ * Called by armgen.runtime.ik, which documents and checks the keyword API. */
+static PyObject *
+py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)self;
+    if (nargs != 13) {
+        PyErr_Format(PyExc_TypeError, "ik() takes 13 arguments, got %zd (use armgen.runtime.ik.solve)", nargs);
+        return NULL;
+    }
+    npy_intp count = 1, count_q = 1;
+    int batched = 0, batched_q = 0;
+    PyArrayObject *targets = NULL, *q0 = NULL, *lower = NULL, *upper = NULL, *rest = NULL;
+    PyObject *q = NULL, *success = NULL, *iterations = NULL, *restart = NULL, *residual = NULL;
+    welding7_ik_options o;
+    o.task = (int)PyLong_AsLong(args[2]);
+    o.max_iterations = (int)PyLong_AsLong(args[3]);
+    o.restarts = (int)PyLong_AsLong(args[4]);
+    o.tolerance = PyFloat_AsDouble(args[5]);
+    o.lambda_min = PyFloat_AsDouble(args[6]);
+    o.time_limit = PyFloat_AsDouble(args[7]);
+    o.null_gain = PyFloat_AsDouble(args[11]);
+    o.seed = PyLong_AsUnsignedLongLongMask(args[12]);
+    if (PyErr_Occurred()) {
+        return NULL;
+    }
+    targets = input_array(args[0], "ik", "base_T_target", 16, "4x4 target poses, row-major", &count, &batched);
+    if (targets == NULL) {
+        goto fail;
+    }
+    q0 = input_array(args[1], "ik", "q0", 7, "start configurations [rad or m]", &count_q, &batched_q);
+    if (q0 == NULL || same_batch("ik", "q0", count, batched, count_q, batched_q) < 0) {
+        goto fail;
+    }
+    if (optional_vector(args[8], "lower", 7, &lower) < 0
+        || optional_vector(args[9], "upper", 7, &upper) < 0
+        || optional_vector(args[10], "q_rest", 7, &rest) < 0) {
+        goto fail;
+    }
+    o.lower = lower ? DATA(lower) : NULL;
+    o.upper = upper ? DATA(upper) : NULL;
+    o.q_rest = rest ? DATA(rest) : NULL;
+    {
+        npy_intp dims[2] = {count, 7};
+        q = PyArray_SimpleNew(2, dims, NPY_DOUBLE);
+        success = PyArray_SimpleNew(1, dims, NPY_BOOL);
+        iterations = PyArray_SimpleNew(1, dims, NPY_INT32);
+        restart = PyArray_SimpleNew(1, dims, NPY_INT32);
+        residual = PyArray_SimpleNew(1, dims, NPY_DOUBLE);
+        if (!q || !success || !iterations || !restart || !residual) {
+            goto fail;
+        }
+    }
+    {
+        const double *t = DATA(targets), *s = DATA(q0);
+        double *out = DATA(q), *res = DATA(residual);
+        npy_bool *ok = (npy_bool *)PyArray_DATA((PyArrayObject *)success);
+        npy_int32 *its = (npy_int32 *)PyArray_DATA((PyArrayObject *)iterations);
+        npy_int32 *rs = (npy_int32 *)PyArray_DATA((PyArrayObject *)restart);
+        const unsigned long long seed = o.seed;
+        Py_BEGIN_ALLOW_THREADS
+        for (npy_intp k = 0; k < count; ++k) {
+            o.seed = seed + (unsigned long long)k;
+            welding7_ik_result r = welding7_ik(t + 16 * k, s + 7 * k, &o, out + 7 * k);
+            ok[k] = (npy_bool)r.success;
+            its[k] = r.iterations;
+            rs[k] = r.restart;
+            res[k] = r.residual;
+        }
+        Py_END_ALLOW_THREADS
+    }
+    Py_DECREF(targets);
+    Py_DECREF(q0);
+    Py_XDECREF(lower);
+    Py_XDECREF(upper);
+    Py_XDECREF(rest);
+    {
+        PyObject *result = PyTuple_Pack(5, q, success, iterations, restart, residual);
+        Py_DECREF(q);
+        Py_DECREF(success);
+        Py_DECREF(iterations);
+        Py_DECREF(restart);
+        Py_DECREF(residual);
+        return result;
+    }
+fail:
+    Py_XDECREF(targets);
+    Py_XDECREF(q0);
+    Py_XDECREF(lower);
+    Py_XDECREF(upper);
+    Py_XDECREF(rest);
+    Py_XDECREF(q);
+    Py_XDECREF(success);
+    Py_XDECREF(iterations);
+    Py_XDECREF(restart);
+    Py_XDECREF(residual);
+    return NULL;
+}
+
 static PyMethodDef methods[] = {
     {"tool_pose", (PyCFunction)(void (*)(void))py_tool_pose, METH_FASTCALL, "Pose of the tool frame in the base frame."},
     {"jacobian", (PyCFunction)(void (*)(void))py_jacobian, METH_FASTCALL, "Geometric Jacobian of the tool origin in the base frame: rows (v; omega)."},
@@ -999,6 +1122,7 @@ static PyMethodDef methods[] = {
     {"forward_dynamics", (PyCFunction)(void (*)(void))py_forward_dynamics, METH_FASTCALL, "Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve."},
     {"kinetic_energy", (PyCFunction)(void (*)(void))py_kinetic_energy, METH_FASTCALL, "Kinetic energy qd' D qd / 2."},
     {"potential_energy", (PyCFunction)(void (*)(void))py_potential_energy, METH_FASTCALL, "Gravitational potential energy, zero at the base origin."},
+    {"ik", (PyCFunction)(void (*)(void))py_ik, METH_FASTCALL, "Numeric IK (see armgen.runtime.ik.solve)."},
     {NULL, NULL, 0, NULL},
 };
 

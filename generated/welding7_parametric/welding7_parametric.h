@@ -187,6 +187,7 @@ void welding7_parametric_kinetic_energy_batch(size_t count, const double *q, con
 void welding7_parametric_potential_energy(const double q[7], const double p[30], double P[1]);
 void welding7_parametric_potential_energy_batch(size_t count, const double *q, const double *p, double *P);
 
+
 #ifdef __cplusplus
 }
 #endif
