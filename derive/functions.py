@@ -140,8 +140,7 @@ def velocity_functions(chain: Chain) -> list[FunctionSpec]:
     base_T_tool = chain.base_T_tool
     point = se.DenseMatrix([base_T_tool[0, 3], base_T_tool[1, 3], base_T_tool[2, 3]])
     jac = chain.jacobian(point)
-    jdot = [[sum((chain.diff(jac[r, c], k) * qd[k] for k in range(n)), se.Integer(0)) for c in range(n)]
-            for r in range(6)]
+    jdot = _jacobian_derivative(chain, point, jac, qd)
     trig = tuple(chain.trig)
     specs = [FunctionSpec(
         "jacobian_derivative", "Time derivative of the geometric Jacobian, dJ/dt = sum_k dJ/dq_k qd_k.",
@@ -153,6 +152,42 @@ def velocity_functions(chain: Chain) -> list[FunctionSpec]:
     if n == 7:
         specs.append(_null_space_vector(chain, q_in, jac, trig))
     return specs
+
+
+def _jacobian_derivative(chain: Chain, point: se.DenseMatrix, jac: se.DenseMatrix,
+                         qd: list[se.Symbol]) -> list[list[Expr]]:
+    """dJ/dt in closed form, rows (v; ω), from the joint axes z_a through points o_a.
+
+    Column a of J is (z_a × (p − o_a); z_a) (revolute) or (z_a; 0) (prismatic).
+    Joints before a move its axis rigidly: ż_a = ω_a × z_a with
+    ω_a = Σ_{k<a} z_k q̇_k (revolute k), ȯ_a = Σ_{k<a} J_k(o_a) q̇_k, and
+    ṗ = J_v q̇. Cheaper than differentiating every entry.
+    """
+    from .kinematics import cross
+
+    n = chain.model.dof
+    zero = se.Integer(0)
+    revolute = [j.type == "revolute" for j in chain.model.joints]
+    axes = chain.joint_axes()
+    p_dot = se.DenseMatrix([sum((jac[r, k] * qd[k] for k in range(n)), zero) for r in range(3)])
+    cols = []
+    for a, (z, o) in enumerate(axes):
+        w = se.DenseMatrix([zero, zero, zero])
+        o_dot = se.DenseMatrix([zero, zero, zero])
+        for k in range(a):
+            zk, ok = axes[k]
+            if revolute[k]:
+                w = w + zk * qd[k]
+                o_dot = o_dot + cross(zk, o - ok) * qd[k]
+            else:
+                o_dot = o_dot + zk * qd[k]
+        z_dot = cross(w, z)
+        if revolute[a]:
+            v = cross(z_dot, point - o) + cross(z, p_dot - o_dot)
+            cols.append([v[0], v[1], v[2], z_dot[0], z_dot[1], z_dot[2]])
+        else:
+            cols.append([z_dot[0], z_dot[1], z_dot[2], zero, zero, zero])
+    return [[cols[c][r] for c in range(n)] for r in range(6)]
 
 
 def _null_space_vector(chain: Chain, q_in: Arg, jac: se.DenseMatrix, trig: tuple[TrigSymbol, ...]) -> FunctionSpec:
@@ -213,7 +248,7 @@ def dynamics_functions(chain: Chain) -> list[FunctionSpec]:
     effort = "N·m" if all(j.type == "revolute" for j in model.joints) else "N·m or N"
     tau_in = Arg("tau", (n,), effort, "joint torques/forces", tuple(st.tau))
 
-    D = dyn.mass_matrix()
+    D = dyn.mass_matrix_newton_euler()
     g = dyn.gravity_vector()
     c = dyn.christoffel()
     friction = dyn.friction(st.qd)
@@ -227,7 +262,7 @@ def dynamics_functions(chain: Chain) -> list[FunctionSpec]:
         return FunctionSpec(name, doc, inputs, (out,), trig)
 
     specs = [
-        spec("mass_matrix", "Joint-space inertia matrix D(q), Euler-Lagrange (includes reflected rotor inertia).",
+        spec("mass_matrix", "Joint-space inertia matrix D(q) (includes reflected rotor inertia), Newton-Euler.",
              (q_in,), Arg("D", (n, n), "kg·m² (revolute), kg (prismatic)", "mass matrix D(q), symmetric",
                           flat([D]))),
         spec("gravity_vector", "Gravity torques g(q) = dP/dq.", (q_in,),

@@ -49,7 +49,7 @@ void welding7_link_poses_batch(size_t count, const double *q, double *base_T_lin
  *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
  *   in  qd[7]: joint velocities [rad/s]
  *   out base_Jdot_tool[42]: J'(q, qd) of jacobian; J qdd + J' qd is the tool's spatial acceleration (v'; w'); 6 x 7, row-major (C order) [m/s and rad/s per unit joint rate, per second]
- *   1892 operations. */
+ *   561 operations. */
 void welding7_jacobian_derivative(const double q[7], const double qd[7], double base_Jdot_tool[42]);
 void welding7_jacobian_derivative_batch(size_t count, const double *q, const double *qd, double *base_Jdot_tool);
 
@@ -60,10 +60,10 @@ void welding7_jacobian_derivative_batch(size_t count, const double *q, const dou
 void welding7_null_space_vector(const double q[7], double n[7]);
 void welding7_null_space_vector_batch(size_t count, const double *q, double *n);
 
-/* mass_matrix: Joint-space inertia matrix D(q), Euler-Lagrange (includes reflected rotor inertia).
+/* mass_matrix: Joint-space inertia matrix D(q) (includes reflected rotor inertia), Newton-Euler.
  *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
  *   out D[49]: mass matrix D(q), symmetric; 7 x 7, row-major (C order) [kg·m² (revolute), kg (prismatic)]
- *   872 operations. */
+ *   477 operations. */
 void welding7_mass_matrix(const double q[7], double D[49]);
 void welding7_mass_matrix_batch(size_t count, const double *q, double *D);
 
@@ -119,7 +119,7 @@ void welding7_inverse_dynamics_batch(size_t count, const double *q, const double
  *   in  qd[7]: joint velocities [rad/s]
  *   in  tau[7]: joint torques/forces [N·m]
  *   out qdd[7]: joint accelerations; vector [rad/s²]
- *   1515 operations. */
+ *   1109 operations. */
 void welding7_forward_dynamics(const double q[7], const double qd[7], const double tau[7], double qdd[7]);
 void welding7_forward_dynamics_batch(size_t count, const double *q, const double *qd, const double *tau, double *qdd);
 

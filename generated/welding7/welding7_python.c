@@ -1112,7 +1112,7 @@ static PyMethodDef methods[] = {
     {"link_poses", (PyCFunction)(void (*)(void))py_link_poses, METH_FASTCALL, "Pose of every DH link frame 1..n in the base frame (for drawing and link-level checks)."},
     {"jacobian_derivative", (PyCFunction)(void (*)(void))py_jacobian_derivative, METH_FASTCALL, "Time derivative of the geometric Jacobian, dJ/dt = sum_k dJ/dq_k qd_k."},
     {"null_space_vector", (PyCFunction)(void (*)(void))py_null_space_vector, METH_FASTCALL, "Null-space vector of the 6x7 Jacobian: n_i = (-1)^i det(J without column i)."},
-    {"mass_matrix", (PyCFunction)(void (*)(void))py_mass_matrix, METH_FASTCALL, "Joint-space inertia matrix D(q), Euler-Lagrange (includes reflected rotor inertia)."},
+    {"mass_matrix", (PyCFunction)(void (*)(void))py_mass_matrix, METH_FASTCALL, "Joint-space inertia matrix D(q) (includes reflected rotor inertia), Newton-Euler."},
     {"gravity_vector", (PyCFunction)(void (*)(void))py_gravity_vector, METH_FASTCALL, "Gravity torques g(q) = dP/dq."},
     {"christoffel_symbols", (PyCFunction)(void (*)(void))py_christoffel_symbols, METH_FASTCALL, "Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j)."},
     {"coriolis_matrix", (PyCFunction)(void (*)(void))py_coriolis_matrix, METH_FASTCALL, "Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i]."},

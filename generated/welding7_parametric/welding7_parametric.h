@@ -87,7 +87,7 @@ void welding7_parametric_link_poses_batch(size_t count, const double *q, const d
  *   in  qd[7]: joint velocities [rad/s]
  *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
  *   out base_Jdot_tool[42]: J'(q, qd) of jacobian; J qdd + J' qd is the tool's spatial acceleration (v'; w'); 6 x 7, row-major (C order) [m/s and rad/s per unit joint rate, per second]
- *   1882 operations. */
+ *   563 operations. */
 void welding7_parametric_jacobian_derivative(const double q[7], const double qd[7], const double p[30], double base_Jdot_tool[42]);
 void welding7_parametric_jacobian_derivative_batch(size_t count, const double *q, const double *qd, const double *p, double *base_Jdot_tool);
 
@@ -99,11 +99,11 @@ void welding7_parametric_jacobian_derivative_batch(size_t count, const double *q
 void welding7_parametric_null_space_vector(const double q[7], const double p[30], double n[7]);
 void welding7_parametric_null_space_vector_batch(size_t count, const double *q, const double *p, double *n);
 
-/* mass_matrix: Joint-space inertia matrix D(q), Euler-Lagrange (includes reflected rotor inertia).
+/* mass_matrix: Joint-space inertia matrix D(q) (includes reflected rotor inertia), Newton-Euler.
  *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
  *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
  *   out D[49]: mass matrix D(q), symmetric; 7 x 7, row-major (C order) [kg·m² (revolute), kg (prismatic)]
- *   921 operations. */
+ *   484 operations. */
 void welding7_parametric_mass_matrix(const double q[7], const double p[30], double D[49]);
 void welding7_parametric_mass_matrix_batch(size_t count, const double *q, const double *p, double *D);
 
@@ -166,7 +166,7 @@ void welding7_parametric_inverse_dynamics_batch(size_t count, const double *q, c
  *   in  tau[7]: joint torques/forces [N·m]
  *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
  *   out qdd[7]: joint accelerations; vector [rad/s²]
- *   1665 operations. */
+ *   1229 operations. */
 void welding7_parametric_forward_dynamics(const double q[7], const double qd[7], const double tau[7], const double p[30], double qdd[7]);
 void welding7_parametric_forward_dynamics_batch(size_t count, const double *q, const double *qd, const double *tau, const double *p, double *qdd);
 
