@@ -155,6 +155,8 @@ class Printer:
         if isinstance(expr, se.Pow):
             return self._pow(expr)
         name = type(expr).__name__.lower()
+        if name in ("sin", "cos") and self.lang == "c":
+            return f"armgen_{name}({self(expr.args[0])})", _ATOM  # inline, see templates/c/robot.c.jinja
         if name in ("sin", "cos", "tan", "atan2", "sqrt"):
             return f"{self.fn}{name}({', '.join(self(a) for a in expr.args)})", _ATOM
         if name == "sign":

@@ -4,6 +4,76 @@
 #include "scara4.h"
 
 #include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+/* sin and cos of joint angles, inline and branch-free (a mispredicted branch per
+ * angle in libm's sincos costs more than the polynomials). k = nearest integer
+ * to x / (pi/2); r = x - k pi/2 with a two-part Cody-Waite constant and fused
+ * multiply-adds (exact for |k| < 2^20); fdlibm's __kernel_sin / __kernel_cos minimax polynomials on
+ * |r| <= pi/4 (< 1 ulp); the quadrant selects and negates by bit operations.
+ * |x| >= 2^19 rad falls back to libm. Define ARMGEN_LIBM_TRIG to use libm throughout. */
+#ifndef ARMGEN_LIBM_TRIG
+static inline double armgen_reduce(double x, double *r)
+{
+    const double k = nearbyint(x * 6.36619772367581382433e-01);
+    /* fma keeps the two-part subtraction exact even under -ffast-math, which may
+     * otherwise reassociate (x - k a) - k b into x - k (a + b). */
+    *r = fma(-k, 6.07710050650619224932e-11, fma(-k, 1.57079632673412561417e+00, x));
+    return k;
+}
+
+static inline double armgen_kernel_sin(double r)
+{
+    const double z = r * r;
+    return r + r * z * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03
+           + z * (-1.98412698298579493134e-04 + z * (2.75573137070700676789e-06
+           + z * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)))));
+}
+
+static inline double armgen_kernel_cos(double r)
+{
+    const double z = r * r, hz = 0.5 * z, w = 1.0 - hz;
+    return w + (((1.0 - w) - hz) + z * z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03
+           + z * (2.48015872894767294178e-05 + z * (-2.75573143513906633035e-07
+           + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11))))));
+}
+
+/* a if bit is 1 else b, negated if neg is 1: exact, no branch. */
+static inline double armgen_pick(long bit, long neg, double a, double b)
+{
+    uint64_t ua, ub, mask = (uint64_t)0 - (uint64_t)(bit & 1);
+    memcpy(&ua, &a, sizeof ua);
+    memcpy(&ub, &b, sizeof ub);
+    const uint64_t u = ((ua & mask) | (ub & ~mask)) ^ ((uint64_t)(neg & 1) << 63);
+    double out;
+    memcpy(&out, &u, sizeof out);
+    return out;
+}
+
+static inline double armgen_sin(double x)
+{
+    if (!(fabs(x) < 524288.0)) {
+        return sin(x);
+    }
+    double r;
+    const long k = (long)armgen_reduce(x, &r);
+    return armgen_pick(k, k >> 1, armgen_kernel_cos(r), armgen_kernel_sin(r));
+}
+
+static inline double armgen_cos(double x)
+{
+    if (!(fabs(x) < 524288.0)) {
+        return cos(x);
+    }
+    double r;
+    const long k = (long)armgen_reduce(x, &r);
+    return armgen_pick(k, (k + 1) >> 1, armgen_kernel_sin(r), armgen_kernel_cos(r));
+}
+#else
+#define armgen_sin sin
+#define armgen_cos cos
+#endif
 
 void scara4_tool_pose(const double q[4], double base_T_tool[16])
 {
@@ -11,12 +81,12 @@ void scara4_tool_pose(const double q[4], double base_T_tool[16])
     const double q2 = q[1];
     const double q3 = q[2];
     const double q4 = q[3];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
     const double t0 = 0.49999999999999994*c1;
     const double t1 = 0.8660254037844387*s1;
     const double t2 = -t0 - t1;
@@ -61,10 +131,10 @@ void scara4_jacobian(const double q[4], double base_J_tool[24])
 {
     const double q1 = q[0];
     const double q2 = q[1];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
     const double t0 = 0.16249999999999998*c1 + 0.2814582562299426*s1;
     const double t1 = 0.8660254037844387*c1 - 0.49999999999999994*s1;
     const double t2 = 0.275*(0.17364817766693033*c2 + 0.984807753012208*s2);
@@ -117,12 +187,12 @@ void scara4_link_poses(const double q[4], double base_T_link[64])
     const double q2 = q[1];
     const double q3 = q[2];
     const double q4 = q[3];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
     const double t0 = 0.8660254037844387*c1 - 0.49999999999999994*s1;
     const double t1 = 0.49999999999999994*c1;
     const double t2 = 0.8660254037844387*s1;
@@ -222,10 +292,10 @@ void scara4_jacobian_derivative(const double q[4], const double qd[4], double ba
     const double q2 = q[1];
     const double qd1 = qd[0];
     const double qd2 = qd[1];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
     const double t0 = 0.2814582562299426*c1 - 0.16249999999999998*s1;
     const double t1 = 0.1 + t0;
     const double t2 = 0.49999999999999994*c1;
@@ -280,10 +350,10 @@ void scara4_mass_matrix(const double q[4], double D[16])
 {
     const double q2 = q[1];
     const double q4 = q[3];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
     const double t0 = 0.06963384175038292*s2;
     const double t1 = 0.39491314074908335*c2;
     const double t2 = 0.325*(0.17364817766693033*c2 + 0.984807753012208*s2);
@@ -340,10 +410,10 @@ void scara4_christoffel_symbols(const double q[4], double c[64])
 {
     const double q1 = q[0];
     const double q2 = q[1];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
     const double t0 = 0.2814582562299426*c1 - 0.16249999999999998*s1;
     const double t1 = 0.49999999999999994*c1;
     const double t2 = 0.8660254037844387*s1;
@@ -470,10 +540,10 @@ void scara4_coriolis_matrix(const double q[4], const double qd[4], double C[16])
     const double qd1 = qd[0];
     const double qd2 = qd[1];
     const double qd4 = qd[3];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
     const double t0 = 0.2814582562299426*c1 - 0.16249999999999998*s1;
     const double t1 = 0.49999999999999994*c1;
     const double t2 = 0.8660254037844387*s1;
@@ -557,10 +627,10 @@ void scara4_coriolis_vector(const double q[4], const double qd[4], double Cqd[4]
     const double q4 = q[3];
     const double qd1 = qd[0];
     const double qd2 = qd[1];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
     const double t0 = 0.17364817766693033*c2 + 0.984807753012208*s2;
     const double t1 = qd1*qd1;
     const double t2 = t0*t1;
@@ -592,10 +662,10 @@ void scara4_nonlinear_effects(const double q[4], const double qd[4], double h[4]
     const double q4 = q[3];
     const double qd1 = qd[0];
     const double qd2 = qd[1];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
     const double t0 = 0.17364817766693033*c2 + 0.984807753012208*s2;
     const double t1 = qd1*qd1;
     const double t2 = t0*t1;
@@ -631,10 +701,10 @@ void scara4_inverse_dynamics(const double q[4], const double qd[4], const double
     const double qdd2 = qdd[1];
     const double qdd3 = qdd[2];
     const double qdd4 = qdd[3];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
     const double t0 = qdd1 + qdd2;
     const double t1 = 0.984807753012208*c2 - 0.17364817766693033*s2;
     const double t2 = 0.325*t1;
@@ -675,10 +745,10 @@ void scara4_forward_dynamics(const double q[4], const double qd[4], const double
     const double tau2 = tau[1];
     const double tau3 = tau[2];
     const double tau4 = tau[3];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
     const double t0 = 0.06963384175038292*s2;
     const double t1 = 0.39491314074908335*c2;
     const double t2 = 0.17364817766693033*c2 + 0.984807753012208*s2;
@@ -758,10 +828,10 @@ void scara4_kinetic_energy(const double q[4], const double qd[4], double T[1])
     const double qd2 = qd[1];
     const double qd3 = qd[2];
     const double qd4 = qd[3];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
     const double t0 = 0.2814582562299426*c1 - 0.16249999999999998*s1;
     const double t1 = 0.1 + t0;
     const double t2 = 0.49999999999999994*c1;

@@ -4,6 +4,76 @@
 #include "welding7.h"
 
 #include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+/* sin and cos of joint angles, inline and branch-free (a mispredicted branch per
+ * angle in libm's sincos costs more than the polynomials). k = nearest integer
+ * to x / (pi/2); r = x - k pi/2 with a two-part Cody-Waite constant and fused
+ * multiply-adds (exact for |k| < 2^20); fdlibm's __kernel_sin / __kernel_cos minimax polynomials on
+ * |r| <= pi/4 (< 1 ulp); the quadrant selects and negates by bit operations.
+ * |x| >= 2^19 rad falls back to libm. Define ARMGEN_LIBM_TRIG to use libm throughout. */
+#ifndef ARMGEN_LIBM_TRIG
+static inline double armgen_reduce(double x, double *r)
+{
+    const double k = nearbyint(x * 6.36619772367581382433e-01);
+    /* fma keeps the two-part subtraction exact even under -ffast-math, which may
+     * otherwise reassociate (x - k a) - k b into x - k (a + b). */
+    *r = fma(-k, 6.07710050650619224932e-11, fma(-k, 1.57079632673412561417e+00, x));
+    return k;
+}
+
+static inline double armgen_kernel_sin(double r)
+{
+    const double z = r * r;
+    return r + r * z * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03
+           + z * (-1.98412698298579493134e-04 + z * (2.75573137070700676789e-06
+           + z * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)))));
+}
+
+static inline double armgen_kernel_cos(double r)
+{
+    const double z = r * r, hz = 0.5 * z, w = 1.0 - hz;
+    return w + (((1.0 - w) - hz) + z * z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03
+           + z * (2.48015872894767294178e-05 + z * (-2.75573143513906633035e-07
+           + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11))))));
+}
+
+/* a if bit is 1 else b, negated if neg is 1: exact, no branch. */
+static inline double armgen_pick(long bit, long neg, double a, double b)
+{
+    uint64_t ua, ub, mask = (uint64_t)0 - (uint64_t)(bit & 1);
+    memcpy(&ua, &a, sizeof ua);
+    memcpy(&ub, &b, sizeof ub);
+    const uint64_t u = ((ua & mask) | (ub & ~mask)) ^ ((uint64_t)(neg & 1) << 63);
+    double out;
+    memcpy(&out, &u, sizeof out);
+    return out;
+}
+
+static inline double armgen_sin(double x)
+{
+    if (!(fabs(x) < 524288.0)) {
+        return sin(x);
+    }
+    double r;
+    const long k = (long)armgen_reduce(x, &r);
+    return armgen_pick(k, k >> 1, armgen_kernel_cos(r), armgen_kernel_sin(r));
+}
+
+static inline double armgen_cos(double x)
+{
+    if (!(fabs(x) < 524288.0)) {
+        return cos(x);
+    }
+    double r;
+    const long k = (long)armgen_reduce(x, &r);
+    return armgen_pick(k, (k + 1) >> 1, armgen_kernel_sin(r), armgen_kernel_cos(r));
+}
+#else
+#define armgen_sin sin
+#define armgen_cos cos
+#endif
 
 void welding7_tool_pose(const double q[7], double base_T_tool[16])
 {
@@ -14,20 +84,20 @@ void welding7_tool_pose(const double q[7], double base_T_tool[16])
     const double q5 = q[4];
     const double q6 = q[5];
     const double q7 = q[6];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -c1*t0 - c1*t1;
@@ -100,18 +170,18 @@ void welding7_jacobian(const double q[7], double base_J_tool[42])
     const double q4 = q[3];
     const double q5 = q[4];
     const double q6 = q[5];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -s1*t0 - s1*t1;
@@ -232,20 +302,20 @@ void welding7_link_poses(const double q[7], double base_T_link[112])
     const double q5 = q[4];
     const double q6 = q[5];
     const double q7 = q[6];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = -s1;
     const double t1 = c1*c2;
     const double t2 = c1*s2;
@@ -432,18 +502,18 @@ void welding7_jacobian_derivative(const double q[7], const double qd[7], double 
     const double qd5 = qd[4];
     const double qd6 = qd[5];
     const double qd7 = qd[6];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -c1*t0 - c1*t1;
@@ -627,18 +697,18 @@ void welding7_null_space_vector(const double q[7], double n[7])
     const double q4 = q[3];
     const double q5 = q[4];
     const double q6 = q[5];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -s1*t0 - s1*t1;
@@ -873,18 +943,18 @@ void welding7_mass_matrix(const double q[7], double D[49])
     const double q5 = q[4];
     const double q6 = q[5];
     const double q7 = q[6];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = 0.4*c3;
     const double t1 = s2*s3;
     const double t2 = c2*c3;
@@ -1082,16 +1152,16 @@ void welding7_gravity_vector(const double q[7], double g[7])
     const double q4 = q[3];
     const double q5 = q[4];
     const double q6 = q[5];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
     const double t0 = c4*s3;
     const double t1 = c3*s4;
     const double t2 = s3*s4;
@@ -1136,20 +1206,20 @@ void welding7_christoffel_symbols(const double q[7], double c[343])
     const double q5 = q[4];
     const double q6 = q[5];
     const double q7 = q[6];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = c1*c1;
     const double t1 = c2*s2;
     const double t2 = 0.27*t1;
@@ -2480,20 +2550,20 @@ void welding7_coriolis_matrix(const double q[7], const double qd[7], double C[49
     const double qd5 = qd[4];
     const double qd6 = qd[5];
     const double qd7 = qd[6];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -c1*t0 - c1*t1;
@@ -3547,18 +3617,18 @@ void welding7_coriolis_vector(const double q[7], const double qd[7], double Cqd[
     const double qd5 = qd[4];
     const double qd6 = qd[5];
     const double qd7 = qd[6];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = qd1*s2;
     const double t1 = qd2*t0;
     const double t2 = -(0.8*t1);
@@ -3685,18 +3755,18 @@ void welding7_nonlinear_effects(const double q[7], const double qd[7], double h[
     const double qd5 = qd[4];
     const double qd6 = qd[5];
     const double qd7 = qd[6];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = qd1*s2;
     const double t1 = qd2*t0;
     const double t2 = -(0.8*t1);
@@ -3831,18 +3901,18 @@ void welding7_inverse_dynamics(const double q[7], const double qd[7], const doub
     const double qdd5 = qdd[4];
     const double qdd6 = qdd[5];
     const double qdd7 = qdd[6];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = qd1*s2;
     const double t1 = qd2*t0;
     const double t2 = t1 - c2*qdd1;
@@ -3981,18 +4051,18 @@ void welding7_forward_dynamics(const double q[7], const double qd[7], const doub
     const double tau5 = tau[4];
     const double tau6 = tau[5];
     const double tau7 = tau[6];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = 0.4*c3;
     const double t1 = 0.4*c2;
     const double t2 = s2*s3;
@@ -4351,20 +4421,20 @@ void welding7_kinetic_energy(const double q[7], const double qd[7], double T[1])
     const double qd5 = qd[4];
     const double qd6 = qd[5];
     const double qd7 = qd[6];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -s1*t0 - s1*t1;
@@ -4569,15 +4639,15 @@ void welding7_potential_energy(const double q[7], double P[1])
     const double q4 = q[3];
     const double q5 = q[4];
     const double q6 = q[5];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double c6 = cos(q6);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double c6 = armgen_cos(q6);
     const double t0 = s2*s3 - c2*c3;
     const double t1 = c2*s3;
     const double t2 = -c3*s2 - t1;

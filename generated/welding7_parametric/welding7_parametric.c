@@ -4,6 +4,76 @@
 #include "welding7_parametric.h"
 
 #include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+/* sin and cos of joint angles, inline and branch-free (a mispredicted branch per
+ * angle in libm's sincos costs more than the polynomials). k = nearest integer
+ * to x / (pi/2); r = x - k pi/2 with a two-part Cody-Waite constant and fused
+ * multiply-adds (exact for |k| < 2^20); fdlibm's __kernel_sin / __kernel_cos minimax polynomials on
+ * |r| <= pi/4 (< 1 ulp); the quadrant selects and negates by bit operations.
+ * |x| >= 2^19 rad falls back to libm. Define ARMGEN_LIBM_TRIG to use libm throughout. */
+#ifndef ARMGEN_LIBM_TRIG
+static inline double armgen_reduce(double x, double *r)
+{
+    const double k = nearbyint(x * 6.36619772367581382433e-01);
+    /* fma keeps the two-part subtraction exact even under -ffast-math, which may
+     * otherwise reassociate (x - k a) - k b into x - k (a + b). */
+    *r = fma(-k, 6.07710050650619224932e-11, fma(-k, 1.57079632673412561417e+00, x));
+    return k;
+}
+
+static inline double armgen_kernel_sin(double r)
+{
+    const double z = r * r;
+    return r + r * z * (-1.66666666666666324348e-01 + z * (8.33333333332248946124e-03
+           + z * (-1.98412698298579493134e-04 + z * (2.75573137070700676789e-06
+           + z * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)))));
+}
+
+static inline double armgen_kernel_cos(double r)
+{
+    const double z = r * r, hz = 0.5 * z, w = 1.0 - hz;
+    return w + (((1.0 - w) - hz) + z * z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03
+           + z * (2.48015872894767294178e-05 + z * (-2.75573143513906633035e-07
+           + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11))))));
+}
+
+/* a if bit is 1 else b, negated if neg is 1: exact, no branch. */
+static inline double armgen_pick(long bit, long neg, double a, double b)
+{
+    uint64_t ua, ub, mask = (uint64_t)0 - (uint64_t)(bit & 1);
+    memcpy(&ua, &a, sizeof ua);
+    memcpy(&ub, &b, sizeof ub);
+    const uint64_t u = ((ua & mask) | (ub & ~mask)) ^ ((uint64_t)(neg & 1) << 63);
+    double out;
+    memcpy(&out, &u, sizeof out);
+    return out;
+}
+
+static inline double armgen_sin(double x)
+{
+    if (!(fabs(x) < 524288.0)) {
+        return sin(x);
+    }
+    double r;
+    const long k = (long)armgen_reduce(x, &r);
+    return armgen_pick(k, k >> 1, armgen_kernel_cos(r), armgen_kernel_sin(r));
+}
+
+static inline double armgen_cos(double x)
+{
+    if (!(fabs(x) < 524288.0)) {
+        return cos(x);
+    }
+    double r;
+    const long k = (long)armgen_reduce(x, &r);
+    return armgen_pick(k, (k + 1) >> 1, armgen_kernel_sin(r), armgen_kernel_cos(r));
+}
+#else
+#define armgen_sin sin
+#define armgen_cos cos
+#endif
 
 void welding7_parametric_tool_pose(const double q[7], const double p[30], double base_T_tool[16])
 {
@@ -19,20 +89,20 @@ void welding7_parametric_tool_pose(const double q[7], const double p[30], double
     const double p_a3 = p[2];
     const double p_a4 = p[3];
     const double p_d7 = p[4];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -c1*t0 - c1*t1;
@@ -110,18 +180,18 @@ void welding7_parametric_jacobian(const double q[7], const double p[30], double 
     const double p_a3 = p[2];
     const double p_a4 = p[3];
     const double p_d7 = p[4];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -s1*t0 - s1*t1;
@@ -247,20 +317,20 @@ void welding7_parametric_link_poses(const double q[7], const double p[30], doubl
     const double p_a3 = p[2];
     const double p_a4 = p[3];
     const double p_d7 = p[4];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = -s1;
     const double t1 = c1*c2;
     const double t2 = c1*s2;
@@ -453,18 +523,18 @@ void welding7_parametric_jacobian_derivative(const double q[7], const double qd[
     const double p_a3 = p[2];
     const double p_a4 = p[3];
     const double p_d7 = p[4];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -c1*t0 - c1*t1;
@@ -655,18 +725,18 @@ void welding7_parametric_null_space_vector(const double q[7], const double p[30]
     const double p_a3 = p[2];
     const double p_a4 = p[3];
     const double p_d7 = p[4];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -s1*t0 - s1*t1;
@@ -926,18 +996,18 @@ void welding7_parametric_mass_matrix(const double q[7], const double p[30], doub
     const double p_link7_Ixx = p[27];
     const double p_link7_Iyy = p[28];
     const double p_link7_Izz = p[29];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = -c2*s3 - c3*s2;
     const double t1 = s2*s3 - c2*c3;
     const double t2 = c4*t0 + s4*t1;
@@ -1132,16 +1202,16 @@ void welding7_parametric_gravity_vector(const double q[7], const double p[30], d
     const double p_link4_com_x = p[21];
     const double p_link7_mass = p[25];
     const double p_link7_com_z = p[26];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
     const double t0 = c4*s3;
     const double t1 = c3*s4;
     const double t2 = -t0 - t1;
@@ -1233,20 +1303,20 @@ void welding7_parametric_christoffel_symbols(const double q[7], const double p[3
     const double p_link7_Ixx = p[27];
     const double p_link7_Iyy = p[28];
     const double p_link7_Izz = p[29];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = c2*s2;
     const double t1 = s1*t0;
     const double t2 = p_link2_Iyy*t1 - p_link2_Ixx*t1;
@@ -2594,20 +2664,20 @@ void welding7_parametric_coriolis_matrix(const double q[7], const double qd[7], 
     const double p_link7_Ixx = p[27];
     const double p_link7_Iyy = p[28];
     const double p_link7_Izz = p[29];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = c2*p_a2;
     const double t1 = c1*t0;
     const double t2 = s2*s3;
@@ -3690,18 +3760,18 @@ void welding7_parametric_coriolis_vector(const double q[7], const double qd[7], 
     const double p_link7_Ixx = p[27];
     const double p_link7_Iyy = p[28];
     const double p_link7_Izz = p[29];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = qd1*s2;
     const double t1 = qd2*t0;
     const double t2 = qd2 + qd3;
@@ -3859,18 +3929,18 @@ void welding7_parametric_nonlinear_effects(const double q[7], const double qd[7]
     const double p_link7_Ixx = p[27];
     const double p_link7_Iyy = p[28];
     const double p_link7_Izz = p[29];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = qd1*s2;
     const double t1 = qd2*t0;
     const double t2 = 2.0*t1;
@@ -4035,18 +4105,18 @@ void welding7_parametric_inverse_dynamics(const double q[7], const double qd[7],
     const double p_link7_Ixx = p[27];
     const double p_link7_Iyy = p[28];
     const double p_link7_Izz = p[29];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = qd1*s2;
     const double t1 = qd2*t0;
     const double t2 = t1 - c2*qdd1;
@@ -4216,18 +4286,18 @@ void welding7_parametric_forward_dynamics(const double q[7], const double qd[7],
     const double p_link7_Ixx = p[27];
     const double p_link7_Iyy = p[28];
     const double p_link7_Izz = p[29];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -t0 - t1;
@@ -4608,20 +4678,20 @@ void welding7_parametric_kinetic_energy(const double q[7], const double qd[7], c
     const double p_link7_Ixx = p[27];
     const double p_link7_Iyy = p[28];
     const double p_link7_Izz = p[29];
-    const double s1 = sin(q1);
-    const double c1 = cos(q1);
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double s6 = sin(q6);
-    const double c6 = cos(q6);
-    const double s7 = sin(q7);
-    const double c7 = cos(q7);
+    const double s1 = armgen_sin(q1);
+    const double c1 = armgen_cos(q1);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double s6 = armgen_sin(q6);
+    const double c6 = armgen_cos(q6);
+    const double s7 = armgen_sin(q7);
+    const double c7 = armgen_cos(q7);
     const double t0 = c1*c2;
     const double t1 = p_a2*t0;
     const double t2 = s2*s3;
@@ -4844,15 +4914,15 @@ void welding7_parametric_potential_energy(const double q[7], const double p[30],
     const double p_link4_com_x = p[21];
     const double p_link7_mass = p[25];
     const double p_link7_com_z = p[26];
-    const double s2 = sin(q2);
-    const double c2 = cos(q2);
-    const double s3 = sin(q3);
-    const double c3 = cos(q3);
-    const double s4 = sin(q4);
-    const double c4 = cos(q4);
-    const double s5 = sin(q5);
-    const double c5 = cos(q5);
-    const double c6 = cos(q6);
+    const double s2 = armgen_sin(q2);
+    const double c2 = armgen_cos(q2);
+    const double s3 = armgen_sin(q3);
+    const double c3 = armgen_cos(q3);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
+    const double s5 = armgen_sin(q5);
+    const double c5 = armgen_cos(q5);
+    const double c6 = armgen_cos(q6);
     const double t0 = s2*s3 - c2*c3;
     const double t1 = s4*t0;
     const double t2 = c2*s3;
