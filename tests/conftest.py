@@ -84,21 +84,31 @@ class Derived:
     def _folder(self, model: RobotModel, kinematics_only: bool) -> Path:
         return self.root / f"{model.name}-{model.sha256()[:12]}{'-kin' if kinematics_only else ''}"
 
+    def _key(self, model: RobotModel, kinematics_only: bool) -> tuple[str, bool]:
+        """A kinematics-only request is served by a full build when one exists."""
+        digest = model.sha256()
+        return (digest, False) if (digest, False) in self.loaded else (digest, kinematics_only)
+
     def __call__(self, model: RobotModel, *, kinematics_only: bool = False) -> dict[str, Robot]:
-        key = (model.sha256(), kinematics_only)
+        key = self._key(model, kinematics_only)
         if key not in self.loaded:
             out = self._folder(model, kinematics_only)
             write_tree(derive_files(model, kinematics_only=kinematics_only), out)
             self.loaded[key] = {backend: load(out, backend=backend) for backend in BACKENDS}
         return self.loaded[key]
 
+    def missing(self, models: list[RobotModel], *, kinematics_only: bool = False) -> list[RobotModel]:
+        return [m for m in models if self._key(m, kinematics_only) not in self.loaded]
+
     def prebuild(self, models: list[RobotModel], *, kinematics_only: bool = False) -> None:
         """Derive and compile ``models`` in worker processes, one per core (derivation is CPU-bound
-        Python), the biggest first; later calls find them in the compile cache."""
-        todo = {m.sha256(): m for m in models if (m.sha256(), kinematics_only) not in self.loaded}
+        Python), the biggest first; later calls find them built."""
+        todo = {m.sha256(): m for m in self.missing(models, kinematics_only=kinematics_only)}
+        if not todo:
+            return
         ordered = sorted(todo.values(), key=lambda m: -m.dof)
         context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(len(ordered), os.cpu_count() or 2) or 1, mp_context=context) as pool:
+        with ProcessPoolExecutor(max_workers=min(len(ordered), os.cpu_count() or 2), mp_context=context) as pool:
             jobs = [(m, pool.submit(derive_and_build, m, self._folder(m, kinematics_only), kinematics_only))
                     for m in ordered]
             for model, job in jobs:
@@ -112,32 +122,48 @@ def derived(tmp_path_factory: pytest.TempPathFactory) -> Derived:
     """``derived(model, kinematics_only=False)``: derive ``model`` (``derive_model`` + ``write_tree``) into
     a temporary generated folder and load it in both backends -> ``{"c": Robot, "casadi": Robot}``.
 
-    Cached by the model's hash (and ``kinematics_only``), so each model is
-    derived and compiled once per session; ``derived.prebuild(models)`` does a
-    list of them with parallel compiles. The folder is ``robots[backend].path``.
+    Cached by the model's hash, so each model is derived and compiled once per
+    session; a ``kinematics_only`` request (``derive_model(dynamics=False)``)
+    reuses a full build when there is one. ``derived.prebuild(models)`` builds
+    a list of them in parallel processes. The folder is ``robots[backend].path``.
     """
     return Derived(tmp_path_factory.mktemp("generated"))
 
 
-@pytest.fixture(scope="session")
-def random_robot(derived: Derived) -> Callable[[tuple[int, str, int]], tuple[RobotModel, dict[str, Robot]]]:
-    """``random_robot((n, convention, seed))`` -> (model, robots by backend), fully derived.
-
-    The first call derives every robot of ``RANDOM_CASES`` (compiling them in parallel).
-    """
+def random_case_model(case: tuple[int, str, int]) -> RobotModel:
+    """The seeded ``random_model`` of one ``RANDOM_CASES`` entry ``(n, convention, seed)``."""
     from tests.references import random_model
 
-    def model_of(case: tuple[int, str, int]) -> RobotModel:
-        n, conv, seed = case
-        return random_model(np.random.default_rng(seed), n, conv)
+    n, conv, seed = case
+    return random_model(np.random.default_rng(seed), n, conv)
 
+
+def _random_getter(derived: Derived, kinematics_only: bool) -> Callable[[tuple[int, str, int]], tuple[
+        RobotModel, dict[str, Robot]]]:
     def get(case: tuple[int, str, int]) -> tuple[RobotModel, dict[str, Robot]]:
-        if not derived.loaded:
-            derived.prebuild([model_of(c) for c in RANDOM_CASES])
-        model = model_of(case)
-        return model, derived(model)
+        models = [random_case_model(c) for c in RANDOM_CASES]
+        if derived.missing(models, kinematics_only=kinematics_only):
+            derived.prebuild(models, kinematics_only=kinematics_only)
+        model = random_case_model(case)
+        return model, derived(model, kinematics_only=kinematics_only)
 
     return get
+
+
+@pytest.fixture(scope="session")
+def random_robot(derived: Derived) -> Callable[[tuple[int, str, int]], tuple[RobotModel, dict[str, Robot]]]:
+    """``random_robot((n, convention, seed))`` -> (model, robots by backend), fully derived (dynamics too).
+
+    The first call derives every robot of ``RANDOM_CASES``, in parallel processes.
+    """
+    return _random_getter(derived, kinematics_only=False)
+
+
+@pytest.fixture(scope="session")
+def random_kinematics_robot(derived: Derived) -> Callable[[tuple[int, str, int]], tuple[
+        RobotModel, dict[str, Robot]]]:
+    """Like ``random_robot``, with kinematics-only builds (or the full ones when already built)."""
+    return _random_getter(derived, kinematics_only=True)
 
 
 ROBOT_CASES = ["welding7", "scara4", *RANDOM_CASES]
@@ -155,3 +181,13 @@ def robot_case(request: pytest.FixtureRequest) -> tuple[RobotModel, dict[str, Ro
     if isinstance(case, str):
         return request.getfixturevalue(f"{case}_model"), request.getfixturevalue(case)
     return request.getfixturevalue("random_robot")(case)
+
+
+@pytest.fixture(scope="session", params=ROBOT_CASES, ids=[_case_id(c) for c in ROBOT_CASES])
+def kin_case(request: pytest.FixtureRequest) -> tuple[RobotModel, dict[str, Robot]]:
+    """The robots of ``robot_case`` for the kinematics tests: the random ones built kinematics-only
+    (``derive_model(dynamics=False)``) unless a full build exists already in this session."""
+    case = request.param
+    if isinstance(case, str):
+        return request.getfixturevalue(f"{case}_model"), request.getfixturevalue(case)
+    return request.getfixturevalue("random_kinematics_robot")(case)

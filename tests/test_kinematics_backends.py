@@ -20,8 +20,8 @@ def reference(model, q: np.ndarray) -> dict[str, np.ndarray]:
     return {"tool_pose": tool, "jacobian": dh_jacobian(model, q), "link_poses": np.stack(links)}
 
 
-def test_c_casadi_and_numpy_reference_agree(robot_case):
-    model, robots = robot_case
+def test_c_casadi_and_numpy_reference_agree(kin_case):
+    model, robots = kin_case
     rng = np.random.default_rng(11)
     for _ in range(10):
         q = random_q(rng, model)
@@ -35,8 +35,8 @@ def test_c_casadi_and_numpy_reference_agree(robot_case):
                          f"{model.name} C vs CasADi {name}")
 
 
-def test_batches_agree_with_reference(robot_case):
-    model, robots = robot_case
+def test_batches_agree_with_reference(kin_case):
+    model, robots = kin_case
     qs = random_q(np.random.default_rng(12), model, count=25)
     refs = [reference(model, q) for q in qs]
     for backend in BACKENDS:
@@ -47,8 +47,8 @@ def test_batches_agree_with_reference(robot_case):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("count", [1, 7, 600])  # 600 >= 512: the C glue releases the GIL for such batches
-def test_batch_equals_stacked_single_calls_bit_for_bit(robot_case, backend, count):
-    model, robots = robot_case
+def test_batch_equals_stacked_single_calls_bit_for_bit(kin_case, backend, count):
+    model, robots = kin_case
     qs = random_q(np.random.default_rng(13 + count), model, count=count)
     for name in KIN_FUNCTIONS:
         func = getattr(robots[backend], name)
@@ -60,8 +60,8 @@ def test_batch_equals_stacked_single_calls_bit_for_bit(robot_case, backend, coun
             f"{np.max(np.abs(batch - single)):.3g}")
 
 
-def test_output_shapes_and_dtypes(robot_case):
-    model, robots = robot_case
+def test_output_shapes_and_dtypes(kin_case):
+    model, robots = kin_case
     n = model.dof
     q = np.zeros(n)
     expected = {"tool_pose": (4, 4), "jacobian": (6, n), "link_poses": (n, 4, 4)}
@@ -74,9 +74,9 @@ def test_output_shapes_and_dtypes(robot_case):
             assert single.flags.c_contiguous and batch.flags.c_contiguous
 
 
-def test_tool_pose_is_a_rigid_transform_and_last_link_times_tool(robot_case):
+def test_tool_pose_is_a_rigid_transform_and_last_link_times_tool(kin_case):
     """Properties of the outputs themselves, whatever the reference says."""
-    model, robots = robot_case
+    model, robots = kin_case
     rng = np.random.default_rng(14)
     tool = pose_matrix(model.tool)
     for backend in BACKENDS:

@@ -11,8 +11,8 @@ FD_TOL = 1e-7
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_jacobian_equals_finite_differences_of_tool_pose(robot_case, backend):
-    model, robots = robot_case
+def test_jacobian_equals_finite_differences_of_tool_pose(kin_case, backend):
+    model, robots = kin_case
     robot = robots[backend]
     rng = np.random.default_rng(21)
     for q in random_q(rng, model, count=6):

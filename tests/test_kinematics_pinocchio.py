@@ -13,8 +13,8 @@ TOL = 1e-12
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_tool_and_link_poses_and_jacobian_equal_pinocchio(robot_case, backend):
-    model, robots = robot_case
+def test_tool_and_link_poses_and_jacobian_equal_pinocchio(kin_case, backend):
+    model, robots = kin_case
     robot = robots[backend]
     pm, tool_id = pinocchio_model(model)
     data = pm.createData()
@@ -31,9 +31,9 @@ def test_tool_and_link_poses_and_jacobian_equal_pinocchio(robot_case, backend):
         assert_close(robot.jacobian(q), jac, TOL, f"{where}: Jacobian (LOCAL_WORLD_ALIGNED)")
 
 
-def test_pinocchio_batch(robot_case):
+def test_pinocchio_batch(kin_case):
     """A batch call against Pinocchio configuration by configuration."""
-    model, robots = robot_case
+    model, robots = kin_case
     pm, tool_id = pinocchio_model(model)
     data = pm.createData()
     qs = random_q(np.random.default_rng(32), model, count=16)

@@ -1,0 +1,396 @@
+"""The runtime: no SymPy, input checking with one set of messages in both backends, conversions, the compile
+cache (no compiler, compiler failure, concurrent builders, damaged entries) and refusal of edited sources."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import textwrap
+import time
+from pathlib import Path
+
+import armgen.runtime as rt
+import numpy as np
+import pytest
+from armgen.runtime import CompileError
+
+from tests.helpers import BACKENDS, GENERATED, KIN_FUNCTIONS, PYTHON, random_q
+
+WHAT = "q1..q7 of welding7 [rad]"
+
+
+def run_python(code: str, env: dict[str, str] | None = None, timeout: float = 120) -> dict:
+    """Run ``code`` in a fresh interpreter; it prints one JSON object on its last line."""
+    proc = subprocess.run([PYTHON, "-c", textwrap.dedent(code)], capture_output=True, text=True, timeout=timeout,
+                          env=dict(os.environ, **(env or {})), check=False)
+    assert proc.returncode == 0, f"subprocess failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+# ---------------------------------------------------------------------------
+# Imports
+
+
+def test_runtime_never_imports_sympy_jinja2_or_derive():
+    result = run_python("""
+        import json, sys
+        import numpy as np
+        import armgen.runtime
+        for backend in (None, "c", "casadi"):
+            robot = armgen.runtime.load("welding7", backend=backend)
+            robot.tool_pose(np.zeros(7)); robot.jacobian(np.zeros((3, 7))); robot.link_poses([0.0] * 7)
+        heavy = sorted(m for m in sys.modules
+                       if m.split(".")[0] in ("sympy", "symengine", "jinja2") or m.startswith("armgen.derive"))
+        print(json.dumps({"heavy": heavy, "backend": armgen.runtime.load("welding7").backend}))
+    """)
+    assert result == {"heavy": [], "backend": "c"}
+
+
+# ---------------------------------------------------------------------------
+# Input checking: the same exception type and message from both backends
+
+def case(name, value, error, message, marks=()):
+    return pytest.param(value, error, message, id=name, marks=marks)
+
+
+BAD_INPUTS = [
+    case("short", np.zeros(6), ValueError, f"tool_pose: q has shape (6,), expected (7,) or (N, 7) - {WHAT}"),
+    case("empty", np.zeros(0), ValueError, "tool_pose: q has shape (0,), expected (7,) or (N, 7)"),
+    case("batch-wrong-width", np.zeros((3, 6)), ValueError, "tool_pose: q has shape (3, 6), expected (7,) or (N, 7)"),
+    case("3d", np.zeros((2, 3, 7)), ValueError, "tool_pose: q has shape (2, 3, 7), expected (7,) or (N, 7)"),
+    case("complex", np.zeros(7, complex), TypeError,
+         f"tool_pose: q has dtype complex128, expected real numbers (float64) - {WHAT}"),
+    case("strings", np.array(["0"] * 7), TypeError, "tool_pose: q has dtype <U1, expected real numbers (float64)"),
+    case("string-list", ["a"] * 7, TypeError, "tool_pose: q has dtype <U1, expected real numbers (float64)"),
+    case("object", np.array([0.0] * 7, dtype=object), TypeError,
+         "tool_pose: q has dtype object, expected real numbers"),
+    case("none", None, TypeError, "tool_pose: q has dtype object, expected real numbers"),
+    case("bool", np.ones(7, bool), TypeError, "tool_pose: q has dtype bool, expected real numbers"),
+    case("huge-int", [2**70] * 7, TypeError, "tool_pose: q has dtype object, expected real numbers"),
+    case("nan", np.r_[0.0, 0.0, 0.0, np.nan, 0.0, 0.0, 0.0], ValueError,
+         f"tool_pose: q[3] is nan, expected finite values - {WHAT}"),
+    case("inf", np.r_[np.inf, np.zeros(6)], ValueError, "tool_pose: q[0] is inf, expected finite values"),
+    case("batch-minus-inf", np.where(np.arange(21).reshape(3, 7) == 16, -np.inf, 0.0), ValueError,
+         f"tool_pose: q[2, 2] is -inf, expected finite values - {WHAT}"),
+    case("batch-nan-first-row", np.where(np.arange(14).reshape(2, 7) == 6, np.nan, 1.0), ValueError,
+         "tool_pose: q[0, 6] is nan, expected finite values"),
+    case("zero-dim", np.float64(0.5), ValueError, "tool_pose: q has shape (), expected (7,) or (N, 7)",
+         marks=pytest.mark.xfail(strict=True, reason="bug: runtime/robot.py check_input reports shape (1,) "
+                                 "for a 0-d input (np.ascontiguousarray makes it 1-d before the check)")),
+]
+
+
+@pytest.mark.parametrize(("value", "error", "message"), BAD_INPUTS)
+def test_bad_input_gives_the_same_clear_error_in_both_backends(welding7, value, error, message):
+    messages = {}
+    for backend in BACKENDS:
+        with pytest.raises(error) as info:
+            welding7[backend].tool_pose(value)
+        messages[backend] = str(info.value)
+        assert message in messages[backend], backend
+    assert messages["c"] == messages["casadi"]
+
+
+@pytest.mark.parametrize("function", KIN_FUNCTIONS)
+def test_every_function_checks_its_input(welding7, function):
+    for backend in BACKENDS:
+        func = getattr(welding7[backend], function)
+        with pytest.raises(ValueError, match=rf"^{function}: q\[1, 4\] is nan, expected finite values - "):
+            func(np.where(np.arange(14).reshape(2, 7) == 11, np.nan, 0.0))
+        with pytest.raises(ValueError, match=rf"^{function}: q has shape \(8,\)"):
+            func(np.zeros(8))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_wrong_argument_counts(welding7, backend):
+    robot = welding7[backend]
+    with pytest.raises(TypeError, match=r"^tool_pose\(\) takes 1 argument\(s\) \(q\), got 0$"):
+        robot.tool_pose()
+    with pytest.raises(TypeError, match=r"^jacobian\(\) takes 1 argument\(s\) \(q\), got 2$"):
+        robot.jacobian(np.zeros(7), np.zeros(7))
+    with pytest.raises(TypeError):
+        robot.link_poses(q=np.zeros(7))
+
+
+@pytest.mark.xfail(strict=True, reason="bug: keyword arguments give different messages: C glue (METH_FASTCALL) "
+                   "'_armgen_welding7.tool_pose() takes no keyword arguments', CasADi backend "
+                   "'_CasadiCall.__call__() got an unexpected keyword argument'")
+def test_keyword_arguments_give_the_same_message(welding7):
+    messages = []
+    for backend in BACKENDS:
+        with pytest.raises(TypeError) as info:
+            welding7[backend].tool_pose(q=np.zeros(7))
+        messages.append(str(info.value))
+    assert messages[0] == messages[1]
+
+
+def _two_input_function(robot):
+    names = [name for name, f in robot.functions.items() if len(f.inputs) >= 2]
+    if not names:
+        pytest.skip("no generated function with two inputs")
+    return names[0]
+
+
+@pytest.mark.xfail(strict=True, reason="bug: batch-size mismatch messages differ: runtime/robot.py _CasadiCall "
+                   "omits the ' (batch)' markers that python_module.c.jinja same_batch() prints")
+def test_mismatched_batch_sizes_give_the_same_message(welding7):
+    name = _two_input_function(welding7["c"])
+    messages = []
+    for backend in BACKENDS:
+        with pytest.raises(ValueError) as info:
+            getattr(welding7[backend], name)(np.zeros((3, 7)), np.zeros((2, 7)))
+        messages.append(str(info.value))
+    assert messages[0] == messages[1]
+
+
+def test_mismatched_batch_sizes_are_refused(welding7):
+    name = _two_input_function(welding7["c"])
+    for backend in BACKENDS:
+        func = getattr(welding7[backend], name)
+        for first, second in ((np.zeros((3, 7)), np.zeros((2, 7))), (np.zeros((3, 7)), np.zeros(7)),
+                              (np.zeros(7), np.zeros((1, 7)))):
+            with pytest.raises(ValueError, match=rf"^{name}: \w+ has \d configuration\(s\).*but the first argument"):
+                func(first, second)
+
+
+@pytest.mark.xfail(strict=True, reason="bug: python_module.c.jinja input_array converts with PyArray_FROM_OTF "
+                   "without NPY_ARRAY_FORCECAST: float128 input raises numpy's 'Cannot cast ... safe' in C while "
+                   "the CasADi backend converts it")
+def test_long_double_input_is_treated_alike(welding7):
+    q = np.linspace(-1, 1, 7).astype(np.longdouble)
+    results = {}
+    for backend in BACKENDS:
+        try:
+            results[backend] = ("ok", welding7[backend].tool_pose(q).tolist())
+        except TypeError as exc:
+            results[backend] = ("error", str(exc))
+    assert results["c"][0] == results["casadi"][0], results
+
+
+# ---------------------------------------------------------------------------
+# Conversions
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_lists_ints_and_other_dtypes_are_converted(welding7, backend):
+    robot = welding7[backend]
+    q = np.array([1, -2, 0, 3, 1, -1, 2])
+    expected = robot.tool_pose(q.astype(np.float64))
+    for value in (q.tolist(), q, q.astype(np.int8), q.astype(np.uint8) % 3, tuple(q.tolist())):
+        as_float = np.asarray(value, dtype=np.float64)
+        assert np.array_equal(robot.tool_pose(value), robot.tool_pose(as_float))
+    assert np.array_equal(robot.tool_pose(q.tolist()), expected)
+    batch = [[0] * 7, q.tolist()]
+    assert np.array_equal(robot.jacobian(batch), robot.jacobian(np.array(batch, dtype=float)))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_non_contiguous_float32_and_byte_swapped_inputs(welding7, backend):
+    robot = welding7[backend]
+    rng = np.random.default_rng(71)
+    qs = random_q(rng, robot, count=6)
+    expected = robot.jacobian(qs)
+    wide = np.zeros((6, 14))
+    wide[:, ::2] = qs
+    assert not wide[:, ::2].flags.c_contiguous
+    assert np.array_equal(robot.jacobian(wide[:, ::2]), expected)
+    fortran = np.asfortranarray(qs)
+    assert np.array_equal(robot.jacobian(fortran), expected)
+    assert np.array_equal(robot.jacobian(qs[::-1])[::-1], expected)
+    assert np.array_equal(robot.jacobian(qs.astype(">f8")), expected)
+    assert np.array_equal(robot.tool_pose(wide[2, ::2]), robot.tool_pose(qs[2]))
+    q32 = qs.astype(np.float32)
+    assert np.array_equal(robot.link_poses(q32), robot.link_poses(q32.astype(np.float64)))
+    assert np.array_equal(robot.tool_pose(q32[0]), robot.tool_pose(np.float64(q32[0])))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_inputs_are_not_modified_and_outputs_are_fresh(welding7, backend):
+    robot = welding7[backend]
+    q = random_q(np.random.default_rng(72), robot)
+    keep = q.copy()
+    first = robot.tool_pose(q)
+    first[:] = 0.0
+    second = robot.tool_pose(q)
+    assert np.array_equal(q, keep)
+    assert not np.array_equal(second, first)
+    assert not np.shares_memory(robot.tool_pose(q), robot.tool_pose(q))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_empty_batches(welding7, scara4, backend):
+    for robot in (welding7[backend], scara4[backend]):
+        n = robot.dof
+        shapes = {"tool_pose": (0, 4, 4), "jacobian": (0, 6, n), "link_poses": (0, n, 4, 4)}
+        for name, shape in shapes.items():
+            out = getattr(robot, name)(np.zeros((0, n)))
+            assert out.shape == shape and out.dtype == np.float64
+
+
+def test_load_errors():
+    with pytest.raises(FileNotFoundError, match=r"no_such_robot: no generated robot of that name.*shipped: "):
+        rt.load("no_such_robot")
+    with pytest.raises(ValueError, match=r"backend must be one of 'c', 'casadi' or None, got 'fortran'"):
+        rt.load("welding7", backend="fortran")
+
+
+def test_robot_metadata(welding7, scara4_model, scara4):
+    for robot in (*welding7.values(), *scara4.values()):
+        assert set(KIN_FUNCTIONS) <= set(robot.functions)
+    assert welding7["c"].dof == 7 and welding7["c"].joint_names == [f"q{i}" for i in range(1, 8)]
+    robot = scara4["casadi"]
+    assert robot.joint_names == [j.name for j in scara4_model.joints]
+    assert np.array_equal(robot.lower, [j.limits.position[0] for j in scara4_model.joints])
+    assert np.array_equal(robot.upper, [j.limits.position[1] for j in scara4_model.joints])
+
+
+# ---------------------------------------------------------------------------
+# Compiler and cache
+
+
+def test_no_compiler_falls_back_to_casadi_with_one_warning(tmp_path):
+    result = run_python("""
+        import json, warnings
+        import numpy as np
+        import armgen.runtime as rt
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            first = rt.load("welding7")
+            second = rt.load("scara4")
+        pose = first.tool_pose(np.zeros(7))[:3, 3].tolist()
+        try:
+            rt.load("welding7", backend="c")
+            error = None
+        except rt.CompileError as exc:
+            error = str(exc)
+        print(json.dumps({"backends": [first.backend, second.backend], "pose": pose, "error": error,
+                          "warnings": [(w.category.__name__, str(w.message)) for w in caught]}))
+    """, env={"CC": "/nonexistent/cc", "ARMGEN_CACHE_DIR": str(tmp_path / "cache")})
+    assert result["backends"] == ["casadi", "casadi"]
+    assert result["pose"] == pytest.approx([1.4, 0.0, 0.8], abs=1e-15)
+    assert len(result["warnings"]) == 1
+    category, message = result["warnings"][0]
+    assert category == "RuntimeWarning" and "no C compiler" in message and "CasADi" in message
+    assert result["error"] is not None and "no C compiler found" in result["error"]
+    assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").iterdir())
+
+
+def test_compiler_failure_raises_compile_error_with_its_output(tmp_path, monkeypatch):
+    fake = tmp_path / "fake-cc"
+    fake.write_text("#!/bin/sh\necho 'fake-cc: deliberate failure on' \"$@\"\necho 'fake-cc: to stderr' >&2\n"
+                    "exit 1\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("CC", str(fake))
+    monkeypatch.setenv("ARMGEN_CACHE_DIR", str(tmp_path / "cache"))
+    with pytest.raises(CompileError) as info:
+        rt.load("welding7", backend="c")
+    message = str(info.value)
+    assert "fake-cc: deliberate failure on" in message and "welding7.c" in message
+    assert "fake-cc: to stderr" in message
+    assert "exit 1" in message
+    entries = [p for p in (tmp_path / "cache").iterdir() if not p.name.endswith(".lock")]
+    assert entries == [], f"a failed build left {entries}"
+
+
+CONCURRENT = """
+    import json, os, sys, time
+    import numpy as np
+    go = sys.argv[1]
+    while not os.path.exists(go):
+        time.sleep(0.005)
+    import armgen.runtime as rt
+    robot = rt.load("scara4", backend="c")
+    print(json.dumps({"pose": robot.tool_pose(np.zeros(4)).tolist(), "path": str(robot.path)}))
+"""
+
+
+def test_concurrent_cold_cache_builds_one_entry(tmp_path, scara4):
+    cache = tmp_path / "cache"
+    go = tmp_path / "go"
+    env = dict(os.environ, ARMGEN_CACHE_DIR=str(cache))
+    procs = [subprocess.Popen([PYTHON, "-c", textwrap.dedent(CONCURRENT), str(go)], env=env, text=True,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE) for _ in range(3)]
+    time.sleep(0.3)
+    go.touch()
+    outputs = [p.communicate(timeout=120) for p in procs]
+    for proc, (_, err) in zip(procs, outputs, strict=True):
+        assert proc.returncode == 0, err
+    expected = scara4["casadi"].tool_pose(np.zeros(4))
+    for out, _ in outputs:
+        assert np.allclose(json.loads(out.strip().splitlines()[-1])["pose"], expected, rtol=0, atol=1e-12)
+    names = sorted(p.name for p in cache.iterdir())
+    entries = [n for n in names if not n.startswith(".")]
+    assert len(entries) == 1 and entries[0].startswith("scara4-"), names
+    leftovers = [n for n in names if n.startswith(".") and not n.endswith(".lock")]
+    assert leftovers == [], f"temporary build folders left behind: {leftovers}"
+
+
+LOAD_AND_CHECK = """
+    import json
+    import numpy as np
+    import armgen.runtime as rt
+    robot = rt.load("scara4", backend="c")
+    print(json.dumps({"pose": robot.tool_pose(np.array([0.3, -0.2, 0.1, 0.5])).tolist()}))
+"""
+
+
+@pytest.mark.parametrize("damage", ["truncate", "garbage", "remove-stamp"])
+def test_damaged_cache_entry_is_detected_and_rebuilt(tmp_path, scara4, damage):
+    cache = tmp_path / "cache"
+    env = {"ARMGEN_CACHE_DIR": str(cache)}
+    expected = scara4["casadi"].tool_pose(np.array([0.3, -0.2, 0.1, 0.5]))
+    first = run_python(LOAD_AND_CHECK, env=env)
+    (entry,) = [p for p in cache.iterdir() if p.is_dir() and not p.name.startswith(".")]
+    (library,) = [p for p in entry.iterdir() if p.suffix == ".so"]
+    size = library.stat().st_size
+    if damage == "truncate":
+        with open(library, "r+b") as handle:
+            handle.truncate(size // 3)
+    elif damage == "garbage":
+        library.write_bytes(b"\0" * size)
+    else:
+        (entry / "armgen-build.json").unlink()
+    second = run_python(LOAD_AND_CHECK, env=env)
+    for result in (first, second):
+        assert np.allclose(result["pose"], expected, rtol=0, atol=1e-12)
+    (rebuilt,) = [p for p in entry.iterdir() if p.suffix == ".so"]
+    assert rebuilt.stat().st_size == size
+    stamp = json.loads((entry / "armgen-build.json").read_text())
+    assert stamp["sha256"] == hashlib.sha256(rebuilt.read_bytes()).hexdigest()
+
+
+def edited_copy(tmp_path: Path, filename: str) -> Path:
+    copy = tmp_path / "welding7"
+    shutil.copytree(GENERATED / "welding7", copy)
+    source = copy / filename
+    data = bytearray(source.read_bytes())
+    position = data.index(b"0.4")  # a link length in the generated code
+    data[position + 2] = ord("5")  # 0.4 -> 0.5: one byte
+    source.write_bytes(bytes(data))
+    return copy
+
+
+def test_edited_generated_c_is_refused_on_a_cold_cache(tmp_path, monkeypatch):
+    copy = edited_copy(tmp_path, "welding7.c")
+    monkeypatch.setenv("ARMGEN_CACHE_DIR", str(tmp_path / "cache"))
+    with pytest.raises(RuntimeError, match=r"welding7/welding7\.c does not match its manifest \(edited by hand\?\)"):
+        rt.load(copy, backend="c")
+
+
+@pytest.mark.xfail(strict=True, reason="bug: runtime/build.py build_extension returns a valid cache entry (keyed by "
+                   "the manifest) without checking the sources in gen_dir; an edited welding7.c is silently "
+                   "ignored whenever the entry is already built")
+def test_edited_generated_c_is_refused_on_a_warm_cache(tmp_path, welding7):
+    assert welding7["c"].backend == "c"  # the session cache holds the unedited welding7
+    copy = edited_copy(tmp_path, "welding7.c")
+    with pytest.raises(RuntimeError, match=r"welding7\.c does not match its manifest"):
+        rt.load(copy, backend="c")
+
+
+def test_edited_generated_casadi_is_refused(tmp_path):
+    copy = edited_copy(tmp_path, "welding7_casadi.py")
+    with pytest.raises(RuntimeError, match=r"welding7_casadi\.py does not match its manifest \(edited by hand\?\)"):
+        rt.load(copy, backend="casadi")
