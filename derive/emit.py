@@ -141,6 +141,8 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         # The compiled IK solver needs tool_pose and jacobian of q alone (not a parametric build).
         "revolute_mask": sum(1 << i for i, j in enumerate(model.joints) if j.type == "revolute"),
         "ik": not parameters and {"tool_pose", "jacobian"} <= {f["name"] for f in functions},
+        "sim": not parameters and {"forward_dynamics", "mass_matrix", "nonlinear_effects", "gravity_vector"}
+        <= {f["name"] for f in functions},
     }
     env = _environment()
     files = [
@@ -151,6 +153,8 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
     ]
     if context["ik"]:
         files.append(GeneratedFile(f"{model.name}_ik.c", env.get_template("c/ik.c.jinja").render(context)))
+    if context["sim"]:
+        files.append(GeneratedFile(f"{model.name}_sim.c", env.get_template("c/sim.c.jinja").render(context)))
     files = [GeneratedFile(f.name, _normalise(f.text)) for f in files]
     files.append(GeneratedFile("manifest.json", _manifest(model, functions, digest, files, parameters)))
     return files
@@ -172,6 +176,7 @@ def _manifest(model: RobotModel, functions: list[dict[str, Any]], digest: str, f
         "c_prefix": f"{model.name}_",
         "python_module": f"_armgen_{model.name}",
         "ik": bool(any(f.name.endswith("_ik.c") for f in files)),
+        "sim": bool(any(f.name.endswith("_sim.c") for f in files)),
         "storage": "row-major (C order) for every matrix",
         "functions": [
             {

@@ -38,7 +38,7 @@ import numpy as np
 # by the glue, compiled without it, before the math runs.
 MATH_FLAGS = ("-O3", "-march=native", "-ffast-math", "-fPIC", "-std=c99")
 GLUE_FLAGS = ("-O2", "-fPIC", "-std=c99")
-# The IK solver handles infinite limits and compares residuals: no fast-math.
+# The IK solver and the simulator handle infinite limits and detect divergence: no fast-math.
 IK_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fPIC", "-std=c99")
 STAMP = "armgen-build.json"
 
@@ -152,9 +152,11 @@ def _compile(gen_dir: Path, manifest: dict, cc: list[str], out_dir: Path) -> Pat
     _run([*cc, *GLUE_FLAGS, *includes, "-c", f"{robot}_python.c", "-o", f"{robot}_python.o"], out_dir,
          f"{gen_dir / robot}_python.c")
     objects = [f"{robot}.o", f"{robot}_python.o"]
-    if manifest.get("ik"):
-        _run([*cc, *IK_FLAGS, "-c", f"{robot}_ik.c", "-o", f"{robot}_ik.o"], out_dir, f"{gen_dir / robot}_ik.c")
-        objects.append(f"{robot}_ik.o")
+    for part in ("ik", "sim"):  # solver loops: compiled without fast-math (limits, infinities)
+        if manifest.get(part):
+            source = f"{robot}_{part}.c"
+            _run([*cc, *IK_FLAGS, "-c", source, "-o", f"{robot}_{part}.o"], out_dir, str(gen_dir / source))
+            objects.append(f"{robot}_{part}.o")
     library = f"{module}{importlib.machinery.EXTENSION_SUFFIXES[0]}"
     link = ["-shared"] + (["-undefined", "dynamic_lookup"] if sys.platform == "darwin" else [])
     _run([*cc, *link, *objects, "-lm", "-o", library], out_dir, "the extension (link)")

@@ -194,6 +194,8 @@ def load(robot: str | Path = "welding7", *, backend: str | None = None) -> Robot
         calls = {f["name"]: getattr(module, f["name"]) for f in manifest["functions"]}
         if manifest.get("ik"):
             calls["ik"] = module.ik  # raw solver; armgen.runtime.ik.solve is the API
+        if manifest.get("sim"):
+            calls["simulate"] = module.simulate  # raw loop; armgen.runtime.sim is the API
     else:
         calls = _casadi_calls(path, manifest)
     return Robot(path, manifest, calls, backend)

@@ -164,6 +164,50 @@ typedef struct {
 scara4_ik_result scara4_ik(const double base_T_target[16], const double q0[4],
                                      const scara4_ik_options *options, double q[4]);
 
+/* Closed-loop simulation (scara4_sim.c). Controllers: */
+#define SCARA4_SIM_REPORT 0          /* the seed report's loop: PID output taken as the joint angle */
+#define SCARA4_SIM_PID_GRAVITY 1     /* tau = Kp e + Ki int e + Kd e' + g(q) */
+#define SCARA4_SIM_COMPUTED_TORQUE 2 /* tau = D(q)(qdd_ref + Kd e' + Kp e + Ki int e) + C qd + g */
+#define SCARA4_SIM_FREE 3            /* tau = 0: free motion (verification) */
+#define SCARA4_SIM_RK4 0
+#define SCARA4_SIM_SEMI_IMPLICIT_EULER 1
+#define SCARA4_SIM_OK 0
+#define SCARA4_SIM_DIVERGED 1        /* non-finite state */
+#define SCARA4_SIM_LIMIT 2           /* a joint left its position limits */
+
+typedef struct {
+    int controller, integrator;
+    int physics_per_control;   /* physics steps per control step (zero-order hold) */
+    long control_steps;        /* length of the run, in control steps */
+    int kalman;                /* 0: raw readings, 1: constant-velocity Kalman, 2: driven by the commanded acceleration,
+                                  3: ideal (the controller sees the true state) */
+    unsigned long long seed;   /* noise generator */
+    double dt_control;         /* control period [s] */
+    double encoder_std;        /* encoder noise, standard deviation [rad or m] */
+    double disturbance_std;    /* disturbance torque per physics step [N m] (report mode: added to the angle [rad]) */
+    double integral_reset;     /* report mode: reset the integral when it exceeds this (<= 0: never) */
+    double kalman_accel_psd;   /* Kalman process noise: white acceleration spectral density [(rad/s^2)^2 s] */
+    double report_a1, report_q, report_r; /* report mode's scalar filter */
+    const double *q0, *qd0;    /* initial state [4] */
+    const double *kp, *ki, *kd;
+    const double *lower, *upper, *effort; /* limits (NULL: none); torques are saturated at +-effort */
+} scara4_sim_config;
+
+/* Arrays of control_steps x 4, row-major, written at each control instant. */
+typedef struct {
+    double *q, *qd, *q_est, *qd_est, *q_meas, *tau;
+} scara4_sim_log;
+
+typedef struct {
+    int code;   /* SCARA4_SIM_OK, _DIVERGED or _LIMIT */
+    long step;  /* control step of the failure, -1 if none */
+    int joint;  /* 0-based joint of the failure, -1 if none */
+} scara4_sim_status;
+
+/* References q_ref, qd_ref, qdd_ref: control_steps x 4, sampled at the control instants. */
+scara4_sim_status scara4_simulate(const scara4_sim_config *config, const double *q_ref,
+                                            const double *qd_ref, const double *qdd_ref, scara4_sim_log *log);
+
 #ifdef __cplusplus
 }
 #endif

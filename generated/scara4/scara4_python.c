@@ -1051,6 +1051,96 @@ fail:
     return NULL;
 }
 
+
+/* A C-contiguous, aligned float64 array of exactly `size` values (outputs: writeable too). Borrowed. */
+static double *
+exact_array(PyObject *obj, const char *arg, npy_intp size, int writeable)
+{
+    if (!PyArray_Check(obj)) {
+        PyErr_Format(PyExc_TypeError, "simulate: %s must be a numpy array", arg);
+        return NULL;
+    }
+    PyArrayObject *a = (PyArrayObject *)obj;
+    if (PyArray_TYPE(a) != NPY_DOUBLE || !PyArray_ISCARRAY_RO(a) || PyArray_SIZE(a) != size
+        || (writeable && !PyArray_ISWRITEABLE(a))) {
+        PyErr_Format(PyExc_ValueError, "simulate: %s must be a C-contiguous%s float64 array of %zd values",
+                     arg, writeable ? ", writeable" : "", (Py_ssize_t)size);
+        return NULL;
+    }
+    return (double *)PyArray_DATA(a);
+}
+
+static double *
+optional_exact(PyObject *obj, const char *arg, npy_intp size)
+{
+    return obj == Py_None ? NULL : exact_array(obj, arg, size, 0);
+}
+
+/* simulate(ints[6], floats[8], q0, qd0, kp, ki, kd, lower|None, upper|None, effort|None,
+ *          q_ref, qd_ref, qdd_ref, out_q, out_qd, out_q_est, out_qd_est, out_q_meas, out_tau)
+ *   -> (code, step, joint). Called by armgen.runtime.sim, which documents the API. */
+static PyObject *
+py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)self;
+    if (nargs != 19) {
+        PyErr_Format(PyExc_TypeError, "simulate() takes 19 arguments, got %zd (use armgen.runtime.sim)", nargs);
+        return NULL;
+    }
+    const double *ints = exact_array(args[0], "ints", 6, 0);
+    const double *floats = exact_array(args[1], "floats", 8, 0);
+    if (ints == NULL || floats == NULL) {
+        return NULL;
+    }
+    scara4_sim_config c;
+    c.controller = (int)ints[0];
+    c.integrator = (int)ints[1];
+    c.physics_per_control = (int)ints[2];
+    c.control_steps = (long)ints[3];
+    c.kalman = (int)ints[4];
+    c.seed = (unsigned long long)ints[5];
+    c.dt_control = floats[0];
+    c.encoder_std = floats[1];
+    c.disturbance_std = floats[2];
+    c.integral_reset = floats[3];
+    c.kalman_accel_psd = floats[4];
+    c.report_a1 = floats[5];
+    c.report_q = floats[6];
+    c.report_r = floats[7];
+    if (c.physics_per_control < 1 || c.control_steps < 1 || !(c.dt_control > 0.0)) {
+        PyErr_SetString(PyExc_ValueError, "simulate: need physics_per_control >= 1, control_steps >= 1, dt > 0");
+        return NULL;
+    }
+    const npy_intp n = 4, cells = (npy_intp)c.control_steps * n;
+    c.q0 = exact_array(args[2], "q0", n, 0);
+    c.qd0 = exact_array(args[3], "qd0", n, 0);
+    c.kp = exact_array(args[4], "kp", n, 0);
+    c.ki = exact_array(args[5], "ki", n, 0);
+    c.kd = exact_array(args[6], "kd", n, 0);
+    c.lower = optional_exact(args[7], "lower", n);
+    c.upper = optional_exact(args[8], "upper", n);
+    c.effort = optional_exact(args[9], "effort", n);
+    const double *q_ref = exact_array(args[10], "q_ref", cells, 0);
+    const double *qd_ref = exact_array(args[11], "qd_ref", cells, 0);
+    const double *qdd_ref = exact_array(args[12], "qdd_ref", cells, 0);
+    scara4_sim_log log;
+    log.q = exact_array(args[13], "out_q", cells, 1);
+    log.qd = exact_array(args[14], "out_qd", cells, 1);
+    log.q_est = exact_array(args[15], "out_q_est", cells, 1);
+    log.qd_est = exact_array(args[16], "out_qd_est", cells, 1);
+    log.q_meas = exact_array(args[17], "out_q_meas", cells, 1);
+    log.tau = exact_array(args[18], "out_tau", cells, 1);
+    if (PyErr_Occurred() || !c.q0 || !c.qd0 || !c.kp || !c.ki || !c.kd || !q_ref || !qd_ref || !qdd_ref
+        || !log.q || !log.qd || !log.q_est || !log.qd_est || !log.q_meas || !log.tau) {
+        return NULL;
+    }
+    scara4_sim_status status;
+    Py_BEGIN_ALLOW_THREADS
+    status = scara4_simulate(&c, q_ref, qd_ref, qdd_ref, &log);
+    Py_END_ALLOW_THREADS
+    return Py_BuildValue("(ili)", status.code, status.step, status.joint);
+}
+
 static PyMethodDef methods[] = {
     {"tool_pose", (PyCFunction)(void (*)(void))py_tool_pose, METH_FASTCALL, "Pose of the tool frame in the base frame."},
     {"jacobian", (PyCFunction)(void (*)(void))py_jacobian, METH_FASTCALL, "Geometric Jacobian of the tool origin in the base frame: rows (v; omega)."},
@@ -1067,6 +1157,7 @@ static PyMethodDef methods[] = {
     {"kinetic_energy", (PyCFunction)(void (*)(void))py_kinetic_energy, METH_FASTCALL, "Kinetic energy qd' D qd / 2."},
     {"potential_energy", (PyCFunction)(void (*)(void))py_potential_energy, METH_FASTCALL, "Gravitational potential energy, zero at the base origin."},
     {"ik", (PyCFunction)(void (*)(void))py_ik, METH_FASTCALL, "Numeric IK (see armgen.runtime.ik.solve)."},
+    {"simulate", (PyCFunction)(void (*)(void))py_simulate, METH_FASTCALL, "Simulation (see armgen.runtime.sim)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -171,6 +171,50 @@ typedef struct {
 welding7_ik_result welding7_ik(const double base_T_target[16], const double q0[7],
                                      const welding7_ik_options *options, double q[7]);
 
+/* Closed-loop simulation (welding7_sim.c). Controllers: */
+#define WELDING7_SIM_REPORT 0          /* the seed report's loop: PID output taken as the joint angle */
+#define WELDING7_SIM_PID_GRAVITY 1     /* tau = Kp e + Ki int e + Kd e' + g(q) */
+#define WELDING7_SIM_COMPUTED_TORQUE 2 /* tau = D(q)(qdd_ref + Kd e' + Kp e + Ki int e) + C qd + g */
+#define WELDING7_SIM_FREE 3            /* tau = 0: free motion (verification) */
+#define WELDING7_SIM_RK4 0
+#define WELDING7_SIM_SEMI_IMPLICIT_EULER 1
+#define WELDING7_SIM_OK 0
+#define WELDING7_SIM_DIVERGED 1        /* non-finite state */
+#define WELDING7_SIM_LIMIT 2           /* a joint left its position limits */
+
+typedef struct {
+    int controller, integrator;
+    int physics_per_control;   /* physics steps per control step (zero-order hold) */
+    long control_steps;        /* length of the run, in control steps */
+    int kalman;                /* 0: raw readings, 1: constant-velocity Kalman, 2: driven by the commanded acceleration,
+                                  3: ideal (the controller sees the true state) */
+    unsigned long long seed;   /* noise generator */
+    double dt_control;         /* control period [s] */
+    double encoder_std;        /* encoder noise, standard deviation [rad or m] */
+    double disturbance_std;    /* disturbance torque per physics step [N m] (report mode: added to the angle [rad]) */
+    double integral_reset;     /* report mode: reset the integral when it exceeds this (<= 0: never) */
+    double kalman_accel_psd;   /* Kalman process noise: white acceleration spectral density [(rad/s^2)^2 s] */
+    double report_a1, report_q, report_r; /* report mode's scalar filter */
+    const double *q0, *qd0;    /* initial state [7] */
+    const double *kp, *ki, *kd;
+    const double *lower, *upper, *effort; /* limits (NULL: none); torques are saturated at +-effort */
+} welding7_sim_config;
+
+/* Arrays of control_steps x 7, row-major, written at each control instant. */
+typedef struct {
+    double *q, *qd, *q_est, *qd_est, *q_meas, *tau;
+} welding7_sim_log;
+
+typedef struct {
+    int code;   /* WELDING7_SIM_OK, _DIVERGED or _LIMIT */
+    long step;  /* control step of the failure, -1 if none */
+    int joint;  /* 0-based joint of the failure, -1 if none */
+} welding7_sim_status;
+
+/* References q_ref, qd_ref, qdd_ref: control_steps x 7, sampled at the control instants. */
+welding7_sim_status welding7_simulate(const welding7_sim_config *config, const double *q_ref,
+                                            const double *qd_ref, const double *qdd_ref, welding7_sim_log *log);
+
 #ifdef __cplusplus
 }
 #endif

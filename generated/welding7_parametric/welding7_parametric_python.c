@@ -1059,6 +1059,7 @@ fail:
 }
 
 
+
 static PyMethodDef methods[] = {
     {"tool_pose", (PyCFunction)(void (*)(void))py_tool_pose, METH_FASTCALL, "Pose of the tool frame in the base frame."},
     {"jacobian", (PyCFunction)(void (*)(void))py_jacobian, METH_FASTCALL, "Geometric Jacobian of the tool origin in the base frame: rows (v; omega)."},
