@@ -96,3 +96,28 @@ def test_tool_pose_is_a_rigid_transform_and_last_link_times_tool(kin_case):
             for i, joint in enumerate(model.joints):
                 norm = np.linalg.norm(jac[3:, i])
                 assert norm == pytest.approx(1.0 if joint.type == "revolute" else 0.0, abs=1e-13)
+
+
+@pytest.mark.parametrize("scale", [1e2, 1e4, 2.0**19, 1e6, 1e9, 1e15])
+def test_large_joint_angles_c_matches_casadi(welding7, scara4, scale):
+    """The C trig (with its own argument reduction) against CasADi's libm sin/cos far from the origin.
+
+    Only revolute coordinates are large (scara4's quill stays in ±0.5 m), so the
+    outputs stay O(1) and an absolute tolerance applies.
+    """
+    rng = np.random.default_rng(int(scale) % 1000)
+    for robots in (welding7, scara4):
+        qs = random_q(rng, robots["c"], count=200)
+        revolute = np.array([j.type == "revolute" for j in robots["c"].joints])
+        qs[:, revolute] = rng.uniform(-scale, scale, (200, int(revolute.sum())))
+        for name in KIN_FUNCTIONS:
+            assert_close(getattr(robots["c"], name)(qs), getattr(robots["casadi"], name)(qs), 2e-15,
+                         f"{robots['c'].name} {name} at |q| ~ {scale:g}")
+
+
+def test_tiny_and_signed_zero_angles(welding7, welding7_model):
+    for q0 in (0.0, -0.0, 5e-324, -1e-300, 1e-9):
+        q = np.full(7, q0)
+        for backend in BACKENDS:
+            assert_close(welding7[backend].tool_pose(q), reference(welding7_model, q)["tool_pose"], 1e-15,
+                         f"{backend} q = {q0!r}")
