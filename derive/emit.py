@@ -43,8 +43,14 @@ class GeneratedFile:
     text: str
 
 
+def comment_text(text: str) -> str:
+    """Free text made safe inside a C block comment or a Python docstring."""
+    text = "".join(ch if ch.isprintable() else " " for ch in text)
+    return text.replace("*/", "* /").replace('"' * 3, "'" * 3).replace(chr(92), "/")
+
+
 def _environment() -> jinja2.Environment:
-    return jinja2.Environment(
+    env = jinja2.Environment(
         loader=jinja2.FileSystemLoader(str(TEMPLATES)),
         undefined=jinja2.StrictUndefined,
         keep_trailing_newline=True,
@@ -52,6 +58,8 @@ def _environment() -> jinja2.Environment:
         lstrip_blocks=True,
         autoescape=False,
     )
+    env.filters["comment"] = comment_text
+    return env
 
 
 SINGULAR_HINTS = {

@@ -24,6 +24,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
+
 JointType = Literal["revolute", "prismatic"]
 DHConvention = Literal["standard", "modified"]
 ElementaryOp = Literal["Rx", "Ry", "Rz", "Tx", "Ty", "Tz"]
@@ -32,6 +34,7 @@ Vec3 = tuple[float, float, float]
 Mat3 = tuple[Vec3, Vec3, Vec3]
 
 NAME_CHARS = set("abcdefghijklmnopqrstuvwxyz0123456789_")
+JOINT_NAME_CHARS = NAME_CHARS | set("ABCDEFGHIJKLMNOPQRSTUVWXYZ")
 
 
 class ModelError(ValueError):
@@ -209,14 +212,19 @@ class RobotModel:
         return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _finite_json(value: Any) -> Any:
-    """Replace ±inf (unset limits) by None so the dict is valid JSON."""
+def _finite_json(value: Any, key: str = "") -> Any:
+    """Plain JSON data: ±inf (unset limits) as None, and every number a float except
+    the integer field ``joint``, so that 400 and 400.0 give the same hash."""
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, int) and key != "joint":
+        value = float(value)
     if isinstance(value, float) and math.isinf(value):
         return None
     if isinstance(value, dict):
-        return {k: _finite_json(v) for k, v in value.items()}
+        return {k: _finite_json(v, k) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_finite_json(v) for v in value]
+        return [_finite_json(v, key) for v in value]
     return value
 
 
@@ -234,9 +242,18 @@ def validate(model: RobotModel, source: str = "<model>") -> RobotModel:
         fail("name", f"expected a C identifier in lower case (a-z, 0-9, _), got {model.name!r}")
     if not model.joints:
         fail("joints", "expected at least one joint, got none")
+    for path, vector, unit in (("gravity", model.gravity, "m/s²"), ("base.xyz", model.base.xyz, "m"),
+                               ("base.rpy", model.base.rpy, "rad"), ("tool.xyz", model.tool.xyz, "m"),
+                               ("tool.rpy", model.tool.rpy, "rad")):
+        values = tuple(vector)
+        if len(values) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                                       for v in values):
+            fail(path, f"expected 3 finite numbers [{unit}], got {values!r}")
     names = [j.name for j in model.joints]
     for i, joint in enumerate(model.joints):
         where = f"joints[{i}]"
+        if not joint.name or not set(joint.name) <= JOINT_NAME_CHARS or joint.name[0].isdigit():
+            fail(f"{where}.name", f"expected an identifier (letters, digits, _), got {joint.name!r}")
         if names.count(joint.name) > 1:
             fail(f"{where}.name", f"duplicate joint name {joint.name!r}")
         lo, hi = joint.limits.position
@@ -265,13 +282,16 @@ def _check_inertial(link: Inertial, where: str, fail: Any) -> None:
     ixx, iyy, izz = inertia[0][0], inertia[1][1], inertia[2][2]
     if min(ixx, iyy, izz) < 0:
         fail(f"{where}.inertia", f"expected non-negative diagonal, got ({ixx}, {iyy}, {izz})")
-    # Triangle inequality of principal moments (physical realisability).
+    # Physical realisability: the principal moments (eigenvalues) are >= 0 and obey the
+    # triangle inequality (a body's mass distribution exists only then).
+    moments = sorted(float(v) for v in np.linalg.eigvalsh(np.array(inertia, dtype=float)))
     tol = 1e-12 * max(1.0, ixx + iyy + izz)
-    if ixx + iyy < izz - tol or iyy + izz < ixx - tol or izz + ixx < iyy - tol:
+    if moments[0] < -tol or moments[0] + moments[1] < moments[2] - tol:
+        shown = ", ".join(f"{m:.6g}" for m in moments)
         fail(
             f"{where}.inertia",
-            f"not physically realisable: each diagonal moment must be <= the sum of the "
-            f"other two, got ({ixx}, {iyy}, {izz})",
+            f"not physically realisable: the principal moments ({shown}) must be >= 0 and each <= the sum "
+            f"of the other two",
         )
 
 
@@ -463,6 +483,8 @@ def _parse_limits(r: _Reader | None, revolute: bool) -> Limits:
     scale = math.pi / 180.0 if revolute else 1.0
     pos_unit, vel_unit = ("deg", "deg/s") if revolute else ("m", "m/s")
     lo, hi = r.vector("position", 2, pos_unit, default=(-math.inf, math.inf))
+    if not lo < hi:
+        raise r.error("position", f"expected lower < upper [{pos_unit}], got [{lo:g}, {hi:g}]")
     return Limits(
         position=(lo * scale, hi * scale),
         velocity=r.number("velocity", vel_unit, default=math.inf) * scale,

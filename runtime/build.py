@@ -167,9 +167,29 @@ def _compile(gen_dir: Path, manifest: dict, cc: list[str], out_dir: Path) -> Pat
     return out_dir / library
 
 
+def verify_sources(gen_dir: Path, manifest: dict) -> None:
+    """Every file the manifest lists is present and unchanged (sha256).
+
+    Raises:
+        FileNotFoundError: a listed file is missing.
+        RuntimeError: a file differs from its manifest (edited by hand?).
+    """
+    for name, digest in manifest["files"].items():
+        path = gen_dir / name
+        if not path.exists():
+            raise FileNotFoundError(f"{path}: listed in the manifest but missing: run `make derive`")
+        if _sha256(path) != digest:
+            raise RuntimeError(f"{path} does not match its manifest (edited by hand?): run `make derive`")
+
+
 def build_extension(gen_dir: Path, manifest_bytes: bytes, cc: list[str]) -> Path:
-    """Path of the compiled extension for ``gen_dir``, building it if needed."""
+    """Path of the compiled extension for ``gen_dir``, building it if needed.
+
+    The sources are verified against the manifest first, on every load: a
+    cached build is only reused for the exact sources it was built from.
+    """
     manifest = json.loads(manifest_bytes)
+    verify_sources(gen_dir, manifest)
     root = cache_root()
     key = cache_key(manifest_bytes, cc)
     entry = root / f"{manifest['robot']}-{key}"

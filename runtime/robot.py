@@ -213,13 +213,13 @@ def check_input(value: Any, func: str, arg: str, n: int, what: str) -> tuple[np.
     arr = np.asarray(value)
     if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
         raise TypeError(f"{func}: {arg} has dtype {arr.dtype}, expected real numbers (float64) - {what}")
-    arr = np.ascontiguousarray(arr, dtype=np.float64)
     if arr.ndim == 1 and arr.shape[0] == n:
         count, batched = 1, False
     elif arr.ndim == 2 and arr.shape[1] == n:
         count, batched = arr.shape[0], True
     else:
         raise ValueError(f"{func}: {arg} has shape {arr.shape}, expected ({n},) or (N, {n}) - {what}")
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
     flat = arr.reshape(-1)
     bad = np.flatnonzero(~np.isfinite(flat))
     if bad.size:
@@ -253,8 +253,11 @@ class _CasadiCall:
         self._buffer, self._eval = function.buffer()
         self._sizes_in = [math.prod(a.shape) for a in info.inputs]
 
-    def __call__(self, *args: Any) -> Any:
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
         info = self._info
+        if kwargs:
+            names = ", ".join(a.name for a in info.inputs)
+            raise TypeError(f"{info.name}() takes no keyword arguments; pass {names} positionally")
         if len(args) != len(info.inputs):
             names = ", ".join(a.name for a in info.inputs)
             raise TypeError(f"{info.name}() takes {len(info.inputs)} argument(s) ({names}), got {len(args)}")
@@ -265,8 +268,9 @@ class _CasadiCall:
             if k == 0:
                 count0, batched0 = count, batched
             elif (count, batched) != (count0, batched0):
-                raise ValueError(f"{info.name}: {a.name} has {count} configuration(s), "
-                                 f"but the first argument has {count0}")
+                mark, mark0 = " (batch)" if batched else "", " (batch)" if batched0 else ""
+                raise ValueError(f"{info.name}: {a.name} has {count} configuration(s){mark}, "
+                                 f"but the first argument has {count0}{mark0}")
             arrays.append(arr)
         flat_outs = [np.empty((count0, math.prod(a.shape))) for a in info.outputs]
         for row in range(count0):

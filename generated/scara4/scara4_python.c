@@ -59,7 +59,8 @@ input_array(PyObject *obj, const char *func, const char *arg, npy_intp n,
             Py_DECREF(any);
             return NULL;
         }
-        arr = (PyArrayObject *)PyArray_FROM_OTF((PyObject *)any, NPY_DOUBLE, NPY_ARRAY_CARRAY_RO);
+        /* FORCECAST: float128 is narrowed as the CasADi backend narrows it */
+        arr = (PyArrayObject *)PyArray_FROM_OTF((PyObject *)any, NPY_DOUBLE, NPY_ARRAY_CARRAY_RO | NPY_ARRAY_FORCECAST);
         Py_DECREF(any);
         if (arr == NULL) {
             return NULL;
@@ -114,9 +115,14 @@ same_batch(const char *func, const char *arg, npy_intp count0, int batched0, npy
 #define DATA(a) ((double *)PyArray_DATA((PyArrayObject *)(a)))
 
 static PyObject *
-py_tool_pose(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+py_tool_pose(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
+    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
+        PyErr_SetString(PyExc_TypeError,
+                        "tool_pose() takes no keyword arguments; pass q positionally");
+        return NULL;
+    }
     if (nargs != 1) {
         PyErr_Format(PyExc_TypeError, "tool_pose() takes 1 argument(s) (q), got %zd", nargs);
         return NULL;
@@ -169,9 +175,14 @@ fail:
 }
 
 static PyObject *
-py_jacobian(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+py_jacobian(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
+    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
+        PyErr_SetString(PyExc_TypeError,
+                        "jacobian() takes no keyword arguments; pass q positionally");
+        return NULL;
+    }
     if (nargs != 1) {
         PyErr_Format(PyExc_TypeError, "jacobian() takes 1 argument(s) (q), got %zd", nargs);
         return NULL;
@@ -224,9 +235,14 @@ fail:
 }
 
 static PyObject *
-py_link_poses(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+py_link_poses(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
+    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
+        PyErr_SetString(PyExc_TypeError,
+                        "link_poses() takes no keyword arguments; pass q positionally");
+        return NULL;
+    }
     if (nargs != 1) {
         PyErr_Format(PyExc_TypeError, "link_poses() takes 1 argument(s) (q), got %zd", nargs);
         return NULL;
@@ -279,9 +295,14 @@ fail:
 }
 
 static PyObject *
-py_jacobian_derivative(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+py_jacobian_derivative(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
+    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
+        PyErr_SetString(PyExc_TypeError,
+                        "jacobian_derivative() takes no keyword arguments; pass q, qd positionally");
+        return NULL;
+    }
     if (nargs != 2) {
         PyErr_Format(PyExc_TypeError, "jacobian_derivative() takes 2 argument(s) (q, qd), got %zd", nargs);
         return NULL;
@@ -339,9 +360,14 @@ fail:
 }
 
 static PyObject *
-py_mass_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+py_mass_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
+    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
+        PyErr_SetString(PyExc_TypeError,
+                        "mass_matrix() takes no keyword arguments; pass q positionally");
+        return NULL;
+    }
     if (nargs != 1) {
         PyErr_Format(PyExc_TypeError, "mass_matrix() takes 1 argument(s) (q), got %zd", nargs);
         return NULL;
@@ -394,9 +420,14 @@ fail:
 }
 
 static PyObject *
-py_gravity_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+py_gravity_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
+    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
+        PyErr_SetString(PyExc_TypeError,
+                        "gravity_vector() takes no keyword arguments; pass q positionally");
+        return NULL;
+    }
     if (nargs != 1) {
         PyErr_Format(PyExc_TypeError, "gravity_vector() takes 1 argument(s) (q), got %zd", nargs);
         return NULL;
@@ -449,9 +480,14 @@ fail:
 }
 
 static PyObject *
-py_christoffel_symbols(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+py_christoffel_symbols(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
+    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
+        PyErr_SetString(PyExc_TypeError,
+                        "christoffel_symbols() takes no keyword arguments; pass q positionally");
+        return NULL;
+    }
     if (nargs != 1) {
         PyErr_Format(PyExc_TypeError, "christoffel_symbols() takes 1 argument(s) (q), got %zd", nargs);
         return NULL;
@@ -504,9 +540,14 @@ fail:
 }
 
 static PyObject *
-py_coriolis_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+py_coriolis_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
+    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
+        PyErr_SetString(PyExc_TypeError,
+                        "coriolis_matrix() takes no keyword arguments; pass q, qd positionally");
+        return NULL;
+    }
     if (nargs != 2) {
         PyErr_Format(PyExc_TypeError, "coriolis_matrix() takes 2 argument(s) (q, qd), got %zd", nargs);
         return NULL;
@@ -564,9 +605,14 @@ fail:
 }
 
 static PyObject *
-py_coriolis_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+py_coriolis_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
+    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
+        PyErr_SetString(PyExc_TypeError,
+                        "coriolis_vector() takes no keyword arguments; pass q, qd positionally");
+        return NULL;
+    }
     if (nargs != 2) {
         PyErr_Format(PyExc_TypeError, "coriolis_vector() takes 2 argument(s) (q, qd), got %zd", nargs);
         return NULL;
@@ -624,9 +670,14 @@ fail:
 }
 
 static PyObject *
-py_nonlinear_effects(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+py_nonlinear_effects(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
+    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
+        PyErr_SetString(PyExc_TypeError,
+                        "nonlinear_effects() takes no keyword arguments; pass q, qd positionally");
+        return NULL;
+    }
     if (nargs != 2) {
         PyErr_Format(PyExc_TypeError, "nonlinear_effects() takes 2 argument(s) (q, qd), got %zd", nargs);
         return NULL;
@@ -684,9 +735,14 @@ fail:
 }
 
 static PyObject *
-py_inverse_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+py_inverse_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
+    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
+        PyErr_SetString(PyExc_TypeError,
+                        "inverse_dynamics() takes no keyword arguments; pass q, qd, qdd positionally");
+        return NULL;
+    }
     if (nargs != 3) {
         PyErr_Format(PyExc_TypeError, "inverse_dynamics() takes 3 argument(s) (q, qd, qdd), got %zd", nargs);
         return NULL;
@@ -749,9 +805,14 @@ fail:
 }
 
 static PyObject *
-py_forward_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+py_forward_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
+    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
+        PyErr_SetString(PyExc_TypeError,
+                        "forward_dynamics() takes no keyword arguments; pass q, qd, tau positionally");
+        return NULL;
+    }
     if (nargs != 3) {
         PyErr_Format(PyExc_TypeError, "forward_dynamics() takes 3 argument(s) (q, qd, tau), got %zd", nargs);
         return NULL;
@@ -814,9 +875,14 @@ fail:
 }
 
 static PyObject *
-py_kinetic_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+py_kinetic_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
+    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
+        PyErr_SetString(PyExc_TypeError,
+                        "kinetic_energy() takes no keyword arguments; pass q, qd positionally");
+        return NULL;
+    }
     if (nargs != 2) {
         PyErr_Format(PyExc_TypeError, "kinetic_energy() takes 2 argument(s) (q, qd), got %zd", nargs);
         return NULL;
@@ -874,9 +940,14 @@ fail:
 }
 
 static PyObject *
-py_potential_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+py_potential_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
+    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
+        PyErr_SetString(PyExc_TypeError,
+                        "potential_energy() takes no keyword arguments; pass q positionally");
+        return NULL;
+    }
     if (nargs != 1) {
         PyErr_Format(PyExc_TypeError, "potential_energy() takes 1 argument(s) (q), got %zd", nargs);
         return NULL;
@@ -1142,20 +1213,20 @@ py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 }
 
 static PyMethodDef methods[] = {
-    {"tool_pose", (PyCFunction)(void (*)(void))py_tool_pose, METH_FASTCALL, "Pose of the tool frame in the base frame."},
-    {"jacobian", (PyCFunction)(void (*)(void))py_jacobian, METH_FASTCALL, "Geometric Jacobian of the tool origin in the base frame: rows (v; omega)."},
-    {"link_poses", (PyCFunction)(void (*)(void))py_link_poses, METH_FASTCALL, "Pose of every DH link frame 1..n in the base frame (for drawing and link-level checks)."},
-    {"jacobian_derivative", (PyCFunction)(void (*)(void))py_jacobian_derivative, METH_FASTCALL, "Time derivative of the geometric Jacobian, dJ/dt = sum_k dJ/dq_k qd_k."},
-    {"mass_matrix", (PyCFunction)(void (*)(void))py_mass_matrix, METH_FASTCALL, "Joint-space inertia matrix D(q) (includes reflected rotor inertia), Newton-Euler."},
-    {"gravity_vector", (PyCFunction)(void (*)(void))py_gravity_vector, METH_FASTCALL, "Gravity torques g(q) = dP/dq."},
-    {"christoffel_symbols", (PyCFunction)(void (*)(void))py_christoffel_symbols, METH_FASTCALL, "Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j)."},
-    {"coriolis_matrix", (PyCFunction)(void (*)(void))py_coriolis_matrix, METH_FASTCALL, "Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i]."},
-    {"coriolis_vector", (PyCFunction)(void (*)(void))py_coriolis_vector, METH_FASTCALL, "Coriolis and centrifugal torques C(q, qd) qd, recursive Newton-Euler."},
-    {"nonlinear_effects", (PyCFunction)(void (*)(void))py_nonlinear_effects, METH_FASTCALL, "C(q, qd) qd + g(q) by recursive Newton-Euler (no friction)."},
-    {"inverse_dynamics", (PyCFunction)(void (*)(void))py_inverse_dynamics, METH_FASTCALL, "Joint torques tau = D qdd + C qd + g + friction, recursive Newton-Euler."},
-    {"forward_dynamics", (PyCFunction)(void (*)(void))py_forward_dynamics, METH_FASTCALL, "Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve."},
-    {"kinetic_energy", (PyCFunction)(void (*)(void))py_kinetic_energy, METH_FASTCALL, "Kinetic energy qd' D qd / 2."},
-    {"potential_energy", (PyCFunction)(void (*)(void))py_potential_energy, METH_FASTCALL, "Gravitational potential energy, zero at the base origin."},
+    {"tool_pose", (PyCFunction)(void (*)(void))py_tool_pose, METH_FASTCALL | METH_KEYWORDS, "Pose of the tool frame in the base frame."},
+    {"jacobian", (PyCFunction)(void (*)(void))py_jacobian, METH_FASTCALL | METH_KEYWORDS, "Geometric Jacobian of the tool origin in the base frame: rows (v; omega)."},
+    {"link_poses", (PyCFunction)(void (*)(void))py_link_poses, METH_FASTCALL | METH_KEYWORDS, "Pose of every DH link frame 1..n in the base frame (for drawing and link-level checks)."},
+    {"jacobian_derivative", (PyCFunction)(void (*)(void))py_jacobian_derivative, METH_FASTCALL | METH_KEYWORDS, "Time derivative of the geometric Jacobian, dJ/dt = sum_k dJ/dq_k qd_k."},
+    {"mass_matrix", (PyCFunction)(void (*)(void))py_mass_matrix, METH_FASTCALL | METH_KEYWORDS, "Joint-space inertia matrix D(q) (includes reflected rotor inertia), Newton-Euler."},
+    {"gravity_vector", (PyCFunction)(void (*)(void))py_gravity_vector, METH_FASTCALL | METH_KEYWORDS, "Gravity torques g(q) = dP/dq."},
+    {"christoffel_symbols", (PyCFunction)(void (*)(void))py_christoffel_symbols, METH_FASTCALL | METH_KEYWORDS, "Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j)."},
+    {"coriolis_matrix", (PyCFunction)(void (*)(void))py_coriolis_matrix, METH_FASTCALL | METH_KEYWORDS, "Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i]."},
+    {"coriolis_vector", (PyCFunction)(void (*)(void))py_coriolis_vector, METH_FASTCALL | METH_KEYWORDS, "Coriolis and centrifugal torques C(q, qd) qd, recursive Newton-Euler."},
+    {"nonlinear_effects", (PyCFunction)(void (*)(void))py_nonlinear_effects, METH_FASTCALL | METH_KEYWORDS, "C(q, qd) qd + g(q) by recursive Newton-Euler (no friction)."},
+    {"inverse_dynamics", (PyCFunction)(void (*)(void))py_inverse_dynamics, METH_FASTCALL | METH_KEYWORDS, "Joint torques tau = D qdd + C qd + g + friction, recursive Newton-Euler."},
+    {"forward_dynamics", (PyCFunction)(void (*)(void))py_forward_dynamics, METH_FASTCALL | METH_KEYWORDS, "Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve."},
+    {"kinetic_energy", (PyCFunction)(void (*)(void))py_kinetic_energy, METH_FASTCALL | METH_KEYWORDS, "Kinetic energy qd' D qd / 2."},
+    {"potential_energy", (PyCFunction)(void (*)(void))py_potential_energy, METH_FASTCALL | METH_KEYWORDS, "Gravitational potential energy, zero at the base origin."},
     {"ik", (PyCFunction)(void (*)(void))py_ik, METH_FASTCALL, "Numeric IK (see armgen.runtime.ik.solve)."},
     {"simulate", (PyCFunction)(void (*)(void))py_simulate, METH_FASTCALL, "Simulation (see armgen.runtime.sim)."},
     {NULL, NULL, 0, NULL},
