@@ -3,17 +3,26 @@
     armgen demo [--robot welding7]        derive if needed, build, print poses
     armgen derive [MODEL ...] [--check]    regenerate generated/ (needs SymPy)
     armgen info [--robot welding7]         functions, shapes, units
+    armgen simulate [--robot welding7] [--controller computed-torque] [--rate 5000] [--duration 10]
+                    [--out out/] [--control FILE] [--physics-rate HZ] [--seed N] [--compare-rates]
+                                           closed-loop simulation: summary.md, plots, trajectory
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import sys
 import time
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from .robot import load
+from . import report, sim
+from .build import CompileError
+from .robot import Robot, load
 
 # Demo poses for welding7 [deg]: q = 0 is singular (stretched, joints 2-4 parallel).
 DEMO_POSES_DEG = {
@@ -59,6 +68,289 @@ def _info(robot_name: str) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------------
+# armgen simulate
+
+CONTROLS_DIR = Path(__file__).resolve().parent / "controls"  # <robot>.toml: a robot's default control file
+EXIT_SIMULATION = 1  # the run diverged or left the limits, or the simulator could not be built
+EXIT_CONFIG = 2  # bad control file or arguments (argparse uses 2 as well)
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
+    return value
+
+
+def _add_simulate(sub: Any) -> None:
+    p = sub.add_parser(
+        "simulate", help="closed-loop simulation in compiled C: summary table, plots, trajectory",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Track a smooth joint reference (armgen.runtime.sim.smooth_reference from --home) with the "
+                    "compiled closed loop and write, under --out: summary.md and summary.json (per-joint RMS/max "
+                    "tracking error, peak torque, estimate vs measurement), trajectory.npz (every array) and "
+                    "trajectory.csv (t, q, q_ref, tau), tracking.png/.svg and, with --compare-rates, "
+                    "rates.png/.svg. Settings come from --control FILE (default: the robot's shipped control file, "
+                    "runtime/controls/<robot>.toml, else armgen.runtime.sim.ControlConfig's defaults); "
+                    "--controller, --rate, --physics-rate and --seed override it.",
+        epilog="exit status: 0 ok; 1 the simulation stopped (diverged, left the joint limits) or could not be "
+               "built; 2 bad control file or arguments")
+    p.add_argument("--robot", default="welding7", help="shipped robot name or generated folder (default welding7)")
+    p.add_argument("--controller", choices=list(sim.CONTROLLERS), help="default: the control file's")
+    p.add_argument("--rate", type=_positive, metavar="HZ", help="control rate [Hz] (default: the control file's)")
+    p.add_argument("--physics-rate", type=_positive, metavar="HZ",
+                   help="physics (integration) rate [Hz], a whole multiple of the control rate")
+    p.add_argument("--duration", type=_positive, default=10.0, metavar="S", help="simulated time [s] (default 10)")
+    p.add_argument("--out", type=Path, default=Path("out"), metavar="DIR", help="output folder (default out/)")
+    p.add_argument("--control", type=Path, metavar="FILE", help="control file (TOML, ControlConfig fields)")
+    p.add_argument("--seed", type=int, metavar="N", help="noise seed (default: the control file's)")
+    p.add_argument("--compare-rates", action="store_true",
+                   help="also run at the report's 166.67 Hz and 5 kHz and compare them (rates.png, summary.md)")
+    p.add_argument("--settle", type=float, default=report.SETTLE, metavar="S",
+                   help=f"seconds left out of the statistics (default {report.SETTLE})")
+    p.add_argument("--home", metavar="Q1,Q2,...",
+                   help="start pose, deg (revolute) or m (prismatic), comma-separated "
+                        "(default: welding7 0,-30,60,-30,45,30,0; other robots: the middle of the limits)")
+    p.add_argument("--amplitude", type=float, default=0.3, metavar="RAD",
+                   help="reference amplitude per sine [rad] (default 0.3)")
+    p.add_argument("--reference-seed", type=int, default=0, metavar="N", help="reference seed (default 0)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG/SVG plots")
+
+
+class _CliError(Exception):
+    """A one-line error for ``armgen simulate`` and its exit status."""
+
+    def __init__(self, message: str, status: int) -> None:
+        super().__init__(message)
+        self.status = status
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _home(robot: Robot, text: str | None) -> np.ndarray:
+    if text is None:
+        return report.default_home(robot)
+    try:
+        values = [float(v) for v in text.replace(" ", "").split(",") if v]
+    except ValueError:
+        raise _CliError(f"--home: expected {robot.dof} comma-separated numbers, got {text!r}", EXIT_CONFIG) from None
+    if len(values) != robot.dof:
+        raise _CliError(f"--home: expected {robot.dof} values (one per joint), got {len(values)}", EXIT_CONFIG)
+    return np.array([math.radians(v) if j.type == "revolute" else v for v, j in zip(values, robot.joints,
+                                                                                      strict=True)])
+
+
+def _config(robot: Robot, args: argparse.Namespace) -> tuple[sim.ControlConfig, Path | None]:
+    path = args.control
+    if path is None and (CONTROLS_DIR / f"{robot.name}.toml").is_file():
+        path = CONTROLS_DIR / f"{robot.name}.toml"
+    try:
+        config = sim.load_control(path) if path is not None else sim.ControlConfig()
+    except FileNotFoundError:
+        raise _CliError(f"--control: {path}: no such file", EXIT_CONFIG) from None
+    except (ValueError, TypeError, OSError) as exc:
+        raise _CliError(_first_line(exc), EXIT_CONFIG) from None
+    changes: dict[str, Any] = {}
+    for flag, field_name in (("controller", "controller"), ("rate", "control_rate"),
+                             ("physics_rate", "physics_rate"), ("seed", "seed")):
+        if getattr(args, flag) is not None:
+            changes[field_name] = getattr(args, flag)
+    config = config.with_(**changes)
+    where = path.name if path is not None else "ControlConfig"
+    if changes:
+        where += " with " + ", ".join(f"--{flag.replace('_', '-')}" for flag in ("controller", "rate", "physics_rate",
+                                                                                 "seed") if getattr(args, flag)
+                                      is not None)
+    _check_types(config, where)
+    try:
+        sim._validate(config, where)  # the simulator's own checks (rates, names), before anything runs
+    except ValueError as exc:
+        raise _CliError(_first_line(exc), EXIT_CONFIG) from None
+    return config, path
+
+
+_FLAGS = ("saturate", "check_limits")
+_NUMBERS = ("control_rate", "bandwidth", "zeta", "encoder_std", "disturbance_std", "kalman_accel_psd",
+            "integral_reset")
+
+
+def _check_types(config: sim.ControlConfig, where: str) -> None:
+    """Field types ``sim.load_control`` does not check (it passes them to the C loop as they are)."""
+    def bad(name: str, expected: str) -> _CliError:
+        return _CliError(f"{where}: {name}: expected {expected}, got {getattr(config, name)!r}", EXIT_CONFIG)
+
+    for name in _FLAGS:
+        if not isinstance(getattr(config, name), bool):
+            raise bad(name, "true or false")
+    for name in _NUMBERS:
+        value = getattr(config, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise bad(name, "a number")
+    physics = config.physics_rate
+    if physics is not None and (isinstance(physics, bool) or not isinstance(physics, (int, float))
+                                or not (math.isfinite(physics) and physics > 0)):
+        raise bad("physics_rate", "a positive number [Hz]")
+    if isinstance(config.seed, bool) or not isinstance(config.seed, int) or not 0 <= config.seed < 2**53:
+        raise bad("seed", "a whole number >= 0")
+
+
+def _run(robot: Robot, config: sim.ControlConfig, args: argparse.Namespace, home: np.ndarray,
+         stage: Any) -> tuple[sim.SimResult, float]:
+    """One simulation, as one C call; returns the result and the wall time [s]."""
+    rate = report.effective_rate(config)
+    physics = config.physics_rate or config.control_rate
+    _, q, qd, qdd = report.reference(robot, config, args.duration, home, amplitude=args.amplitude,
+                                     seed=args.reference_seed)
+    stage(f"simulating {args.duration:g} s: {len(q):,} control steps of {config.controller} at "
+          f"{report.rate_label(rate)}, {config.integrator} at {report.rate_label(physics)} "
+          f"({len(q) * round(physics / rate):,} physics steps, one compiled call) ...")
+    start = time.perf_counter()
+    try:
+        result = sim.simulate(robot, config, q, qd, qdd)
+    except sim.SimulationError as exc:
+        raise _CliError(str(exc), EXIT_SIMULATION) from exc
+    except (ValueError, TypeError) as exc:  # settings the control file allowed but the loop refuses
+        raise _CliError(_first_line(exc), EXIT_CONFIG) from None
+    wall = time.perf_counter() - start
+    stage(f"  done in {wall:.3f} s ({args.duration / wall:,.0f}× real time)")
+    return result, wall
+
+
+def write_trajectory(result: sim.SimResult, robot: Robot, out: Path) -> tuple[Path, Path]:
+    """``trajectory.npz`` (every array of the result, the gains, the config as JSON; SI units) and
+    ``trajectory.csv`` (t [s], q [rad or m], q_ref, tau [N·m or N], one row per control instant)."""
+    out.mkdir(parents=True, exist_ok=True)
+    arrays = {k: getattr(result, k) for k in ("t", "q", "qd", "q_est", "qd_est", "q_meas", "tau", "q_ref", "qd_ref",
+                                               "qdd_ref")}
+    npz = out / "trajectory.npz"
+    np.savez(npz, **arrays, **{k: np.asarray(v) for k, v in result.extra.items()},
+                        joint_names=np.array(robot.joint_names), status=np.array(result.status),
+                        config=np.array(json.dumps(vars(result.config))))
+    names = robot.joint_names
+    header = ",".join(["t", *names, *(f"{n}_ref" for n in names), *(f"tau_{n}" for n in names)])
+    csv = out / "trajectory.csv"
+    np.savetxt(csv, np.column_stack([result.t, result.q, result.q_ref, result.tau]), delimiter=",", fmt="%.10g",
+               header=header, comments="")
+    return npz, csv
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    try:
+        return _simulate_or_fail(args)
+    except _CliError as exc:
+        print(f"armgen simulate: {exc}", file=sys.stderr)
+        return exc.status
+
+
+def _simulate_or_fail(args: argparse.Namespace) -> int:
+    started = time.perf_counter()
+
+    def stage(message: str) -> None:
+        print(f"[{time.perf_counter() - started:6.2f} s] {message}", file=sys.stderr, flush=True)
+
+    if args.settle < 0 or not math.isfinite(args.settle):
+        raise _CliError(f"--settle: expected a number >= 0, got {args.settle}", EXIT_CONFIG)
+    stage(f"loading {args.robot} (compiled C; the first run compiles into the cache) ...")
+    try:
+        robot = load(args.robot, backend="c")
+    except FileNotFoundError as exc:
+        raise _CliError(_first_line(exc), EXIT_CONFIG) from None
+    except CompileError as exc:
+        raise _CliError(f"the simulator needs the compiled C: {_first_line(exc)}", EXIT_SIMULATION) from None
+    if getattr(robot, "simulate", None) is None:
+        raise _CliError(f"{robot.name} was generated without the simulator (no {robot.name}_sim.c): "
+                      "regenerate it with `armgen derive`", EXIT_SIMULATION)
+    config, control_path = _config(robot, args)
+    home = _home(robot, args.home)
+    out: Path = args.out
+    try:
+        result, wall = _run(robot, config, args, home, stage)
+    except _CliError as exc:
+        partial = exc.__cause__.result if isinstance(exc.__cause__, sim.SimulationError) else None
+        if partial is not None and len(partial.t):
+            write_trajectory(partial, robot, out)
+            raise _CliError(f"{exc} (partial trajectory in {out / 'trajectory.npz'})", exc.status) from None
+        raise
+    comparison = None
+    if args.compare_rates:
+        physics = config.physics_rate or max(report.REPORT_RATES)
+        main_physics = config.physics_rate or config.control_rate
+        results = []
+        for rate in report.REPORT_RATES:
+            c = config.with_(control_rate=rate, physics_rate=physics)
+            same = abs(report.effective_rate(c) - report.effective_rate(config)) < 1e-9 * rate and \
+                physics == main_physics
+            results.append(result if same else _run(robot, c, args, home, stage)[0])
+        comparison = report.compare_rates(robot, results=results, settle=args.settle)
+
+    stage(f"writing {out}/ ...")
+    npz, csv = write_trajectory(result, robot, out)
+    plots: list[Path] = []
+    if not args.no_plots:
+        plots += report.plot_result(result, out / "tracking", robot, settle=args.settle)
+        if comparison is not None:
+            plots += report.plot_rates(comparison, out / "rates")
+    table = report.summary_table(result, args.settle, robot)
+    lines = [
+        f"# armgen simulate: {robot.name}, {config.controller} at {report.rate_label(report.control_rate(result))}",
+        "",
+        f"- loop: {report.describe(result, robot)}",
+        f"- control file: {control_path if control_path is not None else 'none (ControlConfig defaults)'}",
+        f"- gains: kp = {_vector(result.extra['kp'])}, ki = {_vector(result.extra['ki'])}, "
+        f"kd = {_vector(result.extra['kd'])}",
+        f"- reference: sim.smooth_reference from home {_vector(_home_display(robot, home))} "
+        f"[deg, or m for prismatic joints], amplitude {args.amplitude:g} rad per sine, seed {args.reference_seed}, "
+        f"{args.duration:g} s",
+        f"- wall time of the loop: {wall:.3f} s, {args.duration / wall:,.0f}× real time",
+        f"- statistics over t >= {args.settle:g} s; errors in mrad (revolute) or mm (prismatic)",
+        "",
+        "## Tracking",
+        "",
+        table,
+        "",
+    ]
+    if comparison is not None:
+        lines += [f"## {' vs '.join(report.rate_label(r) for r in comparison.rates)}", "",
+                  comparison.verdict(), "", comparison.table(), ""]
+    files = [p.name for p in (npz, csv, *plots)]
+    lines += [f"Files: {', '.join(files)}, summary.json", ""]
+    (out / "summary.md").write_text("\n".join(lines), encoding="utf-8")
+    summary: dict[str, Any] = {"robot": robot.name, "config": vars(config), "wall_s": wall,
+                               "real_time_factor": args.duration / wall,
+                               "tracking": report.summary_dict(result, args.settle, robot)}
+    if comparison is not None:
+        summary["compare_rates"] = comparison.to_dict()
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, default=_json_default) + "\n", encoding="utf-8")
+    print(report.describe(result, robot))
+    print(table)
+    if comparison is not None:
+        print()
+        print(comparison.verdict())
+        print(comparison.table())
+    stage(f"wrote {', '.join(['summary.md', 'summary.json', *files])} in {out}/")
+    return 0
+
+
+def _home_display(robot: Robot, home: np.ndarray) -> np.ndarray:
+    return np.array([math.degrees(v) if j.type == "revolute" else v for v, j in zip(home, robot.joints, strict=True)])
+
+
+def _vector(values: np.ndarray) -> str:
+    return "[" + ", ".join(f"{v:.6g}" for v in np.asarray(values, dtype=float)) + "]"
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON: {type(value).__name__}")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] == "derive":
@@ -72,9 +364,12 @@ def main(argv: list[str] | None = None) -> int:
         p = sub.add_parser(name)
         p.add_argument("--robot", default="welding7", help="shipped robot name or generated folder")
     sub.add_parser("derive", help="regenerate generated/ (see `armgen derive --help`)")
+    _add_simulate(sub)
     args = parser.parse_args(argv)
     if args.command == "demo":
         return _demo(args.robot)
+    if args.command == "simulate":
+        return _simulate(args)
     return _info(args.robot)
 
 

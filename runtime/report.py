@@ -1,0 +1,471 @@
+"""Results of closed-loop simulations (``armgen.runtime.sim``): Markdown tables, rate comparisons, plots.
+
+    >>> from armgen.runtime import report, sim
+    >>> result = sim.simulate(robot, config, q_ref, qd_ref, qdd_ref)
+    >>> print(report.summary_table(result, settle=0.5, robot=robot))
+    >>> cmp = report.compare_rates(robot, config, duration=10.0)   # 166.67 Hz and 5 kHz
+    >>> print(cmp.table()); cmp.verdict()
+    >>> report.plot_result(result, "out/tracking", robot=robot)   # tracking.png, tracking.svg
+
+Units in tables and plots: tracking and estimation errors in mrad (revolute)
+or mm (prismatic); angles in deg (or mm); torques in N·m (or N); times in s.
+Statistics skip the first ``settle`` seconds (the reference's ease-in and
+the filters' start-up).
+
+matplotlib is imported only by the plotting functions, and only its Agg
+(raster) and SVG canvases are used: no window, no display, no global pyplot
+state. ``import armgen.runtime`` never needs it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import sim
+from .robot import Robot
+
+# The seed report's two control rates [Hz]: Ts = 6 ms and 0.2 ms (spec: welding7.md, "Control, as the report ran it").
+REPORT_RATES: tuple[float, float] = (1000.0 / 6.0, 5000.0)
+SETTLE = 0.5  # [s] skipped by the statistics by default
+PLOT_POINTS = 4000  # samples per plotted line at most (min/max envelope beyond)
+FORMATS: tuple[str, ...] = ("png", "svg")
+
+
+@dataclass(frozen=True)
+class JointLabel:
+    """How one joint is shown: its name, whether it is prismatic, and the units that follow from it."""
+
+    name: str
+    prismatic: bool = False
+
+    @property
+    def error_unit(self) -> str:
+        """Unit of tracking/estimation errors (values are SI × 1000)."""
+        return "mm" if self.prismatic else "mrad"
+
+    @property
+    def position_unit(self) -> str:
+        return "mm" if self.prismatic else "deg"
+
+    @property
+    def torque_unit(self) -> str:
+        return "N" if self.prismatic else "N·m"
+
+    def position_scale(self) -> float:
+        """SI [rad or m] → ``position_unit``."""
+        return 1000.0 if self.prismatic else 180.0 / math.pi
+
+
+def joint_labels(n: int, robot: Robot | None = None) -> list[JointLabel]:
+    """Labels for ``n`` joints: the robot's names and types, else ``q1``..``qn``, revolute."""
+    if robot is None:
+        return [JointLabel(f"q{i + 1}") for i in range(n)]
+    if robot.dof != n:
+        raise ValueError(f"report: the result has {n} joints, robot {robot.name} has {robot.dof}")
+    return [JointLabel(j.name, j.type == "prismatic") for j in robot.joints]
+
+
+def rate_label(rate: float) -> str:
+    """``166.67 Hz``, ``5000 Hz``."""
+    return f"{rate:.0f} Hz" if abs(rate - round(rate)) < 1e-6 else f"{rate:.2f} Hz"
+
+
+def control_rate(result: sim.SimResult) -> float:
+    """The control rate the loop really ran at [Hz]: 1 / (t[1] − t[0]) (the configured rate rounded so that
+    the physics rate is a whole multiple of it), else the configured rate."""
+    if len(result.t) >= 2:
+        return float(1.0 / (result.t[1] - result.t[0]))
+    return float(result.config.control_rate)
+
+
+def _num(x: float) -> str:
+    """A table cell: 4 significant digits (what the tests read back)."""
+    if not math.isfinite(x):
+        return "–"
+    return f"{x:.4g}"
+
+
+def _markdown(header: Sequence[str], rows: Iterable[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------
+# Statistics
+
+
+@dataclass(frozen=True)
+class Overall:
+    """All joints together (only when they share units): RMS and max |q − q_ref| [rad or m], peak |τ|."""
+
+    rms_error: float
+    max_error: float
+    peak_torque: float
+    rms_estimate_error: float
+    rms_measurement_error: float
+
+
+def overall(result: sim.SimResult, settle: float = SETTLE) -> Overall:
+    """RMS over every joint and sample after ``settle`` [s] (sqrt of the mean of all squared errors), maxima."""
+    keep = result.t >= settle
+    e = result.q[keep] - result.q_ref[keep]
+    est = result.q_est[keep] - result.q[keep]
+    meas = result.q_meas[keep] - result.q[keep]
+
+    def rms(a: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(a**2))) if a.size else math.nan
+
+    return Overall(rms(e), float(np.max(np.abs(e))) if e.size else math.nan,
+                   float(np.max(np.abs(result.tau[keep]))) if e.size else math.nan, rms(est), rms(meas))
+
+
+def summary_dict(result: sim.SimResult, settle: float = SETTLE, robot: Robot | None = None) -> dict[str, Any]:
+    """The numbers of ``summary_table`` in SI units [rad or m, N·m or N], for JSON files."""
+    labels = joint_labels(result.q.shape[1], robot)
+    rows = sim.summarize(result, settle)
+    out: dict[str, Any] = {
+        "controller": result.config.controller,
+        "control_rate_hz": control_rate(result),
+        "physics_rate_hz": result.config.physics_rate or result.config.control_rate,
+        "status": result.status,
+        "duration_s": float(len(result.t) / control_rate(result)),
+        "settle_s": settle,
+        "joints": {lab.name: {"rms_error": r.rms_error, "max_error": r.max_error, "peak_torque": r.peak_torque,
+                              "rms_estimate_error": r.rms_estimate_error,
+                              "rms_measurement_error": r.rms_measurement_error}
+                   for lab, r in zip(labels, rows, strict=True)},
+    }
+    if len({lab.prismatic for lab in labels}) == 1:
+        out["all"] = vars(overall(result, settle))
+    if result.status != "ok":
+        out["failed_at_s"], out["failed_joint"] = result.failed_at, result.failed_joint
+    return out
+
+
+def summary_table(result: sim.SimResult, settle: float = SETTLE, robot: Robot | None = None) -> str:
+    """Per-joint tracking as a Markdown table (statistics over t ≥ ``settle`` [s]).
+
+    Columns: RMS and max |q − q_ref| [mrad or mm], peak |τ| [N·m or N], RMS of
+    the filter's estimate error |q_est − q| and of the raw encoder reading
+    error |q_meas − q| [mrad or mm] and their ratio (below 1: the filter helps).
+    An ``all`` row (RMS over every joint and sample, maxima over all) is added
+    when every joint has the same units. ``robot`` gives joint names and types
+    (default: ``q1``..``qn``, revolute).
+    """
+    labels = joint_labels(result.q.shape[1], robot)
+    same = len({lab.prismatic for lab in labels}) == 1
+    eu = labels[0].error_unit if same else "mrad or mm"
+    tu = labels[0].torque_unit if same else "N·m or N"
+    header = ["joint", f"RMS error [{eu}]", f"max error [{eu}]", f"peak torque [{tu}]",
+              f"estimate RMS [{eu}]", f"measurement RMS [{eu}]", "estimate/measurement"]
+    rows = []
+    stats = [(lab.name if same else f"{lab.name} [{lab.error_unit}, {lab.torque_unit}]", s)
+             for lab, s in zip(labels, sim.summarize(result, settle), strict=True)]
+    if same:
+        stats.append(("all", overall(result, settle)))
+    for name, s in stats:
+        ratio = s.rms_estimate_error / s.rms_measurement_error if s.rms_measurement_error > 0 else math.nan
+        rows.append([name, _num(1e3 * s.rms_error), _num(1e3 * s.max_error), _num(s.peak_torque),
+                     _num(1e3 * s.rms_estimate_error), _num(1e3 * s.rms_measurement_error), _num(ratio)])
+    return _markdown(header, rows)
+
+
+def describe(result: sim.SimResult, robot: Robot | None = None) -> str:
+    """One line: controller, rates, integrator, filter, noise, duration, status."""
+    c = result.config
+    physics = c.physics_rate or c.control_rate
+    name = f"{robot.name}: " if robot is not None else ""
+    kalman = f"report filter (A, Q, R) = {c.report_filter}" if c.controller == "report" else f"Kalman {c.kalman}"
+    seconds = len(result.t) / control_rate(result)
+    line = (f"{name}{c.controller} at {rate_label(control_rate(result))}, {c.integrator} physics at "
+            f"{rate_label(physics)}, {kalman}, encoder σ {c.encoder_std:g}, disturbance σ {c.disturbance_std:g}, "
+            f"seed {c.seed}; {seconds:g} s simulated, status {result.status}")
+    if result.status != "ok":
+        line += f" at t = {result.failed_at:.4f} s (joint {(result.failed_joint or 0) + 1})"
+    return line
+
+
+# ---------------------------------------------------------------------------
+# Two control rates
+
+
+def default_home(robot: Robot) -> np.ndarray:
+    """A start pose [rad or m]: welding7's HOME (0, −30, 60, −30, 45, 30, 0)° (away from the wrist
+    singularity q6 = ±90°), else the middle of each joint's limits (0 where a limit is infinite)."""
+    if robot.name == "welding7":
+        return np.radians([0.0, -30.0, 60.0, -30.0, 45.0, 30.0, 0.0])
+    lower, upper = robot.lower, robot.upper
+    mid = np.where(np.isfinite(lower) & np.isfinite(upper), (lower + upper) / 2, 0.0)
+    return mid.astype(float)
+
+
+def effective_rate(config: sim.ControlConfig) -> float:
+    """The control rate the loop will run at [Hz]: physics rate / round(physics rate / control rate)."""
+    physics = config.physics_rate or config.control_rate
+    return physics / max(1, round(physics / config.control_rate))
+
+
+def reference(robot: Robot, config: sim.ControlConfig, duration: float, q_home: np.ndarray | None = None, *,
+              amplitude: float = 0.3, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``sim.smooth_reference`` sampled at the loop's effective control rate: (t, q_ref, qd_ref, qdd_ref)."""
+    home = default_home(robot) if q_home is None else np.asarray(q_home, dtype=float)
+    return sim.smooth_reference(robot, duration, effective_rate(config), home, amplitude=amplitude, seed=seed)
+
+
+@dataclass(frozen=True)
+class RateComparison:
+    """One controller at two control rates: ``results[rate]`` (``rates[0]`` the lower), statistics after
+    ``settle`` [s]. ``labels`` name the joints."""
+
+    results: dict[float, sim.SimResult]
+    rates: tuple[float, float]
+    settle: float
+    labels: tuple[JointLabel, ...]
+
+    def rms(self, rate: float) -> np.ndarray:
+        """Per-joint RMS tracking error at ``rate`` [rad or m]."""
+        return np.array([s.rms_error for s in sim.summarize(self.results[rate], self.settle)])
+
+    def max(self, rate: float) -> np.ndarray:
+        """Per-joint max |q − q_ref| at ``rate`` [rad or m]."""
+        return np.array([s.max_error for s in sim.summarize(self.results[rate], self.settle)])
+
+    def ratio(self) -> np.ndarray:
+        """Per joint: RMS error at the lower rate ÷ at the higher rate (above 1: the higher rate tracks better)."""
+        low, high = self.rates
+        return self.rms(low) / self.rms(high)
+
+    def overall_ratio(self) -> float:
+        """RMS over all joints at the lower rate ÷ at the higher rate."""
+        low, high = self.rates
+        return overall(self.results[low], self.settle).rms_error / overall(self.results[high], self.settle).rms_error
+
+    def verdict(self) -> str:
+        """One sentence, with numbers: does the higher rate track better?"""
+        low, high = self.rates
+        a = overall(self.results[low], self.settle).rms_error
+        b = overall(self.results[high], self.settle).rms_error
+        better = int(np.sum(self.rms(high) < self.rms(low)))
+        n = len(self.labels)
+        unit = self.labels[0].error_unit
+        status = [f"{rate_label(r)} {self.results[r].status}" for r in self.rates if self.results[r].status != "ok"]
+        head = f"{self.results[high].config.controller}: "
+        if b < a:
+            text = (f"{head}{rate_label(high)} tracks better than {rate_label(low)}: RMS error {_num(1e3 * b)} vs "
+                    f"{_num(1e3 * a)} {unit} over all joints ({a / b:.3g}× lower), lower on {better} of {n} joints")
+        else:
+            text = (f"{head}{rate_label(high)} does NOT track better than {rate_label(low)}: RMS error "
+                    f"{_num(1e3 * b)} vs {_num(1e3 * a)} {unit} over all joints (ratio {a / b:.3g}), lower on "
+                    f"{better} of {n} joints")
+        return text + (f" (runs stopped early: {', '.join(status)})" if status else "")
+
+    def table(self) -> str:
+        """Markdown: per joint RMS and max error at both rates and their ratios, peak torque at both rates."""
+        low, high = self.rates
+        same = len({lab.prismatic for lab in self.labels}) == 1
+        eu = self.labels[0].error_unit if same else "mrad or mm"
+        lo, hi = rate_label(low), rate_label(high)
+        header = ["joint", f"RMS {lo} [{eu}]", f"RMS {hi} [{eu}]", f"RMS {lo}/{hi}", f"max {lo} [{eu}]",
+                  f"max {hi} [{eu}]", f"max {lo}/{hi}", f"peak τ {lo}", f"peak τ {hi}"]
+        s_lo, s_hi = sim.summarize(self.results[low], self.settle), sim.summarize(self.results[high], self.settle)
+        stats: list[tuple[str, Any, Any]] = [(lab.name, a, b) for lab, a, b in zip(self.labels, s_lo, s_hi,
+                                                                                    strict=True)]
+        if same:
+            stats.append(("all", overall(self.results[low], self.settle), overall(self.results[high], self.settle)))
+        rows = []
+        for name, a, b in stats:
+            rows.append([name, _num(1e3 * a.rms_error), _num(1e3 * b.rms_error), _num(a.rms_error / b.rms_error),
+                         _num(1e3 * a.max_error), _num(1e3 * b.max_error), _num(a.max_error / b.max_error),
+                         _num(a.peak_torque), _num(b.peak_torque)])
+        return _markdown(header, rows)
+
+    def to_dict(self) -> dict[str, Any]:
+        """For JSON: per rate the ``summary_dict``, and the ratios."""
+        return {"rates_hz": list(self.rates), "settle_s": self.settle,
+                "by_rate": {f"{r:.4f}": summary_dict(self.results[r], self.settle) for r in self.rates},
+                "rms_ratio_low_over_high": dict(zip([lab.name for lab in self.labels], self.ratio().tolist(),
+                                                    strict=True)),
+                "overall_rms_ratio_low_over_high": self.overall_ratio(),
+                "higher_rate_tracks_better": bool(self.overall_ratio() > 1.0),
+                "verdict": self.verdict()}
+
+
+def compare_rates(robot: Robot | None, config: sim.ControlConfig | None = None, q_home: np.ndarray | None = None,
+                  *, duration: float = 10.0, rates: tuple[float, float] = REPORT_RATES, settle: float = SETTLE,
+                  amplitude: float = 0.3, reference_seed: int = 0,
+                  results: Mapping[float, sim.SimResult] | Sequence[sim.SimResult] | None = None,
+                  raise_on_failure: bool = False) -> RateComparison:
+    """One controller at two control rates, side by side.
+
+    Either runs ``config`` at each of ``rates`` [Hz] (default the report's
+    166.67 Hz and 5 kHz) over the same smooth reference (``sim.smooth_reference``
+    from ``q_home``, ``duration`` [s], ``amplitude`` [rad], ``reference_seed``)
+    sampled at each rate, with the plant integrated at ``config.physics_rate``
+    (default: the higher rate, so both runs see the same physics), or takes
+    ``results`` already run (two ``SimResult``, or a mapping rate → result).
+    A run that diverges or leaves the limits is kept, partial, unless
+    ``raise_on_failure``.
+
+    Raises:
+        ValueError: ``physics_rate`` not a whole multiple of a rate, bad rates.
+        sim.SimulationError: with ``raise_on_failure``.
+    """
+    if results is not None:
+        given = list(results.values()) if isinstance(results, Mapping) else list(results)
+        if len(given) != 2:
+            raise ValueError(f"compare_rates: expected two results, got {len(given)}")
+        by_rate = {control_rate(r): r for r in given}
+        if len(by_rate) != 2:
+            raise ValueError("compare_rates: the two results have the same control rate")
+        rates = (min(by_rate), max(by_rate))
+        n = given[0].q.shape[1]
+        return RateComparison(dict(sorted(by_rate.items())), rates, settle, tuple(joint_labels(n, robot)))
+    if robot is None:
+        raise ValueError("compare_rates: give a robot to run, or results")
+    config = sim.ControlConfig() if config is None else config
+    if len(rates) != 2 or not all(r > 0 for r in rates) or rates[0] == rates[1]:
+        raise ValueError(f"compare_rates: expected two different positive rates, got {rates!r}")
+    rates = (min(rates), max(rates))
+    physics = config.physics_rate or rates[1]
+    out: dict[float, sim.SimResult] = {}
+    for rate in rates:
+        c = config.with_(control_rate=rate, physics_rate=physics)
+        _, q, qd, qdd = reference(robot, c, duration, q_home, amplitude=amplitude, seed=reference_seed)
+        out[rate] = sim.simulate(robot, c, q, qd, qdd, raise_on_failure=raise_on_failure)
+    return RateComparison(out, rates, settle, tuple(joint_labels(robot.dof, robot)))
+
+
+# ---------------------------------------------------------------------------
+# Plots (matplotlib, lazily)
+
+
+def _figure(width: float, height: float) -> Any:
+    """A matplotlib Figure on the Agg canvas (no pyplot, no display)."""
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError as exc:  # pragma: no cover - matplotlib is in the test extra
+        raise ImportError("armgen.runtime.report: plots need matplotlib (pip install matplotlib)") from exc
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def envelope(t: np.ndarray, y: np.ndarray, max_points: int = PLOT_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """At most ``max_points`` samples of ``y(t)`` keeping each bucket's min and max, in time order.
+
+    Plain striding would alias noise and hide spikes; this keeps the envelope
+    (every extreme the eye would see at plot resolution) with real samples.
+    """
+    k = len(t)
+    if k <= max_points or max_points < 4:
+        return t, y
+    buckets = max_points // 2
+    size = -(-k // buckets)
+    padded = np.concatenate([y, np.full(buckets * size - k, y[-1])]).reshape(buckets, size)
+    base = np.arange(buckets) * size
+    i_min = np.minimum(base + padded.argmin(axis=1), k - 1)
+    i_max = np.minimum(base + padded.argmax(axis=1), k - 1)
+    idx = np.stack([np.minimum(i_min, i_max), np.maximum(i_min, i_max)], axis=1).ravel()
+    idx = idx[np.concatenate([[True], np.diff(idx) != 0])]
+    return t[idx], y[idx]
+
+
+def _save(fig: Any, stem: Path, formats: Sequence[str]) -> list[Path]:
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for fmt in formats:
+        if fmt not in FORMATS:
+            raise ValueError(f"report: format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+        path = stem.with_name(f"{stem.name}.{fmt}")
+        fig.savefig(path, format=fmt, dpi=110)
+        paths.append(path)
+    return paths
+
+
+def plot_result(result: sim.SimResult, stem: str | Path, robot: Robot | None = None, *,
+                formats: Sequence[str] = FORMATS, settle: float = SETTLE,
+                max_points: int = PLOT_POINTS) -> list[Path]:
+    """One row per joint: reference / estimate / true angle [deg or mm], tracking error q − q_ref
+    [mrad or mm], commanded torque [N·m or N] (± the effort limit when ``robot`` is given).
+
+    Writes ``<stem>.png`` and ``<stem>.svg`` (``formats``); returns the paths.
+    Lines longer than ``max_points`` are drawn as their min/max envelope.
+    """
+    labels = joint_labels(result.q.shape[1], robot)
+    n = len(labels)
+    fig = _figure(15.0, 1.9 * n + 1.0)
+    axes = fig.subplots(n, 3, sharex=True, squeeze=False)
+    t = result.t
+    fig.suptitle(describe(result, robot), fontsize=9)
+    for i, lab in enumerate(labels):
+        s = lab.position_scale()
+        ax = axes[i, 0]
+        ax.plot(*envelope(t, s * result.q_ref[:, i], max_points), "k--", lw=1.0, label="reference")
+        ax.plot(*envelope(t, s * result.q_est[:, i], max_points), color="tab:orange", lw=0.8, label="estimate")
+        ax.plot(*envelope(t, s * result.q[:, i], max_points), color="tab:blue", lw=0.8, label="true")
+        ax.set_ylabel(f"{lab.name} [{lab.position_unit}]")
+        ax = axes[i, 1]
+        ax.plot(*envelope(t, 1e3 * (result.q[:, i] - result.q_ref[:, i]), max_points), color="tab:red", lw=0.7)
+        if settle > 0:
+            ax.axvspan(0, min(settle, t[-1] if len(t) else settle), color="0.9", lw=0)
+        ax.axhline(0.0, color="0.5", lw=0.5)
+        ax.set_ylabel(f"q − q_ref [{lab.error_unit}]")
+        ax = axes[i, 2]
+        ax.plot(*envelope(t, result.tau[:, i], max_points), color="tab:green", lw=0.7)
+        if robot is not None and math.isfinite(robot.joints[i].effort):
+            for sign in (1, -1):
+                ax.axhline(sign * robot.joints[i].effort, color="0.5", lw=0.6, ls=":")
+        ax.set_ylabel(f"τ [{lab.torque_unit}]")
+    axes[0, 0].legend(loc="upper right", fontsize=7)
+    axes[0, 0].set_title("angle: reference, estimate, true", fontsize=9)
+    axes[0, 1].set_title("tracking error (grey: settling, not in the statistics)", fontsize=9)
+    axes[0, 2].set_title("commanded torque (dotted: effort limit)", fontsize=9)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    return _save(fig, Path(stem), formats)
+
+
+def plot_rates(comparison: RateComparison, stem: str | Path, *, formats: Sequence[str] = FORMATS,
+               max_points: int = PLOT_POINTS) -> list[Path]:
+    """The two rates side by side: per joint the tracking error at each rate on a shared axis, and the
+    per-joint RMS error at both rates (bars, log scale). Writes ``<stem>.png``/``.svg``."""
+    low, high = comparison.rates
+    labels = comparison.labels
+    n = len(labels)
+    fig = _figure(13.0, 1.8 * n + 3.5)
+    grid = fig.add_gridspec(n + 2, 2)
+    fig.suptitle(comparison.verdict(), fontsize=9)
+    first = None
+    for col, rate in enumerate((low, high)):
+        r = comparison.results[rate]
+        for i, lab in enumerate(labels):
+            ax = fig.add_subplot(grid[i, col], sharex=first, sharey=fig.axes[i] if col else None)
+            first = first or ax
+            ax.plot(*envelope(r.t, 1e3 * (r.q[:, i] - r.q_ref[:, i]), max_points), color="tab:red", lw=0.7)
+            ax.axhline(0.0, color="0.5", lw=0.5)
+            if comparison.settle > 0:
+                ax.axvspan(0, comparison.settle, color="0.9", lw=0)
+            if col == 0:
+                ax.set_ylabel(f"{lab.name} [{lab.error_unit}]")
+            if i == 0:
+                ax.set_title(f"q − q_ref at {rate_label(rate)} (status {r.status})", fontsize=9)
+            if i == n - 1:
+                ax.set_xlabel("t [s]")
+    ax = fig.add_subplot(grid[n:, :])
+    x = np.arange(n)
+    for k, rate in enumerate((low, high)):
+        ax.bar(x + (k - 0.5) * 0.4, 1e3 * comparison.rms(rate), width=0.4, label=rate_label(rate))
+    ax.set_xticks(x, [lab.name for lab in labels])
+    ax.set_yscale("log")
+    same = len({lab.prismatic for lab in labels}) == 1
+    ax.set_ylabel(f"RMS error after {comparison.settle:g} s [{labels[0].error_unit if same else 'mrad or mm'}]")
+    ax.legend(fontsize=8)
+    return _save(fig, Path(stem), formats)
