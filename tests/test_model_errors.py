@@ -110,6 +110,10 @@ MALFORMED = [
     ("bad-name", model_text(replace=('name = "arm"', 'name = "Arm-1"')),
      "arm.toml: name: expected a C identifier in lower case (a-z, 0-9, _), got 'Arm-1'"),
     ("digit-name", model_text(replace=('name = "arm"', 'name = "7arm"')), "arm.toml: name: expected a C identifier"),
+    ("bad-joint-name", model_text(replace=('name = "j2"', 'name = "j 2"')),
+     "arm.toml: joints[1].name: expected an identifier (letters, digits, _), got 'j 2'"),
+    ("inertia-indefinite", model_text(joint0="link = { mass = 1.0, inertia = [1.0, 1.0, 1.0, 2.0, 0.0, 0.0] }"),
+     "arm.toml: joints[0].link.inertia: not physically realisable"),
     ("duplicate-joint-name", model_text(replace=('name = "j2"', 'name = "q1"')),
      "arm.toml: joints[0].name: duplicate joint name 'q1'"),
     ("elementary-missing-joint", model_text(top='elementary = [{ op = "Rz", joint = 5 }]'),
@@ -162,8 +166,6 @@ def test_not_utf8_and_missing_file(tmp_path):
         load_model(tmp_path / "nope.toml")
 
 
-@pytest.mark.xfail(strict=True, reason="bug: derive/model.py _check_inertial checks the triangle inequality on the "
-                   "diagonal only, not on the principal moments (eigenvalues); an indefinite tensor is accepted")
 def test_indefinite_inertia_tensor_is_refused(tmp_path):
     """Diagonal (1, 1, 1) with Ixy = 2: eigenvalues 3, 1, -1 — not an inertia of any body."""
     path = tmp_path / "arm.toml"
@@ -173,8 +175,6 @@ def test_indefinite_inertia_tensor_is_refused(tmp_path):
         load_model(path)
 
 
-@pytest.mark.xfail(strict=True, reason="bug: derive/model.py validate(): limits are reported in radians although "
-                   "the file gives them in degrees")
 def test_limit_error_quotes_the_values_as_written(tmp_path):
     path = tmp_path / "arm.toml"
     path.write_text(model_text(joint0="limits = { position = [10.0, -10.0] }"))
@@ -206,8 +206,6 @@ def test_loader_never_evaluates_strings(tmp_path):
 
 
 @pytest.mark.parametrize("field", ["joint name", "description"])
-@pytest.mark.xfail(strict=True, reason="bug: joint names and the description reach the generated C unescaped "
-                   "(comments in <robot>.h, string literals in <robot>_python.c); model.py accepts any string")
 def test_names_and_description_cannot_break_the_generated_c(tmp_path, field):
     """Either the model is refused (ModelError) or the generated sources still compile."""
     text = model_text(
@@ -256,8 +254,6 @@ def test_builder_validates_like_the_loader():
 
 
 @pytest.mark.parametrize("where", ["base", "tool", "gravity"])
-@pytest.mark.xfail(strict=True, reason="bug: derive/model.py validate()/RobotBuilder never check base, tool and "
-                   "gravity: nan, inf or a wrong length pass build()")
 def test_builder_refuses_non_finite_poses_and_gravity(where):
     builder = RobotBuilder("arm", gravity=(0.0, 0.0, math.inf) if where == "gravity" else (0.0, 0.0, -9.81))
     builder.revolute(a=1.0, alpha=0.0, d=0.0)
@@ -312,9 +308,6 @@ def test_builder_model_differs_when_one_number_does(welding7_model):
     assert changed.sha256() != dataclasses.replace(welding7_model, description="", elementary=()).sha256()
 
 
-@pytest.mark.xfail(strict=True, reason="bug: RobotBuilder converts a, alpha, d, offset, theta to float but not Limits, "
-                   "Inertial or Box numbers, so RobotModel.sha256() (and the generated files' inputs sha256) "
-                   "depends on writing 400 or 400.0")
 def test_model_hash_does_not_depend_on_int_or_float_spelling():
     def arm(effort, mass):
         return (RobotBuilder("arm").revolute(a=1.0, alpha=0.0, d=0.0, limits=Limits(effort=effort),

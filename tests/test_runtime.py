@@ -77,9 +77,7 @@ BAD_INPUTS = [
          f"tool_pose: q[2, 2] is -inf, expected finite values - {WHAT}"),
     case("batch-nan-first-row", np.where(np.arange(14).reshape(2, 7) == 6, np.nan, 1.0), ValueError,
          "tool_pose: q[0, 6] is nan, expected finite values"),
-    case("zero-dim", np.float64(0.5), ValueError, "tool_pose: q has shape (), expected (7,) or (N, 7)",
-         marks=pytest.mark.xfail(strict=True, reason="bug: runtime/robot.py check_input reports shape (1,) "
-                                 "for a 0-d input (np.ascontiguousarray makes it 1-d before the check)")),
+    case("zero-dim", np.float64(0.5), ValueError, "tool_pose: q has shape (), expected (7,) or (N, 7)"),
 ]
 
 
@@ -115,9 +113,6 @@ def test_wrong_argument_counts(welding7, backend):
         robot.link_poses(q=np.zeros(7))
 
 
-@pytest.mark.xfail(strict=True, reason="bug: keyword arguments give different messages: C glue (METH_FASTCALL) "
-                   "'_armgen_welding7.tool_pose() takes no keyword arguments', CasADi backend "
-                   "'_CasadiCall.__call__() got an unexpected keyword argument'")
 def test_keyword_arguments_give_the_same_message(welding7):
     messages = []
     for backend in BACKENDS:
@@ -134,8 +129,6 @@ def _two_input_function(robot):
     return names[0]
 
 
-@pytest.mark.xfail(strict=True, reason="bug: batch-size mismatch messages differ: runtime/robot.py _CasadiCall "
-                   "omits the ' (batch)' markers that python_module.c.jinja same_batch() prints")
 def test_mismatched_batch_sizes_give_the_same_message(welding7):
     name = _two_input_function(welding7["c"])
     messages = []
@@ -156,9 +149,6 @@ def test_mismatched_batch_sizes_are_refused(welding7):
                 func(first, second)
 
 
-@pytest.mark.xfail(strict=True, reason="bug: python_module.c.jinja input_array converts with PyArray_FROM_OTF "
-                   "without NPY_ARRAY_FORCECAST: float128 input raises numpy's 'Cannot cast ... safe' in C while "
-                   "the CasADi backend converts it")
 def test_long_double_input_is_treated_alike(welding7):
     q = np.linspace(-1, 1, 7).astype(np.longdouble)
     results = {}
@@ -380,9 +370,6 @@ def test_edited_generated_c_is_refused_on_a_cold_cache(tmp_path, monkeypatch):
         rt.load(copy, backend="c")
 
 
-@pytest.mark.xfail(strict=True, reason="bug: runtime/build.py build_extension returns a valid cache entry (keyed by "
-                   "the manifest) without checking the sources in gen_dir; an edited welding7.c is silently "
-                   "ignored whenever the entry is already built")
 def test_edited_generated_c_is_refused_on_a_warm_cache(tmp_path, welding7):
     assert welding7["c"].backend == "c"  # the session cache holds the unedited welding7
     copy = edited_copy(tmp_path, "welding7.c")
