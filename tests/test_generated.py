@@ -123,8 +123,12 @@ def test_generated_c_compiles_without_warnings(tmp_path, fresh_derives):
     for folder in folders:
         robot = json.loads((folder / "manifest.json").read_text())["robot"]
         obj = tmp_path / robot
-        jobs.append((["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-c", f"{robot}.c",
-                      "-o", f"{obj}.o"], folder))
+        # The math file and any other plain-C part (e.g. <robot>_ik.c): C99, pedantic.
+        others = sorted(p.name for p in folder.glob(f"{robot}_*.c") if p.name != f"{robot}_python.c")
+        plain = [f"{robot}.c", *others]
+        for source in plain:
+            jobs.append((["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-c", source,
+                          "-o", f"{tmp_path / source}.o"], folder))
         jobs.append((["-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", *includes, "-c", f"{robot}_python.c",
                       "-o", f"{obj}_python.o"], folder))
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
