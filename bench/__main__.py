@@ -5,6 +5,10 @@ make seeded inputs; build the CasADi SX reference and generate its C; compile
 armgen's and CasADi's C under every flag set into one harness and time them
 (no Python); time the Python calls; time Pinocchio C++ (cached build); check
 that every implementation agrees; write ``<group>.md``/``.json`` per group.
+``--only functions`` runs only the function groups.
+Then the simulation benchmark (``bench.sim``: the compiled closed loop vs the
+same loop in Python around Pinocchio, and the tracking table at 166.67 Hz and
+5 kHz), written to ``sim.md``/``sim.json``; ``--only sim`` runs only that.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import json
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +27,7 @@ from armgen.derive.model import RobotModel, load_model
 from armgen.runtime import build, load
 
 from . import CACHE_DIR, RESULTS_DIR, ROOT, charness, pinocchio_cpp, pybench, report, system
+from . import sim as sim_bench
 from .casadi_ref import SXModel, generate_c, reference_function
 from .functions import FUNCTIONS, Selected, make_inputs, select, unlisted
 from .pinocchio_ref import pinocchio_model, python_calls, write_model_text
@@ -42,10 +48,17 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--quick", action="store_true", help="few samples, for trying the bench out (noisier)")
     p.add_argument("--no-pinocchio-cpp", action="store_true",
                    help="skip Pinocchio C++ (its first build takes minutes; later runs use bench/.cache)")
+    p.add_argument("--only", choices=["functions", "sim"],
+                   help="only the function groups (kinematics, dynamics) or only the simulation benchmark "
+                        "(default: both)")
+    p.add_argument("--sim-rounds", type=int, default=sim_bench.ROUNDS,
+                   help=f"interleaved rounds of the simulation benchmark (default {sim_bench.ROUNDS}; at least 5)")
     p.add_argument("--out", type=Path, default=RESULTS_DIR, help="results folder (default bench/results)")
     args = p.parse_args(argv)
     if args.quick:
         args.samples, args.sample_ms, args.rounds = 15, 1.0, 9
+    if args.sim_rounds < 5:
+        p.error("--sim-rounds must be at least 5 (medians of at least 5 runs)")
     return args
 
 
@@ -81,6 +94,18 @@ def main(argv: list[str] | None = None) -> int:
 
     def phase(msg: str) -> None:
         print(f"[{time.monotonic() - started:5.0f} s] {msg}", flush=True)
+    status = 0
+    if args.only in (None, "functions"):
+        status = run_functions(args, phase)
+    if args.only in (None, "sim"):
+        phase("simulation benchmark (welding7, 10 s at 5 kHz: compiled loop vs Pinocchio in Python) ...")
+        status |= sim_bench.main(args.out, phase, args.sim_rounds)
+    print(f"bench finished in {time.monotonic() - started:.0f} s")
+    return status
+
+
+def run_functions(args: argparse.Namespace, phase: Callable[[str], None]) -> int:
+    """The function groups (kinematics, dynamics): C harness, Pinocchio C++, Python; 1 on disagreement."""
     cc = build.compiler()
     if cc is None:
         raise SystemExit("bench: no C compiler ($CC, else cc)")
@@ -176,7 +201,6 @@ def main(argv: list[str] | None = None) -> int:
         md, js = report.write(res, args.out)
         print(f"\nwrote {md.relative_to(ROOT) if md.is_relative_to(ROOT) else md} and {js.name}")
         failed |= not all(f["agreement"]["ok"] for f in res["functions"].values())
-    print(f"bench finished in {time.monotonic() - started:.0f} s")
     if failed:
         print("bench: implementations DISAGREE (see the agreement table)", file=sys.stderr)
         return 1

@@ -165,7 +165,7 @@ def _config(robot: Robot, args: argparse.Namespace) -> tuple[sim.ControlConfig, 
         where += " with " + ", ".join(f"--{flag.replace('_', '-')}" for flag in ("controller", "rate", "physics_rate",
                                                                                  "seed") if getattr(args, flag)
                                       is not None)
-    _check_types(config, where)
+    _check_types(config, where, robot.dof)
     try:
         sim._validate(config, where)  # the simulator's own checks (rates, names), before anything runs
     except ValueError as exc:
@@ -178,8 +178,9 @@ _NUMBERS = ("control_rate", "bandwidth", "zeta", "encoder_std", "disturbance_std
             "integral_reset")
 
 
-def _check_types(config: sim.ControlConfig, where: str) -> None:
-    """Field types ``sim.load_control`` does not check (it passes them to the C loop as they are)."""
+def _check_types(config: sim.ControlConfig, where: str, dof: int) -> None:
+    """What ``sim.load_control`` does not check (it passes these to the C loop as they are): flag, number and
+    seed types, the length of ``report_filter`` and of the gains (``dof`` joints)."""
     def bad(name: str, expected: str) -> _CliError:
         return _CliError(f"{where}: {name}: expected {expected}, got {getattr(config, name)!r}", EXIT_CONFIG)
 
@@ -196,6 +197,12 @@ def _check_types(config: sim.ControlConfig, where: str) -> None:
         raise bad("physics_rate", "a positive number [Hz]")
     if isinstance(config.seed, bool) or not isinstance(config.seed, int) or not 0 <= config.seed < 2**53:
         raise bad("seed", "a whole number >= 0")
+    if len(config.report_filter) != 3:
+        raise bad("report_filter", "3 numbers (A, Q, R)")
+    for name in ("kp", "ki", "kd"):
+        gains = getattr(config, name)
+        if gains is not None and len(gains) != dof:
+            raise bad(name, f"{dof} gains, one per joint")
 
 
 def _run(robot: Robot, config: sim.ControlConfig, args: argparse.Namespace, home: np.ndarray,

@@ -234,6 +234,8 @@ def test_cli_bad_control_file_exits_nonzero_naming_the_field(tmp_path, capsys) -
                           ('kalman = "magic"\n', "ctrl.toml: kalman: expected one of"),
                           ('saturate = "yes"\n', "ctrl.toml: saturate: expected true or false, got 'yes'"),
                           ("seed = -1\n", "ctrl.toml: seed: expected a whole number >= 0"),
+                          ("kp = [1, 2]\n", "ctrl.toml: kp: expected 7 gains, one per joint"),
+                          ("report_filter = [0.5]\n", "ctrl.toml: report_filter: expected 3 numbers"),
                           ("control_rate = 3000.0\nphysics_rate = 5000.0\n", "ctrl.toml: physics_rate: expected a "
                                                                              "whole multiple of control_rate"),
                           ("encoder_std = [1\n", "ctrl.toml: not valid TOML")):
