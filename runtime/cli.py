@@ -110,7 +110,8 @@ def _add_simulate(sub: Any) -> None:
     p.add_argument("--settle", type=float, default=report.SETTLE, metavar="S",
                    help=f"seconds left out of the statistics (default {report.SETTLE})")
     p.add_argument("--home", metavar="Q1,Q2,...",
-                   help="start pose, deg (revolute) or m (prismatic), comma-separated "
+                   help="start pose, deg (revolute) or m (prismatic), comma-separated; write --home=-10,... "
+                        "when it starts with a minus sign "
                         "(default: welding7 0,-30,60,-30,45,30,0; other robots: the middle of the limits)")
     p.add_argument("--amplitude", type=float, default=0.3, metavar="RAD",
                    help="reference amplitude per sine [rad] (default 0.3)")
@@ -272,6 +273,9 @@ def _simulate_or_fail(args: argparse.Namespace) -> int:
         raise _CliError(f"{robot.name} was generated without the simulator (no {robot.name}_sim.c): "
                       "regenerate it with `armgen derive`", EXIT_SIMULATION)
     config, control_path = _config(robot, args)
+    if args.settle >= args.duration:
+        raise _CliError(f"--settle ({args.settle:g} s) must be shorter than --duration ({args.duration:g} s): the "
+                        "statistics start after it", EXIT_CONFIG)
     home = _home(robot, args.home)
     out: Path = args.out
     try:

@@ -112,24 +112,33 @@ class Overall:
     rms_measurement_error: float
 
 
+def _summarize(result: sim.SimResult, settle: float) -> list[sim.JointSummary]:
+    """``sim.summarize``, with a clear error when nothing is left after ``settle``."""
+    if not np.any(result.t >= settle):
+        end = result.t[-1] if len(result.t) else 0.0
+        raise ValueError(f"report: no samples at t >= settle = {settle:g} s (the run ends at t = {end:g} s): "
+                         "simulate longer or settle less")
+    return sim.summarize(result, settle)
+
+
 def overall(result: sim.SimResult, settle: float = SETTLE) -> Overall:
     """RMS over every joint and sample after ``settle`` [s] (sqrt of the mean of all squared errors), maxima."""
+    _summarize(result, settle)
     keep = result.t >= settle
     e = result.q[keep] - result.q_ref[keep]
     est = result.q_est[keep] - result.q[keep]
     meas = result.q_meas[keep] - result.q[keep]
 
     def rms(a: np.ndarray) -> float:
-        return float(np.sqrt(np.mean(a**2))) if a.size else math.nan
+        return float(np.sqrt(np.mean(a**2)))
 
-    return Overall(rms(e), float(np.max(np.abs(e))) if e.size else math.nan,
-                   float(np.max(np.abs(result.tau[keep]))) if e.size else math.nan, rms(est), rms(meas))
+    return Overall(rms(e), float(np.max(np.abs(e))), float(np.max(np.abs(result.tau[keep]))), rms(est), rms(meas))
 
 
 def summary_dict(result: sim.SimResult, settle: float = SETTLE, robot: Robot | None = None) -> dict[str, Any]:
     """The numbers of ``summary_table`` in SI units [rad or m, N·m or N], for JSON files."""
     labels = joint_labels(result.q.shape[1], robot)
-    rows = sim.summarize(result, settle)
+    rows = _summarize(result, settle)
     out: dict[str, Any] = {
         "controller": result.config.controller,
         "control_rate_hz": control_rate(result),
@@ -167,7 +176,7 @@ def summary_table(result: sim.SimResult, settle: float = SETTLE, robot: Robot | 
               f"estimate RMS [{eu}]", f"measurement RMS [{eu}]", "estimate/measurement"]
     rows = []
     stats = [(lab.name if same else f"{lab.name} [{lab.error_unit}, {lab.torque_unit}]", s)
-             for lab, s in zip(labels, sim.summarize(result, settle), strict=True)]
+             for lab, s in zip(labels, _summarize(result, settle), strict=True)]
     if same:
         stats.append(("all", overall(result, settle)))
     for name, s in stats:
@@ -231,11 +240,11 @@ class RateComparison:
 
     def rms(self, rate: float) -> np.ndarray:
         """Per-joint RMS tracking error at ``rate`` [rad or m]."""
-        return np.array([s.rms_error for s in sim.summarize(self.results[rate], self.settle)])
+        return np.array([s.rms_error for s in _summarize(self.results[rate], self.settle)])
 
     def max(self, rate: float) -> np.ndarray:
         """Per-joint max |q − q_ref| at ``rate`` [rad or m]."""
-        return np.array([s.max_error for s in sim.summarize(self.results[rate], self.settle)])
+        return np.array([s.max_error for s in _summarize(self.results[rate], self.settle)])
 
     def ratio(self) -> np.ndarray:
         """Per joint: RMS error at the lower rate ÷ at the higher rate (above 1: the higher rate tracks better)."""
@@ -274,7 +283,7 @@ class RateComparison:
         lo, hi = rate_label(low), rate_label(high)
         header = ["joint", f"RMS {lo} [{eu}]", f"RMS {hi} [{eu}]", f"RMS {lo}/{hi}", f"max {lo} [{eu}]",
                   f"max {hi} [{eu}]", f"max {lo}/{hi}", f"peak τ {lo}", f"peak τ {hi}"]
-        s_lo, s_hi = sim.summarize(self.results[low], self.settle), sim.summarize(self.results[high], self.settle)
+        s_lo, s_hi = _summarize(self.results[low], self.settle), _summarize(self.results[high], self.settle)
         stats: list[tuple[str, Any, Any]] = [(lab.name, a, b) for lab, a, b in zip(self.labels, s_lo, s_hi,
                                                                                     strict=True)]
         if same:

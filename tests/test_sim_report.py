@@ -76,6 +76,8 @@ def test_summary_table_equals_statistics_recomputed_from_the_arrays(noisy_result
     assert rows["all"][4] == pytest.approx(1.0, rel=0.05), "encoder sigma 1e-3 rad = 1 mrad"
     d = report.summary_dict(noisy_result, settle, robot)
     assert d["joints"]["q3"]["rms_error"] == pytest.approx(np.sqrt(np.mean(e[:, 2] ** 2)), rel=1e-15)
+    with pytest.raises(ValueError, match=r"no samples at t >= settle = 5 s \(the run ends at t = 1.999 s\)"):
+        report.summary_table(noisy_result, 5.0)
 
 
 def test_summary_table_units_follow_the_joint_types(noisy_result) -> None:
@@ -250,6 +252,8 @@ def test_cli_bad_control_file_exits_nonzero_naming_the_field(tmp_path, capsys) -
     code = cli.main(["simulate", "--rate", "3000", "--duration", "0.1", "--out", str(tmp_path / "o")])
     assert code == cli.EXIT_CONFIG
     assert "welding7.toml with --rate: physics_rate: expected a whole multiple" in capsys.readouterr().err
+    assert cli.main(["simulate", "--duration", "0.5", "--out", str(tmp_path / "o")]) == cli.EXIT_CONFIG
+    assert "--settle (0.5 s) must be shorter than --duration (0.5 s)" in capsys.readouterr().err
 
 
 def test_cli_simulation_error_is_one_line_and_nonzero(tmp_path, capsys) -> None:
