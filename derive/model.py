@@ -182,8 +182,10 @@ class ElementaryStep:
 class RobotModel:
     """A validated serial arm. ``gravity`` [m/s²] in the base frame.
 
-    ``base`` is ``world_T_base``… applied before joint 1 (the chain's base
-    frame is frame 0 after it); ``tool`` is ``link_n_T_tool``.
+    The base frame is the robot's reference frame: every generated pose and
+    Jacobian is expressed in it. ``base`` is ``base_T_link0``, the pose of DH
+    frame 0 in the base frame (a pedestal or mounting offset); ``tool`` is
+    ``link_n_T_tool``.
     ``elementary`` optionally restates the chain as elementary transforms
     (the seed report's "homogeneous transformation" form); derivation checks
     that it equals the DH chain.
@@ -449,7 +451,7 @@ def _parse_joint(r: _Reader, index: int) -> Joint:
         type=jtype,  # type: ignore[arg-type]
         a=r.number("a", "m"),
         alpha=math.radians(r.number("alpha", "deg")),
-        d=r.number("d", "m"),
+        d=r.number("d", "m", default=None if revolute else 0.0),  # prismatic: q adds to d
         offset=math.radians(offset) if revolute else offset,
         theta=math.radians(r.number("theta", "deg", default=0.0)),
         limits=limits,
