@@ -5,7 +5,9 @@ make seeded inputs; build the CasADi SX reference and generate its C; compile
 armgen's and CasADi's C under every flag set into one harness and time them
 (no Python); time the Python calls; time Pinocchio C++ (cached build); check
 that every implementation agrees; write ``<group>.md``/``.json`` per group.
-``--only functions`` runs only the function groups.
+Then the IK benchmark (``bench.ik``: armgen ``ik.solve`` vs Robotics Toolbox
+``ik_LM``), written to ``ik.md``/``ik.json``. ``--only ik`` runs only that,
+``--only functions`` only the function groups.
 Then the simulation benchmark (``bench.sim``: the compiled closed loop vs the
 same loop in Python around Pinocchio, and the tracking table at 166.67 Hz and
 5 kHz), written to ``sim.md``/``sim.json``; ``--only sim`` runs only that.
@@ -26,7 +28,7 @@ import numpy as np
 from armgen.derive.model import RobotModel, load_model
 from armgen.runtime import build, load
 
-from . import CACHE_DIR, RESULTS_DIR, ROOT, charness, pinocchio_cpp, pybench, report, system
+from . import CACHE_DIR, RESULTS_DIR, ROOT, charness, ik, pinocchio_cpp, pybench, report, system
 from . import sim as sim_bench
 from .casadi_ref import SXModel, generate_c, reference_function
 from .functions import FUNCTIONS, Selected, make_inputs, select, unlisted
@@ -48,15 +50,21 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--quick", action="store_true", help="few samples, for trying the bench out (noisier)")
     p.add_argument("--no-pinocchio-cpp", action="store_true",
                    help="skip Pinocchio C++ (its first build takes minutes; later runs use bench/.cache)")
-    p.add_argument("--only", choices=["functions", "sim"],
-                   help="only the function groups (kinematics, dynamics) or only the simulation benchmark "
-                        "(default: both)")
+    p.add_argument("--only", choices=["functions", "ik", "sim"],
+                   help="only the function groups (kinematics, dynamics), only the IK benchmark or only the "
+                        "simulation benchmark (default: all)")
     p.add_argument("--sim-rounds", type=int, default=sim_bench.ROUNDS,
                    help=f"interleaved rounds of the simulation benchmark (default {sim_bench.ROUNDS}; at least 5)")
+    p.add_argument("--ik-n", type=int, default=ik.N_DEFAULT,
+                   help=f"IK targets per robot (default {ik.N_DEFAULT}; --quick: 1000)")
     p.add_argument("--out", type=Path, default=RESULTS_DIR, help="results folder (default bench/results)")
     args = p.parse_args(argv)
     if args.quick:
         args.samples, args.sample_ms, args.rounds = 15, 1.0, 9
+        if args.ik_n == ik.N_DEFAULT:
+            args.ik_n = 1000
+    if args.ik_n < 1:
+        p.error("--ik-n must be at least 1")
     if args.sim_rounds < 5:
         p.error("--sim-rounds must be at least 5 (medians of at least 5 runs)")
     return args
@@ -97,6 +105,9 @@ def main(argv: list[str] | None = None) -> int:
     status = 0
     if args.only in (None, "functions"):
         status = run_functions(args, phase)
+    if args.only in (None, "ik"):
+        phase(f"IK benchmark (N = {args.ik_n:,} targets per robot) ...")
+        status |= ik.main(args.ik_n, args.out, phase)
     if args.only in (None, "sim"):
         phase("simulation benchmark (welding7, 10 s at 5 kHz: compiled loop vs Pinocchio in Python) ...")
         status |= sim_bench.main(args.out, phase, args.sim_rounds)
