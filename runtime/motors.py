@@ -1,0 +1,832 @@
+"""Motor sizing: which motor and gear ratio each joint needs along a task.
+
+    import armgen.runtime as rt
+    from armgen.runtime import motors, sim
+
+    robot = rt.load("welding7")
+    t, q, qd, qdd = sim.smooth_reference(robot, 10.0, 1000.0, q_home)   # or a plan's arrays, any rate
+    result = motors.size(robot, (t, q, qd, qdd), motors.example_catalogue())  # EXAMPLE entries, not products
+    # also: motors.size(robot, sim_result, "my_catalogue.toml", min_margin=20)
+    print(result.to_markdown()); text = result.to_json()
+    result.joint("q2").chosen        # Candidate: motor, ratio, peak/RMS torque, speed, power, margins
+
+The model
+---------
+For joint j along the trajectory (t, q, q̇, q̈), the **load torque** is the
+robot's inverse dynamics with the model's own rotor armature taken out::
+
+    τ_load = inverse_dynamics(q, q̇, q̈)_j − N_model² · J_model · q̈_j     [N·m]
+
+For a model without drive data (welding7) the second term is zero and τ_load is
+the rigid-body torque (plus nothing); a model's joint friction (viscous,
+Coulomb) stays in τ_load, since the motor has to overcome it. The candidate
+motor replaces the model's drive: for a motor with rotor inertia J [kg·m²]
+behind a gearbox of ratio N (motor turns per joint turn) and efficiency η,
+
+    ω_m = N · q̇_j                                   motor speed [rad/s]
+    τ_m = τ_load / (N · η) + J · N · q̈_j            motor shaft torque [N·m]
+
+i.e. on the joint side N · τ_m = τ_load / η + N² · J · q̈_j: the rotor's
+inertia reflected through the gearbox, the model's ``gear_ratio² ·
+rotor_inertia``. Dividing by η for every sign of the power flow is the
+conservative choice (a back-driven gearbox would need τ_load · η / N). Rotor
+gyroscopic coupling between joints is neglected (the usual diagonal armature).
+
+Per candidate (motor, ratio): peak |τ_m|, the RMS of τ_m over the whole task
+time (√(∫ τ_m² dt / T), trapezoidal rule, so uneven sampling is weighted by
+time; append rest samples to the trajectory to include dwell time), peak
+|ω_m| and peak mechanical power |τ_m · ω_m| [W]. It **passes** when
+
+    RMS τ_m ≤ rated torque,   peak |τ_m| ≤ peak torque,   peak |ω_m| ≤ max speed
+
+and each margin is ``(capacity − demand) / capacity · 100 %`` (100 %: no load,
+0 %: exactly at the limit, negative: exceeded). The chosen candidate of a joint
+is the **smallest** that passes: the lowest rated torque, then the lowest
+ratio (least reflected inertia, most speed reserve), then the name. A joint
+that nothing fits reports FAIL with the closest candidate (the one whose worst
+margin is largest) and what it misses by.
+
+Not modelled: the motor's torque-speed envelope (peak torque available at every
+speed), the gearbox's own output torque rating, the motors' masses loading the
+links before them (``mass`` is reported only), duty-cycle dwell outside the
+trajectory. Prismatic joints work the same way with τ in N, q̇ in m/s and the
+ratio N in rad/m.
+
+Accelerations
+-------------
+If q̈ (or q̇) is not given, it is computed from the samples with
+``numpy.gradient(·, t, edge_order=2)``: second-order central differences inside
+(uneven spacing handled), second-order one-sided differences at both ends;
+the error is O(Δt²) on smooth motion, but differentiation amplifies noise
+(≈ 1/Δt² for q̈ from q), so differentiate the true or filtered state, not raw
+encoder readings. ``Trajectory.from_sim(result)`` takes a SimResult's true
+state (q, q̇) and differentiates q̇; ``source="reference"`` takes its reference
+(q_ref, q̇_ref, q̈_ref) as it is.
+
+Catalogues
+----------
+A TOML file of ``[[motors]]`` tables; the schema is documented at the top of
+the shipped ``catalogues/example_servos.toml`` (rated and peak torque [N·m],
+max speed [rpm], rotor inertia [kg·m²], gear ratios, optional gearbox
+efficiency and mass). ``load_catalogue`` validates every field and never
+evaluates anything in the file; errors name the file, the field path, what was
+expected and what was found::
+
+    CatalogueError: catalogue.toml: motors[2].peak_torque: expected a number [N·m], got "12Nm"
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .robot import Robot
+from .sim import SimResult
+
+RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
+CATALOGUES = Path(__file__).resolve().parent / "catalogues"
+EXAMPLE_CATALOGUE = CATALOGUES / "example_servos.toml"
+
+_TOP_KEYS = ("description", "motors")
+_MOTOR_KEYS = ("name", "notes", "rated_torque", "peak_torque", "max_speed", "rotor_inertia", "gear_ratios",
+               "gearbox_efficiency", "mass")
+
+
+class CatalogueError(ValueError):
+    """A motor catalogue file is missing, unreadable or invalid (the message names file and field)."""
+
+
+# ---------------------------------------------------------------------------
+# Catalogue
+
+
+@dataclass(frozen=True)
+class Motor:
+    """One catalogue entry: a motor with a family of gear ratios.
+
+    Attributes:
+        name: unique name in its catalogue.
+        rated_torque: continuous torque at the motor shaft [N·m].
+        peak_torque: peak torque at the motor shaft [N·m], >= rated_torque.
+        max_speed: maximum motor speed [rad/s] (the file gives rpm; see ``max_speed_rpm``).
+        rotor_inertia: rotor (plus gearbox input) inertia [kg·m²].
+        gear_ratios: available reductions N, ascending (motor turns per joint turn; rad/m for prismatic).
+        gearbox_efficiency: η in (0, 1] for all of this entry's ratios.
+        mass: motor + gearbox [kg], or None.
+        notes: free text from the file.
+    """
+
+    name: str
+    rated_torque: float
+    peak_torque: float
+    max_speed: float
+    rotor_inertia: float
+    gear_ratios: tuple[float, ...]
+    gearbox_efficiency: float = 1.0
+    mass: float | None = None
+    notes: str = ""
+
+    @property
+    def max_speed_rpm(self) -> float:
+        """Maximum motor speed [rpm]."""
+        return self.max_speed / RPM
+
+    def to_dict(self) -> dict[str, Any]:
+        """The entry in the file's units (max speed in rpm)."""
+        return {"name": self.name, "rated_torque_Nm": self.rated_torque, "peak_torque_Nm": self.peak_torque,
+                "max_speed_rpm": self.max_speed_rpm, "rotor_inertia_kgm2": self.rotor_inertia,
+                "gear_ratios": list(self.gear_ratios), "gearbox_efficiency": self.gearbox_efficiency,
+                "mass_kg": self.mass, "notes": self.notes}
+
+
+@dataclass(frozen=True)
+class Catalogue:
+    """A validated motor catalogue: ``source`` (the file name), ``description`` and ``motors`` in file order."""
+
+    source: str
+    description: str
+    motors: tuple[Motor, ...]
+
+    def __iter__(self) -> Iterator[Motor]:
+        return iter(self.motors)
+
+    def __len__(self) -> int:
+        return len(self.motors)
+
+    def __getitem__(self, name: str) -> Motor:
+        for motor in self.motors:
+            if motor.name == name:
+                return motor
+        raise KeyError(f"{self.source}: no motor named {name!r} (have: {', '.join(self.names)})")
+
+    @property
+    def names(self) -> list[str]:
+        """The motor names, in file order."""
+        return [m.name for m in self.motors]
+
+
+def _show(value: Any) -> str:
+    """A value as the file spelled it, for error messages."""
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, dict):
+        return "a table"
+    if isinstance(value, list):
+        text = "[" + ", ".join(_show(v) for v in value) + "]"
+    else:
+        text = repr(value)
+    return text if len(text) < 60 else text[:57] + "..."
+
+
+class _Fields:
+    """Typed access to one TOML table; errors name ``source: path.key``."""
+
+    def __init__(self, source: str, path: str, table: Mapping[str, Any]) -> None:
+        self.source, self.path, self.table = source, path, table
+
+    def error(self, key: str, msg: str) -> CatalogueError:
+        where = f"{self.path}.{key}" if self.path and key else (self.path or key)
+        return CatalogueError(f"{self.source}: {where}: {msg}")
+
+    def check_keys(self, allowed: Sequence[str]) -> None:
+        for key in self.table:
+            if key not in allowed:
+                raise self.error(key, f"unknown field; expected one of {', '.join(sorted(allowed))}")
+
+    def _number(self, key: str, value: Any, unit: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(key, f"expected a number [{unit}], got {_show(value)}")
+        if not math.isfinite(value):
+            raise self.error(key, f"expected a finite number [{unit}], got {value}")
+        return float(value)
+
+    def positive(self, key: str, unit: str, default: float | None = None, *, required: bool = True) -> float | None:
+        if key not in self.table:
+            if required:
+                raise self.error(key, f"missing; expected a positive number [{unit}]")
+            return default
+        value = self._number(key, self.table[key], unit)
+        if value <= 0:
+            raise self.error(key, f"expected a positive number [{unit}], got {_show(self.table[key])}")
+        return value
+
+    def string(self, key: str, *, required: bool) -> str:
+        if key not in self.table:
+            if required:
+                raise self.error(key, "missing; expected a string")
+            return ""
+        value = self.table[key]
+        if not isinstance(value, str):
+            raise self.error(key, f"expected a string, got {_show(value)}")
+        return value
+
+
+def _parse_motor(fields: _Fields) -> Motor:
+    fields.check_keys(_MOTOR_KEYS)
+    name = fields.string("name", required=True)
+    if not name.strip():
+        raise fields.error("name", f"expected a non-empty name, got {_show(name)}")
+    rated = fields.positive("rated_torque", "N·m")
+    peak = fields.positive("peak_torque", "N·m")
+    assert rated is not None and peak is not None
+    if peak < rated:
+        raise fields.error("peak_torque", f"expected a peak torque >= rated_torque ({rated:g} N·m), got {peak:g}")
+    max_speed = fields.positive("max_speed", "rpm")
+    inertia = fields.positive("rotor_inertia", "kg·m²")
+    assert max_speed is not None and inertia is not None
+    if "gear_ratios" not in fields.table:
+        raise fields.error("gear_ratios", "missing; expected a non-empty array of positive gear ratios")
+    raw = fields.table["gear_ratios"]
+    if not isinstance(raw, list):
+        raise fields.error("gear_ratios", f"expected an array of positive gear ratios, got {_show(raw)}")
+    if not raw:
+        raise fields.error("gear_ratios", "expected a non-empty array of positive gear ratios, got []")
+    ratios: list[float] = []
+    for k, value in enumerate(raw):
+        ratio = fields._number(f"gear_ratios[{k}]", value, "motor turns per joint turn")
+        if ratio <= 0:
+            raise fields.error(f"gear_ratios[{k}]", f"expected a positive gear ratio, got {_show(value)}")
+        if ratio in ratios:
+            raise fields.error(f"gear_ratios[{k}]", f"duplicate gear ratio {ratio:g} "
+                                                    f"(also gear_ratios[{ratios.index(ratio)}])")
+        ratios.append(ratio)
+    efficiency = fields.positive("gearbox_efficiency", "1, in (0, 1]", 1.0, required=False)
+    assert efficiency is not None
+    if efficiency > 1.0:
+        raise fields.error("gearbox_efficiency", f"expected an efficiency in (0, 1], got {efficiency:g}")
+    mass = fields.positive("mass", "kg", None, required=False)
+    return Motor(name=name, rated_torque=rated, peak_torque=peak, max_speed=max_speed * RPM,
+                 rotor_inertia=inertia, gear_ratios=tuple(sorted(ratios)), gearbox_efficiency=efficiency,
+                 mass=mass, notes=fields.string("notes", required=False))
+
+
+def parse_catalogue(data: Mapping[str, Any], source: str = "<catalogue>") -> Catalogue:
+    """Validate already-parsed TOML data (see ``load_catalogue``).
+
+    Raises:
+        CatalogueError: naming ``source``, the field path, what was expected and what was found.
+    """
+    top = _Fields(source, "", data)
+    top.check_keys(_TOP_KEYS)
+    if "motors" not in data:
+        raise top.error("motors", "missing; expected at least one [[motors]] table")
+    tables = data["motors"]
+    if not isinstance(tables, list) or not all(isinstance(m, dict) for m in tables):
+        raise top.error("motors", f"expected an array of tables ([[motors]]), got {_show(tables)}")
+    if not tables:
+        raise top.error("motors", "expected at least one [[motors]] table, got none")
+    motors: list[Motor] = []
+    for i, table in enumerate(tables):
+        fields = _Fields(source, f"motors[{i}]", table)
+        motor = _parse_motor(fields)
+        for k, other in enumerate(motors):
+            if other.name == motor.name:
+                raise fields.error("name", f"expected a unique name, got {_show(motor.name)} "
+                                           f"(also motors[{k}].name)")
+        motors.append(motor)
+    return Catalogue(source=source, description=top.string("description", required=False), motors=tuple(motors))
+
+
+def load_catalogue(path: str | Path) -> Catalogue:
+    """Read and validate a motor catalogue file (TOML; schema in ``catalogues/example_servos.toml``).
+
+    The file is parsed as TOML data only: nothing in it is evaluated.
+
+    Raises:
+        CatalogueError: no such file, not UTF-8, not TOML, or a field is missing, of the wrong type, out of
+            range (non-positive, peak < rated, efficiency > 1), an empty or repeated ratio list, a duplicate
+            name or an unknown field; the message names the file and the field path.
+    """
+    path = Path(path)
+    source = path.name
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise CatalogueError(f"{path}: no such catalogue file") from None
+    except IsADirectoryError:
+        raise CatalogueError(f"{path}: is a folder, expected a catalogue file (TOML)") from None
+    except UnicodeDecodeError as exc:
+        raise CatalogueError(f"{source}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise CatalogueError(f"{source}: not valid TOML: {exc}") from None
+    return parse_catalogue(data, source)
+
+
+def example_catalogue() -> Catalogue:
+    """The shipped ``catalogues/example_servos.toml``: invented EXAMPLE entries, not real products."""
+    return load_catalogue(EXAMPLE_CATALOGUE)
+
+
+# ---------------------------------------------------------------------------
+# Trajectory
+
+
+def _check_times(t: np.ndarray, where: str) -> None:
+    if t.ndim != 1 or t.size < 3:
+        raise ValueError(f"{where}: t has shape {t.shape}, expected (K,) with K >= 3 samples [s]")
+    if not np.all(np.isfinite(t)):
+        raise ValueError(f"{where}: t has non-finite values")
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        k = int(np.argmax(steps <= 0))
+        raise ValueError(f"{where}: t must increase strictly, but t[{k + 1}] = {t[k + 1]:g} s "
+                         f"<= t[{k}] = {t[k]:g} s")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A joint trajectory: ``t`` (K,) [s]; ``q``, ``qd``, ``qdd`` (K, n) [rad, rad/s, rad/s² or m, m/s, m/s²].
+
+    ``differentiated`` names what was computed from the samples (``"qd"``, ``"qdd"``) rather than given.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    differentiated: tuple[str, ...] = ()
+    source: str = "arrays"
+
+    @classmethod
+    def from_arrays(cls, t: Any, q: Any, qd: Any | None = None, qdd: Any | None = None, *,
+                    source: str = "arrays") -> Trajectory:
+        """Samples at any (strictly increasing, possibly uneven) times.
+
+        Args:
+            t: (K,) sample times [s], K >= 3.
+            q: (K, n) joint positions [rad or m].
+            qd: (K, n) joint speeds, or None: ``numpy.gradient(q, t, edge_order=2)``.
+            qdd: (K, n) joint accelerations, or None: ``numpy.gradient(qd, t, edge_order=2)``.
+            source: a label for reports.
+
+        Raises:
+            ValueError: wrong shapes, non-finite values, or times not strictly increasing.
+        """
+        where = "motors.Trajectory"
+        t = np.asarray(t, dtype=float)
+        _check_times(t, where)
+        arrays: dict[str, np.ndarray] = {}
+        for name, value in (("q", q), ("qd", qd), ("qdd", qdd)):
+            if value is None:
+                continue
+            a = np.asarray(value, dtype=float)
+            if a.ndim == 1:
+                a = a[:, None]
+            if a.ndim != 2 or a.shape[0] != t.size:
+                raise ValueError(f"{where}: {name} has shape {np.shape(value)}, expected ({t.size}, n) like t")
+            if name != "q" and a.shape != arrays["q"].shape:
+                raise ValueError(f"{where}: {name} has shape {a.shape}, expected {arrays['q'].shape} like q")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"{where}: {name} has non-finite values")
+            arrays[name] = a
+        derived: list[str] = []
+        if "qd" not in arrays:
+            arrays["qd"] = np.gradient(arrays["q"], t, axis=0, edge_order=2)
+            derived.append("qd")
+        if "qdd" not in arrays:
+            arrays["qdd"] = np.gradient(arrays["qd"], t, axis=0, edge_order=2)
+            derived.append("qdd")
+        return cls(t, arrays["q"], arrays["qd"], arrays["qdd"], tuple(derived), source)
+
+    @classmethod
+    def from_sim(cls, result: SimResult, source: str = "state", *, allow_failed: bool = False) -> Trajectory:
+        """A simulation run's motion at its control instants.
+
+        Args:
+            result: a ``sim.SimResult``.
+            source: ``"state"``: the true state q, q̇, with q̈ from differentiating q̇ (see the module
+                docstring); ``"reference"``: q_ref, q̇_ref, q̈_ref as given.
+            allow_failed: size the partial run of a simulation that diverged or left its limits.
+
+        Raises:
+            ValueError: unknown source, or the run failed and ``allow_failed`` is False.
+        """
+        if source not in ("state", "reference"):
+            raise ValueError(f"motors.Trajectory.from_sim: source must be 'state' or 'reference', got {source!r}")
+        if result.status != "ok" and not allow_failed:
+            raise ValueError(f"motors.Trajectory.from_sim: the simulation {result.status} at t = "
+                             f"{result.failed_at} s (joint {(result.failed_joint or 0) + 1}); sizing a failed run "
+                             f"is meaningless (pass allow_failed=True to size its first part)")
+        if source == "state":
+            return cls.from_arrays(result.t, result.q, result.qd, source="simulation state")
+        return cls.from_arrays(result.t, result.q_ref, result.qd_ref, result.qdd_ref, source="simulation reference")
+
+    @property
+    def duration(self) -> float:
+        """t[-1] − t[0] [s]."""
+        return float(self.t[-1] - self.t[0])
+
+
+def _as_trajectory(trajectory: Trajectory | SimResult | Sequence[Any]) -> Trajectory:
+    if isinstance(trajectory, Trajectory):
+        return trajectory
+    if isinstance(trajectory, SimResult):
+        return Trajectory.from_sim(trajectory)
+    if isinstance(trajectory, (tuple, list)) and 2 <= len(trajectory) <= 4:
+        return Trajectory.from_arrays(*trajectory)
+    raise TypeError(f"motors.size: trajectory must be a Trajectory, a sim.SimResult or a tuple (t, q[, qd[, qdd]]), "
+                    f"got {type(trajectory).__name__}")
+
+
+# ---------------------------------------------------------------------------
+# Sizing
+
+
+def _trapezoid_mean_square(y: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """∫ y² dt / T along the last axis (trapezoidal rule)."""
+    y2 = y * y
+    dt = np.diff(t)
+    return (0.5 * (y2[..., 1:] + y2[..., :-1]) * dt).sum(axis=-1) / (t[-1] - t[0])
+
+
+def _margin(capacity: float, demand: float) -> float:
+    """(capacity − demand) / capacity [%]."""
+    return (capacity - demand) / capacity * 100.0
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One motor at one gear ratio on one joint; torques at the motor shaft.
+
+    Attributes:
+        motor: the catalogue entry.
+        ratio: the gear ratio N.
+        peak_torque: max |τ_m| [N·m].
+        rms_torque: RMS of τ_m over the task time [N·m].
+        peak_speed: max |ω_m| = N · max |q̇| [rad/s].
+        peak_power: max |τ_m · ω_m| at the motor shaft [W].
+        rms_margin, peak_margin, speed_margin: (capacity − demand) / capacity [%] against the rated
+            torque, the peak torque and the max speed; negative: exceeded.
+        required_margin: the design margin each of the three must reach to pass [%] (``size(min_margin=)``).
+    """
+
+    motor: Motor
+    ratio: float
+    peak_torque: float
+    rms_torque: float
+    peak_speed: float
+    peak_power: float
+    rms_margin: float
+    peak_margin: float
+    speed_margin: float
+    required_margin: float = 0.0
+
+    @property
+    def passes(self) -> bool:
+        """RMS ≤ rated, peak ≤ peak and speed ≤ max speed, each with at least ``required_margin`` to spare."""
+        return self.worst_margin >= self.required_margin
+
+    @property
+    def worst_margin(self) -> float:
+        """The smallest of the three margins [%]."""
+        return min(self.rms_margin, self.peak_margin, self.speed_margin)
+
+    @property
+    def peak_speed_rpm(self) -> float:
+        """Peak motor speed [rpm]."""
+        return self.peak_speed / RPM
+
+    @property
+    def label(self) -> str:
+        """``"EXAMPLE-S400 × 100"``."""
+        return f"{self.motor.name} × {self.ratio:g}"
+
+    @property
+    def failures(self) -> list[str]:
+        """What it misses, in words (empty when it passes)."""
+        m = self.motor
+        checks = (
+            ("RMS torque", self.rms_margin, f"{self.rms_torque:.4g} N·m", "rated", f"{m.rated_torque:.4g} N·m"),
+            ("peak torque", self.peak_margin, f"{self.peak_torque:.4g} N·m", "peak", f"{m.peak_torque:.4g} N·m"),
+            ("speed", self.speed_margin, f"{self.peak_speed_rpm:.4g} rpm", "max", f"{m.max_speed_rpm:.4g} rpm"),
+        )
+        out = []
+        for what, margin, demand, limit, capacity in checks:
+            if margin < 0:
+                out.append(f"{what} {demand} > {limit} {capacity} (margin {margin:.1f} %)")
+            elif margin < self.required_margin:
+                out.append(f"{what} {demand} within {limit} {capacity} but margin {margin:.1f} % < required "
+                           f"{self.required_margin:g} %")
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"motor": self.motor.name, "ratio": self.ratio, "peak_torque_Nm": self.peak_torque,
+                "rms_torque_Nm": self.rms_torque, "peak_speed_rpm": self.peak_speed_rpm,
+                "peak_power_W": self.peak_power, "rms_margin_pct": self.rms_margin,
+                "peak_margin_pct": self.peak_margin, "speed_margin_pct": self.speed_margin,
+                "required_margin_pct": self.required_margin, "passes": self.passes, "failures": self.failures}
+
+
+@dataclass(frozen=True)
+class JointSizing:
+    """The demand of one joint and every candidate for it.
+
+    Attributes:
+        index: 0-based joint index; ``name``, ``type``: the robot's.
+        peak_torque, rms_torque: max |τ_load| and its RMS over the task time, joint side [N·m or N].
+        peak_speed: max |q̇| [rad/s or m/s]; ``peak_acceleration``: max |q̈| [rad/s² or m/s²].
+        peak_power: max |τ_load · q̇| at the joint [W].
+        velocity_limit, effort_limit: the model's joint limits (inf where it gives none).
+        candidates: every (motor, ratio), in selection order (rated torque, ratio, name).
+        chosen: the first that passes, or None.
+        closest: ``chosen``, or the candidate with the largest worst margin when none passes.
+    """
+
+    index: int
+    name: str
+    type: str
+    peak_torque: float
+    rms_torque: float
+    peak_speed: float
+    peak_acceleration: float
+    peak_power: float
+    velocity_limit: float
+    effort_limit: float
+    candidates: tuple[Candidate, ...]
+    chosen: Candidate | None
+    closest: Candidate
+
+    @property
+    def ok(self) -> bool:
+        """A catalogue motor and ratio fit this joint."""
+        return self.chosen is not None
+
+    @property
+    def limit_notes(self) -> list[str]:
+        """Where the trajectory itself exceeds the model's joint limits (informational)."""
+        unit = "rad/s" if self.type == "revolute" else "m/s"
+        tunit = "N·m" if self.type == "revolute" else "N"
+        notes = []
+        if self.peak_speed > self.velocity_limit:
+            notes.append(f"{self.name}: peak speed {self.peak_speed:.4g} {unit} exceeds the model's velocity limit "
+                         f"{self.velocity_limit:.4g} {unit}")
+        if self.peak_torque > self.effort_limit:
+            notes.append(f"{self.name}: peak torque {self.peak_torque:.4g} {tunit} exceeds the model's effort limit "
+                         f"{self.effort_limit:.4g} {tunit}")
+        return notes
+
+    def to_dict(self, candidates: bool = True) -> dict[str, Any]:
+        def finite(x: float) -> float | None:
+            return x if math.isfinite(x) else None
+
+        out: dict[str, Any] = {
+            "joint": self.name, "index": self.index, "type": self.type,
+            "peak_torque": self.peak_torque, "rms_torque": self.rms_torque, "peak_speed": self.peak_speed,
+            "peak_acceleration": self.peak_acceleration, "peak_power_W": self.peak_power,
+            "velocity_limit": finite(self.velocity_limit), "effort_limit": finite(self.effort_limit),
+            "ok": self.ok, "chosen": self.chosen.to_dict() if self.chosen else None,
+            "closest": self.closest.to_dict(), "limit_notes": self.limit_notes,
+        }
+        if candidates:
+            out["candidates"] = [c.to_dict() for c in self.candidates]
+        return out
+
+
+@dataclass(frozen=True)
+class SizingResult:
+    """Motor sizing of a robot along a trajectory (see the module docstring for the model).
+
+    Attributes:
+        robot: the robot's name; ``catalogue``: the catalogue's source (file name).
+        joints: one ``JointSizing`` per sized joint.
+        t: (K,) sample times [s]; ``tau_load``: (K, n) load torque τ_load of every joint [N·m or N].
+        model_armature: (n,) the model's N² · J removed from the inverse dynamics [kg·m² or kg].
+        trajectory_source: where the motion came from; ``differentiated``: what was computed from samples.
+        min_margin: the design margin every check had to keep [%].
+    """
+
+    robot: str
+    catalogue: str
+    joints: tuple[JointSizing, ...]
+    t: np.ndarray
+    tau_load: np.ndarray
+    model_armature: np.ndarray
+    trajectory_source: str = "arrays"
+    differentiated: tuple[str, ...] = ()
+    min_margin: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        """Every sized joint has a motor that fits."""
+        return all(j.ok for j in self.joints)
+
+    @property
+    def failed(self) -> list[str]:
+        """Names of the joints that nothing in the catalogue fits."""
+        return [j.name for j in self.joints if not j.ok]
+
+    @property
+    def duration(self) -> float:
+        """Task time t[-1] − t[0] [s]."""
+        return float(self.t[-1] - self.t[0])
+
+    def joint(self, name: str | int) -> JointSizing:
+        """A joint's sizing by name or 0-based index."""
+        for j in self.joints:
+            if j.name == name or j.index == name:
+                return j
+        raise KeyError(f"motors: no sized joint {name!r} (have: {', '.join(j.name for j in self.joints)})")
+
+    def to_markdown(self) -> str:
+        """A per-joint table: demand, chosen motor and ratio, motor-side numbers, margins, pass/fail; then notes."""
+        lines = [
+            f"Motor sizing: {self.robot}, catalogue {self.catalogue}, {self.duration:.4g} s, "
+            f"{self.t.size} samples (q̈ {'differentiated' if 'qdd' in self.differentiated else 'given'}, "
+            f"{self.trajectory_source}).",
+            "",
+            "τ_m = τ_load / (N η) + J_rotor N q̈; pass: RMS τ_m ≤ rated, peak |τ_m| ≤ peak, N |q̇| ≤ max speed"
+            + (f", each margin ≥ {self.min_margin:g} %" if self.min_margin else "")
+            + "; margin = (capacity − demand) / capacity; choice: smallest rated torque, then lowest ratio.",
+            "",
+        ]
+        header = ["joint", "peak τ [N·m]", "RMS τ [N·m]", "peak q̇ [rad/s]", "peak P [W]", "motor × ratio",
+                  "motor peak / RMS τ [N·m]", "motor speed [rpm]", "margin RMS / peak / speed [%]", "result"]
+        rows = []
+        for j in self.joints:
+            c = j.closest
+            motor = c.label if j.ok else f"none fits (closest {c.label})"
+            result = "PASS" if j.ok else "FAIL: " + "; ".join(_short_failure(c))
+            rows.append([j.name, _num(j.peak_torque), _num(j.rms_torque), _num(j.peak_speed), _num(j.peak_power),
+                         motor, f"{_num(c.peak_torque)} / {_num(c.rms_torque)}", _num(c.peak_speed_rpm),
+                         f"{c.rms_margin:.1f} / {c.peak_margin:.1f} / {c.speed_margin:.1f}", result])
+        lines.append("| " + " | ".join(header) + " |")
+        lines.append("|" + "---|" * len(header))
+        lines += ["| " + " | ".join(r) + " |" for r in rows]
+        notes = []
+        for j in self.joints:
+            if not j.ok:
+                notes.append(f"**{j.name}: no motor in {self.catalogue} fits.** Closest: {j.closest.label}: "
+                             + "; ".join(j.closest.failures) + ".")
+        for j in self.joints:
+            notes += j.limit_notes
+        masses = [j.chosen.motor.mass for j in self.joints if j.chosen is not None]
+        if masses and all(m is not None for m in masses):
+            notes.append(f"Chosen motors + gearboxes: {sum(masses):.4g} kg in all (catalogue masses; not fed back "
+                         f"into the link masses of the model).")
+        if any(j.type == "prismatic" for j in self.joints):
+            notes.append("Prismatic joints: τ in N, q̇ in m/s, ratio in rad/m.")
+        if np.any(self.model_armature):
+            notes.append("The model's own rotor armature (N² J) was taken out of the inverse dynamics; "
+                         "its joint friction was kept.")
+        if notes:
+            lines += [""] + [f"- {n}" for n in notes]
+        return "\n".join(lines) + "\n"
+
+    def to_dict(self, candidates: bool = True) -> dict[str, Any]:
+        """Everything as plain JSON types; ``candidates=False`` leaves out the per-candidate lists."""
+        return {
+            "robot": self.robot, "catalogue": self.catalogue, "duration_s": self.duration,
+            "samples": int(self.t.size), "trajectory_source": self.trajectory_source,
+            "differentiated": list(self.differentiated), "min_margin_pct": self.min_margin, "ok": self.ok,
+            "failed": self.failed,
+            "model": {"motor_torque": "tau_load / (N * eta) + J_rotor * N * qdd",
+                      "tau_load": "inverse_dynamics - N_model^2 * J_model * qdd",
+                      "rms": "sqrt(trapezoid(tau_m^2, t) / T)",
+                      "margin": "(capacity - demand) / capacity * 100",
+                      "choice": "passing candidate with the lowest rated torque, then lowest ratio, then name"},
+            "units": {"peak_torque": "N·m (N for prismatic joints)", "peak_speed": "rad/s (m/s)",
+                      "peak_acceleration": "rad/s² (m/s²)"},
+            "joints": [j.to_dict(candidates) for j in self.joints],
+        }
+
+    def to_json(self, candidates: bool = True, indent: int | None = 2) -> str:
+        """``to_dict`` as JSON text."""
+        return json.dumps(self.to_dict(candidates), indent=indent, ensure_ascii=False)
+
+
+def _num(x: float) -> str:
+    return f"{x:.4g}" if math.isfinite(x) else "–"
+
+
+def _short_failure(c: Candidate) -> list[str]:
+    names = (("RMS", c.rms_margin, "rated"), ("peak", c.peak_margin, "peak"), ("speed", c.speed_margin, "max"))
+    out = []
+    for what, margin, limit in names:
+        if margin < 0:
+            out.append(f"{what} > {limit}")
+        elif margin < c.required_margin:
+            out.append(f"{what} margin < {c.required_margin:g} %")
+    return out
+
+
+def model_armature(robot: Robot) -> np.ndarray:
+    """The model's reflected rotor inertia ``gear_ratio² · rotor_inertia`` per joint, (n,) [kg·m² or kg].
+
+    Zero for a model without drive data (welding7).
+    """
+    out = np.zeros(robot.dof)
+    for i, joint in enumerate(robot.manifest["model"]["joints"]):
+        drive = joint.get("drive") or {}
+        out[i] = float(drive.get("gear_ratio", 1.0)) ** 2 * float(drive.get("rotor_inertia", 0.0))
+    return out
+
+
+def load_torque(robot: Robot, trajectory: Trajectory) -> np.ndarray:
+    """τ_load = inverse_dynamics(q, q̇, q̈) − N_model² J_model q̈, shape (K, n) [N·m or N]."""
+    tau = np.asarray(robot.inverse_dynamics(trajectory.q, trajectory.qd, trajectory.qdd), dtype=float)
+    return tau - model_armature(robot) * trajectory.qdd
+
+
+def evaluate(motor: Motor, ratio: float, t: np.ndarray, tau_load: np.ndarray, qd: np.ndarray,
+             qdd: np.ndarray, min_margin: float = 0.0) -> Candidate:
+    """One motor at one ratio on one joint's samples: t [s], τ_load [N·m], q̇ [rad/s], q̈ [rad/s²], each (K,)."""
+    return _candidates(((motor, ratio),), t, np.asarray(tau_load, dtype=float), np.asarray(qd, dtype=float),
+                       np.asarray(qdd, dtype=float), min_margin)[0]
+
+
+def _candidates(pairs: Sequence[tuple[Motor, float]], t: np.ndarray, tau: np.ndarray, qd: np.ndarray,
+                qdd: np.ndarray, min_margin: float) -> list[Candidate]:
+    ratio = np.array([r for _, r in pairs])[:, None]
+    eta = np.array([m.gearbox_efficiency for m, _ in pairs])[:, None]
+    inertia = np.array([m.rotor_inertia for m, _ in pairs])[:, None]
+    tau_m = tau[None, :] / (ratio * eta) + inertia * ratio * qdd[None, :]
+    omega = ratio * qd[None, :]
+    peak = np.max(np.abs(tau_m), axis=1)
+    rms = np.sqrt(_trapezoid_mean_square(tau_m, t))
+    speed = np.max(np.abs(omega), axis=1)
+    power = np.max(np.abs(tau_m * omega), axis=1)
+    out = []
+    for k, (m, r) in enumerate(pairs):
+        out.append(Candidate(m, float(r), float(peak[k]), float(rms[k]), float(speed[k]), float(power[k]),
+                             _margin(m.rated_torque, float(rms[k])), _margin(m.peak_torque, float(peak[k])),
+                             _margin(m.max_speed, float(speed[k])), min_margin))
+    return out
+
+
+def size(robot: Robot, trajectory: Trajectory | SimResult | Sequence[Any], catalogue: Catalogue | str | Path |
+         None = None, *, joints: Sequence[int | str] | None = None, min_margin: float = 0.0) -> SizingResult:
+    """Size every joint's motor and gear ratio along a trajectory.
+
+    Args:
+        robot: a loaded robot (its ``inverse_dynamics``, joint names, types and limits).
+        trajectory: a ``Trajectory``, a ``sim.SimResult`` (its true state, q̈ differentiated; see
+            ``Trajectory.from_sim``), or a tuple ``(t, q[, qd[, qdd]])`` of samples at any rate, e.g.
+            ``sim.smooth_reference(...)`` or a plan's arrays (missing derivatives are differentiated).
+        catalogue: a ``Catalogue``, a catalogue file, or None for the shipped EXAMPLE catalogue.
+        joints: which joints to size (0-based indices or names); default all.
+        min_margin: design margin [%] each of RMS, peak and speed must keep to pass (0: at the limit passes;
+            e.g. 20 keeps a fifth of every capacity in reserve). Must be in [0, 100).
+
+    Returns:
+        A ``SizingResult`` (``to_markdown()``, ``to_json()``, ``ok``, ``joint(name).chosen``).
+
+    Raises:
+        ValueError: the trajectory does not match the robot, or an unknown joint.
+        CatalogueError: the catalogue file is invalid.
+    """
+    if isinstance(min_margin, bool) or not isinstance(min_margin, (int, float)) or not 0 <= min_margin < 100:
+        raise ValueError(f"motors.size: min_margin must be a percentage in [0, 100), got {min_margin!r}")
+    traj = _as_trajectory(trajectory)
+    if traj.q.shape[1] != robot.dof:
+        raise ValueError(f"motors.size: the trajectory has {traj.q.shape[1]} joints, {robot.name} has {robot.dof}")
+    if catalogue is None:
+        catalogue = example_catalogue()
+    elif not isinstance(catalogue, Catalogue):
+        catalogue = load_catalogue(catalogue)
+    names = robot.joint_names
+    if joints is None:
+        indices = list(range(robot.dof))
+    else:
+        indices = []
+        for j in joints:
+            if isinstance(j, str):
+                if j not in names:
+                    raise ValueError(f"motors.size: no joint {j!r} in {robot.name} (joints: {', '.join(names)})")
+                indices.append(names.index(j))
+            elif isinstance(j, (int, np.integer)) and not isinstance(j, bool) and 0 <= j < robot.dof:
+                indices.append(int(j))
+            else:
+                raise ValueError(f"motors.size: joint {j!r}: expected a name or a 0-based index 0..{robot.dof - 1}")
+    tau = load_torque(robot, traj)
+    t = traj.t
+    pairs = sorted(((m, r) for m in catalogue for r in m.gear_ratios),
+                   key=lambda p: (p[0].rated_torque, p[1], p[0].name))
+    results = []
+    for i in indices:
+        info = robot.joints[i]
+        cands = _candidates(pairs, t, tau[:, i], traj.qd[:, i], traj.qdd[:, i], float(min_margin))
+        chosen = next((c for c in cands if c.passes), None)
+        closest = chosen if chosen is not None else max(cands, key=lambda c: c.worst_margin)
+        results.append(JointSizing(
+            index=i, name=info.name, type=info.type,
+            peak_torque=float(np.max(np.abs(tau[:, i]))),
+            rms_torque=float(np.sqrt(_trapezoid_mean_square(tau[:, i], t))),
+            peak_speed=float(np.max(np.abs(traj.qd[:, i]))),
+            peak_acceleration=float(np.max(np.abs(traj.qdd[:, i]))),
+            peak_power=float(np.max(np.abs(tau[:, i] * traj.qd[:, i]))),
+            velocity_limit=info.velocity, effort_limit=info.effort,
+            candidates=tuple(cands), chosen=chosen, closest=closest))
+    return SizingResult(robot=robot.name, catalogue=catalogue.source, joints=tuple(results), t=t, tau_load=tau,
+                        model_armature=model_armature(robot), trajectory_source=traj.source,
+                        differentiated=traj.differentiated, min_margin=float(min_margin))
