@@ -17,6 +17,7 @@ Tasks:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,9 +73,9 @@ def solve(robot: Robot, base_T_target: np.ndarray, q0: np.ndarray | None = None,
                            f"load it with backend='c' (parametric builds have none)")
     if task not in TASKS:
         raise ValueError(f"ik.solve: task must be one of {', '.join(map(repr, TASKS))}, got {task!r}")
-    for name, value, low in (("tolerance", tolerance, 0.0), ("time_limit", time_limit, -np.inf),
+    for name, value, low in (("tolerance", tolerance, 0.0), ("time_limit", time_limit, -math.inf),
                              ("lambda_min", lambda_min, 0.0), ("null_gain", null_gain, 0.0)):
-        if not np.isfinite(value) or value < low:
+        if not math.isfinite(value) or value < low:
             raise ValueError(f"ik.solve: {name} must be a finite number >= {low}, got {value!r}")
     if max_iterations < 1 or restarts < 0:
         raise ValueError(f"ik.solve: need max_iterations >= 1 and restarts >= 0, got {max_iterations}, {restarts}")
@@ -90,7 +91,7 @@ def solve(robot: Robot, base_T_target: np.ndarray, q0: np.ndarray | None = None,
         q0 = np.tile(mid, (count, 1))
     q0 = np.asarray(q0, dtype=float)
     if q0.shape == (robot.dof,):
-        q0 = np.tile(q0, (count, 1))
+        q0 = q0.reshape(1, robot.dof) if count == 1 else np.tile(q0, (count, 1))
     if q0.shape != (count, robot.dof):
         raise ValueError(f"ik.solve: q0 has shape {q0.shape}, expected ({robot.dof},) or ({count}, {robot.dof})")
     q, success, iterations, restart, residual = ik(

@@ -91,6 +91,9 @@ class Robot:
         self.functions = {f["name"]: _function_info(f) for f in manifest["functions"]}
         self.joints = tuple(_joint_info(j) for j in manifest["model"]["joints"])
         self.gravity = np.array(manifest["model"]["gravity"], dtype=float)
+        self._lower = np.array([j.lower for j in self.joints])
+        self._upper = np.array([j.upper for j in self.joints])
+        self._lower.flags.writeable = self._upper.flags.writeable = False
         # Parametric builds: the names, units and nominal values of the last argument p.
         self.parameters = tuple(p["name"] for p in manifest.get("parameters", []))
         self.parameter_units = tuple(p["unit"] for p in manifest.get("parameters", []))
@@ -104,13 +107,13 @@ class Robot:
 
     @property
     def lower(self) -> np.ndarray:
-        """Lower position limits, shape (n,) [rad or m]."""
-        return np.array([j.lower for j in self.joints])
+        """Lower position limits, shape (n,) [rad or m] (read-only)."""
+        return self._lower
 
     @property
     def upper(self) -> np.ndarray:
-        """Upper position limits, shape (n,) [rad or m]."""
-        return np.array([j.upper for j in self.joints])
+        """Upper position limits, shape (n,) [rad or m] (read-only)."""
+        return self._upper
 
     def __repr__(self) -> str:
         return f"<armgen Robot {self.name}: {self.dof} joints, backend {self.backend}, {len(self.functions)} functions>"

@@ -167,6 +167,30 @@ static void clamp(double q[NJ], const double *lower, const double *upper)
     }
 }
 
+/* Shift each revolute joint by whole turns to the first representative at or above its lower
+ * limit; 1 if every joint is then within its limits, else 0 (q is left shifted). */
+static int wrap_into_limits(double q[NJ], const double *lower, const double *upper)
+{
+    if (lower == NULL || upper == NULL) {
+        return 1;
+    }
+    int inside = 1;
+    for (int i = 0; i < NJ; ++i) {
+        if (((REVOLUTE_MASK >> i) & 1u) && isfinite(lower[i]) && isfinite(upper[i])) {
+            const double turn = 6.283185307179586;
+            double t = fmod(q[i] - lower[i], turn);
+            if (t < 0.0) {
+                t += turn;
+            }
+            q[i] = lower[i] + t;
+        }
+        if (q[i] < lower[i] || q[i] > upper[i]) {
+            inside = 0;
+        }
+    }
+    return inside;
+}
+
 /* xorshift64*: a small, seedable generator for restart configurations. */
 static double uniform(unsigned long long *state)
 {
@@ -189,6 +213,7 @@ scara4_ik_result scara4_ik(const double base_T_target[16], const double q0[NJ],
     const double tol2 = o->tolerance * o->tolerance;
     memcpy(q, q0, sizeof(double) * NJ);
     memcpy(best, q0, sizeof(double) * NJ);
+    double fallback[NJ], fallback_cost = INFINITY; /* best start that ended outside the limits, clamped */
     for (int restart = 0; restart <= o->restarts; ++restart) {
         if (restart > 0) {
             for (int i = 0; i < NJ; ++i) {
@@ -196,14 +221,16 @@ scara4_ik_result scara4_ik(const double base_T_target[16], const double q0[NJ],
                 const double hi = (o->upper && isfinite(o->upper[i])) ? o->upper[i] : 3.141592653589793;
                 q[i] = lo + (hi - lo) * uniform(&state);
             }
+        } else {
+            clamp(q, o->lower, o->upper);
         }
-        clamp(q, o->lower, o->upper);
-        int m = task_error(o->task, base_T_target, q, e, NULL);
+        int m = task_error(o->task, base_T_target, q, e, J);
         double cost = norm2(m, e);
         double boost = 1.0;
+        /* Unconstrained LM steps (clamping inside the loop stalls LM against the limits);
+         * the limits are enforced at the end of the start, below. */
         for (int it = 0; it < o->max_iterations && cost > tol2; ++it) {
             result.iterations += 1;
-            task_error(o->task, base_T_target, q, e, J);
             /* A = J J' + lambda I with lambda = (|e|^2 / 2 + lambda_min) * boost (Sugihara). */
             double A[36], y[6], dq[NJ];
             const double lambda = (0.5 * cost + o->lambda_min) * boost;
@@ -256,24 +283,36 @@ scara4_ik_result scara4_ik(const double base_T_target[16], const double q0[NJ],
             for (int k = 0; k < NJ; ++k) {
                 q_new[k] = q[k] + dq[k];
             }
-            clamp(q_new, o->lower, o->upper);
-            task_error(o->task, base_T_target, q_new, e_new, NULL);
-            const double cost_new = norm2(m, e_new);
+            const double cost_new = norm2(task_error(o->task, base_T_target, q_new, e_new, NULL), e_new);
             if (cost_new < cost) {
                 memcpy(q, q_new, sizeof(double) * NJ);
                 cost = cost_new;
                 boost = boost > 1.0 ? boost * 0.1 : 1.0;
+                if (cost > tol2) {
+                    task_error(o->task, base_T_target, q, e, J); /* J only where the step was taken */
+                }
             } else {
-                boost *= 10.0;
+                boost *= 10.0; /* rejected: q, e and J are unchanged */
                 if (boost > 1e12) {
-                    break; /* stuck (a limit or a local minimum): restart */
+                    break; /* stuck (a local minimum): restart */
                 }
             }
         }
-        if (cost < best_cost) {
+        /* Revolute joints by whole turns into the limits; a start that cannot fit restarts. */
+        const int inside = wrap_into_limits(q, o->lower, o->upper);
+        cost = norm2(task_error(o->task, base_T_target, q, e, NULL), e);
+        if (inside && cost < best_cost) {
             best_cost = cost;
             memcpy(best, q, sizeof(double) * NJ);
             result.restart = restart;
+        } else if (!inside && !(best_cost < INFINITY)) {
+            clamp(q, o->lower, o->upper);
+            const double clamped = norm2(task_error(o->task, base_T_target, q, e, NULL), e);
+            if (clamped < fallback_cost) {
+                fallback_cost = clamped;
+                memcpy(fallback, q, sizeof(double) * NJ);
+                result.restart = restart;
+            }
         }
         if (best_cost <= tol2) {
             break;
@@ -281,6 +320,10 @@ scara4_ik_result scara4_ik(const double base_T_target[16], const double q0[NJ],
         if (o->time_limit > 0.0 && (double)(clock() - start) > o->time_limit * CLOCKS_PER_SEC) {
             break;
         }
+    }
+    if (!(best_cost < INFINITY)) {
+        best_cost = fallback_cost; /* nothing within the limits: the closest clamped start */
+        memcpy(best, fallback, sizeof(double) * NJ);
     }
     memcpy(q, best, sizeof(double) * NJ);
     result.residual = sqrt(best_cost);
