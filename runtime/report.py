@@ -310,7 +310,7 @@ def compare_rates(robot: Robot | None, config: sim.ControlConfig | None = None, 
                   *, duration: float = 10.0, rates: tuple[float, float] = REPORT_RATES, settle: float = SETTLE,
                   amplitude: float = 0.3, reference_seed: int = 0,
                   results: Mapping[float, sim.SimResult] | Sequence[sim.SimResult] | None = None,
-                  raise_on_failure: bool = False) -> RateComparison:
+                  raise_on_failure: bool = False, echo: bool = False) -> RateComparison:
     """One controller at two control rates, side by side.
 
     Either runs ``config`` at each of ``rates`` [Hz] (default the report's
@@ -320,7 +320,7 @@ def compare_rates(robot: Robot | None, config: sim.ControlConfig | None = None, 
     (default: the higher rate, so both runs see the same physics), or takes
     ``results`` already run (two ``SimResult``, or a mapping rate → result).
     A run that diverges or leaves the limits is kept, partial, unless
-    ``raise_on_failure``.
+    ``raise_on_failure``. ``echo``: also print the verdict and the table.
 
     Raises:
         ValueError: ``physics_rate`` not a whole multiple of a rate, bad rates.
@@ -335,7 +335,8 @@ def compare_rates(robot: Robot | None, config: sim.ControlConfig | None = None, 
             raise ValueError("compare_rates: the two results have the same control rate")
         rates = (min(by_rate), max(by_rate))
         n = given[0].q.shape[1]
-        return RateComparison(dict(sorted(by_rate.items())), rates, settle, tuple(joint_labels(n, robot)))
+        return _echo(RateComparison(dict(sorted(by_rate.items())), rates, settle, tuple(joint_labels(n, robot))),
+                     echo)
     if robot is None:
         raise ValueError("compare_rates: give a robot to run, or results")
     config = sim.ControlConfig() if config is None else config
@@ -348,7 +349,14 @@ def compare_rates(robot: Robot | None, config: sim.ControlConfig | None = None, 
         c = config.with_(control_rate=rate, physics_rate=physics)
         _, q, qd, qdd = reference(robot, c, duration, q_home, amplitude=amplitude, seed=reference_seed)
         out[rate] = sim.simulate(robot, c, q, qd, qdd, raise_on_failure=raise_on_failure)
-    return RateComparison(out, rates, settle, tuple(joint_labels(robot.dof, robot)))
+    return _echo(RateComparison(out, rates, settle, tuple(joint_labels(robot.dof, robot))), echo)
+
+
+def _echo(comparison: RateComparison, echo: bool) -> RateComparison:
+    if echo:
+        print(comparison.verdict())
+        print(comparison.table())
+    return comparison
 
 
 # ---------------------------------------------------------------------------
