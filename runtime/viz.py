@@ -135,10 +135,11 @@ def link_shapes(robot: Robot) -> list[LinkShape]:
 
 def _batch(robot: Robot, q: np.ndarray) -> np.ndarray:
     q = np.asarray(q, dtype=float)
+    shape = q.shape
     if q.ndim == 1:
         q = q[None, :]
     if q.ndim != 2 or q.shape[1] != robot.dof:
-        raise ValueError(f"viz: q has shape {np.shape(q)}, expected ({robot.dof},) or (K, {robot.dof}) - joint "
+        raise ValueError(f"viz: q has shape {shape}, expected ({robot.dof},) or (K, {robot.dof}) - joint "
                          f"values of {robot.name} [rad or m]")
     if not np.all(np.isfinite(q)):
         raise ValueError("viz: q has non-finite values")
@@ -292,7 +293,7 @@ class Scene:
         planned: a planned / reference tool path, (K', 3) [m], drawn dashed, whole.
         points: the seam's reference points, (P, 3) [m], drawn as dots.
         title: a line at the top; ``show_pose``: the tool pose (mm, RPY deg) printed at the bottom.
-        elev, azim: the camera [deg] (matplotlib's ``view_init``).
+        elev, azim: the camera [deg] (matplotlib's ``view_init``); zoom: matplotlib's box zoom.
     """
 
     def __init__(self, robot: Robot, q: Sequence[float] | np.ndarray | None = None, *, fig: Any = None,
@@ -301,7 +302,7 @@ class Scene:
                  joint_axes: bool = False, tool_frame: bool = True, base_frame: bool = True, skeleton: bool = True,
                  pedestal: bool = True, path: np.ndarray | None = None, planned: np.ndarray | None = None,
                  points: np.ndarray | None = None, title: str | None = None, show_pose: bool = True,
-                 elev: float = 22.0, azim: float = -58.0) -> None:
+                 elev: float = 22.0, azim: float = -58.0, zoom: float = 1.1) -> None:
         from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
         self.robot = robot
@@ -337,7 +338,8 @@ class Scene:
         ax.set_xlim(*self.bounds[0])
         ax.set_ylim(*self.bounds[1])
         ax.set_zlim(*self.bounds[2])
-        ax.set_box_aspect(tuple(self.bounds[:, 1] - self.bounds[:, 0]))  # equal aspect: 1 m is 1 m on every axis
+        # Equal aspect: 1 m is as long on every axis. Zoomed a little past matplotlib's default margins.
+        ax.set_box_aspect(tuple(self.bounds[:, 1] - self.bounds[:, 0]), zoom=zoom)
         ax.set_xlabel("x [m]", fontsize=8)
         ax.set_ylabel("y [m]", fontsize=8)
         ax.set_zlabel("z [m]", fontsize=8)
@@ -486,6 +488,7 @@ def render(robot: Robot, q: Sequence[float] | np.ndarray, *, path: np.ndarray | 
     ``points`` (P, 3): the seam's reference points, all in the base frame [m]. ``bounds="fit"`` frames the
     robot and those; ``"workspace"`` everything the robot can reach. Other keywords go to ``Scene``.
     """
+    q = _batch(robot, q)[0]
     s = Scene(robot, q, path=path, planned=planned, points=points, bounds=bounds, joint_axes=joint_axes,
               title=title or f"{robot.name}: q = [{', '.join(f'{v:.1f}' for v in _display(robot, q))}]",
               size=size, dpi=dpi, elev=elev, azim=azim, **scene)
