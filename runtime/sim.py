@@ -121,14 +121,31 @@ def load_control(path: str | Path) -> ControlConfig:
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path.name}: not valid TOML: {exc}") from None
     known = {f for f in ControlConfig.__dataclass_fields__}
+    numbers = {"control_rate", "physics_rate", "bandwidth", "zeta", "encoder_std", "disturbance_std",
+               "kalman_accel_psd", "integral_reset"}
+
+    def is_number(v: Any) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
     for key, value in data.items():
         if key not in known:
             raise ValueError(f"{path.name}: {key}: unknown field; expected one of {', '.join(sorted(known))}")
         if key in ("kp", "ki", "kd", "report_filter"):
-            if not isinstance(value, list) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                      for v in value):
+            if not isinstance(value, list) or not all(is_number(v) for v in value):
                 raise ValueError(f"{path.name}: {key}: expected an array of numbers, got {value!r}")
+            if key == "report_filter" and len(value) != 3:
+                raise ValueError(f"{path.name}: report_filter: expected 3 numbers (A, Q, R), got {len(value)}")
             data[key] = tuple(float(v) for v in value)
+        elif key in numbers:
+            if not is_number(value):
+                raise ValueError(f"{path.name}: {key}: expected a number, got {value!r}")
+            data[key] = float(value)
+        elif key in ("saturate", "check_limits") and not isinstance(value, bool):
+            raise ValueError(f"{path.name}: {key}: expected true or false, got {value!r}")
+        elif key == "seed" and (not isinstance(value, int) or isinstance(value, bool) or not 0 <= value < 2**53):
+            raise ValueError(f"{path.name}: seed: expected an integer in [0, 2^53), got {value!r}")
+        elif key in ("controller", "integrator", "kalman") and not isinstance(value, str):
+            raise ValueError(f"{path.name}: {key}: expected a string, got {value!r}")
     config = ControlConfig(**data)
     _validate(config, path.name)
     return config
@@ -286,6 +303,9 @@ class JointSummary:
 def summarize(result: SimResult, settle: float = 0.0) -> list[JointSummary]:
     """Per-joint tracking statistics after ``settle`` seconds."""
     keep = result.t >= settle
+    if not np.any(keep):
+        raise ValueError(f"summarize: settle = {settle} s is at or past the end of the run "
+                         f"({result.t[-1] if len(result.t) else 0.0:.4g} s)")
     e = result.q[keep] - result.q_ref[keep]
     est = result.q_est[keep] - result.q[keep]
     meas = result.q_meas[keep] - result.q[keep]
