@@ -143,7 +143,7 @@ def load_control(path: str | Path) -> ControlConfig:
         elif key in ("saturate", "check_limits") and not isinstance(value, bool):
             raise ValueError(f"{path.name}: {key}: expected true or false, got {value!r}")
         elif key == "seed" and (not isinstance(value, int) or isinstance(value, bool) or not 0 <= value < 2**53):
-            raise ValueError(f"{path.name}: seed: expected an integer in [0, 2^53), got {value!r}")
+            raise ValueError(f"{path.name}: seed: expected a whole number >= 0 (below 2^53), got {value!r}")
         elif key in ("controller", "integrator", "kalman") and not isinstance(value, str):
             raise ValueError(f"{path.name}: {key}: expected a string, got {value!r}")
     config = ControlConfig(**data)
