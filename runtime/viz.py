@@ -262,6 +262,15 @@ def _path3(name: str, a: Any) -> np.ndarray | None:
 # The scene
 
 
+def _add3d(ax: Any, collection: Any) -> None:
+    """Add a 3D collection without letting it rescale the axes (matplotlib ≥ 3.10 autoscales by default and
+    fails on an empty collection; older versions take no ``autolim``)."""
+    try:
+        ax.add_collection3d(collection, autolim=False)
+    except TypeError:  # pragma: no cover - matplotlib < 3.10
+        ax.add_collection3d(collection)
+
+
 def _figure(size: tuple[float, float], dpi: float) -> Any:
     """A matplotlib Figure on the Agg canvas (no pyplot, no display)."""
     try:
@@ -302,7 +311,7 @@ class Scene:
                  joint_axes: bool = False, tool_frame: bool = True, base_frame: bool = True, skeleton: bool = True,
                  pedestal: bool = True, path: np.ndarray | None = None, planned: np.ndarray | None = None,
                  points: np.ndarray | None = None, title: str | None = None, show_pose: bool = True,
-                 elev: float = 22.0, azim: float = -58.0, zoom: float = 1.1) -> None:
+                 elev: float = 22.0, azim: float = -58.0, zoom: float = 1.05) -> None:
         from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
         self.robot = robot
@@ -353,7 +362,7 @@ class Scene:
         xs = np.linspace(*self.bounds[0], 9)
         ys = np.linspace(*self.bounds[1], 9)
         grid = [[(x, ys[0], z0), (x, ys[-1], z0)] for x in xs] + [[(xs[0], y, z0), (xs[-1], y, z0)] for y in ys]
-        ax.add_collection3d(Line3DCollection(grid, colors="0.82", linewidths=0.6, zorder=1), autolim=False)
+        _add3d(ax, Line3DCollection(grid, colors="0.82", linewidths=0.6, zorder=1))
 
         # Pedestal under DH frame 0 (fixed), then every box face of the links in one collection.
         thickness = [float(np.min(s.size)) for s in self.shapes if s.size is not None]
@@ -373,22 +382,22 @@ class Scene:
         self._face_rgb = np.vstack([np.repeat(_rgb(BASE_COLOR)[None], len(self._pedestal), axis=0)]
                                    + [np.repeat(_rgb(c)[None], 6, axis=0) for c in colors])
         self.boxes = Poly3DCollection([], edgecolors=(0.2, 0.12, 0.05, 0.5), linewidths=0.4, zorder=3)
-        ax.add_collection3d(self.boxes, autolim=False)
+        _add3d(ax, self.boxes)
 
         (self.markers,) = ax.plot([], [], [], "o", color=MARKER_COLOR, markersize=7, zorder=4)
         (self.skeleton,) = ax.plot([], [], [], "-", color="0.25", lw=1.2, alpha=0.8, zorder=4,
                                    visible=skeleton)
         self.joint_axes = Line3DCollection([], colors="0.15", linestyles="--", linewidths=1.0, zorder=5)
         self.joint_axes.set_visible(joint_axes)
-        ax.add_collection3d(self.joint_axes, autolim=False)
+        _add3d(ax, self.joint_axes)
         rgb = ["#d62728", "#2ca02c", "#1f77b4"]
         self.tool_frame = Line3DCollection([], colors=rgb, linewidths=2.2, zorder=7)
         self.tool_frame.set_visible(tool_frame)
-        ax.add_collection3d(self.tool_frame, autolim=False)
+        _add3d(ax, self.tool_frame)
         base_arrows = [[(0, 0, 0), tuple(self.arrow * np.eye(3)[k])] for k in range(3)]
         self.base_frame = Line3DCollection(base_arrows, colors=rgb, linewidths=1.5, zorder=2)
         self.base_frame.set_visible(base_frame)
-        ax.add_collection3d(self.base_frame, autolim=False)
+        _add3d(ax, self.base_frame)
 
         if self.planned is not None:
             d = self.planned[_decimated(len(self.planned))]

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 pytest.importorskip("matplotlib")
-PIL = pytest.importorskip("PIL")
-from armgen.runtime import viz  # noqa: E402
-from PIL import Image  # noqa: E402
+pytest.importorskip("PIL")
+from armgen.runtime import viz
+from PIL import Image
 
 HOME = np.radians([0.0, -30.0, 60.0, -30.0, 45.0, 30.0, 0.0])
 REACH_LEFT = np.radians([60.0, -45.0, 30.0, 45.0, -30.0, 20.0, 90.0])
