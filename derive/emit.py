@@ -149,7 +149,7 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         # The compiled IK solver needs tool_pose and jacobian of q alone (not a parametric build).
         "revolute_mask": sum(1 << i for i, j in enumerate(model.joints) if j.type == "revolute"),
         "ik": not parameters and {"tool_pose", "jacobian"} <= {f["name"] for f in functions},
-        "sim": not parameters and {"forward_dynamics", "mass_matrix", "nonlinear_effects", "gravity_vector"}
+        "sim": not parameters and {"forward_dynamics", "inverse_dynamics", "gravity_vector"}
         <= {f["name"] for f in functions},
     }
     env = _environment()

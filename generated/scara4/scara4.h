@@ -167,7 +167,7 @@ scara4_ik_result scara4_ik(const double base_T_target[16], const double q0[4],
 /* Closed-loop simulation (scara4_sim.c). Controllers: */
 #define SCARA4_SIM_REPORT 0          /* the seed report's loop: PID output taken as the joint angle */
 #define SCARA4_SIM_PID_GRAVITY 1     /* tau = Kp e + Ki int e + Kd e' + g(q) */
-#define SCARA4_SIM_COMPUTED_TORQUE 2 /* tau = D(q)(qdd_ref + Kd e' + Kp e + Ki int e) + C qd + g */
+#define SCARA4_SIM_COMPUTED_TORQUE 2 /* tau = inverse_dynamics(q, qd, qdd_ref + Kd e' + Kp e + Ki int e) */
 #define SCARA4_SIM_FREE 3            /* tau = 0: free motion (verification) */
 #define SCARA4_SIM_RK4 0
 #define SCARA4_SIM_SEMI_IMPLICIT_EULER 1

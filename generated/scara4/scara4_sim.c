@@ -26,10 +26,24 @@ static double sim_uniform(unsigned long long *state)
     return ((double)((x * 2685821657736338717ULL) >> 11) + 0.5) * (1.0 / 9007199254740992.0);
 }
 
-static double sim_normal(unsigned long long *state)
+/* Standard normals by Marsaglia's polar method (no trig; both of each pair used, the
+ * spare kept in *spare). */
+static double sim_normal(unsigned long long *state, double *spare, int *has_spare)
 {
-    const double u1 = sim_uniform(state), u2 = sim_uniform(state);
-    return sqrt(-2.0 * log(u1)) * cos(6.283185307179586 * u2);
+    if (*has_spare) {
+        *has_spare = 0;
+        return *spare;
+    }
+    double x, y, s;
+    do {
+        x = 2.0 * sim_uniform(state) - 1.0;
+        y = 2.0 * sim_uniform(state) - 1.0;
+        s = x * x + y * y;
+    } while (s >= 1.0 || s == 0.0);
+    const double f = sqrt(-2.0 * log(s) / s);
+    *spare = y * f;
+    *has_spare = 1;
+    return x * f;
 }
 
 static int all_finite(const double *x, int n)
@@ -85,6 +99,8 @@ scara4_sim_status scara4_simulate(const scara4_sim_config *c, const double *q_re
 {
     scara4_sim_status status = {0, -1, -1};
     unsigned long long rng = c->seed * 0x9E3779B97F4A7C15ULL + 0x2545F4914F6CDD1DULL;
+    double spare = 0.0;
+    int has_spare = 0;
     const double T = c->dt_control, h = c->dt_control / (double)c->physics_per_control;
     double q[NJ], qd[NJ], est_q[NJ], est_v[NJ], P[NJ][3], integral[NJ], prev_error[NJ], u_prev[NJ];
     double tau[NJ] = {0.0}, accel_cmd[NJ] = {0.0};
@@ -110,7 +126,7 @@ scara4_sim_status scara4_simulate(const scara4_sim_config *c, const double *q_re
         /* 1. measure (encoder noise) */
         double y[NJ];
         for (int i = 0; i < NJ; ++i) {
-            y[i] = c->encoder_std > 0.0 ? q[i] + c->encoder_std * sim_normal(&rng) : q[i];
+            y[i] = c->encoder_std > 0.0 ? q[i] + c->encoder_std * sim_normal(&rng, &spare, &has_spare) : q[i];
         }
         /* 2. estimate */
         for (int i = 0; i < NJ; ++i) {
@@ -168,20 +184,13 @@ scara4_sim_status scara4_simulate(const scara4_sim_config *c, const double *q_re
                     accel_cmd[i] = 0.0;
                 }
             } else if (c->controller == SCARA4_SIM_COMPUTED_TORQUE) {
-                double D[NJ * NJ], h_nl[NJ];
-                scara4_mass_matrix(est_q, D);
-                scara4_nonlinear_effects(est_q, est_v, h_nl);
                 for (int i = 0; i < NJ; ++i) {
                     integral[i] += e[i] * T;
                     accel_cmd[i] = ar[i] + c->kd[i] * ed[i] + c->kp[i] * e[i] + c->ki[i] * integral[i];
                 }
-                for (int i = 0; i < NJ; ++i) {
-                    double s = h_nl[i];
-                    for (int j = 0; j < NJ; ++j) {
-                        s += D[NJ * i + j] * accel_cmd[j];
-                    }
-                    tau[i] = s;
-                }
+                /* D(q) a + C(q, qd) qd + g(q) (+ the model's friction and rotor inertia) in one
+                 * Newton-Euler pass: cheaper than forming D and multiplying. */
+                scara4_inverse_dynamics(est_q, est_v, accel_cmd, tau);
             } else { /* PID + gravity compensation */
                 double g[NJ];
                 scara4_gravity_vector(est_q, g);
@@ -207,7 +216,7 @@ scara4_sim_status scara4_simulate(const scara4_sim_config *c, const double *q_re
         /* 5. plant over one control period (zero-order hold) */
         if (c->controller == SCARA4_SIM_REPORT) {
             for (int i = 0; i < NJ; ++i) {
-                const double next = u_prev[i] + c->disturbance_std * sim_normal(&rng); /* angle = PID output */
+                const double next = u_prev[i] + c->disturbance_std * sim_normal(&rng, &spare, &has_spare); /* angle = PID output */
                 qd[i] = (next - q[i]) / T;
                 q[i] = next;
             }
@@ -215,7 +224,7 @@ scara4_sim_status scara4_simulate(const scara4_sim_config *c, const double *q_re
             for (int s = 0; s < c->physics_per_control; ++s) {
                 double applied[NJ];
                 for (int i = 0; i < NJ; ++i) {
-                    applied[i] = c->disturbance_std > 0.0 ? tau[i] + c->disturbance_std * sim_normal(&rng) : tau[i];
+                    applied[i] = c->disturbance_std > 0.0 ? tau[i] + c->disturbance_std * sim_normal(&rng, &spare, &has_spare) : tau[i];
                 }
                 sim_step(c->integrator, h, q, qd, applied);
                 if (!all_finite(q, NJ) || !all_finite(qd, NJ)) {

@@ -174,7 +174,7 @@ welding7_ik_result welding7_ik(const double base_T_target[16], const double q0[7
 /* Closed-loop simulation (welding7_sim.c). Controllers: */
 #define WELDING7_SIM_REPORT 0          /* the seed report's loop: PID output taken as the joint angle */
 #define WELDING7_SIM_PID_GRAVITY 1     /* tau = Kp e + Ki int e + Kd e' + g(q) */
-#define WELDING7_SIM_COMPUTED_TORQUE 2 /* tau = D(q)(qdd_ref + Kd e' + Kp e + Ki int e) + C qd + g */
+#define WELDING7_SIM_COMPUTED_TORQUE 2 /* tau = inverse_dynamics(q, qd, qdd_ref + Kd e' + Kp e + Ki int e) */
 #define WELDING7_SIM_FREE 3            /* tau = 0: free motion (verification) */
 #define WELDING7_SIM_RK4 0
 #define WELDING7_SIM_SEMI_IMPLICIT_EULER 1
