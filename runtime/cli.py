@@ -1,6 +1,7 @@
 """The ``armgen`` command.
 
-    armgen demo [--robot welding7]        derive if needed, build, print poses
+    armgen demo [--out out/] [--seams FILE] the main job: plan, execute and size a weld on welding7
+    armgen poses [--robot welding7]       build, print tool poses, Jacobian singular values, D and g
     armgen derive [MODEL ...] [--check]    regenerate generated/ (needs SymPy)
     armgen info [--robot welding7]         functions, shapes, units
     armgen simulate [--robot welding7] [--controller computed-torque] [--rate 5000] [--duration 10]
@@ -33,7 +34,7 @@ DEMO_POSES_DEG = {
 }
 
 
-def _demo(robot_name: str) -> int:
+def _poses(robot_name: str) -> int:
     start = time.perf_counter()
     robot = load(robot_name)
     print(f"{robot.name}: {robot.dof} joints, {len(robot.functions)} generated functions, backend {robot.backend}, "
@@ -371,14 +372,22 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="armgen", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
-    for name in ("demo", "info"):
+    for name in ("poses", "info"):
         p = sub.add_parser(name)
         p.add_argument("--robot", default="welding7", help="shipped robot name or generated folder")
+    demo = sub.add_parser("demo", help="the main job: a weld on welding7, written to --out")
+    demo.add_argument("--out", default="out", help="output folder (default out/)")
+    demo.add_argument("--seams", default=None, help="a seam file (default: the shipped default seam)")
     sub.add_parser("derive", help="regenerate generated/ (see `armgen derive --help`)")
     _add_simulate(sub)
     args = parser.parse_args(argv)
     if args.command == "demo":
-        return _demo(args.robot)
+        from .demo import run  # matplotlib and the planner only for this command
+
+        run(args.out, seam_file=args.seams)
+        return 0
+    if args.command == "poses":
+        return _poses(args.robot)
     if args.command == "simulate":
         return _simulate(args)
     return _info(args.robot)

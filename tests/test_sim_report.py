@@ -270,5 +270,5 @@ def test_cli_simulation_error_is_one_line_and_nonzero(tmp_path, capsys) -> None:
 def test_cli_other_commands_unchanged(capsys) -> None:
     assert cli.main(["info", "--robot", "welding7"]) == 0
     assert "forward_dynamics(" in capsys.readouterr().out
-    assert cli.main(["demo"]) == 0
+    assert cli.main(["poses"]) == 0
     assert "weld-ready" in capsys.readouterr().out
