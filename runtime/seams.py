@@ -96,6 +96,7 @@ A seam file::
 
 In Python (SI units)::
 
+    >>> import math
     >>> from armgen.runtime import seams
     >>> seam = seams.Seam.polyline([[0.9, -0.08, 0.4], [0.98, -0.03, 0.4], [0.98, 0.03, 0.4]],
     ...                            normal=(0, 0, 1), speed=0.015, travel_angle=math.radians(10),
