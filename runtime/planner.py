@@ -633,6 +633,7 @@ class _Planner:
                                     f"{result.residual:.3g})", reason="start", seam=seam.name)
             return self.near(result.q, q0)
         candidates: list[np.ndarray] = []
+        preferred: list[bool] = []  # shoulder towards the wrist and elbow up (welding7-type arms)
         if self.analytic is not None:
             from .ik_analytic import IKError
 
@@ -644,9 +645,11 @@ class _Planner:
                 for lo, hi in intervals:
                     for phi in np.linspace(lo, hi, max(3, math.ceil((hi - lo) / math.radians(2.0)))):
                         try:
-                            candidates += [sol.q for sol in self.analytic.solve(pose, float(phi), limits=True)]
+                            solutions = self.analytic.solve(pose, float(phi), limits=True)
                         except IKError:
                             continue
+                        candidates += [sol.q for sol in solutions]
+                        preferred += [sol.shoulder == 1 and sol.elbow == 1 for sol in solutions]
         else:
             mid = np.where(np.isfinite(self.lower) & np.isfinite(self.upper), 0.5 * (self.lower + self.upper), 0.0)
             for seed in range(8):
@@ -654,14 +657,15 @@ class _Planner:
                                   tolerance=config.tolerance)
                 if result.success:
                     candidates.append(result.q)
-        ok = [q for q in candidates if self._margin(q[None])[0] > 0]
+                    preferred.append(False)
+        ok = [(q, bonus) for q, bonus in zip(candidates, preferred, strict=True) if self._margin(q[None])[0] > 0]
         if not ok:
             raise PlanningError(f"seam {seam.name!r}: no configuration reaches the first pose (tool tip at "
                                 f"{np.round(pose[:3, 3] * 1e3, 1).tolist()} mm) within the joint limits less "
                                 f"{math.degrees(config.limit_margin):g}° and away from the wrist singularity",
                                 reason="start", seam=seam.name, position=pose[:3, 3].copy())
-        scores = [self._score(q) for q in ok]
-        return ok[int(np.argmax(scores))]
+        scores = [self._score(q) + (0.05 if bonus else 0.0) for q, bonus in ok]
+        return ok[int(np.argmax(scores))][0]
 
     def _margin(self, q: np.ndarray) -> np.ndarray:
         """> 0 where q is inside the limits less the margin and away from the wrist singularity, (K,)."""
@@ -671,12 +675,12 @@ class _Planner:
         return np.minimum(limits, wrist)
 
     def _score(self, q: np.ndarray) -> float:
-        """Posture score for the start: the smallest normalised distance to a limit, then (elbow up) q3 > 0."""
+        """Posture score for the start: the smallest normalised distance to a limit (joints with two limits)."""
         finite = np.isfinite(self.lower) & np.isfinite(self.upper)
+        if not finite.any():
+            return 0.0
         span = (self.upper - self.lower)[finite]
-        limits = float(np.min(np.minimum(q[finite] - self.lower[finite], self.upper[finite] - q[finite]) / span))
-        elbow = 0.05 if self.analytic is not None and q[2] > 0 and abs(q[0]) < math.pi / 2 else 0.0
-        return limits + elbow
+        return float(np.min(np.minimum(q[finite] - self.lower[finite], self.upper[finite] - q[finite]) / span))
 
     # -- IK -------------------------------------------------------------------------------------------
 
@@ -836,9 +840,9 @@ class _Planner:
             moved = np.max(np.abs(q[idx] - guess), axis=1)
             bad = ~np.asarray(result.success) | (moved > 0.05)
             for i in np.nonzero(bad)[0]:  # redo those intervals one sample at a time (names any failure)
-                k = int(idx[i])
-                if not np.isnan(q[k, 0]) and not bad[i]:
+                if not bad[i]:  # its interval was redone already
                     continue
+                k = int(idx[i])
                 r = int(np.searchsorted(knots_arr, k))
                 k_knot, k_end = int(knots_arr[r - 1]), int(knots_arr[r])
                 q[k_knot + 1:k_end + 1] = self._sequential(samples, specs, k_knot, k_end, q[k_knot])
