@@ -97,7 +97,8 @@ def run(out: str | Path = "out", *, robot_name: str = "welding7", animation_fps:
                title=f"{robot.name} at the seam start")
     viz.render(robot, fast.result.q[-1], path=fast.tip, planned=planned, points=points,
                out=out / "weld_path.png", title="tool path followed (5 kHz) and planned (dashed)")
-    viz.plot_joints(fast.result.t, fast.result.q, fast.result.qd, fast.result.tau, out=out / "joints.png")
+    viz.plot_joints(fast.result.t, fast.result.q, fast.result.qd, fast.result.tau, out=out / "joints.png",
+                    robot=robot)
     report.plot_result(fast.result, out / "tracking", robot)
 
     progress.stage(f"animating the weld ({animation_fps:g} frames per second of motion)")

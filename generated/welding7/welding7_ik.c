@@ -167,8 +167,9 @@ static void clamp(double q[NJ], const double *lower, const double *upper)
     }
 }
 
-/* Shift each revolute joint by whole turns to the first representative at or above its lower
- * limit; 1 if every joint is then within its limits, else 0 (q is left shifted). */
+/* Bring each revolute joint outside its limits back by the fewest whole turns (joints
+ * already inside are left alone, so warm starts stay continuous); 1 if every joint is then
+ * within its limits, else 0. */
 static int wrap_into_limits(double q[NJ], const double *lower, const double *upper)
 {
     if (lower == NULL || upper == NULL) {
@@ -176,13 +177,13 @@ static int wrap_into_limits(double q[NJ], const double *lower, const double *upp
     }
     int inside = 1;
     for (int i = 0; i < NJ; ++i) {
-        if (((REVOLUTE_MASK >> i) & 1u) && isfinite(lower[i]) && isfinite(upper[i])) {
+        if (((REVOLUTE_MASK >> i) & 1u) && (q[i] < lower[i] || q[i] > upper[i])
+            && isfinite(lower[i]) && isfinite(upper[i])) {
             const double turn = 6.283185307179586;
-            double t = fmod(q[i] - lower[i], turn);
-            if (t < 0.0) {
-                t += turn;
+            const double k_lo = ceil((lower[i] - q[i]) / turn), k_hi = floor((upper[i] - q[i]) / turn);
+            if (k_lo <= k_hi) {
+                q[i] += (q[i] > upper[i] ? k_hi : k_lo) * turn; /* the representative nearest q */
             }
-            q[i] = lower[i] + t;
         }
         if (q[i] < lower[i] || q[i] > upper[i]) {
             inside = 0;
