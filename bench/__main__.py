@@ -8,6 +8,11 @@ that every implementation agrees; write ``<group>.md``/``.json`` per group.
 Then the IK benchmark (``bench.ik``: armgen ``ik.solve`` vs Robotics Toolbox
 ``ik_LM``), written to ``ik.md``/``ik.json``. ``--only ik`` runs only that,
 ``--only functions`` only the function groups.
+The scaling benchmark (``bench.scaling``: random chains of 2..12 joints, derive
+and compile time, operation counts, C size, per-call dynamics against CasADi
+and Pinocchio C++), written to ``scaling.md``/``.json``/``.png``, runs with
+``--only scaling`` or, in a full run, only with ``--scaling`` (its first run
+derives for tens of minutes; later runs reuse bench/.cache/scaling).
 Then the simulation benchmark (``bench.sim``: the compiled closed loop vs the
 same loop in Python around Pinocchio, and the tracking table at 166.67 Hz and
 5 kHz), written to ``sim.md``/``sim.json``; ``--only sim`` runs only that.
@@ -28,7 +33,7 @@ import numpy as np
 from armgen.derive.model import RobotModel, load_model
 from armgen.runtime import build, load
 
-from . import CACHE_DIR, RESULTS_DIR, ROOT, charness, ik, pinocchio_cpp, pybench, report, system
+from . import CACHE_DIR, RESULTS_DIR, ROOT, charness, ik, pinocchio_cpp, pybench, report, scaling, system
 from . import sim as sim_bench
 from .casadi_ref import SXModel, generate_c, reference_function
 from .functions import FUNCTIONS, Selected, make_inputs, select, unlisted
@@ -50,9 +55,22 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--quick", action="store_true", help="few samples, for trying the bench out (noisier)")
     p.add_argument("--no-pinocchio-cpp", action="store_true",
                    help="skip Pinocchio C++ (its first build takes minutes; later runs use bench/.cache)")
-    p.add_argument("--only", choices=["functions", "ik", "sim"],
-                   help="only the function groups (kinematics, dynamics), only the IK benchmark or only the "
-                        "simulation benchmark (default: all)")
+    p.add_argument("--only", choices=["functions", "ik", "sim", "scaling"],
+                   help="only the function groups (kinematics, dynamics), only the IK benchmark, only the "
+                        "simulation benchmark or only the scaling benchmark (default: all but scaling)")
+    p.add_argument("--scaling", action="store_true",
+                   help="include the scaling benchmark in a full run (opt-in: its first run takes ~40 min)")
+    p.add_argument("--scaling-n", type=lambda s: [int(x) for x in s.split(",")], default=list(scaling.NS),
+                   help=f"joint counts of the scaling chains, comma-separated (default "
+                        f"{','.join(map(str, scaling.NS))})")
+    p.add_argument("--scaling-cap", type=float, default=scaling.CAP_S,
+                   help=f"derive time cap per chain and variant [s] (default {scaling.CAP_S:.0f}; "
+                        "beyond it: 'over cap')")
+    p.add_argument("--scaling-fresh", action="store_true",
+                   help="derive and compile again instead of reusing bench/.cache/scaling")
+    p.add_argument("--scaling-blocks", type=int, default=5,
+                   help="alternating harness/Pinocchio blocks per chain (default 5)")
+    p.add_argument("--scaling-samples", type=int, default=41, help="C samples per variant per block (default 41)")
     p.add_argument("--sim-rounds", type=int, default=sim_bench.ROUNDS,
                    help=f"interleaved rounds of the simulation benchmark (default {sim_bench.ROUNDS}; at least 5)")
     p.add_argument("--ik-n", type=int, default=ik.N_DEFAULT,
@@ -63,6 +81,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         args.samples, args.sample_ms, args.rounds = 15, 1.0, 9
         if args.ik_n == ik.N_DEFAULT:
             args.ik_n = 1000
+        args.scaling_blocks, args.scaling_samples = 3, 15
     if args.ik_n < 1:
         p.error("--ik-n must be at least 1")
     if args.sim_rounds < 5:
@@ -111,6 +130,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.only in (None, "sim"):
         phase("simulation benchmark (welding7, 10 s at 5 kHz: compiled loop vs Pinocchio in Python) ...")
         status |= sim_bench.main(args.out, phase, args.sim_rounds)
+    if args.only == "scaling" or (args.only is None and args.scaling):
+        phase(f"scaling benchmark (random chains n = {', '.join(map(str, args.scaling_n))}) ...")
+        status |= scaling.run(args, phase, args.out)
     print(f"bench finished in {time.monotonic() - started:.0f} s")
     return status
 
