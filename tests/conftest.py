@@ -63,6 +63,17 @@ def scara4_model(shipped_model: Callable[[str], RobotModel]) -> RobotModel:
 
 
 @pytest.fixture(scope="session")
+def puma560_model(shipped_model: Callable[[str], RobotModel]) -> RobotModel:
+    return shipped_model("puma560")
+
+
+@pytest.fixture(scope="session")
+def puma560() -> dict[str, Robot]:
+    """The shipped puma560 (a 6-DOF arm with offsets), by backend."""
+    return {backend: load("puma560", backend=backend) for backend in BACKENDS}
+
+
+@pytest.fixture(scope="session")
 def welding7() -> dict[str, Robot]:
     """The shipped welding7, by backend: ``welding7["c"]``, ``welding7["casadi"]``."""
     return {backend: load("welding7", backend=backend) for backend in BACKENDS}
@@ -166,7 +177,7 @@ def random_kinematics_robot(derived: Derived) -> Callable[[tuple[int, str, int]]
     return _random_getter(derived, kinematics_only=True)
 
 
-ROBOT_CASES = ["welding7", "scara4", *RANDOM_CASES]
+ROBOT_CASES = ["welding7", "scara4", "puma560", *RANDOM_CASES]
 
 
 def _case_id(case: object) -> str:

@@ -11,7 +11,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 ROBOTS = REPO / "robots"
 GENERATED = REPO / "generated"
-SHIPPED = ("scara4", "welding7")
+SHIPPED = ("puma560", "scara4", "welding7")
 BACKENDS = ("c", "casadi")
 PYTHON = sys.executable
 KIN_FUNCTIONS = ("tool_pose", "jacobian", "link_poses")
