@@ -233,8 +233,13 @@ def _null_space_vector(chain: Chain, q_in: Arg, jac: se.DenseMatrix, trig: tuple
         trig, (Block(tuple(entries)), Block(tuple(steps), cse=False)))
 
 
-def dynamics_functions(chain: Chain) -> list[FunctionSpec]:
-    """The dynamics functions: Euler–Lagrange quantities and Newton–Euler τ, q̈."""
+def dynamics_functions(chain: Chain, christoffel: bool = True) -> list[FunctionSpec]:
+    """The dynamics functions: Euler–Lagrange quantities and Newton–Euler τ, q̈.
+
+    ``christoffel=False`` leaves out ``christoffel_symbols`` and ``coriolis_matrix``,
+    whose n³ outputs dominate derive and compile time for long chains (C q̇ stays,
+    by Newton–Euler).
+    """
     from .dynamics import Dynamics
 
     model = chain.model
@@ -250,7 +255,6 @@ def dynamics_functions(chain: Chain) -> list[FunctionSpec]:
 
     D = dyn.mass_matrix_newton_euler()
     g = dyn.gravity_vector()
-    c = dyn.christoffel()
     friction = dyn.friction(st.qd)
     nle = dyn.rnea(st.qd, None)
     armature = se.DenseMatrix([
@@ -267,12 +271,6 @@ def dynamics_functions(chain: Chain) -> list[FunctionSpec]:
                           flat([D]))),
         spec("gravity_vector", "Gravity torques g(q) = dP/dq.", (q_in,),
              Arg("g", (n,), effort, "generalized gravity", flat([g]))),
-        spec("christoffel_symbols", "Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j).",
-             (q_in,), Arg("c", (n, n, n), f"{effort}·s²", "c[i][j][k] = (dd_kj/dq_i + dd_ki/dq_j - dd_ij/dq_k)/2",
-                          tuple(c[i][j][k] for i in range(n) for j in range(n) for k in range(n)))),
-        spec("coriolis_matrix", "Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i].",
-             (q_in, qd_in), Arg("C", (n, n), f"{effort}·s", "D' - 2C is skew-symmetric",
-                                flat([dyn.coriolis_matrix()]))),
         spec("coriolis_vector", "Coriolis and centrifugal torques C(q, qd) qd, recursive Newton-Euler.",
              (q_in, qd_in),
              Arg("Cqd", (n,), effort, "C(q, qd) qd", flat([dyn.rnea(st.qd, None, gravity=False)]))),
@@ -286,6 +284,17 @@ def dynamics_functions(chain: Chain) -> list[FunctionSpec]:
         spec("potential_energy", "Gravitational potential energy, zero at the base origin.", (q_in,),
              Arg("P", (), "J", "potential energy", (dyn.potential_energy(),))),
     ]
+    if christoffel:
+        c = dyn.christoffel()
+        specs[2:2] = [
+            spec("christoffel_symbols", "Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j).",
+                 (q_in,), Arg("c", (n, n, n), f"{effort}·s²",
+                              "c[i][j][k] = (dd_kj/dq_i + dd_ki/dq_j - dd_ij/dq_k)/2",
+                              tuple(c[i][j][k] for i in range(n) for j in range(n) for k in range(n)))),
+            spec("coriolis_matrix", "Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i].",
+                 (q_in, qd_in), Arg("C", (n, n), f"{effort}·s", "D' - 2C is skew-symmetric",
+                                    flat([dyn.coriolis_matrix()]))),
+        ]
     return specs
 
 

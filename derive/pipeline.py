@@ -71,7 +71,8 @@ def check_elementary(chain: Chain, samples: int = 16, tol: float = 1e-12) -> flo
 
 
 def derive_model(model: RobotModel, log: Callable[[str], None] | None = None, *,
-                 dynamics: bool = True, parametric: bool = False) -> list[emit.GeneratedFile]:
+                 dynamics: bool = True, parametric: bool = False, christoffel: bool = True
+                 ) -> list[emit.GeneratedFile]:
     """Derive, lower and render every function of ``model`` (nothing is written).
 
     ``dynamics=False`` emits the kinematic functions only (a model without
@@ -79,7 +80,8 @@ def derive_model(model: RobotModel, log: Callable[[str], None] | None = None, *,
     emits the robot ``<name>_parametric``, whose functions take a last
     argument ``p``: the model's nonzero lengths and inertial values, so one
     build serves design studies (the manifest lists them with their nominal
-    values).
+    values). ``christoffel=False`` omits ``christoffel_symbols`` and
+    ``coriolis_matrix`` (their n³ outputs dominate long chains).
     """
     if parametric:
         model = dataclasses.replace(model, name=f"{model.name}_parametric")
@@ -99,7 +101,7 @@ def derive_model(model: RobotModel, log: Callable[[str], None] | None = None, *,
     check_elementary(chain)
     t = stage("check", t)
     if dynamics:
-        specs += dynamics_functions(chain)
+        specs += dynamics_functions(chain, christoffel=christoffel)
         t = stage("dynamics", t)
     specs = with_parameters(chain, specs)
     lowered: list[Lowered] = [lower(s) for s in specs]
@@ -119,6 +121,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true", help="do not write; fail with a diff if anything is stale")
     parser.add_argument("--parametric", action="store_true",
                         help="emit <name>_parametric: functions taking the model's lengths and inertias as p")
+    parser.add_argument("--no-christoffel", action="store_true",
+                        help="omit christoffel_symbols and coriolis_matrix (O(n^3) outputs; long chains)")
     args = parser.parse_args(argv)
     out_root = args.out or GENERATED
     if args.models:
@@ -133,7 +137,8 @@ def main(argv: list[str] | None = None) -> int:
             model = load_model(path)
             label = f"{model.name}_parametric" if parametric else model.name
             print(f"{label} ({path.name}, {model.dof} joints)", flush=True)
-            files = derive_model(model, log=lambda line: print(line, flush=True), parametric=parametric)
+            files = derive_model(model, log=lambda line: print(line, flush=True), parametric=parametric,
+                                 christoffel=not args.no_christoffel)
         except ModelError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2

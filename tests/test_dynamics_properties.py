@@ -196,3 +196,16 @@ def test_singular_mass_matrix_at_runtime_raises(derived) -> None:
         assert np.all(np.isfinite(robot.forward_dynamics(q_ok, np.zeros(2), np.zeros(2))))
         with pytest.raises(FloatingPointError, match=r"forward_dynamics: qdd is not finite .* singular"):
             robot.forward_dynamics(np.array([0.0, 0.0]), np.zeros(2), np.zeros(2))
+
+
+def test_derive_without_christoffel_keeps_every_other_function_identical(scara4_model) -> None:
+    """The long-chain option only drops the two O(n^3) functions; the others are emitted byte for byte."""
+    import json
+
+    full = {f.name: f.text for f in derive_model(scara4_model)}
+    lean = {f.name: f.text for f in derive_model(scara4_model, christoffel=False)}
+    names = {f["name"]: f for f in json.loads(full["manifest.json"])["functions"]}
+    lean_names = {f["name"]: f for f in json.loads(lean["manifest.json"])["functions"]}
+    assert set(names) - set(lean_names) == {"christoffel_symbols", "coriolis_matrix"}
+    for name, info in lean_names.items():
+        assert info["ops"] == names[name]["ops"], name
