@@ -237,21 +237,6 @@ class Dynamics:
         return Matrix([[sum((c[i][j][k] * qd[i] for i in range(n)), se.Integer(0)) for j in range(n)]
                        for k in range(n)])
 
-    def coriolis_vector(self) -> Matrix:
-        """C(q, q̇) q̇, shape (n, 1) [N·m or N]: Σ_ij c_ijk q̇_i q̇_j."""
-        c = self.christoffel()
-        qd = self.state.qd
-        n = self.n
-        out = []
-        for k in range(n):
-            total = se.Integer(0)
-            for i in range(n):
-                total = total + c[i][i][k] * qd[i] * qd[i]
-                for j in range(i + 1, n):
-                    total = total + 2 * c[i][j][k] * qd[i] * qd[j]
-            out.append(total)
-        return Matrix(out)
-
     # -- Friction -----------------------------------------------------------------
 
     def friction(self, qd: list[Expr]) -> Matrix:

@@ -81,10 +81,6 @@ def translation(m: Matrix) -> Matrix:
     return _sub(m, range(3), range(3, 4))
 
 
-def column(m: Matrix, c: int) -> Matrix:
-    return _sub(m, range(m.rows), range(c, c + 1))
-
-
 def cross(a: Matrix, b: Matrix) -> Matrix:
     return Matrix([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
