@@ -3,15 +3,16 @@
 For seeded random serial chains of n = 2, 4, ..., 12 joints
 (``tests.references.random_model``, standard DH, one seed for every n, so the
 n-joint chain is the first n joints of the longer ones up to its last link's
-inertia and the base/tool poses) this measures:
+inertia and the base/tool poses; the seed is the first from ``SEED_START``
+whose chains all have a nonsingular M(q), see ``choose_seed``) this measures:
 
 - **derive time** of ``derive_model(model)`` (what ``make derive`` runs), per
   stage (its log lines: kinematics, check, dynamics, cse, render) and per
   function's lowering (CSE), in a worker process killed at a time cap
   (``--scaling-cap``, default 8 minutes: recorded as "over cap");
-- the same for a **lean variant**, clearly labelled and *not* a shipped derive
-  option: the same pipeline with the two Euler–Lagrange outputs of O(n³)
-  entries (``christoffel_symbols``, ``coriolis_matrix``) left out; every other
+- the same for ``derive_model(model, christoffel=False)`` (``armgen derive
+  --no-christoffel``), which leaves out the two Euler–Lagrange outputs of
+  O(n³) entries (``christoffel_symbols``, ``coriolis_matrix``); every other
   function's code is the same (checked: equal operation counts);
 - generated **operation counts** per function (manifest ``ops``) and **C size**;
 - **compile time**: ``armgen.runtime.load`` on a cold ``ARMGEN_CACHE_DIR``
@@ -29,7 +30,7 @@ Derived robots, their derive records and cold-compile times are cached under
 ``derive/`` and ``templates/``; ``--scaling-fresh`` measures everything again.
 Results: ``bench/results/scaling.md``, ``.json`` and ``.png``.
 
-The worker entry point (``python -m bench.scaling derive N VARIANT OUT``) is
+The worker entry point (``python -m bench.scaling derive N VARIANT OUT SEED``) is
 what the parent runs for each derivation.
 """
 
@@ -39,6 +40,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import resource
 import shutil
 import subprocess
@@ -58,17 +60,20 @@ from . import BENCH_DIR, CACHE_DIR, RESULTS_DIR, ROOT, charness, pinocchio_cpp, 
 from .functions import Selected, make_inputs, select
 
 NS: tuple[int, ...] = (2, 4, 6, 8, 10, 12)
-SEED = 7  # numpy.random.default_rng(SEED) for every n (fixed before any measurement)
+SEED_START = 7  # seeds tried from here: the first whose chains all have a nonsingular M(q) is used
+COND_LIMIT = 1e10  # "nonsingular": max cond(M(q)) over COND_SAMPLES random q below this
+COND_SAMPLES = 32
 CAP_S = 480.0  # derive time cap per (n, variant) [s]
 TARGET_S = 300.0  # issue 7: derive + compile of the 12-joint chain under 5 minutes
 FUNCS: tuple[str, ...] = ("mass_matrix", "inverse_dynamics", "forward_dynamics")
 PIN_CALL = {"mass_matrix": "crba", "inverse_dynamics": "rnea", "forward_dynamics": "aba"}
 STAGES: tuple[str, ...] = ("kinematics", "check", "dynamics", "cse", "render")
-# The lean variant leaves out the Euler–Lagrange outputs with O(n³) entries.
-LEAN_DROPS: tuple[str, ...] = ("christoffel_symbols", "coriolis_matrix")
+# What christoffel=False leaves out: the Euler–Lagrange outputs with O(n³) entries.
+CHRISTOFFEL_FUNCS: tuple[str, ...] = ("christoffel_symbols", "coriolis_matrix")
 VARIANTS: dict[str, str] = {
     "full": "derive_model(model): every function armgen ships",
-    "lean": f"bench-only variant: the same pipeline without {', '.join(LEAN_DROPS)} (not a derive option)",
+    "no_christoffel": "derive_model(model, christoffel=False) (`armgen derive --no-christoffel`): without "
+                      + " and ".join(CHRISTOFFEL_FUNCS),
 }
 N_INPUTS = 256  # configurations in the input files (the harness cycles over 256)
 DUMP = 256
@@ -76,82 +81,81 @@ TOLERANCE = 1e-12
 SCALING_DIR = CACHE_DIR / "scaling"
 
 
-def chain_model(n: int) -> RobotModel:
+def chain_model(n: int, seed: int) -> RobotModel:
     """The seeded random n-joint chain (standard DH), named ``chain<n>``."""
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
     from tests.references import random_model
 
-    return random_model(np.random.default_rng(SEED), n, "standard", name=f"chain{n}")
+    return random_model(np.random.default_rng(seed), n, "standard", name=f"chain{n}")
+
+
+def max_condition(model: RobotModel, samples: int = COND_SAMPLES) -> float:
+    """max cond(M(q)) over seeded random q within the limits (Pinocchio ``crba``)."""
+    import pinocchio as pin
+
+    from .pinocchio_ref import pinocchio_model
+
+    pm, _ = pinocchio_model(model)
+    data = pm.createData()
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(samples):
+        q = np.array([rng.uniform(*j.limits.position) for j in model.joints])
+        m = np.array(pin.crba(pm, data, q))
+        worst = max(worst, float(np.linalg.cond(np.triu(m) + np.triu(m, 1).T)))
+    return worst
+
+
+def choose_seed(ns: Sequence[int]) -> tuple[int, dict[int, dict[int, float]]]:
+    """The first seed from ``SEED_START`` whose chains (every n in ``ns``) have a nonsingular M(q).
+
+    A random chain can be structurally singular (e.g. two prismatic joints
+    along parallel axes moving the same mass: M(q) singular for every q, forward
+    dynamics undefined); such a seed is skipped. Returns the seed and, per
+    skipped seed, max cond(M) per n.
+    """
+    skipped: dict[int, dict[int, float]] = {}
+    for seed in range(SEED_START, SEED_START + 100):
+        conds = {n: max_condition(chain_model(n, seed)) for n in ns}
+        if all(c < COND_LIMIT for c in conds.values()):
+            return seed, skipped
+        skipped[seed] = conds
+    raise SystemExit(f"bench scaling: no seed in {SEED_START}..{SEED_START + 99} gives nonsingular chains")
 
 
 # ---------------------------------------------------------------------------
 # Derivation (worker process)
 
 
-def _lean_derive(model: RobotModel, log: Callable[[str], None], lowered_times: dict[str, dict[str, float]]
-                 ) -> list[Any]:
-    """``derive_model``'s steps with ``LEAN_DROPS`` filtered out of the specs before lowering."""
-    from armgen.derive import emit
-    from armgen.derive.functions import dynamics_functions, kinematics_functions, velocity_functions, with_parameters
-    from armgen.derive.kinematics import Chain
-    from armgen.derive.lower import lower
-    from armgen.derive.pipeline import check_elementary
-
-    def stage(name: str, start: float) -> float:
-        now = time.perf_counter()
-        log(f"  {model.name}: {name:<12} {now - start:6.2f} s")
-        return now
-
-    t = time.perf_counter()
-    chain = Chain(model)
-    specs = kinematics_functions(chain) + velocity_functions(chain)
-    t = stage("kinematics", t)
-    check_elementary(chain)
-    t = stage("check", t)
-    specs += [s for s in dynamics_functions(chain) if s.name not in LEAN_DROPS]
-    t = stage("dynamics", t)
-    specs = with_parameters(chain, specs)
-    lowered = []
-    for s in specs:
-        t0 = time.perf_counter()
-        low = lower(s)
-        lowered_times[s.name] = {"lower_s": time.perf_counter() - t0, "ops": low.ops}
-        lowered.append(low)
-    t = stage("cse", t)
-    files = emit.render(model, specs, lowered, parameters=chain.params)
-    stage("render", t)
-    return files
-
-
-def worker(n: int, variant: str, out: Path) -> int:
+def worker(n: int, variant: str, out: Path, seed: int) -> int:
     """Derive chain ``n`` (``variant``), write ``out/gen/`` and ``out/derive.json``; prints the log lines."""
     from armgen.derive import emit, pipeline
 
-    model = chain_model(n)
+    model = chain_model(n, seed)
     lines: list[str] = []
 
     def log(line: str) -> None:
         lines.append(line)
         print(line, flush=True)
 
+    if variant not in VARIANTS:
+        raise SystemExit(f"unknown variant {variant!r}")
     lowered_times: dict[str, dict[str, float]] = {}
+    real_lower = pipeline.lower
+
+    def timed_lower(spec: Any) -> Any:  # instrumentation of this process only
+        t0 = time.perf_counter()
+        low = real_lower(spec)
+        lowered_times[spec.name] = {"lower_s": time.perf_counter() - t0, "ops": low.ops}
+        return low
+
+    pipeline.lower = timed_lower  # type: ignore[assignment]
     start = time.perf_counter()
     if variant == "full":
-        real_lower = pipeline.lower
-
-        def timed_lower(spec: Any) -> Any:  # instrumentation of this process only
-            t0 = time.perf_counter()
-            low = real_lower(spec)
-            lowered_times[spec.name] = {"lower_s": time.perf_counter() - t0, "ops": low.ops}
-            return low
-
-        pipeline.lower = timed_lower  # type: ignore[assignment]
         files = pipeline.derive_model(model, log=log)
-    elif variant == "lean":
-        files = _lean_derive(model, log, lowered_times)
     else:
-        raise SystemExit(f"unknown variant {variant!r}")
+        files = pipeline.derive_model(model, log=log, christoffel=False)
     derive_s = time.perf_counter() - start
     gen = out / "gen"
     emit.write_tree(files, gen)
@@ -192,17 +196,17 @@ def derive_key(model: RobotModel, variant: str, sources: str) -> str:
     from armgen.derive import emit
 
     text = json.dumps({"model": model.to_dict(), "variant": variant, "sources": sources,
-                       "versions": emit.tool_versions(), "lean_drops": LEAN_DROPS}, sort_keys=True)
+                       "versions": emit.tool_versions()}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def ensure_derived(n: int, variant: str, cap_s: float, fresh: bool, sources: str,
+def ensure_derived(n: int, seed: int, variant: str, cap_s: float, fresh: bool, sources: str,
                    phase: Callable[[str], None]) -> tuple[dict[str, Any], Path]:
     """The derive record of (n, variant) and its folder, deriving in a worker if not cached.
 
     A cached "over cap" record is reused only when its cap was at least ``cap_s``.
     """
-    model = chain_model(n)
+    model = chain_model(n, seed)
     folder = SCALING_DIR / f"{model.name}-{variant}-{derive_key(model, variant, sources)}"
     record_path = folder / "derive.json"
     if not fresh and record_path.exists():
@@ -216,7 +220,7 @@ def ensure_derived(n: int, variant: str, cap_s: float, fresh: bool, sources: str
     SCALING_DIR.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=SCALING_DIR))
     phase(f"  n = {n} {variant}: deriving (cap {cap_s:.0f} s) ...")
-    cmd = [sys.executable, "-m", "bench.scaling", "derive", str(n), variant, str(tmp)]
+    cmd = [sys.executable, "-m", "bench.scaling", "derive", str(n), variant, str(tmp), str(seed)]
     start = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -302,6 +306,13 @@ def _rename_globals(obj: Path, prefix: str) -> None:
     subprocess.run(["objcopy", f"--redefine-syms={mapping}", str(obj)], check=True)
 
 
+def _run_harness(binary: Path, work: Path, samples: int, sample_ns: float, dumps: Path) -> dict[str, Any]:
+    """Run the C harness; its JSON (a non-finite checksum, printed as ``nan``/``inf``, read as NaN)."""
+    out = subprocess.run([str(binary), str(work), str(N_INPUTS), str(samples), str(sample_ns), str(DUMP),
+                          str(dumps)], cwd=work, capture_output=True, text=True, check=True).stdout
+    return json.loads(re.sub(r"(?<=: )-?(nan|inf)\b", "NaN", out))
+
+
 def _casadi_ops(fn: Any) -> int:
     """Arithmetic instructions of a CasADi SX Function (constants, inputs and outputs not counted)."""
     import casadi as ca
@@ -324,8 +335,8 @@ def _max_dev(a: np.ndarray, b: np.ndarray, scale: np.ndarray) -> float:
     return float(np.max(np.max(np.abs(a - b), axis=1) / scale))
 
 
-def time_calls(n: int, gen_dir: Path, build_dir: Path, work: Path, blocks: int, samples: int, sample_ms: float,
-               phase: Callable[[str], None]) -> Timed:
+def time_calls(n: int, seed: int, gen_dir: Path, build_dir: Path, work: Path, blocks: int, samples: int,
+               sample_ms: float, phase: Callable[[str], None]) -> Timed:
     """Build the harness for chain ``n`` and time armgen, CasADi SX C and Pinocchio C++ in ``blocks``."""
     from .casadi_ref import C_PREFIX, SXModel, generate_c, reference_function
     from .pinocchio_ref import pinocchio_model, write_model_text
@@ -333,7 +344,7 @@ def time_calls(n: int, gen_dir: Path, build_dir: Path, work: Path, blocks: int, 
     cc = build.compiler()
     if cc is None:
         raise SystemExit("bench: no C compiler ($CC, else cc)")
-    model = chain_model(n)
+    model = chain_model(n, seed)
     manifest = json.loads((gen_dir / "manifest.json").read_text())
     robot, prefix = manifest["robot"], manifest["c_prefix"]
     funcs: list[Selected] = [s for s in select(manifest, ("dynamics",))[0] if s.name in FUNCS]
@@ -399,7 +410,7 @@ def time_calls(n: int, gen_dir: Path, build_dir: Path, work: Path, blocks: int, 
         per[impl].setdefault(name, []).append({k: v[k] for k in ("median_ns", "q1_ns", "q3_ns", "min_ns")})
 
     def run_c() -> None:
-        for v in charness.run_harness(hb, work, N_INPUTS, samples, sample_ns, DUMP, dumps)["variants"]:
+        for v in _run_harness(hb.binary, work, samples, sample_ns, dumps)["variants"]:
             impl, name, _ = v["name"].split("/")
             add(impl, name, v)
 
@@ -447,17 +458,20 @@ def run(args: Any, phase: Callable[[str], None], out_dir: Path = RESULTS_DIR) ->
     cap, fresh = args.scaling_cap, args.scaling_fresh
     blocks, samples, sample_ms = args.scaling_blocks, args.scaling_samples, args.sample_ms
     sources = _source_hash()
+    phase("scaling: choosing the seed (chains with a nonsingular M(q)) ...")
+    seed, skipped = choose_seed(sorted(set(NS) | set(ns)))
+    phase(f"scaling: seed {seed}" + (f" (skipped {', '.join(map(str, skipped))}: singular M)" if skipped else ""))
     cc = build.compiler()
     rows: list[dict[str, Any]] = []
     started = time.monotonic()
     for n in ns:
         phase(f"scaling: n = {n}")
-        model = chain_model(n)
-        row: dict[str, Any] = {"n": n, "robot": model.name,
+        model = chain_model(n, seed)
+        row: dict[str, Any] = {"n": n, "robot": model.name, "max_cond_m": max_condition(model),
                                "revolute": sum(j.type == "revolute" for j in model.joints),
                                "massive_links": sum(j.link.mass > 0 for j in model.joints), "variants": {}}
         for variant in VARIANTS:
-            rec, folder = ensure_derived(n, variant, cap, fresh, sources, phase)
+            rec, folder = ensure_derived(n, seed, variant, cap, fresh, sources, phase)
             entry: dict[str, Any] = {"derive": rec}
             if rec["status"] == "ok":
                 entry["compile"] = ensure_compiled(folder, fresh, phase, f"n = {n} {variant}")
@@ -467,19 +481,22 @@ def run(args: Any, phase: Callable[[str], None], out_dir: Path = RESULTS_DIR) ->
             row["variants"][variant] = entry
         ok = [v for v in VARIANTS if row["variants"][v]["derive"]["status"] == "ok"]
         if ok:
-            full, lean = row["variants"].get("full", {}), row["variants"].get("lean", {})
-            if "ops" in full and "ops" in lean:
-                row["lean_same_code"] = all(full["ops"][k] == lean["ops"][k] for k in lean["ops"])
+            full, noc = row["variants"].get("full", {}), row["variants"].get("no_christoffel", {})
+            if "ops" in full and "ops" in noc:
+                row["no_christoffel_same_code"] = all(full["ops"][k] == noc["ops"][k] for k in noc["ops"])
             src = ok[0]
             folder = ROOT / row["variants"][src]["folder"]
-            timed = time_calls(n, folder / "gen", folder / "build", SCALING_DIR / "run" / model.name, blocks, samples,
-                               sample_ms, phase)
+            timed = time_calls(n, seed, folder / "gen", folder / "build", SCALING_DIR / "run" / model.name,
+                               blocks, samples, sample_ms, phase)
             row.update({"timed_from": src, "per_call_ns": timed.medians, "blocks": timed.blocks,
                         "agreement": timed.agreement, "casadi": timed.casadi})
         rows.append(row)
     res = {
-        "benchmark": "scaling", "seed": SEED, "ns": list(ns), "convention": "standard", "cap_s": cap,
-        "target_s": TARGET_S, "functions": list(FUNCS), "variants": VARIANTS, "lean_drops": list(LEAN_DROPS),
+        "benchmark": "scaling", "seed": seed, "seed_start": SEED_START, "cond_limit": COND_LIMIT,
+        "seeds_skipped": {str(k): {str(n): c for n, c in v.items()} for k, v in skipped.items()},
+        "ns": list(ns), "convention": "standard", "cap_s": cap,
+        "target_s": TARGET_S, "functions": list(FUNCS), "variants": VARIANTS,
+        "christoffel_funcs": list(CHRISTOFFEL_FUNCS),
         "settings": {"blocks": blocks, "samples_per_block": samples, "sample_ms": sample_ms, "cycle": charness.CYCLE,
                      "math_flags": list(build.MATH_FLAGS), "tolerance": TOLERANCE},
         "system": system.describe(cc) if cc else {}, "rows": rows,
@@ -520,7 +537,7 @@ def targets(res: dict[str, Any]) -> dict[str, Any]:
         for variant in VARIANTS:
             total = derive_compile_s(last, variant)
             out[f"derive_compile_{variant}_n{last['n']}"] = {
-                "seconds": total, "met": total is not None and total < res["target_s"]}
+                "variant": variant, "seconds": total, "met": total is not None and total < res["target_s"]}
     for name in ("inverse_dynamics", "forward_dynamics"):
         per = {}
         for r in res["rows"]:
@@ -570,10 +587,16 @@ def markdown(res: dict[str, Any]) -> str:
     rows = res["rows"]
     sysinfo = res.get("system", {})
     out = ["# Scaling with the number of joints", ""]
+    skipped = res.get("seeds_skipped", {})
+    why = "; ".join(f"seed {k}: max cond(M) " + ", ".join(f"{c:.0e} (n = {n})" for n, c in v.items()
+                                                          if c >= res["cond_limit"]) for k, v in skipped.items())
     out.append(f"`python -m bench --only scaling` — seeded random serial chains "
                f"(`tests.references.random_model(numpy.random.default_rng({res['seed']}), n, \"standard\")`, "
                f"one seed for every n: the n-joint chain is the first n joints of the longer ones, except for its "
-               f"last link's inertia and the base/tool poses). Machine: {sysinfo.get('cpu', '?')} "
+               f"last link's inertia and the base/tool poses). The seed is the first from {res['seed_start']} "
+               f"whose chains all have max cond(M(q)) < {res['cond_limit']:.0e} over {COND_SAMPLES} random q "
+               f"(a structurally singular chain has no forward dynamics)"
+               + (f"; skipped: {why}" if why else "") + f". Machine: {sysinfo.get('cpu', '?')} "
                f"({sysinfo.get('logical_cpus', '?')} logical CPUs, load average at start "
                f"{', '.join(f'{x:.2f}' for x in sysinfo.get('load_average_at_start') or [])}); "
                f"{sysinfo.get('cc_version', '')}; {sysinfo.get('date', '')}. "
@@ -581,28 +604,29 @@ def markdown(res: dict[str, Any]) -> str:
                f"CasADi (and their optimisation part for Pinocchio C++). Derive cap {res['cap_s']:.0f} s per "
                f"(n, variant). Times from one run on a shared 2-core machine; compare ratios within a row.")
     out += ["", "**Variants.** *full*: `derive_model(model)`, every function armgen ships (what `make derive` "
-            "produces). *lean*: " + res["variants"]["lean"] + "; the functions it keeps get the same code "
+            "produces). *no-Chr*: " + res["variants"]["no_christoffel"] + "; the functions it keeps get the same code "
             "(equal operation counts, checked per n: "
-            + ", ".join(f"n = {r['n']}: {'yes' if r.get('lean_same_code') else 'n/a'}" for r in rows) + ")."]
+            + ", ".join(f"n = {r['n']}: {'yes' if r.get('no_christoffel_same_code') else 'n/a'}" for r in rows) + ")."]
 
     out += ["", "## Derivation and build", "",
-            "| n | joints R/P | links with mass | derive [s] | kinematics | dynamics | cse | render | C [KiB] | "
-            "compile [s] | derive + compile [s] | lean derive [s] | lean cse | lean C [KiB] | lean compile [s] | "
-            "lean derive + compile [s] | CasADi 3 functions: SX + cse, C, compile [s] |",
-            "|---:|:---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+            "| n | joints R/P | links with mass | max cond(M) | derive [s] | kinematics | dynamics | cse | render | "
+            "C [KiB] | compile [s] | derive + compile [s] | no-Chr derive [s] | no-Chr cse | no-Chr C [KiB] | "
+            "no-Chr compile [s] | no-Chr derive + compile [s] | CasADi 3 functions: SX + cse, C, compile [s] |",
+            "|---:|:---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
-        full, lean = r["variants"].get("full", {}), r["variants"].get("lean", {})
-        fst, lst = full.get("derive", {}).get("stages_s", {}), lean.get("derive", {}).get("stages_s", {})
+        full, noc = r["variants"].get("full", {}), r["variants"].get("no_christoffel", {})
+        fst, lst = full.get("derive", {}).get("stages_s", {}), noc.get("derive", {}).get("stages_s", {})
         cas = r.get("casadi")
         cas_cell = (f"{_fmt_s(cas['build_cse_s'])}, {_fmt_s(cas['codegen_s'])}, {_fmt_s(cas['compile_s'])}"
                     if cas else "—")
         out.append(
-            f"| {r['n']} | {r['revolute']}/{r['n'] - r['revolute']} | {r['massive_links']} | {_derive_cell(full)} | "
+            f"| {r['n']} | {r['revolute']}/{r['n'] - r['revolute']} | {r['massive_links']} | "
+            f"{r['max_cond_m']:.0e} | {_derive_cell(full)} | "
             f"{_fmt_s(fst.get('kinematics'))} | {_fmt_s(fst.get('dynamics'))} | {_fmt_s(fst.get('cse'))} | "
             f"{_fmt_s(fst.get('render'))} | {_kib(full.get('derive', {}).get('c_bytes'))} | "
             f"{_fmt_s(full.get('compile', {}).get('compile_s'))} | {_fmt_s(derive_compile_s(r, 'full'))} | "
-            f"{_derive_cell(lean)} | {_fmt_s(lst.get('cse'))} | {_kib(lean.get('derive', {}).get('c_bytes'))} | "
-            f"{_fmt_s(lean.get('compile', {}).get('compile_s'))} | {_fmt_s(derive_compile_s(r, 'lean'))} | "
+            f"{_derive_cell(noc)} | {_fmt_s(lst.get('cse'))} | {_kib(noc.get('derive', {}).get('c_bytes'))} | "
+            f"{_fmt_s(noc.get('compile', {}).get('compile_s'))} | {_fmt_s(derive_compile_s(r, 'no_christoffel'))} | "
             f"{cas_cell} |")
     out += ["", "*derive*: wall time of the derivation in a worker process (its stages are `derive_model`'s log "
             "lines; *cse* is the lowering of every function: CSE, dead-code removal, operation count). *C*: the "
@@ -610,6 +634,28 @@ def markdown(res: dict[str, Any]) -> str:
             "math at `MATH_FLAGS`, the Python glue, the IK and sim loops, the link). *CasADi*: building the "
             "reference's three functions (`bench.casadi_ref`, SX graph + `casadi.cse`), `CodeGenerator`, and "
             "compiling that C at `MATH_FLAGS`."]
+
+    measured = sorted(v[k]["measured"] for r in rows for v in r["variants"].values() for k in ("derive", "compile")
+                      if k in v and "measured" in v[k])
+    cached = sum(bool(v.get(k, {}).get("cached")) for r in rows for v in r["variants"].values()
+                 for k in ("derive", "compile"))
+    if measured:
+        out += ["", f"Derive and compile times measured {measured[0]} – {measured[-1]} (local time; {cached} of "
+                "them reused from `bench/.cache/scaling/` in this run)."]
+    big = max((r for r in rows if r["variants"].get("full", {}).get("derive", {}).get("status") == "ok"),
+              key=lambda r: r["n"], default=None)
+    if big is not None:
+        d = big["variants"]["full"]["derive"]
+        el = sum(d["lower"].get(k, {}).get("lower_s", 0.0) for k in CHRISTOFFEL_FUNCS)
+        el_ops = sum(big["variants"]["full"]["ops"].get(k, 0) for k in CHRISTOFFEL_FUNCS)
+        noc = big["variants"].get("no_christoffel", {})
+        out += ["", f"**Bottleneck (n = {big['n']}, full).** Lowering {' and '.join(CHRISTOFFEL_FUNCS)} takes "
+                f"{el:.0f} s of the {d['derive_s']:.0f} s derive ({100 * el / d['derive_s']:.0f} %); they are "
+                f"{el_ops:,} of the {sum(big['variants']['full']['ops'].values()):,} generated operations"
+                + (f", and without them `<robot>.c` shrinks from {_kib(d['c_bytes'])} to "
+                   f"{_kib(noc['derive']['c_bytes'])} KiB and the cold compile from "
+                   f"{_fmt_s(big['variants']['full']['compile']['compile_s'])} to "
+                   f"{_fmt_s(noc['compile']['compile_s'])} s" if noc.get("compile") else "") + "."]
 
     lower_names = ("christoffel_symbols", "coriolis_matrix", "mass_matrix", "forward_dynamics", "kinetic_energy")
     out += ["", "## Where the derive time goes (full variant: lowering time per function [s])", "",
@@ -688,7 +734,7 @@ def markdown(res: dict[str, Any]) -> str:
     out += ["", "## Targets (issue 7, item 3)", ""]
     for key, v in tg.items():
         if key.startswith("derive_compile_"):
-            variant = key.split("_")[2]
+            variant = v["variant"]
             out.append(f"- derive + compile of the {rows[-1]['n']}-joint chain under {res['target_s']:.0f} s "
                        f"({variant}): {_fmt_s(v['seconds']) + ' s' if v['seconds'] is not None else 'not finished'}"
                        f" — {'met' if v['met'] else 'NOT met'}")
@@ -715,7 +761,7 @@ def plot(res: dict[str, Any], path: Path) -> None:
 
     def series(get: Callable[[dict[str, Any]], float | None]) -> tuple[list[int], list[float]]:
         pts = [(r["n"], get(r)) for r in rows]
-        kept = [(n, y) for n, y in pts if y is not None]
+        kept = [(n, y) for n, y in pts if y is not None and y > 0]  # log axes: zeros (n = 2's ops) left out
         return [n for n, _ in kept], [float(y) for _, y in kept]
 
     def line(ax: Any, get: Callable[[dict[str, Any]], float | None], **kw: Any) -> None:
@@ -724,7 +770,7 @@ def plot(res: dict[str, Any], path: Path) -> None:
             ax.plot(x, y, marker="o", **kw)
 
     ax = axes[0, 0]
-    for variant, style in (("full", "-"), ("lean", "--")):
+    for variant, style in (("full", "-"), ("no_christoffel", "--")):
         def d(r: dict[str, Any], v: str = variant) -> float | None:
             x = r["variants"].get(v, {}).get("derive", {})
             return x.get("derive_s") if x.get("status") == "ok" else None
@@ -751,13 +797,13 @@ def plot(res: dict[str, Any], path: Path) -> None:
         line(ax, src_ops, color=f"C{k}", label=f"{name} armgen")
         line(ax, lambda r, f=name: r.get("casadi", {}).get("ops", {}).get(f), color=f"C{k}", ls="--",
              label=f"{name} CasADi")
-    for k, name in enumerate(LEAN_DROPS):
+    for k, name in enumerate(CHRISTOFFEL_FUNCS):
         line(ax, lambda r, f=name: r["variants"].get("full", {}).get("ops", {}).get(f), color=f"C{k + 4}", ls=":",
              label=f"{name} armgen")
     ax.set_title("generated operations")
 
     ax = axes[0, 2]
-    for variant, style in (("full", "-"), ("lean", "--")):
+    for variant, style in (("full", "-"), ("no_christoffel", "--")):
         line(ax, lambda r, v=variant: (r["variants"].get(v, {}).get("derive", {}).get("c_bytes") or 0) / 1024 or None,
              ls=style, color="C0", label=f"armgen <robot>.c ({variant})")
     line(ax, lambda r: r["casadi"]["c_bytes"] / 1024 if "casadi" in r else None, color="C2",
@@ -787,9 +833,9 @@ def plot(res: dict[str, Any], path: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Worker entry point: ``python -m bench.scaling derive N VARIANT OUT``."""
     argv = sys.argv[1:] if argv is None else argv
-    if len(argv) == 4 and argv[0] == "derive":
-        return worker(int(argv[1]), argv[2], Path(argv[3]))
-    print("usage: python -m bench.scaling derive N VARIANT OUT   (the benchmark: python -m bench --only scaling)",
+    if len(argv) == 5 and argv[0] == "derive":
+        return worker(int(argv[1]), argv[2], Path(argv[3]), int(argv[4]))
+    print("usage: python -m bench.scaling derive N VARIANT OUT SEED   (the benchmark: python -m bench --only scaling)",
           file=sys.stderr)
     return 2
 
