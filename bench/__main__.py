@@ -68,8 +68,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         "beyond it: 'over cap')")
     p.add_argument("--scaling-fresh", action="store_true",
                    help="derive and compile again instead of reusing bench/.cache/scaling")
-    p.add_argument("--scaling-blocks", type=int, default=5,
-                   help="alternating harness/Pinocchio blocks per chain (default 5)")
+    p.add_argument("--scaling-blocks", type=int, default=9,
+                   help="alternating harness/Pinocchio blocks per chain (default 9)")
     p.add_argument("--scaling-samples", type=int, default=41, help="C samples per variant per block (default 41)")
     p.add_argument("--sim-rounds", type=int, default=sim_bench.ROUNDS,
                    help=f"interleaved rounds of the simulation benchmark (default {sim_bench.ROUNDS}; at least 5)")

@@ -488,8 +488,8 @@ def run(args: Any, phase: Callable[[str], None], out_dir: Path = RESULTS_DIR) ->
             folder = ROOT / row["variants"][src]["folder"]
             timed = time_calls(n, seed, folder / "gen", folder / "build", SCALING_DIR / "run" / model.name,
                                blocks, samples, sample_ms, phase)
-            row.update({"timed_from": src, "per_call_ns": timed.medians, "blocks": timed.blocks,
-                        "agreement": timed.agreement, "casadi": timed.casadi})
+            row.update({"timed_from": src, "per_call_ns": timed.medians, "ratios": paired_ratios(timed.blocks),
+                        "blocks": timed.blocks, "agreement": timed.agreement, "casadi": timed.casadi})
         rows.append(row)
     res = {
         "benchmark": "scaling", "seed": seed, "seed_start": SEED_START, "cond_limit": COND_LIMIT,
@@ -521,6 +521,25 @@ def run(args: Any, phase: Callable[[str], None], out_dir: Path = RESULTS_DIR) ->
     return 0
 
 
+def paired_ratios(blocks: dict[str, dict[str, list[dict[str, float]]]]) -> dict[str, dict[str, float]]:
+    """Per function: median over blocks of armgen's block median ÷ the other's in the same block.
+
+    Pinocchio runs in its own process, right before or after the harness in
+    the same block; pairing by block cancels slow phases of the shared
+    machine (seen: stretches where every implementation runs ~1.5× slower)
+    that a ratio of overall medians would not.
+    """
+    out: dict[str, dict[str, float]] = {}
+    for name, ours in blocks.get("armgen", {}).items():
+        out[name] = {}
+        for other in ("casadi", "pinocchio_cpp"):
+            theirs = blocks.get(other, {}).get(name)
+            if theirs and len(theirs) == len(ours):
+                out[name][other] = float(np.median([a["median_ns"] / b["median_ns"]
+                                                    for a, b in zip(ours, theirs, strict=True)]))
+    return out
+
+
 def derive_compile_s(row: dict[str, Any], variant: str) -> float | None:
     """Derive + cold compile [s] of one variant, None when the derive did not finish."""
     v = row["variants"].get(variant, {})
@@ -541,9 +560,8 @@ def targets(res: dict[str, Any]) -> dict[str, Any]:
     for name in ("inverse_dynamics", "forward_dynamics"):
         per = {}
         for r in res["rows"]:
-            t = r.get("per_call_ns", {})
-            a, p = t.get("armgen", {}).get(name), t.get("pinocchio_cpp", {}).get(name)
-            per[r["n"]] = None if a is None or p is None else a <= p
+            ratio = r.get("ratios", {}).get(name, {}).get("pinocchio_cpp")
+            per[r["n"]] = None if ratio is None else ratio <= 1.0
         out[f"{name}_le_pinocchio"] = {"per_n": per, "met": bool(per) and all(v is True for v in per.values())}
     return out
 
@@ -698,7 +716,9 @@ def markdown(res: dict[str, Any]) -> str:
             f"Medians over {s['blocks']} blocks; each block runs the C harness (armgen and CasADi interleaved, "
             f"{s['samples_per_block']} samples of ~{s['sample_ms']:g} ms per variant, calls cycling over "
             f"{s['cycle']} seeded configurations) and the Pinocchio C++ binary (same loop), in alternating order. "
-            "Ratios below 1: armgen faster."]
+            "Times: medians of the block medians. Ratios: medians over blocks of the ratio within a block "
+            "(pairs runs done seconds apart, so slow phases of the shared machine cancel); below 1: armgen "
+            "faster. *fastest*: by the median times."]
     ns = [r["n"] for r in rows]
     for name in res["functions"]:
         out += ["", f"### {name} (Pinocchio `{PIN_CALL[name]}`)", "",
@@ -707,10 +727,11 @@ def markdown(res: dict[str, Any]) -> str:
         for r in rows:
             t = r.get("per_call_ns", {})
             a, c, p = (t.get(k, {}).get(name) for k in ("armgen", "casadi", "pinocchio_cpp"))
+            rp, rc = (r.get("ratios", {}).get(name, {}).get(k) for k in ("pinocchio_cpp", "casadi"))
             vals = {k: v for k, v in (("armgen", a), ("CasADi", c), ("Pinocchio", p)) if v is not None}
             best = min(vals, key=lambda k: vals[k]) if vals else "—"
             out.append(f"| {r['n']} | {_fmt_ns(a)} | {_fmt_ns(c)} | {_fmt_ns(p)} | "
-                       f"{f'{a / p:.2f}' if a and p else '—'} | {f'{a / c:.2f}' if a and c else '—'} | {best} |")
+                       f"{f'{rp:.2f}' if rp else '—'} | {f'{rc:.2f}' if rc else '—'} | {best} |")
         slopes = {k: _slope(ns, [r.get("per_call_ns", {}).get(impl, {}).get(name) for r in rows])
                   for k, impl in (("armgen", "armgen"), ("CasADi", "casadi"), ("Pinocchio", "pinocchio_cpp"))}
         out += ["", "Growth over the last three n (slope of log t against log n): "
