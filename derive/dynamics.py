@@ -123,20 +123,22 @@ class Dynamics:
         return self._mass_matrix
 
     def mass_matrix_newton_euler(self) -> Matrix:
-        """D(q) by the Newton–Euler route: D_ij = ∂τ_i/∂q̈_j of RNEA(q, 0, q̈) without gravity.
+        """D(q) by the Newton–Euler route: column j is RNEA(q, 0, e_j) without gravity.
 
-        τ is linear in q̈, so the derivative just picks coefficients that
-        share the recursion's subexpressions; the lower triangle (force on a
-        distal joint from a proximal acceleration) is the cheaper half and is
-        mirrored. About half the operations of the Jacobian formula after CSE
-        (welding7: 477 against 872); the tests check both against each other.
+        With q̈ = e_j (exact 0s and a 1), the recursion folds to just what
+        column j needs; the lower triangle (torque on a distal joint from a
+        proximal unit acceleration) is mirrored. Cheaper than the Jacobian
+        formula after CSE, and it stays so for long chains (welding7: 416 ops
+        against 872; a random 8-joint chain: 1,560 against 4,818 for ∂τ/∂q̈ of
+        the symbolic RNEA). The tests check it against the Euler–Lagrange D.
         """
         n = self.n
-        tau = self.rnea(None, self.state.qdd, gravity=False)
-        entries = [[se.Integer(0)] * n for _ in range(n)]
-        for i in range(n):
-            for j in range(i + 1):
-                entries[i][j] = entries[j][i] = tau[i].diff(self.state.qdd[j])
+        zero, one = se.Integer(0), se.Integer(1)
+        entries = [[zero] * n for _ in range(n)]
+        for j in range(n):
+            column = self.rnea(None, [one if k == j else zero for k in range(n)], gravity=False)
+            for i in range(j, n):
+                entries[i][j] = entries[j][i] = column[i]
         for k, joint in enumerate(self.model.joints):
             entries[k][k] = entries[k][k] + self.chain.value(joint.drive.reflected_inertia, f"armature{k + 1}",
                                                              "kg·m²" if joint.type == "revolute" else "kg")

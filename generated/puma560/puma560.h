@@ -56,7 +56,7 @@ void puma560_jacobian_derivative_batch(size_t count, const double *q, const doub
 /* mass_matrix: Joint-space inertia matrix D(q) (includes reflected rotor inertia), Newton-Euler.
  *   in  q[6]: joint coordinates (q1, q2, q3, q4, q5, q6) [rad]
  *   out D[36]: mass matrix D(q), symmetric; 6 x 6, row-major (C order) [kg·m² (revolute), kg (prismatic)]
- *   560 operations. */
+ *   449 operations. */
 void puma560_mass_matrix(const double q[6], double D[36]);
 void puma560_mass_matrix_batch(size_t count, const double *q, double *D);
 
@@ -112,7 +112,7 @@ void puma560_inverse_dynamics_batch(size_t count, const double *q, const double 
  *   in  qd[6]: joint velocities [rad/s]
  *   in  tau[6]: joint torques/forces [N·m]
  *   out qdd[6]: joint accelerations; vector [rad/s²]
- *   1195 operations. */
+ *   1077 operations. */
 void puma560_forward_dynamics(const double q[6], const double qd[6], const double tau[6], double qdd[6]);
 void puma560_forward_dynamics_batch(size_t count, const double *q, const double *qd, const double *tau, double *qdd);
 

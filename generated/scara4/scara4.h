@@ -56,7 +56,7 @@ void scara4_jacobian_derivative_batch(size_t count, const double *q, const doubl
 /* mass_matrix: Joint-space inertia matrix D(q) (includes reflected rotor inertia), Newton-Euler.
  *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
  *   out D[16]: mass matrix D(q), symmetric; 4 x 4, row-major (C order) [kg·m² (revolute), kg (prismatic)]
- *   70 operations. */
+ *   57 operations. */
 void scara4_mass_matrix(const double q[4], double D[16]);
 void scara4_mass_matrix_batch(size_t count, const double *q, double *D);
 
@@ -112,7 +112,7 @@ void scara4_inverse_dynamics_batch(size_t count, const double *q, const double *
  *   in  qd[4]: joint velocities [rad/s (revolute) or m/s (prismatic): shoulder rad/s, elbow rad/s, quill m/s, wrist rad/s]
  *   in  tau[4]: joint torques/forces [N·m or N]
  *   out qdd[4]: joint accelerations; vector [rad/s² (revolute) or m/s² (prismatic): shoulder rad/s², elbow rad/s², quill m/s², wrist rad/s²]
- *   158 operations. */
+ *   147 operations. */
 void scara4_forward_dynamics(const double q[4], const double qd[4], const double tau[4], double qdd[4]);
 void scara4_forward_dynamics_batch(size_t count, const double *q, const double *qd, const double *tau, double *qdd);
 

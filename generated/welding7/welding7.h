@@ -63,7 +63,7 @@ void welding7_null_space_vector_batch(size_t count, const double *q, double *n);
 /* mass_matrix: Joint-space inertia matrix D(q) (includes reflected rotor inertia), Newton-Euler.
  *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
  *   out D[49]: mass matrix D(q), symmetric; 7 x 7, row-major (C order) [kg·m² (revolute), kg (prismatic)]
- *   477 operations. */
+ *   416 operations. */
 void welding7_mass_matrix(const double q[7], double D[49]);
 void welding7_mass_matrix_batch(size_t count, const double *q, double *D);
 
@@ -119,7 +119,7 @@ void welding7_inverse_dynamics_batch(size_t count, const double *q, const double
  *   in  qd[7]: joint velocities [rad/s]
  *   in  tau[7]: joint torques/forces [N·m]
  *   out qdd[7]: joint accelerations; vector [rad/s²]
- *   1109 operations. */
+ *   1051 operations. */
 void welding7_forward_dynamics(const double q[7], const double qd[7], const double tau[7], double qdd[7]);
 void welding7_forward_dynamics_batch(size_t count, const double *q, const double *qd, const double *tau, double *qdd);
 
