@@ -18,7 +18,6 @@ and the joint limits. See bench/README.md, section "IK".
 from __future__ import annotations
 
 import gc
-import json
 import math
 import os
 import time
@@ -578,27 +577,15 @@ def render_markdown(res: dict[str, Any]) -> str:
 
 
 def print_tables(res: dict[str, Any]) -> None:
-    for title, header, rows in tables(res):
-        widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
-        print(f"\n{title}")
-        print("  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)))
-        for r in rows:
-            print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
+    for table in tables(res):
+        report.print_text_table(*table)
     for line in notes(res):
         print(line)
 
 
 def write(res: dict[str, Any], folder: Path) -> tuple[Path, Path]:
-    """``ik.md`` and ``ik.json``, through ``.tmp`` files."""
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for suffix, text in ((".md", render_markdown(res)), (".json", json.dumps(res, indent=1) + "\n")):
-        path = folder / f"ik{suffix}"
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(path)
-        paths.append(path)
-    return paths[0], paths[1]
+    """``ik.md`` and ``ik.json``."""
+    return report.write_results(folder, "ik", render_markdown(res), res)
 
 
 def main(n: int, out: Path, log: Callable[[str], None]) -> int:

@@ -181,25 +181,35 @@ def render_markdown(res: dict[str, Any]) -> str:
     return "\n".join(head) + "\n" + "\n".join(body) + "\n" + "\n".join(notes(res)) + "\n"
 
 
-def print_tables(res: dict[str, Any]) -> None:
-    for title, header, rows in tables(res):
-        widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
-        print(f"\n{title}")
-        print("  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)))
-        for r in rows:
-            print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
-    for line in notes(res):
-        print(line)
+def print_text_table(title: str, header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
+    """One table as aligned plain-text columns on stdout."""
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
+    print(f"\n{title}")
+    print("  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)))
+    for r in rows:
+        print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
 
 
-def write(res: dict[str, Any], folder: Path) -> tuple[Path, Path]:
-    """Write ``<group>.md`` and ``<group>.json`` (atomically, through ``.tmp`` files)."""
+def write_results(folder: Path, stem: str, markdown: str, res: dict[str, Any]) -> tuple[Path, Path]:
+    """Write ``<stem>.md`` and ``<stem>.json`` atomically (through ``.tmp`` files)."""
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
-    for suffix, text in ((".md", render_markdown(res)), (".json", json.dumps(res, indent=1) + "\n")):
-        path = folder / f"{res['group']}{suffix}"
+    for suffix, text in ((".md", markdown), (".json", json.dumps(res, indent=1) + "\n")):
+        path = folder / f"{stem}{suffix}"
         tmp = path.with_suffix(path.suffix + ".tmp")
         tmp.write_text(text)
         tmp.replace(path)
         paths.append(path)
     return paths[0], paths[1]
+
+
+def print_tables(res: dict[str, Any]) -> None:
+    for table in tables(res):
+        print_text_table(*table)
+    for line in notes(res):
+        print(line)
+
+
+def write(res: dict[str, Any], folder: Path) -> tuple[Path, Path]:
+    """Write ``<group>.md`` and ``<group>.json``."""
+    return write_results(folder, res["group"], render_markdown(res), res)

@@ -28,7 +28,6 @@ each controller (report, pid, computed-torque) at 166.67 Hz and 5 kHz.
 from __future__ import annotations
 
 import gc
-import json
 import math
 import time
 from collections.abc import Callable
@@ -353,16 +352,8 @@ def notes(res: dict[str, Any]) -> list[str]:
 
 
 def write(res: dict[str, Any], per_joint: dict[str, str], folder: Path) -> tuple[Path, Path]:
-    """``sim.md`` and ``sim.json``, through ``.tmp`` files."""
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for suffix, text in ((".md", render_markdown(res, per_joint)), (".json", json.dumps(res, indent=1) + "\n")):
-        path = folder / f"sim{suffix}"
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(path)
-        paths.append(path)
-    return paths[0], paths[1]
+    """``sim.md`` and ``sim.json``."""
+    return bench_report.write_results(folder, "sim", render_markdown(res, per_joint), res)
 
 
 def main(out: Path, log: Callable[[str], None], rounds: int = ROUNDS) -> int:
@@ -401,12 +392,8 @@ def main(out: Path, log: Callable[[str], None], rounds: int = ROUNDS) -> int:
                                              for r in comparisons["report"].rates},
     }
     per_joint = {k: c.table() for k, c in comparisons.items()}
-    for title, header, rows in tables(res):
-        widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
-        print(f"\n{title}")
-        print("  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)))
-        for r in rows:
-            print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
+    for table in tables(res):
+        bench_report.print_text_table(*table)
     for cmp in comparisons.values():
         print(f"\n{cmp.verdict()}")
     md, js = write(res, per_joint, out)
