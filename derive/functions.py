@@ -93,7 +93,7 @@ def q_arg(model: RobotModel, q: list[se.Symbol]) -> Arg:
 
 
 def kinematics_functions(chain: Chain) -> list[FunctionSpec]:
-    """``tool_pose``, ``jacobian`` and ``link_poses`` of a chain."""
+    """``tool_pose``, ``jacobian``, both fused (``tool_pose_jacobian``) and ``link_poses`` of a chain."""
     model = chain.model
     n = model.dof
     base_T_tool = chain.base_T_tool
@@ -117,6 +117,16 @@ def kinematics_functions(chain: Chain) -> list[FunctionSpec]:
             (Arg("base_J_tool", (6, n), "m/s and rad/s per unit joint rate",
                  "rows 0-2 linear velocity of the tool origin, rows 3-5 angular velocity, "
                  "both in base axes", flat([jac])),),
+            trig,
+        ),
+        FunctionSpec(
+            "tool_pose_jacobian",
+            "tool_pose and jacobian in one call, sharing their common subexpressions (an IK iteration needs both).",
+            (q_in,),
+            (Arg("base_T_tool", (4, 4), "m (translation column), 1 (rotation)",
+                 "homogeneous transform base_T_tool, as tool_pose", flat([base_T_tool])),
+             Arg("base_J_tool", (6, n), "m/s and rad/s per unit joint rate",
+                 "geometric Jacobian, rows (v; omega), as jacobian", flat([jac]))),
             trig,
         ),
         FunctionSpec(

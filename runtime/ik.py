@@ -17,7 +17,6 @@ Tasks:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,13 +26,14 @@ from .robot import Robot
 TASKS = {"pose": 0, "position": 1, "weld": 2}
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class IKResult:
     """Solutions, one per target (leading axis N only for batches).
 
     ``q`` [rad or m]: the best configuration found; ``success``: residual ≤
     tolerance; ``residual``: task-error norm at ``q``; ``iterations``: LM steps
     over all starts; ``restart``: which start gave ``q`` (0 = from ``q0``).
+    (Not frozen: a frozen dataclass costs 0.5 µs to build, a tenth of a solve.)
     """
 
     q: np.ndarray
@@ -52,7 +52,8 @@ def solve(robot: Robot, base_T_target: np.ndarray, q0: np.ndarray | None = None,
     Args:
         robot: a robot loaded with the C backend.
         base_T_target: desired tool pose(s) in the base frame, homogeneous, row-major.
-        q0: start configuration(s), (n,) or (N, n) [rad or m]; default mid-range of the limits (0 where none).
+        q0: start configuration(s), (n,) (for every target of a batch) or (N, n) [rad or m];
+            default mid-range of the limits (0 where none).
         task: ``"pose"``, ``"position"`` or ``"weld"`` (see the module docstring).
         tolerance: success threshold on the residual norm.
         max_iterations: LM steps per start.
@@ -60,44 +61,38 @@ def solve(robot: Robot, base_T_target: np.ndarray, q0: np.ndarray | None = None,
         seed: restart generator seed (target k of a batch uses seed + k): same seed, same result.
         limits: keep q within the model's joint limits.
         q_rest, null_gain: pull toward q_rest in the Jacobian's null space, gain per step (0: off).
-        time_limit: CPU seconds per target; the best found so far is returned when exceeded.
+        time_limit: seconds (monotonic clock) per target, checked between starts; the best found so
+            far is returned when exceeded (≤ 0: no limit).
         lambda_min: damping floor.
 
     Raises:
         ValueError: bad task, shapes or option values (the message names the argument).
         RuntimeError: the robot was not built with the compiled IK (CasADi backend, parametric build).
+
+    The compiled extension checks every argument (so this wrapper stays thin: about 1 µs of a
+    solve is Python).
     """
-    ik = getattr(robot, "ik", None)
-    if ik is None:
+    try:
+        ik = robot.ik
+    except AttributeError:
         raise RuntimeError(f"ik.solve: {robot.name} (backend {robot.backend}) has no compiled IK solver; "
-                           f"load it with backend='c' (parametric builds have none)")
-    if task not in TASKS:
+                           f"load it with backend='c' (parametric builds have none)") from None
+    code = TASKS.get(task)
+    if code is None:
         raise ValueError(f"ik.solve: task must be one of {', '.join(map(repr, TASKS))}, got {task!r}")
-    for name, value, low in (("tolerance", tolerance, 0.0), ("time_limit", time_limit, -math.inf),
-                             ("lambda_min", lambda_min, 0.0), ("null_gain", null_gain, 0.0)):
-        if not math.isfinite(value) or value < low:
-            raise ValueError(f"ik.solve: {name} must be a finite number >= {low}, got {value!r}")
-    if max_iterations < 1 or restarts < 0:
-        raise ValueError(f"ik.solve: need max_iterations >= 1 and restarts >= 0, got {max_iterations}, {restarts}")
-    targets = np.asarray(base_T_target, dtype=float)
-    if targets.shape[-2:] != (4, 4) or targets.ndim not in (2, 3):
-        raise ValueError(f"ik.solve: base_T_target has shape {targets.shape}, expected (4, 4) or (N, 4, 4)")
-    batched = targets.ndim == 3
-    flat = np.ascontiguousarray(targets.reshape(-1, 16))
-    count = flat.shape[0]
-    lower, upper = (robot.lower, robot.upper) if limits else (None, None)
     if q0 is None:
-        mid = np.where(np.isfinite(robot.lower) & np.isfinite(robot.upper), 0.5 * (robot.lower + robot.upper), 0.0)
-        q0 = np.tile(mid, (count, 1))
-    q0 = np.asarray(q0, dtype=float)
-    if q0.shape == (robot.dof,):
-        q0 = q0.reshape(1, robot.dof) if count == 1 else np.tile(q0, (count, 1))
-    if q0.shape != (count, robot.dof):
-        raise ValueError(f"ik.solve: q0 has shape {q0.shape}, expected ({robot.dof},) or ({count}, {robot.dof})")
-    q, success, iterations, restart, residual = ik(
-        flat, np.ascontiguousarray(q0), TASKS[task], int(max_iterations), int(restarts), float(tolerance),
-        float(lambda_min), float(time_limit), lower, upper, None if q_rest is None else np.asarray(q_rest, float),
-        float(null_gain), int(seed))
-    if batched:
-        return IKResult(q, success, residual, iterations, restart)
-    return IKResult(q[0], bool(success[0]), float(residual[0]), int(iterations[0]), int(restart[0]))
+        q0 = _mid_range(robot)
+    if limits:
+        result = ik(base_T_target, q0, code, max_iterations, restarts, tolerance, lambda_min, time_limit,
+                    robot._lower, robot._upper, q_rest, null_gain, seed)
+    else:
+        result = ik(base_T_target, q0, code, max_iterations, restarts, tolerance, lambda_min, time_limit,
+                    None, None, q_rest, null_gain, seed)
+    return IKResult(*result)
+
+
+def _mid_range(robot: Robot) -> np.ndarray:
+    """The default start: mid-range of the limits, 0 for unlimited joints [rad or m]."""
+    mid = np.where(np.isfinite(robot.lower) & np.isfinite(robot.upper), 0.5 * (robot.lower + robot.upper), 0.0)
+    mid.flags.writeable = False
+    return mid

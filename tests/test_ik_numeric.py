@@ -107,3 +107,46 @@ def test_bad_arguments(welding7) -> None:
         ik.solve(robot, bad)
     with pytest.raises(RuntimeError, match="no compiled IK solver"):
         ik.solve(welding7["casadi"], np.eye(4))
+
+
+def test_tool_pose_jacobian_is_both_functions_and_the_finite_difference_jacobian(robot_case) -> None:
+    """The fused function the solver iterates on: its pose is tool_pose's, its Jacobian jacobian's
+    (each checked against Pinocchio elsewhere) and the central difference of its own pose."""
+    from tests.helpers import fd_jacobian, random_q
+
+    _, robots = robot_case
+    rng = np.random.default_rng(7)
+    for robot in robots.values():
+        q = random_q(rng, robot, 16)
+        pose, jac = robot.tool_pose_jacobian(q)
+        assert np.max(np.abs(pose - robot.tool_pose(q))) < 1e-13
+        assert np.max(np.abs(jac - robot.jacobian(q))) < 1e-12
+        for k in range(4):
+            fd = fd_jacobian(lambda x, r=robot: r.tool_pose_jacobian(x)[0], q[k])
+            assert np.max(np.abs(jac[k] - fd)) < 1e-7
+
+
+def test_one_start_for_a_batch_is_used_for_every_target(welding7) -> None:
+    robot = welding7["c"]
+    _, targets = _targets(robot, 20, seed=4)
+    start = np.radians([5.0, -20.0, 40.0, -20.0, 10.0, 30.0, 0.0])
+    shared = ik.solve(robot, targets, start)
+    tiled = ik.solve(robot, targets, np.tile(start, (20, 1)))
+    assert np.array_equal(shared.q, tiled.q) and np.array_equal(shared.iterations, tiled.iterations)
+    single = ik.solve(robot, targets[3], start, seed=3)
+    assert np.array_equal(single.q, shared.q[3]) and single.iterations == shared.iterations[3]
+    assert isinstance(single.success, bool) and isinstance(single.iterations, int)
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"max_iterations": 0}, r"max_iterations must be an integer in \[1, 1e9\], got 0"),
+    ({"restarts": -1}, r"restarts must be an integer in \[0, 1e9\], got -1"),
+    ({"lambda_min": -1.0}, r"lambda_min must be a finite number >= 0, got -1.0"),
+    ({"time_limit": float("inf")}, r"time_limit must be a finite number >= -inf, got inf"),
+    ({"null_gain": float("nan")}, r"null_gain must be a finite number >= 0, got nan"),
+    ({"q_rest": np.zeros(3)}, r"q_rest has shape \(3,\)"),
+    ({"q0": np.zeros((2, 7))}, r"q0 has shape \(2, 7\), expected \(7,\) for one target"),
+])
+def test_each_bad_option_is_named(welding7, kwargs, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        ik.solve(welding7["c"], np.eye(4), **kwargs)
