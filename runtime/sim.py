@@ -255,8 +255,6 @@ def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.
     for name, a in zip(("q_ref", "qd_ref", "qdd_ref"), refs, strict=True):
         if a.ndim != 2 or a.shape[1] != n or a.shape != refs[0].shape:
             raise ValueError(f"sim.simulate: {name} has shape {a.shape}, expected (K, {n}) like q_ref")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"sim.simulate: {name} has non-finite values")
     steps = refs[0].shape[0]
     q0 = refs[0][0].copy() if q0 is None else np.ascontiguousarray(q0, dtype=float)
     qd0 = refs[1][0].copy() if qd0 is None else np.ascontiguousarray(qd0, dtype=float)
@@ -271,7 +269,7 @@ def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.
                        config.integral_reset, config.kalman_accel_psd, a1, rq, rr])
     limits = (robot.lower, robot.upper) if config.check_limits else (None, None)
     effort = np.array([j.effort for j in robot.joints]) if config.saturate else None
-    outs = [np.zeros((steps, n)) for _ in range(6)]
+    outs = [np.empty((steps, n)) for _ in range(6)]  # the loop writes every row it keeps (and checks the inputs)
     code, step, joint = run(ints, floats, q0, qd0, kp, ki, kd, limits[0], limits[1], effort, *refs, *outs)
     t = np.arange(steps) * dt_control
     status = {0: "ok", 1: "diverged", 2: "limit"}[code]

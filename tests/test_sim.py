@@ -110,3 +110,16 @@ def test_control_file_and_bad_config(tmp_path, robot) -> None:
     with pytest.raises(ValueError, match=r"ControlConfig.kp: expected 7 gains, got 2"):
         q, qd, qdd = _reference(robot, 0.1, 1000.0)
         sim.simulate(robot, sim.ControlConfig(controller="pid", kp=(1.0, 2.0)), q, qd, qdd)
+
+
+def test_non_finite_inputs_are_named(robot) -> None:
+    q, qd, qdd = _reference(robot, 0.05, 1000.0)
+    config = sim.ControlConfig(controller="pid", control_rate=1000.0)
+    bad = qdd.copy()
+    bad[12, 3] = np.inf
+    with pytest.raises(ValueError, match=r"sim.simulate: qdd_ref\[12, 3\] is inf, expected finite values"):
+        sim.simulate(robot, config, q, qd, bad)
+    rate = qd[0].copy()
+    rate[5] = np.nan
+    with pytest.raises(ValueError, match=r"sim.simulate: qd0\[5\] is nan, expected finite values"):
+        sim.simulate(robot, config, q, qd, qdd, qd0=rate)
