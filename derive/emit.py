@@ -21,6 +21,7 @@ from typing import Any
 
 import jinja2
 
+from . import analytic_ik
 from .functions import FunctionSpec
 from .kinematics import Parameter
 from .lower import Lowered, Printer, float_literal, lower
@@ -151,7 +152,11 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         "ik": not parameters and {"tool_pose", "jacobian"} <= {f["name"] for f in functions},
         "sim": not parameters and {"forward_dynamics", "inverse_dynamics", "gravity_vector"}
         <= {f["name"] for f in functions},
+        # Closed-form IK for welding7-type arms (derive/analytic_ik.py checks the structure), geometry as literals.
+        "ika": None if parameters or "tool_pose" not in {f["name"] for f in functions}
+        else analytic_ik.template_context(model),
     }
+    context["ik_analytic"] = context["ika"] is not None
     env = _environment()
     files = [
         GeneratedFile(f"{model.name}.h", env.get_template("c/robot.h.jinja").render(context)),
@@ -163,6 +168,10 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         files.append(GeneratedFile(f"{model.name}_ik.c", env.get_template("c/ik.c.jinja").render(context)))
     if context["sim"]:
         files.append(GeneratedFile(f"{model.name}_sim.c", env.get_template("c/sim.c.jinja").render(context)))
+    if context["ik_analytic"]:
+        for ext in ("h", "c"):
+            files.append(GeneratedFile(f"{model.name}_ik_analytic.{ext}",
+                                       env.get_template(f"c/ik_analytic.{ext}.jinja").render(context)))
     files = [GeneratedFile(f.name, _normalise(f.text)) for f in files]
     files.append(GeneratedFile("manifest.json", _manifest(model, functions, digest, files, parameters)))
     return files
@@ -185,6 +194,7 @@ def _manifest(model: RobotModel, functions: list[dict[str, Any]], digest: str, f
         "python_module": f"_armgen_{model.name}",
         "ik": bool(any(f.name.endswith("_ik.c") for f in files)),
         "sim": bool(any(f.name.endswith("_sim.c") for f in files)),
+        "ik_analytic": bool(any(f.name.endswith("_ik_analytic.c") for f in files)),
         "storage": "row-major (C order) for every matrix",
         "functions": [
             {

@@ -152,7 +152,7 @@ def _compile(gen_dir: Path, manifest: dict, cc: list[str], out_dir: Path) -> Pat
     _run([*cc, *GLUE_FLAGS, *includes, "-c", f"{robot}_python.c", "-o", f"{robot}_python.o"], out_dir,
          f"{gen_dir / robot}_python.c")
     objects = [f"{robot}.o", f"{robot}_python.o"]
-    for part in ("ik", "sim"):  # solver loops: compiled without fast-math (limits, infinities)
+    for part in ("ik", "sim", "ik_analytic"):  # solvers: compiled without fast-math (limits, infinities)
         if manifest.get(part):
             source = f"{robot}_{part}.c"
             _run([*cc, *IK_FLAGS, "-c", source, "-o", f"{robot}_{part}.o"], out_dir, str(gen_dir / source))

@@ -96,6 +96,7 @@ __all__ = [
     "closest",
     "phi_of",
     "solve",
+    "solve_arrays",
 ]
 
 TWO_PI = 2.0 * math.pi
@@ -581,13 +582,20 @@ class AnalyticIK:
         p: a parametric build's parameter vector (see ``Geometry.from_manifest``);
             also passed to the robot's functions.
         geometry: use this geometry instead of the robot's manifest.
+        compiled: None (default): use the generated C closed form where the
+            robot has it (a C-backend robot whose manifest lists
+            ``ik_analytic``, no ``p``, no ``geometry``), else the numpy
+            reference; False: always the numpy reference; True: the C closed
+            form or ``ValueError``.
 
     Raises:
         ModelStructureError: the model is not a welding7-type arm.
     """
 
-    def __init__(self, robot: Robot | None = None, *, p: Any = None, geometry: Geometry | None = None) -> None:
+    def __init__(self, robot: Robot | None = None, *, p: Any = None, geometry: Geometry | None = None,
+                 compiled: bool | None = None) -> None:
         self.robot = robot
+        own_geometry = geometry is None
         if p is None and robot is not None and len(getattr(robot, "parameters", ())):
             p = robot.nominal_parameters  # a parametric build at its nominal values
         self.p = None if p is None else np.array(p, dtype=float)
@@ -630,6 +638,30 @@ class AnalyticIK:
         else:
             params = self.p
             self._fk = lambda q: robot.tool_pose(q, np.broadcast_to(params, (q.shape[0], params.shape[0])))
+        # The generated C solver (<robot>_ik_analytic.c, in the robot's compiled extension): the robot's own
+        # geometry only, not a parametric build's p nor a geometry given here.
+        self._c: Callable[..., Any] | None = None
+        if compiled is not False and robot is not None and self.p is None and own_geometry \
+                and robot.manifest.get("ik_analytic"):
+            self._c = getattr(getattr(robot.tool_pose, "__self__", None), "ik_analytic", None)
+        if compiled and self._c is None:
+            if robot is None:
+                why = "no robot"
+            elif self.p is not None:
+                why = "a parametric build"
+            elif not own_geometry:
+                why = "a geometry was given"
+            elif robot.manifest.get("ik_analytic"):
+                why = f"backend {robot.backend!r}"
+            else:
+                why = f"{robot.name} was derived without {robot.name}_ik_analytic.c"
+            raise ValueError(f"AnalyticIK: compiled=True, but the compiled closed form is not available ({why}); "
+                             "expected a robot loaded with backend='c' whose manifest lists ik_analytic")
+
+    @property
+    def compiled(self) -> bool:
+        """Whether ``solve`` runs the generated C closed form (else the numpy reference)."""
+        return self._c is not None
 
     # -- the closed form ---------------------------------------------------------------------------------
 
@@ -809,15 +841,109 @@ class AnalyticIK:
             ValueError, TypeError: bad arguments.
             IKVerificationError: a solution failed the FK check (a bug).
         """
-        target = _as_target(base_T_tool, "solve")
-        phi_f = _as_angle(phi, "solve", "phi")
-        ref = None if q_ref is None else _as_q(q_ref, "solve", "q_ref")
-        t1 = None if theta1 is None else _as_angle(theta1, "solve", "theta1")
+        if self._c is not None:
+            r = self._call_c(base_T_tool, phi, q_ref, theta1, limits, verify)
+            if r is not None:
+                return self._c_solutions(r, _as_angle(phi, "solve", "phi"))
+        target, phi_f, ref, t1 = self._check(base_T_tool, phi, q_ref, theta1, "solve")
         pre = self._prepare(target, t1, ref)
         br = self._branches(pre, phi_f)
         if not br.q:
             raise self._unreachable(pre, br)
         return self._finish(pre, br, limits, verify)
+
+    def solve_arrays(self, base_T_tool: Any, phi: float, *, q_ref: Any = None, limits: bool = True,
+                     theta1: float | None = None, verify: bool = True
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """``solve`` without the ``IKSolution`` objects: the lean call for loops and benchmarks.
+
+        Same arguments, checks, errors and solutions (in the same order) as
+        ``solve``; with the compiled closed form it is one C call and three new
+        arrays (about 2.5 µs for all 8 branches of welding7, FK checks included).
+
+        Returns:
+            ``(q, branch, error, shoulder_singular)``: ``q`` (k, 7) [rad], one
+            solution per row; ``branch`` (k, 3) int64, the tags (shoulder,
+            elbow, wrist) per row, 0 marking a singular elbow or wrist;
+            ``error`` (k,), the FK residuals (NaN without ``verify``);
+            ``shoulder_singular``, whether θ1 was chosen, not solved. k = 0
+            where no solution is within the limits.
+        """
+        if self._c is not None:
+            r = self._c(base_T_tool, phi, q_ref, theta1, limits, verify)
+            if r is not None and r[0] == 0:
+                return r[1], r[2], r[3], r[4]
+            r = self._call_c(base_T_tool, phi, q_ref, theta1, limits, verify)
+            if r is not None:
+                return r[1], r[2], r[3], r[4]
+        sols = self.solve(base_T_tool, phi, q_ref=q_ref, limits=limits, theta1=theta1, verify=verify)
+        q = np.array([s.q for s in sols]).reshape(len(sols), 7)
+        branch = np.array([s.branch for s in sols], dtype=np.int64).reshape(len(sols), 3)
+        error = np.array([s.error for s in sols], dtype=float)
+        singular = bool(sols[0].shoulder_singular) if sols else self._shoulder_singular(base_T_tool, q_ref,
+                                                                                         theta1)
+        return q, branch, error, singular
+
+    # -- the compiled path ----------------------------------------------------------------------------
+
+    @staticmethod
+    def _check(base_T_tool: Any, phi: Any, q_ref: Any, theta1: Any, func: str
+               ) -> tuple[np.ndarray, float, np.ndarray | None, float | None]:
+        """The arguments checked (errors naming them) and converted: target, phi, q_ref, theta1."""
+        target = _as_target(base_T_tool, func)
+        phi_f = _as_angle(phi, func, "phi")
+        ref = None if q_ref is None else _as_q(q_ref, func, "q_ref")
+        t1 = None if theta1 is None else _as_angle(theta1, func, "theta1")
+        return target, phi_f, ref, t1
+
+    def _shoulder_singular(self, base_T_tool: Any, q_ref: Any, theta1: Any) -> bool:
+        target, _, ref, t1 = self._check(base_T_tool, 0.0, q_ref, theta1, "solve")
+        return self._prepare(target, t1, ref).shoulder_singular
+
+    def _call_c(self, base_T_tool: Any, phi: Any, q_ref: Any, theta1: Any, limits: bool,
+                verify: bool) -> tuple[Any, ...] | None:
+        """The C solver's result ``(0, q, branch, error, shoulder_singular)``, or an error raised.
+
+        The C glue takes float64 arrays and real numbers as they are and returns
+        None for anything else: then the arguments are checked here (raising
+        the same errors as the numpy path) and converted. None where it
+        declines even those (the numpy path then decides).
+        """
+        assert self._c is not None
+        r = self._c(base_T_tool, phi, q_ref, theta1, limits, verify)
+        if r is None:
+            target, phi_f, ref, t1 = self._check(base_T_tool, phi, q_ref, theta1, "solve")
+            r = self._c(target, phi_f, ref, t1, limits, verify)
+            if r is None:
+                return None
+        if r[0] == 1:  # unreachable with this phi: the numpy path's message, with the C's distances
+            target, phi_f, ref, t1 = self._check(base_T_tool, phi, q_ref, theta1, "solve")
+            br = _Branches(phi=phi_f, excess=list(r[1]), outer=list(r[2]))
+            raise self._unreachable(self._prepare(target, t1, ref), br)
+        if r[0] == 2:
+            _, q, branch, error, _ = r
+            worst = int(np.argmax(error))
+            target = _as_target(base_T_tool, "solve")
+            raise IKVerificationError(
+                f"solve: the solution q = {np.array2string(q[worst], precision=17)} (branch "
+                f"{tuple(int(v) for v in branch[worst])}, phi = {_as_angle(phi, 'solve', 'phi')!r}) misses "
+                f"base_T_tool by {error[worst]:.3g} (> {VERIFY_TOL:g}) in forward kinematics - a solver bug; "
+                f"please report the target:\n{np.array2string(target, precision=17)}")
+        return r
+
+    @staticmethod
+    def _c_solutions(r: tuple[Any, ...], phi: float) -> list[IKSolution]:
+        """``IKSolution`` objects from the C solver's arrays (q made read-only, as the numpy path's)."""
+        _, q, branch, error, singular = r
+        q.flags.writeable = False
+        out = []
+        for row, (sh, el, wr), err in zip(q, branch.tolist(), error.tolist(), strict=True):
+            # What IKSolution(...) makes, without the frozen dataclass's per-field __init__ (3x faster).
+            sol = _new_object(IKSolution)
+            sol.__dict__.update(q=row, phi=phi, shoulder=sh, elbow=el, wrist=wr, shoulder_singular=singular,
+                                elbow_singular=el == 0, wrist_singular=wr == 0, error=err, score=None)
+            out.append(sol)
+        return out
 
     def best_phi(self, base_T_tool: Any, criterion: str = "closest", *, q_ref: Any = None, limits: bool = True,
                  weights: Any = None, grid: int = 72, xtol: float = 1e-9, theta1: float | None = None) -> IKSolution:
@@ -885,16 +1011,29 @@ class AnalyticIK:
                 brackets.append((max(lo, centre - step), min(hi, centre + step)))
         # Score every branch of every sample in one batch.
         rows, owner, tags = [], [], []
-        for k, phi in enumerate(phis):
-            br = self._branches(pre, phi)
-            rows += br.q
-            owner += [k] * len(br.q)
-            tags += br.tags
-        scores = np.full(len(rows), -np.inf)
-        if rows:
-            q, ok = self._represent(np.array(rows), ref, limits)
-            if ok.any():
-                scores[ok] = self._score(q[ok], criterion, ref, w)
+        c = self._c
+        if c is not None:  # the C closed form: rows already represented and within the limits
+            blocks = []
+            for k, phi in enumerate(phis):
+                r = c(target, phi, ref, t1, limits, False)
+                if r[0] == 0 and len(r[1]):
+                    blocks.append(r[1])
+                    owner += [k] * len(r[1])
+                    tags += [tuple(b) for b in r[2].tolist()]
+            scores = np.full(len(owner), -np.inf)
+            if blocks:
+                scores[:] = self._score(np.concatenate(blocks), criterion, ref, w)
+        else:
+            for k, phi in enumerate(phis):
+                br = self._branches(pre, phi)
+                rows += br.q
+                owner += [k] * len(br.q)
+                tags += br.tags
+            scores = np.full(len(rows), -np.inf)
+            if rows:
+                q, ok = self._represent(np.array(rows), ref, limits)
+                if ok.any():
+                    scores[ok] = self._score(q[ok], criterion, ref, w)
         if not np.isfinite(scores).any():
             raise JointLimitError(f"best_phi: base_T_tool is reachable for phi in {_fmt_intervals(intervals)} rad, "
                                   f"but no sampled phi ({len(phis)} samples) gives a configuration within the joint "
@@ -904,6 +1043,12 @@ class AnalyticIK:
         best_phi_value, best_score = phis[owner[best]], float(scores[best])
 
         def f(x: float) -> float:
+            if c is not None:
+                r = c(target, x, ref, t1, limits, False)
+                if r[0] != 0:
+                    return -math.inf
+                found = [i for i, b in enumerate(r[2].tolist()) if tuple(b) == tag]
+                return float(self._score(r[1][found[:1]], criterion, ref, w)[0]) if found else -math.inf
             br = self._branches(pre, x)
             if tag not in br.tags:
                 return -math.inf
@@ -927,7 +1072,11 @@ class AnalyticIK:
         for x, fx in ((xc, fc), (xd, fd)):
             if fx > best_score:
                 best_phi_value, best_score = x, fx
-        sols = self._finish(pre, self._branches(pre, best_phi_value), limits, verify=True)
+        if c is not None:
+            r = self._call_c(target, best_phi_value, ref, t1, limits, True)
+            sols = [] if r is None else self._c_solutions(r, best_phi_value)
+        else:
+            sols = self._finish(pre, self._branches(pre, best_phi_value), limits, verify=True)
         chosen = [s for s in sols if s.branch == tag] or sols
         values = self._score(np.array([s.q for s in chosen]), criterion, ref, w)
         i = int(np.argmax(values))
@@ -1031,6 +1180,9 @@ class AnalyticIK:
             phi=br.phi, excess={1 - 2 * s: br.excess[s] for s in range(2)}, wrist_excess=0.0, feasible_phi=feasible)
 
 
+_new_object = object.__new__
+
+
 def _dot(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
@@ -1044,6 +1196,11 @@ _default: dict[str, AnalyticIK] = {}
 
 
 def _solver(robot: Robot | AnalyticIK | Geometry | None, p: Any = None) -> AnalyticIK:
+    if p is None:
+        try:
+            return _solvers[robot][None]  # the common case first: a robot seen before
+        except (KeyError, TypeError):
+            pass
     if isinstance(robot, AnalyticIK):
         return robot
     if isinstance(robot, Geometry):
@@ -1078,6 +1235,15 @@ def solve(robot: Robot | AnalyticIK | Geometry | None, base_T_tool: Any, phi: fl
         p: a parametric build's parameter vector.
     """
     return _solver(robot, p).solve(base_T_tool, phi, q_ref=q_ref, limits=limits, theta1=theta1, verify=verify)
+
+
+def solve_arrays(robot: Robot | AnalyticIK | Geometry | None, base_T_tool: Any, phi: float, *, q_ref: Any = None,
+                 limits: bool = True, theta1: float | None = None, verify: bool = True,
+                 p: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """``solve`` as arrays ``(q (k, 7), branch (k, 3), error (k,), shoulder_singular)``; see
+    ``AnalyticIK.solve_arrays``. The fast call: about 3 µs for all branches with the compiled solver."""
+    return _solver(robot, p).solve_arrays(base_T_tool, phi, q_ref=q_ref, limits=limits, theta1=theta1,
+                                          verify=verify)
 
 
 def best_phi(robot: Robot | AnalyticIK | Geometry | None, base_T_tool: Any, criterion: str = "closest", *,

@@ -189,20 +189,25 @@ def test_solver_without_robot_uses_the_shipped_geometry(robot):
         np.testing.assert_allclose(ik.closest(sols, q).q, q, atol=1e-9, rtol=0)
 
 
+def variant_model():
+    """α1 = +90°, α5 = −90°, α6 = +90°, a2 != a3, offsets, α7 = 30°, base and tool poses, q2 and q4 limited."""
+    lim = Limits((-2.5, 2.5))
+    return (RobotBuilder("variant")
+            .base((0.1, -0.2, 0.05), (0.2, -0.1, 0.4))
+            .revolute(a=0.0, alpha=math.pi / 2, d=0.6, offset=0.1)
+            .revolute(a=0.5, alpha=0.0, d=0.0, offset=0.3, limits=lim)
+            .revolute(a=0.35, alpha=0.0, d=0.0)
+            .revolute(a=0.3, alpha=0.0, d=0.0, offset=-0.2, limits=lim)
+            .revolute(a=0.0, alpha=-math.pi / 2, d=0.0, offset=0.25)
+            .revolute(a=0.0, alpha=math.pi / 2, d=0.0, offset=0.4)
+            .revolute(a=0.0, alpha=math.radians(30), d=0.15, offset=1.0)
+            .tool((0.02, 0.01, 0.1), (0.3, 0.0, -0.5))
+            .build())
+
+
 def test_variant_arm_with_base_tool_offsets_and_mirrored_twists():
     """α1 = +90°, α5 = −90°, α6 = +90°, a2 != a3, offsets, α7 = 30°, base and tool poses; numpy DH reference."""
-    lim = Limits((-2.5, 2.5))
-    model = (RobotBuilder("variant")
-             .base((0.1, -0.2, 0.05), (0.2, -0.1, 0.4))
-             .revolute(a=0.0, alpha=math.pi / 2, d=0.6, offset=0.1)
-             .revolute(a=0.5, alpha=0.0, d=0.0, offset=0.3, limits=lim)
-             .revolute(a=0.35, alpha=0.0, d=0.0)
-             .revolute(a=0.3, alpha=0.0, d=0.0, offset=-0.2, limits=lim)
-             .revolute(a=0.0, alpha=-math.pi / 2, d=0.0, offset=0.25)
-             .revolute(a=0.0, alpha=math.pi / 2, d=0.0, offset=0.4)
-             .revolute(a=0.0, alpha=math.radians(30), d=0.15, offset=1.0)
-             .tool((0.02, 0.01, 0.1), (0.3, 0.0, -0.5))
-             .build())
+    model = variant_model()
     geometry = ik.Geometry.from_manifest({"model": model.to_dict()})
     solver = ik.AnalyticIK(geometry=geometry)
 
@@ -496,3 +501,316 @@ def test_module_docstring_example():
     failures, _ = doctest.testmod(ik, verbose=False, report=True)
     assert failures == 0
     assert sys.modules[ik.__name__] is ik
+
+
+# ---------------------------------------------------------------------------
+# The generated C closed form (<robot>_ik_analytic.c) against the numpy reference
+
+
+@pytest.fixture(scope="module")
+def solvers(robot) -> tuple[ik.AnalyticIK, ik.AnalyticIK]:
+    """(compiled C closed form, numpy reference) for welding7."""
+    c, ref = ik.AnalyticIK(robot), ik.AnalyticIK(robot, compiled=False)
+    assert c.compiled and not ref.compiled
+    return c, ref
+
+
+def assert_same(c_sols: list[ik.IKSolution], np_sols: list[ik.IKSolution], what: str = "",
+                q_ref: np.ndarray | None = None) -> None:
+    """Branch for branch the same solutions: tags, flags, q to 1e-12, FK residuals to 1e-14, phi.
+
+    An angle exactly π from q_ref (0 without) has two nearest representatives: the paths may
+    round to different ones (the wrist flip θ5 + π of a q_ref's own branch does), so there q
+    may differ by 2π; anywhere else it may not.
+    """
+    ref = np.zeros(7) if q_ref is None else np.asarray(q_ref)
+    assert [s.branch for s in c_sols] == [s.branch for s in np_sols], what
+    for a, b in zip(c_sols, np_sols, strict=True):
+        assert (a.shoulder_singular, a.elbow_singular, a.wrist_singular) == (
+            b.shoulder_singular, b.elbow_singular, b.wrist_singular), (what, a, b)
+        tie = np.abs(np.abs(b.q - ref) - math.pi) < 1e-9
+        np.testing.assert_allclose(np.where(tie, wrap(a.q - b.q), a.q - b.q), 0.0, atol=1e-12, rtol=0,
+                                   err_msg=f"{what} {a.branch}")
+        assert a.phi == b.phi and not a.q.flags.writeable
+        assert (math.isnan(a.error) and math.isnan(b.error)) or abs(a.error - b.error) <= 1e-14, (what, a, b)
+
+
+def test_default_solver_of_a_c_robot_is_the_generated_c(robot, monkeypatch):
+    """ik.solve(robot, ...) runs the C closed form: with the numpy closed form broken it still solves."""
+    assert robot.manifest["ik_analytic"] and (robot.path / "welding7_ik_analytic.c").is_file()
+    solver = ik._solver(robot)
+    assert solver.compiled
+    q = np.radians([10, -30, 60, -20, 30, 40, 50])
+
+    def broken(*args, **kwargs):
+        raise AssertionError("numpy closed form called")
+
+    monkeypatch.setattr(ik.AnalyticIK, "_branches", broken)
+    sols = ik.solve(robot, robot.tool_pose(q), ik.phi_of(q), q_ref=q)
+    np.testing.assert_allclose(ik.closest(sols, q).q, q, atol=1e-9, rtol=0)
+    assert ik.best_phi(robot, robot.tool_pose(q), "limits", q_ref=q).error <= FK_TOL
+    with pytest.raises(AssertionError, match="numpy closed form called"):
+        ik.AnalyticIK(robot, compiled=False).solve(robot.tool_pose(q), ik.phi_of(q), q_ref=q)
+
+
+def test_c_matches_numpy_on_seeded_random_targets_every_branch(robot, solvers):
+    c, ref = solvers
+    rng = np.random.default_rng(410)
+    seen: set[tuple[int, int, int]] = set()
+    dropped = 0
+    for q in random_q(rng, robot, 300):
+        target = robot.tool_pose(q)
+        phi = ik.phi_of(q)
+        for kwargs in ({"limits": False}, {"q_ref": q}, {}, {"q_ref": q, "limits": False}, {"verify": False}):
+            a, b = c.solve(target, phi, **kwargs), ref.solve(target, phi, **kwargs)
+            assert_same(a, b, f"q = {q!r}, {kwargs}", kwargs.get("q_ref"))
+            seen |= {s.branch for s in a}
+            if kwargs == {"q_ref": q}:
+                dropped += 8 - len(a)
+                for s in a:  # FK(IK(T)) = T, by the robot's FK outside the solver
+                    assert fk_residual(robot.tool_pose, s.q, target) <= FK_TOL
+                np.testing.assert_allclose(ik.closest(a, q).q, q, atol=1e-9, rtol=0)
+        # The lean call: the same numbers as arrays.
+        qs, branch, error, singular = c.solve_arrays(target, phi, q_ref=q)
+        sols = c.solve(target, phi, q_ref=q)
+        assert qs.shape == (len(sols), 7) and branch.shape == (len(sols), 3) and branch.dtype == np.int64
+        assert [tuple(b) for b in branch.tolist()] == [s.branch for s in sols] and singular is False
+        np.testing.assert_array_equal(qs, np.array([s.q for s in sols]).reshape(-1, 7))
+        np.testing.assert_array_equal(error, [s.error for s in sols])
+    assert seen == {(s, e, w) for s in (1, -1) for e in (1, -1) for w in (1, -1)}
+    assert dropped > 0  # the limits dropped some solutions: that case is exercised too
+
+
+def test_c_matches_numpy_best_phi(robot, solvers):
+    c, ref = solvers
+    rng = np.random.default_rng(411)
+    for q in random_q(rng, robot, 3):
+        target = robot.tool_pose(q)
+        for criterion in ik.CRITERIA:
+            a, b = c.best_phi(target, criterion, q_ref=q), ref.best_phi(target, criterion, q_ref=q)
+            assert a.branch == b.branch and a.phi == pytest.approx(b.phi, abs=1e-12)
+            np.testing.assert_allclose(a.q, b.q, atol=1e-12, rtol=0)
+            assert a.score == pytest.approx(b.score, rel=1e-12, abs=1e-12)
+            assert fk_residual(robot.tool_pose, a.q, target) <= FK_TOL
+
+
+@pytest.mark.parametrize("case", ["wrist+", "wrist-", "elbow", "shoulder", "shoulder-theta1", "near-wrist"])
+def test_c_matches_numpy_at_singularities(robot, solvers, case):
+    c, ref = solvers
+    x = math.radians(35)
+    q = {"wrist+": np.radians([20, -40, 70, -10, 35, 90, 60]), "wrist-": np.radians([20, -40, 70, -10, 35, -90, 60]),
+         "elbow": np.radians([-30, -20, 0, 40, 20, 30, 10]),
+         "near-wrist": np.radians([20, -40, 70, -10, 35, 90, 60]) + 1e-7 * np.eye(7)[5]}.get(
+        case, np.array([0.6, -math.pi / 2 + x, -2 * x, x, 0.4, 0.9, -0.3]))
+    target = robot.tool_pose(q)
+    phi = ik.phi_of(q)
+    theta1 = 0.7 if case == "shoulder-theta1" else None
+    flags = {"wrist+": "wrist_singular", "wrist-": "wrist_singular", "elbow": "elbow_singular",
+             "shoulder": "shoulder_singular", "shoulder-theta1": "shoulder_singular", "near-wrist": None}[case]
+    for kwargs in ({"q_ref": q}, {"limits": False}, {"q_ref": q, "limits": False}):
+        a = c.solve(target, phi, theta1=theta1, **kwargs)
+        assert_same(a, ref.solve(target, phi, theta1=theta1, **kwargs), f"{case} {kwargs}", kwargs.get("q_ref"))
+        check_solutions(robot.tool_pose, target, phi, a)
+        if flags is not None:
+            assert any(getattr(s, flags) for s in a), f"{case}: no solution flagged {flags}"
+        else:
+            assert not any(s.singular for s in a)
+        if theta1 is not None:
+            assert {round(float(wrap(s.q[0] - theta1)), 12) for s in a} <= {0.0, round(math.pi, 12)}
+        _, _, _, singular = c.solve_arrays(target, phi, theta1=theta1, **kwargs)
+        assert singular is case.startswith("shoulder")
+
+
+def test_c_unreachable_errors_are_the_numpy_errors(robot, solvers):
+    """Beyond the reach, and unreachable for this φ only: same message, same distances, through the C path."""
+    c, ref = solvers
+    far = np.eye(4)
+    far[:3, :3] = np.array([[0, -0.8, 0.6], [1, 0, 0], [0, 0.6, 0.8]])
+    far[:3, 3] = np.array([0, 0, 0.8]) + (1.2 + 0.5 + 0.2) * np.array([0.6, 0.0, 0.8])
+    rng = np.random.default_rng(412)
+    cases = [(far, 0.0), (far, -2.0)]
+    for q in random_q(rng, robot, 30):
+        target = robot.tool_pose(q)
+        for phi in np.linspace(-np.pi, np.pi, 13)[:-1]:
+            try:
+                ref.solve(target, phi, limits=False)
+            except ik.UnreachableError:
+                cases.append((target, float(phi)))
+    assert len(cases) > 10
+    for target, phi in cases:
+        errors = []
+        for solver in (c, ref):
+            with pytest.raises(ik.UnreachableError) as info:
+                solver.solve(target, phi, limits=False)
+            errors.append(info.value)
+        with pytest.raises(ik.UnreachableError) as info:
+            c.solve_arrays(target, phi)
+        errors.append(info.value)
+        first = errors[0]
+        for e in errors[1:]:
+            assert str(e) == str(first)
+            assert e.phi == first.phi and e.wrist_excess == pytest.approx(first.wrist_excess, abs=1e-15)
+            assert e.feasible_phi == first.feasible_phi
+            assert e.excess.keys() == first.excess.keys()
+            for k in e.excess:
+                assert e.excess[k] == pytest.approx(first.excess[k], abs=1e-15)
+
+
+def test_c_joint_limits(robot, solvers):
+    """Some or all solutions outside the limits: the same survivors as the numpy path, [] / k = 0 when none."""
+    c, ref = solvers
+    rng = np.random.default_rng(414)
+    none_within = 0
+    for q in rng.uniform(-np.pi, np.pi, (400, 7)):  # beyond the ±170° limits of q2..q6 too
+        target = robot.tool_pose(q)
+        phi = ik.phi_of(q)
+        a = c.solve(target, phi)
+        assert_same(a, ref.solve(target, phi), f"{q!r}")
+        for s in a:
+            assert np.all(s.q >= robot.lower - 1e-12) and np.all(s.q <= robot.upper + 1e-12), s
+        unlimited = c.solve(target, phi, limits=False)
+        assert {s.branch for s in a} <= {s.branch for s in unlimited} and len(unlimited) in (4, 8)
+        if not a:
+            none_within += 1
+            qs, branch, error, singular = c.solve_arrays(target, phi)
+            assert qs.shape == (0, 7) and branch.shape == (0, 3) and error.shape == (0,) and singular is False
+    assert none_within > 0
+
+
+def test_c_argument_handling_matches_numpy(robot, solvers):
+    """The glue's fast path takes float64 arrays; everything else is checked and converted in Python."""
+    c, ref = solvers
+    q = np.radians([10, -30, 60, -20, 30, 40, 50])
+    target = robot.tool_pose(q)
+    phi = ik.phi_of(q)
+    expected = c.solve(target, phi, q_ref=q)
+    variants = [
+        (target.tolist(), phi, q), (np.asfortranarray(target), phi, q), (target.astype(np.longdouble), phi, q),
+        (target, np.float64(phi), q.tolist()), (target, str(phi), q), (target, phi, q[::-1][::-1].copy()),
+        (np.broadcast_to(target, (2, 4, 4))[0], phi, q),
+    ]
+    for t, p_, r in variants:
+        a = c.solve(t, p_, q_ref=r)
+        b = ref.solve(t, p_, q_ref=r)
+        assert_same(a, b, f"{type(t)} {type(p_)} {type(r)}")
+        if np.asarray(t).dtype == np.float64:
+            assert_same(a, expected)
+        assert c.solve_arrays(t, p_, q_ref=r)[0].shape == (len(a), 7)
+    integer = np.array([[1, 0, 0, 1], [0, 1, 0, 0], [0, 0, 1, 1], [0, 0, 0, 1]])  # int64: converted in Python
+    a = c.solve(integer, 0.25, q_ref=q)
+    assert a and [s.branch for s in a] == [s.branch for s in c.solve(integer.astype(float), 0.25, q_ref=q)]
+    assert_same(a, ref.solve(integer, 0.25, q_ref=q))
+    # Bad arguments: the numpy path's errors, by both solvers and the lean call.
+    bent = target.copy()
+    bent[0, 0] += 1e-6
+    nan = target.copy()
+    nan[1, 3] = np.nan
+    bad = [((target[:3], 0.0), {}, ValueError, r"base_T_tool has shape \(3, 4\)"),
+           ((bent, 0.0), {}, ValueError, "not a rigid transform"),
+           ((nan, 0.0), {}, ValueError, "non-finite"),
+           ((target.astype(complex), 0.0), {}, TypeError, "base_T_tool has dtype complex128"),
+           ((target, "x"), {}, TypeError, "phi is 'x'"),
+           ((target, math.inf), {}, ValueError, "phi is inf"),
+           ((target, 0.9), {"q_ref": np.zeros(6)}, ValueError, r"q_ref has shape \(6,\)"),
+           ((target, 0.9), {"q_ref": np.full(7, np.nan)}, ValueError, "q_ref has non-finite"),
+           ((target, 0.9), {"theta1": math.nan}, ValueError, "theta1 is nan")]
+    for args, kwargs, error, message in bad:
+        for call in (c.solve, ref.solve, c.solve_arrays):
+            with pytest.raises(error, match=message):
+                call(*args, **kwargs)
+
+
+def test_c_verification_failure_is_reported(robot, solvers, monkeypatch):
+    """Status 2 from the C (a solution missed the target in FK) raises IKVerificationError naming it."""
+    c, _ = solvers
+    q = np.radians([10, -30, 60, -20, 30, 40, 50])
+    target = robot.tool_pose(q)
+    raw = c._c
+    assert raw is not None
+
+    def corrupted(*args):
+        _, qs, branch, error, singular = raw(*args)
+        error = error.copy()
+        error[3] = 2e-9
+        return 2, qs, branch, error, singular
+
+    monkeypatch.setattr(c, "_c", corrupted)
+    with pytest.raises(ik.IKVerificationError, match=r"branch \(1, -1, -1\).*misses base_T_tool by 2e-09"):
+        c.solve(target, ik.phi_of(q))
+    monkeypatch.undo()
+    # verify=False: the C does not run FK and says so with NaN.
+    _, _, error, _ = c.solve_arrays(target, ik.phi_of(q), limits=False, verify=False)
+    assert len(error) == len(c.solve(target, ik.phi_of(q), limits=False)) > 0 and np.all(np.isnan(error))
+    assert np.all(c.solve_arrays(target, ik.phi_of(q), limits=False)[2] <= FK_TOL)
+
+
+def test_variant_arm_generated_c(derived):
+    """The generated C for an arm with base and tool poses, offsets, mirrored twists and α7 = 30°, derived
+    here: against the numpy reference of the same robot and against the numpy DH product of the model."""
+    model = variant_model()
+    robot = derived(model, kinematics_only=True)["c"]
+    assert robot.manifest["ik_analytic"]
+    c, ref = ik.AnalyticIK(robot), ik.AnalyticIK(robot, compiled=False)
+    assert c.compiled
+
+    def fk(q):
+        return dh_forward(model, q)[1]
+
+    rng = np.random.default_rng(413)
+    found = 0
+    for q in rng.uniform(-2.4, 2.4, (60, 7)):
+        target = fk(q)
+        phi = ik.phi_of(q)
+        for kwargs in ({"q_ref": q, "limits": False}, {"q_ref": q}, {}):
+            a = c.solve(target, phi, **kwargs)
+            assert_same(a, ref.solve(target, phi, **kwargs), f"{q!r} {kwargs}", kwargs.get("q_ref"))
+            if a:
+                check_solutions(fk, target, phi, a, offset3=0.0, offset6=0.4)
+        found += min(float(np.abs(wrap(s.q - q)).max()) for s in c.solve(target, phi, q_ref=q, limits=False)) < Q_TOL
+    assert found == 60
+
+
+def test_structure_check_at_derive_time(puma560_model, scara4_model, welding7_model):
+    """Only welding7-type arms get <robot>_ik_analytic.c; the others (and parametric builds) get no file."""
+    from dataclasses import replace
+
+    from armgen.derive import analytic_ik
+
+    assert analytic_ik.structure_error(welding7_model) is None
+    assert "has 6 joints" in analytic_ik.structure_error(puma560_model)
+    assert "has 4 joints" in analytic_ik.structure_error(scara4_model)
+    joints = list(welding7_model.joints)
+    joints[1] = replace(joints[1], d=0.05)
+    assert "joint 2: d is 0.05" in analytic_ik.structure_error(replace(welding7_model, joints=tuple(joints)))
+    joints = list(welding7_model.joints)
+    joints[5] = replace(joints[5], alpha=0.0)
+    assert "joint 6: |sin alpha|" in analytic_ik.structure_error(replace(welding7_model, joints=tuple(joints)))
+    assert analytic_ik.template_context(replace(welding7_model, joints=tuple(joints))) is None
+    for name in ("puma560", "scara4", "welding7_parametric", "welding7"):
+        manifest = json.loads((GENERATED / name / "manifest.json").read_text())
+        files = {p.name for p in (GENERATED / name).iterdir()}
+        has = name == "welding7"
+        assert manifest["ik_analytic"] is has
+        assert (f"{name}_ik_analytic.c" in files) is has and (f"{name}_ik_analytic.h" in files) is has
+        assert (f"{name}_ik_analytic.c" in manifest["files"]) is has
+    parametric = rt.load("welding7_parametric", backend="c")
+    assert not ik.AnalyticIK(parametric).compiled
+    with pytest.raises(ValueError, match=r"compiled=True.*a parametric build"):
+        ik.AnalyticIK(parametric, compiled=True)
+    with pytest.raises(ValueError, match=r"compiled=True.*no robot"):
+        ik.AnalyticIK(None, compiled=True)
+
+
+def test_casadi_backend_uses_the_numpy_path():
+    robot = rt.load("welding7", backend="casadi")
+    solver = ik.AnalyticIK(robot)
+    assert not solver.compiled
+    with pytest.raises(ValueError, match="backend 'casadi'"):
+        ik.AnalyticIK(robot, compiled=True)
+    q = np.radians([10, -30, 60, -20, 30, 40, 50])
+    target = robot.tool_pose(q)
+    qs, branch, error, singular = solver.solve_arrays(target, ik.phi_of(q), q_ref=q)
+    sols = solver.solve(target, ik.phi_of(q), q_ref=q)
+    assert qs.shape == (len(sols), 7) and branch.shape == (len(sols), 3) and not singular
+    assert [tuple(b) for b in branch.tolist()] == [s.branch for s in sols]
+    assert np.abs(qs - q).max(axis=1).min() < 1e-9 and np.all(error <= FK_TOL)
