@@ -144,9 +144,9 @@ def worker(n: int, variant: str, out: Path, seed: int) -> int:
     lowered_times: dict[str, dict[str, float]] = {}
     real_lower = pipeline.lower
 
-    def timed_lower(spec: Any) -> Any:  # instrumentation of this process only
+    def timed_lower(spec: Any, cse_cache: Any = None) -> Any:  # instrumentation of this process only
         t0 = time.perf_counter()
-        low = real_lower(spec)
+        low = real_lower(spec, cse_cache)
         lowered_times[spec.name] = {"lower_s": time.perf_counter() - t0, "ops": low.ops}
         return low
 

@@ -295,15 +295,28 @@ def dynamics_functions(chain: Chain, christoffel: bool = True) -> list[FunctionS
              Arg("P", (), "J", "potential energy", (dyn.potential_energy(),))),
     ]
     if christoffel:
+        # Both functions start from one block of the n²(n+1)/2 distinct symbols (i <= j): the
+        # same Block, so lowering runs its CSE once for the two (the n³ outputs dominate the
+        # derive time of long chains).
         c = dyn.christoffel()
+        symbol = {(i, j, k): se.Symbol(f"c_{i + 1}_{j + 1}_{k + 1}")
+                  for i in range(n) for j in range(i, n) for k in range(n)}
+        block = Block(tuple((sym, c[i][j][k]) for (i, j, k), sym in symbol.items()))
+
+        def cs(i: int, j: int, k: int) -> se.Symbol:
+            return symbol[min(i, j), max(i, j), k]
+
+        coriolis = tuple(sum((cs(i, j, k) * st.qd[i] for i in range(n)), se.Integer(0))
+                         for k in range(n) for j in range(n))
         specs[2:2] = [
-            spec("christoffel_symbols", "Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j).",
-                 (q_in,), Arg("c", (n, n, n), f"{effort}·s²",
-                              "c[i][j][k] = (dd_kj/dq_i + dd_ki/dq_j - dd_ij/dq_k)/2",
-                              tuple(c[i][j][k] for i in range(n) for j in range(n) for k in range(n)))),
-            spec("coriolis_matrix", "Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i].",
-                 (q_in, qd_in), Arg("C", (n, n), f"{effort}·s", "D' - 2C is skew-symmetric",
-                                    flat([dyn.coriolis_matrix()]))),
+            FunctionSpec("christoffel_symbols", "Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j).",
+                         (q_in,), (Arg("c", (n, n, n), f"{effort}·s²",
+                                       "c[i][j][k] = (dd_kj/dq_i + dd_ki/dq_j - dd_ij/dq_k)/2",
+                                       tuple(cs(i, j, k) for i in range(n) for j in range(n) for k in range(n))),),
+                         trig, (block,)),
+            FunctionSpec("coriolis_matrix", "Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i].",
+                         (q_in, qd_in), (Arg("C", (n, n), f"{effort}·s", "D' - 2C is skew-symmetric", coriolis),),
+                         trig, (block,)),
         ]
     return specs
 

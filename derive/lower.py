@@ -43,8 +43,15 @@ def count_ops(expr: se.Basic) -> int:
     return own + sum(count_ops(a) for a in expr.args)
 
 
-def lower(spec: FunctionSpec) -> Lowered:
-    """Blocks in order (CSE'd or verbatim), then the outputs CSE'd; dead code removed."""
+CseCache = dict[tuple[se.Basic, ...], tuple[list[tuple[se.Basic, se.Basic]], list[se.Basic]]]
+
+
+def lower(spec: FunctionSpec, cse_cache: CseCache | None = None) -> Lowered:
+    """Blocks in order (CSE'd or verbatim), then the outputs CSE'd; dead code removed.
+
+    ``cse_cache`` (one dict per robot) memoises the CSE of identical expression lists, so a
+    block shared by several functions (the Christoffel symbols) is reduced once.
+    """
     assigns: list[tuple[se.Symbol, se.Basic]] = []
     counter = 0
 
@@ -52,7 +59,13 @@ def lower(spec: FunctionSpec) -> Lowered:
         nonlocal counter
         if not exprs:
             return []
-        replacements, reduced = se.cse(exprs)
+        key = tuple(exprs)
+        if cse_cache is not None and key in cse_cache:
+            replacements, reduced = cse_cache[key]
+        else:
+            replacements, reduced = se.cse(exprs)
+            if cse_cache is not None:
+                cse_cache[key] = (replacements, reduced)
         rename = {sym: se.Symbol(f"t{counter + k}") for k, (sym, _) in enumerate(replacements)}
         counter += len(replacements)
         for sym, expr in replacements:

@@ -16,7 +16,7 @@ from . import emit
 from . import kinematics as kin
 from .functions import FunctionSpec, dynamics_functions, kinematics_functions, velocity_functions, with_parameters
 from .kinematics import Chain
-from .lower import Lowered, lower
+from .lower import CseCache, Lowered, lower
 from .model import ModelError, RobotModel, load_model
 
 ROBOTS = emit.ROOT / "robots"
@@ -104,7 +104,8 @@ def derive_model(model: RobotModel, log: Callable[[str], None] | None = None, *,
         specs += dynamics_functions(chain, christoffel=christoffel)
         t = stage("dynamics", t)
     specs = with_parameters(chain, specs)
-    lowered: list[Lowered] = [lower(s) for s in specs]
+    cse_cache: CseCache = {}
+    lowered: list[Lowered] = [lower(s, cse_cache) for s in specs]
     t = stage("cse", t)
     files = emit.render(model, specs, lowered, parameters=chain.params)
     stage("render", t)
