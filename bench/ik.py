@@ -20,6 +20,8 @@ from __future__ import annotations
 import gc
 import math
 import os
+import shlex
+import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -28,7 +30,7 @@ from typing import Any
 import numpy as np
 from armgen.derive import emit, pipeline
 from armgen.derive.model import Box, Limits, RobotBuilder, RobotModel
-from armgen.runtime import Robot, build, ik, load
+from armgen.runtime import Robot, build, ik, ik_analytic, load
 
 from . import CACHE_DIR, ROOT, report, system
 
@@ -40,6 +42,9 @@ LIMIT_SLACK = 1e-12  # [rad or m]: a solution is "within limits" up to this
 FK_AGREEMENT = 1e-12  # armgen's and Robotics Toolbox's FK of the same model must agree to this
 OVERHEAD_CALLS = 2000  # converged-start calls per fixed-cost variant
 BATCH_REPEATS = 3
+ANALYTIC_TOL = 1e-9  # the analytic solvers' FK check; success: some returned solution within it (and in limits)
+ANALYTIC_TARGET_US = 5.0  # issue 4: all branches for one target from Python in < 5 µs
+HARNESS_ROUNDS = 20  # the C-only timing of the closed form: rounds over the targets, every call timed
 # armgen ik.solve settings (its defaults, spelled out so the results files record them).
 ARMGEN_OPTIONS: dict[str, Any] = {"task": "pose", "tolerance": TOLERANCE, "max_iterations": 100, "restarts": 20,
                                   "time_limit": 0.05, "lambda_min": 1e-12, "limits": True}
@@ -170,6 +175,14 @@ class Case:
         if self.fk_agreement > FK_AGREEMENT:
             raise SystemExit(f"bench ik: {robot.name}: armgen's and Robotics Toolbox's FK differ by "
                              f"{self.fk_agreement:.2e} (> {FK_AGREEMENT:g}): the DH mapping is wrong")
+        # Closed-form IK, where the robot has it (welding7-type arms): phi of the generating q.
+        self.analytic: ik_analytic.AnalyticIK | None = None
+        self.analytic_numpy: ik_analytic.AnalyticIK | None = None
+        self.phis = (self.q_true[:, 1] + self.q_true[:, 2] + self.q_true[:, 3]).tolist() if robot.dof == 7 else []
+        if robot.manifest.get("ik_analytic"):
+            self.analytic = ik_analytic.AnalyticIK(robot, compiled=True)
+            self.analytic_numpy = ik_analytic.AnalyticIK(robot, compiled=False)
+        self.solvers = SOLVERS + (ANALYTIC_SOLVERS if self.analytic is not None else ())
 
     def fk_armgen(self, q: np.ndarray) -> np.ndarray:
         return self.robot.tool_pose(q).reshape(len(q), 4, 4)
@@ -179,8 +192,12 @@ class Case:
 
 
 SOLVERS = ("armgen", "rtb", "rtb_matched")
+ANALYTIC_SOLVERS = ("analytic", "analytic_objects", "analytic_numpy")
 SOLVER_LABELS = {"armgen": "armgen ik.solve", "rtb": "rtb ik_LM (defaults)",
-                 "rtb_matched": f"rtb ik_LM tol={0.5 * TOLERANCE**2:g}"}
+                 "rtb_matched": f"rtb ik_LM tol={0.5 * TOLERANCE**2:g}",
+                 "analytic": "armgen analytic (C) solve_arrays, all branches",
+                 "analytic_objects": "armgen analytic (C) solve, all branches as IKSolution",
+                 "analytic_numpy": "armgen analytic numpy reference solve, all branches"}
 
 
 def time_single(case: Case) -> dict[str, dict[str, np.ndarray]]:
@@ -196,7 +213,8 @@ def time_single(case: Case) -> dict[str, dict[str, np.ndarray]]:
     opts = ARMGEN_OPTIONS
     matched_tol = 0.5 * TOLERANCE**2
     out = {name: {"q": np.empty((n, dof)), "t": np.empty(n), "success": np.empty(n, bool), "residual": np.empty(n),
-                  "iterations": np.empty(n, np.int64), "restart": np.empty(n, np.int64)} for name in SOLVERS}
+                  "iterations": np.zeros(n, np.int64), "restart": np.zeros(n, np.int64),
+                  "count": np.zeros(n, np.int64), "recovered": np.zeros(n, bool)} for name in case.solvers}
     clock = time.perf_counter
 
     def armgen(k: int) -> None:
@@ -223,7 +241,48 @@ def time_single(case: Case) -> dict[str, dict[str, np.ndarray]]:
         o["q"][k], o["success"][k], o["residual"][k], o["iterations"][k], o["restart"][k] = (
             s.q, s.success, s.residual, s.iterations, s.searches - 1)
 
+    phis, q_true = case.phis, case.q_true
+
+    def keep(o: dict[str, np.ndarray], k: int, qs: np.ndarray, error: np.ndarray) -> None:
+        """All branches of target k: the stored q is the one nearest q_true (mod 2π), for the FK check."""
+        o["count"][k] = len(qs)
+        if len(qs) == 0:
+            o["q"][k], o["success"][k], o["residual"][k], o["recovered"][k] = q0[k], False, math.inf, False
+            return
+        dist = np.abs(np.pi - np.mod(np.pi - (qs - q_true[k]), 2 * np.pi)).max(axis=1)
+        i = int(np.argmin(dist))
+        o["q"][k], o["residual"][k] = qs[i], error[i]
+        o["success"][k] = bool(np.any(error <= ANALYTIC_TOL))
+        o["recovered"][k] = bool(dist[i] <= ANALYTIC_TOL)
+
+    if case.analytic is not None:
+        lean = ik_analytic.solve_arrays  # the module-level calls, as a user writes them
+        full = ik_analytic.solve
+        numpy_ref = case.analytic_numpy.solve
+
+        def analytic(k: int) -> None:
+            t0 = clock()
+            r = lean(robot, targets[k], phis[k])
+            out["analytic"]["t"][k] = clock() - t0
+            keep(out["analytic"], k, r[0], r[2])
+
+        def analytic_objects(k: int) -> None:
+            t0 = clock()
+            sols = full(robot, targets[k], phis[k])
+            out["analytic_objects"]["t"][k] = clock() - t0
+            keep(out["analytic_objects"], k, np.array([s.q for s in sols]).reshape(-1, dof),
+                 np.array([s.error for s in sols]))
+
+        def analytic_numpy(k: int) -> None:
+            t0 = clock()
+            sols = numpy_ref(targets[k], phis[k])
+            out["analytic_numpy"]["t"][k] = clock() - t0
+            keep(out["analytic_numpy"], k, np.array([s.q for s in sols]).reshape(-1, dof),
+                 np.array([s.error for s in sols]))
+
     calls = [armgen, rtb, rtb_matched]
+    if case.analytic is not None:
+        calls += [analytic, analytic_objects, analytic_numpy]
     gc_was = gc.isenabled()
     gc.disable()
     try:
@@ -257,8 +316,8 @@ def time_fixed_costs(case: Case) -> dict[str, dict[str, float]]:
     robot, ets = case.robot, case.ets
     m = min(256, len(case.q_true))
     qs, Ts = case.q_true[:m], case.targets[:m]
-    flat = [np.ascontiguousarray(T.reshape(1, 16)) for T in Ts]
-    q1 = [np.ascontiguousarray(q.reshape(1, -1)) for q in qs]
+    flat = [np.ascontiguousarray(T) for T in Ts]  # one (4, 4) target and one (n,) start per call
+    q1 = [np.ascontiguousarray(q) for q in qs]
     o = ARMGEN_OPTIONS
     lower, upper = robot.lower, robot.upper
     clock = time.perf_counter
@@ -288,6 +347,140 @@ def time_fixed_costs(case: Case) -> dict[str, dict[str, float]]:
             gc.enable()
     return {name: {"median": float(np.median(t) * 1e6), "p99": float(np.percentile(t, 99) * 1e6)}
             for name, t in times.items()}
+
+
+HARNESS_C = r"""
+/* bench/ik.py: the generated closed form alone, every call timed with clock_gettime. */
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "@ROBOT@_ik_analytic.h"
+
+static double now_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return 1e9 * (double)ts.tv_sec + (double)ts.tv_nsec;
+}
+
+/* argv: input (n x 17 doubles: target row-major, phi), n, rounds, output (3 x rounds x n doubles:
+ * ns with verify, ns without, ns of the empty timer pair), then the solution counts (n ints) */
+int main(int argc, char **argv)
+{
+    if (argc != 5) {
+        return 2;
+    }
+    long n = atol(argv[2]), rounds = atol(argv[3]);
+    double *in = malloc(sizeof(double) * 17 * (size_t)n);
+    double *t = malloc(sizeof(double) * 3 * (size_t)(rounds * n));
+    int *count = malloc(sizeof(int) * (size_t)n);
+    FILE *f = fopen(argv[1], "rb");
+    if (!in || !t || !count || !f || fread(in, sizeof(double), 17 * (size_t)n, f) != 17 * (size_t)n) {
+        return 3;
+    }
+    fclose(f);
+    double q[56], err[8];
+    int branch[24];
+    volatile int sink = 0;
+    for (long r = 0; r < rounds; ++r) {
+        for (long k = 0; k < n; ++k) {
+            const double *x = in + 17 * k;
+            double t0 = now_ns();
+            @ROBOT@_ik_analytic_result a = @ROBOT@_ik_analytic(x, x[16], NULL, NULL, 1, 1, q, branch, err);
+            double t1 = now_ns();
+            @ROBOT@_ik_analytic_result b = @ROBOT@_ik_analytic(x, x[16], NULL, NULL, 1, 0, q, branch, err);
+            double t2 = now_ns();
+            double t3 = now_ns();
+            t[(size_t)(r * n + k)] = t1 - t0;
+            t[(size_t)(rounds * n + r * n + k)] = t2 - t1;
+            t[(size_t)(2 * rounds * n + r * n + k)] = t3 - t2;
+            sink += a.count + b.count + a.status;
+            count[k] = a.status == 0 ? a.count : -1;
+        }
+    }
+    f = fopen(argv[4], "wb");
+    if (!f) {
+        return 4;
+    }
+    fwrite(t, sizeof(double), 3 * (size_t)(rounds * n), f);
+    fwrite(count, sizeof(int), (size_t)n, f);
+    fclose(f);
+    return sink < 0;
+}
+"""
+
+
+def time_closed_form_c(case: Case, folder: Path) -> dict[str, Any] | None:
+    """The generated ``<robot>_ik_analytic.c`` timed in C alone (no Python), per call, with and without FK checks.
+
+    Compiled as the runtime compiles it (``<robot>.c`` with MATH_FLAGS, the
+    solver with IK_FLAGS) and linked into a small harness (-O2) that calls it
+    on every target (limits on, no q_ref) ``HARNESS_ROUNDS`` times; each call
+    is timed with a clock_gettime pair, whose own cost is reported beside.
+    """
+    if case.analytic is None:
+        return None
+    cc = build.compiler()
+    assert cc is not None
+    robot, gen = case.robot.name, case.robot.path
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "harness.c").write_text(HARNESS_C.replace("@ROBOT@", robot))
+    inc = [f"-I{gen}"]
+    cmds = [[*cc, *build.MATH_FLAGS, "-c", str(gen / f"{robot}.c"), "-o", "robot.o"],
+            [*cc, *build.IK_FLAGS, *inc, "-c", str(gen / f"{robot}_ik_analytic.c"), "-o", "ika.o"],
+            [*cc, "-O2", "-std=c99", "-D_POSIX_C_SOURCE=199309L", *inc, "-c", "harness.c", "-o", "harness.o"],
+            [*cc, "harness.o", "ika.o", "robot.o", "-lm", "-o", "harness"]]
+    for cmd in cmds:
+        proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True, check=False)
+        if proc.returncode != 0:
+            raise SystemExit(f"bench ik: {shlex.join(cmd)} failed:\n{proc.stdout}{proc.stderr}")
+    n = len(case.targets)
+    data = np.concatenate([case.targets.reshape(n, 16), np.array(case.phis).reshape(n, 1)], axis=1)
+    data.astype(np.float64).tofile(folder / "input.bin")
+    proc = subprocess.run([str(folder / "harness"), "input.bin", str(n), str(HARNESS_ROUNDS), "times.bin"],
+                          cwd=folder, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise SystemExit(f"bench ik: the closed-form harness failed (exit {proc.returncode}): {proc.stderr}")
+    raw = np.fromfile(folder / "times.bin", dtype=np.float64, count=3 * HARNESS_ROUNDS * n)
+    counts = np.fromfile(folder / "times.bin", dtype=np.int32, offset=raw.nbytes)
+    with_fk, without, timer = raw.reshape(3, -1)
+    py_counts = [len(case.analytic.solve_arrays(case.targets[k], case.phis[k])[0]) for k in range(n)]
+
+    def st(t: np.ndarray) -> dict[str, float]:
+        return {"median_ns": float(np.median(t)), "p99_ns": float(np.percentile(t, 99)), "mean_ns": float(t.mean())}
+
+    return {"rounds": HARNESS_ROUNDS, "n": n, "verified": st(with_fk), "unverified": st(without), "timer": st(timer),
+            "solutions_mean": float(counts.mean()), "same_counts_as_python": bool(np.array_equal(counts, py_counts))}
+
+
+WARM_ROUNDS = 3
+
+
+def time_analytic_back_to_back(case: Case) -> dict[str, dict[str, float]] | None:
+    """``solve_arrays`` and ``solve`` on every target in a loop of their own (no other solver between calls,
+    caches warm), ``WARM_ROUNDS`` rounds, every call timed: µs median / p99 over all calls."""
+    if case.analytic is None:
+        return None
+    robot, targets, phis = case.robot, case.targets, case.phis
+    clock = time.perf_counter
+    out = {}
+    for key, f in (("analytic", ik_analytic.solve_arrays), ("analytic_objects", ik_analytic.solve)):
+        t = np.empty(WARM_ROUNDS * len(targets))
+        gc_was = gc.isenabled()
+        gc.disable()
+        try:
+            i = 0
+            for _ in range(WARM_ROUNDS):
+                for k in range(len(targets)):
+                    t0 = clock()
+                    f(robot, targets[k], phis[k])
+                    t[i] = clock() - t0
+                    i += 1
+        finally:
+            if gc_was:
+                gc.enable()
+        out[key] = {"median": float(np.median(t) * 1e6), "p99": float(np.percentile(t, 99) * 1e6)}
+    return out
 
 
 def time_fit(t: np.ndarray, iterations: np.ndarray) -> dict[str, float]:
@@ -392,7 +585,7 @@ def run_case(case: Case, log: Callable[[str], None]) -> dict[str, Any]:
     name = case.robot.name
     log(f"{name}: fixed per-call costs ...")
     fixed = time_fixed_costs(case)
-    log(f"{name}: {n:,} targets, {len(SOLVERS)} solvers interleaved, one target per call ...")
+    log(f"{name}: {n:,} targets, {len(case.solvers)} solvers interleaved, one target per call ...")
     single = time_single(case)
     log(f"{name}: armgen batch call x{BATCH_REPEATS}, option sweep ...")
     totals, batch = time_batch(case)
@@ -405,6 +598,16 @@ def run_case(case: Case, log: Callable[[str], None]) -> dict[str, Any]:
         solvers[key] = solver_summary(case, r, np.sqrt(2.0 * r["residual"]), math.sqrt(2.0 * tol))
         solvers[key]["reported_E_max_over_reported_successes"] = (
             float(r["residual"][r["success"]].max()) if r["success"].any() else None)
+    for key in case.solvers:
+        if key in ANALYTIC_SOLVERS:
+            r = single[key]
+            solvers[key] = solver_summary(case, r, r["residual"], ANALYTIC_TOL)
+            solvers[key]["solutions_per_target_mean"] = float(r["count"].mean())
+            solvers[key]["generating_q_recovered"] = float(r["recovered"].mean())
+    if case.analytic is not None:
+        log(f"{name}: the generated closed form alone in C ...")
+    closed_form_c = time_closed_form_c(case, CACHE_DIR / "ik" / f"{name}_ika_harness")
+    back_to_back = time_analytic_back_to_back(case)
     batch_per_solve = float(np.min(totals) / n * 1e6)  # deterministic work: the least-disturbed run
     solvers["armgen"]["batch"] = {"per_solve_us_fastest_run": batch_per_solve, "runs_s": totals,
                                   "same_solutions_as_single_calls": same_as_batch}
@@ -416,8 +619,14 @@ def run_case(case: Case, log: Callable[[str], None]) -> dict[str, Any]:
                        "mean": ta["mean"] / tr["mean"], "batch_mean": batch_per_solve / tr["mean"]}
     targets = {"success": solvers["armgen"]["strict_success"] >= 0.995,
                "speed_median": ratios["rtb"]["median"] <= 0.1, "speed_p99": ratios["rtb"]["p99"] <= 0.1}
+    if back_to_back is not None:
+        targets["analytic_median_below_5us"] = back_to_back["analytic"]["median"] < ANALYTIC_TARGET_US
+        targets["analytic_interleaved_median_below_5us"] = (solvers["analytic"]["time_us"]["median"]
+                                                            < ANALYTIC_TARGET_US)
     return {"robot": name, "dof": case.robot.dof, "n": n, "fk_agreement_armgen_vs_rtb": case.fk_agreement,
             "rtb_ik_LM_defaults": dict(case.rtb_defaults), "fixed_costs_us": fixed, "solvers": solvers,
+            "solver_order": list(case.solvers), "closed_form_c": closed_form_c,
+            "analytic_back_to_back_us": back_to_back,
             "option_sweep": sweep, "ratios_armgen_over": ratios, "targets": targets}
 
 
@@ -452,7 +661,7 @@ def tables(res: dict[str, Any]) -> list[report.Table]:
     out: list[report.Table] = []
     rows = []
     for c in res["robots"]:
-        for key in SOLVERS:
+        for key in c.get("solver_order", SOLVERS):
             s = c["solvers"][key]
             ok = s["residual_over_reported_successes"]
             rows.append([c["robot"], SOLVER_LABELS[key], _pct(s["reported_success"]), _pct(s["strict_success"]),
@@ -467,14 +676,15 @@ def tables(res: dict[str, Any]) -> list[report.Table]:
                  "iterations median / p99", "needed a restart"], rows))
     rows = []
     for c in res["robots"]:
-        for key in SOLVERS:
+        for key in c.get("solver_order", SOLVERS):
             s = c["solvers"][key]
             t, fit = s["time_us"], s["time_fit"]
             batch = _us(s["batch"]["per_solve_us_fastest_run"]) if key == "armgen" else "–"
-            fixed = c["fixed_costs_us"]["armgen_solve" if key == "armgen" else "rtb"]["median"]
+            closed = key in ANALYTIC_SOLVERS  # no iterations: no fixed cost, no fit
+            fixed = None if closed else c["fixed_costs_us"]["armgen_solve" if key == "armgen" else "rtb"]["median"]
             rows.append([c["robot"], SOLVER_LABELS[key], _us(t["median"]), _us(t["p99"]), _us(t["mean"]),
                          _us(t["max"]), batch, _us(fixed),
-                         f"{fit['fixed_us']:.1f} + {fit['per_iteration_us']:.2f}·it"])
+                         "–" if closed else f"{fit['fixed_us']:.1f} + {fit['per_iteration_us']:.2f}·it"])
     out.append(("Time per solve (µs): single calls from Python, perf_counter around each, solvers interleaved",
                 ["robot", "solver", "median", "p99", "mean", "max",
                  f"batch call total / N (C loop, a mean; fastest of {BATCH_REPEATS})",
@@ -490,6 +700,41 @@ def tables(res: dict[str, Any]) -> list[report.Table]:
                  "armgen batch/N vs rtb mean", f"median vs rtb tol={0.5 * TOLERANCE**2:g}",
                  f"p99 vs rtb tol={0.5 * TOLERANCE**2:g}", "target: success ≥ 99.5 % at ≤ 1e-10",
                  "target: ≥ 10× faster than ik_LM defaults (median / p99)"], rows))
+    rows = []
+    for c in res["robots"]:
+        for key in c.get("solver_order", ()):
+            if key not in ANALYTIC_SOLVERS:
+                continue
+            s, cf = c["solvers"][key], c.get("closed_form_c") or {}
+            t = s["time_us"]
+            warm = (c.get("analytic_back_to_back_us") or {}).get(key)
+            cells = [c["robot"], SOLVER_LABELS[key], _us(t["median"]), _us(t["p99"]),
+                     f"{_us(warm['median'])} / {_us(warm['p99'])}" if warm else "–", _us(t["mean"]),
+                     f"{s['solutions_per_target_mean']:.2f}", _pct(s["reported_success"]),
+                     _pct(s["strict_success"]), _pct(s["generating_q_recovered"])]
+            if key == "analytic":
+                cells += [f"{_us(cf['verified']['median_ns'] / 1e3)} / {_us(cf['verified']['p99_ns'] / 1e3)}"
+                          if cf else "–",
+                          f"{_us(cf['unverified']['median_ns'] / 1e3)} / {_us(cf['unverified']['p99_ns'] / 1e3)}"
+                          if cf else "–",
+                          f"{_met(c['targets']['analytic_median_below_5us'])} / "
+                          f"{_met(c['targets']['analytic_interleaved_median_below_5us'])}"]
+            else:
+                cells += ["–", "–", "–"]
+            rows.append(cells)
+    if rows:
+        out.append(("Analytic IK (welding7-type arms): every branch for one target at phi = q2 + q3 + q4 of the "
+                    "generating q, limits on, FK-checked to 1e-9; single calls from Python, interleaved with the "
+                    "numeric solvers above",
+                    ["robot", "call", "median µs (interleaved)", "p99 µs (interleaved)",
+                     f"back to back, no other solver between calls: median / p99 µs ({WARM_ROUNDS} rounds)",
+                     "mean µs (interleaved)", "solutions per target",
+                     f"success (a solution within {ANALYTIC_TOL:g} and the limits)",
+                     f"nearest to q_true: residual ≤ {TOLERANCE:g} & in limits", "generating q among them",
+                     f"closed form alone in C, with FK checks: median / p99 µs ({HARNESS_ROUNDS} rounds)",
+                     "closed form alone in C, no FK checks: median / p99 µs",
+                     f"target: < {ANALYTIC_TARGET_US:g} µs from Python (median back to back / interleaved)"],
+                    rows))
     rows = []
     for c in res["robots"]:
         f = c["fixed_costs_us"]
@@ -518,6 +763,12 @@ def notes(res: dict[str, Any]) -> list[str]:
     """Lines under the tables."""
     lines = [""]
     for c in res["robots"]:
+        cf = c.get("closed_form_c")
+        if cf:
+            lines.append(f"- {c['robot']}: closed form in C: the clock_gettime pair alone costs "
+                         f"{cf['timer']['median_ns']:.0f} ns (median; not subtracted); solutions per target "
+                         f"{cf['solutions_mean']:.2f}, the same counts as from Python: "
+                         f"{'yes' if cf['same_counts_as_python'] else 'NO'}.")
         a = c["solvers"]["armgen"]
         cross = max(s["fk_cross_check"] for s in c["solvers"].values())
         lines.append(f"- {c['robot']}: armgen FK vs rtb FK at the {c['n']:,} target configurations: max entry "

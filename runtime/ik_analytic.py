@@ -55,10 +55,24 @@ no robot is given). The geometry is read from the model (``manifest["model"]``)
 so any arm with this structure works, at any scale; other structures raise
 ``ModelStructureError``.
 
-Cost (Python 3.11, one Xeon core): the closed form for all 8 branches is
-about 13 µs; a whole ``solve`` (input checks, limits, FK verification,
-result objects) about 60-80 µs; ``best_phi`` about 2.5 ms. The same closed
-form generated as C would be ~100 transcendental calls, well under 5 µs.
+The compiled path: for robots whose structure matches, ``armgen derive``
+also emits ``<robot>_ik_analytic.c`` (the same closed form in C, the
+geometry folded in as literals, FK checks against the generated
+``tool_pose``; ``derive/analytic_ik.py`` checks the structure), compiled into
+the robot's extension. ``solve``, ``solve_arrays`` and ``best_phi`` use it
+when the robot has it (a ``backend="c"`` robot, no parametric ``p``, no
+``geometry`` given; ``AnalyticIK.compiled`` says which); the numpy code
+below is the reference and the path for everything else
+(``AnalyticIK(robot, compiled=False)`` forces it). Both give the same
+branches, flags and errors; q agrees to rounding (an angle exactly π from
+``q_ref`` may round to either of its two nearest representatives).
+
+Cost (Python 3.11, one loaded Xeon core, welding7, all branches of one
+target, limits and FK checks on): the C closed form alone about 1.3 µs
+(1.8 µs with its FK checks); ``solve_arrays`` from Python about 2-3 µs;
+``solve`` (``IKSolution`` objects) about 6-9 µs; the numpy reference
+``solve`` 60-120 µs; ``best_phi`` about 1 ms with the C (2.5 ms numpy).
+See bench/README.md, section IK.
 
     >>> import numpy as np
     >>> import armgen.runtime as rt
