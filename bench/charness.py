@@ -29,6 +29,7 @@ HARNESS_FLAGS = ("-O2", "-std=c99", "-D_POSIX_C_SOURCE=199309L")
 # Parts of MATH_FLAGS that are not about optimisation; every flag set gets them.
 COMMON_FLAGS = tuple(f for f in build.MATH_FLAGS if f in ("-fPIC", "-std=c99"))
 CYCLE = 256
+THROUGHPUT_N = 10_000  # configurations per batch call in the throughput rows (at most the run's N)
 
 
 @dataclass(frozen=True)
@@ -169,6 +170,18 @@ class _Writer:
                  f"            {sym}({_args(sel, 'k')}, big_out + k * {size});\n        }}\n"
                  "        acc += big_out[(size_t)r % n_batch];\n    }\n",
                  "(double)n_batch")
+        if impl == "armgen":
+            # Throughput at N = THROUGHPUT_N (outputs stay in the cache; at 100,000 configurations
+            # mass_matrix and jacobian outputs stream to memory and the store bandwidth bounds them).
+            self.add(Variant(f"{impl}_batchtp/{sel.name}/{key}", f"{impl}_batchtp", sel.name, key),
+                     f"    for (long r = 0; r < reps; ++r) {{\n        {sym}_batch(n_tp, {batch_args}, big_out);\n"
+                     f"        acc += big_out[(size_t)r % n_tp];\n    }}\n",
+                     "(double)n_tp")
+            self.add(Variant(f"{impl}_looptp/{sel.name}/{key}", f"{impl}_looptp", sel.name, key),
+                     "    for (long r = 0; r < reps; ++r) {\n        for (size_t k = 0; k < n_tp; ++k) {\n"
+                     f"            {sym}({_args(sel, 'k')}, big_out + k * {size});\n        }}\n"
+                     "        acc += big_out[(size_t)r % n_tp];\n    }\n",
+                     "(double)n_tp")
         self.add(Variant(f"{impl}_loopin/{sel.name}/{key}", f"{impl}_loopin", sel.name, key),
                  "    for (long r = 0; r < reps; ++r) {\n        for (size_t k = 0; k < n_batch; ++k) {\n"
                  f"            {sym}({_args(sel, 'k')}, out_buf);\n            acc += out_buf[0];\n        }}\n"
@@ -215,7 +228,8 @@ def generate(funcs: Sequence[Selected], robot: str, c_prefix: str, dof: int, set
           "        }\n    }\n",
           "(double)n_batch")
     template = (BENCH_DIR / "c" / "harness.c.in").read_text()
-    source = (template.replace("@DOF@", str(dof)).replace("@MAX_OUT@", str(max(max_out, 2 * dof)))
+    source = (template.replace("@DOF@", str(dof)).replace("@THROUGHPUT_N@", str(THROUGHPUT_N))
+              .replace("@MAX_OUT@", str(max(max_out, 2 * dof)))
               .replace("@DECLS@", "\n".join(w.decls)).replace("@RUNNERS@", "\n".join(w.runners))
               .replace("@REGISTER@", "".join(w.register)).replace("@NVARIANTS@", str(len(w.variants))))
     return source, w.variants

@@ -126,3 +126,48 @@ def make_inputs(manifest: Mapping[str, Any], count: int, seed: int = 2024) -> di
         "qdd": np.ascontiguousarray(rng.uniform(-5.0, 5.0, (count, n))),
         "tau": np.ascontiguousarray(rng.uniform(-eff, eff, (count, n))),
     }
+
+
+# Issue 7 (item 2): batch throughput of the vectorised batch kernels against CasADi's single call.
+THROUGHPUT_FUNCTIONS = ("tool_pose", "jacobian", "mass_matrix", "inverse_dynamics", "forward_dynamics")
+THROUGHPUT_TARGET = 3.0  # CasADi SX C single-call time ÷ armgen batch time per evaluation, at least
+
+
+def throughput_entry(name: str, math_key: str, c_times: Mapping[str, Any]) -> dict[str, Any]:
+    """The throughput rows' timings of one function from the C harness's variants (None where not run).
+
+    ``batch``: ``<robot>_<name>_batch`` over the first ``charness.THROUGHPUT_N`` configurations;
+    ``loop``: single calls over the same configurations into the same output (the batch form before
+    the vector kernels).
+    """
+    batch = c_times.get(f"armgen_batchtp/{name}/{math_key}")
+    return {"batch": batch, "loop": c_times.get(f"armgen_looptp/{name}/{math_key}"),
+            "n": int(batch["evals_per_rep"]) if batch else None}
+
+
+def throughput_table(res: Mapping[str, Any]) -> tuple[str, list[str], list[list[str]]]:
+    """The batch throughput table of one results dict (rows for the functions it has)."""
+    from .report import _target, ns, ratio
+
+    def med(entry: Mapping[str, Any] | None) -> float | None:
+        return None if entry is None else entry.get("median_ns")
+
+    rows, n_tp = [], None
+    for name in THROUGHPUT_FUNCTIONS:
+        f = res["functions"].get(name)
+        if f is None or not f.get("throughput"):
+            continue
+        tp = f["throughput"]
+        n_tp = tp.get("n") or n_tp
+        batch, loop = med(tp["batch"]), med(tp["loop"])
+        cas, big = med(f["c"]["casadi"]), med(f["c"]["batch"])
+        speed = f"{1e9 / batch / 1e6:.1f} M" if batch else "–"
+        met = None if batch is None or cas is None else cas / batch >= THROUGHPUT_TARGET
+        rows.append([name, ns(batch), speed, ns(loop), ratio(loop, batch), ns(big), ns(cas), ratio(cas, batch),
+                     _target(met)])
+    n_text = f"{n_tp:,}" if n_tp else "–"
+    return (f"Batch throughput: the vectorised batch, N = {n_text} configurations, one core "
+            "(ns per evaluation; evaluations per second)",
+            ["function", "C batch", "evaluations/s", f"single calls over the same {n_text}", "speedup",
+             f"C batch, N = {res['settings']['n_batch']:,}", "CasADi SX C single call", "CasADi/batch",
+             f"target CasADi/batch ≥ {THROUGHPUT_TARGET:g}×"], rows)
