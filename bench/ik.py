@@ -6,9 +6,11 @@ each robot (welding7, and a Puma560-like 6-DOF arm derived here into
 uniform within the joint limits, and N seeded starts ``q0`` uniform within the
 limits, the same for every solver: armgen's ``ik.solve``, ``ik_LM`` with its
 defaults, and ``ik_LM`` asked for armgen's accuracy. Each is called on one
-target at a time from Python, the three in turn on every target (their order
-rotated) so that they share the machine's noise, each call timed with
-``time.perf_counter``; armgen's batch call over all N targets is timed too,
+target at a time from Python, in blocks of ``BLOCK`` targets per solver with the
+solvers' order rotated block by block, so that they share the machine's noise
+while each runs warm, as in a loop of IK calls (a second pass over the first
+``COLD_N`` targets alternates the solvers on every call: cold caches); each
+call timed with ``time.perf_counter``; armgen's batch call over all N targets is timed too,
 and a sweep of armgen's options.
 Solutions are checked independently of what the solvers report: the pose
 error of ``FK(q)`` (armgen's ``tool_pose`` and Robotics Toolbox's ``fkine``)
@@ -44,6 +46,8 @@ OVERHEAD_CALLS = 2000  # converged-start calls per fixed-cost variant
 BATCH_REPEATS = 3
 ANALYTIC_TOL = 1e-9  # the analytic solvers' FK check; success: some returned solution within it (and in limits)
 ANALYTIC_TARGET_US = 5.0  # issue 4: all branches for one target from Python in < 5 µs
+BLOCK = 50  # targets per solver in a row in the main timing (warm caches, as a loop of IK calls)
+COLD_N = 2000  # targets of the second timing, solvers alternating on every target (cold caches)
 HARNESS_ROUNDS = 20  # the C-only timing of the closed form: rounds over the targets, every call timed
 # armgen ik.solve settings (its defaults, spelled out so the results files record them).
 ARMGEN_OPTIONS: dict[str, Any] = {"task": "pose", "tolerance": TOLERANCE, "max_iterations": 100, "restarts": 20,
@@ -200,8 +204,14 @@ SOLVER_LABELS = {"armgen": "armgen ik.solve", "rtb": "rtb ik_LM (defaults)",
                  "analytic_numpy": "armgen analytic numpy reference solve, all branches"}
 
 
-def time_single(case: Case) -> dict[str, dict[str, np.ndarray]]:
-    """Every solver, one target per call, interleaved target by target (order rotated); times and solutions.
+def time_single(case: Case, block: int = BLOCK, count: int | None = None) -> dict[str, dict[str, np.ndarray]]:
+    """Every solver, one target per call, interleaved in blocks of ``block`` targets (each solver
+    solves the block's targets in a row, the solvers' order rotated block by block): times and
+    solutions of the first ``count`` targets (default all).
+
+    In blocks each solver runs warm, as in a loop of IK calls; ``block=1`` alternates the
+    solvers on every target, so each call starts with the others' code and data in the caches
+    (the "cold" column).
 
     ``armgen``: ``ik.solve`` with ``seed = SEED + k`` (what the batch call
     uses for target k); ``rtb``: ``ik_LM`` with its defaults; ``rtb_matched``:
@@ -209,6 +219,7 @@ def time_single(case: Case) -> dict[str, dict[str, np.ndarray]]:
     residual ≤ ``TOLERANCE`` as armgen's (E = ½|e|²).
     """
     n, dof = case.q0.shape
+    n = n if count is None else min(n, count)
     robot, ets, targets, q0 = case.robot, case.ets, case.targets, case.q0
     opts = ARMGEN_OPTIONS
     matched_tol = 0.5 * TOLERANCE**2
@@ -286,9 +297,11 @@ def time_single(case: Case) -> dict[str, dict[str, np.ndarray]]:
     gc_was = gc.isenabled()
     gc.disable()
     try:
-        for k in range(n):
+        for b, first in enumerate(range(0, n, block)):
             for j in range(len(calls)):
-                calls[(j + k) % len(calls)](k)
+                call = calls[(j + b) % len(calls)]
+                for k in range(first, min(first + block, n)):
+                    call(k)
     finally:
         if gc_was:
             gc.enable()
@@ -585,8 +598,10 @@ def run_case(case: Case, log: Callable[[str], None]) -> dict[str, Any]:
     name = case.robot.name
     log(f"{name}: fixed per-call costs ...")
     fixed = time_fixed_costs(case)
-    log(f"{name}: {n:,} targets, {len(case.solvers)} solvers interleaved, one target per call ...")
+    log(f"{name}: {n:,} targets, {len(case.solvers)} solvers interleaved in blocks of {BLOCK}, one target per call ...")
     single = time_single(case)
+    log(f"{name}: the first {COLD_N:,} targets again, solvers alternating on every target (cold caches) ...")
+    cold = {key: stats_us(v["t"]) for key, v in time_single(case, block=1, count=COLD_N).items()}
     log(f"{name}: armgen batch call x{BATCH_REPEATS}, option sweep ...")
     totals, batch = time_batch(case)
     sweep = option_sweep(case)
@@ -626,7 +641,7 @@ def run_case(case: Case, log: Callable[[str], None]) -> dict[str, Any]:
     return {"robot": name, "dof": case.robot.dof, "n": n, "fk_agreement_armgen_vs_rtb": case.fk_agreement,
             "rtb_ik_LM_defaults": dict(case.rtb_defaults), "fixed_costs_us": fixed, "solvers": solvers,
             "solver_order": list(case.solvers), "closed_form_c": closed_form_c,
-            "analytic_back_to_back_us": back_to_back,
+            "analytic_back_to_back_us": back_to_back, "cold_time_us": cold,
             "option_sweep": sweep, "ratios_armgen_over": ratios, "targets": targets}
 
 
@@ -682,11 +697,14 @@ def tables(res: dict[str, Any]) -> list[report.Table]:
             batch = _us(s["batch"]["per_solve_us_fastest_run"]) if key == "armgen" else "–"
             closed = key in ANALYTIC_SOLVERS  # no iterations: no fixed cost, no fit
             fixed = None if closed else c["fixed_costs_us"]["armgen_solve" if key == "armgen" else "rtb"]["median"]
+            cold = c.get("cold_time_us", {}).get(key, {})
             rows.append([c["robot"], SOLVER_LABELS[key], _us(t["median"]), _us(t["p99"]), _us(t["mean"]),
-                         _us(t["max"]), batch, _us(fixed),
+                         _us(t["max"]), f"{_us(cold.get('median'))} / {_us(cold.get('p99'))}", batch, _us(fixed),
                          "–" if closed else f"{fit['fixed_us']:.1f} + {fit['per_iteration_us']:.2f}·it"])
-    out.append(("Time per solve (µs): single calls from Python, perf_counter around each, solvers interleaved",
+    out.append((f"Time per solve (µs): single calls from Python, perf_counter around each, solvers interleaved "
+                f"in blocks of {BLOCK} targets",
                 ["robot", "solver", "median", "p99", "mean", "max",
+                 f"median / p99, first {COLD_N:,} targets, solvers alternating every call (cold caches)",
                  f"batch call total / N (C loop, a mean; fastest of {BATCH_REPEATS})",
                  "fixed cost (start at the solution)", "least-squares fit µs ≈ a + b·iterations"], rows))
     rows = []
@@ -815,8 +833,10 @@ def render_markdown(res: dict[str, Any]) -> str:
         f"accepts |e| < {math.sqrt(2 * RTB_DEFAULTS['tol']):.2e}; the row `tol={st['rtb_matched_tol']:g}` is the "
         f"same call asking for |e| ≤ {TOLERANCE:g}, armgen's accuracy; its restarts come from its own random "
         "generator (Eigen's Random, i.e. C rand(), not seeded by the bench)",
-        "- the three solvers are called in turn on each target, their order rotated target by target; the "
-        "garbage collector is off during the timed loops",
+        f"- the solvers take turns in blocks of {BLOCK} targets (each solves the block's targets in a row, the "
+        f"order of the solvers rotated block by block): each runs warm, as in a loop of IK calls, and all share "
+        f"the machine's noise; the 'cold caches' column repeats the first {COLD_N:,} targets with the solvers "
+        "alternating on every call; the garbage collector is off during the timed loops",
         "- success columns: 'own flag' is what the solver reports; the residual columns recompute "
         "|(p_T − p, log(R_T Rᵀ))| from FK(q) and also require q within the limits (±1e-12)",
         "- robots: welding7 (`robots/welding7.toml`); puma560: `bench.ik.puma560_model()`, Robotics Toolbox's "
