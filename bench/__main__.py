@@ -36,7 +36,7 @@ from armgen.runtime import build, load
 from . import CACHE_DIR, RESULTS_DIR, ROOT, charness, ik, pinocchio_cpp, pybench, report, scaling, system
 from . import sim as sim_bench
 from .casadi_ref import SXModel, generate_c, reference_function
-from .functions import FUNCTIONS, Selected, make_inputs, select, unlisted
+from .functions import FUNCTIONS, Selected, make_inputs, select, throughput_entry, unlisted
 from .pinocchio_ref import pinocchio_model, python_calls, write_model_text
 
 DUMP = 256  # configurations whose outputs every implementation is checked on
@@ -329,7 +329,8 @@ def function_results(s: Selected, sets: list[charness.FlagSet], c_times: dict[st
         "python_vs_pinocchio": python["armgen"]["median_ns"] <= python["pinocchio"]["median_ns"],
     }
     return {"doc": s.spec.doc, "pinocchio_call": s.spec.pinocchio, "c": c, "python": python, "flags": flags,
-            "agreement": agreement, "targets": targets, "inline_trig_experiment": experiment}
+            "agreement": agreement, "targets": targets, "inline_trig_experiment": experiment,
+            "throughput": throughput_entry(name, mkey, c_times)}
 
 
 if __name__ == "__main__":

@@ -15,6 +15,12 @@ from typing import Any
 Table = tuple[str, list[str], list[list[str]]]
 
 
+def throughput_table(res: dict[str, Any]) -> Table:
+    from .functions import throughput_table as table  # bench.functions imports this module's cell helpers
+
+    return table(res)
+
+
 def ns(x: float | None) -> str:
     """A time [ns] for a table cell."""
     if x is None or not math.isfinite(x):
@@ -73,6 +79,8 @@ def tables(res: dict[str, Any]) -> list[Table]:
                  "same, one output buffer", "batch/that", "Python batch", "Python/C batch",
                  "target batch ≤ 1.5× single"],
                 rows))
+
+    out.append(throughput_table(res))
 
     rows = []
     for name, f in funcs.items():

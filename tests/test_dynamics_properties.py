@@ -168,10 +168,12 @@ def test_batch_dynamics_equal_single_calls(welding7) -> None:
     for robot in welding7.values():
         batch = robot.forward_dynamics(q, qd, tau)
         single = np.array([robot.forward_dynamics(q[i], qd[i], tau[i]) for i in range(16)])
-        assert np.array_equal(batch, single)
+        # To rounding (the C batch is a SIMD kernel), scaled by cond(D): q̈ = D⁻¹(τ − h).
+        cond = max(np.linalg.cond(robot.mass_matrix(q[i])) for i in range(16))
+        assert np.max(np.abs(batch - single)) <= 1e-15 * cond * max(1.0, float(np.max(np.abs(single))))
         energies = robot.kinetic_energy(q, qd)
         assert energies.shape == (16,)
-        assert float(energies[3]) == float(robot.kinetic_energy(q[3], qd[3]))
+        assert abs(float(energies[3]) - float(robot.kinetic_energy(q[3], qd[3]))) <= 1e-14 * float(energies[3])
 
 
 def test_zero_mass_chain_is_refused_at_derive() -> None:

@@ -47,7 +47,10 @@ def test_batches_agree_with_reference(kin_case):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("count", [1, 7, 600])  # 600 >= 512: the C glue releases the GIL for such batches
-def test_batch_equals_stacked_single_calls_bit_for_bit(kin_case, backend, count):
+def test_batch_equals_stacked_single_calls(kin_case, backend, count):
+    """Batch = single calls to rounding: the C batch runs a SIMD lane kernel, which the compiler
+    contracts (FMA) differently from the scalar call, so they may differ by an ulp or two (the
+    CasADi backend is bit-identical)."""
     model, robots = kin_case
     qs = random_q(np.random.default_rng(13 + count), model, count=count)
     for name in KIN_FUNCTIONS:
@@ -55,9 +58,12 @@ def test_batch_equals_stacked_single_calls_bit_for_bit(kin_case, backend, count)
         batch = func(qs)
         single = np.stack([func(q) for q in qs])
         assert batch.shape == single.shape
-        assert np.array_equal(batch, single), (
+        scale = max(1.0, float(np.max(np.abs(single))))
+        assert np.max(np.abs(batch - single)) <= 1e-14 * scale, (
             f"{model.name} {backend} {name}: batch differs from single calls by "
             f"{np.max(np.abs(batch - single)):.3g}")
+        if backend == "casadi":
+            assert np.array_equal(batch, single)
 
 
 def test_output_shapes_and_dtypes(kin_case):
