@@ -14,7 +14,7 @@ file ``runtime/controls/welding7.toml``.
   loop (``generated/welding7/welding7_sim.c``), Python wrapper included.
 - **Pinocchio in Python** (``PinocchioLoop``): the same steps written in
   Python/numpy around Pinocchio's Python bindings: ``pin.aba`` in RK4,
-  ``pin.crba`` + ``pin.nonLinearEffects`` for computed torque, the same
+  ``pin.rnea`` for computed torque (as the compiled loop's inverse_dynamics), the same
   Kalman equations vectorised over the joints in numpy, the same rates,
   saturation and limit check. The model is ``tests.references.pinocchio_model``.
 
@@ -28,6 +28,7 @@ each controller (report, pid, computed-torque) at 166.67 Hz and 5 kHz.
 from __future__ import annotations
 
 import gc
+import json
 import math
 import time
 from collections.abc import Callable
@@ -116,14 +117,12 @@ class PinocchioLoop:
             est_q = est_q + k0 * innovation
             est_v = est_v + k1 * innovation
             p00, p01, p11 = (1.0 - k0) * p00, (1.0 - k0) * p01, p11 - k1 * p01
-            # 3. computed torque
-            D = pin.crba(pm, data, est_q)
-            nle = pin.nonLinearEffects(pm, data, est_q, est_v)
+            # 3. computed torque: D a + C qd + g in one Newton-Euler pass, as the compiled loop does
             e = q_ref[k] - est_q
             ed = qd_ref[k] - est_v
             integral += e * T
             accel = qdd_ref[k] + kd * ed + kp * e + ki * integral
-            tau = nle + D @ accel
+            tau = pin.rnea(pm, data, est_q, est_v, accel)
             if c.saturate:
                 tau = np.clip(tau, -effort, effort)
             # 4. log
@@ -202,7 +201,7 @@ def timing(robot: Robot, pm: Any, rounds: int, log: Callable[[str], None]) -> di
         log(f"  round {r + 1}/{rounds}: armgen {times['armgen'][-1] * 1e3:.1f} ms, Pinocchio loop "
             f"{times['pinocchio_python'][-1]:.2f} s per {DURATION:g} s simulated")
     out: dict[str, Any] = {k: _stats(v) for k, v in times.items()}
-    out["floor"] = floor(robot, first)
+    out["floor"] = floor()
     ratio = out["pinocchio_python"]["median_s"] / out["armgen"]["median_s"]
     out["ratio_pinocchio_over_armgen"] = ratio
     out["targets"] = {"rtf_at_least_200": out["armgen"]["real_time_factor"] >= TARGET_RTF,
@@ -210,18 +209,19 @@ def timing(robot: Robot, pm: Any, rounds: int, log: Callable[[str], None]) -> di
     return out
 
 
-def floor(robot: Robot, run: sim.SimResult, repeats: int = 7) -> dict[str, float]:
-    """What the dynamics calls alone cost per control step: median ns per evaluation of batch calls over the
-    run's states (forward_dynamics, mass_matrix, nonlinear_effects), and 4 FD + MM + NLE (RK4 + computed torque)."""
-    def per_eval(fn: Callable[[], Any]) -> float:
-        return float(np.median([_timed(fn) for _ in range(repeats)])) / len(run.t) * 1e9
-
-    ns = {"forward_dynamics_ns": per_eval(lambda: robot.forward_dynamics(run.q, run.qd, run.tau)),
-          "mass_matrix_ns": per_eval(lambda: robot.mass_matrix(run.q_est)),
-          "nonlinear_effects_ns": per_eval(lambda: robot.nonlinear_effects(run.q_est, run.qd_est))}
-    step = 4 * ns["forward_dynamics_ns"] + ns["mass_matrix_ns"] + ns["nonlinear_effects_ns"]
+def floor() -> dict[str, Any] | None:
+    """What the dynamics calls alone cost per control step: the C single-call medians of forward_dynamics and
+    inverse_dynamics from the functions benchmark's last results (bench/results/dynamics.json, C harness, no
+    Python), and 4 FD + 1 ID (RK4 + computed torque); None when that file is missing."""
+    path = ROOT / "bench" / "results" / "dynamics.json"
+    if not path.exists():
+        return None
+    data = json.loads(path.read_text())
+    ns = {f"{name}_ns": float(data["functions"][name]["c"]["armgen"]["median_ns"])
+          for name in ("forward_dynamics", "inverse_dynamics")}
+    step = 4 * ns["forward_dynamics_ns"] + ns["inverse_dynamics_ns"]
     return {**ns, "rk4_computed_torque_ns_per_step": step, "real_time_factor_bound": 1e9 / (step * RATE),
-            "repeats": repeats}
+            "measured": data["system"]["date"], "source": "bench/results/dynamics.json"}
 
 
 def alternation(result: sim.SimResult, settle: float = report.SETTLE) -> list[float]:
@@ -251,16 +251,18 @@ def tables(res: dict[str, Any]) -> list[bench_report.Table]:
     for key, label in (("armgen", "armgen: sim.simulate (compiled C loop)"),
                        ("armgen_no_noise", "armgen, encoder noise off"),
                        ("armgen_euler", "armgen, semi-implicit Euler physics (1 forward_dynamics per step)"),
-                       ("pinocchio_python", "Python loop around Pinocchio (pin.aba RK4, crba + nonLinearEffects)")):
+                       ("pinocchio_python", "Python loop around Pinocchio (pin.aba RK4, pin.rnea computed torque)")):
         s = t[key]
         rows.append([label, _ms(s["median_s"]), f"{_ms(s['q1_s'])} – {_ms(s['q3_s'])}", str(s["runs"]),
                      f"{s['real_time_factor']:,.1f}×", f"{s['us_per_control_step']:.2f}",
                      f"{s['median_s'] / t['armgen']['median_s']:.2f}×"])
     f = t["floor"]
-    floor_s = f["rk4_computed_torque_ns_per_step"] * 1e-9 * DURATION * RATE
-    rows.append(["floor: the dynamics calls alone, 4 forward_dynamics + mass_matrix + nonlinear_effects (batch)",
-                 _ms(floor_s), "–", str(f["repeats"]), f"{f['real_time_factor_bound']:,.1f}×",
-                 f"{f['rk4_computed_torque_ns_per_step'] / 1e3:.2f}", f"{floor_s / t['armgen']['median_s']:.2f}×"])
+    if f is not None:
+        floor_s = f["rk4_computed_torque_ns_per_step"] * 1e-9 * DURATION * RATE
+        rows.append([f"floor: the dynamics calls alone, 4 forward_dynamics + 1 inverse_dynamics (C single calls, "
+                     f"{f['source']}, {f['measured']})", _ms(floor_s), "–", "–",
+                     f"{f['real_time_factor_bound']:,.1f}×", f"{f['rk4_computed_torque_ns_per_step'] / 1e3:.2f}",
+                     f"{floor_s / t['armgen']['median_s']:.2f}×"])
     out: list[bench_report.Table] = [(
         f"Wall time of {DURATION:g} s simulated at {RATE:g} Hz (computed torque + 7 Kalman filters, RK4 at "
         f"{RATE:g} Hz; median over interleaved runs)",
@@ -327,14 +329,17 @@ def notes(res: dict[str, Any]) -> list[str]:
     return [
         "Notes:",
         "",
-        f"- Per control step the compiled loop makes 4 forward_dynamics calls (RK4), one mass_matrix and one "
-        f"nonlinear_effects, 7 Gaussian draws and the filter arithmetic: {t['armgen']['us_per_control_step']:.2f} "
-        f"µs. The dynamics calls alone, timed as batch calls over the run's states in this run: forward_dynamics "
-        f"{t['floor']['forward_dynamics_ns']:.0f} ns, mass_matrix {t['floor']['mass_matrix_ns']:.0f} ns, "
-        f"nonlinear_effects {t['floor']['nonlinear_effects_ns']:.0f} ns: 4 FD + MM + NLE = "
-        f"{t['floor']['rk4_computed_torque_ns_per_step']:.0f} ns per step, i.e. at most "
-        f"{t['floor']['real_time_factor_bound']:.0f}× real time for RK4 at 5 kHz on this machine however "
-        "thin the loop around them (bench/results/dynamics.md has the single-call costs).",
+        f"- Per control step the compiled loop makes 4 forward_dynamics calls (RK4), one inverse_dynamics (the "
+        f"computed-torque law in one Newton-Euler pass), 7 Gaussian draws (ziggurat) and the filter arithmetic: "
+        f"{t['armgen']['us_per_control_step']:.2f} µs."
+        + ("" if t["floor"] is None else
+           f" The dynamics calls alone, as C single calls ({t['floor']['source']}, {t['floor']['measured']}): "
+           f"forward_dynamics {t['floor']['forward_dynamics_ns']:.0f} ns, inverse_dynamics "
+           f"{t['floor']['inverse_dynamics_ns']:.0f} ns: 4 FD + ID = "
+           f"{t['floor']['rk4_computed_torque_ns_per_step']:.0f} ns per step, i.e. at most "
+           f"{t['floor']['real_time_factor_bound']:.0f}× real time for RK4 at 5 kHz "
+           "however thin the loop around them; in the loop the four calls depend on each other (RK4 stages), "
+           "so they run at their latency, not their throughput."),
         "- The semi-implicit Euler row is not the benchmarked loop (first-order physics): it shows the cost of the "
         "three extra forward_dynamics calls RK4 makes.",
         "- The report loop is kinematic (its PID output is the joint angle, no torques), so its peak torque is 0 "

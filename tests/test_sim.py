@@ -123,3 +123,24 @@ def test_non_finite_inputs_are_named(robot) -> None:
     rate[5] = np.nan
     with pytest.raises(ValueError, match=r"sim.simulate: qd0\[5\] is nan, expected finite values"):
         sim.simulate(robot, config, q, qd, qdd, qd0=rate)
+
+
+def test_encoder_noise_is_standard_normal_scaled(robot) -> None:
+    """The loop's ziggurat normals: q_meas − q over a run is N(0, σ²) (mean, std, kurtosis, the tail
+    beyond the ziggurat's base layer at 3.44σ, and a Kolmogorov-Smirnov test at the 1 % level)."""
+    import math
+
+    sigma = 1e-3
+    config = sim.ControlConfig(controller="computed-torque", control_rate=5000.0, encoder_std=sigma,
+                               kalman="constant-velocity", seed=3)
+    result = sim.simulate(robot, config, *_reference(robot, 10.0, 5000.0))
+    z = ((result.q_meas - result.q) / sigma).ravel()
+    n = z.size
+    assert abs(z.mean()) < 4.0 / math.sqrt(n)
+    assert abs(z.std() - 1.0) < 0.01
+    assert abs(np.mean(z**4) - 3.0) < 0.05
+    tail = 2.0 * 0.5 * math.erfc(3.442619855899 / math.sqrt(2.0)) * n
+    assert abs(np.sum(np.abs(z) > 3.442619855899) - tail) < 5.0 * math.sqrt(tail)
+    cdf = 0.5 * (1.0 + np.vectorize(math.erf)(np.sort(z) / math.sqrt(2.0)))
+    ks = max(np.max(np.arange(1, n + 1) / n - cdf), np.max(cdf - np.arange(n) / n))
+    assert ks < 1.63 / math.sqrt(n)

@@ -15,35 +15,103 @@
 
 #define NJ 4
 
-/* xorshift64* uniform in (0, 1), and Box-Muller normals. */
-static double sim_uniform(unsigned long long *state)
+/* The run's random numbers: xorshift64* and, for the normals, Marsaglia and Tsang's
+ * ziggurat (128 layers; "The ziggurat method for generating random variables", 2000) on
+ * its top 32 bits: one multiply and one compare for 98.8 % of the draws, where the polar
+ * method needs a log and a square root. Its tables live in the generator (built per run,
+ * ~2 us): no global state. */
+typedef struct {
+    unsigned long long state;
+    long long kn[128]; /* |hz| < kn[i]: inside layer i's rectangle */
+    double wn[128], fn[128];
+} sim_rng;
+
+static unsigned long long sim_next(sim_rng *g)
 {
-    unsigned long long x = *state;
+    unsigned long long x = g->state;
     x ^= x >> 12;
     x ^= x << 25;
     x ^= x >> 27;
-    *state = x;
-    return ((double)((x * 2685821657736338717ULL) >> 11) + 0.5) * (1.0 / 9007199254740992.0);
+    g->state = x;
+    return x * 2685821657736338717ULL;
 }
 
-/* Standard normals by Marsaglia's polar method (no trig; both of each pair used, the
- * spare kept in *spare). */
-static double sim_normal(unsigned long long *state, double *spare, int *has_spare)
+/* Uniform in (0, 1). */
+static double sim_uniform(sim_rng *g)
 {
-    if (*has_spare) {
-        *has_spare = 0;
-        return *spare;
+    return ((double)(sim_next(g) >> 11) + 0.5) * (1.0 / 9007199254740992.0);
+}
+
+static void sim_rng_init(sim_rng *g, unsigned long long seed)
+{
+    const double m1 = 2147483648.0, vn = 9.91256303526217e-3;
+    double dn = 3.442619855899, tn = dn;
+    const double q = vn / exp(-0.5 * dn * dn);
+    g->state = seed * 0x9E3779B97F4A7C15ULL + 0x2545F4914F6CDD1DULL;
+    g->kn[0] = (long long)(dn / q * m1);
+    g->kn[1] = 0;
+    g->wn[0] = q / m1;
+    g->wn[127] = dn / m1;
+    g->fn[0] = 1.0;
+    g->fn[127] = exp(-0.5 * dn * dn);
+    for (int i = 126; i >= 1; --i) {
+        dn = sqrt(-2.0 * log(vn / dn + exp(-0.5 * dn * dn)));
+        g->kn[i + 1] = (long long)(dn / tn * m1);
+        tn = dn;
+        g->fn[i] = exp(-0.5 * dn * dn);
+        g->wn[i] = dn / m1;
     }
-    double x, y, s;
-    do {
-        x = 2.0 * sim_uniform(state) - 1.0;
-        y = 2.0 * sim_uniform(state) - 1.0;
-        s = x * x + y * y;
-    } while (s >= 1.0 || s == 0.0);
-    const double f = sqrt(-2.0 * log(s) / s);
-    *spare = y * f;
-    *has_spare = 1;
-    return x * f;
+}
+
+/* A standard normal. */
+static double sim_normal(sim_rng *g)
+{
+    for (;;) {
+        const long long hz = (long long)(int)(unsigned)(sim_next(g) >> 32); /* signed 32-bit */
+        const int iz = (int)(hz & 127);
+        const double x = (double)hz * g->wn[iz];
+        if ((hz < 0 ? -hz : hz) < g->kn[iz]) {
+            return x; /* inside the rectangle */
+        }
+        if (iz == 0) { /* the tail beyond r = 3.44262 */
+            const double r = 3.442619855899;
+            double xt, yt;
+            do {
+                xt = -log(sim_uniform(g)) / r;
+                yt = -log(sim_uniform(g));
+            } while (yt + yt < xt * xt);
+            return hz > 0 ? r + xt : -r - xt;
+        }
+        if (g->fn[iz] + sim_uniform(g) * (g->fn[iz - 1] - g->fn[iz]) < exp(-0.5 * x * x)) {
+            return x; /* the wedge */
+        }
+    }
+}
+
+/* The log rows of the last few control steps, and the reference rows of the next ones, moved
+ * between the caller's arrays and this block in bulk: a row at a time from nine arrays, the
+ * loop ran up to 40 % slower for some placements of those arrays in memory than for others
+ * (cache-set and 4K-alias conflicts); staged, its speed no longer depends on where they are. */
+#define SIM_LOG_CHUNK 32
+typedef struct {
+    double q[SIM_LOG_CHUNK][NJ], qd[SIM_LOG_CHUNK][NJ], q_est[SIM_LOG_CHUNK][NJ];
+    double qd_est[SIM_LOG_CHUNK][NJ], q_meas[SIM_LOG_CHUNK][NJ], tau[SIM_LOG_CHUNK][NJ];
+    double q_ref[SIM_LOG_CHUNK][NJ], qd_ref[SIM_LOG_CHUNK][NJ], qdd_ref[SIM_LOG_CHUNK][NJ]; /* read ahead */
+    int count;  /* rows staged */
+    long first; /* their first control step */
+} sim_staged;
+
+static void sim_flush(sim_staged *st, scara4_sim_log *log)
+{
+    const size_t offset = (size_t)NJ * (size_t)st->first, bytes = sizeof(double) * NJ * (size_t)st->count;
+    memcpy(log->q + offset, st->q, bytes);
+    memcpy(log->qd + offset, st->qd, bytes);
+    memcpy(log->q_est + offset, st->q_est, bytes);
+    memcpy(log->qd_est + offset, st->qd_est, bytes);
+    memcpy(log->q_meas + offset, st->q_meas, bytes);
+    memcpy(log->tau + offset, st->tau, bytes);
+    st->first += st->count;
+    st->count = 0;
 }
 
 static int all_finite(const double *x, int n)
@@ -98,9 +166,11 @@ scara4_sim_status scara4_simulate(const scara4_sim_config *c, const double *q_re
                                             const double *qdd_ref, scara4_sim_log *log)
 {
     scara4_sim_status status = {0, -1, -1};
-    unsigned long long rng = c->seed * 0x9E3779B97F4A7C15ULL + 0x2545F4914F6CDD1DULL;
-    double spare = 0.0;
-    int has_spare = 0;
+    sim_rng rng;
+    sim_rng_init(&rng, c->seed);
+    sim_staged staged;
+    staged.count = 0;
+    staged.first = 0;
     const double T = c->dt_control, h = c->dt_control / (double)c->physics_per_control;
     double q[NJ], qd[NJ], est_q[NJ], est_v[NJ], P[NJ][3], integral[NJ], prev_error[NJ], u_prev[NJ];
     double tau[NJ] = {0.0}, accel_cmd[NJ] = {0.0};
@@ -122,11 +192,19 @@ scara4_sim_status scara4_simulate(const scara4_sim_config *c, const double *q_re
         p_report[i] = 1.0;
     }
     for (long k = 0; k < c->control_steps; ++k) {
-        const double *qr = q_ref + NJ * k, *vr = qd_ref + NJ * k, *ar = qdd_ref + NJ * k;
+        if (staged.count == 0) { /* the reference rows of the next block, read in one go */
+            const long rows = c->control_steps - k < SIM_LOG_CHUNK ? c->control_steps - k : SIM_LOG_CHUNK;
+            const size_t bytes = sizeof(double) * NJ * (size_t)rows;
+            memcpy(staged.q_ref, q_ref + NJ * k, bytes);
+            memcpy(staged.qd_ref, qd_ref + NJ * k, bytes);
+            memcpy(staged.qdd_ref, qdd_ref + NJ * k, bytes);
+        }
+        const double *qr = staged.q_ref[staged.count], *vr = staged.qd_ref[staged.count];
+        const double *ar = staged.qdd_ref[staged.count];
         /* 1. measure (encoder noise) */
         double y[NJ];
         for (int i = 0; i < NJ; ++i) {
-            y[i] = c->encoder_std > 0.0 ? q[i] + c->encoder_std * sim_normal(&rng, &spare, &has_spare) : q[i];
+            y[i] = c->encoder_std > 0.0 ? q[i] + c->encoder_std * sim_normal(&rng) : q[i];
         }
         /* 2. estimate */
         for (int i = 0; i < NJ; ++i) {
@@ -206,17 +284,20 @@ scara4_sim_status scara4_simulate(const scara4_sim_config *c, const double *q_re
                 }
             }
         }
-        /* 4. log this control instant */
-        memcpy(log->q + NJ * k, q, sizeof q);
-        memcpy(log->qd + NJ * k, qd, sizeof qd);
-        memcpy(log->q_est + NJ * k, est_q, sizeof est_q);
-        memcpy(log->qd_est + NJ * k, est_v, sizeof est_v);
-        memcpy(log->q_meas + NJ * k, y, sizeof y);
-        memcpy(log->tau + NJ * k, tau, sizeof tau);
+        /* 4. log this control instant (staged on the stack, written out every SIM_LOG_CHUNK steps) */
+        memcpy(staged.q[staged.count], q, sizeof q);
+        memcpy(staged.qd[staged.count], qd, sizeof qd);
+        memcpy(staged.q_est[staged.count], est_q, sizeof est_q);
+        memcpy(staged.qd_est[staged.count], est_v, sizeof est_v);
+        memcpy(staged.q_meas[staged.count], y, sizeof y);
+        memcpy(staged.tau[staged.count], tau, sizeof tau);
+        if (++staged.count == SIM_LOG_CHUNK) {
+            sim_flush(&staged, log);
+        }
         /* 5. plant over one control period (zero-order hold) */
         if (c->controller == SCARA4_SIM_REPORT) {
             for (int i = 0; i < NJ; ++i) {
-                const double next = u_prev[i] + c->disturbance_std * sim_normal(&rng, &spare, &has_spare); /* angle = PID output */
+                const double next = u_prev[i] + c->disturbance_std * sim_normal(&rng); /* angle = PID output */
                 qd[i] = (next - q[i]) / T;
                 q[i] = next;
             }
@@ -224,7 +305,7 @@ scara4_sim_status scara4_simulate(const scara4_sim_config *c, const double *q_re
             for (int s = 0; s < c->physics_per_control; ++s) {
                 double applied[NJ];
                 for (int i = 0; i < NJ; ++i) {
-                    applied[i] = c->disturbance_std > 0.0 ? tau[i] + c->disturbance_std * sim_normal(&rng, &spare, &has_spare) : tau[i];
+                    applied[i] = c->disturbance_std > 0.0 ? tau[i] + c->disturbance_std * sim_normal(&rng) : tau[i];
                 }
                 sim_step(c->integrator, h, q, qd, applied);
                 if (!all_finite(q, NJ) || !all_finite(qd, NJ)) {
@@ -236,6 +317,7 @@ scara4_sim_status scara4_simulate(const scara4_sim_config *c, const double *q_re
                             break;
                         }
                     }
+                    sim_flush(&staged, log);
                     return status;
                 }
             }
@@ -246,6 +328,7 @@ scara4_sim_status scara4_simulate(const scara4_sim_config *c, const double *q_re
                     status.code = SCARA4_SIM_LIMIT;
                     status.step = k;
                     status.joint = i;
+                    sim_flush(&staged, log);
                     return status;
                 }
             }
@@ -266,5 +349,6 @@ scara4_sim_status scara4_simulate(const scara4_sim_config *c, const double *q_re
             }
         }
     }
+    sim_flush(&staged, log);
     return status;
 }

@@ -1360,6 +1360,20 @@ fail:
 }
 
 
+/* Whether any value is NaN or infinite: no early exit, so the compiler vectorises it (the
+ * references are K x n values; first_non_finite then finds the entry for the message). */
+static int
+any_non_finite(const double *x, npy_intp size)
+{
+    uint64_t found = 0;
+    for (npy_intp i = 0; i < size; ++i) {
+        uint64_t bits;
+        memcpy(&bits, &x[i], sizeof bits);
+        found |= (uint64_t)((bits & 0x7ff0000000000000ULL) == 0x7ff0000000000000ULL);
+    }
+    return found != 0;
+}
+
 /* A C-contiguous, aligned float64 array of exactly `size` values (outputs: writeable too). Borrowed. */
 static double *
 exact_array(PyObject *obj, const char *arg, npy_intp size, int writeable)
@@ -1446,8 +1460,12 @@ py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     const double *checked[] = {c.q0, c.qd0, c.kp, c.ki, c.kd, q_ref, qd_ref, qdd_ref};
     const char *checked_names[] = {"q0", "qd0", "kp", "ki", "kd", "q_ref", "qd_ref", "qdd_ref"};
     for (int a = 0; a < 8; ++a) {
-        const npy_intp size = a < 5 ? n : cells, bad = first_non_finite(checked[a], size);
-        if (bad >= 0) {
+        const npy_intp size = a < 5 ? n : cells;
+        if (!any_non_finite(checked[a], size)) {
+            continue;
+        }
+        const npy_intp bad = first_non_finite(checked[a], size);
+        {
             PyObject *value = PyFloat_FromDouble(checked[a][bad]);
             if (a < 5) {
                 PyErr_Format(PyExc_ValueError, "sim.simulate: %s[%zd] is %R, expected finite values",
