@@ -127,6 +127,38 @@ ARMGEN_INLINE double armgen_lane_cos(double x)
 }
 #endif
 
+#if ARMGEN_LANES == 8 && defined(__AVX512F__)
+#include <immintrin.h>
+#define ARMGEN_TRANSPOSE8 1
+/* An 8 x 8 transpose in registers: rows[k * 8 + l] (entry k of lane l, k < 8) to
+ * out[l * stride + k]. The outputs' lane-major to row-major step: the scalar loop
+ * below it spent ~20 ns per jacobian evaluation moving 42 doubles one at a time. */
+ARMGEN_INLINE void armgen_transpose8(const double *rows, double *out, size_t stride)
+{
+    const __m512d r0 = _mm512_loadu_pd(rows), r1 = _mm512_loadu_pd(rows + 8);
+    const __m512d r2 = _mm512_loadu_pd(rows + 16), r3 = _mm512_loadu_pd(rows + 24);
+    const __m512d r4 = _mm512_loadu_pd(rows + 32), r5 = _mm512_loadu_pd(rows + 40);
+    const __m512d r6 = _mm512_loadu_pd(rows + 48), r7 = _mm512_loadu_pd(rows + 56);
+    /* pairs of rows interleaved, then 128-bit blocks gathered (0x88: blocks 0, 2; 0xdd: 1, 3) */
+    const __m512d t0 = _mm512_unpacklo_pd(r0, r1), t1 = _mm512_unpackhi_pd(r0, r1);
+    const __m512d t2 = _mm512_unpacklo_pd(r2, r3), t3 = _mm512_unpackhi_pd(r2, r3);
+    const __m512d t4 = _mm512_unpacklo_pd(r4, r5), t5 = _mm512_unpackhi_pd(r4, r5);
+    const __m512d t6 = _mm512_unpacklo_pd(r6, r7), t7 = _mm512_unpackhi_pd(r6, r7);
+    const __m512d u0 = _mm512_shuffle_f64x2(t0, t2, 0x88), u1 = _mm512_shuffle_f64x2(t0, t2, 0xdd);
+    const __m512d u2 = _mm512_shuffle_f64x2(t1, t3, 0x88), u3 = _mm512_shuffle_f64x2(t1, t3, 0xdd);
+    const __m512d u4 = _mm512_shuffle_f64x2(t4, t6, 0x88), u5 = _mm512_shuffle_f64x2(t4, t6, 0xdd);
+    const __m512d u6 = _mm512_shuffle_f64x2(t5, t7, 0x88), u7 = _mm512_shuffle_f64x2(t5, t7, 0xdd);
+    _mm512_storeu_pd(out, _mm512_shuffle_f64x2(u0, u4, 0x88));
+    _mm512_storeu_pd(out + stride, _mm512_shuffle_f64x2(u2, u6, 0x88));
+    _mm512_storeu_pd(out + 2 * stride, _mm512_shuffle_f64x2(u1, u5, 0x88));
+    _mm512_storeu_pd(out + 3 * stride, _mm512_shuffle_f64x2(u3, u7, 0x88));
+    _mm512_storeu_pd(out + 4 * stride, _mm512_shuffle_f64x2(u0, u4, 0xdd));
+    _mm512_storeu_pd(out + 5 * stride, _mm512_shuffle_f64x2(u2, u6, 0xdd));
+    _mm512_storeu_pd(out + 6 * stride, _mm512_shuffle_f64x2(u1, u5, 0xdd));
+    _mm512_storeu_pd(out + 7 * stride, _mm512_shuffle_f64x2(u3, u7, 0xdd));
+}
+#endif
+
 void welding7_parametric_tool_pose(const double q[7], const double p[30], double base_T_tool[16])
 {
     const double q1 = q[0];
@@ -316,7 +348,13 @@ static void welding7_parametric_tool_pose_lanes(const double *q, const double *p
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 16];
-        for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+        int armgen_i = 0;
+#ifdef ARMGEN_TRANSPOSE8
+        for (; armgen_i + 8 <= 16; armgen_i += 8) {
+            armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
+        }
+#endif
+        for (; armgen_i < 16; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
             }
@@ -634,7 +672,13 @@ static void welding7_parametric_jacobian_lanes(const double *q, const double *p,
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 42];
-        for (int armgen_i = 0; armgen_i < 42; ++armgen_i) {
+        int armgen_i = 0;
+#ifdef ARMGEN_TRANSPOSE8
+        for (; armgen_i + 8 <= 42; armgen_i += 8) {
+            armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 42);
+        }
+#endif
+        for (; armgen_i < 42; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 42 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
             }
@@ -1003,7 +1047,13 @@ static void welding7_parametric_tool_pose_jacobian_lanes(const double *q, const 
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 16];
-        for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+        int armgen_i = 0;
+#ifdef ARMGEN_TRANSPOSE8
+        for (; armgen_i + 8 <= 16; armgen_i += 8) {
+            armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
+        }
+#endif
+        for (; armgen_i < 16; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
             }
@@ -1013,7 +1063,13 @@ static void welding7_parametric_tool_pose_jacobian_lanes(const double *q, const 
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 42];
-        for (int armgen_i = 0; armgen_i < 42; ++armgen_i) {
+        int armgen_i = 0;
+#ifdef ARMGEN_TRANSPOSE8
+        for (; armgen_i + 8 <= 42; armgen_i += 8) {
+            armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 42);
+        }
+#endif
+        for (; armgen_i < 42; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 42 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
             }
@@ -1461,7 +1517,13 @@ static void welding7_parametric_link_poses_lanes(const double *q, const double *
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 112];
-        for (int armgen_i = 0; armgen_i < 112; ++armgen_i) {
+        int armgen_i = 0;
+#ifdef ARMGEN_TRANSPOSE8
+        for (; armgen_i + 8 <= 112; armgen_i += 8) {
+            armgen_transpose8(&armgen_out_base_T_link[armgen_i][0], armgen_block + armgen_i, 112);
+        }
+#endif
+        for (; armgen_i < 112; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 112 + armgen_i] = armgen_out_base_T_link[armgen_i][armgen_l];
             }
@@ -1931,7 +1993,13 @@ static void welding7_parametric_jacobian_derivative_lanes(const double *q, const
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 42];
-        for (int armgen_i = 0; armgen_i < 42; ++armgen_i) {
+        int armgen_i = 0;
+#ifdef ARMGEN_TRANSPOSE8
+        for (; armgen_i + 8 <= 42; armgen_i += 8) {
+            armgen_transpose8(&armgen_out_base_Jdot_tool[armgen_i][0], armgen_block + armgen_i, 42);
+        }
+#endif
+        for (; armgen_i < 42; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 42 + armgen_i] = armgen_out_base_Jdot_tool[armgen_i][armgen_l];
             }
@@ -2481,7 +2549,13 @@ static void welding7_parametric_null_space_vector_lanes(const double *q, const d
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        int armgen_i = 0;
+#ifdef ARMGEN_TRANSPOSE8
+        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+            armgen_transpose8(&armgen_out_n[armgen_i][0], armgen_block + armgen_i, 7);
+        }
+#endif
+        for (; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_n[armgen_i][armgen_l];
             }
@@ -2967,7 +3041,13 @@ static void welding7_parametric_mass_matrix_lanes(const double *q, const double 
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 49];
-        for (int armgen_i = 0; armgen_i < 49; ++armgen_i) {
+        int armgen_i = 0;
+#ifdef ARMGEN_TRANSPOSE8
+        for (; armgen_i + 8 <= 49; armgen_i += 8) {
+            armgen_transpose8(&armgen_out_D[armgen_i][0], armgen_block + armgen_i, 49);
+        }
+#endif
+        for (; armgen_i < 49; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 49 + armgen_i] = armgen_out_D[armgen_i][armgen_l];
             }
@@ -3185,7 +3265,13 @@ static void welding7_parametric_gravity_vector_lanes(const double *q, const doub
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        int armgen_i = 0;
+#ifdef ARMGEN_TRANSPOSE8
+        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+            armgen_transpose8(&armgen_out_g[armgen_i][0], armgen_block + armgen_i, 7);
+        }
+#endif
+        for (; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_g[armgen_i][armgen_l];
             }
@@ -6148,7 +6234,13 @@ static void welding7_parametric_coriolis_vector_lanes(const double *q, const dou
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        int armgen_i = 0;
+#ifdef ARMGEN_TRANSPOSE8
+        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+            armgen_transpose8(&armgen_out_Cqd[armgen_i][0], armgen_block + armgen_i, 7);
+        }
+#endif
+        for (; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_Cqd[armgen_i][armgen_l];
             }
@@ -6538,7 +6630,13 @@ static void welding7_parametric_nonlinear_effects_lanes(const double *q, const d
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        int armgen_i = 0;
+#ifdef ARMGEN_TRANSPOSE8
+        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+            armgen_transpose8(&armgen_out_h[armgen_i][0], armgen_block + armgen_i, 7);
+        }
+#endif
+        for (; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_h[armgen_i][armgen_l];
             }
@@ -6960,7 +7058,13 @@ static void welding7_parametric_inverse_dynamics_lanes(const double *q, const do
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        int armgen_i = 0;
+#ifdef ARMGEN_TRANSPOSE8
+        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+            armgen_transpose8(&armgen_out_tau[armgen_i][0], armgen_block + armgen_i, 7);
+        }
+#endif
+        for (; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_tau[armgen_i][armgen_l];
             }
@@ -7816,7 +7920,13 @@ static void welding7_parametric_forward_dynamics_lanes(const double *q, const do
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        int armgen_i = 0;
+#ifdef ARMGEN_TRANSPOSE8
+        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+            armgen_transpose8(&armgen_out_qdd[armgen_i][0], armgen_block + armgen_i, 7);
+        }
+#endif
+        for (; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_qdd[armgen_i][armgen_l];
             }
@@ -8384,7 +8494,13 @@ static void welding7_parametric_kinetic_energy_lanes(const double *q, const doub
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 1];
-        for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+        int armgen_i = 0;
+#ifdef ARMGEN_TRANSPOSE8
+        for (; armgen_i + 8 <= 1; armgen_i += 8) {
+            armgen_transpose8(&armgen_out_T[armgen_i][0], armgen_block + armgen_i, 1);
+        }
+#endif
+        for (; armgen_i < 1; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 1 + armgen_i] = armgen_out_T[armgen_i][armgen_l];
             }
@@ -8536,7 +8652,13 @@ static void welding7_parametric_potential_energy_lanes(const double *q, const do
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 1];
-        for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+        int armgen_i = 0;
+#ifdef ARMGEN_TRANSPOSE8
+        for (; armgen_i + 8 <= 1; armgen_i += 8) {
+            armgen_transpose8(&armgen_out_P[armgen_i][0], armgen_block + armgen_i, 1);
+        }
+#endif
+        for (; armgen_i < 1; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 1 + armgen_i] = armgen_out_P[armgen_i][armgen_l];
             }
