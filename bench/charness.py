@@ -227,12 +227,16 @@ def generate(funcs: Sequence[Selected], robot: str, c_prefix: str, dof: int, set
           f"            {math_key}_bench_sincos_floor(in_q + k * DOF, out_buf);\n            acc += out_buf[0];\n"
           "        }\n    }\n",
           "(double)n_batch")
+    return harness_source(w, dof, max_out), w.variants
+
+
+def harness_source(w: _Writer, dof: int, max_out: int) -> str:
+    """``bench/c/harness.c.in`` filled with a writer's variants (also used by bench.scaling)."""
     template = (BENCH_DIR / "c" / "harness.c.in").read_text()
-    source = (template.replace("@DOF@", str(dof)).replace("@THROUGHPUT_N@", str(THROUGHPUT_N))
-              .replace("@MAX_OUT@", str(max(max_out, 2 * dof)))
-              .replace("@DECLS@", "\n".join(w.decls)).replace("@RUNNERS@", "\n".join(w.runners))
-              .replace("@REGISTER@", "".join(w.register)).replace("@NVARIANTS@", str(len(w.variants))))
-    return source, w.variants
+    return (template.replace("@DOF@", str(dof)).replace("@THROUGHPUT_N@", str(THROUGHPUT_N))
+            .replace("@MAX_OUT@", str(max(max_out, 2 * dof)))
+            .replace("@DECLS@", "\n".join(w.decls)).replace("@RUNNERS@", "\n".join(w.runners))
+            .replace("@REGISTER@", "".join(w.register)).replace("@NVARIANTS@", str(len(w.variants))))
 
 
 SINCOS_FLOOR = """/* bench: n sin/cos pairs and nothing else: the libm part of every kinematics function. */

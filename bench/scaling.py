@@ -387,11 +387,7 @@ def time_calls(n: int, seed: int, gen_dir: Path, build_dir: Path, work: Path, bl
         w.armgen("armgen", s, fs.key, f"{fs.key}_{prefix}{s.name}", batch=False)
         w.casadi(s, fs.key, f"{fs.key}_{C_PREFIX}{s.name}")
     max_out = max(s.out_size for s in funcs)
-    template = (BENCH_DIR / "c" / "harness.c.in").read_text()
-    source = (template.replace("@DOF@", str(n)).replace("@MAX_OUT@", str(max(max_out, 2 * n)))
-              .replace("@DECLS@", "\n".join(w.decls)).replace("@RUNNERS@", "\n".join(w.runners))
-              .replace("@REGISTER@", "".join(w.register)).replace("@NVARIANTS@", str(len(w.variants))))
-    (work / "harness.c").write_text(source)
+    (work / "harness.c").write_text(charness.harness_source(w, n, max_out))
     binary = work / "harness"
     subprocess.run([*cc, *charness.HARNESS_FLAGS, f"-I{BENCH_DIR / 'c'}", "harness.c", str(obj), "cref.o", "-lm",
                     "-o", str(binary)], cwd=work, check=True)
