@@ -172,19 +172,24 @@ scara4_sim_status scara4_simulate(const scara4_sim_config *c, const double *q_re
     staged.count = 0;
     staged.first = 0;
     const double T = c->dt_control, h = c->dt_control / (double)c->physics_per_control;
-    double q[NJ], qd[NJ], est_q[NJ], est_v[NJ], P[NJ][3], integral[NJ], prev_error[NJ], u_prev[NJ];
+    double q[NJ], qd[NJ], est_q[NJ], est_v[NJ], integral[NJ], prev_error[NJ], u_prev[NJ];
+    double P00[NJ], P01[NJ], P11[NJ]; /* per joint P = [[p00, p01], [p01, p11]] */
     double tau[NJ] = {0.0}, accel_cmd[NJ] = {0.0};
     memcpy(q, c->q0, sizeof q);
     memcpy(qd, c->qd0, sizeof qd);
     for (int i = 0; i < NJ; ++i) {
         est_q[i] = c->q0[i];
         est_v[i] = c->qd0[i];
-        P[i][0] = c->encoder_std * c->encoder_std + 1e-12; /* P = [[p00, p01], [p01, p11]] */
-        P[i][1] = 0.0;
-        P[i][2] = 1.0;
+        P00[i] = c->encoder_std * c->encoder_std + 1e-12;
+        P01[i] = 0.0;
+        P11[i] = 1.0;
         integral[i] = 0.0;
         prev_error[i] = q_ref[i] - c->q0[i];
         u_prev[i] = c->q0[i];
+    }
+    double effort[NJ]; /* saturation; +inf: none */
+    for (int i = 0; i < NJ; ++i) {
+        effort[i] = c->effort != NULL && isfinite(c->effort[i]) ? c->effort[i] : INFINITY;
     }
     /* Report mode: its scalar filter (model x = A1 x, no dynamics) with variance p. */
     double p_report[NJ];
@@ -206,33 +211,37 @@ scara4_sim_status scara4_simulate(const scara4_sim_config *c, const double *q_re
         for (int i = 0; i < NJ; ++i) {
             y[i] = c->encoder_std > 0.0 ? q[i] + c->encoder_std * sim_normal(&rng) : q[i];
         }
-        /* 2. estimate */
-        for (int i = 0; i < NJ; ++i) {
-            if (c->controller == SCARA4_SIM_REPORT) {
-                /* The report: prior = the PID output, P = A1 P A1 + Q, then the measurement update. */
+        /* 2. estimate (one branch per step, then loops over the joints that vectorise) */
+        if (c->controller == SCARA4_SIM_REPORT) {
+            /* The report: prior = the PID output, P = A1 P A1 + Q, then the measurement update. */
+            for (int i = 0; i < NJ; ++i) {
                 const double xp = u_prev[i];
                 double pp = c->report_a1 * p_report[i] * c->report_a1 + c->report_q;
                 const double gain = pp / (pp + c->report_r);
                 est_q[i] = xp + gain * (y[i] - xp);
                 p_report[i] = (1.0 - gain) * pp;
                 est_v[i] = 0.0;
-            } else if (c->kalman == 1 || c->kalman == 2) {
-                /* measurement update of [q, qd] with H = [1 0], R = encoder_std^2 */
-                const double r = c->encoder_std * c->encoder_std + 1e-18;
-                const double s = P[i][0] + r;
-                const double k0 = P[i][0] / s, k1 = P[i][1] / s;
+            }
+        } else if (c->kalman == 1 || c->kalman == 2) {
+            /* measurement update of [q, qd] with H = [1 0], R = encoder_std^2 */
+            const double r = c->encoder_std * c->encoder_std + 1e-18;
+            for (int i = 0; i < NJ; ++i) {
+                const double s = P00[i] + r;
+                const double k0 = P00[i] / s, k1 = P01[i] / s;
                 const double innovation = y[i] - est_q[i];
                 est_q[i] += k0 * innovation;
                 est_v[i] += k1 * innovation;
-                const double p00 = (1.0 - k0) * P[i][0], p01 = (1.0 - k0) * P[i][1];
-                const double p11 = P[i][2] - k1 * P[i][1];
-                P[i][0] = p00;
-                P[i][1] = p01;
-                P[i][2] = p11;
-            } else if (c->kalman == 3) {
-                est_q[i] = q[i]; /* ideal: the true state, no sensor (verification runs) */
-                est_v[i] = qd[i];
-            } else {
+                const double p00 = (1.0 - k0) * P00[i], p01 = (1.0 - k0) * P01[i];
+                const double p11 = P11[i] - k1 * P01[i];
+                P00[i] = p00;
+                P01[i] = p01;
+                P11[i] = p11;
+            }
+        } else if (c->kalman == 3) {
+            memcpy(est_q, q, sizeof q); /* ideal: the true state, no sensor (verification runs) */
+            memcpy(est_v, qd, sizeof qd);
+        } else {
+            for (int i = 0; i < NJ; ++i) {
                 est_v[i] = (y[i] - est_q[i]) / T; /* raw: finite difference of readings */
                 est_q[i] = y[i];
             }
@@ -279,9 +288,7 @@ scara4_sim_status scara4_simulate(const scara4_sim_config *c, const double *q_re
                 }
             }
             for (int i = 0; i < NJ; ++i) {
-                if (c->effort != NULL && isfinite(c->effort[i])) {
-                    tau[i] = tau[i] > c->effort[i] ? c->effort[i] : (tau[i] < -c->effort[i] ? -c->effort[i] : tau[i]);
-                }
+                tau[i] = tau[i] > effort[i] ? effort[i] : (tau[i] < -effort[i] ? -effort[i] : tau[i]);
             }
         }
         /* 4. log this control instant (staged on the stack, written out every SIM_LOG_CHUNK steps) */
@@ -335,17 +342,17 @@ scara4_sim_status scara4_simulate(const scara4_sim_config *c, const double *q_re
         }
         /* 6. Kalman time update to the next control instant (constant velocity, or driven by accel_cmd) */
         if (c->controller != SCARA4_SIM_REPORT && (c->kalman == 1 || c->kalman == 2)) {
-            const double qa = c->kalman_accel_psd;
+            const double qa = c->kalman_accel_psd, driven = c->kalman == 2 ? 1.0 : 0.0;
             for (int i = 0; i < NJ; ++i) {
-                const double u = c->kalman == 2 ? accel_cmd[i] : 0.0;
+                const double u = driven * accel_cmd[i];
                 est_q[i] += T * est_v[i] + 0.5 * T * T * u;
                 est_v[i] += T * u;
-                const double p00 = P[i][0] + 2.0 * T * P[i][1] + T * T * P[i][2] + qa * T * T * T / 3.0;
-                const double p01 = P[i][1] + T * P[i][2] + qa * T * T / 2.0;
-                const double p11 = P[i][2] + qa * T;
-                P[i][0] = p00;
-                P[i][1] = p01;
-                P[i][2] = p11;
+                const double p00 = P00[i] + 2.0 * T * P01[i] + T * T * P11[i] + qa * T * T * T / 3.0;
+                const double p01 = P01[i] + T * P11[i] + qa * T * T / 2.0;
+                const double p11 = P11[i] + qa * T;
+                P00[i] = p00;
+                P01[i] = p01;
+                P11[i] = p11;
             }
         }
     }
