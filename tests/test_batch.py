@@ -138,6 +138,18 @@ def test_lane_kernels_compile_without_warnings(tmp_path, lanes):
         assert proc.returncode == 0 and not proc.stderr, f"{' '.join(cmd)}:\n{proc.stdout}{proc.stderr}"
 
 
+@pytest.mark.parametrize("march", ["-mavx2 -mfma", "-mavx512f -mavx512dq -mfma"])
+def test_lane_kernels_compile_without_warnings_with_simd_flags(tmp_path, march):
+    """With the SIMD enabled by the flags (as -march=native does where the CPU has it): the AVX2
+    lanes and the AVX-512 lanes with their register transposes, at the build's optimisation."""
+    for name in ROBOTS:
+        folder = GENERATED / name
+        cmd = ["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O3", "-ffast-math", *march.split(),
+               "-c", f"{name}.c", "-o", str(tmp_path / f"{name}.o")]
+        proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True, check=False)
+        assert proc.returncode == 0 and not proc.stderr, f"{' '.join(cmd)}:\n{proc.stdout}{proc.stderr}"
+
+
 def test_generated_batch_uses_the_lane_kernels():
     """Every shipped function of the issue's list has a lane kernel (none fell back to the plain loop)."""
     for name in ROBOTS:

@@ -296,13 +296,15 @@ static void puma560_tool_pose_lanes(const double *q, double *base_T_tool)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 16];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 16; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
         }
+        const int armgen_rest = 16; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 16; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
             }
@@ -552,13 +554,15 @@ static void puma560_jacobian_lanes(const double *q, double *base_J_tool)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 36];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 36; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 32; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 36);
         }
+        const int armgen_rest = 32; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 36; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 36; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 36 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
             }
@@ -861,13 +865,15 @@ static void puma560_tool_pose_jacobian_lanes(const double *q, double *base_T_too
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 16];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 16; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
         }
+        const int armgen_rest = 16; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 16; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
             }
@@ -877,13 +883,15 @@ static void puma560_tool_pose_jacobian_lanes(const double *q, double *base_T_too
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 36];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 36; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 32; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 36);
         }
+        const int armgen_rest = 32; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 36; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 36; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 36 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
             }
@@ -1251,13 +1259,15 @@ static void puma560_link_poses_lanes(const double *q, double *base_T_link)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 96];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 96; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 96; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_T_link[armgen_i][0], armgen_block + armgen_i, 96);
         }
+        const int armgen_rest = 96; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 96; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 96; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 96 + armgen_i] = armgen_out_base_T_link[armgen_i][armgen_l];
             }
@@ -1621,13 +1631,15 @@ static void puma560_jacobian_derivative_lanes(const double *q, const double *qd,
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 36];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 36; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 32; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_Jdot_tool[armgen_i][0], armgen_block + armgen_i, 36);
         }
+        const int armgen_rest = 32; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 36; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 36; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 36 + armgen_i] = armgen_out_base_Jdot_tool[armgen_i][armgen_l];
             }
@@ -1997,13 +2009,15 @@ static void puma560_mass_matrix_lanes(const double *q, double *D)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 36];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 36; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 32; armgen_i += 8) {
             armgen_transpose8(&armgen_out_D[armgen_i][0], armgen_block + armgen_i, 36);
         }
+        const int armgen_rest = 32; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 36; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 36; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 36 + armgen_i] = armgen_out_D[armgen_i][armgen_l];
             }
@@ -2111,13 +2125,15 @@ static void puma560_gravity_vector_lanes(const double *q, double *g)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 6];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 6; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_g[armgen_i][0], armgen_block + armgen_i, 6);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 6; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 6; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 6 + armgen_i] = armgen_out_g[armgen_i][armgen_l];
             }
@@ -5483,13 +5499,15 @@ static void puma560_coriolis_vector_lanes(const double *q, const double *qd, dou
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 6];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 6; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_Cqd[armgen_i][0], armgen_block + armgen_i, 6);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 6; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 6; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 6 + armgen_i] = armgen_out_Cqd[armgen_i][armgen_l];
             }
@@ -5823,13 +5841,15 @@ static void puma560_nonlinear_effects_lanes(const double *q, const double *qd, d
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 6];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 6; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_h[armgen_i][0], armgen_block + armgen_i, 6);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 6; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 6; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 6 + armgen_i] = armgen_out_h[armgen_i][armgen_l];
             }
@@ -6185,13 +6205,15 @@ static void puma560_inverse_dynamics_lanes(const double *q, const double *qd, co
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 6];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 6; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_tau[armgen_i][0], armgen_block + armgen_i, 6);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 6; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 6; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 6 + armgen_i] = armgen_out_tau[armgen_i][armgen_l];
             }
@@ -6911,13 +6933,15 @@ static void puma560_forward_dynamics_lanes(const double *q, const double *qd, co
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 6];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 6; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_qdd[armgen_i][0], armgen_block + armgen_i, 6);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 6; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 6; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 6 + armgen_i] = armgen_out_qdd[armgen_i][armgen_l];
             }
@@ -7511,13 +7535,15 @@ static void puma560_kinetic_energy_lanes(const double *q, const double *qd, doub
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 1];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 1; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_T[armgen_i][0], armgen_block + armgen_i, 1);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 1; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 1; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 1 + armgen_i] = armgen_out_T[armgen_i][armgen_l];
             }
@@ -7615,13 +7641,15 @@ static void puma560_potential_energy_lanes(const double *q, double *P)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 1];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 1; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_P[armgen_i][0], armgen_block + armgen_i, 1);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 1; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 1; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 1 + armgen_i] = armgen_out_P[armgen_i][armgen_l];
             }

@@ -262,13 +262,15 @@ static void scara4_tool_pose_lanes(const double *q, double *base_T_tool)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 16];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 16; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
         }
+        const int armgen_rest = 16; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 16; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
             }
@@ -414,13 +416,15 @@ static void scara4_jacobian_lanes(const double *q, double *base_J_tool)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 24];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 24; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 24; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 24);
         }
+        const int armgen_rest = 24; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 24; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 24; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 24 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
             }
@@ -627,13 +631,15 @@ static void scara4_tool_pose_jacobian_lanes(const double *q, double *base_T_tool
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 16];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 16; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
         }
+        const int armgen_rest = 16; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 16; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
             }
@@ -643,13 +649,15 @@ static void scara4_tool_pose_jacobian_lanes(const double *q, double *base_T_tool
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 24];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 24; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 24; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 24);
         }
+        const int armgen_rest = 24; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 24; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 24; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 24 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
             }
@@ -899,13 +907,15 @@ static void scara4_link_poses_lanes(const double *q, double *base_T_link)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 64];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 64; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 64; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_T_link[armgen_i][0], armgen_block + armgen_i, 64);
         }
+        const int armgen_rest = 64; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 64; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 64; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 64 + armgen_i] = armgen_out_base_T_link[armgen_i][armgen_l];
             }
@@ -1069,13 +1079,15 @@ static void scara4_jacobian_derivative_lanes(const double *q, const double *qd, 
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 24];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 24; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 24; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_Jdot_tool[armgen_i][0], armgen_block + armgen_i, 24);
         }
+        const int armgen_rest = 24; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 24; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 24; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 24 + armgen_i] = armgen_out_base_Jdot_tool[armgen_i][armgen_l];
             }
@@ -1201,13 +1213,15 @@ static void scara4_mass_matrix_lanes(const double *q, double *D)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 16];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 16; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
             armgen_transpose8(&armgen_out_D[armgen_i][0], armgen_block + armgen_i, 16);
         }
+        const int armgen_rest = 16; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 16; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 16 + armgen_i] = armgen_out_D[armgen_i][armgen_l];
             }
@@ -1587,13 +1601,15 @@ static void scara4_christoffel_symbols_lanes(const double *q, double *c)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 64];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 64; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 64; armgen_i += 8) {
             armgen_transpose8(&armgen_out_c[armgen_i][0], armgen_block + armgen_i, 64);
         }
+        const int armgen_rest = 64; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 64; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 64; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 64 + armgen_i] = armgen_out_c[armgen_i][armgen_l];
             }
@@ -1875,13 +1891,15 @@ static void scara4_coriolis_matrix_lanes(const double *q, const double *qd, doub
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 16];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 16; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
             armgen_transpose8(&armgen_out_C[armgen_i][0], armgen_block + armgen_i, 16);
         }
+        const int armgen_rest = 16; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 16; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 16 + armgen_i] = armgen_out_C[armgen_i][armgen_l];
             }
@@ -1997,13 +2015,15 @@ static void scara4_coriolis_vector_lanes(const double *q, const double *qd, doub
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 4];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 4; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_Cqd[armgen_i][0], armgen_block + armgen_i, 4);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 4; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 4; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 4 + armgen_i] = armgen_out_Cqd[armgen_i][armgen_l];
             }
@@ -2119,13 +2139,15 @@ static void scara4_nonlinear_effects_lanes(const double *q, const double *qd, do
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 4];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 4; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_h[armgen_i][0], armgen_block + armgen_i, 4);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 4; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 4; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 4 + armgen_i] = armgen_out_h[armgen_i][armgen_l];
             }
@@ -2265,13 +2287,15 @@ static void scara4_inverse_dynamics_lanes(const double *q, const double *qd, con
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 4];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 4; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_tau[armgen_i][0], armgen_block + armgen_i, 4);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 4; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 4; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 4 + armgen_i] = armgen_out_tau[armgen_i][armgen_l];
             }
@@ -2491,13 +2515,15 @@ static void scara4_forward_dynamics_lanes(const double *q, const double *qd, con
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 4];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 4; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_qdd[armgen_i][0], armgen_block + armgen_i, 4);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 4; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 4; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 4 + armgen_i] = armgen_out_qdd[armgen_i][armgen_l];
             }
@@ -2651,13 +2677,15 @@ static void scara4_kinetic_energy_lanes(const double *q, const double *qd, doubl
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 1];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 1; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_T[armgen_i][0], armgen_block + armgen_i, 1);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 1; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 1; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 1 + armgen_i] = armgen_out_T[armgen_i][armgen_l];
             }
@@ -2725,13 +2753,15 @@ static void scara4_potential_energy_lanes(const double *q, double *P)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 1];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 1; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_P[armgen_i][0], armgen_block + armgen_i, 1);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 1; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 1; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 1 + armgen_i] = armgen_out_P[armgen_i][armgen_l];
             }

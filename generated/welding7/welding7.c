@@ -332,13 +332,15 @@ static void welding7_tool_pose_lanes(const double *q, double *base_T_tool)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 16];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 16; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
         }
+        const int armgen_rest = 16; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 16; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
             }
@@ -638,13 +640,15 @@ static void welding7_jacobian_lanes(const double *q, double *base_J_tool)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 42];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 42; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 42);
         }
+        const int armgen_rest = 40; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 42; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 42; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 42 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
             }
@@ -989,13 +993,15 @@ static void welding7_tool_pose_jacobian_lanes(const double *q, double *base_T_to
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 16];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 16; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
         }
+        const int armgen_rest = 16; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 16; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
             }
@@ -1005,13 +1011,15 @@ static void welding7_tool_pose_jacobian_lanes(const double *q, double *base_T_to
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 42];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 42; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 42);
         }
+        const int armgen_rest = 40; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 42; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 42; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 42 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
             }
@@ -1439,13 +1447,15 @@ static void welding7_link_poses_lanes(const double *q, double *base_T_link)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 112];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 112; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 112; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_T_link[armgen_i][0], armgen_block + armgen_i, 112);
         }
+        const int armgen_rest = 112; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 112; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 112; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 112 + armgen_i] = armgen_out_base_T_link[armgen_i][armgen_l];
             }
@@ -1893,13 +1903,15 @@ static void welding7_jacobian_derivative_lanes(const double *q, const double *qd
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 42];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 42; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_Jdot_tool[armgen_i][0], armgen_block + armgen_i, 42);
         }
+        const int armgen_rest = 40; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 42; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 42; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 42 + armgen_i] = armgen_out_base_Jdot_tool[armgen_i][armgen_l];
             }
@@ -2431,13 +2443,15 @@ static void welding7_null_space_vector_lanes(const double *q, double *n)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_n[armgen_i][0], armgen_block + armgen_i, 7);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 7; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_n[armgen_i][armgen_l];
             }
@@ -2855,13 +2869,15 @@ static void welding7_mass_matrix_lanes(const double *q, double *D)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 49];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 49; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 48; armgen_i += 8) {
             armgen_transpose8(&armgen_out_D[armgen_i][0], armgen_block + armgen_i, 49);
         }
+        const int armgen_rest = 48; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 49; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 49; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 49 + armgen_i] = armgen_out_D[armgen_i][armgen_l];
             }
@@ -3003,13 +3019,15 @@ static void welding7_gravity_vector_lanes(const double *q, double *g)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_g[armgen_i][0], armgen_block + armgen_i, 7);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 7; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_g[armgen_i][armgen_l];
             }
@@ -5868,13 +5886,15 @@ static void welding7_coriolis_vector_lanes(const double *q, const double *qd, do
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_Cqd[armgen_i][0], armgen_block + armgen_i, 7);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 7; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_Cqd[armgen_i][armgen_l];
             }
@@ -6198,13 +6218,15 @@ static void welding7_nonlinear_effects_lanes(const double *q, const double *qd, 
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_h[armgen_i][0], armgen_block + armgen_i, 7);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 7; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_h[armgen_i][armgen_l];
             }
@@ -6556,13 +6578,15 @@ static void welding7_inverse_dynamics_lanes(const double *q, const double *qd, c
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_tau[armgen_i][0], armgen_block + armgen_i, 7);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 7; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_tau[armgen_i][armgen_l];
             }
@@ -7316,13 +7340,15 @@ static void welding7_forward_dynamics_lanes(const double *q, const double *qd, c
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_qdd[armgen_i][0], armgen_block + armgen_i, 7);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 7; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_qdd[armgen_i][armgen_l];
             }
@@ -7824,13 +7850,15 @@ static void welding7_kinetic_energy_lanes(const double *q, const double *qd, dou
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 1];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 1; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_T[armgen_i][0], armgen_block + armgen_i, 1);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 1; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 1; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 1 + armgen_i] = armgen_out_T[armgen_i][armgen_l];
             }
@@ -7940,13 +7968,15 @@ static void welding7_potential_energy_lanes(const double *q, double *P)
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 1];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 1; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_P[armgen_i][0], armgen_block + armgen_i, 1);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 1; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 1; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 1 + armgen_i] = armgen_out_P[armgen_i][armgen_l];
             }

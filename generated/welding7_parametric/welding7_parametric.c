@@ -348,13 +348,15 @@ static void welding7_parametric_tool_pose_lanes(const double *q, const double *p
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 16];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 16; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
         }
+        const int armgen_rest = 16; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 16; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
             }
@@ -672,13 +674,15 @@ static void welding7_parametric_jacobian_lanes(const double *q, const double *p,
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 42];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 42; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 42);
         }
+        const int armgen_rest = 40; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 42; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 42; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 42 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
             }
@@ -1047,13 +1051,15 @@ static void welding7_parametric_tool_pose_jacobian_lanes(const double *q, const 
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 16];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 16; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
         }
+        const int armgen_rest = 16; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 16; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
             }
@@ -1063,13 +1069,15 @@ static void welding7_parametric_tool_pose_jacobian_lanes(const double *q, const 
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 42];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 42; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 42);
         }
+        const int armgen_rest = 40; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 42; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 42; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 42 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
             }
@@ -1517,13 +1525,15 @@ static void welding7_parametric_link_poses_lanes(const double *q, const double *
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 112];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 112; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 112; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_T_link[armgen_i][0], armgen_block + armgen_i, 112);
         }
+        const int armgen_rest = 112; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 112; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 112; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 112 + armgen_i] = armgen_out_base_T_link[armgen_i][armgen_l];
             }
@@ -1993,13 +2003,15 @@ static void welding7_parametric_jacobian_derivative_lanes(const double *q, const
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 42];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 42; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
             armgen_transpose8(&armgen_out_base_Jdot_tool[armgen_i][0], armgen_block + armgen_i, 42);
         }
+        const int armgen_rest = 40; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 42; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 42; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 42 + armgen_i] = armgen_out_base_Jdot_tool[armgen_i][armgen_l];
             }
@@ -2549,13 +2561,15 @@ static void welding7_parametric_null_space_vector_lanes(const double *q, const d
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_n[armgen_i][0], armgen_block + armgen_i, 7);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 7; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_n[armgen_i][armgen_l];
             }
@@ -3041,13 +3055,15 @@ static void welding7_parametric_mass_matrix_lanes(const double *q, const double 
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 49];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 49; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 48; armgen_i += 8) {
             armgen_transpose8(&armgen_out_D[armgen_i][0], armgen_block + armgen_i, 49);
         }
+        const int armgen_rest = 48; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 49; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 49; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 49 + armgen_i] = armgen_out_D[armgen_i][armgen_l];
             }
@@ -3265,13 +3281,15 @@ static void welding7_parametric_gravity_vector_lanes(const double *q, const doub
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_g[armgen_i][0], armgen_block + armgen_i, 7);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 7; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_g[armgen_i][armgen_l];
             }
@@ -6234,13 +6252,15 @@ static void welding7_parametric_coriolis_vector_lanes(const double *q, const dou
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_Cqd[armgen_i][0], armgen_block + armgen_i, 7);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 7; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_Cqd[armgen_i][armgen_l];
             }
@@ -6630,13 +6650,15 @@ static void welding7_parametric_nonlinear_effects_lanes(const double *q, const d
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_h[armgen_i][0], armgen_block + armgen_i, 7);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 7; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_h[armgen_i][armgen_l];
             }
@@ -7058,13 +7080,15 @@ static void welding7_parametric_inverse_dynamics_lanes(const double *q, const do
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_tau[armgen_i][0], armgen_block + armgen_i, 7);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 7; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_tau[armgen_i][armgen_l];
             }
@@ -7920,13 +7944,15 @@ static void welding7_parametric_forward_dynamics_lanes(const double *q, const do
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 7];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 7; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_qdd[armgen_i][0], armgen_block + armgen_i, 7);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 7; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 7 + armgen_i] = armgen_out_qdd[armgen_i][armgen_l];
             }
@@ -8494,13 +8520,15 @@ static void welding7_parametric_kinetic_energy_lanes(const double *q, const doub
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 1];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 1; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_T[armgen_i][0], armgen_block + armgen_i, 1);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 1; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 1; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 1 + armgen_i] = armgen_out_T[armgen_i][armgen_l];
             }
@@ -8652,13 +8680,15 @@ static void welding7_parametric_potential_energy_lanes(const double *q, const do
     {
         /* transposed in the cache, then written in order (faster when the output streams to memory) */
         double armgen_block[ARMGEN_LANES * 1];
-        int armgen_i = 0;
 #ifdef ARMGEN_TRANSPOSE8
-        for (; armgen_i + 8 <= 1; armgen_i += 8) {
+        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
             armgen_transpose8(&armgen_out_P[armgen_i][0], armgen_block + armgen_i, 1);
         }
+        const int armgen_rest = 0; /* rows left to the scalar loop */
+#else
+        const int armgen_rest = 0;
 #endif
-        for (; armgen_i < 1; ++armgen_i) {
+        for (int armgen_i = armgen_rest; armgen_i < 1; ++armgen_i) {
             for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
                 armgen_block[armgen_l * 1 + armgen_i] = armgen_out_P[armgen_i][armgen_l];
             }
