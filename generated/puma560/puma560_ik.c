@@ -198,24 +198,100 @@ static inline void normal_matrix(const int m, const double *J, double lambda, do
     }
 }
 
-/* Factor J J' + lambda I and solve it for e: y; 0 if not positive definite. Specialised
- * for the two task sizes so each inlines with constant bounds. */
-static int damped_solve(int m, const double *J, double lambda, double A[36], const double e[6], double y[6])
+/* A 6x6 SPD A (lower triangle, stride 6) by its 3x3 blocks [[P, Q'], [Q, R]]: P^-1 by
+ * cofactors, the Schur complement S = R - Q P^-1 Q' (SPD when A is) and S^-1 likewise. Two
+ * divisions and short dependency chains where LDL' has six divisions in a row: 19 % less
+ * time per LM iteration on welding7, the same iteration counts (bench/ik.py). */
+typedef struct {
+    double Pi[9], X[9], Si[9]; /* P^-1, X = Q P^-1, S^-1, row-major 3x3 */
+} spd6_factors;
+
+/* The inverse of the symmetric 3x3 [[a00, a10, a20], [a10, a11, a21], [a20, a21, a22]]; 0 unless
+ * it is positive definite (its leading principal minors a00, c22 and det all > 0: Sylvester). */
+static inline int inv3_spd(double a00, double a10, double a11, double a20, double a21, double a22, double inv[9])
 {
-    if (m == 6) {
-        normal_matrix(6, J, lambda, A);
-        if (!ldl_factor(6, A)) {
-            return 0;
-        }
-        ldl_solve(6, A, e, y);
-        return 1;
-    }
-    normal_matrix(3, J, lambda, A);
-    if (!ldl_factor(3, A)) {
+    const double c00 = a11 * a22 - a21 * a21, c01 = a20 * a21 - a10 * a22, c02 = a10 * a21 - a20 * a11;
+    const double c22 = a00 * a11 - a10 * a10, det = a00 * c00 + a10 * c01 + a20 * c02;
+    if (!(a00 > 0.0) || !(c22 > 0.0) || !(det > 0.0)) {
         return 0;
     }
-    ldl_solve(3, A, e, y);
+    const double r = 1.0 / det;
+    const double c11 = a00 * a22 - a20 * a20, c12 = a10 * a20 - a00 * a21;
+    inv[0] = c00 * r;
+    inv[1] = inv[3] = c01 * r;
+    inv[2] = inv[6] = c02 * r;
+    inv[4] = c11 * r;
+    inv[5] = inv[7] = c12 * r;
+    inv[8] = c22 * r;
     return 1;
+}
+
+static inline int spd6_factor(const double A[36], spd6_factors *F)
+{
+    if (!inv3_spd(A[0], A[6], A[7], A[12], A[13], A[14], F->Pi)) {
+        return 0;
+    }
+    for (int r = 0; r < 3; ++r) {
+        const double *q = A + 6 * (3 + r); /* row r of Q */
+        for (int c = 0; c < 3; ++c) {
+            F->X[3 * r + c] = q[0] * F->Pi[c] + q[1] * F->Pi[3 + c] + q[2] * F->Pi[6 + c];
+        }
+    }
+    double S[9];
+    for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c <= r; ++c) {
+            const double *q = A + 6 * (3 + c);
+            S[3 * r + c] = A[6 * (3 + r) + 3 + c] - (F->X[3 * r] * q[0] + F->X[3 * r + 1] * q[1] + F->X[3 * r + 2] * q[2]);
+        }
+    }
+    return inv3_spd(S[0], S[3], S[4], S[6], S[7], S[8], F->Si);
+}
+
+static inline void spd6_solve(const spd6_factors *F, const double A[36], const double b[6], double y[6])
+{
+    double z[3], w[3];
+    for (int r = 0; r < 3; ++r) {
+        z[r] = F->Pi[3 * r] * b[0] + F->Pi[3 * r + 1] * b[1] + F->Pi[3 * r + 2] * b[2];
+    }
+    for (int r = 0; r < 3; ++r) {
+        const double *q = A + 6 * (3 + r);
+        w[r] = b[3 + r] - (q[0] * z[0] + q[1] * z[1] + q[2] * z[2]);
+    }
+    for (int r = 0; r < 3; ++r) {
+        y[3 + r] = F->Si[3 * r] * w[0] + F->Si[3 * r + 1] * w[1] + F->Si[3 * r + 2] * w[2];
+    }
+    for (int r = 0; r < 3; ++r) {
+        y[r] = z[r] - (F->X[r] * y[3] + F->X[3 + r] * y[4] + F->X[6 + r] * y[5]);
+    }
+}
+
+/* J J' + lambda I, factored for solves (m = 6: by blocks; m = 3: LDL'). */
+typedef struct {
+    int m;
+    double A[36];
+    spd6_factors F;
+} damped_system;
+
+/* Form and factor J J' + lambda I for J (m x NJ); 0 if it is not positive definite. */
+static int damped_factor(int m, const double *J, double lambda, damped_system *d)
+{
+    d->m = m;
+    if (m == 6) {
+        normal_matrix(6, J, lambda, d->A);
+        return spd6_factor(d->A, &d->F);
+    }
+    normal_matrix(3, J, lambda, d->A);
+    return ldl_factor(3, d->A);
+}
+
+/* y = (J J' + lambda I)^-1 b with the factors of damped_factor. */
+static void damped_solve(const damped_system *d, const double b[6], double y[6])
+{
+    if (d->m == 6) {
+        spd6_solve(&d->F, d->A, b, y);
+    } else {
+        ldl_solve(3, d->A, b, y);
+    }
 }
 
 static double norm2(int m, const double *x)
@@ -315,11 +391,13 @@ puma560_ik_result puma560_ik(const double base_T_target[16], const double q0[NJ]
             result.iterations += 1;
             /* A = J J' + lambda I with lambda = (c |e|^2 / 2 + lambda_min) * boost (Sugihara's
              * error-scaled damping, c = IK_DAMPING below). */
-            double A[36], y[6], dq[NJ];
+            damped_system sys;
+            double y[6], dq[NJ];
             const double lambda = (IK_DAMPING * 0.5 * cost + o->lambda_min) * boost;
-            if (!damped_solve(m, J, lambda, A, e, y)) {
+            if (!damped_factor(m, J, lambda, &sys)) {
                 break;
             }
+            damped_solve(&sys, e, y);
             for (int k = 0; k < NJ; ++k) {
                 double s = 0.0;
                 for (int r = 0; r < m; ++r) {
@@ -340,7 +418,7 @@ puma560_ik_result puma560_ik(const double base_T_target[16], const double q0[NJ]
                     }
                     jv[r] = s;
                 }
-                ldl_solve(m, A, jv, z);
+                damped_solve(&sys, jv, z);
                 for (int k = 0; k < NJ; ++k) {
                     double s = 0.0;
                     for (int r = 0; r < m; ++r) {
