@@ -29,7 +29,11 @@ HARNESS_FLAGS = ("-O2", "-std=c99", "-D_POSIX_C_SOURCE=199309L")
 # Parts of MATH_FLAGS that are not about optimisation; every flag set gets them.
 COMMON_FLAGS = tuple(f for f in build.MATH_FLAGS if f in ("-fPIC", "-std=c99"))
 CYCLE = 256
-THROUGHPUT_N = 10_000  # configurations per batch call in the throughput rows (at most the run's N)
+# Configurations per batch call in the throughput rows (at most the run's N): inputs and outputs
+# stay in the core's L2 (welding7's jacobian: 336 KB), the conditions of the single-call rows
+# (256 configurations cycled); at 10,000 the jacobian's and mass matrix's 3-4 MB of outputs
+# go to L3, and at 100,000 (the batch rows) to memory.
+THROUGHPUT_N = 1_000
 
 
 @dataclass(frozen=True)
@@ -171,7 +175,7 @@ class _Writer:
                  "        acc += big_out[(size_t)r % n_batch];\n    }\n",
                  "(double)n_batch")
         if impl == "armgen":
-            # Throughput at N = THROUGHPUT_N (outputs stay in the cache; at 100,000 configurations
+            # Throughput at N = THROUGHPUT_N (outputs stay in L2; at 100,000 configurations
             # mass_matrix and jacobian outputs stream to memory and the store bandwidth bounds them).
             self.add(Variant(f"{impl}_batchtp/{sel.name}/{key}", f"{impl}_batchtp", sel.name, key),
                      f"    for (long r = 0; r < reps; ++r) {{\n        {sym}_batch(n_tp, {batch_args}, big_out);\n"
