@@ -36,7 +36,7 @@ from armgen.runtime import build, load
 from . import CACHE_DIR, RESULTS_DIR, ROOT, charness, ik, pinocchio_cpp, pybench, report, scaling, system
 from . import sim as sim_bench
 from .casadi_ref import SXModel, generate_c, reference_function
-from .functions import FUNCTIONS, Selected, make_inputs, select, throughput_entry, unlisted
+from .functions import FUNCTIONS, Selected, make_inputs, others, select, throughput_entry, unlisted
 from .pinocchio_ref import pinocchio_model, python_calls, write_model_text
 
 DUMP = 256  # configurations whose outputs every implementation is checked on
@@ -153,8 +153,11 @@ def run_functions(args: argparse.Namespace, phase: Callable[[str], None]) -> int
     print(f"bench {args.robot}: {', '.join(s.name for s in funcs)}", flush=True)
     for s in skipped:
         print(f"  skipped {s}")
-    if extra := unlisted(manifest):
-        print(f"  generated but not in the benchmark list: {', '.join(extra)}")
+    extra = others(manifest, groups)
+    if extra:
+        print(f"  timed for armgen alone (no reference in the comparison set): {', '.join(o.name for o in extra)}")
+    if rest := sorted(set(unlisted(manifest)) - {o.name for o in extra}):
+        print(f"  generated but not benchmarked: {', '.join(rest)}")
 
     work = CACHE_DIR / f"run-{args.robot}"
     if work.exists():
@@ -176,7 +179,7 @@ def run_functions(args: argparse.Namespace, phase: Callable[[str], None]) -> int
     sets = charness.flag_sets()
     phase(f"compiling the C harness ({len(sets)} flag sets) ...")
     hb = charness.build_harness(work / "c", robot.path, args.robot, manifest["c_prefix"], n, cref_c, funcs, sets,
-                                cc)
+                                cc, extra)
     phase(f"timing C (no Python, {len(hb.variants)} variants) ...")
     c_json = charness.run_harness(hb, work, args.batch, args.samples, args.sample_ms * 1e6, DUMP, dumps)
     c_times = {v["name"]: v for v in c_json["variants"]}
@@ -216,6 +219,9 @@ def run_functions(args: argparse.Namespace, phase: Callable[[str], None]) -> int
         }
         py_variants[s.name] = vs
         all_py += vs.values()
+    extra_py = {o.name: pybench.PyVariant("armgen", getattr(robot, o.name),
+                                          pybench.rows_of(inputs, o.inputs, pybench.CYCLE)) for o in extra}
+    all_py += extra_py.values()
     floor = pybench.PyVariant("floor", id, pybench.rows_of(inputs, ("q",), pybench.CYCLE))
     all_py.append(floor)
     pybench.measure(all_py, args.rounds)
@@ -228,6 +234,13 @@ def run_functions(args: argparse.Namespace, phase: Callable[[str], None]) -> int
                                                    system.describe(cc), manifest))
         res["functions"][s.name] = function_results(s, sets, c_times, pin_cpp, py_variants[s.name], dumps, inputs,
                                                     robot, cas_funcs[s.name], pin_calls[s.name], pm)
+    mkey = charness.math_flag_set(sets).key
+    for o in extra:
+        if o.group not in results:
+            continue
+        results[o.group].setdefault("others", {})[o.name] = {
+            "inputs": list(o.inputs), "out_sizes": list(o.out_sizes), "ops": o.ops,
+            "c": c_times[f"armgen_only/{o.name}/{mkey}"], "python": pybench.summary(extra_py[o.name])}
     failed = False
     for res in results.values():
         report.print_tables(res)

@@ -18,6 +18,7 @@ import subprocess
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from armgen.runtime import build
 
@@ -192,6 +193,20 @@ class _Writer:
                  "    }\n",
                  "(double)n_batch")
 
+    def armgen_only(self, other: Any, key: str, sym: str) -> None:
+        """Single calls of a function with no reference (``bench.functions.Other``): cycled like the others."""
+        params = ", ".join(["const double *"] * len(other.inputs) + ["double *"] * len(other.out_sizes))
+        self.decls.append(f"void {sym}({params});")
+        args = [f"in_{role} + k * DOF" for role in other.inputs]
+        offset = 0
+        for size in other.out_sizes:
+            args.append(f"out_buf + {offset}")
+            offset += size
+        self.add(Variant(f"armgen_only/{other.name}/{key}", "armgen_only", other.name, key, other.out_size),
+                 "    for (long r = 0; r < reps; ++r) {\n        size_t k = (size_t)(r & (CYCLE - 1));\n"
+                 f"        {sym}({', '.join(args)});\n        acc += out_buf[0];\n    }}\n",
+                 "1.0")
+
     def casadi(self, sel: Selected, key: str, csym: str) -> None:
         self.decls.append(f"int {csym}(const double **, double **, casadi_int *, double *, int);")
         self.decls.append(f"int {csym}_work(casadi_int *, casadi_int *, casadi_int *, casadi_int *);")
@@ -207,12 +222,14 @@ class _Writer:
                  f"        {csym}(cas_arg, cas_res, cas_iw, cas_w, 0);\n")
 
 
-def generate(funcs: Sequence[Selected], robot: str, c_prefix: str, dof: int, sets: Sequence[FlagSet]
-             ) -> tuple[str, list[Variant]]:
-    """C source of the harness and the list of its variants."""
+def generate(funcs: Sequence[Selected], robot: str, c_prefix: str, dof: int, sets: Sequence[FlagSet],
+             others: Sequence[Any] = ()) -> tuple[str, list[Variant]]:
+    """C source of the harness and the list of its variants (``others``: armgen alone, MATH_FLAGS)."""
     w = _Writer()
     math_key = math_flag_set(sets).key
-    max_out = max(s.out_size for s in funcs)
+    max_out = max([s.out_size for s in funcs] + [o.out_size for o in others])
+    for o in others:
+        w.armgen_only(o, math_key, f"{math_key}_{c_prefix}{o.name}")
     for fs in sets:
         for sel in funcs:
             w.armgen("armgen", sel, fs.key, f"{fs.key}_{c_prefix}{sel.name}", batch=fs.key == math_key)
@@ -265,7 +282,8 @@ class Build:
 
 
 def build_harness(work: Path, gen_dir: Path, robot: str, c_prefix: str, dof: int, cref_c: Path,
-                  funcs: Sequence[Selected], sets: Sequence[FlagSet], cc: list[str]) -> Build:
+                  funcs: Sequence[Selected], sets: Sequence[FlagSet], cc: list[str],
+                  others: Sequence[Any] = ()) -> Build:
     """Compile every (implementation, flag set) and link the harness in ``work``."""
     work.mkdir(parents=True, exist_ok=True)
     for name in (f"{robot}.c", f"{robot}.h"):
@@ -285,7 +303,7 @@ def build_harness(work: Path, gen_dir: Path, robot: str, c_prefix: str, dof: int
     libm[EXPERIMENT_KEY] = {"armgen": compile_renamed(cc, work / f"{robot}.c", (*mf.flags, *trig), f"{EXPERIMENT_KEY}_",
                                                       work / f"armgen_{EXPERIMENT_KEY}.o")}
     objects += [work / "sincos_floor.o", work / f"armgen_{EXPERIMENT_KEY}.o"]
-    source, variants = generate(funcs, robot, c_prefix, dof, sets)
+    source, variants = generate(funcs, robot, c_prefix, dof, sets, others)
     (work / "harness.c").write_text(source)
     binary = work / "harness"
     _run([*cc, *HARNESS_FLAGS, f"-I{BENCH_DIR / 'c'}", "harness.c", *map(str, objects), "-lm", "-o", str(binary)],

@@ -95,6 +95,41 @@ def select(manifest: Mapping[str, Any], groups: tuple[str, ...] | None = None) -
     return chosen, skipped
 
 
+# Generated functions with no counterpart in the comparison set (CasADi reference, Pinocchio call):
+# timed for armgen alone, in C and from Python. Their results file: "dynamics" for these, else
+# "kinematics".
+OTHER_DYNAMICS = ("christoffel_symbols", "coriolis_matrix", "coriolis_vector", "kinetic_energy", "potential_energy")
+
+
+@dataclass(frozen=True)
+class Other:
+    """A generated function outside ``FUNCTIONS``: its input roles and output sizes, from the manifest."""
+
+    name: str
+    group: str
+    inputs: tuple[str, ...]
+    out_sizes: tuple[int, ...]
+    ops: int
+
+    @property
+    def out_size(self) -> int:
+        return sum(self.out_sizes)
+
+
+def others(manifest: Mapping[str, Any], groups: tuple[str, ...] | None = None) -> list[Other]:
+    """The generated functions not in ``FUNCTIONS`` whose inputs are all benchmark roles."""
+    listed = {f.name for f in FUNCTIONS}
+    out = []
+    for f in manifest["functions"]:
+        roles = tuple(a["name"] for a in f["inputs"])
+        group = "dynamics" if f["name"] in OTHER_DYNAMICS else "kinematics"
+        if f["name"] in listed or not all(r in ROLE_UNITS for r in roles) or (groups and group not in groups):
+            continue
+        out.append(Other(f["name"], group, roles, tuple(math.prod(a["shape"]) for a in f["outputs"]),
+                         int(f.get("ops", 0))))
+    return out
+
+
 def unlisted(manifest: Mapping[str, Any]) -> list[str]:
     """Generated functions that are not in the benchmark list."""
     listed = {f.name for f in FUNCTIONS}

@@ -66,6 +66,12 @@ def tables(res: dict[str, Any]) -> list[Table]:
     out.append(("C, single call, no Python (median ns per call; all at MATH_FLAGS)",
                 ["function", "armgen C", "CasADi SX C", "armgen/CasADi", "Pinocchio C++", "armgen/Pinocchio",
                  "target armgen ≤ CasADi"], rows))
+    if res.get("others"):
+        rows = [[name, "(" + ", ".join(o["inputs"]) + ")", " + ".join(map(str, o["out_sizes"])), f"{o['ops']:,}",
+                 ns(_med(o["c"])), ns(_med(o["python"]))] for name, o in res["others"].items()]
+        out.append(("The other generated functions, armgen alone (no counterpart in the comparison set; median ns "
+                    "per call, C at MATH_FLAGS, the same cycled inputs)",
+                    ["function", "inputs", "outputs (doubles)", "ops", "armgen C", "armgen from Python"], rows))
 
     rows = []
     for name, f in funcs.items():
