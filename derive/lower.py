@@ -68,9 +68,12 @@ def lower(spec: FunctionSpec, cse_cache: CseCache | None = None) -> Lowered:
                 cse_cache[key] = (replacements, reduced)
         rename = {sym: se.Symbol(f"t{counter + k}") for k, (sym, _) in enumerate(replacements)}
         counter += len(replacements)
-        for sym, expr in replacements:
-            assigns.append((rename[sym], expr.xreplace(rename)))
-        return [e.xreplace(rename) for e in reduced]
+        # One xreplace over all of them: per expression, SymEngine converts the dict again (O(n²);
+        # 5.8 s against 0.6 s for the 2,839 temporaries of a 9-joint chain's Christoffel symbols).
+        renamed = list(se.DenseMatrix([e for _, e in replacements] + list(reduced)).xreplace(rename)) \
+            if replacements else list(reduced)
+        assigns.extend((rename[sym], e) for (sym, _), e in zip(replacements, renamed, strict=False))
+        return renamed[len(replacements):]
 
     for block in spec.blocks:
         if block.cse:
