@@ -138,52 +138,6 @@ static int task_error_jacobian(int task, const double target[16], const double q
     return m;
 }
 
-/* LDL' factorization of a symmetric positive definite m x m matrix (row-major, stride 6,
- * lower triangle used): L below the diagonal, 1/D on it; 0 if A is not positive definite.
- * Inlined with a constant m (3 or 6), the loops unroll; reciprocals replace the divisions. */
-static inline int ldl_factor(const int m, double A[36])
-{
-    for (int j = 0; j < m; ++j) {
-        double d = A[6 * j + j];
-        for (int k = 0; k < j; ++k) {
-            d -= A[6 * j + k] * A[6 * k + j]; /* A[6k+j] holds L[j][k] D[k] during the sweep */
-        }
-        if (!(d > 0.0)) {
-            return 0;
-        }
-        const double inv_d = 1.0 / d;
-        for (int i = j + 1; i < m; ++i) {
-            double s = A[6 * i + j];
-            for (int k = 0; k < j; ++k) {
-                s -= A[6 * i + k] * A[6 * k + j];
-            }
-            A[6 * j + i] = s;          /* L[i][j] D[j], kept above the diagonal */
-            A[6 * i + j] = s * inv_d;  /* L[i][j] */
-        }
-        A[6 * j + j] = inv_d;
-    }
-    return 1;
-}
-
-/* Solve A y = b with the factors of ldl_factor. */
-static inline void ldl_solve(const int m, const double A[36], const double b[6], double y[6])
-{
-    for (int i = 0; i < m; ++i) {
-        double s = b[i];
-        for (int k = 0; k < i; ++k) {
-            s -= A[6 * i + k] * y[k];
-        }
-        y[i] = s;
-    }
-    for (int i = m - 1; i >= 0; --i) {
-        double s = y[i] * A[6 * i + i];
-        for (int k = m - 1; k > i; --k) { /* y[i + 1], the newest, last: a short dependency chain */
-            s -= A[6 * k + i] * y[k];
-        }
-        y[i] = s;
-    }
-}
-
 /* A = J J' + lambda I (m x m, stride 6) for J (m x NJ, row-major). */
 static inline void normal_matrix(const int m, const double *J, double lambda, double A[36])
 {
@@ -265,7 +219,7 @@ static inline void spd6_solve(const spd6_factors *F, const double A[36], const d
     }
 }
 
-/* J J' + lambda I, factored for solves (m = 6: by blocks; m = 3: LDL'). */
+/* J J' + lambda I, factored for solves (m = 6: by blocks; m = 3: its inverse, F.Pi). */
 typedef struct {
     int m;
     double A[36];
@@ -281,7 +235,7 @@ static int damped_factor(int m, const double *J, double lambda, damped_system *d
         return spd6_factor(d->A, &d->F);
     }
     normal_matrix(3, J, lambda, d->A);
-    return ldl_factor(3, d->A);
+    return inv3_spd(d->A[0], d->A[6], d->A[7], d->A[12], d->A[13], d->A[14], d->F.Pi);
 }
 
 /* y = (J J' + lambda I)^-1 b with the factors of damped_factor. */
@@ -289,8 +243,10 @@ static void damped_solve(const damped_system *d, const double b[6], double y[6])
 {
     if (d->m == 6) {
         spd6_solve(&d->F, d->A, b, y);
-    } else {
-        ldl_solve(3, d->A, b, y);
+        return;
+    }
+    for (int r = 0; r < 3; ++r) {
+        y[r] = d->F.Pi[3 * r] * b[0] + d->F.Pi[3 * r + 1] * b[1] + d->F.Pi[3 * r + 2] * b[2];
     }
 }
 

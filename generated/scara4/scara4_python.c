@@ -22,10 +22,29 @@
 /* Batches at least this large release the GIL while they run. */
 #define RELEASE_GIL_COUNT 512
 
-/* Bit test, not isfinite(): correct whatever floating-point flags are used. */
+/* Whether any value is NaN or infinite, by a bit test (not isfinite(): correct whatever
+ * floating-point flags are used) with no early exit, so the compiler vectorises it. */
+static int
+any_non_finite(const double *x, npy_intp size)
+{
+    uint64_t found = 0;
+    for (npy_intp i = 0; i < size; ++i) {
+        uint64_t bits;
+        memcpy(&bits, &x[i], sizeof bits);
+        found |= (uint64_t)((bits & 0x7ff0000000000000ULL) == 0x7ff0000000000000ULL);
+    }
+    return found != 0;
+}
+
+/* Index of the first NaN or infinite value, -1 if none. Large inputs (the simulator's
+ * references) get the vectorised scan first; a single call's few values go straight to the
+ * loop below (the scan's set-up cost ~10 ns there). */
 static npy_intp
 first_non_finite(const double *x, npy_intp size)
 {
+    if (size >= 256 && !any_non_finite(x, size)) {
+        return -1;
+    }
     for (npy_intp i = 0; i < size; ++i) {
         uint64_t bits;
         memcpy(&bits, &x[i], sizeof bits);
@@ -36,6 +55,34 @@ first_non_finite(const double *x, npy_intp size)
     return -1;
 }
 
+/* A new reference to `obj` as a C-contiguous float64 array (no copy when it already is one);
+ * NULL with a TypeError naming `func`, `arg` and `what` for non-real dtypes. */
+static PyArrayObject *
+as_float64(PyObject *obj, const char *func, const char *arg, const char *what)
+{
+    if (PyArray_CheckExact(obj) && PyArray_TYPE((PyArrayObject *)obj) == NPY_DOUBLE
+        && PyArray_ISCARRAY_RO((PyArrayObject *)obj) && PyArray_ISNOTSWAPPED((PyArrayObject *)obj)) {
+        Py_INCREF(obj);
+        return (PyArrayObject *)obj;  /* the fast path: no copy, no conversion */
+    }
+    PyArrayObject *any = (PyArrayObject *)PyArray_FROMANY(obj, NPY_NOTYPE, 0, 0, 0);
+    if (any == NULL) {
+        return NULL;
+    }
+    int type = PyArray_TYPE(any);
+    if (!(PyTypeNum_ISFLOAT(type) || PyTypeNum_ISINTEGER(type))) {
+        PyErr_Format(PyExc_TypeError, "%s: %s has dtype %S, expected real numbers (float64) - %s",
+                     func, arg, (PyObject *)PyArray_DESCR(any), what);
+        Py_DECREF(any);
+        return NULL;
+    }
+    /* FORCECAST: float128 is narrowed as the CasADi backend narrows it */
+    PyArrayObject *arr = (PyArrayObject *)PyArray_FROM_OTF((PyObject *)any, NPY_DOUBLE,
+                                                           NPY_ARRAY_CARRAY_RO | NPY_ARRAY_FORCECAST);
+    Py_DECREF(any);
+    return arr;
+}
+
 /* A new reference to a C-contiguous float64 array holding `obj`, whose shape
  * is (n,) (*count = 1, *batched = 0) or (N, n) (*count = N, *batched = 1);
  * NULL with an exception naming `func`, `arg` and `what` otherwise. */
@@ -43,29 +90,9 @@ static PyArrayObject *
 input_array(PyObject *obj, const char *func, const char *arg, npy_intp n,
             const char *what, npy_intp *count, int *batched)
 {
-    PyArrayObject *arr;
-    if (PyArray_CheckExact(obj) && PyArray_TYPE((PyArrayObject *)obj) == NPY_DOUBLE
-        && PyArray_ISCARRAY_RO((PyArrayObject *)obj) && PyArray_ISNOTSWAPPED((PyArrayObject *)obj)) {
-        Py_INCREF(obj);
-        arr = (PyArrayObject *)obj;  /* the fast path: no copy, no conversion */
-    } else {
-        PyArrayObject *any = (PyArrayObject *)PyArray_FROMANY(obj, NPY_NOTYPE, 0, 0, 0);
-        if (any == NULL) {
-            return NULL;
-        }
-        int type = PyArray_TYPE(any);
-        if (!(PyTypeNum_ISFLOAT(type) || PyTypeNum_ISINTEGER(type))) {
-            PyErr_Format(PyExc_TypeError, "%s: %s has dtype %S, expected real numbers (float64) - %s",
-                         func, arg, (PyObject *)PyArray_DESCR(any), what);
-            Py_DECREF(any);
-            return NULL;
-        }
-        /* FORCECAST: float128 is narrowed as the CasADi backend narrows it */
-        arr = (PyArrayObject *)PyArray_FROM_OTF((PyObject *)any, NPY_DOUBLE, NPY_ARRAY_CARRAY_RO | NPY_ARRAY_FORCECAST);
-        Py_DECREF(any);
-        if (arr == NULL) {
-            return NULL;
-        }
+    PyArrayObject *arr = as_float64(obj, func, arg, what);
+    if (arr == NULL) {
+        return NULL;
     }
     int ndim = PyArray_NDIM(arr);
     npy_intp *dims = PyArray_DIMS(arr);
@@ -1108,16 +1135,9 @@ optional_vector(PyObject *obj, const char *arg, npy_intp n, PyArrayObject **out)
 static PyArrayObject *
 input_poses(PyObject *obj, const char *func, const char *arg, npy_intp *count, int *batched)
 {
-    PyArrayObject *arr;
-    if (PyArray_CheckExact(obj) && PyArray_TYPE((PyArrayObject *)obj) == NPY_DOUBLE
-        && PyArray_ISCARRAY_RO((PyArrayObject *)obj) && PyArray_ISNOTSWAPPED((PyArrayObject *)obj)) {
-        Py_INCREF(obj);
-        arr = (PyArrayObject *)obj;
-    } else {
-        arr = (PyArrayObject *)PyArray_FROM_OTF(obj, NPY_DOUBLE, NPY_ARRAY_CARRAY_RO | NPY_ARRAY_FORCECAST);
-        if (arr == NULL) {
-            return NULL;
-        }
+    PyArrayObject *arr = as_float64(obj, func, arg, "4x4 homogeneous poses, row-major");
+    if (arr == NULL) {
+        return NULL;
     }
     const int ndim = PyArray_NDIM(arr);
     const npy_intp *dims = PyArray_DIMS(arr);
@@ -1300,20 +1320,6 @@ fail:
 }
 
 
-/* Whether any value is NaN or infinite: no early exit, so the compiler vectorises it (the
- * references are K x n values; first_non_finite then finds the entry for the message). */
-static int
-any_non_finite(const double *x, npy_intp size)
-{
-    uint64_t found = 0;
-    for (npy_intp i = 0; i < size; ++i) {
-        uint64_t bits;
-        memcpy(&bits, &x[i], sizeof bits);
-        found |= (uint64_t)((bits & 0x7ff0000000000000ULL) == 0x7ff0000000000000ULL);
-    }
-    return found != 0;
-}
-
 /* A C-contiguous, aligned float64 array of exactly `size` values (outputs: writeable too). Borrowed. */
 static double *
 exact_array(PyObject *obj, const char *arg, npy_intp size, int writeable)
@@ -1396,16 +1402,12 @@ py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
         || !log.q || !log.qd || !log.q_est || !log.qd_est || !log.q_meas || !log.tau) {
         return NULL;
     }
-    /* Finite inputs only (a bit test over the arrays: a tenth of the run's setup in numpy). */
+    /* Finite inputs only (a vectorised bit test over the arrays: a tenth of the run's setup in numpy). */
     const double *checked[] = {c.q0, c.qd0, c.kp, c.ki, c.kd, q_ref, qd_ref, qdd_ref};
     const char *checked_names[] = {"q0", "qd0", "kp", "ki", "kd", "q_ref", "qd_ref", "qdd_ref"};
     for (int a = 0; a < 8; ++a) {
-        const npy_intp size = a < 5 ? n : cells;
-        if (!any_non_finite(checked[a], size)) {
-            continue;
-        }
-        const npy_intp bad = first_non_finite(checked[a], size);
-        {
+        const npy_intp size = a < 5 ? n : cells, bad = first_non_finite(checked[a], size);
+        if (bad >= 0) {
             PyObject *value = PyFloat_FromDouble(checked[a][bad]);
             if (a < 5) {
                 PyErr_Format(PyExc_ValueError, "sim.simulate: %s[%zd] is %R, expected finite values",

@@ -22,10 +22,29 @@
 /* Batches at least this large release the GIL while they run. */
 #define RELEASE_GIL_COUNT 512
 
-/* Bit test, not isfinite(): correct whatever floating-point flags are used. */
+/* Whether any value is NaN or infinite, by a bit test (not isfinite(): correct whatever
+ * floating-point flags are used) with no early exit, so the compiler vectorises it. */
+static int
+any_non_finite(const double *x, npy_intp size)
+{
+    uint64_t found = 0;
+    for (npy_intp i = 0; i < size; ++i) {
+        uint64_t bits;
+        memcpy(&bits, &x[i], sizeof bits);
+        found |= (uint64_t)((bits & 0x7ff0000000000000ULL) == 0x7ff0000000000000ULL);
+    }
+    return found != 0;
+}
+
+/* Index of the first NaN or infinite value, -1 if none. Large inputs (the simulator's
+ * references) get the vectorised scan first; a single call's few values go straight to the
+ * loop below (the scan's set-up cost ~10 ns there). */
 static npy_intp
 first_non_finite(const double *x, npy_intp size)
 {
+    if (size >= 256 && !any_non_finite(x, size)) {
+        return -1;
+    }
     for (npy_intp i = 0; i < size; ++i) {
         uint64_t bits;
         memcpy(&bits, &x[i], sizeof bits);
@@ -36,6 +55,34 @@ first_non_finite(const double *x, npy_intp size)
     return -1;
 }
 
+/* A new reference to `obj` as a C-contiguous float64 array (no copy when it already is one);
+ * NULL with a TypeError naming `func`, `arg` and `what` for non-real dtypes. */
+static PyArrayObject *
+as_float64(PyObject *obj, const char *func, const char *arg, const char *what)
+{
+    if (PyArray_CheckExact(obj) && PyArray_TYPE((PyArrayObject *)obj) == NPY_DOUBLE
+        && PyArray_ISCARRAY_RO((PyArrayObject *)obj) && PyArray_ISNOTSWAPPED((PyArrayObject *)obj)) {
+        Py_INCREF(obj);
+        return (PyArrayObject *)obj;  /* the fast path: no copy, no conversion */
+    }
+    PyArrayObject *any = (PyArrayObject *)PyArray_FROMANY(obj, NPY_NOTYPE, 0, 0, 0);
+    if (any == NULL) {
+        return NULL;
+    }
+    int type = PyArray_TYPE(any);
+    if (!(PyTypeNum_ISFLOAT(type) || PyTypeNum_ISINTEGER(type))) {
+        PyErr_Format(PyExc_TypeError, "%s: %s has dtype %S, expected real numbers (float64) - %s",
+                     func, arg, (PyObject *)PyArray_DESCR(any), what);
+        Py_DECREF(any);
+        return NULL;
+    }
+    /* FORCECAST: float128 is narrowed as the CasADi backend narrows it */
+    PyArrayObject *arr = (PyArrayObject *)PyArray_FROM_OTF((PyObject *)any, NPY_DOUBLE,
+                                                           NPY_ARRAY_CARRAY_RO | NPY_ARRAY_FORCECAST);
+    Py_DECREF(any);
+    return arr;
+}
+
 /* A new reference to a C-contiguous float64 array holding `obj`, whose shape
  * is (n,) (*count = 1, *batched = 0) or (N, n) (*count = N, *batched = 1);
  * NULL with an exception naming `func`, `arg` and `what` otherwise. */
@@ -43,29 +90,9 @@ static PyArrayObject *
 input_array(PyObject *obj, const char *func, const char *arg, npy_intp n,
             const char *what, npy_intp *count, int *batched)
 {
-    PyArrayObject *arr;
-    if (PyArray_CheckExact(obj) && PyArray_TYPE((PyArrayObject *)obj) == NPY_DOUBLE
-        && PyArray_ISCARRAY_RO((PyArrayObject *)obj) && PyArray_ISNOTSWAPPED((PyArrayObject *)obj)) {
-        Py_INCREF(obj);
-        arr = (PyArrayObject *)obj;  /* the fast path: no copy, no conversion */
-    } else {
-        PyArrayObject *any = (PyArrayObject *)PyArray_FROMANY(obj, NPY_NOTYPE, 0, 0, 0);
-        if (any == NULL) {
-            return NULL;
-        }
-        int type = PyArray_TYPE(any);
-        if (!(PyTypeNum_ISFLOAT(type) || PyTypeNum_ISINTEGER(type))) {
-            PyErr_Format(PyExc_TypeError, "%s: %s has dtype %S, expected real numbers (float64) - %s",
-                         func, arg, (PyObject *)PyArray_DESCR(any), what);
-            Py_DECREF(any);
-            return NULL;
-        }
-        /* FORCECAST: float128 is narrowed as the CasADi backend narrows it */
-        arr = (PyArrayObject *)PyArray_FROM_OTF((PyObject *)any, NPY_DOUBLE, NPY_ARRAY_CARRAY_RO | NPY_ARRAY_FORCECAST);
-        Py_DECREF(any);
-        if (arr == NULL) {
-            return NULL;
-        }
+    PyArrayObject *arr = as_float64(obj, func, arg, what);
+    if (arr == NULL) {
+        return NULL;
     }
     int ndim = PyArray_NDIM(arr);
     npy_intp *dims = PyArray_DIMS(arr);
