@@ -12,6 +12,7 @@ import difflib
 import hashlib
 import json
 import os
+import re
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -78,6 +79,48 @@ def _arg_what(model: RobotModel, arg_name: str, doc: str, unit: str) -> str:
     return f"{doc} of {model.name} [{unit}]"
 
 
+# Functions with more operations get the plain batch loop: bounds the vector kernels' compile time.
+LANE_MAX_OPS = 3000
+_TRIG_CALL = re.compile(r"armgen_(sin|cos)\((\w+)\)")
+_WORD = re.compile(r"\w+")
+
+
+def _lane_plan(loads: list[dict[str, Any]], inputs: list[dict[str, Any]], assigns: list[dict[str, str]],
+               stores: list[dict[str, Any]], ops: int) -> dict[str, Any] | None:
+    """The vector kernel of the batch form (templates/c/robot.c.jinja), or None for a plain loop.
+
+    The kernel takes sin and cos of every angle, for all lanes, in one loop before the body:
+    independent chains that the core overlaps (inside the body they queued behind each other's
+    polynomials). So each sin/cos must be a whole assignment of an input entry; a function with
+    other trig, or none of its inputs read, keeps the loop of single calls.
+    """
+    if not loads or ops > LANE_MAX_OPS:
+        return None
+    by_local = {ld["local"]: ld for ld in loads}
+    sizes = {a["name"]: a["size"] for a in inputs}
+    angles: list[dict[str, Any]] = []
+    slot: dict[str, int] = {}
+    body = []
+    for a in assigns:
+        whole = _TRIG_CALL.fullmatch(a["code"])
+        if whole and whole[2] in by_local:
+            func, local = whole[1], whole[2]
+            if local not in slot:
+                slot[local] = len(angles)
+                ld = by_local[local]
+                angles.append({"local": local, "arg": ld["arg"], "index": ld["index"], "size": sizes[ld["arg"]]})
+            body.append({"name": a["name"], "code": f"armgen_{func}_lanes[{slot[local]} * ARMGEN_LANES + armgen_l]"})
+        elif "armgen_sin(" in a["code"] or "armgen_cos(" in a["code"]:
+            return None
+        else:
+            body.append(a)
+    if any("armgen_sin(" in st["code"] or "armgen_cos(" in st["code"] for st in stores):
+        return None
+    # The loads the body still reads (angles that only feed sin and cos are read by the trig loop).
+    used = set(_WORD.findall(" ".join([a["code"] for a in body] + [st["code"] for st in stores])))
+    return {"angles": angles, "loads": [ld for ld in loads if ld["local"] in used], "body": body}
+
+
 def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str, Any]:
     spec = low.spec
     c_print = Printer(low.names, "c")
@@ -100,6 +143,9 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
     batch_params = ["size_t count"] + [f"const double *{a['name']}" for a in inputs]
     batch_params += [f"double *{a['name']}" for a in outputs]
     batch_call = [f"{a['name']} + k * {a['size']}" for a in inputs + outputs]
+    loads = [{"local": loc, "arg": arg, "index": i} for loc, arg, i in low.loads]
+    assigns = [{"name": n, "code": c_print(e)} for n, e in low.assigns]
+    stores = [{"arg": a, "index": i, "code": c_print(e)} for a, i, e in low.stores]
     return {
         "name": spec.name,
         "doc": spec.doc,
@@ -113,10 +159,11 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
         + "".join(f", DATA(out[{i}])" for i in range(len(outputs))),
         "py_batch_args": ", ".join(f"DATA(in[{i}])" for i in range(len(inputs)))
         + "".join(f", DATA(out[{i}])" for i in range(len(outputs))),
-        "loads": [{"local": loc, "arg": arg, "index": i} for loc, arg, i in low.loads],
-        "assigns": [{"name": n, "code": c_print(e)} for n, e in low.assigns],
+        "loads": loads,
+        "assigns": assigns,
         "py_assigns": [{"name": n, "code": py_print(e)} for n, e in low.assigns],
-        "stores": [{"arg": a, "index": i, "code": c_print(e)} for a, i, e in low.stores],
+        "stores": stores,
+        "lanes": _lane_plan(loads, inputs, assigns, stores, low.ops),
         "py_outputs": py_outputs,
         "singular_hint": SINGULAR_HINTS.get(spec.name, "overflow in the generated expressions"),
     }

@@ -49,12 +49,12 @@ ARMGEN_INLINE double armgen_kernel_cos(double r)
 }
 
 /* a if bit is 1 else b, negated if neg is 1: exact, no branch. */
-ARMGEN_INLINE double armgen_pick(long bit, long neg, double a, double b)
+ARMGEN_INLINE double armgen_pick(uint64_t bit, uint64_t neg, double a, double b)
 {
-    uint64_t ua, ub, mask = (uint64_t)0 - (uint64_t)(bit & 1);
+    uint64_t ua, ub, mask = (uint64_t)0 - (bit & 1);
     memcpy(&ua, &a, sizeof ua);
     memcpy(&ub, &b, sizeof ub);
-    const uint64_t u = ((ua & mask) | (ub & ~mask)) ^ ((uint64_t)(neg & 1) << 63);
+    const uint64_t u = ((ua & mask) | (ub & ~mask)) ^ ((neg & 1) << 63);
     double out;
     memcpy(&out, &u, sizeof out);
     return out;
@@ -107,23 +107,36 @@ ARMGEN_INLINE double armgen_cos(double x)
 #endif
 
 #if ARMGEN_LANES > 1
-/* armgen_sin / armgen_cos without the libm fallback (a lane with |x| >= 2^19 is
- * recomputed by the single call) and with the quadrant chosen by comparisons
- * and selects, which vectorise; the same operations otherwise. */
-ARMGEN_INLINE double armgen_lane_sin(double x)
+/* sin and cos of x[0 .. ARMGEN_LANES) as armgen_sin and armgen_cos compute them, for the
+ * lane kernels: without the libm fallback (the caller checks the range), with the quadrant read
+ * from the low bits of k + 1.5 * 2^52 (exact for |k| < 2^51) so that every step vectorises, and
+ * each step taken for the whole group before the next: the group's chains interleave in the
+ * instruction stream, where one chain alone is bound by the polynomials' latency. */
+ARMGEN_INLINE void armgen_lane_sincos(const double *x, double *s, double *c)
 {
-    double r;
-    const double k = armgen_reduce(x, &r), h = 0.5 * k, j = floor(h), i = 0.5 * j;
-    const double v = h != j ? armgen_kernel_cos(r) : armgen_kernel_sin(r);
-    return i != floor(i) ? -v : v;
-}
-
-ARMGEN_INLINE double armgen_lane_cos(double x)
-{
-    double r;
-    const double k = armgen_reduce(x, &r), h = 0.5 * k, j = floor(h), i = 0.5 * floor(h + 0.5);
-    const double v = h != j ? armgen_kernel_sin(r) : armgen_kernel_cos(r);
-    return i != floor(i) ? -v : v;
+    double k[ARMGEN_LANES], r[ARMGEN_LANES], ps[ARMGEN_LANES], pc[ARMGEN_LANES];
+    for (int i = 0; i < ARMGEN_LANES; ++i) {
+        k[i] = armgen_reduce(x[i], &r[i]);
+    }
+    for (int i = 0; i < ARMGEN_LANES; ++i) {
+        ps[i] = armgen_kernel_sin(r[i]);
+    }
+    for (int i = 0; i < ARMGEN_LANES; ++i) {
+        pc[i] = armgen_kernel_cos(r[i]);
+    }
+    for (int i = 0; i < ARMGEN_LANES; ++i) {
+        const double shifted = k[i] + 6755399441055744.0;
+        uint64_t n, us, uc;
+        memcpy(&n, &shifted, sizeof n);
+        const int odd = (n & 1) != 0;
+        const double vs = odd ? pc[i] : ps[i], vc = odd ? ps[i] : pc[i];
+        memcpy(&us, &vs, sizeof us);
+        memcpy(&uc, &vc, sizeof uc);
+        us ^= (n & 2) << 62;
+        uc ^= ((n + 1) & 2) << 62;
+        memcpy(&s[i], &us, sizeof us);
+        memcpy(&c[i], &uc, sizeof uc);
+    }
 }
 #endif
 
@@ -226,31 +239,40 @@ static void puma560_tool_pose_lanes(const double *q, double *base_T_tool)
 {
     double armgen_in_q[6][ARMGEN_LANES];
     double armgen_out_base_T_tool[16][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = s2*s3;
         const double t1 = c1*t0;
         const double t2 = c2*c3;
@@ -275,7 +297,6 @@ static void puma560_tool_pose_lanes(const double *q, double *base_T_tool)
         const double t21 = t2 - t0;
         const double t22 = c4*t19;
         const double t23 = c5*t22 + s5*t21;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_base_T_tool[0][armgen_l] = c6*t10 - s6*t5;
         armgen_out_base_T_tool[1][armgen_l] = -c6*t5 - s6*t10;
         armgen_out_base_T_tool[2][armgen_l] = c5*t8 - s5*t9;
@@ -293,27 +314,23 @@ static void puma560_tool_pose_lanes(const double *q, double *base_T_tool)
         armgen_out_base_T_tool[14][armgen_l] = 0.0;
         armgen_out_base_T_tool[15][armgen_l] = 1.0;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 16];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
-        }
-        const int armgen_rest = 16; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_T_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], base_T_tool + armgen_i, 16);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            puma560_tool_pose(q + armgen_l * 6, base_T_tool + armgen_l * 16);
+    for (int armgen_i = 16; armgen_i < 16; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_T_tool[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                puma560_tool_pose(q + armgen_l * 6, base_T_tool + armgen_l * 16);
+            }
         }
     }
 }
@@ -447,28 +464,37 @@ static void puma560_jacobian_lanes(const double *q, double *base_J_tool)
 {
     double armgen_in_q[6][ARMGEN_LANES];
     double armgen_out_base_J_tool[36][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[5 * ARMGEN_LANES];
+    double armgen_sin_lanes[5 * ARMGEN_LANES], armgen_cos_lanes[5 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
         const double t0 = c3*s2;
         const double t1 = c2*s3;
         const double t2 = -s1*t0 - s1*t1;
@@ -513,7 +539,6 @@ static void puma560_jacobian_lanes(const double *q, double *base_J_tool)
         const double t41 = 0.0;
         const double t42 = c5*t32 - (c4*t39 - s1*s4)*s5;
         const double t43 = -c1;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0);
         armgen_out_base_J_tool[0][armgen_l] = t12;
         armgen_out_base_J_tool[1][armgen_l] = -(c1*t17);
         armgen_out_base_J_tool[2][armgen_l] = -(c1*t20);
@@ -551,27 +576,23 @@ static void puma560_jacobian_lanes(const double *q, double *base_J_tool)
         armgen_out_base_J_tool[34][armgen_l] = t25;
         armgen_out_base_J_tool[35][armgen_l] = t29;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 36];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 32; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 36);
-        }
-        const int armgen_rest = 32; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 36; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 36 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_J_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 32; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], base_J_tool + armgen_i, 36);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            puma560_jacobian(q + armgen_l * 6, base_J_tool + armgen_l * 36);
+    for (int armgen_i = 32; armgen_i < 36; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 36; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_J_tool[armgen_l * 36 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                puma560_jacobian(q + armgen_l * 6, base_J_tool + armgen_l * 36);
+            }
         }
     }
 }
@@ -732,31 +753,40 @@ static void puma560_tool_pose_jacobian_lanes(const double *q, double *base_T_too
     double armgen_in_q[6][ARMGEN_LANES];
     double armgen_out_base_T_tool[16][ARMGEN_LANES];
     double armgen_out_base_J_tool[36][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = s2*s3;
         const double t1 = c1*t0;
         const double t2 = c2*c3;
@@ -808,7 +838,6 @@ static void puma560_tool_pose_jacobian_lanes(const double *q, double *base_T_too
         const double t48 = t16 - (t13 + t14);
         const double t49 = 0.0;
         const double t50 = -c1;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_base_T_tool[0][armgen_l] = c6*t10 - s6*t5;
         armgen_out_base_T_tool[1][armgen_l] = -c6*t5 - s6*t10;
         armgen_out_base_T_tool[2][armgen_l] = t11;
@@ -862,45 +891,35 @@ static void puma560_tool_pose_jacobian_lanes(const double *q, double *base_T_too
         armgen_out_base_J_tool[34][armgen_l] = t30;
         armgen_out_base_J_tool[35][armgen_l] = t34;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 16];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
-        }
-        const int armgen_rest = 16; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_T_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], base_T_tool + armgen_i, 16);
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 36];
+    for (int armgen_i = 16; armgen_i < 16; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_T_tool[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
+        }
+    }
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 32; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 36);
-        }
-        const int armgen_rest = 32; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 36; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 36 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_J_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 32; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], base_J_tool + armgen_i, 36);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            puma560_tool_pose_jacobian(q + armgen_l * 6, base_T_tool + armgen_l * 16, base_J_tool + armgen_l * 36);
+    for (int armgen_i = 32; armgen_i < 36; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 36; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_J_tool[armgen_l * 36 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                puma560_tool_pose_jacobian(q + armgen_l * 6, base_T_tool + armgen_l * 16, base_J_tool + armgen_l * 36);
+            }
         }
     }
 }
@@ -1094,31 +1113,40 @@ static void puma560_link_poses_lanes(const double *q, double *base_T_link)
 {
     double armgen_in_q[6][ARMGEN_LANES];
     double armgen_out_base_T_link[96][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = -c1;
         const double t1 = c1*c2;
         const double t2 = c1*s2;
@@ -1158,7 +1186,6 @@ static void puma560_link_poses_lanes(const double *q, double *base_T_link)
         const double t36 = c5*t19 - s5*t27;
         const double t37 = c5*t30 + s5*t22;
         const double t38 = c5*t22 - s5*t30;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_base_T_link[0][armgen_l] = c1;
         armgen_out_base_T_link[1][armgen_l] = 0.0;
         armgen_out_base_T_link[2][armgen_l] = s1;
@@ -1256,27 +1283,23 @@ static void puma560_link_poses_lanes(const double *q, double *base_T_link)
         armgen_out_base_T_link[94][armgen_l] = 0.0;
         armgen_out_base_T_link[95][armgen_l] = 1.0;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 96];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 96; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_T_link[armgen_i][0], armgen_block + armgen_i, 96);
-        }
-        const int armgen_rest = 96; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 96; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 96 + armgen_i] = armgen_out_base_T_link[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_T_link, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 96; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_T_link[armgen_i][0], base_T_link + armgen_i, 96);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            puma560_link_poses(q + armgen_l * 6, base_T_link + armgen_l * 96);
+    for (int armgen_i = 96; armgen_i < 96; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 96; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_T_link[armgen_l * 96 + armgen_i] = armgen_out_base_T_link[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                puma560_link_poses(q + armgen_l * 6, base_T_link + armgen_l * 96);
+            }
         }
     }
 }
@@ -1465,7 +1488,8 @@ static void puma560_jacobian_derivative_lanes(const double *q, const double *qd,
     double armgen_in_q[6][ARMGEN_LANES];
     double armgen_in_qd[6][ARMGEN_LANES];
     double armgen_out_base_Jdot_tool[36][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[5 * ARMGEN_LANES];
+    double armgen_sin_lanes[5 * ARMGEN_LANES], armgen_cos_lanes[5 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
@@ -1476,28 +1500,36 @@ static void puma560_jacobian_derivative_lanes(const double *q, const double *qd,
             armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 6 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
         const double qd4 = armgen_in_qd[3][armgen_l];
         const double qd5 = armgen_in_qd[4][armgen_l];
         const double qd6 = armgen_in_qd[5][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
         const double t0 = c2*c3;
         const double t1 = s2*s3;
         const double t2 = t0 - t1;
@@ -1590,7 +1622,6 @@ static void puma560_jacobian_derivative_lanes(const double *q, const double *qd,
         const double t89 = t84 - t82;
         const double t90 = t84 - t83;
         const double t91 = t24*t76 - t44*t79;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0);
         armgen_out_base_Jdot_tool[0][armgen_l] = -t39;
         armgen_out_base_Jdot_tool[1][armgen_l] = t34*t56 - c1*t55;
         armgen_out_base_Jdot_tool[2][armgen_l] = t28*t56 - c1*t57;
@@ -1628,27 +1659,23 @@ static void puma560_jacobian_derivative_lanes(const double *q, const double *qd,
         armgen_out_base_Jdot_tool[34][armgen_l] = t71;
         armgen_out_base_Jdot_tool[35][armgen_l] = t78;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 36];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 32; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_Jdot_tool[armgen_i][0], armgen_block + armgen_i, 36);
-        }
-        const int armgen_rest = 32; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 36; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 36 + armgen_i] = armgen_out_base_Jdot_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_Jdot_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 32; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_Jdot_tool[armgen_i][0], base_Jdot_tool + armgen_i, 36);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            puma560_jacobian_derivative(q + armgen_l * 6, qd + armgen_l * 6, base_Jdot_tool + armgen_l * 36);
+    for (int armgen_i = 32; armgen_i < 36; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 36; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_Jdot_tool[armgen_l * 36 + armgen_i] = armgen_out_base_Jdot_tool[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                puma560_jacobian_derivative(q + armgen_l * 6, qd + armgen_l * 6, base_Jdot_tool + armgen_l * 36);
+            }
         }
     }
 }
@@ -1843,28 +1870,37 @@ static void puma560_mass_matrix_lanes(const double *q, double *D)
 {
     double armgen_in_q[6][ARMGEN_LANES];
     double armgen_out_D[36][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[5 * ARMGEN_LANES];
+    double armgen_sin_lanes[5 * ARMGEN_LANES], armgen_cos_lanes[5 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.006*s2 - 0.068*c2;
         const double t1 = 0.4318*c2;
         const double t2 = c2*s3 + c3*s2;
@@ -1968,7 +2004,6 @@ static void puma560_mass_matrix_lanes(const double *q, double *D)
         const double t100 = 0.00024216*(s6*s6);
         const double t101 = 0.00024216*(c6*c6);
         const double t102 = 4e-05*c5;
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_D[0][armgen_l] = (0.10439999999999999*t0 + 1.03055875*s2 + c3*t50 - s3*t42)*s2 + (0.4318*(4.8*t3 + t34) + 1.42455875*c2 + c3*t42 + s3*t50 - 1.1832*t0)*c2 + 0.35;
         armgen_out_D[1][armgen_l] = t52;
         armgen_out_D[2][armgen_l] = t51;
@@ -2006,27 +2041,23 @@ static void puma560_mass_matrix_lanes(const double *q, double *D)
         armgen_out_D[34][armgen_l] = 0.0;
         armgen_out_D[35][armgen_l] = 4e-05;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 36];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 32; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_D[armgen_i][0], armgen_block + armgen_i, 36);
-        }
-        const int armgen_rest = 32; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 36; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 36 + armgen_i] = armgen_out_D[armgen_i][armgen_l];
-            }
-        }
-        memcpy(D, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 32; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_D[armgen_i][0], D + armgen_i, 36);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            puma560_mass_matrix(q + armgen_l * 6, D + armgen_l * 36);
+    for (int armgen_i = 32; armgen_i < 36; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 36; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            D[armgen_l * 36 + armgen_i] = armgen_out_D[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                puma560_mass_matrix(q + armgen_l * 6, D + armgen_l * 36);
+            }
         }
     }
 }
@@ -2089,32 +2120,40 @@ static void puma560_gravity_vector_lanes(const double *q, double *g)
 {
     double armgen_in_q[6][ARMGEN_LANES];
     double armgen_out_g[6][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[4 * ARMGEN_LANES];
+    double armgen_sin_lanes[4 * ARMGEN_LANES], armgen_cos_lanes[4 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 4 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 4 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.0282528*s3;
         const double t1 = c4*s5;
         const double t2 = 0.0282528*c5;
         const double t3 = 0.0282528*t1;
         const double t4 = 0.0282528*c2;
         const double t5 = c2*s3 + c3*s2;
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0);
         armgen_out_g[0][armgen_l] = 0.0;
         armgen_out_g[1][armgen_l] = (0.24892875*c3 + 37.2347379 - 8.743947300000002*s3 - c3*t3 - s3*t2)*c2 - (0.24892875*s3 + 1.0241639999999999 + 8.743947300000002*c3 + c3*t2 - t0*t1)*s2;
         armgen_out_g[2][armgen_l] = (0.24892875*c2 - 8.743947300000002*s2 - s2*t2 - t1*t4)*c3 - (0.24892875*s2 + 8.743947300000002*c2 + c2*t2 - s2*t3)*s3;
@@ -2122,27 +2161,23 @@ static void puma560_gravity_vector_lanes(const double *q, double *g)
         armgen_out_g[4][armgen_l] = -(c3*t4 - s2*t0)*s5 - c4*t2*t5;
         armgen_out_g[5][armgen_l] = 0.0;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 6];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_g[armgen_i][0], armgen_block + armgen_i, 6);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 6; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 6 + armgen_i] = armgen_out_g[armgen_i][armgen_l];
-            }
-        }
-        memcpy(g, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_g[armgen_i][0], g + armgen_i, 6);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            puma560_gravity_vector(q + armgen_l * 6, g + armgen_l * 6);
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            g[armgen_l * 6 + armgen_i] = armgen_out_g[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                puma560_gravity_vector(q + armgen_l * 6, g + armgen_l * 6);
+            }
         }
     }
 }
@@ -5351,7 +5386,8 @@ static void puma560_coriolis_vector_lanes(const double *q, const double *qd, dou
     double armgen_in_q[6][ARMGEN_LANES];
     double armgen_in_qd[6][ARMGEN_LANES];
     double armgen_out_Cqd[6][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[5 * ARMGEN_LANES];
+    double armgen_sin_lanes[5 * ARMGEN_LANES], armgen_cos_lanes[5 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
@@ -5362,28 +5398,36 @@ static void puma560_coriolis_vector_lanes(const double *q, const double *qd, dou
             armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 6 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
         const double qd4 = armgen_in_qd[3][armgen_l];
         const double qd5 = armgen_in_qd[4][armgen_l];
         const double qd6 = armgen_in_qd[5][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
         const double t0 = qd1*s2;
         const double t1 = qd2*t0;
         const double t2 = 0.2275*t0;
@@ -5488,7 +5532,6 @@ static void puma560_coriolis_vector_lanes(const double *q, const double *qd, dou
         const double t101 = 0.06599999999999999*t44 + 0.066*t19 + c4*t100 + s4*t99 - 0.15005*t97 - 0.336*t23 - 0.78792*t96;
         const double t102 = qd2*t94 + t33 - qd2*t93 - t0*t5;
         const double t103 = -(0.046*t10*t13 + 0.336*t82 + s4*t100 - 0.0203*t97 - c4*t99);
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_Cqd[0][armgen_l] = (0.10439999999999999*t95 + 0.14500000000000002*t17 + c3*t101 - 3.9585*t102 - s3*t91)*s2 + (0.4318*(4.8*t23 + t80) + 3.9585*t9 + c3*t91 + s3*t101 - 0.933*t1 - 1.1832*t95)*c2;
         armgen_out_Cqd[1][armgen_l] = 0.394*t32*t6 + 0.4318*((4.8*t82 + t83)*s3 + (4.8*t96 + t97)*c3) + 1.1832*t102 + t103 - 0.10439999999999999*t9;
         armgen_out_Cqd[2][armgen_l] = t103;
@@ -5496,27 +5539,23 @@ static void puma560_coriolis_vector_lanes(const double *q, const double *qd, dou
         armgen_out_Cqd[4][armgen_l] = t98;
         armgen_out_Cqd[5][armgen_l] = 4e-05*t85;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 6];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_Cqd[armgen_i][0], armgen_block + armgen_i, 6);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 6; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 6 + armgen_i] = armgen_out_Cqd[armgen_i][armgen_l];
-            }
-        }
-        memcpy(Cqd, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_Cqd[armgen_i][0], Cqd + armgen_i, 6);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            puma560_coriolis_vector(q + armgen_l * 6, qd + armgen_l * 6, Cqd + armgen_l * 6);
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            Cqd[armgen_l * 6 + armgen_i] = armgen_out_Cqd[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                puma560_coriolis_vector(q + armgen_l * 6, qd + armgen_l * 6, Cqd + armgen_l * 6);
+            }
         }
     }
 }
@@ -5691,7 +5730,8 @@ static void puma560_nonlinear_effects_lanes(const double *q, const double *qd, d
     double armgen_in_q[6][ARMGEN_LANES];
     double armgen_in_qd[6][ARMGEN_LANES];
     double armgen_out_h[6][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[5 * ARMGEN_LANES];
+    double armgen_sin_lanes[5 * ARMGEN_LANES], armgen_cos_lanes[5 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
@@ -5702,28 +5742,36 @@ static void puma560_nonlinear_effects_lanes(const double *q, const double *qd, d
             armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 6 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
         const double qd4 = armgen_in_qd[3][armgen_l];
         const double qd5 = armgen_in_qd[4][armgen_l];
         const double qd6 = armgen_in_qd[5][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.2275*qd1;
         const double t1 = -0.3638*qd2 - s2*t0;
         const double t2 = qd1*s2;
@@ -5830,7 +5878,6 @@ static void puma560_nonlinear_effects_lanes(const double *q, const double *qd, d
         const double t103 = 0.06599999999999999*t48 + 0.066*t19 + c4*t102 + s4*t101 - 0.15005*t98 - 0.336*t23 - 0.78792*t97;
         const double t104 = qd2*t4 + t34 - 0.2275*t17 - t2*t84;
         const double t105 = -(0.046*t12*t9 + 0.336*t87 + s4*t102 - 0.0203*t98 - c4*t101);
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_h[0][armgen_l] = (0.10439999999999999*t8 + 0.14500000000000002*t17 + c3*t103 - 3.9585*t104 - s3*t96)*s2 + (0.4318*(4.8*t23 + t83) + 3.9585*t85 + c3*t96 + s3*t103 - 0.933*t7 - 1.1832*t8)*c2;
         armgen_out_h[1][armgen_l] = 0.394*t31*t33 + 0.4318*((4.8*t87 + t88)*s3 + (4.8*t97 + t98)*c3) + 1.1832*t104 + t105 - 0.10439999999999999*t85;
         armgen_out_h[2][armgen_l] = t105;
@@ -5838,27 +5885,23 @@ static void puma560_nonlinear_effects_lanes(const double *q, const double *qd, d
         armgen_out_h[4][armgen_l] = t100;
         armgen_out_h[5][armgen_l] = 4e-05*t90;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 6];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_h[armgen_i][0], armgen_block + armgen_i, 6);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 6; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 6 + armgen_i] = armgen_out_h[armgen_i][armgen_l];
-            }
-        }
-        memcpy(h, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_h[armgen_i][0], h + armgen_i, 6);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            puma560_nonlinear_effects(q + armgen_l * 6, qd + armgen_l * 6, h + armgen_l * 6);
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            h[armgen_l * 6 + armgen_i] = armgen_out_h[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                puma560_nonlinear_effects(q + armgen_l * 6, qd + armgen_l * 6, h + armgen_l * 6);
+            }
         }
     }
 }
@@ -6042,7 +6085,8 @@ static void puma560_inverse_dynamics_lanes(const double *q, const double *qd, co
     double armgen_in_qd[6][ARMGEN_LANES];
     double armgen_in_qdd[6][ARMGEN_LANES];
     double armgen_out_tau[6][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[5 * ARMGEN_LANES];
+    double armgen_sin_lanes[5 * ARMGEN_LANES], armgen_cos_lanes[5 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
@@ -6058,12 +6102,20 @@ static void puma560_inverse_dynamics_lanes(const double *q, const double *qd, co
             armgen_in_qdd[armgen_i][armgen_l] = qdd[armgen_l * 6 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
@@ -6076,16 +6128,16 @@ static void puma560_inverse_dynamics_lanes(const double *q, const double *qd, co
         const double qdd4 = armgen_in_qdd[3][armgen_l];
         const double qdd5 = armgen_in_qdd[4][armgen_l];
         const double qdd6 = armgen_in_qdd[5][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
         const double t0 = qd1*s2;
         const double t1 = qd2*t0;
         const double t2 = c2*qdd1 - t1;
@@ -6194,7 +6246,6 @@ static void puma560_inverse_dynamics_lanes(const double *q, const double *qd, co
         const double t105 = 0.06599999999999999*t48 + 0.066*t23 + c4*t104 + s4*t103 - 0.15005*t101 - 0.336*t27 - 0.78792*t100;
         const double t106 = 0.068*qdd2 + qd2*t10 + t38 - 0.2275*t13 - t0*t4;
         const double t107 = -(0.046*t15*t18 + 0.336*t88 + s4*t104 - 0.0203*t101 - 0.086*t31 - c4*t103);
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_tau[0][armgen_l] = (0.015000000000000013*t12 + 0.10439999999999999*t14 + 0.13*t13 + c3*t105 - 3.9585*t106 - s3*t99)*s2 + (0.4318*(4.8*t27 + t86) + 0.524*t2 + 3.9585*t9 + c3*t99 + s3*t105 - 0.40900000000000003*t1 - 1.1832*t14)*c2 + 0.35*qdd1;
         armgen_out_tau[1][armgen_l] = 0.394*t37*t6 + 0.4318*((4.8*t100 + t101)*c3 + (4.8*t88 + t89)*s3) + 0.539*qdd2 + 1.1832*t106 + t107 - 0.10439999999999999*t9;
         armgen_out_tau[2][armgen_l] = t107;
@@ -6202,27 +6253,23 @@ static void puma560_inverse_dynamics_lanes(const double *q, const double *qd, co
         armgen_out_tau[4][armgen_l] = t102;
         armgen_out_tau[5][armgen_l] = t91;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 6];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_tau[armgen_i][0], armgen_block + armgen_i, 6);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 6; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 6 + armgen_i] = armgen_out_tau[armgen_i][armgen_l];
-            }
-        }
-        memcpy(tau, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_tau[armgen_i][0], tau + armgen_i, 6);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            puma560_inverse_dynamics(q + armgen_l * 6, qd + armgen_l * 6, qdd + armgen_l * 6, tau + armgen_l * 6);
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            tau[armgen_l * 6 + armgen_i] = armgen_out_tau[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                puma560_inverse_dynamics(q + armgen_l * 6, qd + armgen_l * 6, qdd + armgen_l * 6, tau + armgen_l * 6);
+            }
         }
     }
 }
@@ -6589,7 +6636,8 @@ static void puma560_forward_dynamics_lanes(const double *q, const double *qd, co
     double armgen_in_qd[6][ARMGEN_LANES];
     double armgen_in_tau[6][ARMGEN_LANES];
     double armgen_out_qdd[6][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[5 * ARMGEN_LANES];
+    double armgen_sin_lanes[5 * ARMGEN_LANES], armgen_cos_lanes[5 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
@@ -6605,12 +6653,20 @@ static void puma560_forward_dynamics_lanes(const double *q, const double *qd, co
             armgen_in_tau[armgen_i][armgen_l] = tau[armgen_l * 6 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
@@ -6623,16 +6679,16 @@ static void puma560_forward_dynamics_lanes(const double *q, const double *qd, co
         const double tau4 = armgen_in_tau[3][armgen_l];
         const double tau5 = armgen_in_tau[4][armgen_l];
         const double tau6 = armgen_in_tau[5][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.006*s2;
         const double t1 = t0 - 0.068*c2;
         const double t2 = 0.4318*c2;
@@ -6922,7 +6978,6 @@ static void puma560_forward_dynamics_lanes(const double *q, const double *qd, co
         const double ldl_x2 = ldl_dinv2*ldl_y2 - (ldl_l3_2*ldl_x3 + ldl_l4_2*ldl_x4 + ldl_l5_2*ldl_x5);
         const double ldl_x1 = ldl_dinv1*ldl_y1 - (ldl_l2_1*ldl_x2 + ldl_l3_1*ldl_x3 + ldl_l4_1*ldl_x4 + ldl_l5_1*ldl_x5);
         const double ldl_x0 = ldl_dinv0*ldl_y0 - (ldl_l1_0*ldl_x1 + ldl_l2_0*ldl_x2 + ldl_l3_0*ldl_x3 + ldl_l4_0*ldl_x4 + ldl_l5_0*ldl_x5);
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_qdd[0][armgen_l] = ldl_x0;
         armgen_out_qdd[1][armgen_l] = ldl_x1;
         armgen_out_qdd[2][armgen_l] = ldl_x2;
@@ -6930,27 +6985,23 @@ static void puma560_forward_dynamics_lanes(const double *q, const double *qd, co
         armgen_out_qdd[4][armgen_l] = ldl_x4;
         armgen_out_qdd[5][armgen_l] = ldl_x5;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 6];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_qdd[armgen_i][0], armgen_block + armgen_i, 6);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 6; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 6 + armgen_i] = armgen_out_qdd[armgen_i][armgen_l];
-            }
-        }
-        memcpy(qdd, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_qdd[armgen_i][0], qdd + armgen_i, 6);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            puma560_forward_dynamics(q + armgen_l * 6, qd + armgen_l * 6, tau + armgen_l * 6, qdd + armgen_l * 6);
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            qdd[armgen_l * 6 + armgen_i] = armgen_out_qdd[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                puma560_forward_dynamics(q + armgen_l * 6, qd + armgen_l * 6, tau + armgen_l * 6, qdd + armgen_l * 6);
+            }
         }
     }
 }
@@ -7256,7 +7307,8 @@ static void puma560_kinetic_energy_lanes(const double *q, const double *qd, doub
     double armgen_in_q[6][ARMGEN_LANES];
     double armgen_in_qd[6][ARMGEN_LANES];
     double armgen_out_T[1][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
@@ -7267,31 +7319,39 @@ static void puma560_kinetic_energy_lanes(const double *q, const double *qd, doub
             armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 6 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
         const double qd4 = armgen_in_qd[3][armgen_l];
         const double qd5 = armgen_in_qd[4][armgen_l];
         const double qd6 = armgen_in_qd[5][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = c3*s2;
         const double t1 = c2*s3;
         const double t2 = -c1*t0 - c1*t1;
@@ -7529,30 +7589,25 @@ static void puma560_kinetic_energy_lanes(const double *q, const double *qd, doub
         const double t234 = t181*t181;
         const double t235 = t186*t186;
         const double t236 = t182*t182;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_T[0][armgen_l] = ((((0.539*t213 + t215*t229 + t215*t230)*s1 - c1*t231)*s1 + 0.09*(t179*t179 + t213*t236 + t215*t236) + 0.34*(t189*t189 + t213*t234 + t215*t234) + 0.82*(t185*t185 + t213*t235 + t215*t235) + 17.4*((c1*t171 + s1*t172)*(c1*t171 + s1*t172) + t213*t232 + t215*t232) + 4.8*(t213*t233 + t215*t233 + t219*t219) + t224 - (s1*t231 - (0.539*t215 + t213*t229 + t213*t230)*c1)*c1)*(qd2*qd2) + (0.00033999999999999997*t45 + 0.0022*t85 + 0.0213*t144 + 0.066*t83 + 0.09*(t111*t111 + t65*t65) + 0.13*t174 + 0.34*(t55*t55 + t62*t62) + 0.35 + 0.524*t173 + 0.82*(t132*t132 + t135*t135) + 17.4*(t171*t171 + t172*t172) + 4.8*(t176*t176 + t178*t178) + t145 + t46 + t86)*(qd1*qd1) + (0.09*(t103*t103 + t104*t104 + t105*t105) + t106*t13 + t107*t32 + t108*t9)*(qd6*qd6) + (0.09*(t103*t115 + t104*t119 + t105*t120) + t10*t106 + t107*t30 + t108*t2)*qd6*t121 + (0.09*(t103*t161 - t104*t165 - t105*t166) + t167)*qd3*t168 + (0.09*(t103*t179 - t104*t183 - t105*t184) + t167)*qd2*t168 + (0.09*(t103*t67 + t104*t77 + t105*t78) + t106*t18 + t107*t29 + t108*t15)*qd6*t109 + (0.09*(t104*t111 - t105*t65) + t106)*qd1*t168 + (0.09*(t111*t119 - t120*t65) + 0.34*(t125*t55 - t126*t62) + 0.82*(t132*t141 - t135*t142) + t150 + t156 + t157)*qd1*t121 + (0.09*(t111*t77 - t65*t78) + 0.34*(t55*t81 - t62*t82) + t48 + t94)*qd1*t109 + (0.09*(t115*t115 + t119*t119 + t120*t120) + 0.34*(t124*t124 + t125*t125 + t126*t126) + 0.82*(t137*t137 + t141*t141 + t142*t142) + t10*t150 + t10*t156 + t10*t157 + t127*t2 + t128*t30 + t129*t2 + t130*t30 + t155*t30 + t160*t2)*(qd4*qd4) + (0.09*(t115*t161 - t119*t165 - t120*t166) + 0.34*(t124*t193 - t125*t194 - t163*t191) + 0.82*(t137*t217 - t187*t210 - t188*t210) + t192)*qd3*t121 + (0.09*(t115*t179 - t119*t183 - t120*t184) + 0.34*(t124*t189 - t125*t190 - t181*t191) + 0.82*(t137*t185 - t186*t187 - t186*t188) + t192)*qd2*t121 + (0.09*(t115*t67 + t119*t77 + t120*t78) + 0.34*(t124*t80 + t125*t81 + t126*t82) + t10*t48 + t10*t94 + t102*t2 + t2*t40 + t30*t44 + t30*t99)*qd4*t109 + (0.09*(t161*t161 + t213*t225 + t215*t225) + 0.34*(t193*t193 + t213*t228 + t215*t228) + 0.82*(t213*t226 + t215*t226 + t217*t217) + 4.8*(t213*t227 + t215*t227 + t220*t220) + t224)*(qd3*qd3) + (0.09*(t161*t179 + t213*t216 + t215*t216) + 0.34*(t189*t193 + t213*t214 + t214*t215) + 0.82*(t185*t217 + t213*t218 + t215*t218) + 4.8*(t213*t221 + t215*t221 + t219*t220) + t224)*qd2*t212 + (0.09*(t161*t67 - t164*t196 - t166*t78) + 0.34*(t193*t80 - t194*t81 - t195*t82) + t197)*qd3*t109 + (0.09*(t166*t65 - t164*t198) + 0.34*(t195*t62 - t194*t55) + 0.82*(t201*t210 - t200*t210) + 4.8*(t205*t211 - t204*t211) + t209)*qd1*t212 + (0.09*(t179*t67 - t182*t196 - t184*t78) + 0.34*(t189*t80 - t190*t81 - t199*t82) + t197)*qd2*t109 + (0.09*(t67*t67 + t77*t77 + t78*t78) + 0.34*(t80*t80 + t81*t81 + t82*t82) + t102*t15 + t15*t40 + t18*t48 + t18*t94 + t29*t44 + t29*t99)*(qd5*qd5) + 2.0*(0.09*(t184*t65 - t182*t198) + 0.34*(t199*t62 - t190*t55) + 0.82*(t186*t201 - t186*t200) + 17.4*(c1*t172*t206 - s1*t171*t206) + 4.8*(t203*t205 - t203*t204) + t209)*qd1*qd2)*(1.0/2.0);
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 1];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_T[armgen_i][0], armgen_block + armgen_i, 1);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 1; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 1 + armgen_i] = armgen_out_T[armgen_i][armgen_l];
-            }
-        }
-        memcpy(T, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_T[armgen_i][0], T + armgen_i, 1);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            puma560_kinetic_energy(q + armgen_l * 6, qd + armgen_l * 6, T + armgen_l * 1);
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            T[armgen_l * 1 + armgen_i] = armgen_out_T[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                puma560_kinetic_energy(q + armgen_l * 6, qd + armgen_l * 6, T + armgen_l * 1);
+            }
         }
     }
 }
@@ -7611,54 +7666,58 @@ static void puma560_potential_energy_lanes(const double *q, double *P)
 {
     double armgen_in_q[6][ARMGEN_LANES];
     double armgen_out_P[1][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[4 * ARMGEN_LANES];
+    double armgen_sin_lanes[4 * ARMGEN_LANES], armgen_cos_lanes[4 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 4 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 4 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
         const double t0 = c2*c3 - s2*s3;
         const double t1 = c2*s3;
         const double t2 = c3*s2;
         const double t3 = t1 + t2;
         const double t4 = 0.0203*t1 + 0.0203*t2 + 0.4318*s2 + 0.6718;
         const double t5 = 0.4318*t0 + t4;
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0);
         armgen_out_P[0][armgen_l] = 0.8829*(0.032*(c5*t0 - c4*s5*t3) + t5) + 170.694*(0.006*c2 + 0.068*s2 + 0.6718) + 3.3354000000000004*t5 + 47.088*(0.07*t0 + t4 - 0.0203*t3) + 8.0442*(0.45080000000000003*t0 + t4);
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 1];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_P[armgen_i][0], armgen_block + armgen_i, 1);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 1; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 1 + armgen_i] = armgen_out_P[armgen_i][armgen_l];
-            }
-        }
-        memcpy(P, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_P[armgen_i][0], P + armgen_i, 1);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            puma560_potential_energy(q + armgen_l * 6, P + armgen_l * 1);
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            P[armgen_l * 1 + armgen_i] = armgen_out_P[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                puma560_potential_energy(q + armgen_l * 6, P + armgen_l * 1);
+            }
         }
     }
 }

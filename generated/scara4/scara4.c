@@ -49,12 +49,12 @@ ARMGEN_INLINE double armgen_kernel_cos(double r)
 }
 
 /* a if bit is 1 else b, negated if neg is 1: exact, no branch. */
-ARMGEN_INLINE double armgen_pick(long bit, long neg, double a, double b)
+ARMGEN_INLINE double armgen_pick(uint64_t bit, uint64_t neg, double a, double b)
 {
-    uint64_t ua, ub, mask = (uint64_t)0 - (uint64_t)(bit & 1);
+    uint64_t ua, ub, mask = (uint64_t)0 - (bit & 1);
     memcpy(&ua, &a, sizeof ua);
     memcpy(&ub, &b, sizeof ub);
-    const uint64_t u = ((ua & mask) | (ub & ~mask)) ^ ((uint64_t)(neg & 1) << 63);
+    const uint64_t u = ((ua & mask) | (ub & ~mask)) ^ ((neg & 1) << 63);
     double out;
     memcpy(&out, &u, sizeof out);
     return out;
@@ -107,23 +107,36 @@ ARMGEN_INLINE double armgen_cos(double x)
 #endif
 
 #if ARMGEN_LANES > 1
-/* armgen_sin / armgen_cos without the libm fallback (a lane with |x| >= 2^19 is
- * recomputed by the single call) and with the quadrant chosen by comparisons
- * and selects, which vectorise; the same operations otherwise. */
-ARMGEN_INLINE double armgen_lane_sin(double x)
+/* sin and cos of x[0 .. ARMGEN_LANES) as armgen_sin and armgen_cos compute them, for the
+ * lane kernels: without the libm fallback (the caller checks the range), with the quadrant read
+ * from the low bits of k + 1.5 * 2^52 (exact for |k| < 2^51) so that every step vectorises, and
+ * each step taken for the whole group before the next: the group's chains interleave in the
+ * instruction stream, where one chain alone is bound by the polynomials' latency. */
+ARMGEN_INLINE void armgen_lane_sincos(const double *x, double *s, double *c)
 {
-    double r;
-    const double k = armgen_reduce(x, &r), h = 0.5 * k, j = floor(h), i = 0.5 * j;
-    const double v = h != j ? armgen_kernel_cos(r) : armgen_kernel_sin(r);
-    return i != floor(i) ? -v : v;
-}
-
-ARMGEN_INLINE double armgen_lane_cos(double x)
-{
-    double r;
-    const double k = armgen_reduce(x, &r), h = 0.5 * k, j = floor(h), i = 0.5 * floor(h + 0.5);
-    const double v = h != j ? armgen_kernel_sin(r) : armgen_kernel_cos(r);
-    return i != floor(i) ? -v : v;
+    double k[ARMGEN_LANES], r[ARMGEN_LANES], ps[ARMGEN_LANES], pc[ARMGEN_LANES];
+    for (int i = 0; i < ARMGEN_LANES; ++i) {
+        k[i] = armgen_reduce(x[i], &r[i]);
+    }
+    for (int i = 0; i < ARMGEN_LANES; ++i) {
+        ps[i] = armgen_kernel_sin(r[i]);
+    }
+    for (int i = 0; i < ARMGEN_LANES; ++i) {
+        pc[i] = armgen_kernel_cos(r[i]);
+    }
+    for (int i = 0; i < ARMGEN_LANES; ++i) {
+        const double shifted = k[i] + 6755399441055744.0;
+        uint64_t n, us, uc;
+        memcpy(&n, &shifted, sizeof n);
+        const int odd = (n & 1) != 0;
+        const double vs = odd ? pc[i] : ps[i], vc = odd ? ps[i] : pc[i];
+        memcpy(&us, &vs, sizeof us);
+        memcpy(&uc, &vc, sizeof uc);
+        us ^= (n & 2) << 62;
+        uc ^= ((n + 1) & 2) << 62;
+        memcpy(&s[i], &us, sizeof us);
+        memcpy(&c[i], &uc, sizeof uc);
+    }
 }
 #endif
 
@@ -209,23 +222,32 @@ static void scara4_tool_pose_lanes(const double *q, double *base_T_tool)
 {
     double armgen_in_q[4][ARMGEN_LANES];
     double armgen_out_base_T_tool[16][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[3 * ARMGEN_LANES];
+    double armgen_sin_lanes[3 * ARMGEN_LANES], armgen_cos_lanes[3 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 3 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 3 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
         const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.49999999999999994*c1;
         const double t1 = 0.8660254037844387*s1;
         const double t2 = -t0 - t1;
@@ -241,7 +263,6 @@ static void scara4_tool_pose_lanes(const double *q, double *base_T_tool)
         const double t12 = t11*t4 - t9;
         const double t13 = t11*t3;
         const double t14 = t13 + t6;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q4) < 524288.0);
         armgen_out_base_T_tool[0][armgen_l] = c4*t10 + s4*t7;
         armgen_out_base_T_tool[1][armgen_l] = c4*t7 - s4*t10;
         armgen_out_base_T_tool[2][armgen_l] = 0.0;
@@ -259,27 +280,23 @@ static void scara4_tool_pose_lanes(const double *q, double *base_T_tool)
         armgen_out_base_T_tool[14][armgen_l] = 0.0;
         armgen_out_base_T_tool[15][armgen_l] = 1.0;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 16];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
-        }
-        const int armgen_rest = 16; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_T_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], base_T_tool + armgen_i, 16);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            scara4_tool_pose(q + armgen_l * 4, base_T_tool + armgen_l * 16);
+    for (int armgen_i = 16; armgen_i < 16; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_T_tool[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                scara4_tool_pose(q + armgen_l * 4, base_T_tool + armgen_l * 16);
+            }
         }
     }
 }
@@ -361,19 +378,28 @@ static void scara4_jacobian_lanes(const double *q, double *base_J_tool)
 {
     double armgen_in_q[4][ARMGEN_LANES];
     double armgen_out_base_J_tool[24][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[2 * ARMGEN_LANES];
+    double armgen_sin_lanes[2 * ARMGEN_LANES], armgen_cos_lanes[2 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.16249999999999998*c1 + 0.2814582562299426*s1;
         const double t1 = 0.8660254037844387*c1 - 0.49999999999999994*s1;
         const double t2 = 0.275*(0.17364817766693033*c2 + 0.984807753012208*s2);
@@ -387,7 +413,6 @@ static void scara4_jacobian_lanes(const double *q, double *base_J_tool)
         const double t10 = (-t3 - t4)*t2 + t1*t5;
         const double t11 = 0.1 + t9;
         const double t12 = t10 + t11;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0);
         armgen_out_base_J_tool[0][armgen_l] = -(t0 + t6);
         armgen_out_base_J_tool[1][armgen_l] = -(t8 - t7);
         armgen_out_base_J_tool[2][armgen_l] = 0.0;
@@ -413,27 +438,23 @@ static void scara4_jacobian_lanes(const double *q, double *base_J_tool)
         armgen_out_base_J_tool[22][armgen_l] = 0.0;
         armgen_out_base_J_tool[23][armgen_l] = -1.0;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 24];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 24; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 24);
-        }
-        const int armgen_rest = 24; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 24; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 24 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_J_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 24; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], base_J_tool + armgen_i, 24);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            scara4_jacobian(q + armgen_l * 4, base_J_tool + armgen_l * 24);
+    for (int armgen_i = 24; armgen_i < 24; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 24; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_J_tool[armgen_l * 24 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                scara4_jacobian(q + armgen_l * 4, base_J_tool + armgen_l * 24);
+            }
         }
     }
 }
@@ -546,23 +567,32 @@ static void scara4_tool_pose_jacobian_lanes(const double *q, double *base_T_tool
     double armgen_in_q[4][ARMGEN_LANES];
     double armgen_out_base_T_tool[16][ARMGEN_LANES];
     double armgen_out_base_J_tool[24][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[3 * ARMGEN_LANES];
+    double armgen_sin_lanes[3 * ARMGEN_LANES], armgen_cos_lanes[3 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 3 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 3 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
         const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.49999999999999994*c1;
         const double t1 = 0.8660254037844387*s1;
         const double t2 = -t0 - t1;
@@ -586,7 +616,6 @@ static void scara4_tool_pose_jacobian_lanes(const double *q, double *base_T_tool
         const double t20 = t19 - 0.05;
         const double t21 = 0.275*t17 + 0.275*t6;
         const double t22 = t20 + t21;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q4) < 524288.0);
         armgen_out_base_T_tool[0][armgen_l] = c4*t10 + s4*t7;
         armgen_out_base_T_tool[1][armgen_l] = c4*t7 - s4*t10;
         armgen_out_base_T_tool[2][armgen_l] = 0.0;
@@ -628,45 +657,35 @@ static void scara4_tool_pose_jacobian_lanes(const double *q, double *base_T_tool
         armgen_out_base_J_tool[22][armgen_l] = 0.0;
         armgen_out_base_J_tool[23][armgen_l] = -1.0;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 16];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
-        }
-        const int armgen_rest = 16; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_T_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], base_T_tool + armgen_i, 16);
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 24];
+    for (int armgen_i = 16; armgen_i < 16; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_T_tool[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
+        }
+    }
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 24; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 24);
-        }
-        const int armgen_rest = 24; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 24; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 24 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_J_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 24; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], base_J_tool + armgen_i, 24);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            scara4_tool_pose_jacobian(q + armgen_l * 4, base_T_tool + armgen_l * 16, base_J_tool + armgen_l * 24);
+    for (int armgen_i = 24; armgen_i < 24; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 24; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_J_tool[armgen_l * 24 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                scara4_tool_pose_jacobian(q + armgen_l * 4, base_T_tool + armgen_l * 16, base_J_tool + armgen_l * 24);
+            }
         }
     }
 }
@@ -801,23 +820,32 @@ static void scara4_link_poses_lanes(const double *q, double *base_T_link)
 {
     double armgen_in_q[4][ARMGEN_LANES];
     double armgen_out_base_T_link[64][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[3 * ARMGEN_LANES];
+    double armgen_sin_lanes[3 * ARMGEN_LANES], armgen_cos_lanes[3 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 3 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 3 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
         const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.8660254037844387*c1 - 0.49999999999999994*s1;
         const double t1 = 0.49999999999999994*c1;
         const double t2 = 0.8660254037844387*s1;
@@ -838,7 +866,6 @@ static void scara4_link_poses_lanes(const double *q, double *base_T_link)
         const double t17 = t5*t7 - t10;
         const double t18 = 0.275*t12 + 0.275*t15 + t6;
         const double t19 = -(0.05 + q3);
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q4) < 524288.0);
         armgen_out_base_T_link[0][armgen_l] = t0;
         armgen_out_base_T_link[1][armgen_l] = t3;
         armgen_out_base_T_link[2][armgen_l] = 0.0;
@@ -904,27 +931,23 @@ static void scara4_link_poses_lanes(const double *q, double *base_T_link)
         armgen_out_base_T_link[62][armgen_l] = 0.0;
         armgen_out_base_T_link[63][armgen_l] = 1.0;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 64];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 64; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_T_link[armgen_i][0], armgen_block + armgen_i, 64);
-        }
-        const int armgen_rest = 64; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 64; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 64 + armgen_i] = armgen_out_base_T_link[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_T_link, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 64; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_T_link[armgen_i][0], base_T_link + armgen_i, 64);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            scara4_link_poses(q + armgen_l * 4, base_T_link + armgen_l * 64);
+    for (int armgen_i = 64; armgen_i < 64; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 64; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_T_link[armgen_l * 64 + armgen_i] = armgen_out_base_T_link[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                scara4_link_poses(q + armgen_l * 4, base_T_link + armgen_l * 64);
+            }
         }
     }
 }
@@ -1013,7 +1036,8 @@ static void scara4_jacobian_derivative_lanes(const double *q, const double *qd, 
     double armgen_in_q[4][ARMGEN_LANES];
     double armgen_in_qd[4][ARMGEN_LANES];
     double armgen_out_base_Jdot_tool[24][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[2 * ARMGEN_LANES];
+    double armgen_sin_lanes[2 * ARMGEN_LANES], armgen_cos_lanes[2 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
@@ -1024,15 +1048,23 @@ static void scara4_jacobian_derivative_lanes(const double *q, const double *qd, 
             armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 4 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.2814582562299426*c1 - 0.16249999999999998*s1;
         const double t1 = 0.1 + t0;
         const double t2 = 0.49999999999999994*c1;
@@ -1050,7 +1082,6 @@ static void scara4_jacobian_derivative_lanes(const double *q, const double *qd, 
         const double t14 = t12 + t13;
         const double t15 = -(t11 + t13)*qd1 - (t14 - t12)*qd2;
         const double t16 = t15;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0);
         armgen_out_base_Jdot_tool[0][armgen_l] = -t10;
         armgen_out_base_Jdot_tool[1][armgen_l] = -(t10 - qd1*t0);
         armgen_out_base_Jdot_tool[2][armgen_l] = 0.0;
@@ -1076,27 +1107,23 @@ static void scara4_jacobian_derivative_lanes(const double *q, const double *qd, 
         armgen_out_base_Jdot_tool[22][armgen_l] = 0.0;
         armgen_out_base_Jdot_tool[23][armgen_l] = 0.0;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 24];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 24; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_Jdot_tool[armgen_i][0], armgen_block + armgen_i, 24);
-        }
-        const int armgen_rest = 24; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 24; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 24 + armgen_i] = armgen_out_base_Jdot_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_Jdot_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 24; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_Jdot_tool[armgen_i][0], base_Jdot_tool + armgen_i, 24);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            scara4_jacobian_derivative(q + armgen_l * 4, qd + armgen_l * 4, base_Jdot_tool + armgen_l * 24);
+    for (int armgen_i = 24; armgen_i < 24; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 24; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_Jdot_tool[armgen_l * 24 + armgen_i] = armgen_out_base_Jdot_tool[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                scara4_jacobian_derivative(q + armgen_l * 4, qd + armgen_l * 4, base_Jdot_tool + armgen_l * 24);
+            }
         }
     }
 }
@@ -1169,19 +1196,28 @@ static void scara4_mass_matrix_lanes(const double *q, double *D)
 {
     double armgen_in_q[4][ARMGEN_LANES];
     double armgen_out_D[16][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[2 * ARMGEN_LANES];
+    double armgen_sin_lanes[2 * ARMGEN_LANES], armgen_cos_lanes[2 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.984807753012208*c2 - 0.17364817766693033*s2;
         const double t1 = -(0.325*t0);
         const double t2 = t1 - 0.15500000000000003;
@@ -1192,7 +1228,6 @@ static void scara4_mass_matrix_lanes(const double *q, double *D)
         const double t7 = 0.4*(c4*t5 + s4*t3);
         const double t8 = 2.1195*t3 + c4*t6 + s4*t7;
         const double t9 = -(0.275*t8 + 0.6510000000000001*t2 - 0.027417925);
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q4) < 524288.0);
         armgen_out_D[0][armgen_l] = 0.325*((2.0538375*t4 + c4*t7 - s4*t6)*t4 - (4.2*t2 + t8)*t0) + 0.58740525 + t9;
         armgen_out_D[1][armgen_l] = t9;
         armgen_out_D[2][armgen_l] = 0.0;
@@ -1210,27 +1245,23 @@ static void scara4_mass_matrix_lanes(const double *q, double *D)
         armgen_out_D[14][armgen_l] = 0.0;
         armgen_out_D[15][armgen_l] = 0.0001;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 16];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_D[armgen_i][0], armgen_block + armgen_i, 16);
-        }
-        const int armgen_rest = 16; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 16 + armgen_i] = armgen_out_D[armgen_i][armgen_l];
-            }
-        }
-        memcpy(D, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_D[armgen_i][0], D + armgen_i, 16);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            scara4_mass_matrix(q + armgen_l * 4, D + armgen_l * 16);
+    for (int armgen_i = 16; armgen_i < 16; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            D[armgen_l * 16 + armgen_i] = armgen_out_D[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                scara4_mass_matrix(q + armgen_l * 4, D + armgen_l * 16);
+            }
         }
     }
 }
@@ -1437,19 +1468,28 @@ static void scara4_christoffel_symbols_lanes(const double *q, double *c)
 {
     double armgen_in_q[4][ARMGEN_LANES];
     double armgen_out_c[64][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[2 * ARMGEN_LANES];
+    double armgen_sin_lanes[2 * ARMGEN_LANES], armgen_cos_lanes[2 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.2814582562299426*c1 - 0.16249999999999998*s1;
         const double t1 = 0.49999999999999994*c1;
         const double t2 = 0.8660254037844387*s1;
@@ -1532,7 +1572,6 @@ static void scara4_christoffel_symbols_lanes(const double *q, double *c)
         const double c_4_4_2 = 0.4*t40;
         const double c_4_4_3 = 0.0;
         const double c_4_4_4 = 0.0;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0);
         armgen_out_c[0][armgen_l] = c_1_1_1;
         armgen_out_c[1][armgen_l] = c_1_1_2;
         armgen_out_c[2][armgen_l] = c_1_1_3;
@@ -1598,27 +1637,23 @@ static void scara4_christoffel_symbols_lanes(const double *q, double *c)
         armgen_out_c[62][armgen_l] = c_4_4_3;
         armgen_out_c[63][armgen_l] = c_4_4_4;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 64];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 64; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_c[armgen_i][0], armgen_block + armgen_i, 64);
-        }
-        const int armgen_rest = 64; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 64; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 64 + armgen_i] = armgen_out_c[armgen_i][armgen_l];
-            }
-        }
-        memcpy(c, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 64; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_c[armgen_i][0], c + armgen_i, 64);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            scara4_christoffel_symbols(q + armgen_l * 4, c + armgen_l * 64);
+    for (int armgen_i = 64; armgen_i < 64; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 64; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            c[armgen_l * 64 + armgen_i] = armgen_out_c[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                scara4_christoffel_symbols(q + armgen_l * 4, c + armgen_l * 64);
+            }
         }
     }
 }
@@ -1766,7 +1801,8 @@ static void scara4_coriolis_matrix_lanes(const double *q, const double *qd, doub
     double armgen_in_q[4][ARMGEN_LANES];
     double armgen_in_qd[4][ARMGEN_LANES];
     double armgen_out_C[16][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[2 * ARMGEN_LANES];
+    double armgen_sin_lanes[2 * ARMGEN_LANES], armgen_cos_lanes[2 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
@@ -1777,17 +1813,25 @@ static void scara4_coriolis_matrix_lanes(const double *q, const double *qd, doub
             armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 4 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
         const double qd4 = armgen_in_qd[3][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.2814582562299426*c1 - 0.16249999999999998*s1;
         const double t1 = 0.49999999999999994*c1;
         const double t2 = 0.8660254037844387*s1;
@@ -1870,7 +1914,6 @@ static void scara4_coriolis_matrix_lanes(const double *q, const double *qd, doub
         const double c_4_4_2 = 0.4*t40;
         const double c_4_4_3 = 0.0;
         const double c_4_4_4 = 0.0;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0);
         armgen_out_C[0][armgen_l] = c_1_1_1*qd1 + c_1_2_1*qd2 + c_1_3_1*qd3 + c_1_4_1*qd4;
         armgen_out_C[1][armgen_l] = c_1_2_1*qd1 + c_2_2_1*qd2 + c_2_3_1*qd3 + c_2_4_1*qd4;
         armgen_out_C[2][armgen_l] = c_1_3_1*qd1 + c_2_3_1*qd2 + c_3_3_1*qd3 + c_3_4_1*qd4;
@@ -1888,27 +1931,23 @@ static void scara4_coriolis_matrix_lanes(const double *q, const double *qd, doub
         armgen_out_C[14][armgen_l] = c_1_3_4*qd1 + c_2_3_4*qd2 + c_3_3_4*qd3 + c_3_4_4*qd4;
         armgen_out_C[15][armgen_l] = c_1_4_4*qd1 + c_2_4_4*qd2 + c_3_4_4*qd3 + c_4_4_4*qd4;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 16];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_C[armgen_i][0], armgen_block + armgen_i, 16);
-        }
-        const int armgen_rest = 16; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 16 + armgen_i] = armgen_out_C[armgen_i][armgen_l];
-            }
-        }
-        memcpy(C, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_C[armgen_i][0], C + armgen_i, 16);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            scara4_coriolis_matrix(q + armgen_l * 4, qd + armgen_l * 4, C + armgen_l * 16);
+    for (int armgen_i = 16; armgen_i < 16; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            C[armgen_l * 16 + armgen_i] = armgen_out_C[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                scara4_coriolis_matrix(q + armgen_l * 4, qd + armgen_l * 4, C + armgen_l * 16);
+            }
         }
     }
 }
@@ -1974,7 +2013,8 @@ static void scara4_coriolis_vector_lanes(const double *q, const double *qd, doub
     double armgen_in_q[4][ARMGEN_LANES];
     double armgen_in_qd[4][ARMGEN_LANES];
     double armgen_out_Cqd[4][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[2 * ARMGEN_LANES];
+    double armgen_sin_lanes[2 * ARMGEN_LANES], armgen_cos_lanes[2 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
@@ -1985,15 +2025,23 @@ static void scara4_coriolis_vector_lanes(const double *q, const double *qd, doub
             armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 4 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.17364817766693033*c2 + 0.984807753012208*s2;
         const double t1 = qd1*qd1;
         const double t2 = t0*t1;
@@ -2006,33 +2054,28 @@ static void scara4_coriolis_vector_lanes(const double *q, const double *qd, doub
         const double t9 = 0.4*(c4*t7 - s4*t3);
         const double t10 = c4*t8 + s4*t9;
         const double t11 = -(0.275*(t10 - 0.6888375*t2) - 0.21157500000000007*t2);
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q4) < 524288.0);
         armgen_out_Cqd[0][armgen_l] = 0.325*((2.1195*t7 + 4.2*(t5 - 0.15500000000000003*t6) + c4*t9 - s4*t8)*t0 - (t10 - 2.0538375*t2)*t4) + t11;
         armgen_out_Cqd[1][armgen_l] = t11;
         armgen_out_Cqd[2][armgen_l] = 0.0;
         armgen_out_Cqd[3][armgen_l] = 0.0;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 4];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_Cqd[armgen_i][0], armgen_block + armgen_i, 4);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 4; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 4 + armgen_i] = armgen_out_Cqd[armgen_i][armgen_l];
-            }
-        }
-        memcpy(Cqd, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_Cqd[armgen_i][0], Cqd + armgen_i, 4);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            scara4_coriolis_vector(q + armgen_l * 4, qd + armgen_l * 4, Cqd + armgen_l * 4);
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            Cqd[armgen_l * 4 + armgen_i] = armgen_out_Cqd[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                scara4_coriolis_vector(q + armgen_l * 4, qd + armgen_l * 4, Cqd + armgen_l * 4);
+            }
         }
     }
 }
@@ -2098,7 +2141,8 @@ static void scara4_nonlinear_effects_lanes(const double *q, const double *qd, do
     double armgen_in_q[4][ARMGEN_LANES];
     double armgen_in_qd[4][ARMGEN_LANES];
     double armgen_out_h[4][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[2 * ARMGEN_LANES];
+    double armgen_sin_lanes[2 * ARMGEN_LANES], armgen_cos_lanes[2 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
@@ -2109,15 +2153,23 @@ static void scara4_nonlinear_effects_lanes(const double *q, const double *qd, do
             armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 4 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.17364817766693033*c2 + 0.984807753012208*s2;
         const double t1 = qd1*qd1;
         const double t2 = t0*t1;
@@ -2130,33 +2182,28 @@ static void scara4_nonlinear_effects_lanes(const double *q, const double *qd, do
         const double t9 = 0.4*(c4*t7 - s4*t3);
         const double t10 = c4*t8 + s4*t9;
         const double t11 = -(0.275*(t10 - 0.6888375*t2) - 0.21157500000000007*t2);
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q4) < 524288.0);
         armgen_out_h[0][armgen_l] = 0.325*((2.1195*t7 + 4.2*(t5 - 0.15500000000000003*t6) + c4*t9 - s4*t8)*t0 - (t10 - 2.0538375*t2)*t4) + t11;
         armgen_out_h[1][armgen_l] = t11;
         armgen_out_h[2][armgen_l] = -24.716295;
         armgen_out_h[3][armgen_l] = 0.0;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 4];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_h[armgen_i][0], armgen_block + armgen_i, 4);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 4; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 4 + armgen_i] = armgen_out_h[armgen_i][armgen_l];
-            }
-        }
-        memcpy(h, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_h[armgen_i][0], h + armgen_i, 4);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            scara4_nonlinear_effects(q + armgen_l * 4, qd + armgen_l * 4, h + armgen_l * 4);
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            h[armgen_l * 4 + armgen_i] = armgen_out_h[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                scara4_nonlinear_effects(q + armgen_l * 4, qd + armgen_l * 4, h + armgen_l * 4);
+            }
         }
     }
 }
@@ -2232,7 +2279,8 @@ static void scara4_inverse_dynamics_lanes(const double *q, const double *qd, con
     double armgen_in_qd[4][ARMGEN_LANES];
     double armgen_in_qdd[4][ARMGEN_LANES];
     double armgen_out_tau[4][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[2 * ARMGEN_LANES];
+    double armgen_sin_lanes[2 * ARMGEN_LANES], armgen_cos_lanes[2 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
@@ -2248,19 +2296,27 @@ static void scara4_inverse_dynamics_lanes(const double *q, const double *qd, con
             armgen_in_qdd[armgen_i][armgen_l] = qdd[armgen_l * 4 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qdd1 = armgen_in_qdd[0][armgen_l];
         const double qdd2 = armgen_in_qdd[1][armgen_l];
         const double qdd3 = armgen_in_qdd[2][armgen_l];
         const double qdd4 = armgen_in_qdd[3][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
         const double t0 = qdd1 + qdd2;
         const double t1 = 0.984807753012208*c2 - 0.17364817766693033*s2;
         const double t2 = 0.325*t1;
@@ -2278,33 +2334,28 @@ static void scara4_inverse_dynamics_lanes(const double *q, const double *qd, con
         const double t14 = 2.1195*t8 + c4*t12 + s4*t13;
         const double t15 = 0.0001*(qdd4 - t0);
         const double t16 = -(0.275*t14 + 0.6510000000000001*t7 + t15 - 0.027317925*t0);
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q4) < 524288.0);
         armgen_out_tau[0][armgen_l] = 0.325*((2.1195*t11 + 4.2*(t10 - 0.15500000000000003*t9) + c4*t13 - s4*t12)*t4 - (4.2*t7 + t14)*t1) + 0.58740525*qdd1 + t16;
         armgen_out_tau[1][armgen_l] = t16;
         armgen_out_tau[2][armgen_l] = 2.5195*(qdd3 - 9.81);
         armgen_out_tau[3][armgen_l] = t15;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 4];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_tau[armgen_i][0], armgen_block + armgen_i, 4);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 4; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 4 + armgen_i] = armgen_out_tau[armgen_i][armgen_l];
-            }
-        }
-        memcpy(tau, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_tau[armgen_i][0], tau + armgen_i, 4);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            scara4_inverse_dynamics(q + armgen_l * 4, qd + armgen_l * 4, qdd + armgen_l * 4, tau + armgen_l * 4);
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            tau[armgen_l * 4 + armgen_i] = armgen_out_tau[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                scara4_inverse_dynamics(q + armgen_l * 4, qd + armgen_l * 4, qdd + armgen_l * 4, tau + armgen_l * 4);
+            }
         }
     }
 }
@@ -2421,7 +2472,8 @@ static void scara4_forward_dynamics_lanes(const double *q, const double *qd, con
     double armgen_in_qd[4][ARMGEN_LANES];
     double armgen_in_tau[4][ARMGEN_LANES];
     double armgen_out_qdd[4][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[2 * ARMGEN_LANES];
+    double armgen_sin_lanes[2 * ARMGEN_LANES], armgen_cos_lanes[2 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
@@ -2437,19 +2489,27 @@ static void scara4_forward_dynamics_lanes(const double *q, const double *qd, con
             armgen_in_tau[armgen_i][armgen_l] = tau[armgen_l * 4 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double tau1 = armgen_in_tau[0][armgen_l];
         const double tau2 = armgen_in_tau[1][armgen_l];
         const double tau3 = armgen_in_tau[2][armgen_l];
         const double tau4 = armgen_in_tau[3][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.984807753012208*c2 - 0.17364817766693033*s2;
         const double t1 = 0.325*t0;
         const double t2 = -t1;
@@ -2506,33 +2566,28 @@ static void scara4_forward_dynamics_lanes(const double *q, const double *qd, con
         const double ldl_x2 = ldl_dinv2*ldl_y2;
         const double ldl_x1 = ldl_dinv1*ldl_y1 - ldl_l3_1*ldl_x3;
         const double ldl_x0 = ldl_dinv0*ldl_y0 - (ldl_l1_0*ldl_x1 + ldl_l3_0*ldl_x3);
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q4) < 524288.0);
         armgen_out_qdd[0][armgen_l] = ldl_x0;
         armgen_out_qdd[1][armgen_l] = ldl_x1;
         armgen_out_qdd[2][armgen_l] = ldl_x2;
         armgen_out_qdd[3][armgen_l] = ldl_x3;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 4];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_qdd[armgen_i][0], armgen_block + armgen_i, 4);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 4; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 4 + armgen_i] = armgen_out_qdd[armgen_i][armgen_l];
-            }
-        }
-        memcpy(qdd, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_qdd[armgen_i][0], qdd + armgen_i, 4);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            scara4_forward_dynamics(q + armgen_l * 4, qd + armgen_l * 4, tau + armgen_l * 4, qdd + armgen_l * 4);
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            qdd[armgen_l * 4 + armgen_i] = armgen_out_qdd[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                scara4_forward_dynamics(q + armgen_l * 4, qd + armgen_l * 4, tau + armgen_l * 4, qdd + armgen_l * 4);
+            }
         }
     }
 }
@@ -2618,7 +2673,8 @@ static void scara4_kinetic_energy_lanes(const double *q, const double *qd, doubl
     double armgen_in_q[4][ARMGEN_LANES];
     double armgen_in_qd[4][ARMGEN_LANES];
     double armgen_out_T[1][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[2 * ARMGEN_LANES];
+    double armgen_sin_lanes[2 * ARMGEN_LANES], armgen_cos_lanes[2 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
@@ -2629,17 +2685,25 @@ static void scara4_kinetic_energy_lanes(const double *q, const double *qd, doubl
             armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 4 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
         const double qd4 = armgen_in_qd[3][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.2814582562299426*c1 - 0.16249999999999998*s1;
         const double t1 = 0.1 + t0;
         const double t2 = 0.49999999999999994*c1;
@@ -2671,30 +2735,25 @@ static void scara4_kinetic_energy_lanes(const double *q, const double *qd, doubl
         const double t28 = t12 + t17;
         const double t29 = t23 + t27;
         const double t30 = t25 + t28;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0);
         armgen_out_T[0][armgen_l] = ((0.0001 + 0.4*(t11*t11 + t19*t19))*(qd4*qd4) + (0.027417925 + 2.5195*(t20*t20 + t21*t21) + 4.2*(t24*t24 + t26*t26))*(qd2*qd2) + (0.027417925 + 2.5195*(t20*t27 + t21*t28) + 4.2*(t24*t29 + t26*t30))*qd1*t22 + (0.25120911249999994 + 13.77*((t0 - 0.1625*t6)*(t0 - 0.1625*t6) + (t12 - 0.1625*t15)*(t12 - 0.1625*t15)) + 2.5195*(t27*t27 + t28*t28) + 4.2*(t29*t29 + t30*t30))*(qd1*qd1) + (0.4*(-t11*t20 - t19*t21) - 0.0001)*qd4*t22 + 2.0*(0.4*(-t11*t27 - t19*t28) - 0.0001)*qd1*qd4 + 2.5195*(qd3*qd3))*(1.0/2.0);
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 1];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_T[armgen_i][0], armgen_block + armgen_i, 1);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 1; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 1 + armgen_i] = armgen_out_T[armgen_i][armgen_l];
-            }
-        }
-        memcpy(T, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_T[armgen_i][0], T + armgen_i, 1);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            scara4_kinetic_energy(q + armgen_l * 4, qd + armgen_l * 4, T + armgen_l * 1);
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            T[armgen_l * 1 + armgen_i] = armgen_out_T[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                scara4_kinetic_energy(q + armgen_l * 4, qd + armgen_l * 4, T + armgen_l * 1);
+            }
         }
     }
 }
@@ -2738,7 +2797,6 @@ static void scara4_potential_energy_lanes(const double *q, double *P)
 {
     double armgen_in_q[4][ARMGEN_LANES];
     double armgen_out_P[1][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
@@ -2747,30 +2805,18 @@ static void scara4_potential_energy_lanes(const double *q, double *P)
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
         const double q3 = armgen_in_q[2][armgen_l];
         const double t0 = -(0.05 + q3);
-        armgen_wide[armgen_l] = 0;
         armgen_out_P[0][armgen_l] = 20.792295*(0.5 + t0) + 3.9240000000000004*(0.36 + t0) + 68.45418000000001;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 1];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_P[armgen_i][0], armgen_block + armgen_i, 1);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 1; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 1 + armgen_i] = armgen_out_P[armgen_i][armgen_l];
-            }
-        }
-        memcpy(P, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_P[armgen_i][0], P + armgen_i, 1);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            scara4_potential_energy(q + armgen_l * 4, P + armgen_l * 1);
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            P[armgen_l * 1 + armgen_i] = armgen_out_P[armgen_i][armgen_l];
         }
     }
 }

@@ -49,12 +49,12 @@ ARMGEN_INLINE double armgen_kernel_cos(double r)
 }
 
 /* a if bit is 1 else b, negated if neg is 1: exact, no branch. */
-ARMGEN_INLINE double armgen_pick(long bit, long neg, double a, double b)
+ARMGEN_INLINE double armgen_pick(uint64_t bit, uint64_t neg, double a, double b)
 {
-    uint64_t ua, ub, mask = (uint64_t)0 - (uint64_t)(bit & 1);
+    uint64_t ua, ub, mask = (uint64_t)0 - (bit & 1);
     memcpy(&ua, &a, sizeof ua);
     memcpy(&ub, &b, sizeof ub);
-    const uint64_t u = ((ua & mask) | (ub & ~mask)) ^ ((uint64_t)(neg & 1) << 63);
+    const uint64_t u = ((ua & mask) | (ub & ~mask)) ^ ((neg & 1) << 63);
     double out;
     memcpy(&out, &u, sizeof out);
     return out;
@@ -107,23 +107,36 @@ ARMGEN_INLINE double armgen_cos(double x)
 #endif
 
 #if ARMGEN_LANES > 1
-/* armgen_sin / armgen_cos without the libm fallback (a lane with |x| >= 2^19 is
- * recomputed by the single call) and with the quadrant chosen by comparisons
- * and selects, which vectorise; the same operations otherwise. */
-ARMGEN_INLINE double armgen_lane_sin(double x)
+/* sin and cos of x[0 .. ARMGEN_LANES) as armgen_sin and armgen_cos compute them, for the
+ * lane kernels: without the libm fallback (the caller checks the range), with the quadrant read
+ * from the low bits of k + 1.5 * 2^52 (exact for |k| < 2^51) so that every step vectorises, and
+ * each step taken for the whole group before the next: the group's chains interleave in the
+ * instruction stream, where one chain alone is bound by the polynomials' latency. */
+ARMGEN_INLINE void armgen_lane_sincos(const double *x, double *s, double *c)
 {
-    double r;
-    const double k = armgen_reduce(x, &r), h = 0.5 * k, j = floor(h), i = 0.5 * j;
-    const double v = h != j ? armgen_kernel_cos(r) : armgen_kernel_sin(r);
-    return i != floor(i) ? -v : v;
-}
-
-ARMGEN_INLINE double armgen_lane_cos(double x)
-{
-    double r;
-    const double k = armgen_reduce(x, &r), h = 0.5 * k, j = floor(h), i = 0.5 * floor(h + 0.5);
-    const double v = h != j ? armgen_kernel_sin(r) : armgen_kernel_cos(r);
-    return i != floor(i) ? -v : v;
+    double k[ARMGEN_LANES], r[ARMGEN_LANES], ps[ARMGEN_LANES], pc[ARMGEN_LANES];
+    for (int i = 0; i < ARMGEN_LANES; ++i) {
+        k[i] = armgen_reduce(x[i], &r[i]);
+    }
+    for (int i = 0; i < ARMGEN_LANES; ++i) {
+        ps[i] = armgen_kernel_sin(r[i]);
+    }
+    for (int i = 0; i < ARMGEN_LANES; ++i) {
+        pc[i] = armgen_kernel_cos(r[i]);
+    }
+    for (int i = 0; i < ARMGEN_LANES; ++i) {
+        const double shifted = k[i] + 6755399441055744.0;
+        uint64_t n, us, uc;
+        memcpy(&n, &shifted, sizeof n);
+        const int odd = (n & 1) != 0;
+        const double vs = odd ? pc[i] : ps[i], vc = odd ? ps[i] : pc[i];
+        memcpy(&us, &vs, sizeof us);
+        memcpy(&uc, &vc, sizeof uc);
+        us ^= (n & 2) << 62;
+        uc ^= ((n + 1) & 2) << 62;
+        memcpy(&s[i], &us, sizeof us);
+        memcpy(&c[i], &uc, sizeof uc);
+    }
 }
 #endif
 
@@ -244,34 +257,43 @@ static void welding7_tool_pose_lanes(const double *q, double *base_T_tool)
 {
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_out_base_T_tool[16][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[7 * ARMGEN_LANES];
+    double armgen_sin_lanes[7 * ARMGEN_LANES], armgen_cos_lanes[7 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 6 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[6 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[6 * ARMGEN_LANES + armgen_l];
         const double t0 = c3*s2;
         const double t1 = c2*s3;
         const double t2 = -c1*t0 - c1*t1;
@@ -311,7 +333,6 @@ static void welding7_tool_pose_lanes(const double *q, double *base_T_tool)
         const double t36 = c5*t34 + s5*t31;
         const double t37 = s6*t36;
         const double t38 = c6*t36;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_base_T_tool[0][armgen_l] = c7*t13 - s7*t11;
         armgen_out_base_T_tool[1][armgen_l] = -c7*t11 - s7*t13;
         armgen_out_base_T_tool[2][armgen_l] = t14;
@@ -329,27 +350,23 @@ static void welding7_tool_pose_lanes(const double *q, double *base_T_tool)
         armgen_out_base_T_tool[14][armgen_l] = 0.0;
         armgen_out_base_T_tool[15][armgen_l] = 1.0;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 16];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
-        }
-        const int armgen_rest = 16; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_T_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], base_T_tool + armgen_i, 16);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_tool_pose(q + armgen_l * 7, base_T_tool + armgen_l * 16);
+    for (int armgen_i = 16; armgen_i < 16; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_T_tool[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_tool_pose(q + armgen_l * 7, base_T_tool + armgen_l * 16);
+            }
         }
     }
 }
@@ -508,31 +525,40 @@ static void welding7_jacobian_lanes(const double *q, double *base_J_tool)
 {
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_out_base_J_tool[42][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = c3*s2;
         const double t1 = c2*s3;
         const double t2 = -s1*t0 - s1*t1;
@@ -593,7 +619,6 @@ static void welding7_jacobian_lanes(const double *q, double *base_J_tool)
         const double t57 = s5*t49 - c5*t46;
         const double t58 = t56 - t55;
         const double t59 = -s1;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_base_J_tool[0][armgen_l] = -t20;
         armgen_out_base_J_tool[1][armgen_l] = c1*t32;
         armgen_out_base_J_tool[2][armgen_l] = c1*t37;
@@ -637,27 +662,23 @@ static void welding7_jacobian_lanes(const double *q, double *base_J_tool)
         armgen_out_base_J_tool[40][armgen_l] = t40;
         armgen_out_base_J_tool[41][armgen_l] = t28;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 42];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 42);
-        }
-        const int armgen_rest = 40; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 42; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 42 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_J_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], base_J_tool + armgen_i, 42);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_jacobian(q + armgen_l * 7, base_J_tool + armgen_l * 42);
+    for (int armgen_i = 40; armgen_i < 42; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 42; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_J_tool[armgen_l * 42 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_jacobian(q + armgen_l * 7, base_J_tool + armgen_l * 42);
+            }
         }
     }
 }
@@ -839,34 +860,43 @@ static void welding7_tool_pose_jacobian_lanes(const double *q, double *base_T_to
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_out_base_T_tool[16][ARMGEN_LANES];
     double armgen_out_base_J_tool[42][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[7 * ARMGEN_LANES];
+    double armgen_sin_lanes[7 * ARMGEN_LANES], armgen_cos_lanes[7 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 6 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[6 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[6 * ARMGEN_LANES + armgen_l];
         const double t0 = c3*s2;
         const double t1 = c2*s3;
         const double t2 = -c1*t0 - c1*t1;
@@ -930,7 +960,6 @@ static void welding7_tool_pose_jacobian_lanes(const double *q, double *base_T_to
         const double t60 = t38 - (t35 + t36);
         const double t61 = t22 - (t19 + t20);
         const double t62 = -s1;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_base_T_tool[0][armgen_l] = c7*t13 - s7*t11;
         armgen_out_base_T_tool[1][armgen_l] = -c7*t11 - s7*t13;
         armgen_out_base_T_tool[2][armgen_l] = t14;
@@ -990,45 +1019,35 @@ static void welding7_tool_pose_jacobian_lanes(const double *q, double *base_T_to
         armgen_out_base_J_tool[40][armgen_l] = t45;
         armgen_out_base_J_tool[41][armgen_l] = t48;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 16];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
-        }
-        const int armgen_rest = 16; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_T_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], base_T_tool + armgen_i, 16);
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 42];
+    for (int armgen_i = 16; armgen_i < 16; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_T_tool[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
+        }
+    }
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 42);
-        }
-        const int armgen_rest = 40; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 42; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 42 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_J_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], base_J_tool + armgen_i, 42);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_tool_pose_jacobian(q + armgen_l * 7, base_T_tool + armgen_l * 16, base_J_tool + armgen_l * 42);
+    for (int armgen_i = 40; armgen_i < 42; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 42; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_J_tool[armgen_l * 42 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_tool_pose_jacobian(q + armgen_l * 7, base_T_tool + armgen_l * 16, base_J_tool + armgen_l * 42);
+            }
         }
     }
 }
@@ -1252,34 +1271,43 @@ static void welding7_link_poses_lanes(const double *q, double *base_T_link)
 {
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_out_base_T_link[112][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[7 * ARMGEN_LANES];
+    double armgen_sin_lanes[7 * ARMGEN_LANES], armgen_cos_lanes[7 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 6 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[6 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[6 * ARMGEN_LANES + armgen_l];
         const double t0 = -s1;
         const double t1 = c1*c2;
         const double t2 = c1*s2;
@@ -1330,7 +1358,6 @@ static void welding7_link_poses_lanes(const double *q, double *base_T_link)
         const double t47 = c1*s6 + c6*t40;
         const double t48 = s6*t42;
         const double t49 = c6*t42;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_base_T_link[0][armgen_l] = c1;
         armgen_out_base_T_link[1][armgen_l] = 0.0;
         armgen_out_base_T_link[2][armgen_l] = t0;
@@ -1444,27 +1471,23 @@ static void welding7_link_poses_lanes(const double *q, double *base_T_link)
         armgen_out_base_T_link[110][armgen_l] = 0.0;
         armgen_out_base_T_link[111][armgen_l] = 1.0;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 112];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 112; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_T_link[armgen_i][0], armgen_block + armgen_i, 112);
-        }
-        const int armgen_rest = 112; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 112; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 112 + armgen_i] = armgen_out_base_T_link[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_T_link, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 112; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_T_link[armgen_i][0], base_T_link + armgen_i, 112);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_link_poses(q + armgen_l * 7, base_T_link + armgen_l * 112);
+    for (int armgen_i = 112; armgen_i < 112; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 112; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_T_link[armgen_l * 112 + armgen_i] = armgen_out_base_T_link[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_link_poses(q + armgen_l * 7, base_T_link + armgen_l * 112);
+            }
         }
     }
 }
@@ -1695,7 +1718,8 @@ static void welding7_jacobian_derivative_lanes(const double *q, const double *qd
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_in_qd[7][ARMGEN_LANES];
     double armgen_out_base_Jdot_tool[42][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -1706,13 +1730,21 @@ static void welding7_jacobian_derivative_lanes(const double *q, const double *qd
             armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 7 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
@@ -1720,18 +1752,18 @@ static void welding7_jacobian_derivative_lanes(const double *q, const double *qd
         const double qd5 = armgen_in_qd[4][armgen_l];
         const double qd6 = armgen_in_qd[5][armgen_l];
         const double qd7 = armgen_in_qd[6][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = c3*s2;
         const double t1 = c2*s3;
         const double t2 = -c1*t0 - c1*t1;
@@ -1856,7 +1888,6 @@ static void welding7_jacobian_derivative_lanes(const double *q, const double *qd
         const double t121 = t107*t18 - t111*t62;
         const double t122 = -t115;
         const double t123 = -t81;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_base_Jdot_tool[0][armgen_l] = -t54;
         armgen_out_base_Jdot_tool[1][armgen_l] = c1*t80 - t50*t81;
         armgen_out_base_Jdot_tool[2][armgen_l] = c1*t82 - t46*t81;
@@ -1900,27 +1931,23 @@ static void welding7_jacobian_derivative_lanes(const double *q, const double *qd
         armgen_out_base_Jdot_tool[40][armgen_l] = t104;
         armgen_out_base_Jdot_tool[41][armgen_l] = t109;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 42];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_Jdot_tool[armgen_i][0], armgen_block + armgen_i, 42);
-        }
-        const int armgen_rest = 40; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 42; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 42 + armgen_i] = armgen_out_base_Jdot_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_Jdot_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_Jdot_tool[armgen_i][0], base_Jdot_tool + armgen_i, 42);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_jacobian_derivative(q + armgen_l * 7, qd + armgen_l * 7, base_Jdot_tool + armgen_l * 42);
+    for (int armgen_i = 40; armgen_i < 42; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 42; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_Jdot_tool[armgen_l * 42 + armgen_i] = armgen_out_base_Jdot_tool[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_jacobian_derivative(q + armgen_l * 7, qd + armgen_l * 7, base_Jdot_tool + armgen_l * 42);
+            }
         }
     }
 }
@@ -2196,31 +2223,40 @@ static void welding7_null_space_vector_lanes(const double *q, double *n)
 {
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_out_n[7][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = c3*s2;
         const double t1 = c2*s3;
         const double t2 = -s1*t0 - s1*t1;
@@ -2431,7 +2467,6 @@ static void welding7_null_space_vector_lanes(const double *q, double *n)
         const double m013456 = j5_6*m01345 - j5_0*m13456 - j5_5*m01346;
         const double m023456 = j5_6*m02345 - j5_0*m23456 - j5_5*m02346;
         const double m123456 = j5_6*m12345 - j5_5*m12346;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_n[0][armgen_l] = m123456;
         armgen_out_n[1][armgen_l] = -m023456;
         armgen_out_n[2][armgen_l] = m013456;
@@ -2440,27 +2475,23 @@ static void welding7_null_space_vector_lanes(const double *q, double *n)
         armgen_out_n[5][armgen_l] = -m012346;
         armgen_out_n[6][armgen_l] = m012345;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 7];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_n[armgen_i][0], armgen_block + armgen_i, 7);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 7 + armgen_i] = armgen_out_n[armgen_i][armgen_l];
-            }
-        }
-        memcpy(n, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_n[armgen_i][0], n + armgen_i, 7);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_null_space_vector(q + armgen_l * 7, n + armgen_l * 7);
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            n[armgen_l * 7 + armgen_i] = armgen_out_n[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_null_space_vector(q + armgen_l * 7, n + armgen_l * 7);
+            }
         }
     }
 }
@@ -2678,31 +2709,40 @@ static void welding7_mass_matrix_lanes(const double *q, double *D)
 {
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_out_D[49][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.4*c2;
         const double t1 = s2*s3 - c2*c3;
         const double t2 = t0 - 0.2*t1;
@@ -2815,7 +2855,6 @@ static void welding7_mass_matrix_lanes(const double *q, double *D)
         const double t109 = -(c7*t106 + s7*t107);
         const double t110 = 0.035859375000000006*(s7*s7);
         const double t111 = 0.035859375000000006*(c7*c7);
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_D[0][armgen_l] = -((c3*t35 + s3*t36 - 0.4*(13.5*t2 + t25) - 0.8325*c2)*c2 + (c3*t36 - 0.022500000000000006*s2 - s3*t35)*s2 - 0.03825000000000001);
         armgen_out_D[1][armgen_l] = t47;
         armgen_out_D[2][armgen_l] = t46;
@@ -2866,27 +2905,23 @@ static void welding7_mass_matrix_lanes(const double *q, double *D)
         armgen_out_D[47][armgen_l] = 0.0;
         armgen_out_D[48][armgen_l] = 0.0008437500000000002;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 49];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 48; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_D[armgen_i][0], armgen_block + armgen_i, 49);
-        }
-        const int armgen_rest = 48; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 49; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 49 + armgen_i] = armgen_out_D[armgen_i][armgen_l];
-            }
-        }
-        memcpy(D, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 48; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_D[armgen_i][0], D + armgen_i, 49);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_mass_matrix(q + armgen_l * 7, D + armgen_l * 49);
+    for (int armgen_i = 48; armgen_i < 49; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 49; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            D[armgen_l * 49 + armgen_i] = armgen_out_D[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_mass_matrix(q + armgen_l * 7, D + armgen_l * 49);
+            }
         }
     }
 }
@@ -2966,28 +3001,37 @@ static void welding7_gravity_vector_lanes(const double *q, double *g)
 {
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_out_g[7][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[5 * ARMGEN_LANES];
+    double armgen_sin_lanes[5 * ARMGEN_LANES], armgen_cos_lanes[5 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
         const double t0 = c4*s3;
         const double t1 = c3*s4;
         const double t2 = s3*s4;
@@ -3007,7 +3051,6 @@ static void welding7_gravity_vector_lanes(const double *q, double *g)
         const double t16 = t15 - t14;
         const double t17 = c4*t13 + s4*t16;
         const double t18 = c4*t16 - s4*t13;
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_g[0][armgen_l] = 0.0;
         armgen_out_g[1][armgen_l] = (((t0 + t1)*s5 + c5*t4)*t5 + 34.4331*t2 - 140.3811 - 34.4331*t3 - 87.40710000000001*c3)*c2 - (((-t0 - t1)*c5 + s5*t4)*t5 - 34.4331*t0 - 34.4331*t1 - 87.40710000000001*s3)*s2;
         armgen_out_g[2][armgen_l] = (((t6 + t7)*s5 + c5*t10)*t5 + 34.4331*t8 - 34.4331*t9 - 87.40710000000001*c2)*c3 - (((-t6 - t7)*c5 + s5*t10)*t5 - 34.4331*t6 - 34.4331*t7 - 87.40710000000001*s2)*s3;
@@ -3016,27 +3059,23 @@ static void welding7_gravity_vector_lanes(const double *q, double *g)
         armgen_out_g[5][armgen_l] = -((1.986525*c5*t17 + 1.986525*s5*t18)*s6);
         armgen_out_g[6][armgen_l] = 0.0;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 7];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_g[armgen_i][0], armgen_block + armgen_i, 7);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 7 + armgen_i] = armgen_out_g[armgen_i][armgen_l];
-            }
-        }
-        memcpy(g, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_g[armgen_i][0], g + armgen_i, 7);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_gravity_vector(q + armgen_l * 7, g + armgen_l * 7);
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            g[armgen_l * 7 + armgen_i] = armgen_out_g[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_gravity_vector(q + armgen_l * 7, g + armgen_l * 7);
+            }
         }
     }
 }
@@ -5742,7 +5781,8 @@ static void welding7_coriolis_vector_lanes(const double *q, const double *qd, do
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_in_qd[7][ARMGEN_LANES];
     double armgen_out_Cqd[7][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -5753,13 +5793,21 @@ static void welding7_coriolis_vector_lanes(const double *q, const double *qd, do
             armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 7 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
@@ -5767,18 +5815,18 @@ static void welding7_coriolis_vector_lanes(const double *q, const double *qd, do
         const double qd5 = armgen_in_qd[4][armgen_l];
         const double qd6 = armgen_in_qd[5][armgen_l];
         const double qd7 = armgen_in_qd[6][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = qd1*s2;
         const double t1 = qd2*t0;
         const double t2 = -(0.8*t1);
@@ -5874,7 +5922,6 @@ static void welding7_coriolis_vector_lanes(const double *q, const double *qd, do
         const double t92 = s6*t76 - c6*t77;
         const double t93 = 0.27*t84 + 0.4*t88 + 2.7*t85 + t92;
         const double t94 = 0.27*t24 + 0.4*t91 + 2.7*t83 + t93;
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_Cqd[0][armgen_l] = -((1.6425*t1 + c3*t81 + s3*t82 - 0.4*(13.5*t11 + t71))*c2 + (c3*t82 - 0.022500000000000006*t8 - s3*t81)*s2);
         armgen_out_Cqd[1][armgen_l] = 0.4*((13.5*(t34 - 0.2*t32 - 0.2*t33) + c4*t90 - s4*t89)*s3 + (13.5*t83 + t91)*c3) + 0.81*t25*t27 + t94;
         armgen_out_Cqd[2][armgen_l] = t94;
@@ -5883,27 +5930,23 @@ static void welding7_coriolis_vector_lanes(const double *q, const double *qd, do
         armgen_out_Cqd[5][armgen_l] = -t75;
         armgen_out_Cqd[6][armgen_l] = t76;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 7];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_Cqd[armgen_i][0], armgen_block + armgen_i, 7);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 7 + armgen_i] = armgen_out_Cqd[armgen_i][armgen_l];
-            }
-        }
-        memcpy(Cqd, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_Cqd[armgen_i][0], Cqd + armgen_i, 7);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_coriolis_vector(q + armgen_l * 7, qd + armgen_l * 7, Cqd + armgen_l * 7);
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            Cqd[armgen_l * 7 + armgen_i] = armgen_out_Cqd[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_coriolis_vector(q + armgen_l * 7, qd + armgen_l * 7, Cqd + armgen_l * 7);
+            }
         }
     }
 }
@@ -6073,7 +6116,8 @@ static void welding7_nonlinear_effects_lanes(const double *q, const double *qd, 
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_in_qd[7][ARMGEN_LANES];
     double armgen_out_h[7][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -6084,13 +6128,21 @@ static void welding7_nonlinear_effects_lanes(const double *q, const double *qd, 
             armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 7 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
@@ -6098,18 +6150,18 @@ static void welding7_nonlinear_effects_lanes(const double *q, const double *qd, 
         const double qd5 = armgen_in_qd[4][armgen_l];
         const double qd6 = armgen_in_qd[5][armgen_l];
         const double qd7 = armgen_in_qd[6][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = qd1*s2;
         const double t1 = qd2*t0;
         const double t2 = -(0.8*t1);
@@ -6206,7 +6258,6 @@ static void welding7_nonlinear_effects_lanes(const double *q, const double *qd, 
         const double t93 = s6*t77 - c6*t78;
         const double t94 = 0.27*t23 + 0.4*t89 + 2.7*t86 + t93;
         const double t95 = 0.27*t24 + 0.4*t92 + 2.7*t85 + t94;
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_h[0][armgen_l] = -((1.6425*t1 + c3*t82 + s3*t83 - 0.4*(13.5*t11 + t73))*c2 + (c3*t83 - 0.022500000000000006*t8 - s3*t82)*s2);
         armgen_out_h[1][armgen_l] = 0.27*t84 + 0.4*((13.5*(t35 - 0.2*t33 - 0.2*t34) + c4*t91 - s4*t90)*s3 + (13.5*t85 + t92)*c3) + 2.7*(0.2*t84 + t25) + t95;
         armgen_out_h[2][armgen_l] = t95;
@@ -6215,27 +6266,23 @@ static void welding7_nonlinear_effects_lanes(const double *q, const double *qd, 
         armgen_out_h[5][armgen_l] = -t76;
         armgen_out_h[6][armgen_l] = t77;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 7];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_h[armgen_i][0], armgen_block + armgen_i, 7);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 7 + armgen_i] = armgen_out_h[armgen_i][armgen_l];
-            }
-        }
-        memcpy(h, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_h[armgen_i][0], h + armgen_i, 7);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_nonlinear_effects(q + armgen_l * 7, qd + armgen_l * 7, h + armgen_l * 7);
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            h[armgen_l * 7 + armgen_i] = armgen_out_h[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_nonlinear_effects(q + armgen_l * 7, qd + armgen_l * 7, h + armgen_l * 7);
+            }
         }
     }
 }
@@ -6417,7 +6464,8 @@ static void welding7_inverse_dynamics_lanes(const double *q, const double *qd, c
     double armgen_in_qd[7][ARMGEN_LANES];
     double armgen_in_qdd[7][ARMGEN_LANES];
     double armgen_out_tau[7][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -6433,13 +6481,21 @@ static void welding7_inverse_dynamics_lanes(const double *q, const double *qd, c
             armgen_in_qdd[armgen_i][armgen_l] = qdd[armgen_l * 7 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
@@ -6454,18 +6510,18 @@ static void welding7_inverse_dynamics_lanes(const double *q, const double *qd, c
         const double qdd5 = armgen_in_qdd[4][armgen_l];
         const double qdd6 = armgen_in_qdd[5][armgen_l];
         const double qdd7 = armgen_in_qdd[6][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = qd1*s2;
         const double t1 = qd2*t0;
         const double t2 = t1 - c2*qdd1;
@@ -6566,7 +6622,6 @@ static void welding7_inverse_dynamics_lanes(const double *q, const double *qd, c
         const double t97 = s6*t81 - c6*t82;
         const double t98 = 0.27*t27 + 0.29250000000000004*t29 + 0.4*t92 + 2.7*t89 + t97;
         const double t99 = 0.27*t30 + 0.29250000000000004*t28 + 0.4*t95 + 2.7*t88 + t98;
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_tau[0][armgen_l] = -((0.022500000000000006*t10 + c3*t87 - s3*t86)*s2 + (0.27*t1 + 0.29250000000000004*t2 + c3*t86 + s3*t87 - 0.4*(13.5*t14 + t76) - 2.7*(-0.2*t1 - 0.2*t2))*c2 - 0.03825000000000001*qdd1);
         armgen_out_tau[1][armgen_l] = 0.27*t96 + 0.29250000000000004*qdd2 + 0.4*((13.5*(t41 - 0.2*t39 - 0.2*t40) + c4*t94 - s4*t93)*s3 + (13.5*t88 + t95)*c3) + 2.7*(0.2*qdd2 + 0.2*t96 + t34) + t99;
         armgen_out_tau[2][armgen_l] = t99;
@@ -6575,27 +6630,23 @@ static void welding7_inverse_dynamics_lanes(const double *q, const double *qd, c
         armgen_out_tau[5][armgen_l] = -t80;
         armgen_out_tau[6][armgen_l] = t81;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 7];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_tau[armgen_i][0], armgen_block + armgen_i, 7);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 7 + armgen_i] = armgen_out_tau[armgen_i][armgen_l];
-            }
-        }
-        memcpy(tau, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_tau[armgen_i][0], tau + armgen_i, 7);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_inverse_dynamics(q + armgen_l * 7, qd + armgen_l * 7, qdd + armgen_l * 7, tau + armgen_l * 7);
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            tau[armgen_l * 7 + armgen_i] = armgen_out_tau[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_inverse_dynamics(q + armgen_l * 7, qd + armgen_l * 7, qdd + armgen_l * 7, tau + armgen_l * 7);
+            }
         }
     }
 }
@@ -6979,7 +7030,8 @@ static void welding7_forward_dynamics_lanes(const double *q, const double *qd, c
     double armgen_in_qd[7][ARMGEN_LANES];
     double armgen_in_tau[7][ARMGEN_LANES];
     double armgen_out_qdd[7][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -6995,13 +7047,21 @@ static void welding7_forward_dynamics_lanes(const double *q, const double *qd, c
             armgen_in_tau[armgen_i][armgen_l] = tau[armgen_l * 7 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
@@ -7016,18 +7076,18 @@ static void welding7_forward_dynamics_lanes(const double *q, const double *qd, c
         const double tau5 = armgen_in_tau[4][armgen_l];
         const double tau6 = armgen_in_tau[5][armgen_l];
         const double tau7 = armgen_in_tau[6][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = 0.4*c2;
         const double t1 = c2*c3;
         const double t2 = s2*s3;
@@ -7328,7 +7388,6 @@ static void welding7_forward_dynamics_lanes(const double *q, const double *qd, c
         const double ldl_x2 = ldl_dinv2*ldl_y2 - (ldl_l3_2*ldl_x3 + ldl_l4_2*ldl_x4 + ldl_l5_2*ldl_x5 + ldl_l6_2*ldl_x6);
         const double ldl_x1 = ldl_dinv1*ldl_y1 - (ldl_l2_1*ldl_x2 + ldl_l3_1*ldl_x3 + ldl_l4_1*ldl_x4 + ldl_l5_1*ldl_x5 + ldl_l6_1*ldl_x6);
         const double ldl_x0 = ldl_dinv0*ldl_y0 - (ldl_l1_0*ldl_x1 + ldl_l2_0*ldl_x2 + ldl_l3_0*ldl_x3 + ldl_l4_0*ldl_x4 + ldl_l5_0*ldl_x5 + ldl_l6_0*ldl_x6);
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_qdd[0][armgen_l] = ldl_x0;
         armgen_out_qdd[1][armgen_l] = ldl_x1;
         armgen_out_qdd[2][armgen_l] = ldl_x2;
@@ -7337,27 +7396,23 @@ static void welding7_forward_dynamics_lanes(const double *q, const double *qd, c
         armgen_out_qdd[5][armgen_l] = ldl_x5;
         armgen_out_qdd[6][armgen_l] = ldl_x6;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 7];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_qdd[armgen_i][0], armgen_block + armgen_i, 7);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 7 + armgen_i] = armgen_out_qdd[armgen_i][armgen_l];
-            }
-        }
-        memcpy(qdd, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_qdd[armgen_i][0], qdd + armgen_i, 7);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_forward_dynamics(q + armgen_l * 7, qd + armgen_l * 7, tau + armgen_l * 7, qdd + armgen_l * 7);
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            qdd[armgen_l * 7 + armgen_i] = armgen_out_qdd[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_forward_dynamics(q + armgen_l * 7, qd + armgen_l * 7, tau + armgen_l * 7, qdd + armgen_l * 7);
+            }
         }
     }
 }
@@ -7617,7 +7672,8 @@ static void welding7_kinetic_energy_lanes(const double *q, const double *qd, dou
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_in_qd[7][ARMGEN_LANES];
     double armgen_out_T[1][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[7 * ARMGEN_LANES];
+    double armgen_sin_lanes[7 * ARMGEN_LANES], armgen_cos_lanes[7 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -7628,14 +7684,22 @@ static void welding7_kinetic_energy_lanes(const double *q, const double *qd, dou
             armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 7 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 6 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
@@ -7643,20 +7707,20 @@ static void welding7_kinetic_energy_lanes(const double *q, const double *qd, dou
         const double qd5 = armgen_in_qd[4][armgen_l];
         const double qd6 = armgen_in_qd[5][armgen_l];
         const double qd7 = armgen_in_qd[6][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[6 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[6 * ARMGEN_LANES + armgen_l];
         const double t0 = c3*s2;
         const double t1 = c2*s3;
         const double t2 = -s1*t0 - s1*t1;
@@ -7844,30 +7908,25 @@ static void welding7_kinetic_energy_lanes(const double *q, const double *qd, dou
         const double t184 = t122*t154;
         const double t185 = t103*t103;
         const double t186 = t122*t122;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_T[0][armgen_l] = ((((t101*t176 + t125 + t131*t145)*c1 - s1*t177)*c1 + 13.5*((-t101*t174 - t105*t174)*(-t101*t174 - t105*t174) + t101*t175 + t105*t175) + 13.5*(t101*t171 + t105*t171 + t170*t170) + 13.5*(t101*t173 + t105*t173 + t172*t172) + 2.025*(t101*t169 + t105*t169 + t168*t168) + t143 - (c1*t177 - (t105*t176 + t125*t145 + t131)*s1)*s1)*(qd2*qd2) + (0.022500000000000006*(t47*t47) + 0.022500000000000006*(t52*t52) + 0.022500000000000006*t145 + 0.03825000000000001 + 0.29250000000000004*(t45*t45) + 0.29250000000000004*(t51*t51) + 0.29250000000000004*t146 + 13.5*(t101*t149 + t105*t149) + 13.5*(t115*t115 + t117*t117) + 13.5*(t147*t147 + t148*t148) + 2.025*(t30*t30 + t38*t38) + t64)*(qd1*qd1) + (13.5*(t101*t124 + t105*t124 + t118*t119) + 2.025*(t100*t110 + t101*t113 + t105*t113) + t132)*qd3*t107 + (13.5*(t101*t134 + t105*t134 + t119*t119) + 13.5*(t101*t140 + t105*t140 + t137*t137) + 2.025*(t101*t133 + t105*t133 + t110*t110) + t143)*(qd3*qd3) + (13.5*(t101*t184 + t105*t184 + t118*t170) + 2.025*(t100*t168 + t101*t183 + t105*t183) + t132)*qd2*t107 + (13.5*(t101*t186 + t105*t186 + t118*t118) + 2.025*(t100*t100 + t101*t185 + t105*t185) + t132)*(qd4*qd4) + (13.5*(t122*t155 - t122*t156) + 2.025*(t103*t152 - t103*t153) + t163)*qd1*t107 + (13.5*(t123*t155 - t123*t156) + 13.5*(t139*t158 - t139*t159) + 2.025*(t112*t152 - t112*t153) + t164)*qd3*t165 + (13.5*(t154*t155 - t154*t156) + 13.5*(t157*t158 - t157*t159) + 2.025*(t151*t152 - t151*t153) + t164)*qd2*t165 + (2.025*(t100*t40 + t103*t85 + t103*t86) + t87)*qd7*t107 + (2.025*(t100*t84 + t101*t104 + t104*t105) + t106)*qd5*t107 + (2.025*(t100*t89 + t103*t91 + t103*t93) + t96)*qd6*t107 + (2.025*(t101*t166 + t105*t166 + t110*t84) + t106)*qd3*t167 + (2.025*(t101*t178 + t105*t178 + t168*t84) + t106)*qd2*t167 + (2.025*(t101*t179 + t105*t179 + t84*t84) + t106)*(qd5*qd5) + (2.025*(t110*t40 + t112*t85 + t112*t86) + t87)*qd3*t88 + (2.025*(t110*t89 + t112*t91 + t112*t93) + t96)*qd3*t97 + (2.025*(t151*t85 + t151*t86 + t168*t40) + t87)*qd2*t88 + (2.025*(t151*t91 + t151*t93 + t168*t89) + t96)*qd2*t97 + (2.025*(t152*t57 - t153*t57) + t162)*qd5*t165 + (2.025*(t30*t58 - t38*t59) + t78)*qd1*t88 + (2.025*(t30*t90 - t38*t92) + t144)*qd1*t97 + (2.025*(t40*t40 + t58*t58 + t59*t59) + t12*t81 + t28*t83 + t54*t78)*(qd7*qd7) + (2.025*(t40*t84 + t57*t85 + t57*t86) + t87)*qd5*t88 + (2.025*(t40*t89 + t58*t90 + t59*t92) + t60*t78 + t66*t81 + t71*t83)*qd6*t88 + (2.025*(t57*t91 + t57*t93 + t84*t89) + t96)*qd5*t97 + (2.025*(t89*t89 + t90*t90 + t92*t92) + t144*t60 + t66*t94 + t71*t95)*(qd6*qd6) + 2.0*(13.5*(t101*t181 + t105*t181 + t119*t170) + 13.5*(t101*t182 + t105*t182 + t137*t172) + 2.025*(t101*t180 + t105*t180 + t110*t168) + t143)*qd2*qd3)*(1.0/2.0);
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 1];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_T[armgen_i][0], armgen_block + armgen_i, 1);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 1; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 1 + armgen_i] = armgen_out_T[armgen_i][armgen_l];
-            }
-        }
-        memcpy(T, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_T[armgen_i][0], T + armgen_i, 1);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_kinetic_energy(q + armgen_l * 7, qd + armgen_l * 7, T + armgen_l * 1);
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            T[armgen_l * 1 + armgen_i] = armgen_out_T[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_kinetic_energy(q + armgen_l * 7, qd + armgen_l * 7, T + armgen_l * 1);
+            }
         }
     }
 }
@@ -7932,27 +7991,36 @@ static void welding7_potential_energy_lanes(const double *q, double *P)
 {
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_out_P[1][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[5 * ARMGEN_LANES];
+    double armgen_sin_lanes[5 * ARMGEN_LANES], armgen_cos_lanes[5 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double c6 = armgen_lane_cos(q6);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
         const double t0 = s2*s3 - c2*c3;
         const double t1 = c2*s3;
         const double t2 = -c3*s2 - t1;
@@ -7962,30 +8030,25 @@ static void welding7_potential_energy_lanes(const double *q, double *P)
         const double t6 = 0.4*s2;
         const double t7 = 0.8 - 0.4*t1 - c3*t6 - t6;
         const double t8 = 0.4*t3 + 0.4*t4 + t7;
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_P[0][armgen_l] = 132.435*(0.8 - 0.2*s2) + 132.435*(t7 - 0.2*t2) + 132.435*(t8 - 0.2*t5) + 19.86525*(0.1*((c4*t0 - s4*t2)*s5 + c5*t5)*c6 + t8) + 95.68428750000002;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 1];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_P[armgen_i][0], armgen_block + armgen_i, 1);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 1; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 1 + armgen_i] = armgen_out_P[armgen_i][armgen_l];
-            }
-        }
-        memcpy(P, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_P[armgen_i][0], P + armgen_i, 1);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_potential_energy(q + armgen_l * 7, P + armgen_l * 1);
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            P[armgen_l * 1 + armgen_i] = armgen_out_P[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_potential_energy(q + armgen_l * 7, P + armgen_l * 1);
+            }
         }
     }
 }

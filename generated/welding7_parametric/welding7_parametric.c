@@ -49,12 +49,12 @@ ARMGEN_INLINE double armgen_kernel_cos(double r)
 }
 
 /* a if bit is 1 else b, negated if neg is 1: exact, no branch. */
-ARMGEN_INLINE double armgen_pick(long bit, long neg, double a, double b)
+ARMGEN_INLINE double armgen_pick(uint64_t bit, uint64_t neg, double a, double b)
 {
-    uint64_t ua, ub, mask = (uint64_t)0 - (uint64_t)(bit & 1);
+    uint64_t ua, ub, mask = (uint64_t)0 - (bit & 1);
     memcpy(&ua, &a, sizeof ua);
     memcpy(&ub, &b, sizeof ub);
-    const uint64_t u = ((ua & mask) | (ub & ~mask)) ^ ((uint64_t)(neg & 1) << 63);
+    const uint64_t u = ((ua & mask) | (ub & ~mask)) ^ ((neg & 1) << 63);
     double out;
     memcpy(&out, &u, sizeof out);
     return out;
@@ -107,23 +107,36 @@ ARMGEN_INLINE double armgen_cos(double x)
 #endif
 
 #if ARMGEN_LANES > 1
-/* armgen_sin / armgen_cos without the libm fallback (a lane with |x| >= 2^19 is
- * recomputed by the single call) and with the quadrant chosen by comparisons
- * and selects, which vectorise; the same operations otherwise. */
-ARMGEN_INLINE double armgen_lane_sin(double x)
+/* sin and cos of x[0 .. ARMGEN_LANES) as armgen_sin and armgen_cos compute them, for the
+ * lane kernels: without the libm fallback (the caller checks the range), with the quadrant read
+ * from the low bits of k + 1.5 * 2^52 (exact for |k| < 2^51) so that every step vectorises, and
+ * each step taken for the whole group before the next: the group's chains interleave in the
+ * instruction stream, where one chain alone is bound by the polynomials' latency. */
+ARMGEN_INLINE void armgen_lane_sincos(const double *x, double *s, double *c)
 {
-    double r;
-    const double k = armgen_reduce(x, &r), h = 0.5 * k, j = floor(h), i = 0.5 * j;
-    const double v = h != j ? armgen_kernel_cos(r) : armgen_kernel_sin(r);
-    return i != floor(i) ? -v : v;
-}
-
-ARMGEN_INLINE double armgen_lane_cos(double x)
-{
-    double r;
-    const double k = armgen_reduce(x, &r), h = 0.5 * k, j = floor(h), i = 0.5 * floor(h + 0.5);
-    const double v = h != j ? armgen_kernel_sin(r) : armgen_kernel_cos(r);
-    return i != floor(i) ? -v : v;
+    double k[ARMGEN_LANES], r[ARMGEN_LANES], ps[ARMGEN_LANES], pc[ARMGEN_LANES];
+    for (int i = 0; i < ARMGEN_LANES; ++i) {
+        k[i] = armgen_reduce(x[i], &r[i]);
+    }
+    for (int i = 0; i < ARMGEN_LANES; ++i) {
+        ps[i] = armgen_kernel_sin(r[i]);
+    }
+    for (int i = 0; i < ARMGEN_LANES; ++i) {
+        pc[i] = armgen_kernel_cos(r[i]);
+    }
+    for (int i = 0; i < ARMGEN_LANES; ++i) {
+        const double shifted = k[i] + 6755399441055744.0;
+        uint64_t n, us, uc;
+        memcpy(&n, &shifted, sizeof n);
+        const int odd = (n & 1) != 0;
+        const double vs = odd ? pc[i] : ps[i], vc = odd ? ps[i] : pc[i];
+        memcpy(&us, &vs, sizeof us);
+        memcpy(&uc, &vc, sizeof uc);
+        us ^= (n & 2) << 62;
+        uc ^= ((n + 1) & 2) << 62;
+        memcpy(&s[i], &us, sizeof us);
+        memcpy(&c[i], &uc, sizeof uc);
+    }
 }
 #endif
 
@@ -250,7 +263,8 @@ static void welding7_parametric_tool_pose_lanes(const double *q, const double *p
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_in_p[30][ARMGEN_LANES];
     double armgen_out_base_T_tool[16][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[7 * ARMGEN_LANES];
+    double armgen_sin_lanes[7 * ARMGEN_LANES], armgen_cos_lanes[7 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -261,33 +275,41 @@ static void welding7_parametric_tool_pose_lanes(const double *q, const double *p
             armgen_in_p[armgen_i][armgen_l] = p[armgen_l * 30 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 6 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
         const double p_d1 = armgen_in_p[0][armgen_l];
         const double p_a2 = armgen_in_p[1][armgen_l];
         const double p_a3 = armgen_in_p[2][armgen_l];
         const double p_a4 = armgen_in_p[3][armgen_l];
         const double p_d7 = armgen_in_p[4][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[6 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[6 * ARMGEN_LANES + armgen_l];
         const double t0 = c3*s2;
         const double t1 = c2*s3;
         const double t2 = -c1*t0 - c1*t1;
@@ -327,7 +349,6 @@ static void welding7_parametric_tool_pose_lanes(const double *q, const double *p
         const double t36 = c5*t34 + s5*t31;
         const double t37 = s6*t36;
         const double t38 = c6*t36;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_base_T_tool[0][armgen_l] = c7*t14 - s7*t12;
         armgen_out_base_T_tool[1][armgen_l] = -c7*t12 - s7*t14;
         armgen_out_base_T_tool[2][armgen_l] = t15;
@@ -345,27 +366,23 @@ static void welding7_parametric_tool_pose_lanes(const double *q, const double *p
         armgen_out_base_T_tool[14][armgen_l] = 0.0;
         armgen_out_base_T_tool[15][armgen_l] = 1.0;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 16];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
-        }
-        const int armgen_rest = 16; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_T_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], base_T_tool + armgen_i, 16);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_parametric_tool_pose(q + armgen_l * 7, p + armgen_l * 30, base_T_tool + armgen_l * 16);
+    for (int armgen_i = 16; armgen_i < 16; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_T_tool[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_parametric_tool_pose(q + armgen_l * 7, p + armgen_l * 30, base_T_tool + armgen_l * 16);
+            }
         }
     }
 }
@@ -532,7 +549,8 @@ static void welding7_parametric_jacobian_lanes(const double *q, const double *p,
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_in_p[30][ARMGEN_LANES];
     double armgen_out_base_J_tool[42][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -543,30 +561,38 @@ static void welding7_parametric_jacobian_lanes(const double *q, const double *p,
             armgen_in_p[armgen_i][armgen_l] = p[armgen_l * 30 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
         const double p_d1 = armgen_in_p[0][armgen_l];
         const double p_a2 = armgen_in_p[1][armgen_l];
         const double p_a3 = armgen_in_p[2][armgen_l];
         const double p_a4 = armgen_in_p[3][armgen_l];
         const double p_d7 = armgen_in_p[4][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = c3*s2;
         const double t1 = c2*s3;
         const double t2 = -s1*t0 - s1*t1;
@@ -627,7 +653,6 @@ static void welding7_parametric_jacobian_lanes(const double *q, const double *p,
         const double t57 = s5*t49 - c5*t46;
         const double t58 = t56 - t55;
         const double t59 = -s1;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_base_J_tool[0][armgen_l] = -t19;
         armgen_out_base_J_tool[1][armgen_l] = c1*t31;
         armgen_out_base_J_tool[2][armgen_l] = c1*t36;
@@ -671,27 +696,23 @@ static void welding7_parametric_jacobian_lanes(const double *q, const double *p,
         armgen_out_base_J_tool[40][armgen_l] = t39;
         armgen_out_base_J_tool[41][armgen_l] = t27;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 42];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 42);
-        }
-        const int armgen_rest = 40; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 42; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 42 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_J_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], base_J_tool + armgen_i, 42);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_parametric_jacobian(q + armgen_l * 7, p + armgen_l * 30, base_J_tool + armgen_l * 42);
+    for (int armgen_i = 40; armgen_i < 42; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 42; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_J_tool[armgen_l * 42 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_parametric_jacobian(q + armgen_l * 7, p + armgen_l * 30, base_J_tool + armgen_l * 42);
+            }
         }
     }
 }
@@ -884,7 +905,8 @@ static void welding7_parametric_tool_pose_jacobian_lanes(const double *q, const 
     double armgen_in_p[30][ARMGEN_LANES];
     double armgen_out_base_T_tool[16][ARMGEN_LANES];
     double armgen_out_base_J_tool[42][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[7 * ARMGEN_LANES];
+    double armgen_sin_lanes[7 * ARMGEN_LANES], armgen_cos_lanes[7 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -895,33 +917,41 @@ static void welding7_parametric_tool_pose_jacobian_lanes(const double *q, const 
             armgen_in_p[armgen_i][armgen_l] = p[armgen_l * 30 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 6 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
         const double p_d1 = armgen_in_p[0][armgen_l];
         const double p_a2 = armgen_in_p[1][armgen_l];
         const double p_a3 = armgen_in_p[2][armgen_l];
         const double p_a4 = armgen_in_p[3][armgen_l];
         const double p_d7 = armgen_in_p[4][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[6 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[6 * ARMGEN_LANES + armgen_l];
         const double t0 = c3*s2;
         const double t1 = c2*s3;
         const double t2 = -c1*t0 - c1*t1;
@@ -988,7 +1018,6 @@ static void welding7_parametric_tool_pose_jacobian_lanes(const double *q, const 
         const double t63 = t40 - t39;
         const double t64 = t22 - t21;
         const double t65 = -s1;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_base_T_tool[0][armgen_l] = c7*t14 - s7*t12;
         armgen_out_base_T_tool[1][armgen_l] = -c7*t12 - s7*t14;
         armgen_out_base_T_tool[2][armgen_l] = t15;
@@ -1048,45 +1077,35 @@ static void welding7_parametric_tool_pose_jacobian_lanes(const double *q, const 
         armgen_out_base_J_tool[40][armgen_l] = t47;
         armgen_out_base_J_tool[41][armgen_l] = t50;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 16];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], armgen_block + armgen_i, 16);
-        }
-        const int armgen_rest = 16; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 16; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_T_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], base_T_tool + armgen_i, 16);
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 42];
+    for (int armgen_i = 16; armgen_i < 16; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_T_tool[armgen_l * 16 + armgen_i] = armgen_out_base_T_tool[armgen_i][armgen_l];
+        }
+    }
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], armgen_block + armgen_i, 42);
-        }
-        const int armgen_rest = 40; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 42; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 42 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_J_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_J_tool[armgen_i][0], base_J_tool + armgen_i, 42);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_parametric_tool_pose_jacobian(q + armgen_l * 7, p + armgen_l * 30, base_T_tool + armgen_l * 16, base_J_tool + armgen_l * 42);
+    for (int armgen_i = 40; armgen_i < 42; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 42; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_J_tool[armgen_l * 42 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_parametric_tool_pose_jacobian(q + armgen_l * 7, p + armgen_l * 30, base_T_tool + armgen_l * 16, base_J_tool + armgen_l * 42);
+            }
         }
     }
 }
@@ -1319,7 +1338,8 @@ static void welding7_parametric_link_poses_lanes(const double *q, const double *
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_in_p[30][ARMGEN_LANES];
     double armgen_out_base_T_link[112][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[7 * ARMGEN_LANES];
+    double armgen_sin_lanes[7 * ARMGEN_LANES], armgen_cos_lanes[7 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -1330,33 +1350,41 @@ static void welding7_parametric_link_poses_lanes(const double *q, const double *
             armgen_in_p[armgen_i][armgen_l] = p[armgen_l * 30 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 6 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
         const double p_d1 = armgen_in_p[0][armgen_l];
         const double p_a2 = armgen_in_p[1][armgen_l];
         const double p_a3 = armgen_in_p[2][armgen_l];
         const double p_a4 = armgen_in_p[3][armgen_l];
         const double p_d7 = armgen_in_p[4][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[6 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[6 * ARMGEN_LANES + armgen_l];
         const double t0 = -s1;
         const double t1 = c1*c2;
         const double t2 = c1*s2;
@@ -1408,7 +1436,6 @@ static void welding7_parametric_link_poses_lanes(const double *q, const double *
         const double t48 = c1*s6 + c6*t41;
         const double t49 = s6*t43;
         const double t50 = c6*t43;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_base_T_link[0][armgen_l] = c1;
         armgen_out_base_T_link[1][armgen_l] = 0.0;
         armgen_out_base_T_link[2][armgen_l] = t0;
@@ -1522,27 +1549,23 @@ static void welding7_parametric_link_poses_lanes(const double *q, const double *
         armgen_out_base_T_link[110][armgen_l] = 0.0;
         armgen_out_base_T_link[111][armgen_l] = 1.0;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 112];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 112; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_T_link[armgen_i][0], armgen_block + armgen_i, 112);
-        }
-        const int armgen_rest = 112; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 112; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 112 + armgen_i] = armgen_out_base_T_link[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_T_link, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 112; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_T_link[armgen_i][0], base_T_link + armgen_i, 112);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_parametric_link_poses(q + armgen_l * 7, p + armgen_l * 30, base_T_link + armgen_l * 112);
+    for (int armgen_i = 112; armgen_i < 112; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 112; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_T_link[armgen_l * 112 + armgen_i] = armgen_out_base_T_link[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_parametric_link_poses(q + armgen_l * 7, p + armgen_l * 30, base_T_link + armgen_l * 112);
+            }
         }
     }
 }
@@ -1783,7 +1806,8 @@ static void welding7_parametric_jacobian_derivative_lanes(const double *q, const
     double armgen_in_qd[7][ARMGEN_LANES];
     double armgen_in_p[30][ARMGEN_LANES];
     double armgen_out_base_Jdot_tool[42][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -1799,13 +1823,21 @@ static void welding7_parametric_jacobian_derivative_lanes(const double *q, const
             armgen_in_p[armgen_i][armgen_l] = p[armgen_l * 30 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
@@ -1818,18 +1850,18 @@ static void welding7_parametric_jacobian_derivative_lanes(const double *q, const
         const double p_a3 = armgen_in_p[2][armgen_l];
         const double p_a4 = armgen_in_p[3][armgen_l];
         const double p_d7 = armgen_in_p[4][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = c3*s2;
         const double t1 = c2*s3;
         const double t2 = -c1*t0 - c1*t1;
@@ -1956,7 +1988,6 @@ static void welding7_parametric_jacobian_derivative_lanes(const double *q, const
         const double t123 = t116 - ((t28*t72 - t30*t97)*qd6 + t119);
         const double t124 = -t117;
         const double t125 = -t82;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_base_Jdot_tool[0][armgen_l] = -t54;
         armgen_out_base_Jdot_tool[1][armgen_l] = c1*t81 - t51*t82;
         armgen_out_base_Jdot_tool[2][armgen_l] = c1*t83 - t47*t82;
@@ -2000,27 +2031,23 @@ static void welding7_parametric_jacobian_derivative_lanes(const double *q, const
         armgen_out_base_Jdot_tool[40][armgen_l] = t106;
         armgen_out_base_Jdot_tool[41][armgen_l] = t110;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 42];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_base_Jdot_tool[armgen_i][0], armgen_block + armgen_i, 42);
-        }
-        const int armgen_rest = 40; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 42; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 42 + armgen_i] = armgen_out_base_Jdot_tool[armgen_i][armgen_l];
-            }
-        }
-        memcpy(base_Jdot_tool, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_base_Jdot_tool[armgen_i][0], base_Jdot_tool + armgen_i, 42);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_parametric_jacobian_derivative(q + armgen_l * 7, qd + armgen_l * 7, p + armgen_l * 30, base_Jdot_tool + armgen_l * 42);
+    for (int armgen_i = 40; armgen_i < 42; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 42; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            base_Jdot_tool[armgen_l * 42 + armgen_i] = armgen_out_base_Jdot_tool[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_parametric_jacobian_derivative(q + armgen_l * 7, qd + armgen_l * 7, p + armgen_l * 30, base_Jdot_tool + armgen_l * 42);
+            }
         }
     }
 }
@@ -2304,7 +2331,8 @@ static void welding7_parametric_null_space_vector_lanes(const double *q, const d
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_in_p[30][ARMGEN_LANES];
     double armgen_out_n[7][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -2315,30 +2343,38 @@ static void welding7_parametric_null_space_vector_lanes(const double *q, const d
             armgen_in_p[armgen_i][armgen_l] = p[armgen_l * 30 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
         const double p_d1 = armgen_in_p[0][armgen_l];
         const double p_a2 = armgen_in_p[1][armgen_l];
         const double p_a3 = armgen_in_p[2][armgen_l];
         const double p_a4 = armgen_in_p[3][armgen_l];
         const double p_d7 = armgen_in_p[4][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = c3*s2;
         const double t1 = c2*s3;
         const double t2 = -s1*t0 - s1*t1;
@@ -2549,7 +2585,6 @@ static void welding7_parametric_null_space_vector_lanes(const double *q, const d
         const double m013456 = j5_6*m01345 - j5_0*m13456 - j5_5*m01346;
         const double m023456 = j5_6*m02345 - j5_0*m23456 - j5_5*m02346;
         const double m123456 = j5_6*m12345 - j5_5*m12346;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_n[0][armgen_l] = m123456;
         armgen_out_n[1][armgen_l] = -m023456;
         armgen_out_n[2][armgen_l] = m013456;
@@ -2558,27 +2593,23 @@ static void welding7_parametric_null_space_vector_lanes(const double *q, const d
         armgen_out_n[5][armgen_l] = -m012346;
         armgen_out_n[6][armgen_l] = m012345;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 7];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_n[armgen_i][0], armgen_block + armgen_i, 7);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 7 + armgen_i] = armgen_out_n[armgen_i][armgen_l];
-            }
-        }
-        memcpy(n, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_n[armgen_i][0], n + armgen_i, 7);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_parametric_null_space_vector(q + armgen_l * 7, p + armgen_l * 30, n + armgen_l * 7);
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            n[armgen_l * 7 + armgen_i] = armgen_out_n[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_parametric_null_space_vector(q + armgen_l * 7, p + armgen_l * 30, n + armgen_l * 7);
+            }
         }
     }
 }
@@ -2829,7 +2860,8 @@ static void welding7_parametric_mass_matrix_lanes(const double *q, const double 
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_in_p[30][ARMGEN_LANES];
     double armgen_out_D[49][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -2840,13 +2872,21 @@ static void welding7_parametric_mass_matrix_lanes(const double *q, const double 
             armgen_in_p[armgen_i][armgen_l] = p[armgen_l * 30 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
         const double p_a2 = armgen_in_p[1][armgen_l];
         const double p_a3 = armgen_in_p[2][armgen_l];
         const double p_a4 = armgen_in_p[3][armgen_l];
@@ -2872,18 +2912,18 @@ static void welding7_parametric_mass_matrix_lanes(const double *q, const double 
         const double p_link7_Ixx = armgen_in_p[27][armgen_l];
         const double p_link7_Iyy = armgen_in_p[28][armgen_l];
         const double p_link7_Izz = armgen_in_p[29][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = s2*s3 - c2*c3;
         const double t1 = c2*p_a2;
         const double t2 = t1 - p_a3*t0;
@@ -3001,7 +3041,6 @@ static void welding7_parametric_mass_matrix_lanes(const double *q, const double 
         const double t114 = t28*t69 + t79;
         const double t115 = t81 - t28*t65;
         const double t116 = -(c7*t114 + s7*t115);
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_D[0][armgen_l] = -((c3*t38 + s3*t40 - (c2*p_link2_com_x + t1)*p_link2_mass*t39 - (t24 + t3)*p_a2 - c2*p_link2_Iyy)*c2 + (c3*t40 - p_link2_Ixx*s2 - s3*t38)*s2 - p_link1_Iyy);
         armgen_out_D[1][armgen_l] = t50;
         armgen_out_D[2][armgen_l] = t49;
@@ -3052,27 +3091,23 @@ static void welding7_parametric_mass_matrix_lanes(const double *q, const double 
         armgen_out_D[47][armgen_l] = 0.0;
         armgen_out_D[48][armgen_l] = p_link7_Izz;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 49];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 48; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_D[armgen_i][0], armgen_block + armgen_i, 49);
-        }
-        const int armgen_rest = 48; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 49; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 49 + armgen_i] = armgen_out_D[armgen_i][armgen_l];
-            }
-        }
-        memcpy(D, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 48; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_D[armgen_i][0], D + armgen_i, 49);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_parametric_mass_matrix(q + armgen_l * 7, p + armgen_l * 30, D + armgen_l * 49);
+    for (int armgen_i = 48; armgen_i < 49; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 49; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            D[armgen_l * 49 + armgen_i] = armgen_out_D[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_parametric_mass_matrix(q + armgen_l * 7, p + armgen_l * 30, D + armgen_l * 49);
+            }
         }
     }
 }
@@ -3189,7 +3224,8 @@ static void welding7_parametric_gravity_vector_lanes(const double *q, const doub
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_in_p[30][ARMGEN_LANES];
     double armgen_out_g[7][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[5 * ARMGEN_LANES];
+    double armgen_sin_lanes[5 * ARMGEN_LANES], armgen_cos_lanes[5 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -3200,12 +3236,20 @@ static void welding7_parametric_gravity_vector_lanes(const double *q, const doub
             armgen_in_p[armgen_i][armgen_l] = p[armgen_l * 30 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
         const double p_a2 = armgen_in_p[1][armgen_l];
         const double p_a3 = armgen_in_p[2][armgen_l];
         const double p_a4 = armgen_in_p[3][armgen_l];
@@ -3218,16 +3262,16 @@ static void welding7_parametric_gravity_vector_lanes(const double *q, const doub
         const double p_link4_com_x = armgen_in_p[21][armgen_l];
         const double p_link7_mass = armgen_in_p[25][armgen_l];
         const double p_link7_com_z = armgen_in_p[26][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
         const double t0 = c4*s3;
         const double t1 = c3*s4;
         const double t2 = -t0 - t1;
@@ -3269,7 +3313,6 @@ static void welding7_parametric_gravity_vector_lanes(const double *q, const doub
         const double t38 = c4*t32 + s4*t34;
         const double t39 = c4*t34 - s4*t32;
         const double t40 = c5*t38 + s5*t39;
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_g[0][armgen_l] = 0.0;
         armgen_out_g[1][armgen_l] = ((p_link4_com_x*t5 + t17)*t13 + (t14*t7 + t14*t8 + t17)*t11 + (t16 - c3*p_link3_com_x)*t12 + 9.81*(t15 - p_link2_com_x)*p_link2_mass)*c2 - ((p_link4_com_x*t2 + t10)*t13 + (t10 + t6*t7 + t6*t8)*t11 + (t9 - p_link3_com_x*s3)*t12)*s2;
         armgen_out_g[2][armgen_l] = ((p_link4_com_x*t23 + t29)*t13 + (t27*t7 + t27*t8 + t29)*t11 + (t28 - c2*p_link3_com_x)*t12)*c3 - ((p_link4_com_x*t20 + t26)*t13 + (t24*t7 + t24*t8 + t26)*t11 + (t25 - p_link3_com_x*s2)*t12)*s3;
@@ -3278,27 +3321,23 @@ static void welding7_parametric_gravity_vector_lanes(const double *q, const doub
         armgen_out_g[5][armgen_l] = -((p_d7*t40 + p_link7_com_z*t40)*s6*t11);
         armgen_out_g[6][armgen_l] = 0.0;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 7];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_g[armgen_i][0], armgen_block + armgen_i, 7);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 7 + armgen_i] = armgen_out_g[armgen_i][armgen_l];
-            }
-        }
-        memcpy(g, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_g[armgen_i][0], g + armgen_i, 7);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_parametric_gravity_vector(q + armgen_l * 7, p + armgen_l * 30, g + armgen_l * 7);
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            g[armgen_l * 7 + armgen_i] = armgen_out_g[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_parametric_gravity_vector(q + armgen_l * 7, p + armgen_l * 30, g + armgen_l * 7);
+            }
         }
     }
 }
@@ -6072,7 +6111,8 @@ static void welding7_parametric_coriolis_vector_lanes(const double *q, const dou
     double armgen_in_qd[7][ARMGEN_LANES];
     double armgen_in_p[30][ARMGEN_LANES];
     double armgen_out_Cqd[7][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -6088,13 +6128,21 @@ static void welding7_parametric_coriolis_vector_lanes(const double *q, const dou
             armgen_in_p[armgen_i][armgen_l] = p[armgen_l * 30 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
@@ -6126,18 +6174,18 @@ static void welding7_parametric_coriolis_vector_lanes(const double *q, const dou
         const double p_link7_Ixx = armgen_in_p[27][armgen_l];
         const double p_link7_Iyy = armgen_in_p[28][armgen_l];
         const double p_link7_Izz = armgen_in_p[29][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = qd1*s2;
         const double t1 = qd2*t0;
         const double t2 = qd2 + qd3;
@@ -6240,7 +6288,6 @@ static void welding7_parametric_coriolis_vector_lanes(const double *q, const dou
         const double t99 = s6*t81 - c6*t82;
         const double t100 = p_a4*t95 + p_link4_Iyy*t35 + t73*t92 + t99 - p_link4_Ixx*t35;
         const double t101 = p_a3*t98 + p_link3_Iyy*t36 + t100 + t72*t91 - p_link3_Ixx*t36;
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_Cqd[0][armgen_l] = -((c3*t87 + p_link2_Iyy*t1 + p_link2_Izz*t1 + s3*t89 - (t11 - p_link2_com_x*t10)*t71 - (t14 + t70)*p_a2 - p_link2_Ixx*t1)*c2 + (c3*t89 + p_link2_Iyy*t7 - p_link2_Ixx*t7 - p_link2_Izz*t7 - s3*t87)*s2);
         armgen_out_Cqd[1][armgen_l] = (((t45 - p_link3_com_x*t43 - p_link3_com_x*t44)*p_link3_mass + c4*t97 - s4*t96)*s3 + (t91 + t98)*c3)*p_a2 + (p_link2_com_x*t90 + t40)*t71 + p_link2_Iyy*t90 + t101 - p_link2_Ixx*t90;
         armgen_out_Cqd[2][armgen_l] = t101;
@@ -6249,27 +6296,23 @@ static void welding7_parametric_coriolis_vector_lanes(const double *q, const dou
         armgen_out_Cqd[5][armgen_l] = -t80;
         armgen_out_Cqd[6][armgen_l] = t81;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 7];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_Cqd[armgen_i][0], armgen_block + armgen_i, 7);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 7 + armgen_i] = armgen_out_Cqd[armgen_i][armgen_l];
-            }
-        }
-        memcpy(Cqd, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_Cqd[armgen_i][0], Cqd + armgen_i, 7);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_parametric_coriolis_vector(q + armgen_l * 7, qd + armgen_l * 7, p + armgen_l * 30, Cqd + armgen_l * 7);
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            Cqd[armgen_l * 7 + armgen_i] = armgen_out_Cqd[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_parametric_coriolis_vector(q + armgen_l * 7, qd + armgen_l * 7, p + armgen_l * 30, Cqd + armgen_l * 7);
+            }
         }
     }
 }
@@ -6471,7 +6514,8 @@ static void welding7_parametric_nonlinear_effects_lanes(const double *q, const d
     double armgen_in_qd[7][ARMGEN_LANES];
     double armgen_in_p[30][ARMGEN_LANES];
     double armgen_out_h[7][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -6487,13 +6531,21 @@ static void welding7_parametric_nonlinear_effects_lanes(const double *q, const d
             armgen_in_p[armgen_i][armgen_l] = p[armgen_l * 30 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
@@ -6525,18 +6577,18 @@ static void welding7_parametric_nonlinear_effects_lanes(const double *q, const d
         const double p_link7_Ixx = armgen_in_p[27][armgen_l];
         const double p_link7_Iyy = armgen_in_p[28][armgen_l];
         const double p_link7_Izz = armgen_in_p[29][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = qd1*s2;
         const double t1 = qd2*t0;
         const double t2 = 2.0*t1;
@@ -6638,7 +6690,6 @@ static void welding7_parametric_nonlinear_effects_lanes(const double *q, const d
         const double t98 = s6*t81 - c6*t82;
         const double t99 = p_a4*t94 + p_link4_Iyy*t34 + t73*t91 + t98 - p_link4_Ixx*t34;
         const double t100 = p_a3*t97 + p_link3_Iyy*t35 + t13*t90 + t99 - p_link3_Ixx*t35;
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_h[0][armgen_l] = -((c3*t86 + p_link2_Iyy*t1 + p_link2_Izz*t1 + s3*t88 - (t15 + t71)*p_a2 - (t3 - p_link2_com_x*t2)*t4 - p_link2_Ixx*t1)*c2 + (c3*t88 + p_link2_Iyy*t10 - p_link2_Ixx*t10 - p_link2_Izz*t10 - s3*t86)*s2);
         armgen_out_h[1][armgen_l] = (((t44 - p_link3_com_x*t42 - p_link3_com_x*t43)*p_link3_mass + c4*t96 - s4*t95)*s3 + (t90 + t97)*c3)*p_a2 + (p_link2_com_x*t89 + t39)*t4 + p_link2_Iyy*t89 + t100 - p_link2_Ixx*t89;
         armgen_out_h[2][armgen_l] = t100;
@@ -6647,27 +6698,23 @@ static void welding7_parametric_nonlinear_effects_lanes(const double *q, const d
         armgen_out_h[5][armgen_l] = -t79;
         armgen_out_h[6][armgen_l] = t81;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 7];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_h[armgen_i][0], armgen_block + armgen_i, 7);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 7 + armgen_i] = armgen_out_h[armgen_i][armgen_l];
-            }
-        }
-        memcpy(h, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_h[armgen_i][0], h + armgen_i, 7);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_parametric_nonlinear_effects(q + armgen_l * 7, qd + armgen_l * 7, p + armgen_l * 30, h + armgen_l * 7);
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            h[armgen_l * 7 + armgen_i] = armgen_out_h[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_parametric_nonlinear_effects(q + armgen_l * 7, qd + armgen_l * 7, p + armgen_l * 30, h + armgen_l * 7);
+            }
         }
     }
 }
@@ -6883,7 +6930,8 @@ static void welding7_parametric_inverse_dynamics_lanes(const double *q, const do
     double armgen_in_qdd[7][ARMGEN_LANES];
     double armgen_in_p[30][ARMGEN_LANES];
     double armgen_out_tau[7][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -6904,13 +6952,21 @@ static void welding7_parametric_inverse_dynamics_lanes(const double *q, const do
             armgen_in_p[armgen_i][armgen_l] = p[armgen_l * 30 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
@@ -6950,18 +7006,18 @@ static void welding7_parametric_inverse_dynamics_lanes(const double *q, const do
         const double p_link7_Ixx = armgen_in_p[27][armgen_l];
         const double p_link7_Iyy = armgen_in_p[28][armgen_l];
         const double p_link7_Izz = armgen_in_p[29][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = qd1*s2;
         const double t1 = qd2*t0;
         const double t2 = t1 - c2*qdd1;
@@ -7068,7 +7124,6 @@ static void welding7_parametric_inverse_dynamics_lanes(const double *q, const do
         const double t103 = s6*t86 - c6*t87;
         const double t104 = p_a4*t99 + p_link4_Iyy*t45 + p_link4_Izz*t46 + t103 + t78*t96 - p_link4_Ixx*t45;
         const double t105 = p_a3*t102 + p_link3_Iyy*t42 + p_link3_Izz*t43 + t104 + t77*t95 - p_link3_Ixx*t42;
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_tau[0][armgen_l] = -((c3*t92 + p_link2_Iyy*t2 + p_link2_Izz*t1 + s3*t93 - (t15 + t75)*p_a2 - (t3 - p_link2_com_x*t1 - p_link2_com_x*t2)*t4 - p_link2_Ixx*t1)*c2 + (c3*t93 + p_link2_Ixx*t11 + p_link2_Iyy*t10 - p_link2_Izz*t10 - s3*t92)*s2 - p_link1_Iyy*qdd1);
         armgen_out_tau[1][armgen_l] = (((t41 - p_link3_com_x*t39 - p_link3_com_x*t40)*p_link3_mass + c4*t101 - s4*t100)*s3 + (t102 + t95)*c3)*p_a2 + (p_link2_com_x*qdd2 + p_link2_com_x*t94 + t38)*t4 + p_link2_Iyy*t94 + p_link2_Izz*qdd2 + t105 - p_link2_Ixx*t94;
         armgen_out_tau[2][armgen_l] = t105;
@@ -7077,27 +7132,23 @@ static void welding7_parametric_inverse_dynamics_lanes(const double *q, const do
         armgen_out_tau[5][armgen_l] = -t84;
         armgen_out_tau[6][armgen_l] = t86;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 7];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_tau[armgen_i][0], armgen_block + armgen_i, 7);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 7 + armgen_i] = armgen_out_tau[armgen_i][armgen_l];
-            }
-        }
-        memcpy(tau, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_tau[armgen_i][0], tau + armgen_i, 7);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_parametric_inverse_dynamics(q + armgen_l * 7, qd + armgen_l * 7, qdd + armgen_l * 7, p + armgen_l * 30, tau + armgen_l * 7);
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            tau[armgen_l * 7 + armgen_i] = armgen_out_tau[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_parametric_inverse_dynamics(q + armgen_l * 7, qd + armgen_l * 7, qdd + armgen_l * 7, p + armgen_l * 30, tau + armgen_l * 7);
+            }
         }
     }
 }
@@ -7531,7 +7582,8 @@ static void welding7_parametric_forward_dynamics_lanes(const double *q, const do
     double armgen_in_tau[7][ARMGEN_LANES];
     double armgen_in_p[30][ARMGEN_LANES];
     double armgen_out_qdd[7][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[6 * ARMGEN_LANES];
+    double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -7552,13 +7604,21 @@ static void welding7_parametric_forward_dynamics_lanes(const double *q, const do
             armgen_in_p[armgen_i][armgen_l] = p[armgen_l * 30 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
@@ -7598,18 +7658,18 @@ static void welding7_parametric_forward_dynamics_lanes(const double *q, const do
         const double p_link7_Ixx = armgen_in_p[27][armgen_l];
         const double p_link7_Iyy = armgen_in_p[28][armgen_l];
         const double p_link7_Izz = armgen_in_p[29][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
         const double t0 = c2*p_link2_Iyy;
         const double t1 = c2*c3;
         const double t2 = s2*s3;
@@ -7932,7 +7992,6 @@ static void welding7_parametric_forward_dynamics_lanes(const double *q, const do
         const double ldl_x2 = ldl_dinv2*ldl_y2 - (ldl_l3_2*ldl_x3 + ldl_l4_2*ldl_x4 + ldl_l5_2*ldl_x5 + ldl_l6_2*ldl_x6);
         const double ldl_x1 = ldl_dinv1*ldl_y1 - (ldl_l2_1*ldl_x2 + ldl_l3_1*ldl_x3 + ldl_l4_1*ldl_x4 + ldl_l5_1*ldl_x5 + ldl_l6_1*ldl_x6);
         const double ldl_x0 = ldl_dinv0*ldl_y0 - (ldl_l1_0*ldl_x1 + ldl_l2_0*ldl_x2 + ldl_l3_0*ldl_x3 + ldl_l4_0*ldl_x4 + ldl_l5_0*ldl_x5 + ldl_l6_0*ldl_x6);
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_qdd[0][armgen_l] = ldl_x0;
         armgen_out_qdd[1][armgen_l] = ldl_x1;
         armgen_out_qdd[2][armgen_l] = ldl_x2;
@@ -7941,27 +8000,23 @@ static void welding7_parametric_forward_dynamics_lanes(const double *q, const do
         armgen_out_qdd[5][armgen_l] = ldl_x5;
         armgen_out_qdd[6][armgen_l] = ldl_x6;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 7];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_qdd[armgen_i][0], armgen_block + armgen_i, 7);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 7; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 7 + armgen_i] = armgen_out_qdd[armgen_i][armgen_l];
-            }
-        }
-        memcpy(qdd, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_qdd[armgen_i][0], qdd + armgen_i, 7);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_parametric_forward_dynamics(q + armgen_l * 7, qd + armgen_l * 7, tau + armgen_l * 7, p + armgen_l * 30, qdd + armgen_l * 7);
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            qdd[armgen_l * 7 + armgen_i] = armgen_out_qdd[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_parametric_forward_dynamics(q + armgen_l * 7, qd + armgen_l * 7, tau + armgen_l * 7, p + armgen_l * 30, qdd + armgen_l * 7);
+            }
         }
     }
 }
@@ -8253,7 +8308,8 @@ static void welding7_parametric_kinetic_energy_lanes(const double *q, const doub
     double armgen_in_qd[7][ARMGEN_LANES];
     double armgen_in_p[30][ARMGEN_LANES];
     double armgen_out_T[1][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[7 * ARMGEN_LANES];
+    double armgen_sin_lanes[7 * ARMGEN_LANES], armgen_cos_lanes[7 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -8269,14 +8325,22 @@ static void welding7_parametric_kinetic_energy_lanes(const double *q, const doub
             armgen_in_p[armgen_i][armgen_l] = p[armgen_l * 30 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 5 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 6 * ARMGEN_LANES, armgen_in_q[6], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q1 = armgen_in_q[0][armgen_l];
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
-        const double q7 = armgen_in_q[6][armgen_l];
         const double qd1 = armgen_in_qd[0][armgen_l];
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
@@ -8310,20 +8374,20 @@ static void welding7_parametric_kinetic_energy_lanes(const double *q, const doub
         const double p_link7_Ixx = armgen_in_p[27][armgen_l];
         const double p_link7_Iyy = armgen_in_p[28][armgen_l];
         const double p_link7_Izz = armgen_in_p[29][armgen_l];
-        const double s1 = armgen_lane_sin(q1);
-        const double c1 = armgen_lane_cos(q1);
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double s6 = armgen_lane_sin(q6);
-        const double c6 = armgen_lane_cos(q6);
-        const double s7 = armgen_lane_sin(q7);
-        const double c7 = armgen_lane_cos(q7);
+        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
+        const double s6 = armgen_sin_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[5 * ARMGEN_LANES + armgen_l];
+        const double s7 = armgen_sin_lanes[6 * ARMGEN_LANES + armgen_l];
+        const double c7 = armgen_cos_lanes[6 * ARMGEN_LANES + armgen_l];
         const double t0 = c1*c2;
         const double t1 = p_a2*t0;
         const double t2 = s2*s3;
@@ -8514,30 +8578,25 @@ static void welding7_parametric_kinetic_energy_lanes(const double *q, const doub
         const double t187 = -c1*t148 - s1*t149;
         const double t188 = t167*t167;
         const double t189 = t139*t167;
-        armgen_wide[armgen_l] = 0 | !(fabs(q1) < 524288.0) | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0) | !(fabs(q7) < 524288.0);
         armgen_out_T[0][armgen_l] = ((((-c1*t144 - s1*t145)*(-c1*t144 - s1*t145) + t183*t89 + t183*t91)*p_link2_mass + ((p_link2_Izz*t91 + t184*t89 + t185*t89)*c1 - s1*t186)*c1 + (t154*t154 + t182*t89 + t182*t91)*p_link7_mass + (t159*t159 + t181*t89 + t181*t91)*p_link4_mass + (t187*t187 + t188*t89 + t188*t91)*p_link3_mass + t143 - (c1*t186 - (p_link2_Izz*t89 + t184*t91 + t185*t91)*s1)*s1)*(qd2*qd2) + ((p_link2_Iyy*t173 - p_link2_Ixx*t173)*c1 + (s1*t144*t170 - c1*t145*t170)*p_link2_mass + (t156*t165 - t156*t166)*p_link7_mass + (t160*t171 - t160*t172)*p_link4_mass + (t167*t168 - t167*t169)*p_link3_mass + t179 - (p_link2_Iyy*t174 - p_link2_Ixx*t174)*s1)*qd2*t180 + ((t101*t89 + t101*t91 + t42*t95)*p_link7_mass + t92)*qd4*t88 + ((t104*t104 + t133*t89 + t133*t91)*p_link7_mass + (t112*t112 + t134*t89 + t134*t91)*p_link4_mass + (t137*t137 + t140*t89 + t140*t91)*p_link3_mass + t143)*(qd3*qd3) + ((t104*t125 + t106*t127 + t106*t129)*p_link7_mass + t132)*qd6*t108 + ((t104*t154 + t106*t157 + t106*t158)*p_link7_mass + (t112*t159 + t119*t161 + t119*t162)*p_link4_mass + (t137*t187 + t189*t89 + t189*t91)*p_link3_mass + t143)*qd3*t163 + ((t104*t42 + t107*t89 + t107*t91)*p_link7_mass + t92)*qd3*t88 + ((t104*t43 + t106*t98 + t106*t99)*p_link7_mass + t87)*qd7*t108 + ((t104*t95 + t109*t89 + t109*t91)*p_link7_mass + (t112*t115 + t120*t89 + t120*t91)*p_link4_mass + t124)*qd4*t108 + ((t106*t165 - t106*t166)*p_link7_mass + (t119*t171 - t119*t172)*p_link4_mass + (t139*t168 - t139*t169)*p_link3_mass + t179)*qd3*t180 + ((t113*t113 + t114*t114)*p_link4_mass + (t144*t144 + t145*t145)*p_link2_mass + (t148*t148 + t149*t149)*p_link3_mass + (t21*t21 + t40*t40)*p_link7_mass + (t48*t48)*p_link3_Iyy + (t50*t50)*p_link3_Ixx + (t54*t54)*p_link4_Iyy + (t55*t55)*p_link4_Ixx + p_link1_Iyy + p_link2_Ixx*t146 + p_link2_Iyy*t147 + t150)*(qd1*qd1) + ((t115*t115 + t153*t89 + t153*t91)*p_link4_mass + (t152*t89 + t152*t91 + t95*t95)*p_link7_mass + t124)*(qd4*qd4) + ((t115*t159 + t118*t161 + t118*t162)*p_link4_mass + (t154*t95 + t157*t97 + t158*t97)*p_link7_mass + t124)*qd4*t163 + ((t118*t171 - t118*t172)*p_link4_mass + (t165*t97 - t166*t97)*p_link7_mass + t178)*qd4*t180 + ((t125*t125 + t126*t126 + t128*t128)*p_link7_mass + t130*t66 + t131*t78 + t164*t69)*(qd6*qd6) + ((t125*t154 + t127*t156 + t129*t156)*p_link7_mass + t132)*qd6*t163 + ((t125*t42 + t126*t62 + t128*t64)*p_link7_mass + t132)*qd6*t88 + ((t125*t43 + t126*t61 + t128*t63)*p_link7_mass + t151*t69 + t66*t83 + t78*t86)*qd6*t100 + ((t126*t21 - t128*t40)*p_link7_mass + t164)*qd6*t180 + ((t154*t42 + t157*t60 + t158*t60)*p_link7_mass + t92)*qd2*t88 + ((t154*t43 + t156*t98 + t156*t99)*p_link7_mass + t87)*qd7*t163 + ((t21*t61 - t40*t63)*p_link7_mass + t151)*qd7*t180 + ((t21*t62 - t40*t64)*p_link7_mass + t177)*qd1*t88 + ((t42*t42 + t89*t90 + t90*t91)*p_link7_mass + t92)*(qd5*qd5) + ((t42*t43 + t61*t62 + t63*t64)*p_link7_mass + t87)*qd7*t88 + ((t43*t43 + t61*t61 + t63*t63)*p_link7_mass + t151*t57 + t19*t86 + t38*t83)*(qd7*qd7) + ((t43*t95 + t97*t98 + t97*t99)*p_link7_mass + t87)*qd4*t100 + 2.0*((t125*t95 + t127*t97 + t129*t97)*p_link7_mass + t132)*qd4*qd6)*(1.0/2.0);
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 1];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_T[armgen_i][0], armgen_block + armgen_i, 1);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 1; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 1 + armgen_i] = armgen_out_T[armgen_i][armgen_l];
-            }
-        }
-        memcpy(T, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_T[armgen_i][0], T + armgen_i, 1);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_parametric_kinetic_energy(q + armgen_l * 7, qd + armgen_l * 7, p + armgen_l * 30, T + armgen_l * 1);
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            T[armgen_l * 1 + armgen_i] = armgen_out_T[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_parametric_kinetic_energy(q + armgen_l * 7, qd + armgen_l * 7, p + armgen_l * 30, T + armgen_l * 1);
+            }
         }
     }
 }
@@ -8622,7 +8681,8 @@ static void welding7_parametric_potential_energy_lanes(const double *q, const do
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_in_p[30][ARMGEN_LANES];
     double armgen_out_P[1][ARMGEN_LANES];
-    int armgen_wide[ARMGEN_LANES];
+    double armgen_angle[5 * ARMGEN_LANES];
+    double armgen_sin_lanes[5 * ARMGEN_LANES], armgen_cos_lanes[5 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
@@ -8633,12 +8693,20 @@ static void welding7_parametric_potential_energy_lanes(const double *q, const do
             armgen_in_p[armgen_i][armgen_l] = p[armgen_l * 30 + armgen_i];
         }
     }
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 3 * ARMGEN_LANES, armgen_in_q[4], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 4 * ARMGEN_LANES, armgen_in_q[5], sizeof(double) * ARMGEN_LANES);
+    /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
+    long armgen_wide = 0;
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+    }
+    for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
+    }
     for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q2 = armgen_in_q[1][armgen_l];
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double q4 = armgen_in_q[3][armgen_l];
-        const double q5 = armgen_in_q[4][armgen_l];
-        const double q6 = armgen_in_q[5][armgen_l];
         const double p_d1 = armgen_in_p[0][armgen_l];
         const double p_a2 = armgen_in_p[1][armgen_l];
         const double p_a3 = armgen_in_p[2][armgen_l];
@@ -8654,15 +8722,15 @@ static void welding7_parametric_potential_energy_lanes(const double *q, const do
         const double p_link4_com_x = armgen_in_p[21][armgen_l];
         const double p_link7_mass = armgen_in_p[25][armgen_l];
         const double p_link7_com_z = armgen_in_p[26][armgen_l];
-        const double s2 = armgen_lane_sin(q2);
-        const double c2 = armgen_lane_cos(q2);
-        const double s3 = armgen_lane_sin(q3);
-        const double c3 = armgen_lane_cos(q3);
-        const double s4 = armgen_lane_sin(q4);
-        const double c4 = armgen_lane_cos(q4);
-        const double s5 = armgen_lane_sin(q5);
-        const double c5 = armgen_lane_cos(q5);
-        const double c6 = armgen_lane_cos(q6);
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s3 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c3 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[2 * ARMGEN_LANES + armgen_l];
+        const double s5 = armgen_sin_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c5 = armgen_cos_lanes[3 * ARMGEN_LANES + armgen_l];
+        const double c6 = armgen_cos_lanes[4 * ARMGEN_LANES + armgen_l];
         const double t0 = s2*s3 - c2*c3;
         const double t1 = s4*t0;
         const double t2 = c2*s3;
@@ -8674,30 +8742,25 @@ static void welding7_parametric_potential_energy_lanes(const double *q, const do
         const double t8 = t7 - p_a3*t2 - p_a3*t3;
         const double t9 = p_a4*t1 + p_a4*t5 + t8;
         const double t10 = ((c4*t0 - s4*t4)*s5 + c5*t6)*c6;
-        armgen_wide[armgen_l] = 0 | !(fabs(q2) < 524288.0) | !(fabs(q3) < 524288.0) | !(fabs(q4) < 524288.0) | !(fabs(q5) < 524288.0) | !(fabs(q6) < 524288.0);
         armgen_out_P[0][armgen_l] = 9.81*(p_d1 - p_link1_com_y)*p_link1_mass + 9.81*(p_d7*t10 + p_link7_com_z*t10 + t9)*p_link7_mass + 9.81*(p_link3_com_x*t4 + t8)*p_link3_mass + 9.81*(p_link4_com_x*t6 + t9)*p_link4_mass + 9.81*(t7 - p_link2_com_x*s2)*p_link2_mass;
     }
-    {
-        /* transposed in the cache, then written in order (faster when the output streams to memory) */
-        double armgen_block[ARMGEN_LANES * 1];
 #ifdef ARMGEN_TRANSPOSE8
-        for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
-            armgen_transpose8(&armgen_out_P[armgen_i][0], armgen_block + armgen_i, 1);
-        }
-        const int armgen_rest = 0; /* rows left to the scalar loop */
-#else
-        const int armgen_rest = 0;
-#endif
-        for (int armgen_i = armgen_rest; armgen_i < 1; ++armgen_i) {
-            for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-                armgen_block[armgen_l * 1 + armgen_i] = armgen_out_P[armgen_i][armgen_l];
-            }
-        }
-        memcpy(P, armgen_block, sizeof armgen_block);
+    for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
+        armgen_transpose8(&armgen_out_P[armgen_i][0], P + armgen_i, 1);
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        if (armgen_wide[armgen_l]) {
-            welding7_parametric_potential_energy(q + armgen_l * 7, p + armgen_l * 30, P + armgen_l * 1);
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+#else
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+#endif
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            P[armgen_l * 1 + armgen_i] = armgen_out_P[armgen_i][armgen_l];
+        }
+    }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+                welding7_parametric_potential_energy(q + armgen_l * 7, p + armgen_l * 30, P + armgen_l * 1);
+            }
         }
     }
 }
