@@ -127,6 +127,26 @@ def test_huge_angles_fall_back_to_the_single_call(robot):
         assert np.max(_relative((batch,), (single,))) <= TOL, name
 
 
+def test_lane_trig_over_its_whole_range(robot):
+    """The lane kernels' own sin/cos (quadrant from the bits of k + 1.5 * 2^52) against the single
+    call's, over the inline range: every quadrant, negative k, large k, and angles at and next to
+    multiples of pi/4 (where the reduction switches quadrant)."""
+    rng = np.random.default_rng(12)
+    n = robot.dof
+    revolute = np.array([j.type == "revolute" for j in robot.joints])
+    edges = np.array([m * math.pi / 4 for m in range(-16, 17)])
+    near = np.concatenate([edges, np.nextafter(edges, np.inf), np.nextafter(edges, -np.inf)])
+    angles = np.concatenate([rng.uniform(-1.0e5, 1.0e5, 300), rng.uniform(-500.0, 500.0, 300),
+                             -rng.uniform(5.0e5, 524287.0, 40), near])
+    q = np.zeros((len(angles), n))
+    for k in range(len(angles)):
+        q[k] = np.where(revolute, rng.permutation(np.resize(angles, n + k)[k:k + n]), rng.uniform(-0.5, 0.5, n))
+    for name in ("tool_pose", "jacobian"):
+        func = getattr(robot, name)
+        batch, single = (func(q),), _single(func, [q])
+        assert np.max(_relative(batch, single)) <= TOL, name
+
+
 @pytest.mark.parametrize("lanes", [2, 4, 8])
 def test_lane_kernels_compile_without_warnings(tmp_path, lanes):
     """The vector kernels are only compiled where the CPU has the SIMD (ARMGEN_LANES > 1); force them here."""
