@@ -83,6 +83,7 @@ def _arg_what(model: RobotModel, arg_name: str, doc: str, unit: str) -> str:
 LANE_MAX_OPS = 3000
 _TRIG_CALL = re.compile(r"armgen_(sin|cos)\((\w+)\)")
 _WORD = re.compile(r"\w+")
+_CONSTANT = re.compile(r"-?[0-9.]+(e[-+]?[0-9]+)?")
 
 
 def _lane_plan(loads: list[dict[str, Any]], inputs: list[dict[str, Any]], assigns: list[dict[str, str]],
@@ -91,8 +92,10 @@ def _lane_plan(loads: list[dict[str, Any]], inputs: list[dict[str, Any]], assign
 
     The kernel takes sin and cos of every angle, for all lanes, in one loop before the body:
     independent chains that the core overlaps (inside the body they queued behind each other's
-    polynomials). So each sin/cos must be a whole assignment of an input entry; a function with
-    other trig, or none of its inputs read, keeps the loop of single calls.
+    polynomials). The single call takes its angles' sin and cos together in the same vector code.
+    So each sin/cos must be a whole assignment of an input entry (``trig``, before ``rest``); a
+    function with other trig, or none of its inputs read, keeps scalar trig and the loop of
+    single calls.
     """
     if not loads or ops > LANE_MAX_OPS:
         return None
@@ -100,7 +103,7 @@ def _lane_plan(loads: list[dict[str, Any]], inputs: list[dict[str, Any]], assign
     sizes = {a["name"]: a["size"] for a in inputs}
     angles: list[dict[str, Any]] = []
     slot: dict[str, int] = {}
-    body = []
+    trig, rest = [], []
     for a in assigns:
         whole = _TRIG_CALL.fullmatch(a["code"])
         if whole and whole[2] in by_local:
@@ -109,16 +112,16 @@ def _lane_plan(loads: list[dict[str, Any]], inputs: list[dict[str, Any]], assign
                 slot[local] = len(angles)
                 ld = by_local[local]
                 angles.append({"local": local, "arg": ld["arg"], "index": ld["index"], "size": sizes[ld["arg"]]})
-            body.append({"name": a["name"], "code": f"armgen_{func}_lanes[{slot[local]} * ARMGEN_LANES + armgen_l]"})
+            trig.append({"name": a["name"], "func": func, "slot": slot[local]})
         elif "armgen_sin(" in a["code"] or "armgen_cos(" in a["code"]:
             return None
         else:
-            body.append(a)
+            rest.append(a)
     if any("armgen_sin(" in st["code"] or "armgen_cos(" in st["code"] for st in stores):
         return None
-    # The loads the body still reads (angles that only feed sin and cos are read by the trig loop).
-    used = set(_WORD.findall(" ".join([a["code"] for a in body] + [st["code"] for st in stores])))
-    return {"angles": angles, "loads": [ld for ld in loads if ld["local"] in used], "body": body}
+    # The loads the lane body still reads (angles that only feed sin and cos are read by the trig loop).
+    used = set(_WORD.findall(" ".join([a["code"] for a in rest] + [st["code"] for st in stores])))
+    return {"angles": angles, "trig": trig, "rest": rest, "loads": [ld for ld in loads if ld["local"] in used]}
 
 
 def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str, Any]:
@@ -146,6 +149,16 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
     loads = [{"local": loc, "arg": arg, "index": i} for loc, arg, i in low.loads]
     assigns = [{"name": n, "code": c_print(e)} for n, e in low.assigns]
     stores = [{"arg": a, "index": i, "code": c_print(e)} for a, i, e in low.stores]
+    # An output equal to an earlier one (D's mirrored half, a Christoffel symbol's twin) is copied
+    # from it in memory: gcc's SLP vectoriser may otherwise compute the value again inside a vector,
+    # contracted differently under -ffast-math, and D(q) comes out 1 ulp from symmetric.
+    first: dict[str, dict[str, Any]] = {}
+    copies = []
+    for st in stores:
+        if st["code"] in first:
+            copies.append({"arg": st["arg"], "index": st["index"], "source": first[st["code"]]})
+        elif not _CONSTANT.fullmatch(st["code"]):
+            first[st["code"]] = st
     return {
         "name": spec.name,
         "doc": spec.doc,
@@ -163,6 +176,9 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
         "assigns": assigns,
         "py_assigns": [{"name": n, "code": py_print(e)} for n, e in low.assigns],
         "stores": stores,
+        "c_stores": [st for st in stores if not any(c["arg"] == st["arg"] and c["index"] == st["index"]
+                                                    for c in copies)],
+        "c_copies": copies,
         "lanes": _lane_plan(loads, inputs, assigns, stores, low.ops),
         "py_outputs": py_outputs,
         "singular_hint": SINGULAR_HINTS.get(spec.name, "overflow in the generated expressions"),

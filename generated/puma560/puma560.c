@@ -112,6 +112,9 @@ ARMGEN_INLINE double armgen_cos(double x)
  * from the low bits of k + 1.5 * 2^52 (exact for |k| < 2^51) so that every step vectorises, and
  * each step taken for the whole group before the next: the group's chains interleave in the
  * instruction stream, where one chain alone is bound by the polynomials' latency. */
+/* n rounded up to a whole number of lane groups */
+#define ARMGEN_ROUND_UP(n) (((n) + ARMGEN_LANES - 1) / ARMGEN_LANES * ARMGEN_LANES)
+
 ARMGEN_INLINE void armgen_lane_sincos(const double *x, double *s, double *c)
 {
     double k[ARMGEN_LANES], r[ARMGEN_LANES], ps[ARMGEN_LANES], pc[ARMGEN_LANES];
@@ -180,6 +183,32 @@ void puma560_tool_pose(const double q[6], double base_T_tool[16])
     const double q4 = q[3];
     const double q5 = q[4];
     const double q6 = q[5];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(6)] = {q1, q2, q3, q4, q5, q6};
+    double armgen_sin_of[ARMGEN_ROUND_UP(6)], armgen_cos_of[ARMGEN_ROUND_UP(6)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(6); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+    const double s3 = armgen_sin_of[2];
+    const double c3 = armgen_cos_of[2];
+    const double s4 = armgen_sin_of[3];
+    const double c4 = armgen_cos_of[3];
+    const double s5 = armgen_sin_of[4];
+    const double c5 = armgen_cos_of[4];
+    const double s6 = armgen_sin_of[5];
+    const double c6 = armgen_cos_of[5];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
@@ -192,6 +221,7 @@ void puma560_tool_pose(const double q[6], double base_T_tool[16])
     const double c5 = armgen_cos(q5);
     const double s6 = armgen_sin(q6);
     const double c6 = armgen_cos(q6);
+#endif
     const double t0 = s2*s3;
     const double t1 = c1*t0;
     const double t2 = c2*c3;
@@ -367,6 +397,30 @@ void puma560_jacobian(const double q[6], double base_J_tool[36])
     const double q3 = q[2];
     const double q4 = q[3];
     const double q5 = q[4];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(5)] = {q1, q2, q3, q4, q5};
+    double armgen_sin_of[ARMGEN_ROUND_UP(5)], armgen_cos_of[ARMGEN_ROUND_UP(5)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(5); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+    const double s3 = armgen_sin_of[2];
+    const double c3 = armgen_cos_of[2];
+    const double s4 = armgen_sin_of[3];
+    const double c4 = armgen_cos_of[3];
+    const double s5 = armgen_sin_of[4];
+    const double c5 = armgen_cos_of[4];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
@@ -377,6 +431,7 @@ void puma560_jacobian(const double q[6], double base_J_tool[36])
     const double c4 = armgen_cos(q4);
     const double s5 = armgen_sin(q5);
     const double c5 = armgen_cos(q5);
+#endif
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -s1*t0 - s1*t1;
@@ -441,13 +496,11 @@ void puma560_jacobian(const double q[6], double base_J_tool[36])
     base_J_tool[17] = t23*t42 - t30*t41;
     base_J_tool[18] = 0.0;
     base_J_tool[19] = s1;
-    base_J_tool[20] = s1;
     base_J_tool[21] = t32;
     base_J_tool[22] = t40;
     base_J_tool[23] = t42;
     base_J_tool[24] = 0.0;
     base_J_tool[25] = t43;
-    base_J_tool[26] = t43;
     base_J_tool[27] = t2;
     base_J_tool[28] = t27;
     base_J_tool[29] = t30;
@@ -457,6 +510,11 @@ void puma560_jacobian(const double q[6], double base_J_tool[36])
     base_J_tool[33] = t14;
     base_J_tool[34] = t25;
     base_J_tool[35] = t29;
+#if defined(__GNUC__)
+    __asm__ volatile("" ::: "memory"); /* the copies read the stored bits (see derive/emit.py) */
+#endif
+    base_J_tool[20] = base_J_tool[19];
+    base_J_tool[26] = base_J_tool[25];
 }
 #if ARMGEN_LANES > 1
 /* jacobian of ARMGEN_LANES configurations (arrays as in the batch form). */
@@ -630,6 +688,32 @@ void puma560_tool_pose_jacobian(const double q[6], double base_T_tool[16], doubl
     const double q4 = q[3];
     const double q5 = q[4];
     const double q6 = q[5];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(6)] = {q1, q2, q3, q4, q5, q6};
+    double armgen_sin_of[ARMGEN_ROUND_UP(6)], armgen_cos_of[ARMGEN_ROUND_UP(6)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(6); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+    const double s3 = armgen_sin_of[2];
+    const double c3 = armgen_cos_of[2];
+    const double s4 = armgen_sin_of[3];
+    const double c4 = armgen_cos_of[3];
+    const double s5 = armgen_sin_of[4];
+    const double c5 = armgen_cos_of[4];
+    const double s6 = armgen_sin_of[5];
+    const double c6 = armgen_cos_of[5];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
@@ -642,6 +726,7 @@ void puma560_tool_pose_jacobian(const double q[6], double base_T_tool[16], doubl
     const double c5 = armgen_cos(q5);
     const double s6 = armgen_sin(q6);
     const double c6 = armgen_cos(q6);
+#endif
     const double t0 = s2*s3;
     const double t1 = c1*t0;
     const double t2 = c2*c3;
@@ -715,7 +800,6 @@ void puma560_tool_pose_jacobian(const double q[6], double base_T_tool[16], doubl
     base_J_tool[3] = t21*t45 - t31*t44;
     base_J_tool[4] = t20*t47 - t30*t46;
     base_J_tool[5] = t24*t47 - t34*t46;
-    base_J_tool[6] = t16;
     base_J_tool[7] = -(s1*t42);
     base_J_tool[8] = -(s1*t43);
     base_J_tool[9] = t31*t48 - t45*t8;
@@ -729,22 +813,26 @@ void puma560_tool_pose_jacobian(const double q[6], double base_T_tool[16], doubl
     base_J_tool[17] = t11*t46 - t24*t49;
     base_J_tool[18] = 0.0;
     base_J_tool[19] = s1;
-    base_J_tool[20] = s1;
     base_J_tool[21] = t8;
     base_J_tool[22] = t5;
-    base_J_tool[23] = t11;
     base_J_tool[24] = 0.0;
     base_J_tool[25] = t50;
-    base_J_tool[26] = t50;
     base_J_tool[27] = t21;
     base_J_tool[28] = t20;
-    base_J_tool[29] = t24;
     base_J_tool[30] = 1.0;
     base_J_tool[31] = 0.0;
     base_J_tool[32] = 0.0;
     base_J_tool[33] = t31;
     base_J_tool[34] = t30;
-    base_J_tool[35] = t34;
+#if defined(__GNUC__)
+    __asm__ volatile("" ::: "memory"); /* the copies read the stored bits (see derive/emit.py) */
+#endif
+    base_J_tool[6] = base_T_tool[3];
+    base_J_tool[20] = base_J_tool[19];
+    base_J_tool[23] = base_T_tool[2];
+    base_J_tool[26] = base_J_tool[25];
+    base_J_tool[29] = base_T_tool[6];
+    base_J_tool[35] = base_T_tool[10];
 }
 #if ARMGEN_LANES > 1
 /* tool_pose_jacobian of ARMGEN_LANES configurations (arrays as in the batch form). */
@@ -959,6 +1047,32 @@ void puma560_link_poses(const double q[6], double base_T_link[96])
     const double q4 = q[3];
     const double q5 = q[4];
     const double q6 = q[5];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(6)] = {q1, q2, q3, q4, q5, q6};
+    double armgen_sin_of[ARMGEN_ROUND_UP(6)], armgen_cos_of[ARMGEN_ROUND_UP(6)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(6); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+    const double s3 = armgen_sin_of[2];
+    const double c3 = armgen_cos_of[2];
+    const double s4 = armgen_sin_of[3];
+    const double c4 = armgen_cos_of[3];
+    const double s5 = armgen_sin_of[4];
+    const double c5 = armgen_cos_of[4];
+    const double s6 = armgen_sin_of[5];
+    const double c6 = armgen_cos_of[5];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
@@ -971,6 +1085,7 @@ void puma560_link_poses(const double q[6], double base_T_link[96])
     const double c5 = armgen_cos(q5);
     const double s6 = armgen_sin(q6);
     const double c6 = armgen_cos(q6);
+#endif
     const double t0 = -c1;
     const double t1 = c1*c2;
     const double t2 = c1*s2;
@@ -1014,7 +1129,6 @@ void puma560_link_poses(const double q[6], double base_T_link[96])
     base_T_link[1] = 0.0;
     base_T_link[2] = s1;
     base_T_link[3] = 0.0;
-    base_T_link[4] = s1;
     base_T_link[5] = 0.0;
     base_T_link[6] = t0;
     base_T_link[7] = 0.0;
@@ -1028,11 +1142,9 @@ void puma560_link_poses(const double q[6], double base_T_link[96])
     base_T_link[15] = 1.0;
     base_T_link[16] = t1;
     base_T_link[17] = -t2;
-    base_T_link[18] = s1;
     base_T_link[19] = t3;
     base_T_link[20] = t4;
     base_T_link[21] = -t5;
-    base_T_link[22] = t0;
     base_T_link[23] = t6;
     base_T_link[24] = s2;
     base_T_link[25] = c2;
@@ -1047,7 +1159,6 @@ void puma560_link_poses(const double q[6], double base_T_link[96])
     base_T_link[34] = t14;
     base_T_link[35] = t15;
     base_T_link[36] = t18;
-    base_T_link[37] = c1;
     base_T_link[38] = t19;
     base_T_link[39] = t20;
     base_T_link[40] = t21;
@@ -1059,15 +1170,12 @@ void puma560_link_poses(const double q[6], double base_T_link[96])
     base_T_link[46] = 0.0;
     base_T_link[47] = 1.0;
     base_T_link[48] = t24;
-    base_T_link[49] = t14;
     base_T_link[50] = t25;
     base_T_link[51] = t26;
     base_T_link[52] = t27;
-    base_T_link[53] = t19;
     base_T_link[54] = t28;
     base_T_link[55] = t29;
     base_T_link[56] = t30;
-    base_T_link[57] = t22;
     base_T_link[58] = t31;
     base_T_link[59] = t32;
     base_T_link[60] = 0.0;
@@ -1077,35 +1185,45 @@ void puma560_link_poses(const double q[6], double base_T_link[96])
     base_T_link[64] = t33;
     base_T_link[65] = -t25;
     base_T_link[66] = t34;
-    base_T_link[67] = t26;
     base_T_link[68] = t35;
     base_T_link[69] = -t28;
     base_T_link[70] = t36;
-    base_T_link[71] = t29;
     base_T_link[72] = t37;
     base_T_link[73] = -t31;
     base_T_link[74] = t38;
-    base_T_link[75] = t32;
     base_T_link[76] = 0.0;
     base_T_link[77] = 0.0;
     base_T_link[78] = 0.0;
     base_T_link[79] = 1.0;
     base_T_link[80] = c6*t33 - s6*t25;
     base_T_link[81] = -c6*t25 - s6*t33;
-    base_T_link[82] = t34;
-    base_T_link[83] = t26;
     base_T_link[84] = c6*t35 - s6*t28;
     base_T_link[85] = -c6*t28 - s6*t35;
-    base_T_link[86] = t36;
-    base_T_link[87] = t29;
     base_T_link[88] = c6*t37 - s6*t31;
     base_T_link[89] = -c6*t31 - s6*t37;
-    base_T_link[90] = t38;
-    base_T_link[91] = t32;
     base_T_link[92] = 0.0;
     base_T_link[93] = 0.0;
     base_T_link[94] = 0.0;
     base_T_link[95] = 1.0;
+#if defined(__GNUC__)
+    __asm__ volatile("" ::: "memory"); /* the copies read the stored bits (see derive/emit.py) */
+#endif
+    base_T_link[4] = base_T_link[2];
+    base_T_link[18] = base_T_link[2];
+    base_T_link[22] = base_T_link[6];
+    base_T_link[37] = base_T_link[0];
+    base_T_link[49] = base_T_link[34];
+    base_T_link[53] = base_T_link[38];
+    base_T_link[57] = base_T_link[42];
+    base_T_link[67] = base_T_link[51];
+    base_T_link[71] = base_T_link[55];
+    base_T_link[75] = base_T_link[59];
+    base_T_link[82] = base_T_link[66];
+    base_T_link[83] = base_T_link[51];
+    base_T_link[86] = base_T_link[70];
+    base_T_link[87] = base_T_link[55];
+    base_T_link[90] = base_T_link[74];
+    base_T_link[91] = base_T_link[59];
 }
 #if ARMGEN_LANES > 1
 /* link_poses of ARMGEN_LANES configurations (arrays as in the batch form). */
@@ -1342,6 +1460,30 @@ void puma560_jacobian_derivative(const double q[6], const double qd[6], double b
     const double qd4 = qd[3];
     const double qd5 = qd[4];
     const double qd6 = qd[5];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(5)] = {q1, q2, q3, q4, q5};
+    double armgen_sin_of[ARMGEN_ROUND_UP(5)], armgen_cos_of[ARMGEN_ROUND_UP(5)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(5); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+    const double s3 = armgen_sin_of[2];
+    const double c3 = armgen_cos_of[2];
+    const double s4 = armgen_sin_of[3];
+    const double c4 = armgen_cos_of[3];
+    const double s5 = armgen_sin_of[4];
+    const double c5 = armgen_cos_of[4];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
@@ -1352,6 +1494,7 @@ void puma560_jacobian_derivative(const double q[6], const double qd[6], double b
     const double c4 = armgen_cos(q4);
     const double s5 = armgen_sin(q5);
     const double c5 = armgen_cos(q5);
+#endif
     const double t0 = c2*c3;
     const double t1 = s2*s3;
     const double t2 = t0 - t1;
@@ -1464,13 +1607,11 @@ void puma560_jacobian_derivative(const double q[6], const double qd[6], double b
     base_Jdot_tool[17] = t16*t75 + t49*t91 - t22*t80 - t44*t90;
     base_Jdot_tool[18] = 0.0;
     base_Jdot_tool[19] = t85;
-    base_Jdot_tool[20] = t85;
     base_Jdot_tool[21] = t86;
     base_Jdot_tool[22] = t88;
     base_Jdot_tool[23] = t91;
     base_Jdot_tool[24] = 0.0;
     base_Jdot_tool[25] = t56;
-    base_Jdot_tool[26] = t56;
     base_Jdot_tool[27] = t66;
     base_Jdot_tool[28] = t73;
     base_Jdot_tool[29] = t80;
@@ -1480,6 +1621,11 @@ void puma560_jacobian_derivative(const double q[6], const double qd[6], double b
     base_Jdot_tool[33] = t65;
     base_Jdot_tool[34] = t71;
     base_Jdot_tool[35] = t78;
+#if defined(__GNUC__)
+    __asm__ volatile("" ::: "memory"); /* the copies read the stored bits (see derive/emit.py) */
+#endif
+    base_Jdot_tool[20] = base_Jdot_tool[19];
+    base_Jdot_tool[26] = base_Jdot_tool[25];
 }
 #if ARMGEN_LANES > 1
 /* jacobian_derivative of ARMGEN_LANES configurations (arrays as in the batch form). */
@@ -1714,6 +1860,30 @@ void puma560_mass_matrix(const double q[6], double D[36])
     const double q4 = q[3];
     const double q5 = q[4];
     const double q6 = q[5];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(5)] = {q2, q3, q4, q5, q6};
+    double armgen_sin_of[ARMGEN_ROUND_UP(5)], armgen_cos_of[ARMGEN_ROUND_UP(5)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(5); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s3 = armgen_sin_of[1];
+    const double c3 = armgen_cos_of[1];
+    const double s4 = armgen_sin_of[2];
+    const double c4 = armgen_cos_of[2];
+    const double s5 = armgen_sin_of[3];
+    const double c5 = armgen_cos_of[3];
+    const double s6 = armgen_sin_of[4];
+    const double c6 = armgen_cos_of[4];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s3 = armgen_sin(q3);
@@ -1724,6 +1894,7 @@ void puma560_mass_matrix(const double q[6], double D[36])
     const double c5 = armgen_cos(q5);
     const double s6 = armgen_sin(q6);
     const double c6 = armgen_cos(q6);
+#endif
     const double t0 = 0.006*s2 - 0.068*c2;
     const double t1 = 0.4318*c2;
     const double t2 = c2*s3 + c3*s2;
@@ -1833,36 +2004,39 @@ void puma560_mass_matrix(const double q[6], double D[36])
     D[3] = t53;
     D[4] = t46;
     D[5] = t54;
-    D[6] = t52;
     D[7] = 0.4318*(((0.82*t71 - t72)*s4 + (0.82*t74 + t75)*c4 + 4.8*t73)*s3 + (2.07264*c3 + t70)*c3) + 0.6200840000000001 + t85;
     D[8] = t85;
     D[9] = t88;
     D[10] = t81;
     D[11] = t89;
-    D[12] = t51;
-    D[13] = t85;
     D[14] = -((c5*t98 + t82 - 0.1684409248*s4 - 0.4318*(0.14681200000000003*s4 + t22*t92 + t25*t93))*s4 - (0.1684409248*c4 + t97 - 0.4318*(c5*t94 - s5*t90))*c4 - 0.0203*(0.016645999999999998 + c5*t90 + s5*t94) - 0.10951999999999999);
     D[15] = t99;
     D[16] = t97;
-    D[17] = t89;
-    D[18] = t53;
-    D[19] = t88;
-    D[20] = t99;
     D[21] = (0.0003*s5 + s5*t100 + s5*t101)*s5 + 0.00033999999999999997*(c5*c5) + 0.0013;
     D[22] = 0.0;
     D[23] = t102;
-    D[24] = t46;
-    D[25] = t81;
-    D[26] = t97;
     D[27] = 0.0;
     D[28] = -(-0.0004 - t100 - t101);
     D[29] = 0.0;
-    D[30] = t54;
-    D[31] = t89;
-    D[32] = t89;
-    D[33] = t102;
     D[34] = 0.0;
     D[35] = 4e-05;
+#if defined(__GNUC__)
+    __asm__ volatile("" ::: "memory"); /* the copies read the stored bits (see derive/emit.py) */
+#endif
+    D[6] = D[1];
+    D[12] = D[2];
+    D[13] = D[8];
+    D[17] = D[11];
+    D[18] = D[3];
+    D[19] = D[9];
+    D[20] = D[15];
+    D[24] = D[4];
+    D[25] = D[10];
+    D[26] = D[16];
+    D[30] = D[5];
+    D[31] = D[11];
+    D[32] = D[11];
+    D[33] = D[23];
 }
 #if ARMGEN_LANES > 1
 /* mass_matrix of ARMGEN_LANES configurations (arrays as in the batch form). */
@@ -2093,6 +2267,28 @@ void puma560_gravity_vector(const double q[6], double g[6])
     const double q3 = q[2];
     const double q4 = q[3];
     const double q5 = q[4];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(4)] = {q2, q3, q4, q5};
+    double armgen_sin_of[ARMGEN_ROUND_UP(4)], armgen_cos_of[ARMGEN_ROUND_UP(4)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(4); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 4; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s3 = armgen_sin_of[1];
+    const double c3 = armgen_cos_of[1];
+    const double s4 = armgen_sin_of[2];
+    const double c4 = armgen_cos_of[2];
+    const double s5 = armgen_sin_of[3];
+    const double c5 = armgen_cos_of[3];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s3 = armgen_sin(q3);
@@ -2101,6 +2297,7 @@ void puma560_gravity_vector(const double q[6], double g[6])
     const double c4 = armgen_cos(q4);
     const double s5 = armgen_sin(q5);
     const double c5 = armgen_cos(q5);
+#endif
     const double t0 = 0.0282528*s3;
     const double t1 = c4*s5;
     const double t2 = 0.0282528*c5;
@@ -3624,12 +3821,6 @@ void puma560_christoffel_symbols(const double q[6], double c[216])
     c[33] = c_1_6_4;
     c[34] = c_1_6_5;
     c[35] = c_1_6_6;
-    c[36] = c_1_2_1;
-    c[37] = c_1_2_2;
-    c[38] = c_1_2_3;
-    c[39] = c_1_2_4;
-    c[40] = c_1_2_5;
-    c[41] = c_1_2_6;
     c[42] = c_2_2_1;
     c[43] = c_2_2_2;
     c[44] = c_2_2_3;
@@ -3660,18 +3851,6 @@ void puma560_christoffel_symbols(const double q[6], double c[216])
     c[69] = c_2_6_4;
     c[70] = c_2_6_5;
     c[71] = c_2_6_6;
-    c[72] = c_1_3_1;
-    c[73] = c_1_3_2;
-    c[74] = c_1_3_3;
-    c[75] = c_1_3_4;
-    c[76] = c_1_3_5;
-    c[77] = c_1_3_6;
-    c[78] = c_2_3_1;
-    c[79] = c_2_3_2;
-    c[80] = c_2_3_3;
-    c[81] = c_2_3_4;
-    c[82] = c_2_3_5;
-    c[83] = c_2_3_6;
     c[84] = c_3_3_1;
     c[85] = c_3_3_2;
     c[86] = c_3_3_3;
@@ -3696,24 +3875,6 @@ void puma560_christoffel_symbols(const double q[6], double c[216])
     c[105] = c_3_6_4;
     c[106] = c_3_6_5;
     c[107] = c_3_6_6;
-    c[108] = c_1_4_1;
-    c[109] = c_1_4_2;
-    c[110] = c_1_4_3;
-    c[111] = c_1_4_4;
-    c[112] = c_1_4_5;
-    c[113] = c_1_4_6;
-    c[114] = c_2_4_1;
-    c[115] = c_2_4_2;
-    c[116] = c_2_4_3;
-    c[117] = c_2_4_4;
-    c[118] = c_2_4_5;
-    c[119] = c_2_4_6;
-    c[120] = c_3_4_1;
-    c[121] = c_3_4_2;
-    c[122] = c_3_4_3;
-    c[123] = c_3_4_4;
-    c[124] = c_3_4_5;
-    c[125] = c_3_4_6;
     c[126] = c_4_4_1;
     c[127] = c_4_4_2;
     c[128] = c_4_4_3;
@@ -3732,30 +3893,6 @@ void puma560_christoffel_symbols(const double q[6], double c[216])
     c[141] = c_4_6_4;
     c[142] = c_4_6_5;
     c[143] = c_4_6_6;
-    c[144] = c_1_5_1;
-    c[145] = c_1_5_2;
-    c[146] = c_1_5_3;
-    c[147] = c_1_5_4;
-    c[148] = c_1_5_5;
-    c[149] = c_1_5_6;
-    c[150] = c_2_5_1;
-    c[151] = c_2_5_2;
-    c[152] = c_2_5_3;
-    c[153] = c_2_5_4;
-    c[154] = c_2_5_5;
-    c[155] = c_2_5_6;
-    c[156] = c_3_5_1;
-    c[157] = c_3_5_2;
-    c[158] = c_3_5_3;
-    c[159] = c_3_5_4;
-    c[160] = c_3_5_5;
-    c[161] = c_3_5_6;
-    c[162] = c_4_5_1;
-    c[163] = c_4_5_2;
-    c[164] = c_4_5_3;
-    c[165] = c_4_5_4;
-    c[166] = c_4_5_5;
-    c[167] = c_4_5_6;
     c[168] = c_5_5_1;
     c[169] = c_5_5_2;
     c[170] = c_5_5_3;
@@ -3768,42 +3905,105 @@ void puma560_christoffel_symbols(const double q[6], double c[216])
     c[177] = c_5_6_4;
     c[178] = c_5_6_5;
     c[179] = c_5_6_6;
-    c[180] = c_1_6_1;
-    c[181] = c_1_6_2;
-    c[182] = c_1_6_3;
-    c[183] = c_1_6_4;
-    c[184] = c_1_6_5;
-    c[185] = c_1_6_6;
-    c[186] = c_2_6_1;
-    c[187] = c_2_6_2;
-    c[188] = c_2_6_3;
-    c[189] = c_2_6_4;
-    c[190] = c_2_6_5;
-    c[191] = c_2_6_6;
-    c[192] = c_3_6_1;
-    c[193] = c_3_6_2;
-    c[194] = c_3_6_3;
-    c[195] = c_3_6_4;
-    c[196] = c_3_6_5;
-    c[197] = c_3_6_6;
-    c[198] = c_4_6_1;
-    c[199] = c_4_6_2;
-    c[200] = c_4_6_3;
-    c[201] = c_4_6_4;
-    c[202] = c_4_6_5;
-    c[203] = c_4_6_6;
-    c[204] = c_5_6_1;
-    c[205] = c_5_6_2;
-    c[206] = c_5_6_3;
-    c[207] = c_5_6_4;
-    c[208] = c_5_6_5;
-    c[209] = c_5_6_6;
     c[210] = c_6_6_1;
     c[211] = c_6_6_2;
     c[212] = c_6_6_3;
     c[213] = c_6_6_4;
     c[214] = c_6_6_5;
     c[215] = c_6_6_6;
+#if defined(__GNUC__)
+    __asm__ volatile("" ::: "memory"); /* the copies read the stored bits (see derive/emit.py) */
+#endif
+    c[36] = c[6];
+    c[37] = c[7];
+    c[38] = c[8];
+    c[39] = c[9];
+    c[40] = c[10];
+    c[41] = c[11];
+    c[72] = c[12];
+    c[73] = c[13];
+    c[74] = c[14];
+    c[75] = c[15];
+    c[76] = c[16];
+    c[77] = c[17];
+    c[78] = c[48];
+    c[79] = c[49];
+    c[80] = c[50];
+    c[81] = c[51];
+    c[82] = c[52];
+    c[83] = c[53];
+    c[108] = c[18];
+    c[109] = c[19];
+    c[110] = c[20];
+    c[111] = c[21];
+    c[112] = c[22];
+    c[113] = c[23];
+    c[114] = c[54];
+    c[115] = c[55];
+    c[116] = c[56];
+    c[117] = c[57];
+    c[118] = c[58];
+    c[119] = c[59];
+    c[120] = c[90];
+    c[121] = c[91];
+    c[122] = c[92];
+    c[123] = c[93];
+    c[124] = c[94];
+    c[125] = c[95];
+    c[144] = c[24];
+    c[145] = c[25];
+    c[146] = c[26];
+    c[147] = c[27];
+    c[148] = c[28];
+    c[149] = c[29];
+    c[150] = c[60];
+    c[151] = c[61];
+    c[152] = c[62];
+    c[153] = c[63];
+    c[154] = c[64];
+    c[155] = c[65];
+    c[156] = c[96];
+    c[157] = c[97];
+    c[158] = c[98];
+    c[159] = c[99];
+    c[160] = c[100];
+    c[161] = c[101];
+    c[162] = c[132];
+    c[163] = c[133];
+    c[164] = c[134];
+    c[165] = c[135];
+    c[166] = c[136];
+    c[167] = c[137];
+    c[180] = c[30];
+    c[181] = c[31];
+    c[182] = c[32];
+    c[183] = c[33];
+    c[184] = c[34];
+    c[185] = c[35];
+    c[186] = c[66];
+    c[187] = c[67];
+    c[188] = c[68];
+    c[189] = c[69];
+    c[190] = c[70];
+    c[191] = c[71];
+    c[192] = c[102];
+    c[193] = c[103];
+    c[194] = c[104];
+    c[195] = c[105];
+    c[196] = c[106];
+    c[197] = c[107];
+    c[198] = c[138];
+    c[199] = c[139];
+    c[200] = c[140];
+    c[201] = c[141];
+    c[202] = c[142];
+    c[203] = c[143];
+    c[204] = c[174];
+    c[205] = c[175];
+    c[206] = c[176];
+    c[207] = c[177];
+    c[208] = c[178];
+    c[209] = c[179];
 }
 void puma560_christoffel_symbols_batch(size_t count, const double *q, double *c)
 {
@@ -5258,6 +5458,30 @@ void puma560_coriolis_vector(const double q[6], const double qd[6], double Cqd[6
     const double qd4 = qd[3];
     const double qd5 = qd[4];
     const double qd6 = qd[5];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(5)] = {q2, q3, q4, q5, q6};
+    double armgen_sin_of[ARMGEN_ROUND_UP(5)], armgen_cos_of[ARMGEN_ROUND_UP(5)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(5); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s3 = armgen_sin_of[1];
+    const double c3 = armgen_cos_of[1];
+    const double s4 = armgen_sin_of[2];
+    const double c4 = armgen_cos_of[2];
+    const double s5 = armgen_sin_of[3];
+    const double c5 = armgen_cos_of[3];
+    const double s6 = armgen_sin_of[4];
+    const double c6 = armgen_cos_of[4];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s3 = armgen_sin(q3);
@@ -5268,6 +5492,7 @@ void puma560_coriolis_vector(const double q[6], const double qd[6], double Cqd[6
     const double c5 = armgen_cos(q5);
     const double s6 = armgen_sin(q6);
     const double c6 = armgen_cos(q6);
+#endif
     const double t0 = qd1*s2;
     const double t1 = qd2*t0;
     const double t2 = 0.2275*t0;
@@ -5600,6 +5825,30 @@ void puma560_nonlinear_effects(const double q[6], const double qd[6], double h[6
     const double qd4 = qd[3];
     const double qd5 = qd[4];
     const double qd6 = qd[5];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(5)] = {q2, q3, q4, q5, q6};
+    double armgen_sin_of[ARMGEN_ROUND_UP(5)], armgen_cos_of[ARMGEN_ROUND_UP(5)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(5); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s3 = armgen_sin_of[1];
+    const double c3 = armgen_cos_of[1];
+    const double s4 = armgen_sin_of[2];
+    const double c4 = armgen_cos_of[2];
+    const double s5 = armgen_sin_of[3];
+    const double c5 = armgen_cos_of[3];
+    const double s6 = armgen_sin_of[4];
+    const double c6 = armgen_cos_of[4];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s3 = armgen_sin(q3);
@@ -5610,6 +5859,7 @@ void puma560_nonlinear_effects(const double q[6], const double qd[6], double h[6
     const double c5 = armgen_cos(q5);
     const double s6 = armgen_sin(q6);
     const double c6 = armgen_cos(q6);
+#endif
     const double t0 = 0.2275*qd1;
     const double t1 = -0.3638*qd2 - s2*t0;
     const double t2 = qd1*s2;
@@ -5952,6 +6202,30 @@ void puma560_inverse_dynamics(const double q[6], const double qd[6], const doubl
     const double qdd4 = qdd[3];
     const double qdd5 = qdd[4];
     const double qdd6 = qdd[5];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(5)] = {q2, q3, q4, q5, q6};
+    double armgen_sin_of[ARMGEN_ROUND_UP(5)], armgen_cos_of[ARMGEN_ROUND_UP(5)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(5); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s3 = armgen_sin_of[1];
+    const double c3 = armgen_cos_of[1];
+    const double s4 = armgen_sin_of[2];
+    const double c4 = armgen_cos_of[2];
+    const double s5 = armgen_sin_of[3];
+    const double c5 = armgen_cos_of[3];
+    const double s6 = armgen_sin_of[4];
+    const double c6 = armgen_cos_of[4];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s3 = armgen_sin(q3);
@@ -5962,6 +6236,7 @@ void puma560_inverse_dynamics(const double q[6], const double qd[6], const doubl
     const double c5 = armgen_cos(q5);
     const double s6 = armgen_sin(q6);
     const double c6 = armgen_cos(q6);
+#endif
     const double t0 = qd1*s2;
     const double t1 = qd2*t0;
     const double t2 = c2*qdd1 - t1;
@@ -6322,6 +6597,30 @@ void puma560_forward_dynamics(const double q[6], const double qd[6], const doubl
     const double tau4 = tau[3];
     const double tau5 = tau[4];
     const double tau6 = tau[5];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(5)] = {q2, q3, q4, q5, q6};
+    double armgen_sin_of[ARMGEN_ROUND_UP(5)], armgen_cos_of[ARMGEN_ROUND_UP(5)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(5); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s3 = armgen_sin_of[1];
+    const double c3 = armgen_cos_of[1];
+    const double s4 = armgen_sin_of[2];
+    const double c4 = armgen_cos_of[2];
+    const double s5 = armgen_sin_of[3];
+    const double c5 = armgen_cos_of[3];
+    const double s6 = armgen_sin_of[4];
+    const double c6 = armgen_cos_of[4];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s3 = armgen_sin(q3);
@@ -6332,6 +6631,7 @@ void puma560_forward_dynamics(const double q[6], const double qd[6], const doubl
     const double c5 = armgen_cos(q5);
     const double s6 = armgen_sin(q6);
     const double c6 = armgen_cos(q6);
+#endif
     const double t0 = 0.006*s2;
     const double t1 = t0 - 0.068*c2;
     const double t2 = 0.4318*c2;
@@ -7049,6 +7349,32 @@ void puma560_kinetic_energy(const double q[6], const double qd[6], double T[1])
     const double qd4 = qd[3];
     const double qd5 = qd[4];
     const double qd6 = qd[5];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(6)] = {q1, q2, q3, q4, q5, q6};
+    double armgen_sin_of[ARMGEN_ROUND_UP(6)], armgen_cos_of[ARMGEN_ROUND_UP(6)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(6); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+    const double s3 = armgen_sin_of[2];
+    const double c3 = armgen_cos_of[2];
+    const double s4 = armgen_sin_of[3];
+    const double c4 = armgen_cos_of[3];
+    const double s5 = armgen_sin_of[4];
+    const double c5 = armgen_cos_of[4];
+    const double s6 = armgen_sin_of[5];
+    const double c6 = armgen_cos_of[5];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
@@ -7061,6 +7387,7 @@ void puma560_kinetic_energy(const double q[6], const double qd[6], double T[1])
     const double c5 = armgen_cos(q5);
     const double s6 = armgen_sin(q6);
     const double c6 = armgen_cos(q6);
+#endif
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -c1*t0 - c1*t1;
@@ -7645,6 +7972,27 @@ void puma560_potential_energy(const double q[6], double P[1])
     const double q3 = q[2];
     const double q4 = q[3];
     const double q5 = q[4];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(4)] = {q2, q3, q4, q5};
+    double armgen_sin_of[ARMGEN_ROUND_UP(4)], armgen_cos_of[ARMGEN_ROUND_UP(4)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(4); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 4; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s3 = armgen_sin_of[1];
+    const double c3 = armgen_cos_of[1];
+    const double c4 = armgen_cos_of[2];
+    const double s5 = armgen_sin_of[3];
+    const double c5 = armgen_cos_of[3];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s3 = armgen_sin(q3);
@@ -7652,6 +8000,7 @@ void puma560_potential_energy(const double q[6], double P[1])
     const double c4 = armgen_cos(q4);
     const double s5 = armgen_sin(q5);
     const double c5 = armgen_cos(q5);
+#endif
     const double t0 = c2*c3 - s2*s3;
     const double t1 = c2*s3;
     const double t2 = c3*s2;

@@ -112,6 +112,9 @@ ARMGEN_INLINE double armgen_cos(double x)
  * from the low bits of k + 1.5 * 2^52 (exact for |k| < 2^51) so that every step vectorises, and
  * each step taken for the whole group before the next: the group's chains interleave in the
  * instruction stream, where one chain alone is bound by the polynomials' latency. */
+/* n rounded up to a whole number of lane groups */
+#define ARMGEN_ROUND_UP(n) (((n) + ARMGEN_LANES - 1) / ARMGEN_LANES * ARMGEN_LANES)
+
 ARMGEN_INLINE void armgen_lane_sincos(const double *x, double *s, double *c)
 {
     double k[ARMGEN_LANES], r[ARMGEN_LANES], ps[ARMGEN_LANES], pc[ARMGEN_LANES];
@@ -178,12 +181,33 @@ void scara4_tool_pose(const double q[4], double base_T_tool[16])
     const double q2 = q[1];
     const double q3 = q[2];
     const double q4 = q[3];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(3)] = {q1, q2, q4};
+    double armgen_sin_of[ARMGEN_ROUND_UP(3)], armgen_cos_of[ARMGEN_ROUND_UP(3)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(3); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 3; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+    const double s4 = armgen_sin_of[2];
+    const double c4 = armgen_cos_of[2];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s4 = armgen_sin(q4);
     const double c4 = armgen_cos(q4);
+#endif
     const double t0 = 0.49999999999999994*c1;
     const double t1 = 0.8660254037844387*s1;
     const double t2 = -t0 - t1;
@@ -330,10 +354,29 @@ void scara4_jacobian(const double q[4], double base_J_tool[24])
 {
     const double q1 = q[0];
     const double q2 = q[1];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(2)] = {q1, q2};
+    double armgen_sin_of[ARMGEN_ROUND_UP(2)], armgen_cos_of[ARMGEN_ROUND_UP(2)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(2); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
+#endif
     const double t0 = 0.16249999999999998*c1 + 0.2814582562299426*s1;
     const double t1 = 0.8660254037844387*c1 - 0.49999999999999994*s1;
     const double t2 = 0.275*(0.17364817766693033*c2 + 0.984807753012208*s2);
@@ -490,12 +533,33 @@ void scara4_tool_pose_jacobian(const double q[4], double base_T_tool[16], double
     const double q2 = q[1];
     const double q3 = q[2];
     const double q4 = q[3];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(3)] = {q1, q2, q4};
+    double armgen_sin_of[ARMGEN_ROUND_UP(3)], armgen_cos_of[ARMGEN_ROUND_UP(3)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(3); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 3; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+    const double s4 = armgen_sin_of[2];
+    const double c4 = armgen_cos_of[2];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s4 = armgen_sin(q4);
     const double c4 = armgen_cos(q4);
+#endif
     const double t0 = 0.49999999999999994*c1;
     const double t1 = 0.8660254037844387*s1;
     const double t2 = -t0 - t1;
@@ -723,12 +787,33 @@ void scara4_link_poses(const double q[4], double base_T_link[64])
     const double q2 = q[1];
     const double q3 = q[2];
     const double q4 = q[3];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(3)] = {q1, q2, q4};
+    double armgen_sin_of[ARMGEN_ROUND_UP(3)], armgen_cos_of[ARMGEN_ROUND_UP(3)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(3); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 3; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+    const double s4 = armgen_sin_of[2];
+    const double c4 = armgen_cos_of[2];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s4 = armgen_sin(q4);
     const double c4 = armgen_cos(q4);
+#endif
     const double t0 = 0.8660254037844387*c1 - 0.49999999999999994*s1;
     const double t1 = 0.49999999999999994*c1;
     const double t2 = 0.8660254037844387*s1;
@@ -754,7 +839,6 @@ void scara4_link_poses(const double q[4], double base_T_link[64])
     base_T_link[2] = 0.0;
     base_T_link[3] = t4;
     base_T_link[4] = t5;
-    base_T_link[5] = t0;
     base_T_link[6] = 0.0;
     base_T_link[7] = t6;
     base_T_link[8] = 0.0;
@@ -781,14 +865,8 @@ void scara4_link_poses(const double q[4], double base_T_link[64])
     base_T_link[29] = 0.0;
     base_T_link[30] = 0.0;
     base_T_link[31] = 1.0;
-    base_T_link[32] = t11;
-    base_T_link[33] = t13;
     base_T_link[34] = 0.0;
-    base_T_link[35] = t14;
-    base_T_link[36] = t16;
-    base_T_link[37] = t17;
     base_T_link[38] = 0.0;
-    base_T_link[39] = t18;
     base_T_link[40] = 0.0;
     base_T_link[41] = 0.0;
     base_T_link[42] = -1.0;
@@ -800,11 +878,9 @@ void scara4_link_poses(const double q[4], double base_T_link[64])
     base_T_link[48] = c4*t11 + s4*t13;
     base_T_link[49] = c4*t13 - s4*t11;
     base_T_link[50] = 0.0;
-    base_T_link[51] = t14;
     base_T_link[52] = c4*t16 + s4*t17;
     base_T_link[53] = c4*t17 - s4*t16;
     base_T_link[54] = 0.0;
-    base_T_link[55] = t18;
     base_T_link[56] = 0.0;
     base_T_link[57] = 0.0;
     base_T_link[58] = -1.0;
@@ -813,6 +889,18 @@ void scara4_link_poses(const double q[4], double base_T_link[64])
     base_T_link[61] = 0.0;
     base_T_link[62] = 0.0;
     base_T_link[63] = 1.0;
+#if defined(__GNUC__)
+    __asm__ volatile("" ::: "memory"); /* the copies read the stored bits (see derive/emit.py) */
+#endif
+    base_T_link[5] = base_T_link[0];
+    base_T_link[32] = base_T_link[16];
+    base_T_link[33] = base_T_link[17];
+    base_T_link[35] = base_T_link[19];
+    base_T_link[36] = base_T_link[20];
+    base_T_link[37] = base_T_link[21];
+    base_T_link[39] = base_T_link[23];
+    base_T_link[51] = base_T_link[19];
+    base_T_link[55] = base_T_link[23];
 }
 #if ARMGEN_LANES > 1
 /* link_poses of ARMGEN_LANES configurations (arrays as in the batch form). */
@@ -983,10 +1071,29 @@ void scara4_jacobian_derivative(const double q[4], const double qd[4], double ba
     const double q2 = q[1];
     const double qd1 = qd[0];
     const double qd2 = qd[1];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(2)] = {q1, q2};
+    double armgen_sin_of[ARMGEN_ROUND_UP(2)], armgen_cos_of[ARMGEN_ROUND_UP(2)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(2); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
+#endif
     const double t0 = 0.2814582562299426*c1 - 0.16249999999999998*s1;
     const double t1 = 0.1 + t0;
     const double t2 = 0.49999999999999994*c1;
@@ -1159,10 +1266,29 @@ void scara4_mass_matrix(const double q[4], double D[16])
 {
     const double q2 = q[1];
     const double q4 = q[3];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(2)] = {q2, q4};
+    double armgen_sin_of[ARMGEN_ROUND_UP(2)], armgen_cos_of[ARMGEN_ROUND_UP(2)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(2); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s4 = armgen_sin_of[1];
+    const double c4 = armgen_cos_of[1];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s4 = armgen_sin(q4);
     const double c4 = armgen_cos(q4);
+#endif
     const double t0 = 0.984807753012208*c2 - 0.17364817766693033*s2;
     const double t1 = -(0.325*t0);
     const double t2 = t1 - 0.15500000000000003;
@@ -1177,7 +1303,6 @@ void scara4_mass_matrix(const double q[4], double D[16])
     D[1] = t9;
     D[2] = 0.0;
     D[3] = -0.0001;
-    D[4] = t9;
     D[5] = -(0.275*(-0.11000000000000001*(c4*c4) - 0.11000000000000001*(s4*s4) - 0.5828625000000001) - 0.12832292500000003);
     D[6] = 0.0;
     D[7] = -0.0001;
@@ -1189,6 +1314,10 @@ void scara4_mass_matrix(const double q[4], double D[16])
     D[13] = -0.0001;
     D[14] = 0.0;
     D[15] = 0.0001;
+#if defined(__GNUC__)
+    __asm__ volatile("" ::: "memory"); /* the copies read the stored bits (see derive/emit.py) */
+#endif
+    D[4] = D[1];
 }
 #if ARMGEN_LANES > 1
 /* mass_matrix of ARMGEN_LANES configurations (arrays as in the batch form). */
@@ -1311,10 +1440,29 @@ void scara4_christoffel_symbols(const double q[4], double c[64])
 {
     const double q1 = q[0];
     const double q2 = q[1];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(2)] = {q1, q2};
+    double armgen_sin_of[ARMGEN_ROUND_UP(2)], armgen_cos_of[ARMGEN_ROUND_UP(2)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(2); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
+#endif
     const double t0 = 0.2814582562299426*c1 - 0.16249999999999998*s1;
     const double t1 = 0.49999999999999994*c1;
     const double t2 = 0.8660254037844387*s1;
@@ -1413,10 +1561,6 @@ void scara4_christoffel_symbols(const double q[4], double c[64])
     c[13] = c_1_4_2;
     c[14] = c_1_4_3;
     c[15] = c_1_4_4;
-    c[16] = c_1_2_1;
-    c[17] = c_1_2_2;
-    c[18] = c_1_2_3;
-    c[19] = c_1_2_4;
     c[20] = c_2_2_1;
     c[21] = c_2_2_2;
     c[22] = c_2_2_3;
@@ -1429,14 +1573,6 @@ void scara4_christoffel_symbols(const double q[4], double c[64])
     c[29] = c_2_4_2;
     c[30] = c_2_4_3;
     c[31] = c_2_4_4;
-    c[32] = c_1_3_1;
-    c[33] = c_1_3_2;
-    c[34] = c_1_3_3;
-    c[35] = c_1_3_4;
-    c[36] = c_2_3_1;
-    c[37] = c_2_3_2;
-    c[38] = c_2_3_3;
-    c[39] = c_2_3_4;
     c[40] = c_3_3_1;
     c[41] = c_3_3_2;
     c[42] = c_3_3_3;
@@ -1445,22 +1581,37 @@ void scara4_christoffel_symbols(const double q[4], double c[64])
     c[45] = c_3_4_2;
     c[46] = c_3_4_3;
     c[47] = c_3_4_4;
-    c[48] = c_1_4_1;
-    c[49] = c_1_4_2;
-    c[50] = c_1_4_3;
-    c[51] = c_1_4_4;
-    c[52] = c_2_4_1;
-    c[53] = c_2_4_2;
-    c[54] = c_2_4_3;
-    c[55] = c_2_4_4;
-    c[56] = c_3_4_1;
-    c[57] = c_3_4_2;
-    c[58] = c_3_4_3;
-    c[59] = c_3_4_4;
     c[60] = c_4_4_1;
     c[61] = c_4_4_2;
     c[62] = c_4_4_3;
     c[63] = c_4_4_4;
+#if defined(__GNUC__)
+    __asm__ volatile("" ::: "memory"); /* the copies read the stored bits (see derive/emit.py) */
+#endif
+    c[16] = c[4];
+    c[17] = c[5];
+    c[18] = c[6];
+    c[19] = c[7];
+    c[32] = c[8];
+    c[33] = c[9];
+    c[34] = c[10];
+    c[35] = c[11];
+    c[36] = c[24];
+    c[37] = c[25];
+    c[38] = c[26];
+    c[39] = c[27];
+    c[48] = c[12];
+    c[49] = c[13];
+    c[50] = c[14];
+    c[51] = c[15];
+    c[52] = c[28];
+    c[53] = c[29];
+    c[54] = c[30];
+    c[55] = c[31];
+    c[56] = c[44];
+    c[57] = c[45];
+    c[58] = c[46];
+    c[59] = c[47];
 }
 #if ARMGEN_LANES > 1
 /* christoffel_symbols of ARMGEN_LANES configurations (arrays as in the batch form). */
@@ -1691,10 +1842,29 @@ void scara4_coriolis_matrix(const double q[4], const double qd[4], double C[16])
     const double qd2 = qd[1];
     const double qd3 = qd[2];
     const double qd4 = qd[3];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(2)] = {q1, q2};
+    double armgen_sin_of[ARMGEN_ROUND_UP(2)], armgen_cos_of[ARMGEN_ROUND_UP(2)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(2); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
+#endif
     const double t0 = 0.2814582562299426*c1 - 0.16249999999999998*s1;
     const double t1 = 0.49999999999999994*c1;
     const double t2 = 0.8660254037844387*s1;
@@ -1985,10 +2155,29 @@ void scara4_coriolis_vector(const double q[4], const double qd[4], double Cqd[4]
     const double q4 = q[3];
     const double qd1 = qd[0];
     const double qd2 = qd[1];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(2)] = {q2, q4};
+    double armgen_sin_of[ARMGEN_ROUND_UP(2)], armgen_cos_of[ARMGEN_ROUND_UP(2)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(2); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s4 = armgen_sin_of[1];
+    const double c4 = armgen_cos_of[1];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s4 = armgen_sin(q4);
     const double c4 = armgen_cos(q4);
+#endif
     const double t0 = 0.17364817766693033*c2 + 0.984807753012208*s2;
     const double t1 = qd1*qd1;
     const double t2 = t0*t1;
@@ -2113,10 +2302,29 @@ void scara4_nonlinear_effects(const double q[4], const double qd[4], double h[4]
     const double q4 = q[3];
     const double qd1 = qd[0];
     const double qd2 = qd[1];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(2)] = {q2, q4};
+    double armgen_sin_of[ARMGEN_ROUND_UP(2)], armgen_cos_of[ARMGEN_ROUND_UP(2)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(2); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s4 = armgen_sin_of[1];
+    const double c4 = armgen_cos_of[1];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s4 = armgen_sin(q4);
     const double c4 = armgen_cos(q4);
+#endif
     const double t0 = 0.17364817766693033*c2 + 0.984807753012208*s2;
     const double t1 = qd1*qd1;
     const double t2 = t0*t1;
@@ -2245,10 +2453,29 @@ void scara4_inverse_dynamics(const double q[4], const double qd[4], const double
     const double qdd2 = qdd[1];
     const double qdd3 = qdd[2];
     const double qdd4 = qdd[3];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(2)] = {q2, q4};
+    double armgen_sin_of[ARMGEN_ROUND_UP(2)], armgen_cos_of[ARMGEN_ROUND_UP(2)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(2); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s4 = armgen_sin_of[1];
+    const double c4 = armgen_cos_of[1];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s4 = armgen_sin(q4);
     const double c4 = armgen_cos(q4);
+#endif
     const double t0 = qdd1 + qdd2;
     const double t1 = 0.984807753012208*c2 - 0.17364817766693033*s2;
     const double t2 = 0.325*t1;
@@ -2399,10 +2626,29 @@ void scara4_forward_dynamics(const double q[4], const double qd[4], const double
     const double tau2 = tau[1];
     const double tau3 = tau[2];
     const double tau4 = tau[3];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(2)] = {q2, q4};
+    double armgen_sin_of[ARMGEN_ROUND_UP(2)], armgen_cos_of[ARMGEN_ROUND_UP(2)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(2); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s4 = armgen_sin_of[1];
+    const double c4 = armgen_cos_of[1];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s4 = armgen_sin(q4);
     const double c4 = armgen_cos(q4);
+#endif
     const double t0 = 0.984807753012208*c2 - 0.17364817766693033*s2;
     const double t1 = 0.325*t0;
     const double t2 = -t1;
@@ -2629,10 +2875,29 @@ void scara4_kinetic_energy(const double q[4], const double qd[4], double T[1])
     const double qd2 = qd[1];
     const double qd3 = qd[2];
     const double qd4 = qd[3];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(2)] = {q1, q2};
+    double armgen_sin_of[ARMGEN_ROUND_UP(2)], armgen_cos_of[ARMGEN_ROUND_UP(2)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(2); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
+#endif
     const double t0 = 0.2814582562299426*c1 - 0.16249999999999998*s1;
     const double t1 = 0.1 + t0;
     const double t2 = 0.49999999999999994*c1;

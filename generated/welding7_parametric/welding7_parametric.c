@@ -112,6 +112,9 @@ ARMGEN_INLINE double armgen_cos(double x)
  * from the low bits of k + 1.5 * 2^52 (exact for |k| < 2^51) so that every step vectorises, and
  * each step taken for the whole group before the next: the group's chains interleave in the
  * instruction stream, where one chain alone is bound by the polynomials' latency. */
+/* n rounded up to a whole number of lane groups */
+#define ARMGEN_ROUND_UP(n) (((n) + ARMGEN_LANES - 1) / ARMGEN_LANES * ARMGEN_LANES)
+
 ARMGEN_INLINE void armgen_lane_sincos(const double *x, double *s, double *c)
 {
     double k[ARMGEN_LANES], r[ARMGEN_LANES], ps[ARMGEN_LANES], pc[ARMGEN_LANES];
@@ -186,6 +189,34 @@ void welding7_parametric_tool_pose(const double q[7], const double p[30], double
     const double p_a3 = p[2];
     const double p_a4 = p[3];
     const double p_d7 = p[4];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(7)] = {q1, q2, q3, q4, q5, q6, q7};
+    double armgen_sin_of[ARMGEN_ROUND_UP(7)], armgen_cos_of[ARMGEN_ROUND_UP(7)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(7); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 7; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+    const double s3 = armgen_sin_of[2];
+    const double c3 = armgen_cos_of[2];
+    const double s4 = armgen_sin_of[3];
+    const double c4 = armgen_cos_of[3];
+    const double s5 = armgen_sin_of[4];
+    const double c5 = armgen_cos_of[4];
+    const double s6 = armgen_sin_of[5];
+    const double c6 = armgen_cos_of[5];
+    const double s7 = armgen_sin_of[6];
+    const double c7 = armgen_cos_of[6];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
@@ -200,6 +231,7 @@ void welding7_parametric_tool_pose(const double q[7], const double p[30], double
     const double c6 = armgen_cos(q6);
     const double s7 = armgen_sin(q7);
     const double c7 = armgen_cos(q7);
+#endif
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -c1*t0 - c1*t1;
@@ -427,6 +459,32 @@ void welding7_parametric_jacobian(const double q[7], const double p[30], double 
     const double p_a3 = p[2];
     const double p_a4 = p[3];
     const double p_d7 = p[4];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(6)] = {q1, q2, q3, q4, q5, q6};
+    double armgen_sin_of[ARMGEN_ROUND_UP(6)], armgen_cos_of[ARMGEN_ROUND_UP(6)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(6); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+    const double s3 = armgen_sin_of[2];
+    const double c3 = armgen_cos_of[2];
+    const double s4 = armgen_sin_of[3];
+    const double c4 = armgen_cos_of[3];
+    const double s5 = armgen_sin_of[4];
+    const double c5 = armgen_cos_of[4];
+    const double s6 = armgen_sin_of[5];
+    const double c6 = armgen_cos_of[5];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
@@ -439,6 +497,7 @@ void welding7_parametric_jacobian(const double q[7], const double p[30], double 
     const double c5 = armgen_cos(q5);
     const double s6 = armgen_sin(q6);
     const double c6 = armgen_cos(q6);
+#endif
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -s1*t0 - s1*t1;
@@ -522,16 +581,10 @@ void welding7_parametric_jacobian(const double q[7], const double p[30], double 
     base_J_tool[20] = t40*t50 - t12*t58;
     base_J_tool[21] = 0.0;
     base_J_tool[22] = t59;
-    base_J_tool[23] = t59;
-    base_J_tool[24] = t59;
-    base_J_tool[25] = t59;
     base_J_tool[26] = t57;
     base_J_tool[27] = t50;
     base_J_tool[28] = 0.0;
     base_J_tool[29] = c1;
-    base_J_tool[30] = c1;
-    base_J_tool[31] = c1;
-    base_J_tool[32] = c1;
     base_J_tool[33] = t41;
     base_J_tool[34] = t12;
     base_J_tool[35] = 1.0;
@@ -541,6 +594,15 @@ void welding7_parametric_jacobian(const double q[7], const double p[30], double 
     base_J_tool[39] = 0.0;
     base_J_tool[40] = t39;
     base_J_tool[41] = t27;
+#if defined(__GNUC__)
+    __asm__ volatile("" ::: "memory"); /* the copies read the stored bits (see derive/emit.py) */
+#endif
+    base_J_tool[23] = base_J_tool[22];
+    base_J_tool[24] = base_J_tool[22];
+    base_J_tool[25] = base_J_tool[22];
+    base_J_tool[30] = base_J_tool[29];
+    base_J_tool[31] = base_J_tool[29];
+    base_J_tool[32] = base_J_tool[29];
 }
 #if ARMGEN_LANES > 1
 /* jacobian of ARMGEN_LANES configurations (arrays as in the batch form). */
@@ -758,6 +820,34 @@ void welding7_parametric_tool_pose_jacobian(const double q[7], const double p[30
     const double p_a3 = p[2];
     const double p_a4 = p[3];
     const double p_d7 = p[4];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(7)] = {q1, q2, q3, q4, q5, q6, q7};
+    double armgen_sin_of[ARMGEN_ROUND_UP(7)], armgen_cos_of[ARMGEN_ROUND_UP(7)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(7); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 7; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+    const double s3 = armgen_sin_of[2];
+    const double c3 = armgen_cos_of[2];
+    const double s4 = armgen_sin_of[3];
+    const double c4 = armgen_cos_of[3];
+    const double s5 = armgen_sin_of[4];
+    const double c5 = armgen_cos_of[4];
+    const double s6 = armgen_sin_of[5];
+    const double c6 = armgen_cos_of[5];
+    const double s7 = armgen_sin_of[6];
+    const double c7 = armgen_cos_of[6];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
@@ -772,6 +862,7 @@ void welding7_parametric_tool_pose_jacobian(const double q[7], const double p[30
     const double c6 = armgen_cos(q6);
     const double s7 = armgen_sin(q7);
     const double c7 = armgen_cos(q7);
+#endif
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -c1*t0 - c1*t1;
@@ -861,7 +952,6 @@ void welding7_parametric_tool_pose_jacobian(const double q[7], const double p[30
     base_J_tool[4] = c1*t62;
     base_J_tool[5] = t31*t62 - t47*t63;
     base_J_tool[6] = t34*t62 - t50*t63;
-    base_J_tool[7] = t22;
     base_J_tool[8] = s1*t59;
     base_J_tool[9] = s1*t60;
     base_J_tool[10] = s1*t61;
@@ -877,25 +967,29 @@ void welding7_parametric_tool_pose_jacobian(const double q[7], const double p[30
     base_J_tool[20] = t15*t63 - t34*t64;
     base_J_tool[21] = 0.0;
     base_J_tool[22] = t65;
-    base_J_tool[23] = t65;
-    base_J_tool[24] = t65;
-    base_J_tool[25] = t65;
     base_J_tool[26] = t12;
-    base_J_tool[27] = t15;
     base_J_tool[28] = 0.0;
     base_J_tool[29] = c1;
-    base_J_tool[30] = c1;
-    base_J_tool[31] = c1;
-    base_J_tool[32] = c1;
     base_J_tool[33] = t31;
-    base_J_tool[34] = t34;
     base_J_tool[35] = 1.0;
     base_J_tool[36] = 0.0;
     base_J_tool[37] = 0.0;
     base_J_tool[38] = 0.0;
     base_J_tool[39] = 0.0;
     base_J_tool[40] = t47;
-    base_J_tool[41] = t50;
+#if defined(__GNUC__)
+    __asm__ volatile("" ::: "memory"); /* the copies read the stored bits (see derive/emit.py) */
+#endif
+    base_J_tool[7] = base_T_tool[3];
+    base_J_tool[23] = base_J_tool[22];
+    base_J_tool[24] = base_J_tool[22];
+    base_J_tool[25] = base_J_tool[22];
+    base_J_tool[27] = base_T_tool[2];
+    base_J_tool[30] = base_J_tool[29];
+    base_J_tool[31] = base_J_tool[29];
+    base_J_tool[32] = base_J_tool[29];
+    base_J_tool[34] = base_T_tool[6];
+    base_J_tool[41] = base_T_tool[10];
 }
 #if ARMGEN_LANES > 1
 /* tool_pose_jacobian of ARMGEN_LANES configurations (arrays as in the batch form). */
@@ -1153,6 +1247,34 @@ void welding7_parametric_link_poses(const double q[7], const double p[30], doubl
     const double p_a3 = p[2];
     const double p_a4 = p[3];
     const double p_d7 = p[4];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(7)] = {q1, q2, q3, q4, q5, q6, q7};
+    double armgen_sin_of[ARMGEN_ROUND_UP(7)], armgen_cos_of[ARMGEN_ROUND_UP(7)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(7); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 7; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+    const double s3 = armgen_sin_of[2];
+    const double c3 = armgen_cos_of[2];
+    const double s4 = armgen_sin_of[3];
+    const double c4 = armgen_cos_of[3];
+    const double s5 = armgen_sin_of[4];
+    const double c5 = armgen_cos_of[4];
+    const double s6 = armgen_sin_of[5];
+    const double c6 = armgen_cos_of[5];
+    const double s7 = armgen_sin_of[6];
+    const double c7 = armgen_cos_of[6];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
@@ -1167,6 +1289,7 @@ void welding7_parametric_link_poses(const double q[7], const double p[30], doubl
     const double c6 = armgen_cos(q6);
     const double s7 = armgen_sin(q7);
     const double c7 = armgen_cos(q7);
+#endif
     const double t0 = -s1;
     const double t1 = c1*c2;
     const double t2 = c1*s2;
@@ -1224,7 +1347,6 @@ void welding7_parametric_link_poses(const double q[7], const double p[30], doubl
     base_T_link[3] = 0.0;
     base_T_link[4] = s1;
     base_T_link[5] = 0.0;
-    base_T_link[6] = c1;
     base_T_link[7] = 0.0;
     base_T_link[8] = 0.0;
     base_T_link[9] = -1.0;
@@ -1236,11 +1358,9 @@ void welding7_parametric_link_poses(const double q[7], const double p[30], doubl
     base_T_link[15] = 1.0;
     base_T_link[16] = t1;
     base_T_link[17] = -t2;
-    base_T_link[18] = t0;
     base_T_link[19] = t3;
     base_T_link[20] = t4;
     base_T_link[21] = -t5;
-    base_T_link[22] = c1;
     base_T_link[23] = t6;
     base_T_link[24] = -s2;
     base_T_link[25] = -c2;
@@ -1252,11 +1372,9 @@ void welding7_parametric_link_poses(const double q[7], const double p[30], doubl
     base_T_link[31] = 1.0;
     base_T_link[32] = t11;
     base_T_link[33] = t13;
-    base_T_link[34] = t0;
     base_T_link[35] = t14;
     base_T_link[36] = t17;
     base_T_link[37] = t18;
-    base_T_link[38] = c1;
     base_T_link[39] = t19;
     base_T_link[40] = t21;
     base_T_link[41] = t22;
@@ -1268,11 +1386,9 @@ void welding7_parametric_link_poses(const double q[7], const double p[30], doubl
     base_T_link[47] = 1.0;
     base_T_link[48] = t26;
     base_T_link[49] = t27;
-    base_T_link[50] = t0;
     base_T_link[51] = t28;
     base_T_link[52] = t31;
     base_T_link[53] = t32;
-    base_T_link[54] = c1;
     base_T_link[55] = t33;
     base_T_link[56] = t36;
     base_T_link[57] = t37;
@@ -1283,17 +1399,12 @@ void welding7_parametric_link_poses(const double q[7], const double p[30], doubl
     base_T_link[62] = 0.0;
     base_T_link[63] = 1.0;
     base_T_link[64] = t39;
-    base_T_link[65] = t0;
     base_T_link[66] = t40;
-    base_T_link[67] = t28;
     base_T_link[68] = t41;
-    base_T_link[69] = c1;
     base_T_link[70] = t42;
-    base_T_link[71] = t33;
     base_T_link[72] = t43;
     base_T_link[73] = 0.0;
     base_T_link[74] = t44;
-    base_T_link[75] = t38;
     base_T_link[76] = 0.0;
     base_T_link[77] = 0.0;
     base_T_link[78] = 0.0;
@@ -1301,35 +1412,50 @@ void welding7_parametric_link_poses(const double q[7], const double p[30], doubl
     base_T_link[80] = t45;
     base_T_link[81] = -t40;
     base_T_link[82] = t46;
-    base_T_link[83] = t28;
     base_T_link[84] = t47;
     base_T_link[85] = -t42;
     base_T_link[86] = t48;
-    base_T_link[87] = t33;
     base_T_link[88] = t49;
     base_T_link[89] = -t44;
     base_T_link[90] = t50;
-    base_T_link[91] = t38;
     base_T_link[92] = 0.0;
     base_T_link[93] = 0.0;
     base_T_link[94] = 0.0;
     base_T_link[95] = 1.0;
     base_T_link[96] = c7*t45 - s7*t40;
     base_T_link[97] = -c7*t40 - s7*t45;
-    base_T_link[98] = t46;
     base_T_link[99] = p_d7*t46 + t28;
     base_T_link[100] = c7*t47 - s7*t42;
     base_T_link[101] = -c7*t42 - s7*t47;
-    base_T_link[102] = t48;
     base_T_link[103] = p_d7*t48 + t33;
     base_T_link[104] = c7*t49 - s7*t44;
     base_T_link[105] = -c7*t44 - s7*t49;
-    base_T_link[106] = t50;
     base_T_link[107] = p_d7*t50 + t38;
     base_T_link[108] = 0.0;
     base_T_link[109] = 0.0;
     base_T_link[110] = 0.0;
     base_T_link[111] = 1.0;
+#if defined(__GNUC__)
+    __asm__ volatile("" ::: "memory"); /* the copies read the stored bits (see derive/emit.py) */
+#endif
+    base_T_link[6] = base_T_link[0];
+    base_T_link[18] = base_T_link[2];
+    base_T_link[22] = base_T_link[0];
+    base_T_link[34] = base_T_link[2];
+    base_T_link[38] = base_T_link[0];
+    base_T_link[50] = base_T_link[2];
+    base_T_link[54] = base_T_link[0];
+    base_T_link[65] = base_T_link[2];
+    base_T_link[67] = base_T_link[51];
+    base_T_link[69] = base_T_link[0];
+    base_T_link[71] = base_T_link[55];
+    base_T_link[75] = base_T_link[59];
+    base_T_link[83] = base_T_link[51];
+    base_T_link[87] = base_T_link[55];
+    base_T_link[91] = base_T_link[59];
+    base_T_link[98] = base_T_link[82];
+    base_T_link[102] = base_T_link[86];
+    base_T_link[106] = base_T_link[90];
 }
 #if ARMGEN_LANES > 1
 /* link_poses of ARMGEN_LANES configurations (arrays as in the batch form). */
@@ -1617,6 +1743,32 @@ void welding7_parametric_jacobian_derivative(const double q[7], const double qd[
     const double p_a3 = p[2];
     const double p_a4 = p[3];
     const double p_d7 = p[4];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(6)] = {q1, q2, q3, q4, q5, q6};
+    double armgen_sin_of[ARMGEN_ROUND_UP(6)], armgen_cos_of[ARMGEN_ROUND_UP(6)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(6); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+    const double s3 = armgen_sin_of[2];
+    const double c3 = armgen_cos_of[2];
+    const double s4 = armgen_sin_of[3];
+    const double c4 = armgen_cos_of[3];
+    const double s5 = armgen_sin_of[4];
+    const double c5 = armgen_cos_of[4];
+    const double s6 = armgen_sin_of[5];
+    const double c6 = armgen_cos_of[5];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
@@ -1629,6 +1781,7 @@ void welding7_parametric_jacobian_derivative(const double q[7], const double qd[
     const double c5 = armgen_cos(q5);
     const double s6 = armgen_sin(q6);
     const double c6 = armgen_cos(q6);
+#endif
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -c1*t0 - c1*t1;
@@ -1778,16 +1931,10 @@ void welding7_parametric_jacobian_derivative(const double q[7], const double qd[
     base_Jdot_tool[20] = t112*t37 + t122*t71 - t114*t40 - t123*t63;
     base_Jdot_tool[21] = 0.0;
     base_Jdot_tool[22] = t124;
-    base_Jdot_tool[23] = t124;
-    base_Jdot_tool[24] = t124;
-    base_Jdot_tool[25] = t124;
     base_Jdot_tool[26] = t121;
     base_Jdot_tool[27] = t122;
     base_Jdot_tool[28] = 0.0;
     base_Jdot_tool[29] = t125;
-    base_Jdot_tool[30] = t125;
-    base_Jdot_tool[31] = t125;
-    base_Jdot_tool[32] = t125;
     base_Jdot_tool[33] = t107;
     base_Jdot_tool[34] = t114;
     base_Jdot_tool[35] = 0.0;
@@ -1797,6 +1944,15 @@ void welding7_parametric_jacobian_derivative(const double q[7], const double qd[
     base_Jdot_tool[39] = t95;
     base_Jdot_tool[40] = t106;
     base_Jdot_tool[41] = t110;
+#if defined(__GNUC__)
+    __asm__ volatile("" ::: "memory"); /* the copies read the stored bits (see derive/emit.py) */
+#endif
+    base_Jdot_tool[23] = base_Jdot_tool[22];
+    base_Jdot_tool[24] = base_Jdot_tool[22];
+    base_Jdot_tool[25] = base_Jdot_tool[22];
+    base_Jdot_tool[30] = base_Jdot_tool[29];
+    base_Jdot_tool[31] = base_Jdot_tool[29];
+    base_Jdot_tool[32] = base_Jdot_tool[29];
 }
 #if ARMGEN_LANES > 1
 /* jacobian_derivative of ARMGEN_LANES configurations (arrays as in the batch form). */
@@ -2094,6 +2250,32 @@ void welding7_parametric_null_space_vector(const double q[7], const double p[30]
     const double p_a3 = p[2];
     const double p_a4 = p[3];
     const double p_d7 = p[4];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(6)] = {q1, q2, q3, q4, q5, q6};
+    double armgen_sin_of[ARMGEN_ROUND_UP(6)], armgen_cos_of[ARMGEN_ROUND_UP(6)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(6); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+    const double s3 = armgen_sin_of[2];
+    const double c3 = armgen_cos_of[2];
+    const double s4 = armgen_sin_of[3];
+    const double c4 = armgen_cos_of[3];
+    const double s5 = armgen_sin_of[4];
+    const double c5 = armgen_cos_of[4];
+    const double s6 = armgen_sin_of[5];
+    const double c6 = armgen_cos_of[5];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
@@ -2106,6 +2288,7 @@ void welding7_parametric_null_space_vector(const double q[7], const double p[30]
     const double c5 = armgen_cos(q5);
     const double s6 = armgen_sin(q6);
     const double c6 = armgen_cos(q6);
+#endif
     const double t0 = c3*s2;
     const double t1 = c2*s3;
     const double t2 = -s1*t0 - s1*t1;
@@ -2674,6 +2857,32 @@ void welding7_parametric_mass_matrix(const double q[7], const double p[30], doub
     const double p_link7_Ixx = p[27];
     const double p_link7_Iyy = p[28];
     const double p_link7_Izz = p[29];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(6)] = {q2, q3, q4, q5, q6, q7};
+    double armgen_sin_of[ARMGEN_ROUND_UP(6)], armgen_cos_of[ARMGEN_ROUND_UP(6)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(6); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s3 = armgen_sin_of[1];
+    const double c3 = armgen_cos_of[1];
+    const double s4 = armgen_sin_of[2];
+    const double c4 = armgen_cos_of[2];
+    const double s5 = armgen_sin_of[3];
+    const double c5 = armgen_cos_of[3];
+    const double s6 = armgen_sin_of[4];
+    const double c6 = armgen_cos_of[4];
+    const double s7 = armgen_sin_of[5];
+    const double c7 = armgen_cos_of[5];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s3 = armgen_sin(q3);
@@ -2686,6 +2895,7 @@ void welding7_parametric_mass_matrix(const double q[7], const double p[30], doub
     const double c6 = armgen_cos(q6);
     const double s7 = armgen_sin(q7);
     const double c7 = armgen_cos(q7);
+#endif
     const double t0 = s2*s3 - c2*c3;
     const double t1 = c2*p_a2;
     const double t2 = t1 - p_a3*t0;
@@ -2810,48 +3020,51 @@ void welding7_parametric_mass_matrix(const double q[7], const double p[30], doub
     D[4] = t47;
     D[5] = t51;
     D[6] = t52;
-    D[7] = t50;
     D[8] = ((c4*t76 + p_link3_mass*t55 - s4*t75)*s3 + (t54 + t77)*c3)*p_a2 + (t39*t39)*p_link2_mass + p_link2_Izz + t85;
     D[9] = t85;
     D[10] = t84;
     D[11] = t83;
     D[12] = t86;
     D[13] = t46;
-    D[14] = t49;
-    D[15] = t85;
     D[16] = ((c5*t97 + p_link4_mass*t89 - s5*t96)*s4 + (t88 + t98)*c4)*p_a3 + (t25*t25)*p_link3_mass + p_link3_Izz + t102;
     D[17] = t102;
     D[18] = t101;
     D[19] = t103;
-    D[20] = t46;
-    D[21] = t48;
-    D[22] = t84;
-    D[23] = t102;
     D[24] = (((c7*t109 - t107*t17)*s6 + t105*t72)*s5 + (s7*t109 + t107*t21)*c5)*p_a4 + (t26*t26)*p_link4_mass + p_link4_Izz + t112;
     D[25] = t112;
     D[26] = t113;
-    D[27] = t46;
-    D[28] = t47;
-    D[29] = t83;
-    D[30] = t101;
-    D[31] = t112;
     D[32] = t78 - (c7*t115 - s7*t114)*c6;
     D[33] = t116;
-    D[34] = t46;
-    D[35] = t51;
-    D[36] = t86;
-    D[37] = t103;
-    D[38] = t113;
-    D[39] = t116;
     D[40] = -(((-t63 - t64)*t28 - c7*p_link7_Iyy)*c7 + (-(t67 + t68)*t28 - p_link7_Ixx*s7)*s7);
     D[41] = 0.0;
-    D[42] = t52;
-    D[43] = t46;
-    D[44] = t46;
-    D[45] = t46;
-    D[46] = t46;
     D[47] = 0.0;
     D[48] = p_link7_Izz;
+#if defined(__GNUC__)
+    __asm__ volatile("" ::: "memory"); /* the copies read the stored bits (see derive/emit.py) */
+#endif
+    D[7] = D[1];
+    D[14] = D[2];
+    D[15] = D[9];
+    D[20] = D[13];
+    D[21] = D[3];
+    D[22] = D[10];
+    D[23] = D[17];
+    D[27] = D[13];
+    D[28] = D[4];
+    D[29] = D[11];
+    D[30] = D[18];
+    D[31] = D[25];
+    D[34] = D[13];
+    D[35] = D[5];
+    D[36] = D[12];
+    D[37] = D[19];
+    D[38] = D[26];
+    D[39] = D[33];
+    D[42] = D[6];
+    D[43] = D[13];
+    D[44] = D[13];
+    D[45] = D[13];
+    D[46] = D[13];
 }
 #if ARMGEN_LANES > 1
 /* mass_matrix of ARMGEN_LANES configurations (arrays as in the batch form). */
@@ -3158,6 +3371,30 @@ void welding7_parametric_gravity_vector(const double q[7], const double p[30], d
     const double p_link4_com_x = p[21];
     const double p_link7_mass = p[25];
     const double p_link7_com_z = p[26];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(5)] = {q2, q3, q4, q5, q6};
+    double armgen_sin_of[ARMGEN_ROUND_UP(5)], armgen_cos_of[ARMGEN_ROUND_UP(5)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(5); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s3 = armgen_sin_of[1];
+    const double c3 = armgen_cos_of[1];
+    const double s4 = armgen_sin_of[2];
+    const double c4 = armgen_cos_of[2];
+    const double s5 = armgen_sin_of[3];
+    const double c5 = armgen_cos_of[3];
+    const double s6 = armgen_sin_of[4];
+    const double c6 = armgen_cos_of[4];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s3 = armgen_sin(q3);
@@ -3168,6 +3405,7 @@ void welding7_parametric_gravity_vector(const double q[7], const double p[30], d
     const double c5 = armgen_cos(q5);
     const double s6 = armgen_sin(q6);
     const double c6 = armgen_cos(q6);
+#endif
     const double t0 = c4*s3;
     const double t1 = c3*s4;
     const double t2 = -t0 - t1;
@@ -4496,13 +4734,6 @@ void welding7_parametric_christoffel_symbols(const double q[7], const double p[3
     c[46] = c_1_7_5;
     c[47] = c_1_7_6;
     c[48] = c_1_7_7;
-    c[49] = c_1_2_1;
-    c[50] = c_1_2_2;
-    c[51] = c_1_2_3;
-    c[52] = c_1_2_4;
-    c[53] = c_1_2_5;
-    c[54] = c_1_2_6;
-    c[55] = c_1_2_7;
     c[56] = c_2_2_1;
     c[57] = c_2_2_2;
     c[58] = c_2_2_3;
@@ -4545,20 +4776,6 @@ void welding7_parametric_christoffel_symbols(const double q[7], const double p[3
     c[95] = c_2_7_5;
     c[96] = c_2_7_6;
     c[97] = c_2_7_7;
-    c[98] = c_1_3_1;
-    c[99] = c_1_3_2;
-    c[100] = c_1_3_3;
-    c[101] = c_1_3_4;
-    c[102] = c_1_3_5;
-    c[103] = c_1_3_6;
-    c[104] = c_1_3_7;
-    c[105] = c_2_3_1;
-    c[106] = c_2_3_2;
-    c[107] = c_2_3_3;
-    c[108] = c_2_3_4;
-    c[109] = c_2_3_5;
-    c[110] = c_2_3_6;
-    c[111] = c_2_3_7;
     c[112] = c_3_3_1;
     c[113] = c_3_3_2;
     c[114] = c_3_3_3;
@@ -4594,27 +4811,6 @@ void welding7_parametric_christoffel_symbols(const double q[7], const double p[3
     c[144] = c_3_7_5;
     c[145] = c_3_7_6;
     c[146] = c_3_7_7;
-    c[147] = c_1_4_1;
-    c[148] = c_1_4_2;
-    c[149] = c_1_4_3;
-    c[150] = c_1_4_4;
-    c[151] = c_1_4_5;
-    c[152] = c_1_4_6;
-    c[153] = c_1_4_7;
-    c[154] = c_2_4_1;
-    c[155] = c_2_4_2;
-    c[156] = c_2_4_3;
-    c[157] = c_2_4_4;
-    c[158] = c_2_4_5;
-    c[159] = c_2_4_6;
-    c[160] = c_2_4_7;
-    c[161] = c_3_4_1;
-    c[162] = c_3_4_2;
-    c[163] = c_3_4_3;
-    c[164] = c_3_4_4;
-    c[165] = c_3_4_5;
-    c[166] = c_3_4_6;
-    c[167] = c_3_4_7;
     c[168] = c_4_4_1;
     c[169] = c_4_4_2;
     c[170] = c_4_4_3;
@@ -4643,34 +4839,6 @@ void welding7_parametric_christoffel_symbols(const double q[7], const double p[3
     c[193] = c_4_7_5;
     c[194] = c_4_7_6;
     c[195] = c_4_7_7;
-    c[196] = c_1_5_1;
-    c[197] = c_1_5_2;
-    c[198] = c_1_5_3;
-    c[199] = c_1_5_4;
-    c[200] = c_1_5_5;
-    c[201] = c_1_5_6;
-    c[202] = c_1_5_7;
-    c[203] = c_2_5_1;
-    c[204] = c_2_5_2;
-    c[205] = c_2_5_3;
-    c[206] = c_2_5_4;
-    c[207] = c_2_5_5;
-    c[208] = c_2_5_6;
-    c[209] = c_2_5_7;
-    c[210] = c_3_5_1;
-    c[211] = c_3_5_2;
-    c[212] = c_3_5_3;
-    c[213] = c_3_5_4;
-    c[214] = c_3_5_5;
-    c[215] = c_3_5_6;
-    c[216] = c_3_5_7;
-    c[217] = c_4_5_1;
-    c[218] = c_4_5_2;
-    c[219] = c_4_5_3;
-    c[220] = c_4_5_4;
-    c[221] = c_4_5_5;
-    c[222] = c_4_5_6;
-    c[223] = c_4_5_7;
     c[224] = c_5_5_1;
     c[225] = c_5_5_2;
     c[226] = c_5_5_3;
@@ -4692,41 +4860,6 @@ void welding7_parametric_christoffel_symbols(const double q[7], const double p[3
     c[242] = c_5_7_5;
     c[243] = c_5_7_6;
     c[244] = c_5_7_7;
-    c[245] = c_1_6_1;
-    c[246] = c_1_6_2;
-    c[247] = c_1_6_3;
-    c[248] = c_1_6_4;
-    c[249] = c_1_6_5;
-    c[250] = c_1_6_6;
-    c[251] = c_1_6_7;
-    c[252] = c_2_6_1;
-    c[253] = c_2_6_2;
-    c[254] = c_2_6_3;
-    c[255] = c_2_6_4;
-    c[256] = c_2_6_5;
-    c[257] = c_2_6_6;
-    c[258] = c_2_6_7;
-    c[259] = c_3_6_1;
-    c[260] = c_3_6_2;
-    c[261] = c_3_6_3;
-    c[262] = c_3_6_4;
-    c[263] = c_3_6_5;
-    c[264] = c_3_6_6;
-    c[265] = c_3_6_7;
-    c[266] = c_4_6_1;
-    c[267] = c_4_6_2;
-    c[268] = c_4_6_3;
-    c[269] = c_4_6_4;
-    c[270] = c_4_6_5;
-    c[271] = c_4_6_6;
-    c[272] = c_4_6_7;
-    c[273] = c_5_6_1;
-    c[274] = c_5_6_2;
-    c[275] = c_5_6_3;
-    c[276] = c_5_6_4;
-    c[277] = c_5_6_5;
-    c[278] = c_5_6_6;
-    c[279] = c_5_6_7;
     c[280] = c_6_6_1;
     c[281] = c_6_6_2;
     c[282] = c_6_6_3;
@@ -4741,48 +4874,6 @@ void welding7_parametric_christoffel_symbols(const double q[7], const double p[3
     c[291] = c_6_7_5;
     c[292] = c_6_7_6;
     c[293] = c_6_7_7;
-    c[294] = c_1_7_1;
-    c[295] = c_1_7_2;
-    c[296] = c_1_7_3;
-    c[297] = c_1_7_4;
-    c[298] = c_1_7_5;
-    c[299] = c_1_7_6;
-    c[300] = c_1_7_7;
-    c[301] = c_2_7_1;
-    c[302] = c_2_7_2;
-    c[303] = c_2_7_3;
-    c[304] = c_2_7_4;
-    c[305] = c_2_7_5;
-    c[306] = c_2_7_6;
-    c[307] = c_2_7_7;
-    c[308] = c_3_7_1;
-    c[309] = c_3_7_2;
-    c[310] = c_3_7_3;
-    c[311] = c_3_7_4;
-    c[312] = c_3_7_5;
-    c[313] = c_3_7_6;
-    c[314] = c_3_7_7;
-    c[315] = c_4_7_1;
-    c[316] = c_4_7_2;
-    c[317] = c_4_7_3;
-    c[318] = c_4_7_4;
-    c[319] = c_4_7_5;
-    c[320] = c_4_7_6;
-    c[321] = c_4_7_7;
-    c[322] = c_5_7_1;
-    c[323] = c_5_7_2;
-    c[324] = c_5_7_3;
-    c[325] = c_5_7_4;
-    c[326] = c_5_7_5;
-    c[327] = c_5_7_6;
-    c[328] = c_5_7_7;
-    c[329] = c_6_7_1;
-    c[330] = c_6_7_2;
-    c[331] = c_6_7_3;
-    c[332] = c_6_7_4;
-    c[333] = c_6_7_5;
-    c[334] = c_6_7_6;
-    c[335] = c_6_7_7;
     c[336] = c_7_7_1;
     c[337] = c_7_7_2;
     c[338] = c_7_7_3;
@@ -4790,6 +4881,156 @@ void welding7_parametric_christoffel_symbols(const double q[7], const double p[3
     c[340] = c_7_7_5;
     c[341] = c_7_7_6;
     c[342] = c_7_7_7;
+#if defined(__GNUC__)
+    __asm__ volatile("" ::: "memory"); /* the copies read the stored bits (see derive/emit.py) */
+#endif
+    c[49] = c[7];
+    c[50] = c[8];
+    c[51] = c[9];
+    c[52] = c[10];
+    c[53] = c[11];
+    c[54] = c[12];
+    c[55] = c[13];
+    c[98] = c[14];
+    c[99] = c[15];
+    c[100] = c[16];
+    c[101] = c[17];
+    c[102] = c[18];
+    c[103] = c[19];
+    c[104] = c[20];
+    c[105] = c[63];
+    c[106] = c[64];
+    c[107] = c[65];
+    c[108] = c[66];
+    c[109] = c[67];
+    c[110] = c[68];
+    c[111] = c[69];
+    c[147] = c[21];
+    c[148] = c[22];
+    c[149] = c[23];
+    c[150] = c[24];
+    c[151] = c[25];
+    c[152] = c[26];
+    c[153] = c[27];
+    c[154] = c[70];
+    c[155] = c[71];
+    c[156] = c[72];
+    c[157] = c[73];
+    c[158] = c[74];
+    c[159] = c[75];
+    c[160] = c[76];
+    c[161] = c[119];
+    c[162] = c[120];
+    c[163] = c[121];
+    c[164] = c[122];
+    c[165] = c[123];
+    c[166] = c[124];
+    c[167] = c[125];
+    c[196] = c[28];
+    c[197] = c[29];
+    c[198] = c[30];
+    c[199] = c[31];
+    c[200] = c[32];
+    c[201] = c[33];
+    c[202] = c[34];
+    c[203] = c[77];
+    c[204] = c[78];
+    c[205] = c[79];
+    c[206] = c[80];
+    c[207] = c[81];
+    c[208] = c[82];
+    c[209] = c[83];
+    c[210] = c[126];
+    c[211] = c[127];
+    c[212] = c[128];
+    c[213] = c[129];
+    c[214] = c[130];
+    c[215] = c[131];
+    c[216] = c[132];
+    c[217] = c[175];
+    c[218] = c[176];
+    c[219] = c[177];
+    c[220] = c[178];
+    c[221] = c[179];
+    c[222] = c[180];
+    c[223] = c[181];
+    c[245] = c[35];
+    c[246] = c[36];
+    c[247] = c[37];
+    c[248] = c[38];
+    c[249] = c[39];
+    c[250] = c[40];
+    c[251] = c[41];
+    c[252] = c[84];
+    c[253] = c[85];
+    c[254] = c[86];
+    c[255] = c[87];
+    c[256] = c[88];
+    c[257] = c[89];
+    c[258] = c[90];
+    c[259] = c[133];
+    c[260] = c[134];
+    c[261] = c[135];
+    c[262] = c[136];
+    c[263] = c[137];
+    c[264] = c[138];
+    c[265] = c[139];
+    c[266] = c[182];
+    c[267] = c[183];
+    c[268] = c[184];
+    c[269] = c[185];
+    c[270] = c[186];
+    c[271] = c[187];
+    c[272] = c[188];
+    c[273] = c[231];
+    c[274] = c[232];
+    c[275] = c[233];
+    c[276] = c[234];
+    c[277] = c[235];
+    c[278] = c[236];
+    c[279] = c[237];
+    c[294] = c[42];
+    c[295] = c[43];
+    c[296] = c[44];
+    c[297] = c[45];
+    c[298] = c[46];
+    c[299] = c[47];
+    c[300] = c[48];
+    c[301] = c[91];
+    c[302] = c[92];
+    c[303] = c[93];
+    c[304] = c[94];
+    c[305] = c[95];
+    c[306] = c[96];
+    c[307] = c[97];
+    c[308] = c[140];
+    c[309] = c[141];
+    c[310] = c[142];
+    c[311] = c[143];
+    c[312] = c[144];
+    c[313] = c[145];
+    c[314] = c[146];
+    c[315] = c[189];
+    c[316] = c[190];
+    c[317] = c[191];
+    c[318] = c[192];
+    c[319] = c[193];
+    c[320] = c[194];
+    c[321] = c[195];
+    c[322] = c[238];
+    c[323] = c[239];
+    c[324] = c[240];
+    c[325] = c[241];
+    c[326] = c[242];
+    c[327] = c[243];
+    c[328] = c[244];
+    c[329] = c[287];
+    c[330] = c[288];
+    c[331] = c[289];
+    c[332] = c[290];
+    c[333] = c[291];
+    c[334] = c[292];
+    c[335] = c[293];
 }
 void welding7_parametric_christoffel_symbols_batch(size_t count, const double *q, const double *p, double *c)
 {
@@ -5981,6 +6222,32 @@ void welding7_parametric_coriolis_vector(const double q[7], const double qd[7], 
     const double p_link7_Ixx = p[27];
     const double p_link7_Iyy = p[28];
     const double p_link7_Izz = p[29];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(6)] = {q2, q3, q4, q5, q6, q7};
+    double armgen_sin_of[ARMGEN_ROUND_UP(6)], armgen_cos_of[ARMGEN_ROUND_UP(6)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(6); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s3 = armgen_sin_of[1];
+    const double c3 = armgen_cos_of[1];
+    const double s4 = armgen_sin_of[2];
+    const double c4 = armgen_cos_of[2];
+    const double s5 = armgen_sin_of[3];
+    const double c5 = armgen_cos_of[3];
+    const double s6 = armgen_sin_of[4];
+    const double c6 = armgen_cos_of[4];
+    const double s7 = armgen_sin_of[5];
+    const double c7 = armgen_cos_of[5];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s3 = armgen_sin(q3);
@@ -5993,6 +6260,7 @@ void welding7_parametric_coriolis_vector(const double q[7], const double qd[7], 
     const double c6 = armgen_cos(q6);
     const double s7 = armgen_sin(q7);
     const double c7 = armgen_cos(q7);
+#endif
     const double t0 = qd1*s2;
     const double t1 = qd2*t0;
     const double t2 = qd2 + qd3;
@@ -6385,6 +6653,32 @@ void welding7_parametric_nonlinear_effects(const double q[7], const double qd[7]
     const double p_link7_Ixx = p[27];
     const double p_link7_Iyy = p[28];
     const double p_link7_Izz = p[29];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(6)] = {q2, q3, q4, q5, q6, q7};
+    double armgen_sin_of[ARMGEN_ROUND_UP(6)], armgen_cos_of[ARMGEN_ROUND_UP(6)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(6); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s3 = armgen_sin_of[1];
+    const double c3 = armgen_cos_of[1];
+    const double s4 = armgen_sin_of[2];
+    const double c4 = armgen_cos_of[2];
+    const double s5 = armgen_sin_of[3];
+    const double c5 = armgen_cos_of[3];
+    const double s6 = armgen_sin_of[4];
+    const double c6 = armgen_cos_of[4];
+    const double s7 = armgen_sin_of[5];
+    const double c7 = armgen_cos_of[5];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s3 = armgen_sin(q3);
@@ -6397,6 +6691,7 @@ void welding7_parametric_nonlinear_effects(const double q[7], const double qd[7]
     const double c6 = armgen_cos(q6);
     const double s7 = armgen_sin(q7);
     const double c7 = armgen_cos(q7);
+#endif
     const double t0 = qd1*s2;
     const double t1 = qd2*t0;
     const double t2 = 2.0*t1;
@@ -6795,6 +7090,32 @@ void welding7_parametric_inverse_dynamics(const double q[7], const double qd[7],
     const double p_link7_Ixx = p[27];
     const double p_link7_Iyy = p[28];
     const double p_link7_Izz = p[29];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(6)] = {q2, q3, q4, q5, q6, q7};
+    double armgen_sin_of[ARMGEN_ROUND_UP(6)], armgen_cos_of[ARMGEN_ROUND_UP(6)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(6); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s3 = armgen_sin_of[1];
+    const double c3 = armgen_cos_of[1];
+    const double s4 = armgen_sin_of[2];
+    const double c4 = armgen_cos_of[2];
+    const double s5 = armgen_sin_of[3];
+    const double c5 = armgen_cos_of[3];
+    const double s6 = armgen_sin_of[4];
+    const double c6 = armgen_cos_of[4];
+    const double s7 = armgen_sin_of[5];
+    const double c7 = armgen_cos_of[5];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s3 = armgen_sin(q3);
@@ -6807,6 +7128,7 @@ void welding7_parametric_inverse_dynamics(const double q[7], const double qd[7],
     const double c6 = armgen_cos(q6);
     const double s7 = armgen_sin(q7);
     const double c7 = armgen_cos(q7);
+#endif
     const double t0 = qd1*s2;
     const double t1 = qd2*t0;
     const double t2 = t1 - c2*qdd1;
@@ -7231,6 +7553,32 @@ void welding7_parametric_forward_dynamics(const double q[7], const double qd[7],
     const double p_link7_Ixx = p[27];
     const double p_link7_Iyy = p[28];
     const double p_link7_Izz = p[29];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(6)] = {q2, q3, q4, q5, q6, q7};
+    double armgen_sin_of[ARMGEN_ROUND_UP(6)], armgen_cos_of[ARMGEN_ROUND_UP(6)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(6); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s3 = armgen_sin_of[1];
+    const double c3 = armgen_cos_of[1];
+    const double s4 = armgen_sin_of[2];
+    const double c4 = armgen_cos_of[2];
+    const double s5 = armgen_sin_of[3];
+    const double c5 = armgen_cos_of[3];
+    const double s6 = armgen_sin_of[4];
+    const double c6 = armgen_cos_of[4];
+    const double s7 = armgen_sin_of[5];
+    const double c7 = armgen_cos_of[5];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s3 = armgen_sin(q3);
@@ -7243,6 +7591,7 @@ void welding7_parametric_forward_dynamics(const double q[7], const double qd[7],
     const double c6 = armgen_cos(q6);
     const double s7 = armgen_sin(q7);
     const double c7 = armgen_cos(q7);
+#endif
     const double t0 = c2*p_link2_Iyy;
     const double t1 = c2*c3;
     const double t2 = s2*s3;
@@ -8094,6 +8443,34 @@ void welding7_parametric_kinetic_energy(const double q[7], const double qd[7], c
     const double p_link7_Ixx = p[27];
     const double p_link7_Iyy = p[28];
     const double p_link7_Izz = p[29];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(7)] = {q1, q2, q3, q4, q5, q6, q7};
+    double armgen_sin_of[ARMGEN_ROUND_UP(7)], armgen_cos_of[ARMGEN_ROUND_UP(7)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(7); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 7; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s1 = armgen_sin_of[0];
+    const double c1 = armgen_cos_of[0];
+    const double s2 = armgen_sin_of[1];
+    const double c2 = armgen_cos_of[1];
+    const double s3 = armgen_sin_of[2];
+    const double c3 = armgen_cos_of[2];
+    const double s4 = armgen_sin_of[3];
+    const double c4 = armgen_cos_of[3];
+    const double s5 = armgen_sin_of[4];
+    const double c5 = armgen_cos_of[4];
+    const double s6 = armgen_sin_of[5];
+    const double c6 = armgen_cos_of[5];
+    const double s7 = armgen_sin_of[6];
+    const double c7 = armgen_cos_of[6];
+#else
     const double s1 = armgen_sin(q1);
     const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
@@ -8108,6 +8485,7 @@ void welding7_parametric_kinetic_energy(const double q[7], const double qd[7], c
     const double c6 = armgen_cos(q6);
     const double s7 = armgen_sin(q7);
     const double c7 = armgen_cos(q7);
+#endif
     const double t0 = c1*c2;
     const double t1 = p_a2*t0;
     const double t2 = s2*s3;
@@ -8652,6 +9030,29 @@ void welding7_parametric_potential_energy(const double q[7], const double p[30],
     const double p_link4_com_x = p[21];
     const double p_link7_mass = p[25];
     const double p_link7_com_z = p[26];
+#if ARMGEN_LANES > 1
+    /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
+    double armgen_angle[ARMGEN_ROUND_UP(5)] = {q2, q3, q4, q5, q6};
+    double armgen_sin_of[ARMGEN_ROUND_UP(5)], armgen_cos_of[ARMGEN_ROUND_UP(5)];
+    for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(5); armgen_j += ARMGEN_LANES) {
+        armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
+    }
+    for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
+        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+            armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
+            armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
+        }
+    }
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s3 = armgen_sin_of[1];
+    const double c3 = armgen_cos_of[1];
+    const double s4 = armgen_sin_of[2];
+    const double c4 = armgen_cos_of[2];
+    const double s5 = armgen_sin_of[3];
+    const double c5 = armgen_cos_of[3];
+    const double c6 = armgen_cos_of[4];
+#else
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
     const double s3 = armgen_sin(q3);
@@ -8661,6 +9062,7 @@ void welding7_parametric_potential_energy(const double q[7], const double p[30],
     const double s5 = armgen_sin(q5);
     const double c5 = armgen_cos(q5);
     const double c6 = armgen_cos(q6);
+#endif
     const double t0 = s2*s3 - c2*c3;
     const double t1 = s4*t0;
     const double t2 = c2*s3;
