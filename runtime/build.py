@@ -128,12 +128,21 @@ def _valid_entry(entry: Path) -> Path | None:
 
 
 def _run(cmd: list[str], cwd: Path, what: str) -> None:
-    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, check=False)
-    if proc.returncode != 0:
-        raise CompileError(
-            f"{shlex.join(cmd[:1])} failed on {what} (exit {proc.returncode}); command:\n  {shlex.join(cmd)}\n"
-            f"compiler output follows:\n{proc.stdout}{proc.stderr}"
-        )
+    _run_all([(cmd, what)], cwd)
+
+
+def _run_all(jobs: list[tuple[list[str], str]], cwd: Path) -> None:
+    """Run the commands at once (the translation units are independent; the robot's math takes
+    most of the time, the glue and solvers compile beside it), then raise for the first failure."""
+    procs = [(subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True), cmd, what)
+             for cmd, what in jobs]
+    outputs = [(proc.communicate()[0], proc.returncode, cmd, what) for proc, cmd, what in procs]
+    for output, code, cmd, what in outputs:
+        if code != 0:
+            raise CompileError(
+                f"{shlex.join(cmd[:1])} failed on {what} (exit {code}); command:\n  {shlex.join(cmd)}\n"
+                f"compiler output follows:\n{output}"
+            )
 
 
 def _compile(gen_dir: Path, manifest: dict, cc: list[str], out_dir: Path) -> Path:
@@ -148,15 +157,16 @@ def _compile(gen_dir: Path, manifest: dict, cc: list[str], out_dir: Path) -> Pat
         if _sha256(out_dir / name) != digest:
             raise RuntimeError(f"{src} does not match its manifest (edited by hand?): run `make derive`")
     includes = [f"-I{sysconfig.get_paths()['include']}", f"-I{np.get_include()}", "-I."]
-    _run([*cc, *MATH_FLAGS, "-c", f"{robot}.c", "-o", f"{robot}.o"], out_dir, f"{gen_dir / robot}.c")
-    _run([*cc, *GLUE_FLAGS, *includes, "-c", f"{robot}_python.c", "-o", f"{robot}_python.o"], out_dir,
-         f"{gen_dir / robot}_python.c")
+    jobs = [([*cc, *MATH_FLAGS, "-c", f"{robot}.c", "-o", f"{robot}.o"], f"{gen_dir / robot}.c"),
+            ([*cc, *GLUE_FLAGS, *includes, "-c", f"{robot}_python.c", "-o", f"{robot}_python.o"],
+             f"{gen_dir / robot}_python.c")]
     objects = [f"{robot}.o", f"{robot}_python.o"]
     for part in ("ik", "sim", "ik_analytic"):  # solvers: compiled without fast-math (limits, infinities)
         if manifest.get(part):
             source = f"{robot}_{part}.c"
-            _run([*cc, *IK_FLAGS, "-c", source, "-o", f"{robot}_{part}.o"], out_dir, str(gen_dir / source))
+            jobs.append(([*cc, *IK_FLAGS, "-c", source, "-o", f"{robot}_{part}.o"], str(gen_dir / source)))
             objects.append(f"{robot}_{part}.o")
+    _run_all(jobs, out_dir)
     library = f"{module}{importlib.machinery.EXTENSION_SUFFIXES[0]}"
     link = ["-shared"] + (["-undefined", "dynamic_lookup"] if sys.platform == "darwin" else [])
     _run([*cc, *link, *objects, "-lm", "-o", library], out_dir, "the extension (link)")
