@@ -159,6 +159,7 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
             copies.append({"arg": st["arg"], "index": st["index"], "source": first[st["code"]]})
         elif not _CONSTANT.fullmatch(st["code"]):
             first[st["code"]] = st
+    copied = {(c["arg"], c["index"]) for c in copies}
     return {
         "name": spec.name,
         "doc": spec.doc,
@@ -176,8 +177,7 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
         "assigns": assigns,
         "py_assigns": [{"name": n, "code": py_print(e)} for n, e in low.assigns],
         "stores": stores,
-        "c_stores": [st for st in stores if not any(c["arg"] == st["arg"] and c["index"] == st["index"]
-                                                    for c in copies)],
+        "c_stores": [st for st in stores if (st["arg"], st["index"]) not in copied],
         "c_copies": copies,
         "lanes": _lane_plan(loads, inputs, assigns, stores, low.ops),
         "py_outputs": py_outputs,
