@@ -128,11 +128,13 @@ def test_huge_angles_fall_back_to_the_single_call(robot):
 
 
 def test_lane_trig_over_its_whole_range(robot):
-    """The lane kernels' own sin/cos (quadrant from the bits of k + 1.5 * 2^52) against the single
-    call's, over the inline range: every quadrant, negative k, large k, and angles at and next to
-    multiples of pi/4 (where the reduction switches quadrant)."""
+    """The vector sin/cos (quadrant from the bits of k + 1.5 * 2^52), which the batch and, where the
+    CPU has SIMD, the single calls both use, against the CasADi backend's libm sin/cos over the
+    inline range: every quadrant, negative k, large k, and angles at and next to multiples of
+    pi/4 (where the reduction switches quadrant)."""
     rng = np.random.default_rng(12)
     n = robot.dof
+    reference = load(robot.manifest["robot"], backend="casadi")
     revolute = np.array([j.type == "revolute" for j in robot.joints])
     edges = np.array([m * math.pi / 4 for m in range(-16, 17)])
     near = np.concatenate([edges, np.nextafter(edges, np.inf), np.nextafter(edges, -np.inf)])
@@ -143,8 +145,11 @@ def test_lane_trig_over_its_whole_range(robot):
         q[k] = np.where(revolute, rng.permutation(np.resize(angles, n + k)[k:k + n]), rng.uniform(-0.5, 0.5, n))
     for name in ("tool_pose", "jacobian"):
         func = getattr(robot, name)
+        libm = _single(getattr(reference, name), [q])
         batch, single = (func(q),), _single(func, [q])
         assert np.max(_relative(batch, single)) <= TOL, name
+        assert np.max(_relative(single, libm)) <= TOL, f"{name}: single call vs libm"
+        assert np.max(_relative(batch, libm)) <= TOL, f"{name}: batch vs libm"
 
 
 @pytest.mark.parametrize("lanes", [2, 4, 8])
