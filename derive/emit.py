@@ -86,8 +86,8 @@ _WORD = re.compile(r"\w+")
 _CONSTANT = re.compile(r"-?[0-9.]+(e[-+]?[0-9]+)?")
 
 
-def _lane_plan(loads: list[dict[str, Any]], inputs: list[dict[str, Any]], assigns: list[dict[str, str]],
-               stores: list[dict[str, Any]], ops: int) -> dict[str, Any] | None:
+def _lane_plan(loads: list[dict[str, Any]], assigns: list[dict[str, str]], stores: list[dict[str, Any]],
+               ops: int) -> dict[str, Any] | None:
     """The vector kernel of the batch form (templates/c/robot.c.jinja), or None for a plain loop.
 
     The kernel takes sin and cos of every angle, for all lanes, in one loop before the body:
@@ -100,7 +100,6 @@ def _lane_plan(loads: list[dict[str, Any]], inputs: list[dict[str, Any]], assign
     if not loads or ops > LANE_MAX_OPS:
         return None
     by_local = {ld["local"]: ld for ld in loads}
-    sizes = {a["name"]: a["size"] for a in inputs}
     angles: list[dict[str, Any]] = []
     slot: dict[str, int] = {}
     trig, rest = [], []
@@ -111,7 +110,7 @@ def _lane_plan(loads: list[dict[str, Any]], inputs: list[dict[str, Any]], assign
             if local not in slot:
                 slot[local] = len(angles)
                 ld = by_local[local]
-                angles.append({"local": local, "arg": ld["arg"], "index": ld["index"], "size": sizes[ld["arg"]]})
+                angles.append({"local": local, "arg": ld["arg"], "index": ld["index"]})
             trig.append({"name": a["name"], "func": func, "slot": slot[local]})
         elif "armgen_sin(" in a["code"] or "armgen_cos(" in a["code"]:
             return None
@@ -179,7 +178,7 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
         "stores": stores,
         "c_stores": [st for st in stores if (st["arg"], st["index"]) not in copied],
         "c_copies": copies,
-        "lanes": _lane_plan(loads, inputs, assigns, stores, low.ops),
+        "lanes": _lane_plan(loads, assigns, stores, low.ops),
         "py_outputs": py_outputs,
         "singular_hint": SINGULAR_HINTS.get(spec.name, "overflow in the generated expressions"),
     }

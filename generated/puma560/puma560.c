@@ -13,6 +13,7 @@
  * multiply-adds (exact for |k| < 2^20); fdlibm's __kernel_sin / __kernel_cos minimax polynomials on
  * |r| <= pi/4 (< 1 ulp); the quadrant selects and negates by bit operations.
  * |x| >= 2^19 rad falls back to libm. Define ARMGEN_LIBM_TRIG to use libm throughout. */
+#define ARMGEN_TRIG_RANGE 524288.0 /* 2^19 rad: the inline trig's range */
 /* Forced inline (GCC, Clang): past gcc's unit-growth limit the trig was otherwise
  * left out of line in most functions, which also keeps the batch loops below from
  * being vectorised. */
@@ -62,7 +63,7 @@ ARMGEN_INLINE double armgen_pick(uint64_t bit, uint64_t neg, double a, double b)
 
 ARMGEN_INLINE double armgen_sin(double x)
 {
-    if (!(fabs(x) < 524288.0)) {
+    if (!(fabs(x) < ARMGEN_TRIG_RANGE)) {
         return sin(x);
     }
     double r;
@@ -72,7 +73,7 @@ ARMGEN_INLINE double armgen_sin(double x)
 
 ARMGEN_INLINE double armgen_cos(double x)
 {
-    if (!(fabs(x) < 524288.0)) {
+    if (!(fabs(x) < ARMGEN_TRIG_RANGE)) {
         return cos(x);
     }
     double r;
@@ -192,7 +193,7 @@ void puma560_tool_pose(const double q[6], double base_T_tool[16])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -286,7 +287,7 @@ static void puma560_tool_pose_lanes(const double *q, double *base_T_tool)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -359,7 +360,7 @@ static void puma560_tool_pose_lanes(const double *q, double *base_T_tool)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 puma560_tool_pose(q + armgen_l * 6, base_T_tool + armgen_l * 16);
             }
         }
@@ -406,7 +407,7 @@ void puma560_jacobian(const double q[6], double base_J_tool[36])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -538,7 +539,7 @@ static void puma560_jacobian_lanes(const double *q, double *base_J_tool)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -649,7 +650,7 @@ static void puma560_jacobian_lanes(const double *q, double *base_J_tool)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 puma560_jacobian(q + armgen_l * 6, base_J_tool + armgen_l * 36);
             }
         }
@@ -697,7 +698,7 @@ void puma560_tool_pose_jacobian(const double q[6], double base_T_tool[16], doubl
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -858,7 +859,7 @@ static void puma560_tool_pose_jacobian_lanes(const double *q, double *base_T_too
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -1006,7 +1007,7 @@ static void puma560_tool_pose_jacobian_lanes(const double *q, double *base_T_too
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 puma560_tool_pose_jacobian(q + armgen_l * 6, base_T_tool + armgen_l * 16, base_J_tool + armgen_l * 36);
             }
         }
@@ -1056,7 +1057,7 @@ void puma560_link_poses(const double q[6], double base_T_link[96])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -1248,7 +1249,7 @@ static void puma560_link_poses_lanes(const double *q, double *base_T_link)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -1416,7 +1417,7 @@ static void puma560_link_poses_lanes(const double *q, double *base_T_link)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 puma560_link_poses(q + armgen_l * 6, base_T_link + armgen_l * 96);
             }
         }
@@ -1469,7 +1470,7 @@ void puma560_jacobian_derivative(const double q[6], const double qd[6], double b
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -1655,7 +1656,7 @@ static void puma560_jacobian_derivative_lanes(const double *q, const double *qd,
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -1820,7 +1821,7 @@ static void puma560_jacobian_derivative_lanes(const double *q, const double *qd,
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 puma560_jacobian_derivative(q + armgen_l * 6, qd + armgen_l * 6, base_Jdot_tool + armgen_l * 36);
             }
         }
@@ -1869,7 +1870,7 @@ void puma560_mass_matrix(const double q[6], double D[36])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -2060,7 +2061,7 @@ static void puma560_mass_matrix_lanes(const double *q, double *D)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -2230,7 +2231,7 @@ static void puma560_mass_matrix_lanes(const double *q, double *D)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 puma560_mass_matrix(q + armgen_l * 6, D + armgen_l * 36);
             }
         }
@@ -2276,7 +2277,7 @@ void puma560_gravity_vector(const double q[6], double g[6])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 4; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -2332,7 +2333,7 @@ static void puma560_gravity_vector_lanes(const double *q, double *g)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 4 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 4 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -2373,7 +2374,7 @@ static void puma560_gravity_vector_lanes(const double *q, double *g)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 puma560_gravity_vector(q + armgen_l * 6, g + armgen_l * 6);
             }
         }
@@ -5467,7 +5468,7 @@ void puma560_coriolis_vector(const double q[6], const double qd[6], double Cqd[6
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -5632,7 +5633,7 @@ static void puma560_coriolis_vector_lanes(const double *q, const double *qd, dou
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -5779,7 +5780,7 @@ static void puma560_coriolis_vector_lanes(const double *q, const double *qd, dou
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 puma560_coriolis_vector(q + armgen_l * 6, qd + armgen_l * 6, Cqd + armgen_l * 6);
             }
         }
@@ -5834,7 +5835,7 @@ void puma560_nonlinear_effects(const double q[6], const double qd[6], double h[6
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -6001,7 +6002,7 @@ static void puma560_nonlinear_effects_lanes(const double *q, const double *qd, d
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -6150,7 +6151,7 @@ static void puma560_nonlinear_effects_lanes(const double *q, const double *qd, d
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 puma560_nonlinear_effects(q + armgen_l * 6, qd + armgen_l * 6, h + armgen_l * 6);
             }
         }
@@ -6211,7 +6212,7 @@ void puma560_inverse_dynamics(const double q[6], const double qd[6], const doubl
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -6386,7 +6387,7 @@ static void puma560_inverse_dynamics_lanes(const double *q, const double *qd, co
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -6543,7 +6544,7 @@ static void puma560_inverse_dynamics_lanes(const double *q, const double *qd, co
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 puma560_inverse_dynamics(q + armgen_l * 6, qd + armgen_l * 6, qdd + armgen_l * 6, tau + armgen_l * 6);
             }
         }
@@ -6606,7 +6607,7 @@ void puma560_forward_dynamics(const double q[6], const double qd[6], const doubl
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -6962,7 +6963,7 @@ static void puma560_forward_dynamics_lanes(const double *q, const double *qd, co
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -7300,7 +7301,7 @@ static void puma560_forward_dynamics_lanes(const double *q, const double *qd, co
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 puma560_forward_dynamics(q + armgen_l * 6, qd + armgen_l * 6, tau + armgen_l * 6, qdd + armgen_l * 6);
             }
         }
@@ -7358,7 +7359,7 @@ void puma560_kinetic_energy(const double q[6], const double qd[6], double T[1])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -7656,7 +7657,7 @@ static void puma560_kinetic_energy_lanes(const double *q, const double *qd, doub
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -7933,7 +7934,7 @@ static void puma560_kinetic_energy_lanes(const double *q, const double *qd, doub
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 puma560_kinetic_energy(q + armgen_l * 6, qd + armgen_l * 6, T + armgen_l * 1);
             }
         }
@@ -7981,7 +7982,7 @@ void puma560_potential_energy(const double q[6], double P[1])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 4; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -8030,7 +8031,7 @@ static void puma560_potential_energy_lanes(const double *q, double *P)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 4 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 4 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -8065,7 +8066,7 @@ static void puma560_potential_energy_lanes(const double *q, double *P)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 puma560_potential_energy(q + armgen_l * 6, P + armgen_l * 1);
             }
         }

@@ -13,6 +13,7 @@
  * multiply-adds (exact for |k| < 2^20); fdlibm's __kernel_sin / __kernel_cos minimax polynomials on
  * |r| <= pi/4 (< 1 ulp); the quadrant selects and negates by bit operations.
  * |x| >= 2^19 rad falls back to libm. Define ARMGEN_LIBM_TRIG to use libm throughout. */
+#define ARMGEN_TRIG_RANGE 524288.0 /* 2^19 rad: the inline trig's range */
 /* Forced inline (GCC, Clang): past gcc's unit-growth limit the trig was otherwise
  * left out of line in most functions, which also keeps the batch loops below from
  * being vectorised. */
@@ -62,7 +63,7 @@ ARMGEN_INLINE double armgen_pick(uint64_t bit, uint64_t neg, double a, double b)
 
 ARMGEN_INLINE double armgen_sin(double x)
 {
-    if (!(fabs(x) < 524288.0)) {
+    if (!(fabs(x) < ARMGEN_TRIG_RANGE)) {
         return sin(x);
     }
     double r;
@@ -72,7 +73,7 @@ ARMGEN_INLINE double armgen_sin(double x)
 
 ARMGEN_INLINE double armgen_cos(double x)
 {
-    if (!(fabs(x) < 524288.0)) {
+    if (!(fabs(x) < ARMGEN_TRIG_RANGE)) {
         return cos(x);
     }
     double r;
@@ -190,7 +191,7 @@ void scara4_tool_pose(const double q[4], double base_T_tool[16])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 3; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -260,7 +261,7 @@ static void scara4_tool_pose_lanes(const double *q, double *base_T_tool)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 3 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 3 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -319,7 +320,7 @@ static void scara4_tool_pose_lanes(const double *q, double *base_T_tool)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 scara4_tool_pose(q + armgen_l * 4, base_T_tool + armgen_l * 16);
             }
         }
@@ -363,7 +364,7 @@ void scara4_jacobian(const double q[4], double base_J_tool[24])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -434,7 +435,7 @@ static void scara4_jacobian_lanes(const double *q, double *base_J_tool)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -496,7 +497,7 @@ static void scara4_jacobian_lanes(const double *q, double *base_J_tool)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 scara4_jacobian(q + armgen_l * 4, base_J_tool + armgen_l * 24);
             }
         }
@@ -542,7 +543,7 @@ void scara4_tool_pose_jacobian(const double q[4], double base_T_tool[16], double
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 3; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -645,7 +646,7 @@ static void scara4_tool_pose_jacobian_lanes(const double *q, double *base_T_tool
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 3 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 3 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -748,7 +749,7 @@ static void scara4_tool_pose_jacobian_lanes(const double *q, double *base_T_tool
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 scara4_tool_pose_jacobian(q + armgen_l * 4, base_T_tool + armgen_l * 16, base_J_tool + armgen_l * 24);
             }
         }
@@ -796,7 +797,7 @@ void scara4_link_poses(const double q[4], double base_T_link[64])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 3; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -922,7 +923,7 @@ static void scara4_link_poses_lanes(const double *q, double *base_T_link)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 3 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 3 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -1034,7 +1035,7 @@ static void scara4_link_poses_lanes(const double *q, double *base_T_link)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 scara4_link_poses(q + armgen_l * 4, base_T_link + armgen_l * 64);
             }
         }
@@ -1080,7 +1081,7 @@ void scara4_jacobian_derivative(const double q[4], const double qd[4], double ba
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -1161,7 +1162,7 @@ static void scara4_jacobian_derivative_lanes(const double *q, const double *qd, 
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -1229,7 +1230,7 @@ static void scara4_jacobian_derivative_lanes(const double *q, const double *qd, 
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 scara4_jacobian_derivative(q + armgen_l * 4, qd + armgen_l * 4, base_Jdot_tool + armgen_l * 24);
             }
         }
@@ -1275,7 +1276,7 @@ void scara4_mass_matrix(const double q[4], double D[16])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -1338,7 +1339,7 @@ static void scara4_mass_matrix_lanes(const double *q, double *D)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -1389,7 +1390,7 @@ static void scara4_mass_matrix_lanes(const double *q, double *D)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 scara4_mass_matrix(q + armgen_l * 4, D + armgen_l * 16);
             }
         }
@@ -1449,7 +1450,7 @@ void scara4_christoffel_symbols(const double q[4], double c[64])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -1632,7 +1633,7 @@ static void scara4_christoffel_symbols_lanes(const double *q, double *c)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -1803,7 +1804,7 @@ static void scara4_christoffel_symbols_lanes(const double *q, double *c)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 scara4_christoffel_symbols(q + armgen_l * 4, c + armgen_l * 64);
             }
         }
@@ -1851,7 +1852,7 @@ void scara4_coriolis_matrix(const double q[4], const double qd[4], double C[16])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -1989,7 +1990,7 @@ static void scara4_coriolis_matrix_lanes(const double *q, const double *qd, doub
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -2116,7 +2117,7 @@ static void scara4_coriolis_matrix_lanes(const double *q, const double *qd, doub
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 scara4_coriolis_matrix(q + armgen_l * 4, qd + armgen_l * 4, C + armgen_l * 16);
             }
         }
@@ -2164,7 +2165,7 @@ void scara4_coriolis_vector(const double q[4], const double qd[4], double Cqd[4]
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -2220,7 +2221,7 @@ static void scara4_coriolis_vector_lanes(const double *q, const double *qd, doub
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -2263,7 +2264,7 @@ static void scara4_coriolis_vector_lanes(const double *q, const double *qd, doub
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 scara4_coriolis_vector(q + armgen_l * 4, qd + armgen_l * 4, Cqd + armgen_l * 4);
             }
         }
@@ -2311,7 +2312,7 @@ void scara4_nonlinear_effects(const double q[4], const double qd[4], double h[4]
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -2367,7 +2368,7 @@ static void scara4_nonlinear_effects_lanes(const double *q, const double *qd, do
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -2410,7 +2411,7 @@ static void scara4_nonlinear_effects_lanes(const double *q, const double *qd, do
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 scara4_nonlinear_effects(q + armgen_l * 4, qd + armgen_l * 4, h + armgen_l * 4);
             }
         }
@@ -2462,7 +2463,7 @@ void scara4_inverse_dynamics(const double q[4], const double qd[4], const double
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -2529,7 +2530,7 @@ static void scara4_inverse_dynamics_lanes(const double *q, const double *qd, con
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -2581,7 +2582,7 @@ static void scara4_inverse_dynamics_lanes(const double *q, const double *qd, con
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 scara4_inverse_dynamics(q + armgen_l * 4, qd + armgen_l * 4, qdd + armgen_l * 4, tau + armgen_l * 4);
             }
         }
@@ -2635,7 +2636,7 @@ void scara4_forward_dynamics(const double q[4], const double qd[4], const double
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -2741,7 +2742,7 @@ static void scara4_forward_dynamics_lanes(const double *q, const double *qd, con
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -2832,7 +2833,7 @@ static void scara4_forward_dynamics_lanes(const double *q, const double *qd, con
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 scara4_forward_dynamics(q + armgen_l * 4, qd + armgen_l * 4, tau + armgen_l * 4, qdd + armgen_l * 4);
             }
         }
@@ -2884,7 +2885,7 @@ void scara4_kinetic_energy(const double q[4], const double qd[4], double T[1])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 2; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -2956,7 +2957,7 @@ static void scara4_kinetic_energy_lanes(const double *q, const double *qd, doubl
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -3017,7 +3018,7 @@ static void scara4_kinetic_energy_lanes(const double *q, const double *qd, doubl
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 scara4_kinetic_energy(q + armgen_l * 4, qd + armgen_l * 4, T + armgen_l * 1);
             }
         }

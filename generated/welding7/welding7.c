@@ -13,6 +13,7 @@
  * multiply-adds (exact for |k| < 2^20); fdlibm's __kernel_sin / __kernel_cos minimax polynomials on
  * |r| <= pi/4 (< 1 ulp); the quadrant selects and negates by bit operations.
  * |x| >= 2^19 rad falls back to libm. Define ARMGEN_LIBM_TRIG to use libm throughout. */
+#define ARMGEN_TRIG_RANGE 524288.0 /* 2^19 rad: the inline trig's range */
 /* Forced inline (GCC, Clang): past gcc's unit-growth limit the trig was otherwise
  * left out of line in most functions, which also keeps the batch loops below from
  * being vectorised. */
@@ -62,7 +63,7 @@ ARMGEN_INLINE double armgen_pick(uint64_t bit, uint64_t neg, double a, double b)
 
 ARMGEN_INLINE double armgen_sin(double x)
 {
-    if (!(fabs(x) < 524288.0)) {
+    if (!(fabs(x) < ARMGEN_TRIG_RANGE)) {
         return sin(x);
     }
     double r;
@@ -72,7 +73,7 @@ ARMGEN_INLINE double armgen_sin(double x)
 
 ARMGEN_INLINE double armgen_cos(double x)
 {
-    if (!(fabs(x) < 524288.0)) {
+    if (!(fabs(x) < ARMGEN_TRIG_RANGE)) {
         return cos(x);
     }
     double r;
@@ -193,7 +194,7 @@ void welding7_tool_pose(const double q[7], double base_T_tool[16])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 7; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -307,7 +308,7 @@ static void welding7_tool_pose_lanes(const double *q, double *base_T_tool)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -397,7 +398,7 @@ static void welding7_tool_pose_lanes(const double *q, double *base_T_tool)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_tool_pose(q + armgen_l * 7, base_T_tool + armgen_l * 16);
             }
         }
@@ -445,7 +446,7 @@ void welding7_jacobian(const double q[7], double base_J_tool[42])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -604,7 +605,7 @@ static void welding7_jacobian_lanes(const double *q, double *base_J_tool)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -739,7 +740,7 @@ static void welding7_jacobian_lanes(const double *q, double *base_J_tool)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_jacobian(q + armgen_l * 7, base_J_tool + armgen_l * 42);
             }
         }
@@ -788,7 +789,7 @@ void welding7_tool_pose_jacobian(const double q[7], double base_T_tool[16], doub
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 7; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -972,7 +973,7 @@ static void welding7_tool_pose_jacobian_lanes(const double *q, double *base_T_to
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -1140,7 +1141,7 @@ static void welding7_tool_pose_jacobian_lanes(const double *q, double *base_T_to
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_tool_pose_jacobian(q + armgen_l * 7, base_T_tool + armgen_l * 16, base_J_tool + armgen_l * 42);
             }
         }
@@ -1191,7 +1192,7 @@ void welding7_link_poses(const double q[7], double base_T_link[112])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 7; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -1415,7 +1416,7 @@ static void welding7_link_poses_lanes(const double *q, double *base_T_link)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -1612,7 +1613,7 @@ static void welding7_link_poses_lanes(const double *q, double *base_T_link)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_link_poses(q + armgen_l * 7, base_T_link + armgen_l * 112);
             }
         }
@@ -1667,7 +1668,7 @@ void welding7_jacobian_derivative(const double q[7], const double qd[7], double 
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -1896,7 +1897,7 @@ static void welding7_jacobian_derivative_lanes(const double *q, const double *qd
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -2102,7 +2103,7 @@ static void welding7_jacobian_derivative_lanes(const double *q, const double *qd
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_jacobian_derivative(q + armgen_l * 7, qd + armgen_l * 7, base_Jdot_tool + armgen_l * 42);
             }
         }
@@ -2152,7 +2153,7 @@ void welding7_null_space_vector(const double q[7], double n[7])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -2423,7 +2424,7 @@ static void welding7_null_space_vector_lanes(const double *q, double *n)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -2673,7 +2674,7 @@ static void welding7_null_space_vector_lanes(const double *q, double *n)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_null_space_vector(q + armgen_l * 7, n + armgen_l * 7);
             }
         }
@@ -2721,7 +2722,7 @@ void welding7_mass_matrix(const double q[7], double D[49])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -2939,7 +2940,7 @@ static void welding7_mass_matrix_lanes(const double *q, double *D)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -3133,7 +3134,7 @@ static void welding7_mass_matrix_lanes(const double *q, double *D)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_mass_matrix(q + armgen_l * 7, D + armgen_l * 49);
             }
         }
@@ -3180,7 +3181,7 @@ void welding7_gravity_vector(const double q[7], double g[7])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -3255,7 +3256,7 @@ static void welding7_gravity_vector_lanes(const double *q, double *g)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -3312,7 +3313,7 @@ static void welding7_gravity_vector_lanes(const double *q, double *g)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_gravity_vector(q + armgen_l * 7, g + armgen_l * 7);
             }
         }
@@ -5909,7 +5910,7 @@ void welding7_coriolis_vector(const double q[7], const double qd[7], double Cqd[
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -6071,7 +6072,7 @@ static void welding7_coriolis_vector_lanes(const double *q, const double *qd, do
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -6213,7 +6214,7 @@ static void welding7_coriolis_vector_lanes(const double *q, const double *qd, do
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_coriolis_vector(q + armgen_l * 7, qd + armgen_l * 7, Cqd + armgen_l * 7);
             }
         }
@@ -6270,7 +6271,7 @@ void welding7_nonlinear_effects(const double q[7], const double qd[7], double h[
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -6433,7 +6434,7 @@ static void welding7_nonlinear_effects_lanes(const double *q, const double *qd, 
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -6576,7 +6577,7 @@ static void welding7_nonlinear_effects_lanes(const double *q, const double *qd, 
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_nonlinear_effects(q + armgen_l * 7, qd + armgen_l * 7, h + armgen_l * 7);
             }
         }
@@ -6640,7 +6641,7 @@ void welding7_inverse_dynamics(const double q[7], const double qd[7], const doub
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -6813,7 +6814,7 @@ static void welding7_inverse_dynamics_lanes(const double *q, const double *qd, c
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -6967,7 +6968,7 @@ static void welding7_inverse_dynamics_lanes(const double *q, const double *qd, c
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_inverse_dynamics(q + armgen_l * 7, qd + armgen_l * 7, qdd + armgen_l * 7, tau + armgen_l * 7);
             }
         }
@@ -7033,7 +7034,7 @@ void welding7_forward_dynamics(const double q[7], const double qd[7], const doub
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -7406,7 +7407,7 @@ static void welding7_forward_dynamics_lanes(const double *q, const double *qd, c
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -7760,7 +7761,7 @@ static void welding7_forward_dynamics_lanes(const double *q, const double *qd, c
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_forward_dynamics(q + armgen_l * 7, qd + armgen_l * 7, tau + armgen_l * 7, qdd + armgen_l * 7);
             }
         }
@@ -7820,7 +7821,7 @@ void welding7_kinetic_energy(const double q[7], const double qd[7], double T[1])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 7; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -8073,7 +8074,7 @@ static void welding7_kinetic_energy_lanes(const double *q, const double *qd, dou
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -8303,7 +8304,7 @@ static void welding7_kinetic_energy_lanes(const double *q, const double *qd, dou
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_kinetic_energy(q + armgen_l * 7, qd + armgen_l * 7, T + armgen_l * 1);
             }
         }
@@ -8352,7 +8353,7 @@ void welding7_potential_energy(const double q[7], double P[1])
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -8409,7 +8410,7 @@ static void welding7_potential_energy_lanes(const double *q, double *P)
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -8449,7 +8450,7 @@ static void welding7_potential_energy_lanes(const double *q, double *P)
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_potential_energy(q + armgen_l * 7, P + armgen_l * 1);
             }
         }

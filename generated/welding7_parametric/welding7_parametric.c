@@ -13,6 +13,7 @@
  * multiply-adds (exact for |k| < 2^20); fdlibm's __kernel_sin / __kernel_cos minimax polynomials on
  * |r| <= pi/4 (< 1 ulp); the quadrant selects and negates by bit operations.
  * |x| >= 2^19 rad falls back to libm. Define ARMGEN_LIBM_TRIG to use libm throughout. */
+#define ARMGEN_TRIG_RANGE 524288.0 /* 2^19 rad: the inline trig's range */
 /* Forced inline (GCC, Clang): past gcc's unit-growth limit the trig was otherwise
  * left out of line in most functions, which also keeps the batch loops below from
  * being vectorised. */
@@ -62,7 +63,7 @@ ARMGEN_INLINE double armgen_pick(uint64_t bit, uint64_t neg, double a, double b)
 
 ARMGEN_INLINE double armgen_sin(double x)
 {
-    if (!(fabs(x) < 524288.0)) {
+    if (!(fabs(x) < ARMGEN_TRIG_RANGE)) {
         return sin(x);
     }
     double r;
@@ -72,7 +73,7 @@ ARMGEN_INLINE double armgen_sin(double x)
 
 ARMGEN_INLINE double armgen_cos(double x)
 {
-    if (!(fabs(x) < 524288.0)) {
+    if (!(fabs(x) < ARMGEN_TRIG_RANGE)) {
         return cos(x);
     }
     double r;
@@ -198,7 +199,7 @@ void welding7_parametric_tool_pose(const double q[7], const double p[30], double
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 7; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -318,7 +319,7 @@ static void welding7_parametric_tool_pose_lanes(const double *q, const double *p
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -413,7 +414,7 @@ static void welding7_parametric_tool_pose_lanes(const double *q, const double *p
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_parametric_tool_pose(q + armgen_l * 7, p + armgen_l * 30, base_T_tool + armgen_l * 16);
             }
         }
@@ -468,7 +469,7 @@ void welding7_parametric_jacobian(const double q[7], const double p[30], double 
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -633,7 +634,7 @@ static void welding7_parametric_jacobian_lanes(const double *q, const double *p,
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -773,7 +774,7 @@ static void welding7_parametric_jacobian_lanes(const double *q, const double *p,
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_parametric_jacobian(q + armgen_l * 7, p + armgen_l * 30, base_J_tool + armgen_l * 42);
             }
         }
@@ -829,7 +830,7 @@ void welding7_parametric_tool_pose_jacobian(const double q[7], const double p[30
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 7; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -1022,7 +1023,7 @@ static void welding7_parametric_tool_pose_jacobian_lanes(const double *q, const 
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -1198,7 +1199,7 @@ static void welding7_parametric_tool_pose_jacobian_lanes(const double *q, const 
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_parametric_tool_pose_jacobian(q + armgen_l * 7, p + armgen_l * 30, base_T_tool + armgen_l * 16, base_J_tool + armgen_l * 42);
             }
         }
@@ -1256,7 +1257,7 @@ void welding7_parametric_link_poses(const double q[7], const double p[30], doubl
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 7; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -1487,7 +1488,7 @@ static void welding7_parametric_link_poses_lanes(const double *q, const double *
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -1690,7 +1691,7 @@ static void welding7_parametric_link_poses_lanes(const double *q, const double *
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_parametric_link_poses(q + armgen_l * 7, p + armgen_l * 30, base_T_link + armgen_l * 112);
             }
         }
@@ -1752,7 +1753,7 @@ void welding7_parametric_jacobian_derivative(const double q[7], const double qd[
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -1989,7 +1990,7 @@ static void welding7_parametric_jacobian_derivative_lanes(const double *q, const
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -2202,7 +2203,7 @@ static void welding7_parametric_jacobian_derivative_lanes(const double *q, const
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_parametric_jacobian_derivative(q + armgen_l * 7, qd + armgen_l * 7, p + armgen_l * 30, base_Jdot_tool + armgen_l * 42);
             }
         }
@@ -2259,7 +2260,7 @@ void welding7_parametric_null_space_vector(const double q[7], const double p[30]
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -2536,7 +2537,7 @@ static void welding7_parametric_null_space_vector_lanes(const double *q, const d
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -2791,7 +2792,7 @@ static void welding7_parametric_null_space_vector_lanes(const double *q, const d
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_parametric_null_space_vector(q + armgen_l * 7, p + armgen_l * 30, n + armgen_l * 7);
             }
         }
@@ -2866,7 +2867,7 @@ void welding7_parametric_mass_matrix(const double q[7], const double p[30], doub
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -3095,7 +3096,7 @@ static void welding7_parametric_mass_matrix_lanes(const double *q, const double 
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -3319,7 +3320,7 @@ static void welding7_parametric_mass_matrix_lanes(const double *q, const double 
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_parametric_mass_matrix(q + armgen_l * 7, p + armgen_l * 30, D + armgen_l * 49);
             }
         }
@@ -3380,7 +3381,7 @@ void welding7_parametric_gravity_vector(const double q[7], const double p[30], d
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -3483,7 +3484,7 @@ static void welding7_parametric_gravity_vector_lanes(const double *q, const doub
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -3574,7 +3575,7 @@ static void welding7_parametric_gravity_vector_lanes(const double *q, const doub
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_parametric_gravity_vector(q + armgen_l * 7, p + armgen_l * 30, g + armgen_l * 7);
             }
         }
@@ -6231,7 +6232,7 @@ void welding7_parametric_coriolis_vector(const double q[7], const double qd[7], 
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -6406,7 +6407,7 @@ static void welding7_parametric_coriolis_vector_lanes(const double *q, const dou
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -6579,7 +6580,7 @@ static void welding7_parametric_coriolis_vector_lanes(const double *q, const dou
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_parametric_coriolis_vector(q + armgen_l * 7, qd + armgen_l * 7, p + armgen_l * 30, Cqd + armgen_l * 7);
             }
         }
@@ -6662,7 +6663,7 @@ void welding7_parametric_nonlinear_effects(const double q[7], const double qd[7]
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -6836,7 +6837,7 @@ static void welding7_parametric_nonlinear_effects_lanes(const double *q, const d
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -7008,7 +7009,7 @@ static void welding7_parametric_nonlinear_effects_lanes(const double *q, const d
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_parametric_nonlinear_effects(q + armgen_l * 7, qd + armgen_l * 7, p + armgen_l * 30, h + armgen_l * 7);
             }
         }
@@ -7099,7 +7100,7 @@ void welding7_parametric_inverse_dynamics(const double q[7], const double qd[7],
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -7284,7 +7285,7 @@ static void welding7_parametric_inverse_dynamics_lanes(const double *q, const do
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -7469,7 +7470,7 @@ static void welding7_parametric_inverse_dynamics_lanes(const double *q, const do
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_parametric_inverse_dynamics(q + armgen_l * 7, qd + armgen_l * 7, qdd + armgen_l * 7, p + armgen_l * 30, tau + armgen_l * 7);
             }
         }
@@ -7562,7 +7563,7 @@ void welding7_parametric_forward_dynamics(const double q[7], const double qd[7],
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 6; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -7963,7 +7964,7 @@ static void welding7_parametric_forward_dynamics_lanes(const double *q, const do
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 6 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -8364,7 +8365,7 @@ static void welding7_parametric_forward_dynamics_lanes(const double *q, const do
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_parametric_forward_dynamics(q + armgen_l * 7, qd + armgen_l * 7, tau + armgen_l * 7, p + armgen_l * 30, qdd + armgen_l * 7);
             }
         }
@@ -8452,7 +8453,7 @@ void welding7_parametric_kinetic_energy(const double q[7], const double qd[7], c
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 7; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -8714,7 +8715,7 @@ static void welding7_parametric_kinetic_energy_lanes(const double *q, const doub
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 7 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -8973,7 +8974,7 @@ static void welding7_parametric_kinetic_energy_lanes(const double *q, const doub
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_parametric_kinetic_energy(q + armgen_l * 7, qd + armgen_l * 7, p + armgen_l * 30, T + armgen_l * 1);
             }
         }
@@ -9039,7 +9040,7 @@ void welding7_parametric_potential_energy(const double q[7], const double p[30],
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
     }
     for (int armgen_j = 0; armgen_j < 5; ++armgen_j) {
-        if (!(fabs(armgen_angle[armgen_j]) < 524288.0)) {
+        if (!(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE)) {
             armgen_sin_of[armgen_j] = sin(armgen_angle[armgen_j]);
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
@@ -9104,7 +9105,7 @@ static void welding7_parametric_potential_energy_lanes(const double *q, const do
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; ++armgen_j) {
-        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < 524288.0);
+        armgen_wide |= !(fabs(armgen_angle[armgen_j]) < ARMGEN_TRIG_RANGE);
     }
     for (int armgen_j = 0; armgen_j < 5 * ARMGEN_LANES; armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_lanes + armgen_j, armgen_cos_lanes + armgen_j);
@@ -9161,7 +9162,7 @@ static void welding7_parametric_potential_energy_lanes(const double *q, const do
     }
     if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < 524288.0) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < 524288.0)) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
                 welding7_parametric_potential_energy(q + armgen_l * 7, p + armgen_l * 30, P + armgen_l * 1);
             }
         }
