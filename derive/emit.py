@@ -8,13 +8,15 @@ exactly one LF. Writes are atomic (temporary file + rename), so an interrupted
 
 from __future__ import annotations
 
+import contextlib
 import difflib
+import fcntl
 import hashlib
 import json
 import os
 import re
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -26,7 +28,7 @@ from . import analytic_ik
 from .functions import FunctionSpec
 from .kinematics import Parameter
 from .lower import Lowered, Printer, float_literal, lower
-from .model import RobotModel
+from .model import RobotModel, validate
 
 ROOT = Path(__file__).resolve().parent.parent
 TEMPLATES = ROOT / "templates"
@@ -45,10 +47,38 @@ class GeneratedFile:
     text: str
 
 
+# Free text from a model file (its description) reaches generated code only through ``comment_text``.
+# The rule is safe by construction: printable ASCII except the characters that can open or close a
+# comment or a string in C or Python, or start an escape or a trigraph: ``* \\ " ?``. Anything else
+# is written as U+XXXX, so no text can leave the comment, whatever the template around it.
+COMMENT_CHARS = frozenset(chr(c) for c in range(0x20, 0x7F)) - set('*\\"?')
+COMMENT_MAX = 200  # characters of a description kept in the header comment (the manifest keeps it whole)
+
+
 def comment_text(text: str) -> str:
-    """Free text made safe inside a C block comment or a Python docstring."""
-    text = "".join(ch if ch.isprintable() else " " for ch in text)
-    return text.replace("*/", "* /").replace('"' * 3, "'" * 3).replace(chr(92), "/")
+    """Free text made safe inside a C block comment or a Python docstring (see COMMENT_CHARS)."""
+    text = " ".join(text.split())  # newlines and tabs become single spaces: one comment line
+    if len(text) > COMMENT_MAX:
+        text = text[: COMMENT_MAX - 3] + "..."
+    return "".join(ch if ch in COMMENT_CHARS else f"U+{ord(ch):04X}" for ch in text)
+
+
+_C_ESCAPES = {'"': '\\"', "\\": "\\\\", "?": "\\?", "\n": "\\n", "\t": "\\t"}
+
+
+def c_string(text: str) -> str:
+    """The contents of a C string literal for ``text``: quotes, backslashes, the trigraph ``?`` and
+    control characters escaped (non-printable ones as the octal bytes of their UTF-8); printable
+    UTF-8 is kept, the generated files' encoding."""
+    out = []
+    for ch in text:
+        if ch in _C_ESCAPES:
+            out.append(_C_ESCAPES[ch])
+        elif ch.isprintable():
+            out.append(ch)
+        else:
+            out.extend(f"\\{b:03o}" for b in ch.encode())
+    return "".join(out)
 
 
 def _environment() -> jinja2.Environment:
@@ -61,6 +91,7 @@ def _environment() -> jinja2.Environment:
         autoescape=False,
     )
     env.filters["comment"] = comment_text
+    env.filters["c_string"] = c_string
     return env
 
 
@@ -192,7 +223,12 @@ def inputs_sha256(model: RobotModel) -> str:
 
 def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] | None = None,
            parameters: Sequence[Parameter] = ()) -> list[GeneratedFile]:
-    """All generated files of one robot, as text (nothing is written)."""
+    """All generated files of one robot, as text (nothing is written).
+
+    The model is validated again here (a ``RobotModel`` can be made without the reader), so that
+    every name printed into code is an identifier whatever the caller did.
+    """
+    validate(model, model.name)
     prefix = f"{model.name}_"
     lowered = lowered if lowered is not None else [lower(s) for s in specs]
     functions = [_function_context(model, low, prefix) for low in lowered]
@@ -273,6 +309,9 @@ def _manifest(model: RobotModel, functions: list[dict[str, Any]], digest: str, f
         "model": model.to_dict(),
         "files": {f.name: hashlib.sha256(f.text.encode()).hexdigest() for f in files},
     }
+    # The runtime (armgen.runtime.manifest.canonical_sha256) recomputes this to refuse a manifest edited by hand.
+    canonical = json.dumps(manifest, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
+    manifest["manifest_sha256"] = hashlib.sha256(canonical.encode()).hexdigest()
     return json.dumps(manifest, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
@@ -292,26 +331,89 @@ def write_atomic(path: Path, text: str) -> None:
         raise
 
 
+# Held (exclusive) by write_tree while it writes a generated folder; armgen.runtime.robot.load waits on it
+# (shared) before it trusts what it read. Never removed: unlinking a lock file races with its next user.
+DERIVE_LOCK = ".armgen-derive.lock"
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+
+
+class OutputError(RuntimeError):
+    """A generated folder cannot be written without touching files that derive does not own."""
+
+
+def owned_files(out_dir: Path) -> set[str]:
+    """The files of ``out_dir`` that armgen wrote: those its manifest lists, and the manifest.
+
+    Raises:
+        OutputError: ``out_dir/manifest.json`` exists but is not a manifest written by armgen.
+    """
+    path = out_dir / "manifest.json"
+    if not path.exists():
+        return set()
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise OutputError(f"{path}: not a manifest written by armgen derive ({exc}); not touching this "
+                          f"folder: remove it or choose another output folder") from None
+    files = data.get("files") if isinstance(data, dict) else None
+    if not isinstance(files, dict) or "generated_by" not in data:
+        raise OutputError(f"{path}: not a manifest written by armgen derive (no generated_by and files); "
+                          f"not touching this folder: remove it or choose another output folder")
+    # Only plain names in the folder itself: a manifest must not make derive delete ../anything.
+    return {name for name in files if isinstance(name, str) and _PLAIN_NAME.fullmatch(name)} | {"manifest.json"}
+
+
+@contextlib.contextmanager
+def derive_lock(out_dir: Path) -> Iterator[None]:
+    """Hold the folder's derive lock (exclusive) while the body writes it."""
+    with open(out_dir / DERIVE_LOCK, "a") as handle:
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
+
+
 def write_tree(files: list[GeneratedFile], out_dir: Path) -> list[str]:
-    """Write the files; remove files of an older generation. Returns the names changed."""
-    changed = []
-    for f in files:
-        target = out_dir / f.name
-        if not target.exists() or target.read_text(encoding="utf-8") != f.text:
-            write_atomic(target, f.text)
-            changed.append(f.name)
-    keep = {f.name for f in files}
-    for old in sorted(out_dir.iterdir()):
-        if old.is_file() and old.name not in keep:
-            old.unlink()
-            changed.append(old.name)
+    """Write the files into ``out_dir``; remove the files of an older generation. Returns the names changed.
+
+    Only files that derive owns are touched: those the folder's manifest lists. A file in the way
+    that no manifest lists is never overwritten (OutputError), and other files are left alone.
+    The manifest is written last, so a reader sees either the old manifest or every new source.
+
+    Raises:
+        OutputError: a file to write exists and was not written by derive, or ``out_dir`` is not a folder.
+    """
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutputError(f"{out_dir}: exists and is not a folder; choose another output folder")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{out_dir}: cannot create the output folder ({exc.strerror})") from None
+    with derive_lock(out_dir):
+        owned = owned_files(out_dir)
+        foreign = sorted(f.name for f in files if f.name not in owned and (out_dir / f.name).exists())
+        if foreign:
+            raise OutputError(f"{out_dir}: {', '.join(foreign)} exist(s) and no armgen manifest there lists them; "
+                              f"not overwriting files derive did not write: move them or choose another "
+                              f"output folder")
+        changed = []
+        for f in sorted(files, key=lambda f: f.name == "manifest.json"):
+            target = out_dir / f.name
+            if not target.is_file() or target.read_text(encoding="utf-8") != f.text:
+                write_atomic(target, f.text)
+                changed.append(f.name)
+        for old in sorted(owned - {f.name for f in files}):
+            if (out_dir / old).is_file():
+                (out_dir / old).unlink()
+                changed.append(old)
     return changed
 
 
 def diff_tree(files: list[GeneratedFile], out_dir: Path) -> str:
     """Unified diff between ``out_dir`` and a fresh render; empty when up to date."""
     chunks = []
-    keep = {f.name for f in files}
+    keep = {f.name for f in files} | {DERIVE_LOCK}
     for f in files:
         target = out_dir / f.name
         old = target.read_text(encoding="utf-8") if target.exists() else ""

@@ -70,6 +70,27 @@ def check_elementary(chain: Chain, samples: int = 16, tol: float = 1e-12) -> flo
     return worst
 
 
+# Measured derive times (bench/results/scaling.json, random chains on a 2-core AMD EPYC, 2026-12-16):
+# with the Christoffel symbols 15 s at n = 10 and 67 s at n = 12, growing about as n^8 (CSE of the
+# n^3 symbols); without them 1.6 s at n = 12, about n^2. Used only to warn before a long derive.
+_DERIVE_FIT = {True: (66.7, 8.0), False: (1.63, 2.0)}  # christoffel: (seconds at n = 12, exponent)
+SLOW_DERIVE_S = 30.0
+
+
+def estimate_derive_seconds(dof: int, christoffel: bool = True) -> float:
+    """Rough derive time [s] on a 2-core machine (the fit above); a warning, not a promise."""
+    seconds, exponent = _DERIVE_FIT[christoffel]
+    return seconds * (dof / 12.0) ** exponent
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.0f} h"
+
+
 def derive_model(model: RobotModel, log: Callable[[str], None] | None = None, *,
                  dynamics: bool = True, parametric: bool = False, christoffel: bool = True
                  ) -> list[emit.GeneratedFile]:
@@ -82,34 +103,68 @@ def derive_model(model: RobotModel, log: Callable[[str], None] | None = None, *,
     build serves design studies (the manifest lists them with their nominal
     values). ``christoffel=False`` omits ``christoffel_symbols`` and
     ``coriolis_matrix`` (their n³ outputs dominate long chains).
+
+    With ``log``, each stage is reported when it ends, and for a long derive (see
+    ``estimate_derive_seconds``) a warning with the estimate comes first and each
+    stage is also announced when it starts.
     """
     if parametric:
         model = dataclasses.replace(model, name=f"{model.name}_parametric")
     timings: list[tuple[str, float]] = []
+    estimate = estimate_derive_seconds(model.dof, christoffel and dynamics)
+    slow = log is not None and estimate > SLOW_DERIVE_S
+    if log and slow:
+        hint = " (--no-christoffel leaves out the O(n^3) Christoffel symbols, the slow part)" if christoffel else ""
+        log(f"  warning: {model.name} has {model.dof} joints: the derive may take about {_duration(estimate)} "
+            f"on 2 cores, and compiling it as long again{hint}")
 
-    def stage(name: str, start: float) -> float:
+    def stage(name: str, start: float, following: str | None = None) -> float:
         now = time.perf_counter()
         timings.append((name, now - start))
         if log:
             log(f"  {model.name}: {name:<12} {now - start:6.2f} s")
+            if slow and following:
+                log(f"  {model.name}: {following} ...")
         return now
 
     t = time.perf_counter()
     chain = Chain(model, parametric=parametric)
     specs: list[FunctionSpec] = kinematics_functions(chain) + velocity_functions(chain)
-    t = stage("kinematics", t)
+    t = stage("kinematics", t, "check")
     check_elementary(chain)
-    t = stage("check", t)
+    t = stage("check", t, "dynamics" if dynamics else "cse")
     if dynamics:
         specs += dynamics_functions(chain, christoffel=christoffel)
-        t = stage("dynamics", t)
+        t = stage("dynamics", t, "cse")
     specs = with_parameters(chain, specs)
     cse_cache: CseCache = {}
     lowered: list[Lowered] = [lower(s, cse_cache) for s in specs]
-    t = stage("cse", t)
+    t = stage("cse", t, "render")
     files = emit.render(model, specs, lowered, parameters=chain.params)
     stage("render", t)
     return files
+
+
+def _output_folder(path: Path, model: RobotModel, label: str, out: Path | None) -> Path:
+    """Where ``label`` is written: ``out/label``, or the package's generated/ for a shipped robot's own file.
+
+    Raises:
+        ModelError: a model that is not a shipped robot file without ``--out`` (it would write into the
+            installed package, and a name like ``welding7`` would replace the shipped robot).
+    """
+    shipped = path.resolve() == (ROBOTS / f"{model.name}.toml").resolve()
+    if out is None:
+        if shipped:
+            return GENERATED / label
+        taken = (GENERATED / model.name).exists() or (ROBOTS / f"{model.name}.toml").exists()
+        why = (f"its name {model.name!r} is a shipped robot's, whose generated code would be replaced"
+               if taken else "only the shipped robots are generated into the package")
+        raise ModelError(f"{path}: give --out DIR for your own model (derive writes DIR/{label}/): {why}")
+    out_dir = out / label
+    if not shipped and out_dir.resolve() == (GENERATED / label).resolve():
+        raise ModelError(f"{path}: --out {out}: that is the package's generated/ folder, and {label!r} "
+                         f"would replace a shipped robot; choose another folder")
+    return out_dir
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -118,42 +173,45 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="armgen derive", description="Derive robot models and generate code.")
     parser.add_argument("models", nargs="*", help="shipped robot names or model files (default: every shipped robot)")
     parser.add_argument("--out", type=Path, default=None,
-                        help="output folder; <out>/<robot>/ per model (default: the repository's generated/)")
+                        help="output folder; <out>/<robot>/ per model (default, and only for the shipped robots: "
+                             "the package's generated/)")
     parser.add_argument("--check", action="store_true", help="do not write; fail with a diff if anything is stale")
     parser.add_argument("--parametric", action="store_true",
                         help="emit <name>_parametric: functions taking the model's lengths and inertias as p")
     parser.add_argument("--no-christoffel", action="store_true",
                         help="omit christoffel_symbols and coriolis_matrix (O(n^3) outputs; long chains)")
     args = parser.parse_args(argv)
-    out_root = args.out or GENERATED
-    if args.models:
-        jobs = [(resolve_model(m), args.parametric) for m in args.models]
-    else:
-        jobs = [(path, False) for path in shipped_models()]
-        jobs += [(ROBOTS / f"{name}.toml", True) for name in SHIPPED_PARAMETRIC]
     stale = False
     start = time.perf_counter()
-    for path, parametric in jobs:
-        try:
+    try:
+        if args.models:
+            jobs = [(resolve_model(m), args.parametric) for m in args.models]
+        else:
+            jobs = [(path, False) for path in shipped_models()]
+            jobs += [(ROBOTS / f"{name}.toml", True) for name in SHIPPED_PARAMETRIC]
+        for path, parametric in jobs:
             model = load_model(path)
             label = f"{model.name}_parametric" if parametric else model.name
+            out_dir = _output_folder(path, model, label, args.out)
             print(f"{label} ({path.name}, {model.dof} joints)", flush=True)
             files = derive_model(model, log=lambda line: print(line, flush=True), parametric=parametric,
                                  christoffel=not args.no_christoffel)
-        except ModelError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        out_dir = out_root / label
-        if args.check:
-            diff = emit.diff_tree(files, out_dir)
-            if diff:
-                sys.stdout.write(diff)
-                print(f"{out_dir} is stale (diff above): run `make derive` and commit.", file=sys.stderr)
-                stale = True
-        else:
-            changed = emit.write_tree(files, out_dir)
-            size = sum(len(f.text.encode()) for f in files if f.name.endswith((".c", ".h")))
-            print(f"  {label}: wrote {len(changed)} changed file(s) to {out_dir} "
-                  f"(C sources {size / 1024:.1f} KiB)", flush=True)
+            if args.check:
+                diff = emit.diff_tree(files, out_dir)
+                if diff:
+                    sys.stdout.write(diff)
+                    print(f"{out_dir} is stale (diff above): run `make derive` and commit.", file=sys.stderr)
+                    stale = True
+            else:
+                changed = emit.write_tree(files, out_dir)
+                size = sum(len(f.text.encode()) for f in files if f.name.endswith((".c", ".h")))
+                print(f"  {label}: wrote {len(changed)} changed file(s) to {out_dir} "
+                      f"(C sources {size / 1024:.1f} KiB)", flush=True)
+    except (ModelError, emit.OutputError) as exc:
+        print(f"armgen derive: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # the output folder: read-only, no space
+        print(f"armgen derive: error: {exc.filename or ''}: cannot write ({exc.strerror})", file=sys.stderr)
+        return 2
     print(f"done in {time.perf_counter() - start:.2f} s", flush=True)
     return 1 if stale else 0

@@ -17,18 +17,23 @@ import hashlib
 import importlib.machinery
 import importlib.util
 import json
+import math
 import os
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import sysconfig
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from types import ModuleType
 
 import numpy as np
+
+from . import manifest as manifest_mod
 
 # Chosen by measurement (bench/README.md, `make bench` "flags" table): the
 # generated math gains most from -O3 -march=native and -ffast-math (no errno,
@@ -43,13 +48,55 @@ IK_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fPIC", "-std=c99")
 STAMP = "armgen-build.json"
 
 
+# Seconds one compile may take before it is killed (the lock released, its folder removed); waiters
+# on the build lock wait this long plus a margin. welding7 compiles in ~8 s on 2 cores; a 12-joint chain
+# with Christoffel symbols in ~130 s.
+COMPILE_TIMEOUT_ENV = "ARMGEN_COMPILE_TIMEOUT"
+COMPILE_TIMEOUT_DEFAULT = 900.0
+CACHE_ENV = "ARMGEN_CACHE_DIR"
+
+
 class CompileError(RuntimeError):
-    """The C compiler failed; the message holds the command and its output."""
+    """The C compiler failed or timed out, or ``$CC`` is unusable; the message holds the command and its output."""
+
+
+class CacheError(RuntimeError):
+    """The compile cache folder cannot be used; the message names it and ``$ARMGEN_CACHE_DIR``."""
+
+
+class LockTimeoutError(RuntimeError):
+    """Another process held a lock longer than the compile timeout."""
+
+
+def compile_timeout() -> float:
+    """``$ARMGEN_COMPILE_TIMEOUT`` [s] (a positive number), else COMPILE_TIMEOUT_DEFAULT.
+
+    Raises:
+        CompileError: the variable is set but is not a positive number.
+    """
+    text = os.environ.get(COMPILE_TIMEOUT_ENV, "").strip()
+    if not text:
+        return COMPILE_TIMEOUT_DEFAULT
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise CompileError(f"${COMPILE_TIMEOUT_ENV}: expected a positive number of seconds, got {text!r}")
+    return value
 
 
 def compiler() -> list[str] | None:
-    """The C compiler command: ``$CC`` if set, else ``cc``; None if not found."""
-    cmd = shlex.split(os.environ.get("CC", "") or "cc")
+    """The C compiler command: ``$CC`` if set, else ``cc``; None if not found.
+
+    Raises:
+        CompileError: ``$CC`` is not a valid command line (an unbalanced quote).
+    """
+    value = os.environ.get("CC", "") or "cc"
+    try:
+        cmd = shlex.split(value)
+    except ValueError as exc:
+        raise CompileError(f"$CC: not a valid command line ({exc}): {value!r}") from None
     if not cmd or shutil.which(cmd[0]) is None:
         return None
     return cmd
@@ -57,8 +104,8 @@ def compiler() -> list[str] | None:
 
 def cache_root() -> Path:
     """``$ARMGEN_CACHE_DIR``, else ``$XDG_CACHE_HOME/armgen``, else ``~/.cache/armgen``."""
-    if os.environ.get("ARMGEN_CACHE_DIR"):
-        return Path(os.environ["ARMGEN_CACHE_DIR"])
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV])
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base) / "armgen"
 
@@ -101,10 +148,28 @@ def cache_key(manifest_bytes: bytes, cc: list[str]) -> str:
 
 
 @contextlib.contextmanager
-def _locked(path: Path) -> Iterator[None]:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a+") as handle:
-        fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
+def locked(path: Path, what: str, *, shared: bool = False, timeout: float | None = None) -> Iterator[None]:
+    """Hold ``flock`` on ``path`` (created if missing), waiting at most ``timeout`` seconds
+    (default: the compile timeout plus a minute, so a waiter outlives a hung holder's kill).
+
+    Raises:
+        LockTimeoutError: the lock stayed held; the message names ``what`` and the lock file.
+    """
+    timeout = compile_timeout() + 60.0 if timeout is None else timeout
+    mode = fcntl.LOCK_SH if shared else fcntl.LOCK_EX
+    with open(path, "r" if shared else "a") as handle:
+        deadline = time.monotonic() + timeout
+        delay = 0.001
+        while True:
+            try:
+                fcntl.flock(handle.fileno(), mode | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    raise LockTimeoutError(f"waited {timeout:.0f} s for {what}: another process holds {path} "
+                                      f"(a stuck armgen process? end it, or set ${COMPILE_TIMEOUT_ENV})") from None
+                time.sleep(delay)
+                delay = min(2 * delay, 0.1)
         try:
             yield
         finally:
@@ -133,10 +198,35 @@ def _run(cmd: list[str], cwd: Path, what: str) -> None:
 
 def _run_all(jobs: list[tuple[list[str], str]], cwd: Path) -> None:
     """Run the commands at once (the translation units are independent; the robot's math takes
-    most of the time, the glue and solvers compile beside it), then raise for the first failure."""
-    procs = [(subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True), cmd, what)
-             for cmd, what in jobs]
-    outputs = [(proc.communicate()[0], proc.returncode, cmd, what) for proc, cmd, what in procs]
+    most of the time, the glue and solvers compile beside it), then raise for the first failure.
+    All of them share one deadline (the compile timeout); at it, each one's process group is killed."""
+    timeout = compile_timeout()
+    deadline = time.monotonic() + timeout
+    procs = []
+    try:
+        for cmd, what in jobs:
+            try:
+                proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                        start_new_session=True)
+            except OSError as exc:
+                raise CompileError(f"cannot run the C compiler {shlex.join(cmd[:1])} ({exc.strerror}); set CC "
+                                   f"to a working compiler or use backend='casadi'") from None
+            procs.append((proc, cmd, what))
+        outputs = []
+        for proc, cmd, what in procs:
+            try:
+                output = proc.communicate(timeout=max(deadline - time.monotonic(), 0.0))[0]
+            except subprocess.TimeoutExpired:
+                raise CompileError(f"{shlex.join(cmd[:1])} did not finish {what} within {timeout:g} s (killed); "
+                                   f"command:\n  {shlex.join(cmd)}\nset ${COMPILE_TIMEOUT_ENV} [s] for a longer "
+                                   f"limit") from None
+            outputs.append((output, proc.returncode, cmd, what))
+    finally:
+        for proc, _, _ in procs:
+            if proc.poll() is None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
     for output, code, cmd, what in outputs:
         if code != 0:
             raise CompileError(
@@ -148,14 +238,10 @@ def _run_all(jobs: list[tuple[list[str], str]], cwd: Path) -> None:
 def _compile(gen_dir: Path, manifest: dict, cc: list[str], out_dir: Path) -> Path:
     robot = manifest["robot"]
     module = manifest["python_module"]
-    # Copy and verify the sources first, so the build never mixes generations.
-    for name, digest in manifest["files"].items():
-        src = gen_dir / name
-        if not src.exists():
-            raise FileNotFoundError(f"{src}: listed in the manifest but missing: run `make derive`")
-        shutil.copyfile(src, out_dir / name)
-        if _sha256(out_dir / name) != digest:
-            raise RuntimeError(f"{src} does not match its manifest (edited by hand?): run `make derive`")
+    # Copy the sources, then verify the copies, so the build never mixes generations.
+    for name in manifest["files"]:
+        shutil.copyfile(gen_dir / name, out_dir / name)
+    manifest_mod.verify_sources(out_dir, manifest)
     includes = [f"-I{sysconfig.get_paths()['include']}", f"-I{np.get_include()}", "-I."]
     jobs = [([*cc, *MATH_FLAGS, "-c", f"{robot}.c", "-o", f"{robot}.o"], f"{gen_dir / robot}.c"),
             ([*cc, *GLUE_FLAGS, *includes, "-c", f"{robot}_python.c", "-o", f"{robot}_python.o"],
@@ -177,45 +263,51 @@ def _compile(gen_dir: Path, manifest: dict, cc: list[str], out_dir: Path) -> Pat
     return out_dir / library
 
 
-def verify_sources(gen_dir: Path, manifest: dict) -> None:
-    """Every file the manifest lists is present and unchanged (sha256).
-
-    Raises:
-        FileNotFoundError: a listed file is missing.
-        RuntimeError: a file differs from its manifest (edited by hand?).
-    """
-    for name, digest in manifest["files"].items():
-        path = gen_dir / name
-        if not path.exists():
-            raise FileNotFoundError(f"{path}: listed in the manifest but missing: run `make derive`")
-        if _sha256(path) != digest:
-            raise RuntimeError(f"{path} does not match its manifest (edited by hand?): run `make derive`")
+def _cache_error(root: Path, exc: OSError) -> CacheError:
+    return CacheError(f"{root}: cannot use this folder as armgen's compile cache ({exc.strerror or exc}); "
+                      f"set ${CACHE_ENV} to a writable folder with a few MB free")
 
 
-def build_extension(gen_dir: Path, manifest_bytes: bytes, cc: list[str]) -> Path:
-    """Path of the compiled extension for ``gen_dir``, building it if needed.
+def build_extension(gen_dir: Path, manifest_bytes: bytes, manifest: dict, cc: list[str], *,
+                    rebuild: bool = False) -> Path:
+    """Path of the compiled extension for ``gen_dir``, building it if needed (or if ``rebuild``).
 
     The sources are verified against the manifest first, on every load: a
     cached build is only reused for the exact sources it was built from.
+
+    Raises:
+        ManifestError: a source is missing or differs from the manifest.
+        CompileError: the compiler failed or timed out.
+        CacheError: the cache folder is not a writable folder.
     """
-    manifest = json.loads(manifest_bytes)
-    verify_sources(gen_dir, manifest)
+    manifest_mod.verify_sources(gen_dir, manifest)
     root = cache_root()
     key = cache_key(manifest_bytes, cc)
     entry = root / f"{manifest['robot']}-{key}"
-    library = _valid_entry(entry)
+    library = None if rebuild else _valid_entry(entry)
     if library is not None:
         return library
-    with _locked(root / f".{entry.name}.lock"):
-        library = _valid_entry(entry)  # another process may have built it meanwhile
+    with contextlib.ExitStack() as stack:
+        try:
+            root.mkdir(parents=True, exist_ok=True)
+            stack.enter_context(locked(root / f".{entry.name}.lock", f"another process compiling {manifest['robot']}"))
+        except OSError as exc:  # a file where the folder should be, read-only, no space
+            raise _cache_error(root, exc) from None
+        library = None if rebuild else _valid_entry(entry)  # another process may have built it meanwhile
         if library is not None:
             return library
-        if entry.exists():
-            shutil.rmtree(entry)  # damaged or truncated: rebuild
-        tmp = Path(tempfile.mkdtemp(prefix=f".{entry.name}.", dir=root))
+        try:
+            if entry.exists():
+                shutil.rmtree(entry)  # damaged, truncated, or not importable: rebuild
+            tmp = Path(tempfile.mkdtemp(prefix=f".{entry.name}.", dir=root))
+        except OSError as exc:
+            raise _cache_error(root, exc) from None
         try:
             built = _compile(gen_dir, manifest, cc, tmp)
             os.replace(tmp, entry)
+        except OSError as exc:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise _cache_error(root, exc) from None
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
@@ -223,6 +315,11 @@ def build_extension(gen_dir: Path, manifest_bytes: bytes, cc: list[str]) -> Path
 
 
 def import_extension(library: Path, module_name: str) -> ModuleType:
+    """Import a built extension.
+
+    Raises:
+        ImportError: the library cannot be loaded (damaged, or built for another Python).
+    """
     spec = importlib.util.spec_from_file_location(module_name, library)
     if spec is None or spec.loader is None:
         raise ImportError(f"cannot load {library}")

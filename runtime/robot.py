@@ -13,9 +13,7 @@ with a leading ``N``. Matrices are row-major numpy arrays.
 
 from __future__ import annotations
 
-import hashlib
 import importlib.util
-import json
 import math
 import warnings
 from collections.abc import Callable
@@ -26,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from . import build
+from . import manifest as manifest_mod
 
 ROOT = Path(__file__).resolve().parent.parent
 GENERATED = ROOT / "generated"
@@ -169,14 +168,14 @@ def load(robot: str | Path = "welding7", *, backend: str | None = None) -> Robot
     Raises:
         FileNotFoundError: no such robot or folder.
         ValueError: unknown backend.
-        CompileError: the C compiler failed (its output is in the message).
+        CompileError: the C compiler failed or timed out (its output is in the message).
+        ManifestError: the manifest or a source is missing, damaged or edited by hand.
+        CacheError: the compile cache folder is unusable (set ``$ARMGEN_CACHE_DIR``).
     """
     global _warned_no_compiler
     if backend is not None and backend not in BACKENDS:
         raise ValueError(f"load: backend must be one of {', '.join(map(repr, BACKENDS))} or None, got {backend!r}")
     path = find_generated(robot)
-    manifest_bytes = (path / "manifest.json").read_bytes()
-    manifest = json.loads(manifest_bytes)
     cc = build.compiler()
     if backend is None:
         if cc is None:
@@ -188,19 +187,31 @@ def load(robot: str | Path = "welding7", *, backend: str | None = None) -> Robot
             backend = "casadi"
         else:
             backend = "c"
+    if backend == "c" and cc is None:
+        raise build.CompileError("load(backend='c'): no C compiler found ($CC, else cc); "
+                                 "install one or use backend='casadi'")
+    with manifest_mod.settled(path):  # never a mix of two generations while `armgen derive` writes
+        manifest_bytes, manifest = manifest_mod.read(path)
+        if backend == "c":
+            assert cc is not None
+            library = build.build_extension(path, manifest_bytes, manifest, cc)
+        else:
+            manifest_mod.verify_sources(path, manifest)
+            calls = _casadi_calls(path, manifest)
     if backend == "c":
-        if cc is None:
-            raise build.CompileError("load(backend='c'): no C compiler found ($CC, else cc); "
-                                     "install one or use backend='casadi'")
-        library = build.build_extension(path, manifest_bytes, cc)
-        module = build.import_extension(library, manifest["python_module"])
+        try:
+            module = build.import_extension(library, manifest["python_module"])
+        except ImportError:  # a damaged cache entry whose stamp still matches: build it once more
+            library = build.build_extension(path, manifest_bytes, manifest, cc, rebuild=True)
+            try:
+                module = build.import_extension(library, manifest["python_module"])
+            except ImportError as exc:
+                raise build.CompileError(f"{library}: built from {path} but cannot be imported: {exc}") from None
         calls = {f["name"]: getattr(module, f["name"]) for f in manifest["functions"]}
         if manifest.get("ik"):
             calls["ik"] = module.ik  # raw solver; armgen.runtime.ik.solve is the API
         if manifest.get("sim"):
             calls["simulate"] = module.simulate  # raw loop; armgen.runtime.sim is the API
-    else:
-        calls = _casadi_calls(path, manifest)
     return Robot(path, manifest, calls, backend)
 
 
@@ -235,9 +246,9 @@ def check_input(value: Any, func: str, arg: str, n: int, what: str) -> tuple[np.
 def _casadi_calls(path: Path, manifest: dict[str, Any]) -> dict[str, Callable[..., Any]]:
     name = f"{manifest['robot']}_casadi.py"
     source = path / name
-    digest = hashlib.sha256(source.read_bytes()).hexdigest()
-    if digest != manifest["files"].get(name):
-        raise RuntimeError(f"{source} does not match its manifest (edited by hand?): run `make derive`")
+    digest = manifest["files"].get(name)
+    if digest is None:
+        raise manifest_mod.ManifestError(f"{path / 'manifest.json'}: files: lists no {name}: run `armgen derive`")
     spec = importlib.util.spec_from_file_location(f"_armgen_casadi_{manifest['robot']}_{digest[:12]}", source)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
