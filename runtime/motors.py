@@ -99,6 +99,20 @@ _MOTOR_KEYS = ("name", "notes", "rated_torque", "peak_torque", "max_speed", "rot
                "gearbox_efficiency", "mass")
 
 
+# Sane ranges of the catalogue's numbers, in the file's units: far outside any servo datasheet, and each keeps
+# τ / (N η), N q̇ and the margins finite and non-zero (a max_speed of 5e-324 rpm was 0 rad/s after the unit
+# conversion and divided by zero).
+_RANGES: dict[str, tuple[float, float]] = {
+    "rated_torque": (1e-6, 1e6),  # [N·m] at the motor shaft: a µN·m micro motor to a 1 MN·m direct drive
+    "peak_torque": (1e-6, 1e6),
+    "max_speed": (1e-3, 1e6),  # [rpm]: the fastest spindles run ~1e5 rpm
+    "rotor_inertia": (1e-12, 1e3),  # [kg·m²]
+    "gear_ratios": (1e-3, 1e6),  # [1] or, prismatic, [rad/m] = 2π / lead: a 6 µm lead is 1e6
+    "gearbox_efficiency": (0.01, 1.0),  # below 1 % nothing is a gearbox
+    "mass": (1e-6, 1e5),  # [kg]
+}
+
+
 class CatalogueError(ValueError):
     """A motor catalogue file is missing, unreadable or invalid (the message names file and field)."""
 
@@ -205,11 +219,23 @@ class _Fields:
     def _number(self, key: str, value: Any, unit: str) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.error(key, f"expected a number [{unit}], got {_show(value)}")
-        if not math.isfinite(value):
+        try:
+            out = float(value)
+        except OverflowError:  # an integer beyond the float range
+            raise self.error(key, f"expected a finite number [{unit}], got {_show(value)}") from None
+        if not math.isfinite(out):
             raise self.error(key, f"expected a finite number [{unit}], got {value}")
-        return float(value)
+        return out
 
-    def positive(self, key: str, unit: str, default: float | None = None, *, required: bool = True) -> float | None:
+    def in_range(self, key: str, value: float, field: str, unit: str) -> float:
+        """``value`` (already a finite number) within ``_RANGES[field]``."""
+        lo, hi = _RANGES[field]
+        if not lo <= value <= hi:
+            raise self.error(key, f"expected a number in [{lo:g}, {hi:g}] [{unit}], got {value:g}")
+        return value
+
+    def positive(self, key: str, unit: str, default: float | None = None, *, required: bool = True,
+                 ranged: bool = True) -> float | None:
         if key not in self.table:
             if required:
                 raise self.error(key, f"missing; expected a positive number [{unit}]")
@@ -217,7 +243,7 @@ class _Fields:
         value = self._number(key, self.table[key], unit)
         if value <= 0:
             raise self.error(key, f"expected a positive number [{unit}], got {_show(self.table[key])}")
-        return value
+        return self.in_range(key, value, key, unit) if ranged else value
 
     def string(self, key: str, *, required: bool) -> str:
         if key not in self.table:
@@ -255,14 +281,18 @@ def _parse_motor(fields: _Fields) -> Motor:
         ratio = fields._number(f"gear_ratios[{k}]", value, "motor turns per joint turn")
         if ratio <= 0:
             raise fields.error(f"gear_ratios[{k}]", f"expected a positive gear ratio, got {_show(value)}")
+        fields.in_range(f"gear_ratios[{k}]", ratio, "gear_ratios", "motor turns per joint turn")
         if ratio in ratios:
             raise fields.error(f"gear_ratios[{k}]", f"duplicate gear ratio {ratio:g} "
                                                     f"(also gear_ratios[{ratios.index(ratio)}])")
         ratios.append(ratio)
-    efficiency = fields.positive("gearbox_efficiency", "1, in (0, 1]", 1.0, required=False)
+    efficiency = fields.positive("gearbox_efficiency", "1, in (0, 1]", 1.0, required=False, ranged=False)
     assert efficiency is not None
     if efficiency > 1.0:
         raise fields.error("gearbox_efficiency", f"expected an efficiency in (0, 1], got {efficiency:g}")
+    if efficiency < _RANGES["gearbox_efficiency"][0]:
+        raise fields.error("gearbox_efficiency", f"expected an efficiency of at least "
+                                                 f"{_RANGES['gearbox_efficiency'][0]:g}, got {efficiency:g}")
     mass = fields.positive("mass", "kg", None, required=False)
     return Motor(name=name, rated_torque=rated, peak_torque=peak, max_speed=max_speed * RPM,
                  rotor_inertia=inertia, gear_ratios=tuple(sorted(ratios)), gearbox_efficiency=efficiency,
@@ -316,10 +346,16 @@ def load_catalogue(path: str | Path) -> Catalogue:
         raise CatalogueError(f"{path}: is a folder, expected a catalogue file (TOML)") from None
     except UnicodeDecodeError as exc:
         raise CatalogueError(f"{source}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise CatalogueError(f"{path}: cannot be read ({exc.strerror or exc})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise CatalogueError(f"{source}: not valid TOML: {exc}") from None
+    except ValueError:  # tomllib's integer literal of more than 4300 digits
+        raise CatalogueError(f"{source}: not valid TOML: an integer literal too long to read") from None
+    except RecursionError:
+        raise CatalogueError(f"{source}: not valid TOML: arrays or tables nested too deeply") from None
     return parse_catalogue(data, source)
 
 

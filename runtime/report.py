@@ -216,7 +216,12 @@ def default_home(robot: Robot) -> np.ndarray:
 
 
 def effective_rate(config: sim.ControlConfig) -> float:
-    """The control rate the loop will run at [Hz]: physics rate / round(physics rate / control rate)."""
+    """The control rate the loop will run at [Hz]: physics rate / round(physics rate / control rate).
+
+    Raises:
+        sim.ControlError: ``config`` is invalid (``sim.validate_config``).
+    """
+    sim.validate_config(config)
     physics = config.physics_rate or config.control_rate
     return physics / max(1, round(physics / config.control_rate))
 
@@ -340,7 +345,9 @@ def compare_rates(robot: Robot | None, config: sim.ControlConfig | None = None, 
     if robot is None:
         raise ValueError("compare_rates: give a robot to run, or results")
     config = sim.ControlConfig() if config is None else config
-    if len(rates) != 2 or not all(r > 0 for r in rates) or rates[0] == rates[1]:
+    sim.validate_config(config, "ControlConfig", robot.dof)
+    if len(rates) != 2 or not all(isinstance(r, (int, float)) and math.isfinite(r) and r > 0 for r in rates) \
+            or rates[0] == rates[1]:
         raise ValueError(f"compare_rates: expected two different positive rates, got {rates!r}")
     rates = (min(rates), max(rates))
     physics = config.physics_rate or rates[1]

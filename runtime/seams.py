@@ -144,6 +144,25 @@ MAX_TORCH_ANGLE = math.radians(80.0)
 """Work and travel angles must lie strictly within ±MAX_TORCH_ANGLE [rad]."""
 MIN_PIECE_LENGTH = 1e-4
 """Shortest piece [m] (0.1 mm): shorter ones are an error (repeated points)."""
+# Sane ranges, checked on every number as it is read (file or Python). Each is far outside any weld and
+# keeps the geometry's arithmetic (squared distances, weave half cycles, sample counts) finite.
+MAX_COORDINATE = 1e3
+"""Largest |coordinate|, radius or move distance [m]: 1 km from the base, beyond any arm's reach."""
+MAX_DIRECTION = 1e6
+"""Largest |component| of a direction given at any length (normal, reference): its squared length stays finite."""
+MAX_ANGLE = math.radians(3600.0)
+"""Largest |angle| [rad] (ten turns) for start/end angles and the frame's rpy: past it a typo, and sin/cos lose
+digits."""
+MIN_SPEED, MAX_SPEED = 1e-6, 100.0
+"""Travel and move speeds [m/s]: 1 µm/s (a weld taking days per mm is a unit slip) to 100 m/s (no arm's tool)."""
+MAX_WEAVE_AMPLITUDE = 1.0
+"""Largest weave amplitude [m] (a weld bead is millimetres wide)."""
+MAX_WEAVE_FREQUENCY = 1e3
+"""Largest weave frequency [Hz] (torch weavers run at a few Hz)."""
+_UNIT_SCALE = {"mm": 1e-3, "m": 1.0, "mm/s": 1e-3, "m/s": 1.0, "deg": math.pi / 180.0, "rad": 1.0,
+               "direction": 1.0, "Hz": 1.0}
+_UNIT_LIMIT = {"mm": MAX_COORDINATE, "m": MAX_COORDINATE, "mm/s": MAX_SPEED, "m/s": MAX_SPEED, "deg": MAX_ANGLE,
+               "rad": MAX_ANGLE, "direction": MAX_DIRECTION, "Hz": MAX_WEAVE_FREQUENCY}
 
 
 class SeamError(ValueError):
@@ -406,7 +425,7 @@ class Seam:
         r = _positive(ctx, "radius", radius, "m")
         a0 = _finite(ctx, "start_angle", start_angle, "rad")
         a1 = _finite(ctx, "end_angle", end_angle, "rad")
-        ref = None if reference is None else _vector_arg(ctx, "reference", reference)
+        ref = None if reference is None else _vector_arg(ctx, "reference", reference, "direction")
         return _build_about(ctx, "arc", name, c, r, a0, a1 - a0, ref, n,
                             _process(ctx, speed, work_angle, travel_angle, weave, approach, retract))
 
@@ -425,7 +444,7 @@ class Seam:
         if direction not in ("ccw", "cw"):
             raise ctx.error("direction", f"expected 'ccw' or 'cw', got {direction!r}")
         sweep = 2.0 * math.pi * (1.0 if direction == "ccw" else -1.0)
-        ref = None if reference is None else _vector_arg(ctx, "reference", reference)
+        ref = None if reference is None else _vector_arg(ctx, "reference", reference, "direction")
         return _build_about(ctx, "circle", name, c, r, a0, sweep, ref, n,
                             _process(ctx, speed, work_angle, travel_angle, weave, approach, retract))
 
@@ -587,11 +606,23 @@ class _Ctx:
 
 
 def _finite(ctx: _Ctx, key: str, value: Any, unit: str) -> float:
+    """``value`` as a float: a real number, finite, and within the sane range of ``unit`` (``_UNIT_LIMIT``)."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
         raise ctx.error(key, f"expected a number [{unit}], got {_show(value)}")
-    if not math.isfinite(value):
+    try:
+        out = float(value)
+    except OverflowError:  # an integer beyond the float range
+        raise ctx.error(key, f"expected a finite number [{unit}], got {_show(value)}") from None
+    if not math.isfinite(out):
         raise ctx.error(key, f"expected a finite number [{unit}], got {value}")
-    return float(value)
+    _check_limit(ctx, key, abs(out), unit, f"{out:g}")
+    return out
+
+
+def _check_limit(ctx: _Ctx, key: str, magnitude: float, unit: str, shown: str) -> None:
+    limit = _UNIT_LIMIT.get(unit)
+    if limit is not None and magnitude * _UNIT_SCALE[unit] > limit:
+        raise ctx.error(key, f"expected a number within ±{limit / _UNIT_SCALE[unit]:.6g} [{unit}], got {shown}")
 
 
 def _positive(ctx: _Ctx, key: str, value: Any, unit: str) -> float:
@@ -601,18 +632,20 @@ def _positive(ctx: _Ctx, key: str, value: Any, unit: str) -> float:
     return out
 
 
-def _vector_arg(ctx: _Ctx, key: str, value: Any) -> np.ndarray:
+def _vector_arg(ctx: _Ctx, key: str, value: Any, unit: str | None = None) -> np.ndarray:
+    unit = ctx.unit if unit is None else unit
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ctx.error(key, f"expected 3 numbers [{ctx.unit}], got {_show(value)}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise ctx.error(key, f"expected 3 numbers [{unit}], got {_show(value)}") from None
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ctx.error(key, f"expected 3 finite numbers [{ctx.unit}], got {_show(value)}")
+        raise ctx.error(key, f"expected 3 finite numbers [{unit}], got {_show(value)}")
+    _check_limit(ctx, key, float(np.max(np.abs(arr))), unit, _show(value))
     return arr
 
 
 def _normal_arg(ctx: _Ctx, key: str, value: Any) -> np.ndarray:
-    arr = _vector_arg(ctx, key, value)
+    arr = _vector_arg(ctx, key, value, "direction")
     norm = float(np.linalg.norm(arr))
     if norm < 1e-9:
         raise ctx.error(key, f"expected a nonzero direction, got {_show(value)}")
@@ -622,11 +655,14 @@ def _normal_arg(ctx: _Ctx, key: str, value: Any) -> np.ndarray:
 def _points_arg(ctx: _Ctx, key: str, value: Any, count: int | None) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ctx.error(key, f"expected an array of points [x, y, z] [{ctx.unit}], got {_show(value)}") from None
     if arr.ndim != 2 or arr.shape[1] != 3 or not np.all(np.isfinite(arr)):
         raise ctx.error(key, f"expected an array of points [x, y, z] of finite numbers [{ctx.unit}], "
                              f"got shape {arr.shape}")
+    if arr.size:
+        worst = np.unravel_index(int(np.argmax(np.abs(arr))), arr.shape)
+        _check_limit(ctx, f"{key}[{worst[0]}][{worst[1]}]", float(abs(arr[worst])), ctx.unit, f"{arr[worst]:g}")
     if count is not None and arr.shape[0] < count:
         raise ctx.error(key, f"expected at least {count} points, got {arr.shape[0]}")
     return arr
@@ -649,7 +685,9 @@ def _check_weave(w: Weave, ctx: _Ctx) -> None:
 def _check_weave_values(ctx: _Ctx, pattern: Any, amplitude: Any, frequency: Any, blend: Any) -> None:
     if not isinstance(pattern, str) or pattern not in PATTERNS:
         raise ctx.error("pattern", f"expected one of {', '.join(map(repr, PATTERNS))}, got {_show(pattern)}")
-    _positive(ctx, "amplitude", amplitude, ctx.unit)
+    if _positive(ctx, "amplitude", amplitude, ctx.unit) * ctx.scale > MAX_WEAVE_AMPLITUDE:
+        raise ctx.error("amplitude", f"expected a weave amplitude of at most {ctx.length(MAX_WEAVE_AMPLITUDE)}, "
+                                     f"got {amplitude:g} [{ctx.unit}]")
     _positive(ctx, "frequency", frequency, "Hz")
     value = _finite(ctx, "blend", blend, "fraction of a period")
     if not 0.0 < value <= 1.0:
@@ -657,15 +695,29 @@ def _check_weave_values(ctx: _Ctx, pattern: Any, amplitude: Any, frequency: Any,
 
 
 def _check_move(m: Move, ctx: _Ctx) -> None:
-    _positive(ctx, "distance", m.distance, ctx.unit)
-    _positive(ctx, "speed", m.speed, f"{ctx.unit}/s")
+    _check_move_values(ctx, m.distance, m.speed)
+
+
+def _check_move_values(ctx: _Ctx, distance: Any, speed: Any) -> None:
+    """A move's distance and speed in ``ctx``'s units."""
+    _positive(ctx, "distance", distance, ctx.unit)
+    _speed(ctx, "speed", speed)
+
+
+def _speed(ctx: _Ctx, key: str, value: Any) -> float:
+    """A speed in ``ctx``'s units, checked against [MIN_SPEED, MAX_SPEED]; returned in m/s."""
+    unit = f"{ctx.unit}/s"
+    v = _positive(ctx, key, value, unit) * ctx.scale
+    if v < MIN_SPEED:
+        raise ctx.error(key, f"expected a speed of at least {MIN_SPEED / ctx.scale:g} [{unit}], got {value:g}")
+    return v
 
 
 def _process(ctx: _Ctx, speed: Any = None, work_angle: Any = 0.0, travel_angle: Any = 0.0,
              weave: Weave | None = None, approach: Move | None = None, retract: Move | None = None) -> _Process:
     if speed is None:
         raise ctx.error("speed", f"missing; expected the travel speed [{ctx.unit}/s]")
-    v = _positive(ctx, "speed", speed, f"{ctx.unit}/s") * ctx.scale
+    v = _speed(ctx, "speed", speed)
     angles = []
     for key, value in (("work_angle", work_angle), ("travel_angle", travel_angle)):
         a = _finite(ctx, key, value, ctx.angle_unit)
@@ -760,6 +812,9 @@ def _build_arc3(ctx: _Ctx, kind: str, name: str, pts: np.ndarray, normal: np.nda
     centre = a + (np.dot(ac, ac) * np.cross(cross, ab) + np.dot(ab, ab) * np.cross(ac, cross)) / (
         2.0 * np.dot(cross, cross))  # the circumcentre
     radius = float(np.linalg.norm(a - centre))
+    if radius > MAX_COORDINATE:
+        raise ctx.error("points", f"the three points are nearly collinear (the {kind}'s radius would be "
+                                  f"{ctx.length(radius)}); expected a radius of at most {ctx.length(MAX_COORDINATE)}")
     turn = 1.0 if np.dot(m, normal) > 0 else -1.0  # +1: the points run counter-clockwise about the normal
     axis = turn * m  # the arc's plane normal, on the normal's side
     e1 = _unit(a - centre)
@@ -934,8 +989,7 @@ def _parse_seam(r: _Reader, index: int, base_T_frame: np.ndarray) -> Seam:
         if (m := r.sub(key)) is not None:
             m.check_keys(("distance", "speed"))
             distance, move_speed = m.number("distance", "mm"), m.number("speed", "mm/s")
-            _positive(m.ctx, "distance", distance, "mm")
-            _positive(m.ctx, "speed", move_speed, "mm/s")
+            _check_move_values(m.ctx, distance, move_speed)
             moves[key] = Move(distance * mm, move_speed * mm)
     # Speeds and angles in file units; the builders convert (speed by ctx.scale, angles by ctx.angle_unit).
     proc = _process(ctx, speed, r.number("work_angle", "deg", 0.0), r.number("travel_angle", "deg", 0.0), weave,
@@ -1004,6 +1058,10 @@ def loads(text: str, source: str = "<seams>") -> list[Seam]:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SeamError(f"{source}: not valid TOML: {exc}") from None
+    except ValueError:  # tomllib's integer literal of more than 4300 digits
+        raise SeamError(f"{source}: not valid TOML: an integer literal too long to read") from None
+    except RecursionError:
+        raise SeamError(f"{source}: not valid TOML: arrays or tables nested too deeply") from None
     return parse(data, source)
 
 
@@ -1018,8 +1076,12 @@ def load(path: str | Path) -> list[Seam]:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise SeamError(f"{path}: no such seam file") from None
+    except IsADirectoryError:
+        raise SeamError(f"{path}: is a folder, expected a seam file (TOML)") from None
     except UnicodeDecodeError as exc:
         raise SeamError(f"{path.name}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise SeamError(f"{path}: cannot be read ({exc.strerror or exc})") from None
     return loads(text, path.name)
 
 

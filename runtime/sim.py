@@ -20,7 +20,9 @@ Controllers (``ControlConfig.controller``):
 from __future__ import annotations
 
 import math
+import numbers
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -109,68 +111,211 @@ class SimResult:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
+class ControlError(ValueError):
+    """A control setting is invalid: the message names the file (or ``ControlConfig``), the field, what was
+    expected and what was given; the same four are attributes (``field`` is None for a file that does not read)."""
+
+    def __init__(self, where: str, field: str | None, expected: str, got: Any = None, *,
+                 message: str | None = None) -> None:
+        if message is None:
+            message = f"{where}: {field}: expected {expected}, got {_show(got)}" if field else \
+                f"{where}: {expected}"
+        super().__init__(message)
+        self.where, self.field, self.expected, self.got = where, field, expected, got
+
+
+def _show(value: Any) -> str:
+    """A value as given, for messages (long ones cut: a 400-digit integer is not worth printing whole)."""
+    text = repr(value.tolist() if isinstance(value, np.ndarray) else value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _as_float(value: Any) -> float | None:
+    """``value`` as a finite float, or None (not a real number, non-finite, or an integer too big for a float)."""
+    if not _is_real(value):
+        return None
+    try:
+        out = float(value)
+    except (OverflowError, ValueError):
+        return None
+    return out if math.isfinite(out) else None
+
+
+# Ranges of the numeric settings: (lowest, lowest allowed?, highest, unit). Each bound is far outside any
+# real setting and keeps the loop's arithmetic (w², A² P, steps per control period as a C int) finite.
+_RANGES: dict[str, tuple[float, bool, float, str]] = {
+    # [Hz] a control period over 1000 s is no loop, and none runs faster than 10 MHz (dt = 0.1 µs)
+    "control_rate": (1e-3, True, 1e7, "Hz"),
+    "physics_rate": (1e-3, True, 1e7, "Hz"),
+    # [Hz] closed-loop bandwidth: 100 kHz is past any servo; (2π bandwidth)² stays ~4e11
+    "bandwidth": (0.0, False, 1e5, "Hz"),
+    "zeta": (0.0, False, 1e3, "damping ratio"),
+    # noise and process-noise magnitudes: 0 is off; the bounds are absurd values, not limits of taste
+    "encoder_std": (0.0, True, 1e3, "rad or m"),
+    "disturbance_std": (0.0, True, 1e9, "N·m or N"),
+    "kalman_accel_psd": (0.0, True, 1e12, "(rad/s²)² s"),
+    # <= 0 turns the report's reset off
+    "integral_reset": (-1e12, True, 1e12, "rad"),
+}
+_GAIN_MAX = 1e15  # |gain| beyond any physical loop (a 1 rad error would ask 1e15 N·m); keeps kp·e finite
+_FILTER_A_MAX = 1e3  # |A| of the report's scalar model x = A x: A² P + Q stays finite (P <= R)
+_FILTER_QR_MAX = 1e12  # Q, R [rad²] of the report's filter
+_PHYSICS_PER_CONTROL_MAX = 10**6  # physics steps per control step (a C int in the loop)
+_REFERENCE_STEPS_MAX = 10**9  # samples of smooth_reference: 10^9 x n doubles is already ~56 GB
+_SEED_LIMIT = 2**53  # the seed travels to C in a float64: exact below 2^53
+
+
+def _range_text(lo: float, lo_closed: bool, hi: float) -> str:
+    return f"{'[' if lo_closed else '('}{lo:g}, {hi:g}]"
+
+
+def validate_config(config: ControlConfig, where: str = "ControlConfig", dof: int | None = None) -> None:
+    """Check every field of ``config`` (type, finiteness, range; gains' length when ``dof`` is given).
+
+    The one validation of a ``ControlConfig``: ``load_control`` runs it on what a file gave, ``simulate`` on
+    every config (one made in Python too), the CLI on the file's values with its flags applied.
+
+    Raises:
+        ControlError: naming ``where`` (a file name, or ``"ControlConfig"``), the field, what was expected and
+            what was there.
+    """
+    if not isinstance(config, ControlConfig):
+        raise ControlError(where, "config", "a sim.ControlConfig", type(config).__name__)
+
+    def bad(name: str, expected: str) -> ControlError:
+        return ControlError(where, name, expected, getattr(config, name))
+
+    for name, choices in (("controller", CONTROLLERS), ("integrator", INTEGRATORS), ("kalman", KALMAN)):
+        value = getattr(config, name)
+        if not isinstance(value, str) or value not in choices:
+            raise bad(name, f"one of {', '.join(choices)}")
+    for name in ("saturate", "check_limits"):
+        if not isinstance(getattr(config, name), (bool, np.bool_)):
+            raise bad(name, "true or false")
+    seed = config.seed
+    if not isinstance(seed, numbers.Integral) or isinstance(seed, (bool, np.bool_)) or not 0 <= seed < _SEED_LIMIT:
+        raise bad("seed", "a whole number >= 0 (below 2^53)")
+    for name, (lo, lo_closed, hi, unit) in _RANGES.items():
+        raw = getattr(config, name)
+        if name == "physics_rate" and raw is None:
+            continue
+        value = _as_float(raw)
+        if value is None:
+            raise bad(name, f"a finite number [{unit}]")
+        if not ((value >= lo if lo_closed else value > lo) and value <= hi):
+            raise bad(name, f"a number in {_range_text(lo, lo_closed, hi)} [{unit}]")
+    if config.physics_rate is not None:
+        ratio = float(config.physics_rate) / float(config.control_rate)
+        if ratio < 1 or abs(ratio - round(ratio)) > 1e-4 * ratio:
+            raise ControlError(where, "physics_rate", "", message=(
+                f"{where}: physics_rate: expected a whole multiple of control_rate ({config.control_rate} Hz), "
+                f"got {config.physics_rate} Hz"))
+        if round(ratio) > _PHYSICS_PER_CONTROL_MAX:
+            raise ControlError(where, "physics_rate", "", message=(
+                f"{where}: physics_rate: expected at most {_PHYSICS_PER_CONTROL_MAX:,} physics steps per control "
+                f"step, got {round(ratio):,} ({config.physics_rate} Hz / {config.control_rate} Hz)"))
+    a1_q_r = _numbers(config.report_filter)
+    if a1_q_r is None or len(a1_q_r) != 3:
+        raise bad("report_filter", "3 numbers (A, Q, R)")
+    for k, (label, value) in enumerate(zip("AQR", a1_q_r, strict=True)):
+        if value is None:
+            raise ControlError(where, f"report_filter[{k}]", f"a finite number ({label})", config.report_filter[k])
+    a1, q, r = (float(v) for v in a1_q_r)  # type: ignore[arg-type]
+    if not abs(a1) <= _FILTER_A_MAX:
+        raise ControlError(where, "report_filter[0]", f"A in [{-_FILTER_A_MAX:g}, {_FILTER_A_MAX:g}]", a1)
+    if not 0.0 <= q <= _FILTER_QR_MAX:
+        raise ControlError(where, "report_filter[1]", f"Q (a variance) in [0, {_FILTER_QR_MAX:g}]", q)
+    if not 0.0 < r <= _FILTER_QR_MAX:
+        raise ControlError(where, "report_filter[2]", f"R (a variance) in (0, {_FILTER_QR_MAX:g}]", r)
+    for name in ("kp", "ki", "kd"):
+        raw = getattr(config, name)
+        if raw is None:
+            continue
+        gains = _numbers(raw)
+        if gains is None:
+            raise bad(name, "an array of numbers, one per joint")
+        if dof is not None and len(gains) != dof:
+            raise ControlError(where, name, "", message=(
+                f"{where}: {name}: expected {dof} gains, one per joint, got {len(gains)}"))
+        for k, value in enumerate(gains):
+            if value is None:
+                raise ControlError(where, f"{name}[{k}]", "a finite number", raw[k])
+            if not 0.0 <= value <= _GAIN_MAX:
+                raise ControlError(where, f"{name}[{k}]", f"a gain in [0, {_GAIN_MAX:g}] (negative: positive "
+                                                          "feedback)", raw[k])
+
+
+def _numbers(value: Any) -> list[float | None] | None:
+    """A flat sequence's items as finite floats (None for an item that is not one), or None if not a sequence."""
+    if isinstance(value, np.ndarray):
+        if value.ndim != 1:
+            return None
+        value = value.tolist()
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+        return None
+    return [_as_float(v) for v in value]
+
+
+# Fields a file gives as TOML floats (integers accepted) and as arrays of numbers (kept as tuples).
+_FLOAT_FIELDS = ("control_rate", "physics_rate", "bandwidth", "zeta", "encoder_std", "disturbance_std",
+                 "kalman_accel_psd", "integral_reset")
+_ARRAY_FIELDS = ("kp", "ki", "kd", "report_filter")
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    where = path.name
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise ControlError(str(path), None, "no such file") from None
+    except IsADirectoryError:
+        raise ControlError(str(path), None, "is a folder, expected a control file (TOML)") from None
+    except UnicodeDecodeError as exc:
+        raise ControlError(where, None, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise ControlError(str(path), None, f"cannot be read ({exc.strerror or exc})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ControlError(where, None, f"not valid TOML: {exc}") from None
+    except ValueError:  # tomllib's integer literal of more than 4300 digits
+        raise ControlError(where, None, "not valid TOML: an integer literal too long to read") from None
+    except RecursionError:
+        raise ControlError(where, None, "not valid TOML: arrays or tables nested too deeply") from None
+
+
 def load_control(path: str | Path) -> ControlConfig:
     """Read a control file (TOML): any ``ControlConfig`` field, gains as arrays.
 
     Raises:
-        ValueError: naming the file and the field, for unknown fields or bad values.
+        ControlError: (a ValueError) naming the file and the field, for a missing or unreadable file, unknown
+            fields or bad values (``validate_config``); gains' lengths are checked by ``simulate`` and the CLI,
+            which know the robot.
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path.name}: not valid TOML: {exc}") from None
-    known = {f for f in ControlConfig.__dataclass_fields__}
-    numbers = {"control_rate", "physics_rate", "bandwidth", "zeta", "encoder_std", "disturbance_std",
-               "kalman_accel_psd", "integral_reset"}
-
-    def is_number(v: Any) -> bool:
-        return isinstance(v, (int, float)) and not isinstance(v, bool)
-
+    where = path.name
+    data = _read_toml(path)
+    known = list(ControlConfig.__dataclass_fields__)
     for key, value in data.items():
         if key not in known:
-            raise ValueError(f"{path.name}: {key}: unknown field; expected one of {', '.join(sorted(known))}")
-        if key in ("kp", "ki", "kd", "report_filter"):
-            if not isinstance(value, list) or not all(is_number(v) for v in value):
-                raise ValueError(f"{path.name}: {key}: expected an array of numbers, got {value!r}")
-            if key == "report_filter" and len(value) != 3:
-                raise ValueError(f"{path.name}: report_filter: expected 3 numbers (A, Q, R), got {len(value)}")
-            data[key] = tuple(float(v) for v in value)
-        elif key in numbers:
-            if not is_number(value):
-                raise ValueError(f"{path.name}: {key}: expected a number, got {value!r}")
+            raise ControlError(where, key, "", message=(
+                f"{where}: {key}: unknown field; expected one of {', '.join(sorted(known))}"))
+        if key in _ARRAY_FIELDS and isinstance(value, list):
+            data[key] = tuple(float(v) if _as_float(v) is not None else v for v in value)
+        elif key in _FLOAT_FIELDS and _as_float(value) is not None:
             data[key] = float(value)
-        elif key in ("saturate", "check_limits") and not isinstance(value, bool):
-            raise ValueError(f"{path.name}: {key}: expected true or false, got {value!r}")
-        elif key == "seed" and (not isinstance(value, int) or isinstance(value, bool) or not 0 <= value < 2**53):
-            raise ValueError(f"{path.name}: seed: expected a whole number >= 0 (below 2^53), got {value!r}")
-        elif key in ("controller", "integrator", "kalman") and not isinstance(value, str):
-            raise ValueError(f"{path.name}: {key}: expected a string, got {value!r}")
     config = ControlConfig(**data)
-    _validate(config, path.name)
+    validate_config(config, where)
     return config
 
 
 def _validate(c: ControlConfig, where: str = "ControlConfig") -> None:
-    if c.controller not in CONTROLLERS:
-        raise ValueError(f"{where}: controller: expected one of {', '.join(CONTROLLERS)}, got {c.controller!r}")
-    if c.integrator not in INTEGRATORS:
-        raise ValueError(f"{where}: integrator: expected one of {', '.join(INTEGRATORS)}, got {c.integrator!r}")
-    if c.kalman not in KALMAN:
-        raise ValueError(f"{where}: kalman: expected one of {', '.join(KALMAN)}, got {c.kalman!r}")
-    for name in ("control_rate", "bandwidth", "zeta"):
-        value = getattr(c, name)
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise ValueError(f"{where}: {name}: expected a positive number, got {value!r}")
-    for name in ("encoder_std", "disturbance_std", "kalman_accel_psd"):
-        value = getattr(c, name)
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-            raise ValueError(f"{where}: {name}: expected a number >= 0, got {value!r}")
-    if c.physics_rate is not None:
-        ratio = c.physics_rate / c.control_rate
-        if ratio < 1 or abs(ratio - round(ratio)) > 1e-4 * ratio:
-            raise ValueError(f"{where}: physics_rate: expected a whole multiple of control_rate "
-                             f"({c.control_rate} Hz), got {c.physics_rate} Hz")
+    """Kept for ``cli.py`` until it calls ``validate_config`` (the same checks)."""
+    validate_config(c, where)
 
 
 def default_gains(robot: Robot, config: ControlConfig, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -211,9 +356,17 @@ def smooth_reference(robot: Robot, duration: float, rate: float, q_home: np.ndar
     ``duration`` [s]; amplitudes [rad or m], frequencies 0.1-0.4 Hz (seeded).
     The ease-in s(t) = 1 - exp(-(t/τ)²) keeps q_ref(0) = q_home, q̇_ref(0) = 0.
     """
+    for name, value in (("duration", duration), ("rate", rate)):
+        if _as_float(value) is None or not value > 0:
+            raise ValueError(f"sim.smooth_reference: {name}: expected a positive finite number, got {_show(value)}")
+    if _as_float(amplitude) is None:
+        raise ValueError(f"sim.smooth_reference: amplitude: expected a finite number [rad], got {_show(amplitude)}")
+    steps = round(float(duration) * float(rate)) if math.isfinite(float(duration) * float(rate)) else -1
+    if not 1 <= steps <= _REFERENCE_STEPS_MAX:
+        raise ValueError(f"sim.smooth_reference: duration x rate = {float(duration) * float(rate):.6g} samples; "
+                         f"expected 1 to {_REFERENCE_STEPS_MAX:,}")
     rng = np.random.default_rng(seed)
     n = robot.dof
-    steps = round(duration * rate)
     t = np.arange(steps) / rate
     f = rng.uniform(0.1, 0.4, (2, n))
     phase = rng.uniform(0, 2 * math.pi, (2, n))
@@ -233,6 +386,30 @@ def smooth_reference(robot: Robot, duration: float, rate: float, q_home: np.ndar
     return t, q, qd, qdd
 
 
+def _reference_array(name: str, value: Any, n: int) -> np.ndarray:
+    """A (K, n) reference as a C-contiguous float64 array, K >= 1 (non-finite values: the C glue names them)."""
+    try:
+        a = np.ascontiguousarray(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        raise ValueError(f"sim.simulate: {name}: expected a (K, {n}) array of numbers, got "
+                         f"{type(value).__name__}") from None
+    if a.ndim != 2 or a.shape[1] != n:
+        raise ValueError(f"sim.simulate: {name} has shape {a.shape}, expected (K, {n}) like q_ref")
+    if a.shape[0] == 0:
+        raise ValueError(f"sim.simulate: {name} has no rows; expected at least one control instant (K >= 1)")
+    return a
+
+
+def _state_array(name: str, value: Any, n: int) -> np.ndarray:
+    try:
+        a = np.ascontiguousarray(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        raise ValueError(f"sim.simulate: {name}: expected {n} numbers, got {type(value).__name__}") from None
+    if a.shape != (n,):
+        raise ValueError(f"sim.simulate: {name} has shape {a.shape}, expected ({n},)")
+    return a
+
+
 def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray, *,
              q0: np.ndarray | None = None, qd0: np.ndarray | None = None, raise_on_failure: bool = True) -> SimResult:
     """Run the compiled loop over a reference sampled at the control rate.
@@ -249,15 +426,15 @@ def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.
     if run is None:
         raise RuntimeError(f"sim.simulate: {robot.name} (backend {robot.backend}) has no compiled simulator; "
                            f"load it with backend='c'")
-    _validate(config)
     n = robot.dof
-    refs = [np.ascontiguousarray(np.asarray(a, dtype=float)) for a in (q_ref, qd_ref, qdd_ref)]
-    for name, a in zip(("q_ref", "qd_ref", "qdd_ref"), refs, strict=True):
-        if a.ndim != 2 or a.shape[1] != n or a.shape != refs[0].shape:
-            raise ValueError(f"sim.simulate: {name} has shape {a.shape}, expected (K, {n}) like q_ref")
+    validate_config(config, "ControlConfig", n)
+    refs = [_reference_array(name, a, n) for name, a in (("q_ref", q_ref), ("qd_ref", qd_ref), ("qdd_ref", qdd_ref))]
+    for name, a in zip(("qd_ref", "qdd_ref"), refs[1:], strict=True):
+        if a.shape != refs[0].shape:
+            raise ValueError(f"sim.simulate: {name} has shape {a.shape}, expected {refs[0].shape} like q_ref")
     steps = refs[0].shape[0]
-    q0 = refs[0][0].copy() if q0 is None else np.ascontiguousarray(q0, dtype=float)
-    qd0 = refs[1][0].copy() if qd0 is None else np.ascontiguousarray(qd0, dtype=float)
+    q0 = refs[0][0].copy() if q0 is None else _state_array("q0", q0, n)
+    qd0 = refs[1][0].copy() if qd0 is None else _state_array("qd0", qd0, n)
     kp, ki, kd = default_gains(robot, config, q0)
     physics = config.physics_rate or config.control_rate
     per_control = round(physics / config.control_rate)

@@ -107,7 +107,7 @@ def test_control_file_and_bad_config(tmp_path, robot) -> None:
     path.write_text('controller = "lqr"\n')
     with pytest.raises(ValueError, match=r"ctrl.toml: controller: expected one of report, pid, computed-torque"):
         sim.load_control(path)
-    with pytest.raises(ValueError, match=r"ControlConfig.kp: expected 7 gains, got 2"):
+    with pytest.raises(ValueError, match=r"ControlConfig: kp: expected 7 gains, one per joint, got 2"):
         q, qd, qdd = _reference(robot, 0.1, 1000.0)
         sim.simulate(robot, sim.ControlConfig(controller="pid", kp=(1.0, 2.0)), q, qd, qdd)
 
