@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import sys
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -220,12 +221,21 @@ def load(robot: str | Path = "welding7", *, backend: str | None = None) -> Robot
 
 
 def check_input(value: Any, func: str, arg: str, n: int, what: str) -> tuple[np.ndarray, int, bool]:
-    """The same checks, with the same messages, as the compiled glue.
+    """The same checks, with the same messages, as the compiled glue (``as_real``, ``input_array``).
 
     Returns a C-contiguous float64 array of shape (count, n), count, batched.
     """
-    arr = np.asarray(value)
-    if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+    ma = sys.modules.get("numpy.ma")  # only looked up when imported, as the glue does: else there are none
+    if ma is not None and isinstance(value, ma.MaskedArray):
+        raise TypeError(f"{func}: {arg} is a masked array, expected plain values: its mask would be ignored "
+                        f"(pass {arg}.filled(value) or leave the masked entries out) - {what}")
+    try:
+        arr = np.asarray(value)
+    except (ValueError, TypeError) as exc:  # ragged or too deep: numpy's reason, named
+        kind = ValueError if isinstance(exc, ValueError) else TypeError
+        raise kind(f"{func}: {arg} cannot be read as an array of numbers ({exc}) - {what}") from None
+    # dtype kinds f, i, u: not bool, not timedelta64 (which numpy counts as an integer)
+    if arr.dtype.kind not in "fiu":
         raise TypeError(f"{func}: {arg} has dtype {arr.dtype}, expected real numbers (float64) - {what}")
     if arr.ndim == 1 and arr.shape[0] == n:
         count, batched = 1, False
@@ -233,7 +243,11 @@ def check_input(value: Any, func: str, arg: str, n: int, what: str) -> tuple[np.
         count, batched = arr.shape[0], True
     else:
         raise ValueError(f"{func}: {arg} has shape {arr.shape}, expected ({n},) or (N, {n}) - {what}")
-    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    try:
+        arr = np.ascontiguousarray(arr, dtype=np.float64)
+    except (MemoryError, ValueError):  # numpy's "Unable to allocate" or "array is too big"
+        raise MemoryError(f"{func}: not enough memory to convert {arg} (shape {arr.shape}) to float64 "
+                          f"- split the batch") from None
     flat = arr.reshape(-1)
     bad = np.flatnonzero(~np.isfinite(flat))
     if bad.size:
@@ -286,7 +300,11 @@ class _CasadiCall:
                 raise ValueError(f"{info.name}: {a.name} has {count} configuration(s){mark}, "
                                  f"but the first argument has {count0}{mark0}")
             arrays.append(arr)
-        flat_outs = [np.empty((count0, math.prod(a.shape))) for a in info.outputs]
+        try:
+            flat_outs = [np.empty((count0, math.prod(a.shape))) for a in info.outputs]
+        except (MemoryError, ValueError):  # as the glue's new_output
+            raise MemoryError(f"{info.name}: not enough memory for the outputs of {count0} configuration(s) "
+                              f"- split the batch") from None
         for row in range(count0):
             for k, arr in enumerate(arrays):
                 self._buffer.set_arg(k, memoryview(arr[row]))
