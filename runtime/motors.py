@@ -79,6 +79,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import tomllib
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -214,7 +215,8 @@ class _Fields:
     def check_keys(self, allowed: Sequence[str]) -> None:
         for key in self.table:
             if key not in allowed:
-                raise self.error(key, f"unknown field; expected one of {', '.join(sorted(allowed))}")
+                shown = key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key, ensure_ascii=False)
+                raise self.error(shown, f"unknown field; expected one of {', '.join(sorted(allowed))}")
 
     def _number(self, key: str, value: Any, unit: str) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):

@@ -111,6 +111,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -880,7 +881,7 @@ class _Reader:
     def check_keys(self, allowed: Sequence[str]) -> None:
         for key in self.table:
             if key not in allowed:
-                raise self.error(key, f"unknown field; expected one of {', '.join(sorted(allowed))}")
+                raise self.error(_key_text(key), f"unknown field; expected one of {', '.join(sorted(allowed))}")
 
     def has(self, key: str) -> bool:
         return key in self.table
@@ -943,6 +944,11 @@ class _Reader:
         if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
             raise self.error(key, f"expected an array of tables ([[{key}]]), got {_show(value)}")
         return [_Reader(_at(self.ctx, f"{self.ctx.where(key)}[{i}]"), v) for i, v in enumerate(value)]
+
+
+def _key_text(key: str) -> str:
+    """A TOML key as a file would spell it: bare if it can be, else quoted (an empty or spaced key stays visible)."""
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key, ensure_ascii=False)
 
 
 def _at(ctx: _Ctx, path: str) -> _Ctx:

@@ -19,8 +19,10 @@ Controllers (``ControlConfig.controller``):
 
 from __future__ import annotations
 
+import json
 import math
 import numbers
+import re
 import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -266,6 +268,11 @@ _FLOAT_FIELDS = ("control_rate", "physics_rate", "bandwidth", "zeta", "encoder_s
 _ARRAY_FIELDS = ("kp", "ki", "kd", "report_filter")
 
 
+def _key_text(key: str) -> str:
+    """A TOML key as a file would spell it: bare if it can be, else quoted (an empty or spaced key stays visible)."""
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key, ensure_ascii=False)
+
+
 def _read_toml(path: Path) -> dict[str, Any]:
     where = path.name
     try:
@@ -303,7 +310,7 @@ def load_control(path: str | Path) -> ControlConfig:
     for key, value in data.items():
         if key not in known:
             raise ControlError(where, key, "", message=(
-                f"{where}: {key}: unknown field; expected one of {', '.join(sorted(known))}"))
+                f"{where}: {_key_text(key)}: unknown field; expected one of {', '.join(sorted(known))}"))
         if key in _ARRAY_FIELDS and isinstance(value, list):
             data[key] = tuple(float(v) if _as_float(v) is not None else v for v in value)
         elif key in _FLOAT_FIELDS and _as_float(value) is not None:

@@ -420,3 +420,43 @@ def test_unreadable_catalogue_files(tmp_path: Path) -> None:
     loaded = motors.load_catalogue(good)
     assert loaded.names == ["EXAMPLE-A"] and loaded["EXAMPLE-A"].gearbox_efficiency == 1.0
     assert loaded["EXAMPLE-A"].mass is None
+
+
+# ---------------------------------------------------------------------------
+# Issue 12: every catalogue number finite and in a sane range; reader failures are CatalogueErrors
+
+RANGE_CATALOGUES = [
+    # 5e-324 rpm was 0 rad/s after the unit conversion: ZeroDivisionError in the margins
+    ("speed-subnormal", _motor(max_speed="5e-324"),
+     "motors[0].max_speed: expected a number in [0.001, 1e+06] [rpm], got 4.94066e-324"),
+    ("torque-huge", _motor(rated_torque="1e300", peak_torque="1e301"),
+     "motors[0].rated_torque: expected a number in [1e-06, 1e+06] [N·m], got 1e+300"),
+    ("inertia-tiny", _motor(rotor_inertia="1e-300"),
+     "motors[0].rotor_inertia: expected a number in [1e-12, 1000] [kg·m²], got 1e-300"),
+    ("ratio-subnormal", _motor(gear_ratios="[5e-324]"),
+     "motors[0].gear_ratios[0]: expected a number in [0.001, 1e+06] [motor turns per joint turn], got 4.94066e-324"),
+    ("efficiency-tiny", _motor(gearbox_efficiency="1e-300"),
+     "motors[0].gearbox_efficiency: expected an efficiency of at least 0.01, got 1e-300"),
+    ("mass-huge", _motor(mass="1e30"), "motors[0].mass: expected a number in [1e-06, 100000] [kg], got 1e+30"),
+    ("speed-400-digits", _motor(max_speed="9" * 400), "re:^motors\\[0\\]\\.max_speed: expected a finite number "
+                                                        "\\[rpm\\], got 9999"),
+    ("empty-key", _motor(**{'""': "1"}), 're:^motors\\[0\\]\\."": unknown field'),
+    ("deep-nesting", "a = " + "[" * 2000 + "]" * 2000 + "\n", "not valid TOML: arrays or tables nested too deeply"),
+    ("integer-5000-digits", "a = " + "9" * 5000 + "\n", "not valid TOML: an integer literal too long to read"),
+]
+
+
+@pytest.mark.parametrize(("text", "message"), [c[1:] for c in RANGE_CATALOGUES], ids=[c[0] for c in RANGE_CATALOGUES])
+def test_catalogue_numbers_in_range(tmp_path: Path, text: str, message: str) -> None:
+    test_bad_catalogue_files_give_clear_errors(tmp_path, text, message)
+
+
+def test_catalogue_at_the_range_bounds_sizes_to_finite_margins(tmp_path: Path) -> None:
+    path = tmp_path / "edge.toml"
+    path.write_text(_motor(max_speed="1e-3", rated_torque="1e-6", peak_torque="1e6", rotor_inertia="1e-12",
+                           gear_ratios="[1e-3, 1e6]", gearbox_efficiency="0.01"), encoding="utf-8")
+    motor = motors.load_catalogue(path).motors[0]
+    t = np.linspace(0.0, 1.0, 5)
+    for ratio in motor.gear_ratios:
+        c = motors.evaluate(motor, ratio, t, np.full(5, 3.0), np.full(5, 2.0), np.full(5, 1.0))
+        assert all(math.isfinite(v) for v in (c.rms_margin, c.peak_margin, c.speed_margin))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from armgen.runtime import sim
@@ -144,3 +146,154 @@ def test_encoder_noise_is_standard_normal_scaled(robot) -> None:
     cdf = 0.5 * (1.0 + np.vectorize(math.erf)(np.sort(z) / math.sqrt(2.0)))
     ks = max(np.max(np.arange(1, n + 1) / n - cdf), np.max(cdf - np.arange(n) / n))
     assert ks < 1.63 / math.sqrt(n)
+
+
+# ---------------------------------------------------------------------------
+# Issue 12: one validation of every ControlConfig; a non-finite state is "diverged" whatever the loop
+
+
+@pytest.mark.parametrize("line, message", [
+    # these ran to a NaN state reported as "ok"
+    ("report_filter = [nan, 5, 100]", "ctrl.toml: report_filter[0]: expected a finite number (A), got nan"),
+    ("report_filter = [0.5, inf, 100]", "ctrl.toml: report_filter[1]: expected a finite number (Q), got inf"),
+    ("integral_reset = nan", "ctrl.toml: integral_reset: expected a finite number [rad], got nan"),
+    # round(nan): an internal ValueError
+    ("physics_rate = nan", "ctrl.toml: physics_rate: expected a finite number [Hz], got nan"),
+    ("report_filter = [1e200, 5, 100]", "ctrl.toml: report_filter[0]: expected A in [-1000, 1000], got 1e+200"),
+    ("report_filter = [0.5, 5, 0]", "ctrl.toml: report_filter[2]: expected R (a variance) in (0, 1e+12], got 0.0"),
+    ("report_filter = [0.5, -5, 100]", "ctrl.toml: report_filter[1]: expected Q (a variance) in [0, 1e+12], got -5"),
+    ("control_rate = 1e300", "ctrl.toml: control_rate: expected a number in [0.001, 1e+07] [Hz], got 1e+300"),
+    ("control_rate = " + "9" * 400, "ctrl.toml: control_rate: expected a finite number [Hz], got 999"),
+    ("control_rate = 1.0\nphysics_rate = 5e6", "ctrl.toml: physics_rate: expected at most 1,000,000 physics steps"),
+    ("bandwidth = 0", "ctrl.toml: bandwidth: expected a number in (0, 100000] [Hz], got 0.0"),
+    ("encoder_std = -1e-300", "ctrl.toml: encoder_std: expected a number in [0, 1000] [rad or m], got -1e-300"),
+    ("seed = 1.5", "ctrl.toml: seed: expected a whole number >= 0 (below 2^53), got 1.5"),
+    ("seed = 9007199254740992", "ctrl.toml: seed: expected a whole number >= 0 (below 2^53)"),
+    ("kp = [1, 2, nan]", "ctrl.toml: kp[2]: expected a finite number, got nan"),
+    ("kd = [1, -2]", "ctrl.toml: kd[1]: expected a gain in [0, 1e+15]"),
+    ('ki = "fast"', "ctrl.toml: ki: expected an array of numbers, one per joint, got 'fast'"),
+    ("zeta = true", "ctrl.toml: zeta: expected a finite number [damping ratio], got True"),
+    ("controller = 3", "ctrl.toml: controller: expected one of report, pid, computed-torque, free, got 3"),
+    ('"" = 1', 'ctrl.toml: "": unknown field'),
+    ("a = " + "[" * 2000 + "]" * 2000, "ctrl.toml: not valid TOML: arrays or tables nested too deeply"),
+    ("a = " + "9" * 5000, "ctrl.toml: not valid TOML: an integer literal too long to read"),
+])
+def test_control_file_values_are_checked(tmp_path, line: str, message: str) -> None:
+    path = tmp_path / "ctrl.toml"
+    path.write_text(line + "\n")
+    with pytest.raises(sim.ControlError) as info:
+        sim.load_control(path)
+    assert str(info.value).startswith(message), str(info.value)
+    assert isinstance(info.value, ValueError)
+
+
+def test_control_error_names_file_field_expected_got(tmp_path) -> None:
+    path = tmp_path / "ctrl.toml"
+    path.write_text("report_filter = [0.5, 5, inf]\n")
+    with pytest.raises(sim.ControlError) as info:
+        sim.load_control(path)
+    e = info.value
+    assert (e.where, e.field, e.expected) == ("ctrl.toml", "report_filter[2]", "a finite number (R)")
+    assert e.got == math.inf
+    with pytest.raises(sim.ControlError, match=r"missing\.toml: no such file"):
+        sim.load_control(tmp_path / "missing.toml")
+    with pytest.raises(sim.ControlError, match="is a folder"):
+        sim.load_control(tmp_path)
+    (tmp_path / "bin.toml").write_bytes(b"seed = \xff\n")
+    with pytest.raises(sim.ControlError, match=r"^bin\.toml: not UTF-8 text"):
+        sim.load_control(tmp_path / "bin.toml")
+
+
+def test_configs_made_in_python_are_validated_by_simulate(robot) -> None:
+    q, qd, qdd = _reference(robot, 0.01, 1000.0)
+    for changes, message in (
+            ({"report_filter": (math.nan, 5.0, 100.0), "controller": "report"},
+             r"ControlConfig: report_filter\[0\]: expected a finite number \(A\), got nan"),
+            ({"integral_reset": math.nan, "controller": "report"}, r"ControlConfig: integral_reset: expected a finite"),
+            ({"physics_rate": math.nan}, r"ControlConfig: physics_rate: expected a finite number \[Hz\], got nan"),
+            ({"physics_rate": math.inf}, r"ControlConfig: physics_rate: expected a finite number \[Hz\], got inf"),
+            ({"kp": (1.0,) * 6 + (math.inf,)}, r"ControlConfig: kp\[6\]: expected a finite number, got inf"),
+            ({"seed": True}, r"ControlConfig: seed: expected a whole number"),
+            ({"saturate": 1}, r"ControlConfig: saturate: expected true or false, got 1"),
+            ({"report_filter": (0.5, 5.0)}, r"ControlConfig: report_filter: expected 3 numbers \(A, Q, R\)"),
+            ({"kd": np.zeros((7, 1))}, r"ControlConfig: kd: expected an array of numbers")):
+        config = sim.ControlConfig(**changes)
+        with pytest.raises(sim.ControlError, match=message):
+            sim.simulate(robot, config, q, qd, qdd)
+        with pytest.raises(sim.ControlError, match=message):
+            sim.validate_config(config, "ControlConfig", robot.dof)
+    # numpy numbers are numbers
+    sim.validate_config(sim.ControlConfig(seed=np.int64(3), control_rate=np.float64(1000.0), kp=np.ones(7)),
+                        "ControlConfig", 7)
+
+
+def test_report_helpers_validate_before_rounding(robot) -> None:
+    from armgen.runtime import report
+
+    with pytest.raises(sim.ControlError, match=r"physics_rate: expected a finite number"):
+        report.effective_rate(sim.ControlConfig(physics_rate=math.nan))
+    with pytest.raises(sim.ControlError, match=r"control_rate: expected a finite number"):
+        report.reference(robot, sim.ControlConfig(control_rate=math.inf), 1.0)
+
+
+def test_empty_and_malformed_references_are_named(robot) -> None:
+    empty = np.zeros((0, 7))
+    config = sim.ControlConfig()
+    with pytest.raises(ValueError, match=r"sim.simulate: q_ref has no rows; expected at least one control instant"):
+        sim.simulate(robot, config, empty, empty, empty)  # was an IndexError
+    q, qd, qdd = _reference(robot, 0.01, 1000.0)
+    with pytest.raises(ValueError, match=r"sim.simulate: q_ref: expected a \(K, 7\) array of numbers, got list"):
+        sim.simulate(robot, config, [[1.0, 2.0], [3.0]], qd, qdd)
+    with pytest.raises(ValueError, match=r"sim.simulate: q0 has shape \(3,\), expected \(7,\)"):
+        sim.simulate(robot, config, q, qd, qdd, q0=np.zeros(3))
+    with pytest.raises(ValueError, match=r"sim.smooth_reference: duration x rate = 0.5 samples; expected 1 to"):
+        sim.smooth_reference(robot, 0.0005, 1000.0, HOME)
+    with pytest.raises(ValueError, match=r"sim.smooth_reference: rate: expected a positive finite number, got nan"):
+        sim.smooth_reference(robot, 1.0, math.nan, HOME)
+
+
+def _assert_diverged(result: sim.SimResult) -> None:
+    assert result.status == "diverged", result.status
+    assert result.failed_at is not None and result.failed_joint is not None
+    assert result.t[-1] == pytest.approx(result.failed_at), "the rows kept end at the failing step"
+
+
+def test_report_loop_that_overflows_is_diverged_not_ok(robot) -> None:
+    """The report's kinematic loop had no divergence check: a gain of 1e15 (valid) overflowed the angle to
+    inf and then NaN, and the run said "ok"."""
+    q, qd, qdd = _reference(robot, 0.2, 1000.0)
+    config = sim.ControlConfig(controller="report", control_rate=1000.0, kp=(1e15,) * 7, check_limits=False)
+    result = sim.simulate(robot, config, q, qd, qdd, raise_on_failure=False)
+    _assert_diverged(result)
+    assert np.all(np.isfinite(result.q[:-1])), "the rows before the failure are finite"
+    with pytest.raises(sim.SimulationError, match=r"diverged \(non-finite state\)"):
+        sim.simulate(robot, config, q, qd, qdd)
+
+
+@pytest.mark.parametrize("kalman", list(sim.KALMAN))
+@pytest.mark.parametrize("controller", ["pid", "computed-torque", "free"])
+def test_every_controller_and_filter_reports_a_blow_up_as_diverged(robot, controller: str, kalman: str) -> None:
+    """A finite but absurd start speed (1e200 rad/s: Coriolis terms overflow) diverges with every loop."""
+    q, qd, qdd = _reference(robot, 0.05, 1000.0)
+    config = sim.ControlConfig(controller=controller, control_rate=1000.0, kalman=kalman, saturate=False,
+                               check_limits=False)
+    result = sim.simulate(robot, config, q, qd, qdd, qd0=np.full(7, 1e200), raise_on_failure=False)
+    _assert_diverged(result)
+
+
+@pytest.mark.parametrize("kalman", ["constant-velocity", "driven"])
+def test_a_non_finite_estimate_with_a_finite_state_is_diverged(robot, kalman: str) -> None:
+    """The compiled loop itself (the floats Python validates bypassed): an infinite process noise makes the
+    filter's estimate NaN while the free-falling state stays finite; the loop must stop, not say "ok"."""
+    q, qd, qdd = _reference(robot, 0.05, 1000.0)
+    steps = len(q)
+    ints = np.array([sim.CONTROLLERS["free"], sim.INTEGRATORS["rk4"], 1, steps, sim.KALMAN[kalman], 0], dtype=float)
+    floats = np.array([1e-3, 1e-4, 0.0, 0.7, np.inf, 0.5, 5.0, 100.0])  # kalman_accel_psd = inf
+    outs = list(np.empty((6, steps, 7)))
+    zeros = np.zeros(7)
+    code, step, joint = robot.simulate(ints, floats, q[0].copy(), zeros.copy(), zeros, zeros, zeros, None, None,
+                                       None, q, qd, qdd, *outs)
+    assert code == 1, "diverged"
+    assert step == 1 and joint == 0
+    assert np.all(np.isfinite(outs[0][: step + 1])), "the state itself was finite"
+    assert not np.all(np.isfinite(outs[2][step])), "the logged row shows the estimate that failed"
