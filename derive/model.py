@@ -18,11 +18,14 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import numbers
+import reprlib
+import sys
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NoReturn
 
 import numpy as np
 
@@ -36,9 +39,109 @@ Mat3 = tuple[Vec3, Vec3, Vec3]
 NAME_CHARS = set("abcdefghijklmnopqrstuvwxyz0123456789_")
 JOINT_NAME_CHARS = NAME_CHARS | set("ABCDEFGHIJKLMNOPQRSTUVWXYZ")
 
+# Names become file names (``<name>_ik_analytic.h``) and C identifiers: 64 characters keep every file name far
+# below the 255 bytes a file system allows and are more than any real robot or joint name needs.
+MAX_NAME = 64
+# Free text, kept in the manifest and (escaped by emit) in a header comment: a paragraph, not a file.
+MAX_DESCRIPTION = 1000
+# Serial arms, snakes and hyper-redundant chains included, have far fewer joints; derivation time grows
+# steeply with n (minutes at 30), so more is a mistake or an attack, not a robot.
+MAX_JOINTS = 100
+# An elementary sequence restates the chain: a few steps per joint plus the constant ones.
+MAX_STEPS = 10 * MAX_JOINTS
+# A model file is a few kB; a 100-joint one is ~40 kB. Anything this large is not a model.
+MAX_FILE_BYTES = 1 << 20
+
+# Robot names that would shadow a system header: the generated ``<name>.h`` sits in the folder the
+# extension is compiled in, which is on the include path, so ``name = "math"`` made ``#include <math.h>``
+# read the robot's header and the build failed. These are the C standard headers, the POSIX/glibc headers
+# Python.h and numpy pull in, and the compiler's SIMD headers (``*intrin`` below); no robot needs one.
+RESERVED_NAMES = frozenset("""
+    assert complex ctype errno fenv float inttypes iso646 limits locale math setjmp signal stdalign stdarg
+    stdatomic stdbit stdbool stdckdint stddef stdint stdio stdlib stdnoreturn string tgmath threads time
+    uchar wchar wctype alloca endian features pthread sched strings syslimits unistd fcntl dlfcn
+    mm_malloc mm3dnow cpuid arm_neon arm_sve arm_acle omp
+""".split())
+
 
 class ModelError(ValueError):
     """A model description is invalid; the message names the file and field."""
+
+
+_DEG = math.pi / 180.0  # the factor math.radians uses: bounds in deg and rad then agree exactly
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """A kind of number in a model: its unit in a model file, and the magnitude admitted there.
+
+    ``scale`` converts the file's unit to SI (``si_unit``), which is what a ``RobotModel`` holds.
+    """
+
+    unit: str
+    bound: float  # |value| <= bound [unit]
+    si_unit: str = ""
+    scale: float = 1.0
+
+    def si(self) -> Quantity:
+        """The same quantity in SI units (the Python builder's and the model's)."""
+        return Quantity(self.si_unit or self.unit, self.bound * self.scale)
+
+
+# Sane ranges. They admit any real arm, from micro-manipulators to cranes (booms ~100 m, a few hundred tonnes),
+# and keep every derived product finite in float64: with at most MAX_JOINTS joints a reach is <= 100 * 5 km,
+# so a mass-matrix entry (sum of m r^2 + I + N^2 J_rotor) stays below ~1e28 and a gravity torque below 1e21,
+# and even their squares (a solve, a norm) are far from float64's 1.8e308. A value beyond is a typo or an attack.
+LENGTH = Quantity("m", 1e3)  # lengths, offsets, positions, COMs, box sizes: 1 km
+ANGLE = Quantity("deg", 36000.0, "rad", _DEG)  # DH angles, offsets, rpy, revolute limits: 100 turns (multi-turn axes)
+ANGULAR_SPEED = Quantity("deg/s", 1e6, "rad/s", _DEG)  # ~170,000 rpm: above any spindle
+LINEAR_SPEED = Quantity("m/s", 1e3)  # linear motors do ~10 m/s
+MASS = Quantity("kg", 1e7)  # 10,000 t per link
+INERTIA = Quantity("kg·m²", 1e13)  # a 1e7 kg, 1 km box has ~1e12
+DENSITY = Quantity("kg/m³", 1e5)  # osmium, the densest element, is 22,590
+ACCELERATION = Quantity("m/s²", 1e3)  # gravity: ~100 g
+ROTOR_INERTIA = Quantity("kg·m²", 1e3)  # motor rotors are < 10 kg·m²
+GEAR_RATIO = Quantity("motor turns per joint turn", 1e5)  # multi-stage and worm reductions reach ~1e4
+TORQUE = Quantity("N·m", 1e10)  # efforts and friction; the largest cranes' load moments are ~1e9 N·m
+FORCE = Quantity("N", 1e10)
+VISCOUS_ROTARY = Quantity("N·m·s/rad", 1e10)
+VISCOUS_LINEAR = Quantity("N·s/m", 1e10)
+# Lower bounds where the runtime divides by the value (planner: q̇ / velocity limit; motors: torque / ratio):
+MIN_LIMIT = 1e-9  # velocity [rad/s or m/s] and effort [N·m or N] limits
+MIN_GEAR_RATIO = 1e-3  # no transmission is a 1000:1 overdrive
+
+_SHOW = reprlib.Repr()
+_SHOW.maxstring = _SHOW.maxother = 60
+_SHOW.maxlong = 40  # a 400-digit literal is shown as 1000...000, with its digit count
+_SHOW.maxlevel = 3  # deeply nested arrays are shown as [[[...]]] (repr would recurse without bound)
+
+
+def number_problem(value: Any, quantity: Quantity) -> str | None:
+    """Why ``value`` is not an admissible number of ``quantity`` (in ``quantity.unit``), or None.
+
+    Order matters for the messages: type, then finiteness, then range. Integers are compared exactly, so a
+    400-digit literal is a range error here, not an OverflowError in ``float()``.
+    """
+    unit = quantity.unit
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return f"expected a number [{unit}], got {_show(value)}"
+    sane = f"in a sane range (|x| <= {quantity.bound:g})"
+    if isinstance(value, numbers.Integral):
+        if abs(int(value)) > quantity.bound:
+            return f"expected a finite number [{unit}] {sane}, got {_show(int(value))}"
+        return None
+    try:
+        x = float(value)
+    except (OverflowError, ValueError):
+        return f"expected a finite number [{unit}], got {_show(value)}"
+    if not math.isfinite(x):
+        return f"expected a finite number [{unit}], got {x}"
+    if abs(x) > quantity.bound:
+        return f"expected a finite number [{unit}] {sane}, got {x:g}"
+    # A subnormal is no physical value; it has lost precision and its reciprocal overflows to inf.
+    if x != 0.0 and abs(x) < sys.float_info.min:
+        return f"expected 0 or a normal number [{unit}] (|x| >= {sys.float_info.min:g}), got {x:g} (subnormal)"
+    return None
 
 
 @dataclass(frozen=True)
@@ -216,11 +319,13 @@ class RobotModel:
 
 def _finite_json(value: Any, key: str = "") -> Any:
     """Plain JSON data: ±inf (unset limits) as None, and every number a float except
-    the integer field ``joint``, so that 400 and 400.0 give the same hash."""
+    the integer field ``joint``, so that 400 and 400.0 (and -0.0 and 0.0) give the same hash."""
     if isinstance(value, bool):
         return value
     if isinstance(value, int) and key != "joint":
         value = float(value)
+    if isinstance(value, float) and value == 0.0:
+        return 0.0  # -0.0 == 0.0: the same model, the same hash
     if isinstance(value, float) and math.isinf(value):
         return None
     if isinstance(value, dict):
@@ -233,43 +338,199 @@ def _finite_json(value: Any, key: str = "") -> Any:
 # ---------------------------------------------------------------------------
 # Validation shared by the file loader and the builder
 
+_OPS = ("Rx", "Ry", "Rz", "Tx", "Ty", "Tz")
+
+
+class _Checker:
+    """Field checks in SI units with errors ``<source>: <path>: <what was expected>, got <value>``."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, path: str, msg: str) -> NoReturn:
+        raise ModelError(f"{self.source}: {path}: {msg}")
+
+    def num(self, path: str, value: Any, quantity: Quantity, allow_inf: bool = False) -> float:
+        if allow_inf and isinstance(value, float) and math.isinf(value):  # an unset limit
+            return value
+        problem = number_problem(value, quantity.si())
+        if problem:
+            self.fail(path, problem)
+        return float(value)
+
+    def vec(self, path: str, value: Any, length: int, quantity: Quantity) -> tuple[float, ...]:
+        if not _is_sequence(value, length):
+            self.fail(path, f"expected {length} finite numbers [{quantity.si().unit}], got {_show(value)}")
+        return tuple(self.num(f"{path}[{k}]", v, quantity) for k, v in enumerate(value))
+
+    def kind(self, path: str, value: Any, cls: type) -> None:
+        if not isinstance(value, cls):
+            self.fail(path, f"expected a {cls.__name__}, got {_show(value)}")
+
+    def name(self, name: Any) -> None:
+        if not isinstance(name, str) or len(name) > MAX_NAME:
+            self.fail("name", f"expected a C identifier of at most {MAX_NAME} characters (it names files and C "
+                              f"symbols), got {_show(name)}")
+        if not name or not set(name) <= NAME_CHARS or name[0].isdigit():
+            self.fail("name", f"expected a C identifier in lower case (a-z, 0-9, _), got {_show_name(name)}")
+        if name[0] == "_":
+            self.fail("name", f"expected a name starting with a letter (C reserves leading underscores), "
+                              f"got {name!r}")
+        if name in RESERVED_NAMES or name.endswith("intrin"):
+            self.fail("name", f"{name!r} is the name of a system header: the generated {name}.h would shadow "
+                              f"<{name}.h> when the robot is compiled; choose another name")
+
+    def joint(self, joint: Any, where: str) -> None:
+        self.kind(where, joint, Joint)
+        name = joint.name
+        if not isinstance(name, str) or len(name) > MAX_NAME:
+            self.fail(f"{where}.name", f"expected an identifier of at most {MAX_NAME} characters, got {_show(name)}")
+        if not name or not set(name) <= JOINT_NAME_CHARS or name[0].isdigit():
+            self.fail(f"{where}.name", f"expected an identifier (letters, digits, _), got {_show_name(name)}")
+        if joint.type not in ("revolute", "prismatic"):
+            self.fail(f"{where}.type", f"expected one of 'revolute', 'prismatic', got {_show(joint.type)}")
+        revolute = joint.type == "revolute"
+        self.num(f"{where}.a", joint.a, LENGTH)
+        self.num(f"{where}.alpha", joint.alpha, ANGLE)
+        self.num(f"{where}.d", joint.d, LENGTH)
+        self.num(f"{where}.offset", joint.offset, ANGLE if revolute else LENGTH)
+        self.num(f"{where}.theta", joint.theta, ANGLE)
+        self.limits(joint.limits, revolute, f"{where}.limits")
+        self.link(joint.link, f"{where}.link")
+        self.drive(joint.drive, revolute, f"{where}.drive")
+
+    def limits(self, limits: Any, revolute: bool, where: str) -> None:
+        self.kind(where, limits, Limits)
+        position = limits.position
+        if not _is_sequence(position, 2):
+            self.fail(f"{where}.position", f"expected (lower, upper), got {_show(position)}")
+        lo, hi = (self.num(f"{where}.position[{k}]", v, ANGLE if revolute else LENGTH, allow_inf=True)
+                  for k, v in enumerate(position))
+        if not lo < hi:
+            self.fail(f"{where}.position", f"expected lower < upper, got [{lo}, {hi}]")
+        velocity = self.num(f"{where}.velocity", limits.velocity, ANGULAR_SPEED if revolute else LINEAR_SPEED,
+                            allow_inf=True)
+        effort = self.num(f"{where}.effort", limits.effort, TORQUE if revolute else FORCE, allow_inf=True)
+        if velocity <= 0 or effort <= 0:
+            self.fail(where, "expected positive velocity and effort limits")
+        for key, value, unit in (("velocity", velocity, "rad/s" if revolute else "m/s"),
+                                 ("effort", effort, "N·m" if revolute else "N")):
+            if value < MIN_LIMIT:  # the planner and the motor sizing divide by it
+                self.fail(f"{where}.{key}", f"expected a limit >= {MIN_LIMIT:g} [{unit}], got {value:g}")
+
+    def box(self, box: Any, where: str) -> None:
+        self.kind(where, box, Box)
+        size = self.vec(f"{where}.size", box.size, 3, LENGTH)
+        if min(size) <= 0:
+            self.fail(f"{where}.size", f"expected positive edge lengths [m], got {list(size)}")
+        self.vec(f"{where}.center", box.center, 3, LENGTH)
+        if self.num(f"{where}.density", box.density, DENSITY) <= 0:
+            self.fail(f"{where}.density", f"expected a positive density [kg/m³], got {box.density}")
+        # Each factor is in range, the product (the mass) need not be: 1e5 kg/m³ in a 1 km cube is 1e14 kg.
+        mass = box.mass
+        if number_problem(mass, MASS) is not None:
+            self.fail(where, f"its mass, density × size = {mass:g} kg, is outside a sane range "
+                             f"(0 or a normal number <= {MASS.bound:g} kg)")
+
+    def link(self, link: Any, where: str) -> None:
+        self.kind(where, link, Inertial)
+        if link.box is not None:
+            self.box(link.box, f"{where}.box")
+        mass = self.num(f"{where}.mass", link.mass, MASS)
+        if mass < 0:
+            self.fail(f"{where}.mass", f"expected a mass >= 0 [kg], got {mass}")
+        self.vec(f"{where}.com", link.com, 3, LENGTH)
+        inertia = link.inertia
+        if not _is_sequence(inertia, 3) or not all(_is_sequence(row, 3) for row in inertia):
+            self.fail(f"{where}.inertia", f"expected a 3 x 3 tensor [kg·m²], got {_show(inertia)}")
+        for r in range(3):
+            for c in range(3):
+                self.num(f"{where}.inertia[{r}][{c}]", inertia[r][c], INERTIA)
+        _check_inertial(link, where, self.fail)
+
+    def drive(self, drive: Any, revolute: bool, where: str) -> None:
+        self.kind(where, drive, Drive)
+        for key, quantity in (("rotor_inertia", ROTOR_INERTIA),
+                              ("viscous", VISCOUS_ROTARY if revolute else VISCOUS_LINEAR),
+                              ("coulomb", TORQUE if revolute else FORCE)):
+            value = self.num(f"{where}.{key}", getattr(drive, key), quantity)
+            if value < 0:
+                self.fail(f"{where}.{key}", f"expected a value >= 0, got {value}")
+        ratio = self.num(f"{where}.gear_ratio", drive.gear_ratio, GEAR_RATIO)
+        if ratio < MIN_GEAR_RATIO:
+            self.fail(f"{where}.gear_ratio", f"expected a positive ratio >= {MIN_GEAR_RATIO:g}, got {ratio}")
+
+    def elementary(self, model: RobotModel) -> None:
+        steps = model.elementary
+        if not isinstance(steps, (tuple, list)):
+            self.fail("elementary", f"expected a sequence of steps, got {_show(steps)}")
+        if len(steps) > MAX_STEPS:
+            self.fail("elementary", f"expected at most {MAX_STEPS} steps, got {len(steps)}")
+        for k, step in enumerate(steps):
+            where = f"elementary[{k}]"
+            self.kind(where, step, ElementaryStep)
+            if step.op not in _OPS:
+                self.fail(f"{where}.op", f"expected one of {', '.join(repr(o) for o in _OPS)}, got {_show(step.op)}")
+            if step.joint is None:
+                self.num(f"{where}.value", step.value, ANGLE if step.op.startswith("R") else LENGTH)
+            elif isinstance(step.joint, bool) or not isinstance(step.joint, int) or not 1 <= step.joint <= model.dof:
+                self.fail(f"{where}.joint", f"expected a joint number 1..{model.dof}, got {_show(step.joint)}")
+        used = sorted(s.joint for s in steps if s.joint is not None)
+        if steps and used != list(range(1, model.dof + 1)):
+            self.fail("elementary", f"expected each joint 1..{model.dof} exactly once, got {_show(used)}")
+        for k, step in enumerate(steps):
+            if step.joint is None:
+                continue
+            joint = model.joints[step.joint - 1]
+            if step.op.startswith("R") != (joint.type == "revolute"):
+                # The chain's symbols: a revolute joint's coordinate is an angle (it has sin/cos), a prismatic
+                # one's a length; rotating by a length or translating by an angle is no transform of this arm.
+                wanted = "Rx, Ry or Rz" if joint.type == "revolute" else "Tx, Ty or Tz"
+                self.fail(f"elementary[{k}].op", f"joint {step.joint} ({joint.name}) is {joint.type}: its "
+                                                 f"coordinate must be used by {wanted}, got {step.op}")
+
+
+def _is_sequence(value: Any, length: int) -> bool:
+    """A tuple, list or 1-d array of ``length`` items (the builder takes numpy vectors too)."""
+    if isinstance(value, np.ndarray):
+        return value.ndim >= 1 and value.shape[0] == length
+    return isinstance(value, (tuple, list)) and len(value) == length
+
 
 def validate(model: RobotModel, source: str = "<model>") -> RobotModel:
-    """Check physical consistency that per-field parsing cannot see."""
+    """Check every field of a model (type, finiteness, sane range: see the quantities above) and the physical
+    consistency that per-field parsing cannot see.
 
-    def fail(path: str, msg: str) -> None:
-        raise ModelError(f"{source}: {path}: {msg}")
-
-    if not model.name or not set(model.name) <= NAME_CHARS or model.name[0].isdigit():
-        fail("name", f"expected a C identifier in lower case (a-z, 0-9, _), got {model.name!r}")
-    if not model.joints:
-        fail("joints", "expected at least one joint, got none")
-    for path, vector, unit in (("gravity", model.gravity, "m/s²"), ("base.xyz", model.base.xyz, "m"),
-                               ("base.rpy", model.base.rpy, "rad"), ("tool.xyz", model.tool.xyz, "m"),
-                               ("tool.rpy", model.tool.rpy, "rad")):
-        values = tuple(vector)
-        if len(values) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                                       for v in values):
-            fail(path, f"expected 3 finite numbers [{unit}], got {values!r}")
-    names = [j.name for j in model.joints]
+    The one check that both the file loader and the builder go through, so a ``RobotModel`` that passes it has
+    only finite numbers in range, whatever made it. Values are in SI units here; the file loader has already
+    checked them as written (degrees), for messages that quote the file.
+    """
+    check = _Checker(source)
+    check.kind("model", model, RobotModel)
+    check.name(model.name)
+    if not isinstance(model.description, str):
+        check.fail("description", f"expected a string, got {_show(model.description)}")
+    if len(model.description) > MAX_DESCRIPTION:
+        check.fail("description", f"expected at most {MAX_DESCRIPTION} characters of text, "
+                                  f"got {len(model.description)}")
+    if model.convention not in ("standard", "modified"):
+        check.fail("dh_convention", f"expected one of 'standard', 'modified', got {_show(model.convention)}")
+    if not isinstance(model.joints, (tuple, list)) or not model.joints:
+        check.fail("joints", "expected at least one joint, got none")
+    if len(model.joints) > MAX_JOINTS:
+        check.fail("joints", f"expected at most {MAX_JOINTS} joints, got {len(model.joints)}")
+    check.vec("gravity", model.gravity, 3, ACCELERATION)
+    for key, pose in (("base", model.base), ("tool", model.tool)):
+        check.kind(key, pose, Pose)
+        check.vec(f"{key}.xyz", pose.xyz, 3, LENGTH)
+        check.vec(f"{key}.rpy", pose.rpy, 3, ANGLE)
     for i, joint in enumerate(model.joints):
-        where = f"joints[{i}]"
-        if not joint.name or not set(joint.name) <= JOINT_NAME_CHARS or joint.name[0].isdigit():
-            fail(f"{where}.name", f"expected an identifier (letters, digits, _), got {joint.name!r}")
-        if names.count(joint.name) > 1:
-            fail(f"{where}.name", f"duplicate joint name {joint.name!r}")
-        lo, hi = joint.limits.position
-        if not lo < hi:
-            fail(f"{where}.limits.position", f"expected lower < upper, got [{lo}, {hi}]")
-        if joint.limits.velocity <= 0 or joint.limits.effort <= 0:
-            fail(f"{where}.limits", "expected positive velocity and effort limits")
-        _check_inertial(joint.link, f"{where}.link", fail)
-    for k, step in enumerate(model.elementary):
-        if step.joint is not None and not 1 <= step.joint <= model.dof:
-            fail(f"elementary[{k}].joint", f"expected a joint number 1..{model.dof}, got {step.joint}")
-    used = sorted(s.joint for s in model.elementary if s.joint is not None)
-    if model.elementary and used != list(range(1, model.dof + 1)):
-        fail("elementary", f"expected each joint 1..{model.dof} exactly once, got {used}")
+        check.joint(joint, f"joints[{i}]")
+    names = [j.name for j in model.joints]
+    for i, name in enumerate(names):
+        if names.count(name) > 1:
+            check.fail(f"joints[{i}].name", f"duplicate joint name {name!r}")
+    check.elementary(model)
     return model
 
 
@@ -301,6 +562,14 @@ def _check_inertial(link: Inertial, where: str, fail: Any) -> None:
 # TOML loading
 
 
+def _key(key: Any) -> str:
+    """A table key for a field path: as written when it is a plain word, else quoted and cut short."""
+    text = str(key)
+    if text and len(text) <= 60 and all(ch.isalnum() or ch in "_-" for ch in text) and text.isascii():
+        return text
+    return _show(text)
+
+
 class _Reader:
     """Typed access to one TOML table, with errors naming the field path."""
 
@@ -316,36 +585,37 @@ class _Reader:
     def check_keys(self, allowed: Sequence[str]) -> None:
         for key in self.table:
             if key not in allowed:
-                raise self.error(key, f"unknown field; expected one of {', '.join(sorted(allowed))}")
+                raise self.error(_key(key), f"unknown field; expected one of {', '.join(sorted(allowed))}")
 
     def has(self, key: str) -> bool:
         return key in self.table
 
-    def number(self, key: str, unit: str, default: float | None = None) -> float:
+    def number(self, key: str, quantity: Quantity, default: float | None = None) -> float:
         if key not in self.table:
             if default is None:
-                raise self.error(key, f"missing; expected a number [{unit}]")
+                raise self.error(key, f"missing; expected a number [{quantity.unit}]")
             return default
-        return self._as_number(key, self.table[key], unit)
+        return self._as_number(key, self.table[key], quantity)
 
-    def _as_number(self, key: str, value: Any, unit: str) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(key, f"expected a number [{unit}], got {_show(value)}")
-        if not math.isfinite(value):
-            raise self.error(key, f"expected a finite number [{unit}], got {value}")
-        return float(value)
+    def _as_number(self, key: str, value: Any, quantity: Quantity) -> float:
+        problem = number_problem(value, quantity)
+        if problem:
+            raise self.error(key, problem)
+        return float(value) + 0.0  # + 0.0: -0.0 becomes 0.0, so equal models are equal data (and hashes)
 
-    def vector(self, key: str, length: int, unit: str, default: Sequence[float] | None = None) -> tuple[float, ...]:
+    def vector(self, key: str, length: int, quantity: Quantity,
+               default: Sequence[float] | None = None) -> tuple[float, ...]:
         if key not in self.table:
             if default is None:
-                raise self.error(key, f"missing; expected {length} numbers [{unit}]")
+                raise self.error(key, f"missing; expected {length} numbers [{quantity.unit}]")
             return tuple(default)
         value = self.table[key]
         if not isinstance(value, list) or len(value) != length:
-            raise self.error(key, f"expected an array of {length} numbers [{unit}], got {_show(value)}")
-        return tuple(self._as_number(f"{key}[{k}]", v, unit) for k, v in enumerate(value))
+            raise self.error(key, f"expected an array of {length} numbers [{quantity.unit}], got {_show(value)}")
+        return tuple(self._as_number(f"{key}[{k}]", v, quantity) for k, v in enumerate(value))
 
-    def string(self, key: str, choices: Sequence[str] | None = None, default: str | None = None) -> str:
+    def string(self, key: str, choices: Sequence[str] | None = None, default: str | None = None,
+               max_length: int | None = None) -> str:
         if key not in self.table:
             if default is None:
                 raise self.error(key, "missing; expected a string")
@@ -354,7 +624,9 @@ class _Reader:
         if not isinstance(value, str):
             raise self.error(key, f"expected a string, got {_show(value)}")
         if choices is not None and value not in choices:
-            raise self.error(key, f"expected one of {', '.join(repr(c) for c in choices)}, got {value!r}")
+            raise self.error(key, f"expected one of {', '.join(repr(c) for c in choices)}, got {_show_name(value)}")
+        if max_length is not None and len(value) > max_length:
+            raise self.error(key, f"expected a string of at most {max_length} characters, got {len(value)}")
         return value
 
     def sub(self, key: str) -> _Reader | None:
@@ -365,23 +637,43 @@ class _Reader:
             raise self.error(key, f"expected a table, got {_show(value)}")
         return _Reader(self.source, self._where(key), value)
 
-    def tables(self, key: str) -> list[_Reader]:
+    def tables(self, key: str, most: int) -> list[_Reader]:
         value = self.table.get(key, [])
         if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
             raise self.error(key, f"expected an array of tables, got {_show(value)}")
+        if len(value) > most:
+            raise self.error(key, f"expected at most {most} tables, got {len(value)}")
         return [_Reader(self.source, f"{self._where(key)}[{i}]", v) for i, v in enumerate(value)]
 
 
 def _show(value: Any) -> str:
-    """A value as the user wrote it, for error messages."""
+    """A value as the user wrote it, for error messages: short, and safe for any value (a 5,000-digit integer,
+    an array nested 10,000 deep, a megabyte string)."""
     if isinstance(value, str):
-        return json.dumps(value)
+        return json.dumps(value if len(value) <= 60 else value[:57] + "...")
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, dict):
         return "a table"
-    text = repr(value)
+    if isinstance(value, int) and value.bit_length() > 128:
+        return f"an integer of {_digits(value)} digits"
+    try:
+        text = _SHOW.repr(value)
+    except (ValueError, RecursionError):  # e.g. an array holding a 5,000-digit integer (int -> str limit)
+        text = f"a {type(value).__name__}"
     return text if len(text) < 60 else text[:57] + "..."
+
+
+def _show_name(value: str) -> str:
+    """A name or choice as repr shows it, cut short (a hostile name may be a megabyte)."""
+    return repr(value) if len(value) <= 60 else repr(value[:57]) + "..."
+
+
+def _digits(value: int) -> str:
+    """The decimal digit count of an integer, without str() where Python refuses it (beyond 4,300 digits)."""
+    estimate = int(abs(value).bit_length() * math.log10(2)) + 1
+    limit = sys.get_int_max_str_digits()
+    return str(len(str(abs(value)))) if not limit or estimate < limit else f"~{estimate}"
 
 
 def load_model(path: str | Path) -> RobotModel:
@@ -393,31 +685,46 @@ def load_model(path: str | Path) -> RobotModel:
     path = Path(path)
     source = path.name
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        with path.open("rb") as stream:
+            raw = stream.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise ModelError(f"{path}: no such model file") from None
+    except OSError as exc:  # a folder, no permission, ...
+        raise ModelError(f"{path}: cannot read the model file: {exc.strerror or exc}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ModelError(f"{source}: larger than {MAX_FILE_BYTES // 1024} KiB; a model file is a few kB of TOML")
+    try:
+        text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ModelError(f"{source}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(f"{source}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ModelError(f"{source}: not valid TOML for a model: arrays or tables nested too deeply") from None
+    except ValueError as exc:  # an integer literal beyond Python's int/str conversion limit (4,300 digits)
+        raise ModelError(f"{source}: not valid TOML for a model: {exc}") from None
     return parse_model(data, source)
 
 
 def parse_model(data: Mapping[str, Any], source: str = "<model>") -> RobotModel:
     """Build a model from already-parsed TOML data (see ``load_model``)."""
+    if not isinstance(data, Mapping):
+        raise ModelError(f"{source}: expected a table of model fields, got {_show(data)}")
     top = _Reader(source, "", data)
     top.check_keys(["name", "description", "gravity", "dh_convention", "base", "tool", "joints", "elementary"])
     name = top.string("name")
     convention = top.string("dh_convention", ["standard", "modified"], default="standard")
-    gravity = top.vector("gravity", 3, "m/s²", default=(0.0, 0.0, -9.81))
-    joint_tables = top.tables("joints")
+    gravity = top.vector("gravity", 3, ACCELERATION, default=(0.0, 0.0, -9.81))
+    joint_tables = top.tables("joints", MAX_JOINTS)
     if not joint_tables:
         raise top.error("joints", "missing; expected at least one [[joints]] table")
     joints = tuple(_parse_joint(j, i) for i, j in enumerate(joint_tables))
-    steps = tuple(_parse_step(s) for s in top.tables("elementary"))
+    steps = tuple(_parse_step(s) for s in top.tables("elementary", MAX_STEPS))
     model = RobotModel(
         name=name,
-        description=top.string("description", default=""),
+        description=top.string("description", default="", max_length=MAX_DESCRIPTION),
         joints=joints,
         gravity=gravity,  # type: ignore[arg-type]
         convention=convention,  # type: ignore[arg-type]
@@ -432,8 +739,8 @@ def _parse_pose(r: _Reader | None) -> Pose:
     if r is None:
         return Pose()
     r.check_keys(["xyz", "rpy"])
-    xyz = r.vector("xyz", 3, "m", default=(0.0, 0.0, 0.0))
-    rpy = r.vector("rpy", 3, "deg", default=(0.0, 0.0, 0.0))
+    xyz = r.vector("xyz", 3, LENGTH, default=(0.0, 0.0, 0.0))
+    rpy = r.vector("rpy", 3, ANGLE, default=(0.0, 0.0, 0.0))
     return Pose(xyz=xyz, rpy=tuple(math.radians(v) for v in rpy))  # type: ignore[arg-type]
 
 
@@ -443,17 +750,17 @@ def _parse_joint(r: _Reader, index: int) -> Joint:
     revolute = jtype == "revolute"
     if revolute and r.has("theta"):
         raise r.error("theta", "only prismatic joints have a fixed theta; a revolute joint uses offset")
-    offset = r.number("offset", "deg" if revolute else "m", default=0.0)
+    offset = r.number("offset", ANGLE if revolute else LENGTH, default=0.0)
     limits = _parse_limits(r.sub("limits"), revolute)
     link_reader = r.sub("link")
     return Joint(
         name=r.string("name", default=f"q{index + 1}"),
         type=jtype,  # type: ignore[arg-type]
-        a=r.number("a", "m"),
-        alpha=math.radians(r.number("alpha", "deg")),
-        d=r.number("d", "m", default=None if revolute else 0.0),  # prismatic: q adds to d
+        a=r.number("a", LENGTH),
+        alpha=math.radians(r.number("alpha", ANGLE)),
+        d=r.number("d", LENGTH, default=None if revolute else 0.0),  # prismatic: q adds to d
         offset=math.radians(offset) if revolute else offset,
-        theta=math.radians(r.number("theta", "deg", default=0.0)),
+        theta=math.radians(r.number("theta", ANGLE, default=0.0)),
         limits=limits,
         link=_parse_link(link_reader) if link_reader else Inertial(),
         drive=_parse_drive(r.sub("drive"), revolute),
@@ -465,16 +772,16 @@ def _parse_drive(r: _Reader | None, revolute: bool) -> Drive:
         return Drive()
     r.check_keys(["rotor_inertia", "gear_ratio", "viscous", "coulomb"])
     drive = Drive(
-        rotor_inertia=r.number("rotor_inertia", "kg·m²", default=0.0),
-        gear_ratio=r.number("gear_ratio", "motor turns per joint turn", default=1.0),
-        viscous=r.number("viscous", "N·m·s/rad" if revolute else "N·s/m", default=0.0),
-        coulomb=r.number("coulomb", "N·m" if revolute else "N", default=0.0),
+        rotor_inertia=r.number("rotor_inertia", ROTOR_INERTIA, default=0.0),
+        gear_ratio=r.number("gear_ratio", GEAR_RATIO, default=1.0),
+        viscous=r.number("viscous", VISCOUS_ROTARY if revolute else VISCOUS_LINEAR, default=0.0),
+        coulomb=r.number("coulomb", TORQUE if revolute else FORCE, default=0.0),
     )
     for key in ("rotor_inertia", "viscous", "coulomb"):
         if getattr(drive, key) < 0:
             raise r.error(key, f"expected a value >= 0, got {getattr(drive, key)}")
-    if drive.gear_ratio <= 0:
-        raise r.error("gear_ratio", f"expected a positive ratio, got {drive.gear_ratio}")
+    if drive.gear_ratio < MIN_GEAR_RATIO:
+        raise r.error("gear_ratio", f"expected a positive ratio >= {MIN_GEAR_RATIO:g}, got {drive.gear_ratio}")
     return drive
 
 
@@ -483,14 +790,14 @@ def _parse_limits(r: _Reader | None, revolute: bool) -> Limits:
         return Limits()
     r.check_keys(["position", "velocity", "effort"])
     scale = math.pi / 180.0 if revolute else 1.0
-    pos_unit, vel_unit = ("deg", "deg/s") if revolute else ("m", "m/s")
-    lo, hi = r.vector("position", 2, pos_unit, default=(-math.inf, math.inf))
+    lo, hi = r.vector("position", 2, ANGLE if revolute else LENGTH, default=(-math.inf, math.inf))
     if not lo < hi:
-        raise r.error("position", f"expected lower < upper [{pos_unit}], got [{lo:g}, {hi:g}]")
+        unit = "deg" if revolute else "m"
+        raise r.error("position", f"expected lower < upper [{unit}], got [{lo:g}, {hi:g}]")
     return Limits(
         position=(lo * scale, hi * scale),
-        velocity=r.number("velocity", vel_unit, default=math.inf) * scale,
-        effort=r.number("effort", "N·m" if revolute else "N", default=math.inf),
+        velocity=r.number("velocity", ANGULAR_SPEED if revolute else LINEAR_SPEED, default=math.inf) * scale,
+        effort=r.number("effort", TORQUE if revolute else FORCE, default=math.inf),
     )
 
 
@@ -502,28 +809,28 @@ def _parse_link(r: _Reader) -> Inertial:
             if r.has(key):
                 raise r.error(key, "give either box or mass/com/inertia, not both")
         box.check_keys(["size", "center", "density"])
-        size = box.vector("size", 3, "m")
+        size = box.vector("size", 3, LENGTH)
         if min(size) <= 0:
             raise box.error("size", f"expected positive edge lengths [m], got {list(size)}")
-        density = box.number("density", "kg/m³")
+        density = box.number("density", DENSITY)
         if density <= 0:
             raise box.error("density", f"expected a positive density [kg/m³], got {density}")
         return Inertial.from_box(
-            Box(size=size, center=box.vector("center", 3, "m"), density=density)  # type: ignore[arg-type]
+            Box(size=size, center=box.vector("center", 3, LENGTH), density=density)  # type: ignore[arg-type]
         )
-    mass = r.number("mass", "kg")
+    mass = r.number("mass", MASS)
     if mass < 0:
         raise r.error("mass", f"expected a mass >= 0 [kg], got {mass}")
-    com = r.vector("com", 3, "m", default=(0.0, 0.0, 0.0))
+    com = r.vector("com", 3, LENGTH, default=(0.0, 0.0, 0.0))
     # Six numbers (Ixx, Iyy, Izz, Ixy, Ixz, Iyz), the common URDF-like order.
-    ixx, iyy, izz, ixy, ixz, iyz = r.vector("inertia", 6, "kg·m²", default=(0.0,) * 6)
+    ixx, iyy, izz, ixy, ixz, iyz = r.vector("inertia", 6, INERTIA, default=(0.0,) * 6)
     inertia = ((ixx, ixy, ixz), (ixy, iyy, iyz), (ixz, iyz, izz))
     return Inertial(mass=mass, com=com, inertia=inertia)  # type: ignore[arg-type]
 
 
 def _parse_step(r: _Reader) -> ElementaryStep:
     r.check_keys(["op", "joint", "value"])
-    op = r.string("op", ["Rx", "Ry", "Rz", "Tx", "Ty", "Tz"])
+    op = r.string("op", list(_OPS))
     if r.has("joint") == r.has("value"):
         raise r.error("op", "expected exactly one of joint (a joint number) or value (a constant)")
     if r.has("joint"):
@@ -532,7 +839,7 @@ def _parse_step(r: _Reader) -> ElementaryStep:
             raise r.error("joint", f"expected a joint number (integer), got {_show(joint)}")
         return ElementaryStep(op=op, joint=joint)  # type: ignore[arg-type]
     rotation = op.startswith("R")
-    value = r.number("value", "deg" if rotation else "m")
+    value = r.number("value", ANGLE if rotation else LENGTH)
     return ElementaryStep(op=op, value=math.radians(value) if rotation else value)  # type: ignore[arg-type]
 
 
@@ -552,6 +859,10 @@ class RobotBuilder:
 
     def __init__(self, name: str, *, gravity: Vec3 = (0.0, 0.0, -9.81), convention: DHConvention = "standard") -> None:
         self._name = name
+        # Messages start with the robot's name; a hostile one (not text, empty, a megabyte, with a colon or
+        # control characters) is shown quoted and cut short, so that the message still parses.
+        plain = isinstance(name, str) and 0 < len(name) <= MAX_NAME and name.isprintable() and ":" not in name
+        self._source = name if plain else _show(name)
         self._gravity = gravity
         self._convention = convention
         self._joints: list[Joint] = []
@@ -569,22 +880,23 @@ class RobotBuilder:
         return self._add("prismatic", a, alpha, d, offset, theta, limits, link, drive, name)
 
     def base(self, xyz: Vec3 = (0.0, 0.0, 0.0), rpy: Vec3 = (0.0, 0.0, 0.0)) -> RobotBuilder:
-        self._base = Pose(tuple(map(float, xyz)), tuple(map(float, rpy)))  # type: ignore[arg-type]
+        self._base = Pose(_as_floats(xyz), _as_floats(rpy))
         return self
 
     def tool(self, xyz: Vec3 = (0.0, 0.0, 0.0), rpy: Vec3 = (0.0, 0.0, 0.0)) -> RobotBuilder:
-        self._tool = Pose(tuple(map(float, xyz)), tuple(map(float, rpy)))  # type: ignore[arg-type]
+        self._tool = Pose(_as_floats(xyz), _as_floats(rpy))
         return self
 
     def _add(self, jtype: JointType, a: float, alpha: float, d: float, offset: float, theta: float,
              limits: Limits | None, link: Inertial | Box | None, drive: Drive | None,
              name: str | None) -> RobotBuilder:
-        if isinstance(link, Box):
-            link = Inertial.from_box(link)
         where = f"joints[{len(self._joints)}]"
+        if isinstance(link, Box):
+            _Checker(self._source).box(link, f"{where}.link.box")  # before its mass is computed from it
+            link = Inertial.from_box(link)
         for key, value in (("a", a), ("alpha", alpha), ("d", d), ("offset", offset), ("theta", theta)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ModelError(f"{self._name}: {where}.{key}: expected a finite number, got {value!r}")
+            if not _is_finite_number(value):
+                raise ModelError(f"{self._source}: {where}.{key}: expected a finite number, got {_show_repr(value)}")
         self._joints.append(Joint(
             name=name or f"q{len(self._joints) + 1}", type=jtype, a=float(a), alpha=float(alpha),
             d=float(d), offset=float(offset), theta=float(theta),
@@ -593,6 +905,38 @@ class RobotBuilder:
         return self
 
     def build(self) -> RobotModel:
-        model = RobotModel(name=self._name, joints=tuple(self._joints), gravity=tuple(map(float, self._gravity)),  # type: ignore[arg-type]
+        model = RobotModel(name=self._name, joints=tuple(self._joints), gravity=_as_floats(self._gravity),
                            convention=self._convention, base=self._base, tool=self._tool)
-        return validate(model, self._name)
+        return validate(model, self._source)
+
+
+def _is_finite_number(value: Any) -> bool:
+    """A real number (not a bool) that is a finite float64 (an integer beyond 1.8e308 is not)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def _as_floats(value: Any) -> Any:
+    """A numeric sequence as a tuple of floats; anything else unchanged, for ``validate`` to report."""
+    if not isinstance(value, (tuple, list, np.ndarray)):
+        return value
+    items = tuple(value)
+    if any(isinstance(v, bool) or not isinstance(v, numbers.Real) for v in items):
+        return items
+    try:
+        return tuple(float(v) for v in items)
+    except OverflowError:  # an integer beyond float64: validate() names it
+        return items
+
+
+def _show_repr(value: Any) -> str:
+    """repr of a Python argument, cut short (``_show`` writes TOML's spelling: true, "text")."""
+    try:
+        text = _SHOW.repr(value)
+    except (ValueError, RecursionError):
+        text = f"a {type(value).__name__}"
+    return text if len(text) < 60 else text[:57] + "..."
