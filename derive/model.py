@@ -703,8 +703,9 @@ def load_model(path: str | Path) -> RobotModel:
         raise ModelError(f"{source}: not valid TOML: {exc}") from None
     except RecursionError:
         raise ModelError(f"{source}: not valid TOML for a model: arrays or tables nested too deeply") from None
-    except ValueError as exc:  # an integer literal beyond Python's int/str conversion limit (4,300 digits)
-        raise ModelError(f"{source}: not valid TOML for a model: {exc}") from None
+    except ValueError:  # an integer literal beyond Python's int/str conversion limit
+        raise ModelError(f"{source}: not valid TOML for a model: an integer literal of more than "
+                         f"{sys.get_int_max_str_digits()} digits") from None
     return parse_model(data, source)
 
 

@@ -14,7 +14,7 @@ import sysconfig
 import numpy as np
 import pytest
 from armgen.derive.emit import write_tree
-from armgen.derive.model import Box, Inertial, Limits, ModelError, RobotBuilder, load_model
+from armgen.derive.model import Box, Drive, Inertial, Limits, ModelError, RobotBuilder, load_model
 
 from tests.helpers import derive_files
 
@@ -315,3 +315,206 @@ def test_model_hash_does_not_depend_on_int_or_float_spelling():
 
     assert arm(400.0, 2.0) == arm(400, 2)  # equal as values...
     assert arm(400.0, 2.0).sha256() == arm(400, 2).sha256()  # ...so they must hash the same
+
+
+# ---------------------------------------------------------------------------
+# Issue 12: every number finite and in a sane range, no internal exception from a hostile file
+
+LINK = "link = {{ mass = 1.0, com = [{com}], inertia = [0.1, 0.1, 0.1, 0.0, 0.0, 0.0] }}"
+SANE = "in a sane range"
+ELEMENTARY = 'elementary = [{{ op = "Rz", joint = 1 }}, {{ op = "Rz", joint = 2 }}, {{ op = "{op3}", joint = 3 }}, ' \
+             '{{ op = "Rz", joint = 4 }}]'
+
+# (id, file text, expected message substring); each raised OverflowError, LinAlgError or ValueError (at
+# derive), or loaded, before issue 12.
+HOSTILE = [
+    ("int-400-digits", model_text(replace=("a = 0.5", "a = 1" + "0" * 399)),
+     f"arm.toml: joints[0].a: expected a finite number [m] {SANE} (|x| <= 1000), got an integer of 400 digits"),
+    ("int-400-digits-in-limits", model_text(joint0="limits = { velocity = 1" + "0" * 399 + " }"),
+     f"arm.toml: joints[0].limits.velocity: expected a finite number [deg/s] {SANE}"),
+    ("int-5000-digits", model_text(replace=("a = 0.5", "a = 1" + "0" * 4999)),
+     "arm.toml: not valid TOML for a model: an integer literal of more than 4300 digits"),
+    ("elementary-joint-400-digits", model_text(top='elementary = [{ op = "Rz", joint = 1' + "0" * 399 + " }]"),
+     "arm.toml: elementary[0].joint: expected a joint number 1..4, got an integer of 400 digits"),
+    ("box-size-1e308", model_text(joint0="link = { box = { size = [1e308, 0.1, 0.1], center = [0, 0, 0], "
+                                         "density = 1000.0 } }"),
+     f"arm.toml: joints[0].link.box.size[0]: expected a finite number [m] {SANE}"),
+    ("box-mass-out-of-range", model_text(joint0="link = { box = { size = [1000, 1000, 1000], center = [0, 0, 0], "
+                                                "density = 1e5 } }"),
+     "arm.toml: joints[0].link.box: its mass, density × size = 1e+14 kg, is outside a sane range"),
+    ("box-density-1e300", model_text(joint0="link = { box = { size = [0.1, 0.1, 0.1], center = [0, 0, 0], "
+                                            "density = 1e300 } }"),
+     f"arm.toml: joints[0].link.box.density: expected a finite number [kg/m³] {SANE}"),
+    ("com-1e199", model_text(joint0=LINK.format(com="1e199, 0.0, 0.0")),
+     f"arm.toml: joints[0].link.com[0]: expected a finite number [m] {SANE}"),
+    ("mass-1e30", model_text(joint0="link = { mass = 1e30 }"),
+     f"arm.toml: joints[0].link.mass: expected a finite number [kg] {SANE}"),
+    ("inertia-1e300", model_text(joint0="link = { mass = 1.0, inertia = [1e300, 1e300, 1e300, 0, 0, 0] }"),
+     f"arm.toml: joints[0].link.inertia[0]: expected a finite number [kg·m²] {SANE}"),
+    ("gravity-1e300", model_text(top="gravity = [0.0, 0.0, -1e300]"),
+     f"arm.toml: gravity[2]: expected a finite number [m/s²] {SANE}"),
+    ("base-xyz-1e300", model_text(top="base = { xyz = [1e300, 0, 0] }"),
+     f"arm.toml: base.xyz[0]: expected a finite number [m] {SANE}"),
+    ("tool-rpy-1e300", model_text(top="tool = { rpy = [0, 1e300, 0] }"),
+     f"arm.toml: tool.rpy[1]: expected a finite number [deg] {SANE} (|x| <= 36000)"),
+    ("alpha-1e20", model_text(alpha4="1e20"), f"arm.toml: joints[3].alpha: expected a finite number [deg] {SANE}"),
+    ("offset-1e300", model_text(joint0="offset = 1e300"),
+     f"arm.toml: joints[0].offset: expected a finite number [deg] {SANE}"),
+    ("prismatic-offset-1e300", model_text(replace=('type = "prismatic"', 'type = "prismatic"\noffset = 1e300')),
+     f"arm.toml: joints[2].offset: expected a finite number [m] {SANE}"),
+    ("limits-1e300", model_text(joint0="limits = { position = [-1e300, 1e300] }"),
+     f"arm.toml: joints[0].limits.position[0]: expected a finite number [deg] {SANE}"),
+    ("effort-1e300", model_text(joint0="limits = { effort = 1e300 }"),
+     f"arm.toml: joints[0].limits.effort: expected a finite number [N·m] {SANE}"),
+    ("velocity-tiny", model_text(joint0="limits = { velocity = 1e-12 }"),
+     "arm.toml: joints[0].limits.velocity: expected a limit >= 1e-09 [rad/s]"),
+    ("gear-1e300", model_text(joint0="drive = { gear_ratio = 1e300 }"),
+     f"arm.toml: joints[0].drive.gear_ratio: expected a finite number [motor turns per joint turn] {SANE}"),
+    ("gear-tiny", model_text(joint0="drive = { gear_ratio = 1e-6 }"),
+     "arm.toml: joints[0].drive.gear_ratio: expected a positive ratio >= 0.001, got 1e-06"),
+    ("rotor-1e300", model_text(joint0="drive = { rotor_inertia = 1e300 }"),
+     f"arm.toml: joints[0].drive.rotor_inertia: expected a finite number [kg·m²] {SANE}"),
+    ("elementary-value-1e300", model_text(top='elementary = [{ op = "Tx", value = 1e300 }]'),
+     f"arm.toml: elementary[0].value: expected a finite number [m] {SANE}"),
+    ("subnormal", model_text(replace=("a = 0.5", "a = 5e-324")),
+     "arm.toml: joints[0].a: expected 0 or a normal number [m] (|x| >= 2.22507e-308), got 4.94066e-324 (subnormal)"),
+    ("elementary-Ry-on-prismatic", model_text(top=ELEMENTARY.format(op3="Ry")),
+     "arm.toml: elementary[2].op: joint 3 (j3) is prismatic: its coordinate must be used by Tx, Ty or Tz, got Ry"),
+    ("elementary-Tz-on-revolute",
+     model_text(top=ELEMENTARY.format(op3="Tz").replace('"Rz", joint = 1', '"Tz", joint = 1')),
+     "arm.toml: elementary[0].op: joint 1 (q1) is revolute: its coordinate must be used by Rx, Ry or Rz, got Tz"),
+    ("name-300-characters", model_text(replace=('name = "arm"', 'name = "' + "a" * 300 + '"')),
+     "arm.toml: name: expected a C identifier of at most 64 characters (it names files and C symbols), "
+     'got "aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa..."'),
+    ("joint-name-300-characters", model_text(replace=('name = "j2"', 'name = "' + "j" * 300 + '"')),
+     "arm.toml: joints[1].name: expected an identifier of at most 64 characters"),
+    ("name-shadows-a-header", model_text(replace=('name = "arm"', 'name = "math"'))
+     , "arm.toml: name: 'math' is the name of a system header: the generated math.h would shadow <math.h>"),
+    ("name-shadows-an-intrinsics-header", model_text(replace=('name = "arm"', 'name = "avx512fintrin"')),
+     "arm.toml: name: 'avx512fintrin' is the name of a system header"),
+    ("name-leading-underscore", model_text(replace=('name = "arm"', 'name = "_arm"')),
+     "arm.toml: name: expected a name starting with a letter (C reserves leading underscores), got '_arm'"),
+    ("description-too-long", model_text(top='description = "' + "x" * 1001 + '"'),
+     "arm.toml: description: expected a string of at most 1000 characters, got 1001"),
+    ("nested-too-deep", model_text(top="gravity = " + "[" * 5000 + "]" * 5000),
+     "arm.toml: not valid TOML for a model: arrays or tables nested too deeply"),
+    ("deep-array-shown-short", model_text(top="gravity = [0.0, 0.0, " + "[" * 100 + "]" * 100 + "]"),
+     "arm.toml: gravity[2]: expected a number [m/s²], got [[[[...]]]]"),
+    ("too-many-joints", model_text() + '[[joints]]\ntype = "revolute"\na = 0.0\nalpha = 0.0\nd = 0.0\n' * 97,
+     "arm.toml: joints: expected at most 100 tables, got 101"),
+    ("long-unknown-key", model_text(top="x" * 300 + " = 1"),
+     'arm.toml: "xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx...": unknown field'),
+    ("key-with-newline", model_text(top='"a\\nb" = 1'), 'arm.toml: "a\\nb": unknown field'),
+]
+
+
+@pytest.mark.parametrize(("text", "expected"), [c[1:] for c in HOSTILE], ids=[c[0] for c in HOSTILE])
+def test_hostile_model_file_gets_a_field_error(tmp_path, text, expected):
+    path = tmp_path / "arm.toml"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(ModelError) as info:
+        load_model(path)
+    assert expected in str(info.value)
+    assert len(str(info.value)) < 400  # the value is shown cut short, whatever its size
+
+
+def test_hostile_file_itself(tmp_path):
+    """A folder, a file over 1 MiB: one line naming the file (IsADirectoryError / a slow parse before)."""
+    folder = tmp_path / "arm.toml"
+    folder.mkdir()
+    with pytest.raises(ModelError, match=r"arm\.toml: cannot read the model file: Is a directory"):
+        load_model(folder)
+    path = tmp_path / "big.toml"
+    path.write_text(model_text(top="description = 'x'\n" + "# padding\n" * 120_000))
+    with pytest.raises(ModelError, match=r"^big\.toml: larger than 1024 KiB; a model file is a few kB"):
+        load_model(path)
+
+
+def test_bounds_admit_real_arms(tmp_path):
+    """The sane ranges are wide: a 200 m, 500 t crane boom and a 1 mm, 10 mg micro-manipulator link load."""
+    path = tmp_path / "arm.toml"
+    path.write_text(model_text(
+        replace=("a = 0.5", "a = 200.0"),
+        joint0="link = { mass = 5e5, com = [-100.0, 0, 0], inertia = [1e6, 1.6e9, 1.6e9, 0, 0, 0] }\n"
+               "limits = { position = [-3600, 3600], velocity = 0.5, effort = 5e8 }\n"
+               "drive = { rotor_inertia = 5.0, gear_ratio = 5000.0, viscous = 1e6, coulomb = 1e6 }",
+        alpha4="0.0").replace("d = 0.0\n\n[[joints]]\nname = \"j4\"",
+                              "d = 0.0\nlimits = { position = [0, 100] }\n\n[[joints]]\nname = \"j4\"")
+        + "link = { box = { size = [0.001, 0.0005, 0.0005], center = [0, 0, 0], density = 8000.0 } }\n")
+    model = load_model(path)
+    assert model.joints[0].a == 200.0 and model.joints[0].limits.position[1] == pytest.approx(20 * math.pi)
+    assert model.joints[3].link.mass == pytest.approx(2e-6)
+
+
+def test_negative_zero_is_zero(tmp_path):
+    """-0.0 and 0.0 are the same model: the same data and the same hash."""
+    path = tmp_path / "arm.toml"
+    path.write_text(model_text())
+    plain = load_model(path)
+    path.write_text(model_text(alpha4="-0.0", joint0="offset = -0.0"))
+    signed = load_model(path)
+    assert signed == plain and signed.sha256() == plain.sha256()
+    assert math.copysign(1.0, signed.joints[0].offset) == math.copysign(1.0, signed.joints[3].alpha) == 1.0
+    built = RobotBuilder("arm").revolute(a=1.0, alpha=-0.0, d=0.0).build()
+    assert built.sha256() == RobotBuilder("arm").revolute(a=1.0, alpha=0.0, d=0.0).build().sha256()
+
+
+def test_description_is_kept_as_written(tmp_path):
+    """The reader bounds the description's length only; emit escapes it (the manifest keeps the text)."""
+    path = tmp_path / "arm.toml"
+    text = 'a\\u0000b */ \\u0007 /* \\\\ ${x} \\"'
+    path.write_text(model_text(top=f'description = "{text}"'))
+    assert load_model(path).description == 'a\x00b */ \x07 /* \\ ${x} "'
+
+
+def test_c_keyword_names_are_no_problem():
+    """Robot names only prefix C symbols (int_tool_pose, _armgen_int) and joint names reach only comments
+    and string literals, so C and Python keywords stay allowed (a robot named int was derived and compiled
+    while fixing issue 12); header names are what a robot name must not be (name-shadows-a-header)."""
+    assert RobotBuilder("int").revolute(a=1.0, alpha=0.0, d=0.0, name="static").build().name == "int"
+
+
+# Builder: the same checks (before issue 12 these gave NaN models, TypeError, ValueError or OverflowError).
+
+
+def test_builder_range_checks_like_the_loader():
+    def one(**kwargs):
+        return RobotBuilder("arm").revolute(**{"a": 1.0, "alpha": 0.0, "d": 0.0, **kwargs}).build()
+
+    with pytest.raises(ModelError, match=rf"^arm: joints\[0\]\.a: expected a finite number \[m\] {SANE}"):
+        one(a=1e5)
+    with pytest.raises(ModelError, match=r"^arm: joints\[0\]\.a: expected a finite number, got 1000000"):
+        one(a=10**400)
+    with pytest.raises(ModelError, match=r"^arm: joints\[0\]\.link\.mass: expected a finite number \[kg\], got nan"):
+        one(link=Inertial(mass=math.nan))
+    with pytest.raises(ModelError, match=r"^arm: joints\[0\]\.link\.com\[1\]: expected a finite number \[m\] in a"):
+        one(link=Inertial(mass=1.0, com=(0.0, 1e199, 0.0)))
+    with pytest.raises(ModelError, match=r"^arm: joints\[0\]\.link\.box\.size\[0\]: expected a finite number"):
+        one(link=Box(size=(1e308, 1.0, 1.0), center=(0.0, 0.0, 0.0), density=1000.0))
+    with pytest.raises(ModelError, match=r"^arm: joints\[0\]\.link\.box\.size\[1\]: expected a number \[m\], got"):
+        one(link=Box(size=(1.0, "1", 1.0), center=(0.0, 0.0, 0.0), density=1000.0))  # type: ignore[arg-type]
+    with pytest.raises(ModelError, match=r"^arm: joints\[0\]\.limits\.velocity: expected a finite number \[rad/s\]"):
+        one(limits=Limits(velocity=math.nan))
+    with pytest.raises(ModelError, match=r'^arm: joints\[0\]\.limits\.effort: expected a number \[N·m\], got "5"'):
+        one(limits=Limits(effort="5"))  # type: ignore[arg-type]
+    with pytest.raises(ModelError, match=r"^arm: joints\[0\]\.drive\.gear_ratio: expected a finite number"):
+        one(drive=Drive(gear_ratio=math.inf))
+    with pytest.raises(ModelError, match=r"^arm: joints\[0\]\.link: expected a Inertial, got 5"):
+        one(link=5)  # type: ignore[arg-type]
+    with pytest.raises(ModelError, match=r'^arm: gravity\[0\]: expected a number \[m/s²\], got "a"'):
+        RobotBuilder("arm", gravity=("a", 0.0, 0.0)).revolute(a=1.0, alpha=0.0, d=0.0).build()  # type: ignore[arg-type]
+    with pytest.raises(ModelError, match=r"^arm: base\.rpy\[2\]: expected a finite number \[rad\] in a sane range"):
+        RobotBuilder("arm").revolute(a=1.0, alpha=0.0, d=0.0).base(rpy=(0.0, 0.0, 10**400)).build()
+    with pytest.raises(ModelError, match=r'^"aaaa[a.]*": name: expected a C identifier of at most 64 characters'):
+        RobotBuilder("a" * 300).revolute(a=1.0, alpha=0.0, d=0.0).build()
+
+
+def test_validate_refuses_an_elementary_op_of_the_wrong_kind():
+    """validate() is shared: a model made in Python with Ry on a prismatic joint is refused there too (before,
+    derivation raised ValueError from the kinematics)."""
+    from armgen.derive.model import ElementaryStep, validate
+
+    model = RobotBuilder("arm").revolute(a=1.0, alpha=0.0, d=0.0).prismatic(a=0.0, alpha=0.0).build()
+    steps = (ElementaryStep("Rz", joint=1), ElementaryStep("Tx", value=1.0), ElementaryStep("Ry", joint=2))
+    with pytest.raises(ModelError, match=r"^arm: elementary\[2\]\.op: joint 2 \(q2\) is prismatic"):
+        validate(dataclasses.replace(model, elementary=steps), "arm")
