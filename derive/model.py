@@ -89,9 +89,10 @@ class Quantity:
 
 
 # Sane ranges. They admit any real arm, from micro-manipulators to cranes (booms ~100 m, a few hundred tonnes),
-# and keep every derived product finite in float64: with at most MAX_JOINTS joints a reach is <= 100 * 5 km,
-# so a mass-matrix entry (sum of m r^2 + I + N^2 J_rotor) stays below ~1e28 and a gravity torque below 1e21,
-# and even their squares (a solve, a norm) are far from float64's 1.8e308. A value beyond is a typo or an attack.
+# and keep every derived product finite in float64: with at most MAX_JOINTS joints a reach is <= 100 * 5 km
+# (a, d, offset, stroke and COM of 1 km each), so a mass-matrix entry (sum of m r^2 + I + N^2 J_rotor) stays
+# below ~1e21 and a gravity torque below ~1e18; even their squares (a solve, a norm) are far from float64's
+# 1.8e308. A value beyond these ranges is a typo (mm for m) or an attack, not a robot.
 LENGTH = Quantity("m", 1e3)  # lengths, offsets, positions, COMs, box sizes: 1 km
 ANGLE = Quantity("deg", 36000.0, "rad", _DEG)  # DH angles, offsets, rpy, revolute limits: 100 turns (multi-turn axes)
 ANGULAR_SPEED = Quantity("deg/s", 1e6, "rad/s", _DEG)  # ~170,000 rpm: above any spindle
@@ -112,7 +113,7 @@ MIN_GEAR_RATIO = 1e-3  # no transmission is a 1000:1 overdrive
 
 _SHOW = reprlib.Repr()
 _SHOW.maxstring = _SHOW.maxother = 60
-_SHOW.maxlong = 40  # a 400-digit literal is shown as 1000...000, with its digit count
+_SHOW.maxlong = 40  # integers up to 128 bits cut to 40 characters (longer ones: their digit count, _show)
 _SHOW.maxlevel = 3  # deeply nested arrays are shown as [[[...]]] (repr would recurse without bound)
 
 
