@@ -4,8 +4,8 @@ The solver loop runs in C (``generated/<robot>/<robot>_ik.c``, compiled with
 the robot): Levenberg–Marquardt with Sugihara's damping
 λ = |e|²/2 + λ_min on the generated ``tool_pose`` and ``jacobian``, joint
 limits by projection, an optional null-space pull toward a rest pose, and
-seeded random restarts. Work is bounded (restarts × iterations and a CPU-time
-limit), so a solve never hangs. This module is the thin, checked Python API.
+seeded random restarts. Work is bounded (restarts × iterations and a time
+limit checked inside every start), so a solve never hangs. This module is the thin, checked Python API.
 
 Tasks:
     ``"pose"``: the full tool pose; residual = |(p_target − p, log(R_target Rᵀ))|
@@ -51,35 +51,52 @@ def solve(robot: Robot, base_T_target: np.ndarray, q0: np.ndarray | None = None,
 
     Args:
         robot: a robot loaded with the C backend.
-        base_T_target: desired tool pose(s) in the base frame, homogeneous, row-major.
+        base_T_target: desired tool pose(s) in the base frame, homogeneous, row-major: each a rigid
+            transform (|RᵀR − I| ≤ 1e-6, det R > 0, last row 0 0 0 1 within 1e-6, finite), since LM
+            would fit a scaled or projective "pose" as well as it can and report it solved.
         q0: start configuration(s), (n,) (for every target of a batch) or (N, n) [rad or m];
-            default mid-range of the limits (0 where none).
+            default mid-range of the limits (0 where none). Any finite value: revolute joints are
+            brought into the limits by whole turns.
         task: ``"pose"``, ``"position"`` or ``"weld"`` (see the module docstring).
-        tolerance: success threshold on the residual norm.
-        max_iterations: LM steps per start.
-        restarts: random restarts (uniform within the limits) after the start from q0.
-        seed: restart generator seed (target k of a batch uses seed + k): same seed, same result.
-        limits: keep q within the model's joint limits.
+        tolerance: success threshold on the residual norm (finite, ≥ 0).
+        max_iterations: LM steps per start, an integer in [1, 1e9].
+        restarts: random restarts (uniform within the limits) after the start from q0, an integer
+            in [0, 1e9].
+        seed: restart generator seed, an integer in [0, 2⁶⁴ − 1] (never a float: above 2⁵³ a float64
+            would round it); target k of a batch uses seed + k (mod 2⁶⁴): same seed, same result.
+        limits: keep q within the model's joint limits (a bool).
         q_rest, null_gain: pull toward q_rest in the Jacobian's null space, gain per step (0: off).
-        time_limit: seconds (monotonic clock) per target, checked between starts; the best found so
-            far is returned when exceeded (≤ 0: no limit).
-        lambda_min: damping floor.
+        time_limit: seconds (monotonic clock) per target, checked between starts and every 8 LM
+            iterations; the best found so far is returned when exceeded (≤ 0: no limit, so the work
+            is bounded only by restarts × max_iterations).
+        lambda_min: damping floor (finite, ≥ 0).
+
+    Returns:
+        An ``IKResult``: ``q`` always finite; ``residual`` finite, or inf when the task error
+        overflows (a target beyond ~1e150 m); ``success`` only for a finite residual ≤ tolerance.
 
     Raises:
-        ValueError: bad task, shapes or option values (the message names the argument).
+        TypeError: an argument of the wrong type (a float for an integer, a bool for a number, a
+            masked array, a non-real dtype); the message names the argument.
+        ValueError: bad task, shapes, values (non-finite, out of range, not a rigid transform:
+            the message names the argument, the entry or the batch index, and what is wrong).
         RuntimeError: the robot was not built with the compiled IK (CasADi backend, parametric build).
 
-    The compiled extension checks every argument (so this wrapper stays thin: about 1 µs of a
-    solve is Python).
+    The compiled extension checks every other argument (so this wrapper stays thin: about 1 µs of
+    a solve is Python).
     """
+    if not isinstance(robot, Robot):
+        raise TypeError(f"ik.solve: robot must be an armgen Robot (armgen.runtime.load), got {type(robot).__name__}")
     try:
         ik = robot.ik
     except AttributeError:
         raise RuntimeError(f"ik.solve: {robot.name} (backend {robot.backend}) has no compiled IK solver; "
                            f"load it with backend='c' (parametric builds have none)") from None
-    code = TASKS.get(task)
+    code = TASKS.get(task) if isinstance(task, str) else None
     if code is None:
         raise ValueError(f"ik.solve: task must be one of {', '.join(map(repr, TASKS))}, got {task!r}")
+    if limits is not True and limits is not False and not isinstance(limits, np.bool_):
+        raise TypeError(f"ik.solve: limits must be True or False, got {limits!r} ({type(limits).__name__})")
     if q0 is None:
         q0 = _mid_range(robot)
     if limits:

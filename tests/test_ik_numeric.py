@@ -150,3 +150,220 @@ def test_one_start_for_a_batch_is_used_for_every_target(welding7) -> None:
 def test_each_bad_option_is_named(welding7, kwargs, message) -> None:
     with pytest.raises(ValueError, match=message):
         ik.solve(welding7["c"], np.eye(4), **kwargs)
+
+
+# ---------------------------------------------------------------------------
+# Issue 12: no hang, rigid targets, every option checked by name
+
+
+def test_huge_start_configurations_return_promptly() -> None:
+    """q0 >= ~1e12 rad looped (forever from 2^55 on, where q - 2 pi == q) in the joint wrap, holding the
+    GIL and ignoring time_limit; run in a subprocess so a regression fails instead of hanging the suite."""
+    import json
+    import os
+    import subprocess
+    import textwrap
+
+    from tests.helpers import PYTHON
+
+    code = textwrap.dedent("""
+        import json, time
+        import numpy as np
+        import armgen.runtime as rt
+        from armgen.runtime import ik
+        robot = rt.load("welding7", backend="c")
+        target = robot.tool_pose(np.full(7, 0.3))
+        rows = []
+        for value in (1e12, -1e12, 1e17, 1e300, -1e300, 1.7e308):
+            for limits in (True, False):
+                for q0 in (np.full(7, value), np.r_[value, 0.3, -value, 0.0, 1e15, 0.0, value]):
+                    start = time.perf_counter()
+                    result = ik.solve(robot, target, q0, limits=limits, time_limit=0.05)
+                    rows.append({"value": value, "limits": limits, "seconds": time.perf_counter() - start,
+                                 "finite": bool(np.all(np.isfinite(result.q))), "success": bool(result.success),
+                                 "inside": bool(np.all((result.q >= robot.lower) & (result.q <= robot.upper))),
+                                 "residual": result.residual})
+        print(json.dumps(rows))
+    """)
+    proc = subprocess.run([PYTHON, "-c", code], capture_output=True, text=True, timeout=120, env=dict(os.environ),
+                          check=False)
+    assert proc.returncode == 0, proc.stderr
+    rows = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert len(rows) == 24
+    for row in rows:
+        assert row["seconds"] < 1.0, row  # time_limit 0.05 s: 20x slack
+        assert row["finite"] and row["residual"] == row["residual"], row  # no NaN
+        if row["limits"]:
+            assert row["inside"] and row["success"], row  # wrapped into range by whole turns, then solved
+
+
+def test_time_limit_is_honoured_inside_one_start(welding7) -> None:
+    """A huge lambda_min makes every LM step tiny but accepted, so one start runs to max_iterations
+    (1e6: ~1 s here) unless the time limit is checked inside it."""
+    robot = welding7["c"]
+    target = robot.tool_pose(np.full(7, 0.3))
+    start = time.perf_counter()
+    result = ik.solve(robot, target, np.zeros(7), restarts=0, max_iterations=10**6, lambda_min=1e8, time_limit=0.02)
+    assert time.perf_counter() - start < 0.4  # 20x the limit
+    assert 0 < result.iterations < 10**6 and not result.success
+    start = time.perf_counter()
+    result = ik.solve(robot, target, np.zeros(7), restarts=10**9, max_iterations=10**9, lambda_min=1e8,
+                      time_limit=0.02)
+    assert time.perf_counter() - start < 0.4
+    assert result.restart == 0 and result.iterations < 10**9
+
+
+def _rigid(robot) -> np.ndarray:
+    return robot.tool_pose(np.radians([10.0, -30.0, 60.0, -40.0, 30.0, 20.0, 10.0]))
+
+
+def _bad_target(kind: str, pose: np.ndarray) -> np.ndarray:
+    bad = pose.copy()
+    if kind == "scaled":
+        bad[:3, :3] *= 1.5
+    elif kind == "last-row":
+        bad[3] = (1.0, 2.0, 3.0, 4.0)
+    elif kind == "reflection":
+        bad[:3, 0] *= -1.0
+    elif kind == "sheared":
+        bad[0, 1] += 1e-5
+    elif kind == "projective":
+        bad[3, 2] = 1e-5
+    elif kind == "zero-rotation":
+        bad[:3, :3] = 0.0
+    return bad
+
+
+@pytest.mark.parametrize(("kind", "message"), [
+    ("scaled", r"base_T_target is not a rigid transform: its rotation block is not orthonormal "
+               r"\(max \|R'R - I\| = 1\.25\d*, tolerance 1e-06\)"),
+    ("last-row", r"base_T_target is not a rigid transform: its last row is \[1\.0, 2\.0, 3\.0, 4\.0\], "
+                 r"expected \[0, 0, 0, 1\] \(tolerance 1e-06\)"),
+    ("reflection", r"base_T_target is not a rigid transform: its rotation block is a reflection \(det = -1\.0"),
+    ("sheared", r"base_T_target is not a rigid transform: its rotation block is not orthonormal"),
+    ("projective", r"base_T_target is not a rigid transform: its last row is \[0\.0, 0\.0, 1e-05, 1\.0\]"),
+    ("zero-rotation", r"base_T_target is not a rigid transform: its rotation block is not orthonormal "
+                      r"\(max \|R'R - I\| = 1\.0,"),
+])
+def test_targets_must_be_rigid_transforms(welding7, kind: str, message: str) -> None:
+    """A scaled rotation block or a last row of [1, 2, 3, 4] was 'solved' with success=True."""
+    robot = welding7["c"]
+    bad = _bad_target(kind, _rigid(robot))
+    for task in ik.TASKS:
+        with pytest.raises(ValueError, match=rf"^ik\.solve: {message}"):
+            ik.solve(robot, bad, task=task)
+    batch = np.stack([_rigid(robot)] * 3 + [bad])
+    with pytest.raises(ValueError, match=r"^ik\.solve: base_T_target\[3\] is not a rigid transform: "):
+        ik.solve(robot, batch)
+
+
+def test_nearly_rigid_targets_are_accepted(welding7) -> None:
+    """Within the stated tolerance (1e-6): a pose rounded to 7 digits, or computed in float32."""
+    robot = welding7["c"]
+    pose = _rigid(robot)
+    for near in (np.round(pose, 7), pose.astype(np.float32), pose + 2e-7 * np.triu(np.ones((4, 4)), 1)):
+        result = ik.solve(robot, near, tolerance=1e-5)
+        assert result.success
+
+
+@pytest.mark.parametrize(("kwargs", "error", "message"), [
+    ({"max_iterations": 2.5}, TypeError, r"max_iterations must be an integer, got 2\.5 \(float\)"),
+    ({"max_iterations": 100.0}, TypeError, r"max_iterations must be an integer, got 100\.0 \(float\)"),
+    ({"max_iterations": True}, TypeError, r"max_iterations must be an integer, got True \(bool\)"),
+    ({"max_iterations": "100"}, TypeError, r"max_iterations must be an integer, got '100' \(str\)"),
+    ({"max_iterations": np.float64(3)}, TypeError, r"max_iterations must be an integer, got "),
+    ({"max_iterations": 2**70}, ValueError, r"max_iterations must be an integer in \[1, 1e9\], got 11805916"),
+    ({"max_iterations": 10**9 + 1}, ValueError, r"max_iterations must be an integer in \[1, 1e9\], got 1000000001"),
+    ({"restarts": 1.0}, TypeError, r"restarts must be an integer, got 1\.0 \(float\)"),
+    ({"restarts": None}, TypeError, r"restarts must be an integer, got None \(NoneType\)"),
+    ({"restarts": np.timedelta64(3)}, TypeError, r"restarts must be an integer, got "),
+    ({"seed": 2.5}, TypeError, r"seed must be an integer, got 2\.5 \(float\)"),
+    ({"seed": float(2**60)}, TypeError, r"seed must be an integer, got 1\.152921504606847e\+18 \(float\)"),
+    ({"seed": -1}, ValueError, r"seed must be an integer in \[0, 2\*\*64 - 1\], got -1"),
+    ({"seed": 2**64}, ValueError, r"seed must be an integer in \[0, 2\*\*64 - 1\], got 18446744073709551616"),
+    ({"tolerance": "a"}, TypeError, r"tolerance must be a real number, got 'a' \(str\)"),
+    ({"tolerance": True}, TypeError, r"tolerance must be a real number, got True \(bool\)"),
+    ({"tolerance": 1j}, TypeError, r"tolerance must be a real number, got 1j \(complex\)"),
+    ({"tolerance": 10**400}, ValueError, r"tolerance must be a finite number >= 0, got 1000"),
+    ({"tolerance": -1e-9}, ValueError, r"tolerance must be a finite number >= 0, got -1e-09"),
+    ({"time_limit": None}, TypeError, r"time_limit must be a real number, got None \(NoneType\)"),
+    ({"time_limit": np.array([0.1])}, TypeError, r"time_limit must be a real number, got array"),
+    ({"lambda_min": float("-inf")}, ValueError, r"lambda_min must be a finite number >= 0, got -inf"),
+    ({"null_gain": [0.1]}, TypeError, r"null_gain must be a real number, got \[0\.1\] \(list\)"),
+    ({"limits": "yes"}, TypeError, r"limits must be True or False, got 'yes' \(str\)"),
+    ({"limits": np.ones(7, bool)}, TypeError, r"limits must be True or False, got array"),
+    ({"task": ["pose"]}, ValueError, r"task must be one of 'pose', 'position', 'weld', got \['pose'\]"),
+    ({"task": 0}, ValueError, r"task must be one of 'pose', 'position', 'weld', got 0"),
+    ({"q_rest": np.zeros((2, 7))}, ValueError, r"q_rest has shape \(2, 7\), expected \(7,\): one vector, not a batch"),
+    ({"q_rest": np.r_[np.zeros(6), np.inf]}, ValueError, r"q_rest\[6\] is inf, expected finite values"),
+    ({"q0": [[0.0] * 7, [0.0] * 6]}, ValueError, r"q0 cannot be read as an array of numbers \(setting an array"),
+    ({"q0": np.ma.masked_array(np.zeros(7))}, TypeError, r"q0 is a masked array, expected plain values"),
+    ({"q0": np.zeros(7, "m8[s]")}, TypeError, r"q0 has dtype timedelta64\[s\], expected real numbers"),
+])
+def test_every_option_is_checked_by_name(welding7, kwargs, error, message) -> None:
+    """max_iterations=2.5 gave "'float' object cannot be interpreted as an integer", naming no argument."""
+    with pytest.raises(error, match=rf"^ik\.solve: {message}"):
+        ik.solve(welding7["c"], _rigid(welding7["c"]), **kwargs)
+
+
+def test_robot_must_be_a_robot() -> None:
+    with pytest.raises(TypeError, match=r"^ik\.solve: robot must be an armgen Robot \(armgen\.runtime\.load\), "
+                                        r"got NoneType$"):
+        ik.solve(None, np.eye(4))
+
+
+def test_numpy_integers_and_floats_are_accepted(welding7) -> None:
+    robot = welding7["c"]
+    target = _rigid(robot)
+    plain = ik.solve(robot, target, max_iterations=50, restarts=2, seed=7, tolerance=1e-10, time_limit=0.05)
+    numpy = ik.solve(robot, target, max_iterations=np.int32(50), restarts=np.uint8(2), seed=np.uint64(7),
+                     tolerance=np.float32(1e-10), time_limit=np.float64(0.05), limits=np.bool_(True))
+    assert np.array_equal(plain.q, numpy.q)
+
+
+def test_seeds_are_taken_exactly_up_to_2_64(welding7) -> None:
+    """A seed is never rounded through float64 (2^53 + 1 is its own seed), and target k of a batch uses
+    seed + k mod 2^64."""
+    robot = welding7["c"]
+    target = _rigid(robot)
+    q0 = np.radians([170.0, 100.0, -160.0, 100.0, -160.0, 100.0, 300.0])
+    # tolerance 0: every start runs (3 steps each); the best of the random ones is returned
+    options = {"restarts": 5, "max_iterations": 3, "tolerance": 0.0}
+    runs = {seed: ik.solve(robot, target, q0, seed=seed, **options).q
+            for seed in (2**53, 2**53 + 1, np.uint64(2**53 + 1), 2**64 - 1, 0)}
+    assert not np.array_equal(runs[2**53], runs[2**53 + 1])
+    assert np.array_equal(runs[2**53 + 1], runs[np.uint64(2**53 + 1)])
+    batch = ik.solve(robot, np.stack([target, target]), q0, seed=2**64 - 1, **options)
+    assert np.array_equal(batch.q[0], runs[2**64 - 1]) and np.array_equal(batch.q[1], runs[0])
+
+
+def test_limits_may_be_infinite_but_not_nan_or_crossed(welding7) -> None:
+    """An unlimited joint's limit is +-inf (robot.lower of such a model): the raw solver accepts it."""
+    robot = welding7["c"]
+    target = _rigid(robot)
+    lower, upper = robot.lower.copy(), robot.upper.copy()
+    lower[6], upper[6] = -np.inf, np.inf
+    args = (0, 100, 20, 1e-10, 1e-12, 0.05)
+    q, success, *_ = robot.ik(target, np.zeros(7), *args, lower, upper, None, 0.0, 0)
+    assert success and np.all(np.isfinite(q))
+    lower[2] = np.nan
+    with pytest.raises(ValueError, match=r"^ik\.solve: lower\[2\] is nan, expected a number or \+-inf"):
+        robot.ik(target, np.zeros(7), *args, lower, upper, None, 0.0, 0)
+    with pytest.raises(ValueError, match=r"^ik\.solve: joint 1 has lower 1\.0 > upper -1\.0"):
+        robot.ik(target, np.zeros(7), *args, np.r_[1.0, robot.lower[1:]], np.r_[-1.0, robot.upper[1:]], None, 0.0, 0)
+    with pytest.raises(ValueError, match=r"^ik\.solve: lower and upper must both be given or both be None"):
+        robot.ik(target, np.zeros(7), *args, robot.lower, None, None, 0.0, 0)
+    with pytest.raises(ValueError, match=r"^ik\.solve: task must be an integer in \[0, 2\], got 3"):
+        robot.ik(target, np.zeros(7), 3, *args[1:], robot.lower, robot.upper, None, 0.0, 0)
+
+
+def test_overflowing_task_error_gives_an_infinite_residual_not_nan(welding7) -> None:
+    """|e|^2 overflows for a target 1e200 m away: residual inf, no success even for a huge tolerance,
+    q finite (it was read from an uninitialised buffer when no start had a finite cost)."""
+    robot = welding7["c"]
+    target = np.eye(4)
+    target[:3, 3] = 1e200
+    for limits in (True, False):
+        result = ik.solve(robot, target, limits=limits, tolerance=1e300, restarts=2)
+        assert result.residual == np.inf and not result.success
+        assert np.all(np.isfinite(result.q))
