@@ -169,7 +169,7 @@ def locked(path: Path, what: str, *, shared: bool = False, timeout: float | None
                     raise LockTimeoutError(f"waited {timeout:.0f} s for {what}: another process holds {path} "
                                       f"(a stuck armgen process? end it, or set ${COMPILE_TIMEOUT_ENV})") from None
                 time.sleep(delay)
-                delay = min(2 * delay, 0.1)
+                delay = min(2 * delay, 0.01)  # short: a writer that locks again soon must not starve us
         try:
             yield
         finally:
@@ -217,7 +217,7 @@ def _run_all(jobs: list[tuple[list[str], str]], cwd: Path) -> None:
             try:
                 output = proc.communicate(timeout=max(deadline - time.monotonic(), 0.0))[0]
             except subprocess.TimeoutExpired:
-                raise CompileError(f"{shlex.join(cmd[:1])} did not finish {what} within {timeout:g} s (killed); "
+                raise CompileError(f"{shlex.join(cmd[:1])} timed out on {what} after {timeout:g} s (killed); "
                                    f"command:\n  {shlex.join(cmd)}\nset ${COMPILE_TIMEOUT_ENV} [s] for a longer "
                                    f"limit") from None
             outputs.append((output, proc.returncode, cmd, what))
@@ -242,7 +242,9 @@ def _compile(gen_dir: Path, manifest: dict, cc: list[str], out_dir: Path) -> Pat
     for name in manifest["files"]:
         shutil.copyfile(gen_dir / name, out_dir / name)
     manifest_mod.verify_sources(out_dir, manifest)
-    includes = [f"-I{sysconfig.get_paths()['include']}", f"-I{np.get_include()}", "-I."]
+    # -iquote, not -I: the generated headers are found by "name.h" only, so a robot named like a system
+    # header (math, stdio) can never stand in for <math.h>.
+    includes = [f"-I{sysconfig.get_paths()['include']}", f"-I{np.get_include()}", "-iquote", "."]
     jobs = [([*cc, *MATH_FLAGS, "-c", f"{robot}.c", "-o", f"{robot}.o"], f"{gen_dir / robot}.c"),
             ([*cc, *GLUE_FLAGS, *includes, "-c", f"{robot}_python.c", "-o", f"{robot}_python.o"],
              f"{gen_dir / robot}_python.c")]

@@ -14,6 +14,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -22,8 +24,13 @@ from typing import Any
 import numpy as np
 
 from . import report, sim
-from .build import CompileError
+from .build import CacheError, CompileError, LockTimeoutError
+from .ik_analytic import IKError
+from .manifest import ManifestError
+from .motors import CatalogueError
+from .planner import PlanningError
 from .robot import Robot, load
+from .seams import SeamError
 
 # Demo poses for welding7 [deg]: q = 0 is singular (stretched, joints 2-4 parallel).
 DEMO_POSES_DEG = {
@@ -364,6 +371,35 @@ def _json_default(value: Any) -> Any:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line; returns the exit status: 0, 1 for a run that failed, 2 for bad input.
+
+    A user's mistake (a missing file, a bad robot name, a file the readers refuse, an output folder
+    that cannot be written) is one line on stderr, never a traceback.
+    """
+    try:
+        return _main(argv)
+    except BrokenPipeError:
+        # `armgen poses | head`: the reader has gone. Point stdout at /dev/null so that the flush at exit
+        # does not raise again (the Python docs' "Note on SIGPIPE"), and exit as a SIGPIPE'd tool does.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
+    except _USER_ERRORS as exc:
+        status = EXIT_SIMULATION if isinstance(exc, _RUN_FAILURES) else EXIT_CONFIG
+        print(f"armgen: error: {_error_text(exc)}", file=sys.stderr)
+        return status
+
+
+_RUN_FAILURES = (CompileError, CacheError, LockTimeoutError, sim.SimulationError, PlanningError, IKError)
+_USER_ERRORS = (*_RUN_FAILURES, OSError, ManifestError, SeamError, CatalogueError, sim.ControlError)
+
+
+def _error_text(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.filename is not None:
+        return f"{exc.filename}: {exc.strerror or exc}"  # "out/: Permission denied", not errno's repr
+    return str(exc).strip() or type(exc).__name__
+
+
+def _main(argv: list[str] | None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] == "derive":
         from armgen.derive.pipeline import main as derive_main  # SymPy only for this command

@@ -68,13 +68,13 @@ def run(out: str | Path = "out", *, robot_name: str = "welding7", animation_fps:
     """Run the whole job; returns the summary as data (also written to ``out/summary.json``)."""
     progress = _Progress()
     out = Path(out)
+    seam_list = seams.load(seam_file) if seam_file else seams.load_default()  # bad input fails before any work
     out.mkdir(parents=True, exist_ok=True)
 
     progress.stage(f"loading {robot_name} (compiles the generated C once into the cache)")
     robot = load(robot_name)
     progress.stage(f"{robot.name}: {robot.dof} joints, {len(robot.functions)} generated functions, C backend")
 
-    seam_list = seams.load(seam_file) if seam_file else seams.load_default()
     progress.stage(f"planning {len(seam_list)} seam(s) at {FAST_RATE:.0f} Hz (IK per sample, one branch)")
     plan = planner.plan(robot, seam_list, rate=FAST_RATE)
     progress.stage(f"planned {plan.t[-1]:.2f} s of motion, {len(plan.t)} samples, in {plan.planning_time:.2f} s")
