@@ -78,7 +78,32 @@ BAD_INPUTS = [
     case("batch-nan-first-row", np.where(np.arange(14).reshape(2, 7) == 6, np.nan, 1.0), ValueError,
          "tool_pose: q[0, 6] is nan, expected finite values"),
     case("zero-dim", np.float64(0.5), ValueError, "tool_pose: q has shape (), expected (7,) or (N, 7)"),
+    # issue 12: numpy's message naming no function, timedelta64 accepted by CasADi, masks ignored
+    case("ragged", [[0.0] * 7, [0.0] * 6], ValueError,
+         "tool_pose: q cannot be read as an array of numbers (setting an array element with a sequence."),
+    case("ragged-depth", [0.0, [0.0], 0.0, 0.0, 0.0, 0.0, 0.0], ValueError,
+         "tool_pose: q cannot be read as an array of numbers ("),
+    case("timedelta", np.zeros(7, "m8[s]"), TypeError,
+         f"tool_pose: q has dtype timedelta64[s], expected real numbers (float64) - {WHAT}"),
+    case("datetime", np.zeros(7, "M8[D]"), TypeError, "tool_pose: q has dtype datetime64[D], expected real numbers"),
+    case("masked", np.ma.masked_array(np.zeros(7), mask=[0, 0, 1, 0, 0, 0, 0]), TypeError,
+         "tool_pose: q is a masked array, expected plain values: its mask would be ignored (pass q.filled(value) "
+         f"or leave the masked entries out) - {WHAT}"),
+    case("masked-nothing-masked", np.ma.masked_array(np.zeros((2, 7))), TypeError, "tool_pose: q is a masked array"),
+    case("float16-3d", np.zeros((1, 1, 7), np.float16), ValueError, "tool_pose: q has shape (1, 1, 7), expected"),
+    case("bytes", b"0123456", TypeError, "tool_pose: q has dtype |S7, expected real numbers"),
+    case("dict", {"q": 0.0}, TypeError, "tool_pose: q has dtype object, expected real numbers"),
+    case("huge-broadcast-batch", np.broadcast_to(np.zeros(7), (2**50, 7)), MemoryError,
+         "tool_pose: not enough memory to convert q (shape (1125899906842624, 7)) to float64 - split the batch"),
+    case("too-big-broadcast-batch", np.broadcast_to(np.zeros(7, np.int8), (2**59, 7)), MemoryError,
+         "tool_pose: not enough memory to convert q (shape (576460752303423488, 7)) to float64 - split the batch"),
 ]
+
+
+def _self_containing_list() -> list:
+    nested: list = [0.0]
+    nested.append(nested)
+    return nested
 
 
 @pytest.mark.parametrize(("value", "error", "message"), BAD_INPUTS)
@@ -90,6 +115,27 @@ def test_bad_input_gives_the_same_clear_error_in_both_backends(welding7, value, 
         messages[backend] = str(info.value)
         assert message in messages[backend], backend
     assert messages["c"] == messages["casadi"]
+
+
+def test_a_self_containing_list_is_a_clear_error_in_both_backends(welding7):
+    messages = set()
+    for backend in BACKENDS:
+        with pytest.raises(ValueError, match=r"^tool_pose: q cannot be read as an array of numbers \(") as info:
+            welding7[backend].tool_pose(_self_containing_list())
+        messages.add(str(info.value))
+    assert len(messages) == 1
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_every_input_of_a_multi_input_function_is_checked_by_name(welding7, backend):
+    robot = welding7[backend]
+    q = np.zeros(7)
+    with pytest.raises(TypeError, match=r"^inverse_dynamics: qd is a masked array"):
+        robot.inverse_dynamics(q, np.ma.masked_array(q, mask=True), q)
+    with pytest.raises(TypeError, match=r"^inverse_dynamics: qdd has dtype timedelta64, expected real numbers"):
+        robot.inverse_dynamics(q, q, q.astype("m8"))
+    with pytest.raises(ValueError, match=r"^inverse_dynamics: qd cannot be read as an array of numbers"):
+        robot.inverse_dynamics(q, [q.tolist(), [0.0]], q)
 
 
 @pytest.mark.parametrize("function", KIN_FUNCTIONS)
@@ -195,6 +241,26 @@ def test_non_contiguous_float32_and_byte_swapped_inputs(welding7, backend):
     q32 = qs.astype(np.float32)
     assert np.array_equal(robot.link_poses(q32), robot.link_poses(q32.astype(np.float64)))
     assert np.array_equal(robot.tool_pose(q32[0]), robot.tool_pose(np.float64(q32[0])))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_read_only_strided_and_swapped_inputs_work(welding7, backend):
+    """Every layout numpy can hand over gives the values of the plain C-contiguous float64 array."""
+    robot = welding7[backend]
+    qs = random_q(np.random.default_rng(73), robot, count=5)
+    expected = robot.jacobian(qs)
+    read_only = qs.copy()
+    read_only.flags.writeable = False
+    swapped_fortran = np.asfortranarray(qs.astype(">f8"))
+    column_strided = np.zeros((7, 10))
+    column_strided[:, ::2] = qs.T
+    views = {"read-only": read_only, "big-endian Fortran": swapped_fortran, "transposed view": column_strided[:, ::2].T,
+             "broadcast": np.broadcast_to(qs[0], (5, 7)),
+             "int64 big-endian": np.array([[1, 0, -1, 2, 0, 1, 3]] * 5, ">i8")}
+    for name, value in views.items():
+        plain = np.array(value, dtype=np.float64, order="C")
+        assert np.array_equal(robot.jacobian(value), robot.jacobian(plain)), name
+    assert np.array_equal(robot.jacobian(read_only), expected)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
