@@ -93,7 +93,8 @@ class PlanningError(ValueError):
         seam_position: arc length along the seam centreline from the seam start [m].
         position: the planned tool tip, base frame [m], shape (3,).
         reason: ``"unreachable"``, ``"joint-limit"``, ``"wrist-singularity"``, ``"branch-flip"``,
-            ``"joint-speed"``, ``"joint-acceleration"`` or ``"start"``.
+            ``"joint-speed"``, ``"joint-acceleration"``, ``"start"`` or ``"too-long"`` (over
+            ``MAX_PLAN_SAMPLES``).
         joint: the joint concerned (0-based), or None.
     """
 
@@ -465,6 +466,11 @@ def _seam_specs(seam: Seam, index: int, config: PlannerConfig) -> list[_Spec]:
     return specs
 
 
+MAX_PLAN_SAMPLES = 10**7
+"""Most samples in one plan: ~2 GB of poses and joint arrays, 33 min at 5 kHz. A valid seam can ask for more
+(1 km at 1 µm/s); it gets a PlanningError instead of a MemoryError or an hour of IK."""
+
+
 def _sample(specs: list[_Spec], seams: Sequence[Seam], rate: float) -> _Samples:
     times, poses, centres, ss, segs, bounds, speeds = [], [], [], [], [], [], []
     start = 0
@@ -475,6 +481,12 @@ def _sample(specs: list[_Spec], seams: Sequence[Seam], rate: float) -> _Samples:
             v, ramp = 0.0, 0.0
         else:
             steps, v, ramp = _profile(spec.length, spec.speed / k, spec.accel / (k * k), rate)
+        if start + steps > MAX_PLAN_SAMPLES:
+            name = seams[spec.seam].name
+            raise PlanningError(f"seam {name!r}: the plan would need more than {MAX_PLAN_SAMPLES:,} samples at "
+                                f"{rate:g} Hz ({(start + steps) / rate:.4g} s by its {spec.label} {spec.kind}); "
+                                f"expected a shorter seam, a higher speed or a lower rate", seam=name,
+                                label=spec.label, reason="too-long")
         local = np.arange(0 if j == 0 else 1, steps + 1)
         tau = local / rate
         n = local.shape[0]

@@ -156,10 +156,12 @@ MAX_ANGLE = math.radians(3600.0)
 digits."""
 MIN_SPEED, MAX_SPEED = 1e-6, 100.0
 """Travel and move speeds [m/s]: 1 µm/s (a weld taking days per mm is a unit slip) to 100 m/s (no arm's tool)."""
-MAX_WEAVE_AMPLITUDE = 1.0
-"""Largest weave amplitude [m] (a weld bead is millimetres wide)."""
-MAX_WEAVE_FREQUENCY = 1e3
-"""Largest weave frequency [Hz] (torch weavers run at a few Hz)."""
+MIN_WEAVE_AMPLITUDE, MAX_WEAVE_AMPLITUDE = 1e-6, 1.0
+"""Weave amplitude [m]: 1 µm (less is no weave, and 5e-324 mm was 0 m) to 1 m (a bead is millimetres wide)."""
+MIN_WEAVE_FREQUENCY, MAX_WEAVE_FREQUENCY = 1e-3, 1e3
+"""Weave frequency [Hz]: a cycle per 1000 s to 1 kHz (torch weavers run at a few Hz)."""
+MIN_MOVE_DISTANCE = 1e-6
+"""Shortest approach or retract [m] (1 µm; 5e-324 mm was 0 m)."""
 _UNIT_SCALE = {"mm": 1e-3, "m": 1.0, "mm/s": 1e-3, "m/s": 1.0, "deg": math.pi / 180.0, "rad": 1.0,
                "direction": 1.0, "Hz": 1.0}
 _UNIT_LIMIT = {"mm": MAX_COORDINATE, "m": MAX_COORDINATE, "mm/s": MAX_SPEED, "m/s": MAX_SPEED, "deg": MAX_ANGLE,
@@ -686,10 +688,12 @@ def _check_weave(w: Weave, ctx: _Ctx) -> None:
 def _check_weave_values(ctx: _Ctx, pattern: Any, amplitude: Any, frequency: Any, blend: Any) -> None:
     if not isinstance(pattern, str) or pattern not in PATTERNS:
         raise ctx.error("pattern", f"expected one of {', '.join(map(repr, PATTERNS))}, got {_show(pattern)}")
-    if _positive(ctx, "amplitude", amplitude, ctx.unit) * ctx.scale > MAX_WEAVE_AMPLITUDE:
-        raise ctx.error("amplitude", f"expected a weave amplitude of at most {ctx.length(MAX_WEAVE_AMPLITUDE)}, "
-                                     f"got {amplitude:g} [{ctx.unit}]")
-    _positive(ctx, "frequency", frequency, "Hz")
+    if not MIN_WEAVE_AMPLITUDE <= _positive(ctx, "amplitude", amplitude, ctx.unit) * ctx.scale <= MAX_WEAVE_AMPLITUDE:
+        raise ctx.error("amplitude", f"expected a weave amplitude of {ctx.length(MIN_WEAVE_AMPLITUDE)} to "
+                                     f"{ctx.length(MAX_WEAVE_AMPLITUDE)}, got {amplitude:g} [{ctx.unit}]")
+    if _positive(ctx, "frequency", frequency, "Hz") < MIN_WEAVE_FREQUENCY:
+        raise ctx.error("frequency", f"expected a weave frequency of at least {MIN_WEAVE_FREQUENCY:g} [Hz], "
+                                     f"got {frequency:g}")
     value = _finite(ctx, "blend", blend, "fraction of a period")
     if not 0.0 < value <= 1.0:
         raise ctx.error("blend", f"expected a fraction of the period in (0, 1], got {value:g}")
@@ -701,7 +705,9 @@ def _check_move(m: Move, ctx: _Ctx) -> None:
 
 def _check_move_values(ctx: _Ctx, distance: Any, speed: Any) -> None:
     """A move's distance and speed in ``ctx``'s units."""
-    _positive(ctx, "distance", distance, ctx.unit)
+    if _positive(ctx, "distance", distance, ctx.unit) * ctx.scale < MIN_MOVE_DISTANCE:
+        raise ctx.error("distance", f"expected a distance of at least {ctx.length(MIN_MOVE_DISTANCE)}, got "
+                                    f"{distance:g} [{ctx.unit}]")
     _speed(ctx, "speed", speed)
 
 

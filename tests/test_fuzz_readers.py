@@ -16,6 +16,7 @@ import copy
 import datetime
 import json
 import math
+import os
 import re
 import signal
 import time
@@ -38,7 +39,9 @@ SEAM_FILE = RUNTIME / "seams" / "default.toml"
 CATALOGUE_FILE = RUNTIME / "catalogues" / "example_servos.toml"
 HOME = np.radians([0.0, -30.0, 60.0, -30.0, 45.0, 30.0, 0.0])
 
-EXAMPLES = {"mutations": 300, "text": 150, "python": 300}  # per reader; ~25 s for all of them on 2 cores
+# Examples per reader (~25 s for all of them on 2 cores); ARMGEN_FUZZ_SCALE=10 for a deeper hunt.
+EXAMPLES = {k: max(1, round(v * float(os.environ.get("ARMGEN_FUZZ_SCALE", "1"))))
+            for k, v in {"mutations": 300, "text": 150, "python": 300}.items()}
 HANG_S = 10.0  # one input taking longer than this counts as a hang
 # A field path in a message: seams[0].weave.amplitude, motors[1].gear_ratios[2], or a quoted key ("a b").
 FIELD_PATH = r'(?:[A-Za-z0-9_\-\[\].]|"(?:[^"\\]|\\.)*")+'
@@ -106,7 +109,7 @@ def mutated(draw: st.DrawFn, base: dict[str, Any], new_keys: list[str]) -> dict[
             tables = [data] + [c[k] for c, k in slots if isinstance(c[k], dict)]
             table = draw(st.sampled_from(tables))
             key = draw(st.one_of(st.sampled_from(new_keys), st.text(max_size=8)))
-            table[key] = draw(VALUES)
+            table[key] = copy.deepcopy(draw(VALUES))  # HOSTILE's lists are shared: never mutate them
             continue
         container, key = draw(st.sampled_from(slots))
         if op == "delete":
@@ -114,7 +117,7 @@ def mutated(draw: st.DrawFn, base: dict[str, Any], new_keys: list[str]) -> dict[
         elif op == "scale":
             container[key] = _scaled(container[key], draw(st.integers(-330, 330)))
         else:
-            container[key] = draw(VALUES)
+            container[key] = copy.deepcopy(draw(VALUES))
     return data
 
 

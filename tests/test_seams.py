@@ -312,7 +312,14 @@ def test_python_api_errors(build, message: str) -> None:
     ("speed = 1e300", "seams[0].speed: expected a number within ±100000 [mm/s], got 1e+300"),
     ("normal = [1e200, 1e200, 0]", "seams[0].normal[0]: expected a number within ±1e+06 [direction], got 1e+200"),
     ('weave = { pattern = "sine", amplitude = 5e5, frequency = 1 }',
-     "seams[0].weave.amplitude: expected a weave amplitude of at most 1000 mm, got 500000 [mm]"),
+     "seams[0].weave.amplitude: expected a weave amplitude of 0.001 mm to 1000 mm, got 500000 [mm]"),
+    # 5e-324 mm is 0 m: the error came from Weave() and Move() and named no file
+    ('weave = { pattern = "sine", amplitude = 5e-324, frequency = 1 }',
+     "seams[0].weave.amplitude: expected a weave amplitude of 0.001 mm to 1000 mm, got 4.94066e-324 [mm]"),
+    ('weave = { pattern = "sine", amplitude = 2, frequency = 5e-324 }',
+     "seams[0].weave.frequency: expected a weave frequency of at least 0.001 [Hz], got 4.94066e-324"),
+    ("approach = { distance = 5e-324, speed = 50 }",
+     "seams[0].approach.distance: expected a distance of at least 0.001 mm, got 4.94066e-324 [mm]"),
     ('weave = { pattern = "sine", amplitude = 2, frequency = 1e9 }',
      "seams[0].weave.frequency: expected a number within ±1000 [Hz], got 1e+09"),
     ("approach = { distance = 50, speed = 5e-324 }",
@@ -357,7 +364,20 @@ def test_seam_python_api_ranges() -> None:
         Seam.circle([0.9, 0, 0.4], 0.05, speed=0.01, start_angle=1e300)
     with pytest.raises(SeamError, match=r"Seam.arc_about: reference: expected a number within ±1e\+06 \[direction\]"):
         Seam.arc_about([0.9, 0, 0.4], 0.05, 0.0, 1.0, speed=0.01, reference=[1e300, 0, 0])
-    with pytest.raises(SeamError, match=r"Weave: amplitude: expected a weave amplitude of at most 1 m"):
+    with pytest.raises(SeamError, match=r"Weave: amplitude: expected a weave amplitude of 1e-06 m to 1 m"):
         Weave("sine", 3.0, 1.0)
     with pytest.raises(SeamError, match=r"Move: speed: expected a speed of at least 1e-06 \[m/s\]"):
         Move(0.05, 1e-300)
+
+
+def test_a_valid_seam_too_long_to_sample_is_a_planning_error(welding7) -> None:
+    """The default seam at the slowest speed a file may give (1 µm/s): 1.2e9 samples at 5 kHz. The planner
+    allocated them (a MemoryError from numpy); it refuses before sampling now."""
+    from armgen.runtime import planner
+
+    (seam,) = seams.loads(seams.DEFAULT_SEAM_FILE.read_text(encoding="utf-8").replace("speed = 15.0", "speed = 1e-3"),
+                          "slow.toml")
+    with pytest.raises(planner.PlanningError, match=r"seam 'table-polyline': the plan would need more than "
+                                                    r"10,000,000 samples at 5000 Hz") as info:
+        planner.plan(welding7["c"], seam)
+    assert info.value.reason == "too-long"
