@@ -317,5 +317,6 @@ class _CasadiCall:
                 raise FloatingPointError(f"{info.name}: {a.name} is not finite for finite inputs (configuration "
                                          f"{int(bad[0]) // out.shape[1]}): {info.non_finite_hint}")
         outs = [out.reshape(count0, *a.shape) for out, a in zip(flat_outs, info.outputs, strict=True)]
-        results = [out if batched0 else out[0] for out in outs]
+        # out[0, ...]: a 0-d array for a scalar output, as the C backend returns (out[0] is a numpy scalar)
+        results = [out if batched0 else out[0, ...] for out in outs]
         return results[0] if len(results) == 1 else tuple(results)
