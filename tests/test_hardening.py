@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import errno
 import json
 import os
 import shutil
@@ -455,6 +456,19 @@ def test_a_cache_dir_that_is_a_file_names_the_variable(tmp_path, monkeypatch):
     blocker.write_text("")
     monkeypatch.setenv("ARMGEN_CACHE_DIR", str(blocker / "armgen"))
     with pytest.raises(build.CacheError, match=r"cannot use this folder as armgen's compile cache.*ARMGEN_CACHE_DIR"):
+        rt.load(_copy(tmp_path), backend="c")
+
+
+@pytest.mark.parametrize("code", [errno.EACCES, errno.EROFS, errno.ENOSPC])
+def test_an_unwritable_or_full_cache_names_the_variable(tmp_path, monkeypatch, code):
+    """Read-only, read-only file system, no space (as root, chmod cannot make a folder read-only: simulated)."""
+    monkeypatch.setenv("ARMGEN_CACHE_DIR", str(tmp_path / "cache"))
+
+    def refuse(*args, **kwargs):
+        raise OSError(code, os.strerror(code), str(tmp_path / "cache"))
+
+    monkeypatch.setattr(build.tempfile, "mkdtemp", refuse)
+    with pytest.raises(build.CacheError, match=rf"{tmp_path / 'cache'}: .*{os.strerror(code)}.*ARMGEN_CACHE_DIR"):
         rt.load(_copy(tmp_path), backend="c")
 
 
