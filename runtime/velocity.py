@@ -14,9 +14,38 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .robot import Robot
+from .robot import Robot, check_input
 
 SecondaryObjective = Callable[[Robot, np.ndarray], np.ndarray]
+
+
+def _jacobian(value: np.ndarray, func: str) -> np.ndarray:
+    """A Jacobian argument as a finite float64 (m, n) array, else the runtime's TypeError/ValueError naming
+    func (numpy's SVD raised LinAlgError on a NaN and worked on a 3-d stack without a word)."""
+    name, what = f"velocity.{func}", "base_J_tool, 6 x n [m/s, rad/s per unit qd]"
+    try:
+        shape = np.shape(value)
+    except (ValueError, TypeError):
+        shape = ()  # ragged: check_input names numpy's reason
+    if len(shape) != 2 or 0 in shape:
+        try:
+            check_input(value, name, "base_J_tool", -1, what)  # the dtype/ragged/mask message if one applies
+        except ValueError as exc:
+            if " has shape " not in str(exc):
+                raise
+        raise ValueError(f"{name}: base_J_tool has shape {shape}, expected (m, n), m, n >= 1 - {what}")
+    arr, _, _ = check_input(value, name, "base_J_tool", shape[1], what)
+    return arr
+
+
+def _number(value: float, func: str, arg: str, low: float = 0.0) -> float:
+    """A finite real option >= low (not a bool), else a TypeError/ValueError naming func and arg."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"velocity.{func}: {arg} must be a real number, got {value!r} ({type(value).__name__})")
+    number = float(value)
+    if not (np.isfinite(number) and number >= low):
+        raise ValueError(f"velocity.{func}: {arg} must be a finite number >= {low:g}, got {value!r}")
+    return number
 
 
 @dataclass(frozen=True)
@@ -36,6 +65,7 @@ class Measures:
 
 def measures(base_J_tool: np.ndarray) -> Measures:
     """SVD measures of a 6×n Jacobian (n ≥ 6)."""
+    base_J_tool = _jacobian(base_J_tool, "measures")
     sigma = np.linalg.svd(base_J_tool, compute_uv=False)
     smin = float(sigma[-1])
     condition = float(sigma[0] / smin) if smin > 1e-15 * sigma[0] else float("inf")
@@ -44,6 +74,7 @@ def measures(base_J_tool: np.ndarray) -> Measures:
 
 def pinv(base_J_tool: np.ndarray, rcond: float = 1e-12) -> np.ndarray:
     """Moore–Penrose pseudo-inverse J⁺, n×6 (singular values below rcond·σ_max dropped)."""
+    base_J_tool, rcond = _jacobian(base_J_tool, "pinv"), _number(rcond, "pinv", "rcond")
     return np.linalg.pinv(base_J_tool, rcond=rcond)
 
 
@@ -54,6 +85,9 @@ def damping(sigma_min: float, epsilon: float = 0.04, lambda_max: float = 0.04) -
     ε-band, 0 outside, so away from singularities DLS is the exact
     pseudo-inverse and near them the joint speeds stay bounded (≤ |ẋ|/(2λ)).
     """
+    sigma_min = _number(sigma_min, "damping", "sigma_min")
+    epsilon = _number(epsilon, "damping", "epsilon", low=1e-300)  # > 0: sigma_min / epsilon below
+    lambda_max = _number(lambda_max, "damping", "lambda_max")
     if sigma_min >= epsilon:
         return 0.0
     return float(np.sqrt(1.0 - (sigma_min / epsilon) ** 2) * lambda_max)
@@ -61,6 +95,7 @@ def damping(sigma_min: float, epsilon: float = 0.04, lambda_max: float = 0.04) -
 
 def dls(base_J_tool: np.ndarray, damping_factor: float) -> np.ndarray:
     """Damped least-squares inverse Jᵀ (J Jᵀ + λ² I)⁻¹, n×6."""
+    base_J_tool, damping_factor = _jacobian(base_J_tool, "dls"), _number(damping_factor, "dls", "damping_factor")
     jjt = base_J_tool @ base_J_tool.T
     # (J Jᵀ + λ² I)⁻¹ J, transposed: the system matrix is symmetric.
     return np.linalg.solve(jjt + damping_factor**2 * np.eye(jjt.shape[0]), base_J_tool).T
@@ -68,6 +103,7 @@ def dls(base_J_tool: np.ndarray, damping_factor: float) -> np.ndarray:
 
 def null_space_projector(base_J_tool: np.ndarray, rcond: float = 1e-12) -> np.ndarray:
     """I − J⁺J, n×n: projects joint velocities onto motions that leave the tool still."""
+    base_J_tool = _jacobian(base_J_tool, "null_space_projector")
     n = base_J_tool.shape[1]
     return np.eye(n) - pinv(base_J_tool, rcond) @ base_J_tool
 

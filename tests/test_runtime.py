@@ -447,3 +447,26 @@ def test_edited_generated_casadi_is_refused(tmp_path):
     copy = edited_copy(tmp_path, "welding7_casadi.py")
     with pytest.raises(RuntimeError, match=r"welding7_casadi\.py does not match its manifest \(edited by hand\?\)"):
         rt.load(copy, backend="casadi")
+
+
+# ---------------------------------------------------------------------------
+# Velocity kinematics: a Jacobian or option argument gets the runtime's messages
+
+
+def test_velocity_functions_check_their_jacobian_and_options():
+    from armgen.runtime import velocity
+
+    nan = np.zeros((6, 7))
+    nan[2, 3] = np.nan
+    for func in ("measures", "pinv", "null_space_projector"):
+        with pytest.raises(ValueError, match=rf"^velocity\.{func}: base_J_tool\[2, 3\] is nan, expected finite"):
+            getattr(velocity, func)(nan)  # measures: LinAlgError "SVD did not converge"
+        with pytest.raises(ValueError, match=rf"^velocity\.{func}: base_J_tool has shape \(2, 6, 7\), expected"):
+            getattr(velocity, func)(np.zeros((2, 6, 7)))  # worked on the stack without a word
+        with pytest.raises(TypeError, match=rf"^velocity\.{func}: base_J_tool is a masked array"):
+            getattr(velocity, func)(np.ma.masked_array(np.eye(6), mask=np.eye(6)))
+    with pytest.raises(ValueError, match=r"^velocity\.damping: epsilon must be a finite number >= 1e-300, got 0\.0"):
+        velocity.damping(0.01, epsilon=0.0)  # ZeroDivisionError
+    with pytest.raises(TypeError, match=r"^velocity\.dls: damping_factor must be a real number, got None"):
+        velocity.dls(np.eye(6), None)
+    assert velocity.measures([[1.0, 0.0], [0.0, 2.0]]).condition == 2.0
