@@ -332,8 +332,15 @@ def write_atomic(path: Path, text: str) -> None:
 
 
 # Held (exclusive) by write_tree while it writes a generated folder; armgen.runtime.robot.load waits on it
-# (shared) before it trusts what it read. Never removed: unlinking a lock file races with its next user.
+# (shared) before it trusts what it read. Beside the folder, not in it (the folder holds only what the
+# manifest lists); never removed: unlinking a lock file races with its next user.
 DERIVE_LOCK = ".armgen-derive.lock"
+
+
+def derive_lock_path(out_dir: Path) -> Path:
+    """``<parent>/.<name>.armgen-derive.lock`` for the folder ``<parent>/<name>``."""
+    folder = out_dir.resolve()  # "." or "gen/arm/.." name the folder too
+    return folder.parent / f".{folder.name}{DERIVE_LOCK}"
 _PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 
 
@@ -366,7 +373,7 @@ def owned_files(out_dir: Path) -> set[str]:
 @contextlib.contextmanager
 def derive_lock(out_dir: Path) -> Iterator[None]:
     """Hold the folder's derive lock (exclusive) while the body writes it."""
-    with open(out_dir / DERIVE_LOCK, "a") as handle:
+    with open(derive_lock_path(out_dir), "a") as handle:
         fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
         try:
             yield
@@ -413,7 +420,7 @@ def write_tree(files: list[GeneratedFile], out_dir: Path) -> list[str]:
 def diff_tree(files: list[GeneratedFile], out_dir: Path) -> str:
     """Unified diff between ``out_dir`` and a fresh render; empty when up to date."""
     chunks = []
-    keep = {f.name for f in files} | {DERIVE_LOCK}
+    keep = {f.name for f in files}
     for f in files:
         target = out_dir / f.name
         old = target.read_text(encoding="utf-8") if target.exists() else ""

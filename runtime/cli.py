@@ -159,9 +159,7 @@ def _config(robot: Robot, args: argparse.Namespace) -> tuple[sim.ControlConfig, 
         path = CONTROLS_DIR / f"{robot.name}.toml"
     try:
         config = sim.load_control(path) if path is not None else sim.ControlConfig()
-    except FileNotFoundError:
-        raise _CliError(f"--control: {path}: no such file", EXIT_CONFIG) from None
-    except (ValueError, TypeError, OSError) as exc:
+    except sim.ControlError as exc:
         raise _CliError(_first_line(exc), EXIT_CONFIG) from None
     changes: dict[str, Any] = {}
     for flag, field_name in (("controller", "controller"), ("rate", "control_rate"),
@@ -174,44 +172,11 @@ def _config(robot: Robot, args: argparse.Namespace) -> tuple[sim.ControlConfig, 
         where += " with " + ", ".join(f"--{flag.replace('_', '-')}" for flag in ("controller", "rate", "physics_rate",
                                                                                  "seed") if getattr(args, flag)
                                       is not None)
-    _check_types(config, where, robot.dof)
     try:
-        sim._validate(config, where)  # the simulator's own checks (rates, names), before anything runs
-    except ValueError as exc:
+        sim.validate_config(config, where, robot.dof)  # every field, before anything runs
+    except sim.ControlError as exc:
         raise _CliError(_first_line(exc), EXIT_CONFIG) from None
     return config, path
-
-
-_FLAGS = ("saturate", "check_limits")
-_NUMBERS = ("control_rate", "bandwidth", "zeta", "encoder_std", "disturbance_std", "kalman_accel_psd",
-            "integral_reset")
-
-
-def _check_types(config: sim.ControlConfig, where: str, dof: int) -> None:
-    """What ``sim.load_control`` does not check (it passes these to the C loop as they are): flag, number and
-    seed types, the length of ``report_filter`` and of the gains (``dof`` joints)."""
-    def bad(name: str, expected: str) -> _CliError:
-        return _CliError(f"{where}: {name}: expected {expected}, got {getattr(config, name)!r}", EXIT_CONFIG)
-
-    for name in _FLAGS:
-        if not isinstance(getattr(config, name), bool):
-            raise bad(name, "true or false")
-    for name in _NUMBERS:
-        value = getattr(config, name)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise bad(name, "a number")
-    physics = config.physics_rate
-    if physics is not None and (isinstance(physics, bool) or not isinstance(physics, (int, float))
-                                or not (math.isfinite(physics) and physics > 0)):
-        raise bad("physics_rate", "a positive number [Hz]")
-    if isinstance(config.seed, bool) or not isinstance(config.seed, int) or not 0 <= config.seed < 2**53:
-        raise bad("seed", "a whole number >= 0")
-    if len(config.report_filter) != 3:
-        raise bad("report_filter", "3 numbers (A, Q, R)")
-    for name in ("kp", "ki", "kd"):
-        gains = getattr(config, name)
-        if gains is not None and len(gains) != dof:
-            raise bad(name, f"{dof} gains, one per joint")
 
 
 def _run(robot: Robot, config: sim.ControlConfig, args: argparse.Namespace, home: np.ndarray,

@@ -9,8 +9,8 @@ being used. Each generated source is checked against its sha256 and must carry
 the manifest's ``inputs sha256`` in its stamp, which ties the sources to the
 model they were derived from.
 
-``armgen derive`` holds ``.armgen-derive.lock`` (exclusive) in the folder while
-it writes it; ``settled`` waits for that (shared) so a load during a derive
+``armgen derive`` holds ``.<name>.armgen-derive.lock`` (exclusive) beside the
+folder while it writes it; ``settled`` waits for that (shared) so a load during a derive
 sees one generation, never a mix.
 """
 
@@ -23,8 +23,14 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-# The same name as armgen.derive.emit.DERIVE_LOCK (a test checks it; the runtime never imports derive).
+# The same lock as armgen.derive.emit.derive_lock_path (a test checks it; the runtime never imports derive).
 DERIVE_LOCK = ".armgen-derive.lock"
+
+
+def derive_lock_path(gen_dir: Path) -> Path:
+    """``<parent>/.<name>.armgen-derive.lock``: where ``armgen derive`` locks the folder ``<parent>/<name>``."""
+    folder = gen_dir.resolve()  # "." or "gen/arm/.." name the folder too
+    return folder.parent / f".{folder.name}{DERIVE_LOCK}"
 # What the runtime reads from a manifest, with the JSON type each must have.
 REQUIRED = {"robot": str, "dof": int, "python_module": str, "functions": list, "model": dict, "files": dict,
             "inputs_sha256": str, "manifest_sha256": str}
@@ -105,7 +111,7 @@ def settled(gen_dir: Path) -> Iterator[None]:
     """
     from .build import locked  # build imports this module
 
-    lock = gen_dir / DERIVE_LOCK
+    lock = derive_lock_path(gen_dir)
     try:
         with open(lock):
             pass

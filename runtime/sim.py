@@ -320,11 +320,6 @@ def load_control(path: str | Path) -> ControlConfig:
     return config
 
 
-def _validate(c: ControlConfig, where: str = "ControlConfig") -> None:
-    """Kept for ``cli.py`` until it calls ``validate_config`` (the same checks)."""
-    validate_config(c, where)
-
-
 def default_gains(robot: Robot, config: ControlConfig, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(kp, ki, kd) per joint for the configured controller (see ``ControlConfig``)."""
     n = robot.dof

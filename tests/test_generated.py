@@ -118,7 +118,8 @@ def _cc(args: list[str], cwd: Path) -> tuple[list[str], subprocess.CompletedProc
 
 def test_generated_c_compiles_without_warnings(tmp_path, fresh_derives):
     includes = [f"-I{sysconfig.get_paths()['include']}", f"-I{np.get_include()}"]
-    folders = generated_dirs() + sorted((fresh_derives[HASH_SEEDS[0]] / "random").iterdir())
+    random = fresh_derives[HASH_SEEDS[0]] / "random"
+    folders = generated_dirs() + sorted(p.parent for p in random.glob("*/manifest.json"))
     jobs = []
     for folder in folders:
         robot = json.loads((folder / "manifest.json").read_text())["robot"]

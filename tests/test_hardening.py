@@ -291,12 +291,14 @@ def test_a_long_derive_warns_with_an_estimate_and_announces_its_stages(monkeypat
 
 
 def test_the_runtime_and_derive_agree_on_the_lock_name():
-    assert manifest.DERIVE_LOCK == emit.DERIVE_LOCK
+    folder = Path("/some/where/arm")
+    expected = Path("/some/where/.arm.armgen-derive.lock")
+    assert manifest.derive_lock_path(folder) == emit.derive_lock_path(folder) == expected
 
 
 def _copy(tmp_path: Path, robot: str = "scara4") -> Path:
     folder = tmp_path / robot
-    shutil.copytree(GENERATED / robot, folder, ignore=shutil.ignore_patterns(emit.DERIVE_LOCK))
+    shutil.copytree(GENERATED / robot, folder)
     return folder
 
 
@@ -343,7 +345,7 @@ def test_a_source_from_another_derivation_is_refused(tmp_path):
 def test_load_waits_for_a_derive_in_progress(tmp_path):
     """With the derive lock held and the folder half rewritten, a load waits and then sees one generation."""
     folder = _copy(tmp_path)
-    (folder / emit.DERIVE_LOCK).touch()
+    emit.derive_lock_path(folder).touch()
     original = (folder / "scara4.h").read_bytes()
     result: dict[str, object] = {}
 

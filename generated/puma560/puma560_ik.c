@@ -5,13 +5,15 @@
  * Numeric inverse kinematics of puma560: Levenberg-Marquardt on the
  * generated tool_pose and jacobian, with joint limits (projection), an
  * optional null-space pull toward a rest pose, and random restarts.
- * Bounded work: at most restarts x max_iterations steps, and a time limit (seconds).
+ * Bounded work: at most restarts x max_iterations steps, and a time limit (seconds) checked
+ * between starts and every 8 iterations within one.
  */
 #if !defined(_WIN32) && !defined(_POSIX_C_SOURCE)
 #define _POSIX_C_SOURCE 199309L /* clock_gettime */
 #endif
 #include "puma560.h"
 
+#include <limits.h>
 #include <math.h>
 #include <string.h>
 #include <time.h>
@@ -259,8 +261,42 @@ static double norm2(int m, const double *x)
     return s;
 }
 
+#define TURN 6.283185307179586 /* one revolution [rad] */
+
+/* Move the revolute angle *x by whole turns to the representative nearest to it within
+ * [lo - slack, hi + slack] (x itself when inside); 0 when none fits or x is not finite, *x
+ * unchanged. O(1) for any x: fmod is exact, where the loop of x -= turn that this replaces ran
+ * 1e11 times for x = 1e12 rad and forever once x - turn == x (x >= 2^55). */
+static inline int turns_into(double *x, double lo, double hi, double slack)
+{
+    const double v = *x;
+    double d, rep;
+    if (v >= lo && v <= hi) {
+        return 1;
+    }
+    if (v > hi) {
+        d = fmod(v - hi, TURN); /* [0, turn); NaN when v - hi overflows */
+        rep = d > 0.0 ? hi - (TURN - d) : hi;
+        if (!(d >= 0.0) || !(rep >= lo - slack)) {
+            return 0;
+        }
+    } else if (v < lo) {
+        d = fmod(lo - v, TURN);
+        rep = d > 0.0 ? lo + (TURN - d) : lo;
+        if (!(d >= 0.0) || !(rep <= hi + slack)) {
+            return 0;
+        }
+    } else {
+        return 0; /* NaN */
+    }
+    *x = rep;
+    return 1;
+}
+
 /* Keep q within the limits: a revolute joint is first wrapped by whole turns toward the
- * range (so a step across +-pi is not blocked by a +-170 deg limit), then clamped. */
+ * range (so a step across +-pi is not blocked by a +-170 deg limit), then clamped. A value
+ * that is not finite (none should arrive: q0 is checked, rejected LM steps are not taken)
+ * becomes the finite end of the range, else 0, so q stays finite. */
 static void clamp(double q[NJ], const double *lower, const double *upper)
 {
     if (lower == NULL || upper == NULL) {
@@ -268,13 +304,10 @@ static void clamp(double q[NJ], const double *lower, const double *upper)
     }
     for (int i = 0; i < NJ; ++i) {
         if ((REVOLUTE_MASK >> i) & 1u) {
-            const double turn = 6.283185307179586;
-            while (q[i] > upper[i] && q[i] - turn >= lower[i] - 1e-12) {
-                q[i] -= turn;
-            }
-            while (q[i] < lower[i] && q[i] + turn <= upper[i] + 1e-12) {
-                q[i] += turn;
-            }
+            (void)turns_into(&q[i], lower[i], upper[i], 1e-12);
+        }
+        if (!isfinite(q[i])) {
+            q[i] = isfinite(lower[i]) ? lower[i] : (isfinite(upper[i]) ? upper[i] : 0.0);
         }
         q[i] = q[i] < lower[i] ? lower[i] : (q[i] > upper[i] ? upper[i] : q[i]);
     }
@@ -290,16 +323,11 @@ static int wrap_into_limits(double q[NJ], const double *lower, const double *upp
     }
     int inside = 1;
     for (int i = 0; i < NJ; ++i) {
-        if (((REVOLUTE_MASK >> i) & 1u) && (q[i] < lower[i] || q[i] > upper[i])
-            && isfinite(lower[i]) && isfinite(upper[i])) {
-            const double turn = 6.283185307179586;
-            const double k_lo = ceil((lower[i] - q[i]) / turn), k_hi = floor((upper[i] - q[i]) / turn);
-            if (k_lo <= k_hi) {
-                q[i] += (q[i] > upper[i] ? k_hi : k_lo) * turn; /* the representative nearest q */
-            }
+        if (((REVOLUTE_MASK >> i) & 1u) && isfinite(lower[i]) && isfinite(upper[i])) {
+            (void)turns_into(&q[i], lower[i], upper[i], 0.0);
         }
-        if (q[i] < lower[i] || q[i] > upper[i]) {
-            inside = 0;
+        if (!(q[i] >= lower[i] && q[i] <= upper[i])) {
+            inside = 0; /* also for NaN */
         }
     }
     return inside;
@@ -328,12 +356,16 @@ puma560_ik_result puma560_ik(const double base_T_target[16], const double q0[NJ]
     memcpy(q, q0, sizeof(double) * NJ);
     memcpy(best, q0, sizeof(double) * NJ);
     double fallback[NJ], fallback_cost = INFINITY; /* best start that ended outside the limits, clamped */
+    int timed_out = 0;
     for (int restart = 0; restart <= o->restarts; ++restart) {
         if (restart > 0) {
             for (int i = 0; i < NJ; ++i) {
-                const double lo = (o->lower && isfinite(o->lower[i])) ? o->lower[i] : -3.141592653589793;
-                const double hi = (o->upper && isfinite(o->upper[i])) ? o->upper[i] : 3.141592653589793;
-                q[i] = lo + (hi - lo) * uniform(&state);
+                /* Within the limits; a turn wide beside a one-sided limit, [-pi, pi] without any. */
+                const int lo_set = o->lower && isfinite(o->lower[i]), hi_set = o->upper && isfinite(o->upper[i]);
+                const double lo = lo_set ? o->lower[i] : (hi_set ? o->upper[i] - TURN : -0.5 * TURN);
+                const double hi = hi_set ? o->upper[i] : (lo_set ? o->lower[i] + TURN : 0.5 * TURN);
+                const double u = uniform(&state), span = hi - lo;
+                q[i] = isfinite(span) ? lo + span * u : lo * (1.0 - u) + hi * u; /* span may overflow */
             }
         } else {
             clamp(q, o->lower, o->upper);
@@ -344,7 +376,13 @@ puma560_ik_result puma560_ik(const double base_T_target[16], const double q0[NJ]
         /* Unconstrained LM steps (clamping inside the loop stalls LM against the limits);
          * the limits are enforced at the end of the start, below. */
         for (int it = 0; it < o->max_iterations && cost > tol2; ++it) {
-            result.iterations += 1;
+            /* The time limit inside the start too (a start may run 1e9 iterations): every 8th
+             * iteration, so the clock (~20 ns) costs under 1 % of the iterations' time. */
+            if ((it & 7) == 7 && o->time_limit > 0.0 && ik_seconds() - start > o->time_limit) {
+                timed_out = 1;
+                break;
+            }
+            result.iterations += result.iterations < INT_MAX; /* saturates: no overflow without a time limit */
             /* A = J J' + lambda I with lambda = (c |e|^2 / 2 + lambda_min) * boost (Sugihara's
              * error-scaled damping, c = IK_DAMPING below). */
             damped_system sys;
@@ -420,16 +458,22 @@ puma560_ik_result puma560_ik(const double base_T_target[16], const double q0[NJ]
         if (best_cost <= tol2) {
             break;
         }
-        if (o->time_limit > 0.0 && ik_seconds() - start > o->time_limit) {
+        if (timed_out || (o->time_limit > 0.0 && ik_seconds() - start > o->time_limit)) {
             break;
         }
     }
     if (!(best_cost < INFINITY)) {
         best_cost = fallback_cost; /* nothing within the limits: the closest clamped start */
-        memcpy(best, fallback, sizeof(double) * NJ);
+        if (fallback_cost < INFINITY) {
+            memcpy(best, fallback, sizeof(double) * NJ);
+        } else {
+            /* every cost inf or NaN (a target or start beyond ~1e150 m overflows |e|^2): q0, clamped */
+            memcpy(best, q0, sizeof(double) * NJ);
+            clamp(best, o->lower, o->upper);
+        }
     }
     memcpy(q, best, sizeof(double) * NJ);
-    result.residual = sqrt(best_cost);
-    result.success = best_cost <= tol2;
+    result.residual = best_cost < INFINITY ? sqrt(best_cost) : INFINITY; /* NaN too: never a silent NaN */
+    result.success = best_cost <= tol2 && best_cost < INFINITY;
     return result;
 }

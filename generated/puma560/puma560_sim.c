@@ -124,6 +124,17 @@ static int all_finite(const double *x, int n)
     return 1;
 }
 
+/* The first joint whose value in any of a, b, c is NaN or infinite, -1 if none. */
+static int sim_first_non_finite(const double a[NJ], const double b[NJ], const double c[NJ])
+{
+    for (int i = 0; i < NJ; ++i) {
+        if (!isfinite(a[i]) || !isfinite(b[i]) || !isfinite(c[i])) {
+            return i;
+        }
+    }
+    return -1;
+}
+
 /* One physics step of length h under constant torque tau. */
 static void sim_step(int integrator, double h, double q[NJ], double qd[NJ], const double tau[NJ])
 {
@@ -301,12 +312,32 @@ puma560_sim_status puma560_simulate(const puma560_sim_config *c, const double *q
         if (++staged.count == SIM_LOG_CHUNK) {
             sim_flush(&staged, log);
         }
+        /* A non-finite estimate or torque (an overflowing filter, a gain that blows up the command) is
+         * divergence whatever the controller and filter: checked after logging, so the row kept shows it. */
+        {
+            const int bad = sim_first_non_finite(est_q, est_v, tau);
+            if (bad >= 0) {
+                status.code = PUMA560_SIM_DIVERGED;
+                status.step = k;
+                status.joint = bad;
+                sim_flush(&staged, log);
+                return status;
+            }
+        }
         /* 5. plant over one control period (zero-order hold) */
         if (c->controller == PUMA560_SIM_REPORT) {
             for (int i = 0; i < NJ; ++i) {
                 const double next = u_prev[i] + c->disturbance_std * sim_normal(&rng); /* angle = PID output */
                 qd[i] = (next - q[i]) / T;
                 q[i] = next;
+            }
+            const int bad = sim_first_non_finite(q, qd, q); /* a PID output that overflowed */
+            if (bad >= 0) {
+                status.code = PUMA560_SIM_DIVERGED;
+                status.step = k;
+                status.joint = bad;
+                sim_flush(&staged, log);
+                return status;
             }
         } else {
             for (int s = 0; s < c->physics_per_control; ++s) {

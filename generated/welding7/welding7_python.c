@@ -55,32 +55,114 @@ first_non_finite(const double *x, npy_intp size)
     return -1;
 }
 
-/* A new reference to `obj` as a C-contiguous float64 array (no copy when it already is one);
- * NULL with a TypeError naming `func`, `arg` and `what` for non-real dtypes. */
-static PyArrayObject *
-as_float64(PyObject *obj, const char *func, const char *arg, const char *what)
+/* 1 if `obj` is a numpy.ma.MaskedArray (refused: its mask would be silently ignored), 0 if not,
+ * -1 on error. numpy.ma is only looked up when it is already imported: without it there are none. */
+static int
+is_masked(PyObject *obj)
 {
-    if (PyArray_CheckExact(obj) && PyArray_TYPE((PyArrayObject *)obj) == NPY_DOUBLE
-        && PyArray_ISCARRAY_RO((PyArrayObject *)obj) && PyArray_ISNOTSWAPPED((PyArrayObject *)obj)) {
-        Py_INCREF(obj);
-        return (PyArrayObject *)obj;  /* the fast path: no copy, no conversion */
+    static PyObject *name = NULL;
+    if (!PyArray_Check(obj) || PyArray_CheckExact(obj)) {
+        return 0;
+    }
+    if (name == NULL && (name = PyUnicode_InternFromString("numpy.ma")) == NULL) {
+        return -1;
+    }
+    PyObject *ma = PyImport_GetModule(name);
+    if (ma == NULL) {
+        return PyErr_Occurred() ? -1 : 0;
+    }
+    PyObject *cls = PyObject_GetAttrString(ma, "MaskedArray");
+    Py_DECREF(ma);
+    if (cls == NULL) {
+        PyErr_Clear();
+        return 0;
+    }
+    const int masked = PyObject_IsInstance(obj, cls);
+    Py_DECREF(cls);
+    return masked;
+}
+
+/* A new reference to `obj` as a numpy array of a real dtype (integer or floating, any byte order
+ * and layout); NULL with an exception naming `func`, `arg` and `what` otherwise: a masked array,
+ * a sequence numpy cannot read (ragged, too deep) or a non-real dtype. The messages are those of
+ * armgen.runtime.robot.check_input, the CasADi backend's checks. */
+static PyArrayObject *
+as_real(PyObject *obj, const char *func, const char *arg, const char *what)
+{
+    if (PyArray_CheckExact(obj)) {
+        const int type = PyArray_TYPE((PyArrayObject *)obj);
+        if (type == NPY_DOUBLE || PyTypeNum_ISINTEGER(type) || PyTypeNum_ISFLOAT(type)) {
+            Py_INCREF(obj);
+            return (PyArrayObject *)obj; /* the fast path: no conversion, no lookups */
+        }
+    }
+    const int masked = is_masked(obj);
+    if (masked != 0) {
+        if (masked > 0) {
+            PyErr_Format(PyExc_TypeError, "%s: %s is a masked array, expected plain values: its mask would be "
+                         "ignored (pass %s.filled(value) or leave the masked entries out) - %s", func, arg, arg, what);
+        }
+        return NULL;
     }
     PyArrayObject *any = (PyArrayObject *)PyArray_FROMANY(obj, NPY_NOTYPE, 0, 0, 0);
     if (any == NULL) {
+        const int value_error = PyErr_ExceptionMatches(PyExc_ValueError);
+        if (value_error || PyErr_ExceptionMatches(PyExc_TypeError)) {
+            PyObject *type, *value, *traceback;
+            PyErr_Fetch(&type, &value, &traceback);
+            PyErr_NormalizeException(&type, &value, &traceback);
+            PyErr_Format(value_error ? PyExc_ValueError : PyExc_TypeError,
+                         "%s: %s cannot be read as an array of numbers (%S) - %s", func, arg, value, what);
+            Py_XDECREF(type);
+            Py_XDECREF(value);
+            Py_XDECREF(traceback);
+        }
         return NULL;
     }
-    int type = PyArray_TYPE(any);
+    const int type = PyArray_TYPE(any);
     if (!(PyTypeNum_ISFLOAT(type) || PyTypeNum_ISINTEGER(type))) {
         PyErr_Format(PyExc_TypeError, "%s: %s has dtype %S, expected real numbers (float64) - %s",
                      func, arg, (PyObject *)PyArray_DESCR(any), what);
         Py_DECREF(any);
         return NULL;
     }
-    /* FORCECAST: float128 is narrowed as the CasADi backend narrows it */
+    return any;
+}
+
+/* `any` (a reference that this steals) as a C-contiguous, native float64 array (no copy when it
+ * already is one: FORCECAST narrows float128 as the CasADi backend does); NULL with a MemoryError
+ * naming `func` and `arg` when the copy does not fit in memory. */
+static PyArrayObject *
+to_float64(PyArrayObject *any, const char *func, const char *arg)
+{
+    if (PyArray_TYPE(any) == NPY_DOUBLE && PyArray_ISCARRAY_RO(any) && PyArray_ISNOTSWAPPED(any)) {
+        return any;
+    }
     PyArrayObject *arr = (PyArrayObject *)PyArray_FROM_OTF((PyObject *)any, NPY_DOUBLE,
                                                            NPY_ARRAY_CARRAY_RO | NPY_ARRAY_FORCECAST);
+    if (arr == NULL && (PyErr_ExceptionMatches(PyExc_MemoryError) || PyErr_ExceptionMatches(PyExc_ValueError))) {
+        PyErr_Clear(); /* numpy's "Unable to allocate" or "array is too big" */
+        PyObject *shape = PyObject_GetAttrString((PyObject *)any, "shape");
+        PyErr_Format(PyExc_MemoryError, "%s: not enough memory to convert %s (shape %R) to float64 - split the batch",
+                     func, arg, shape);
+        Py_XDECREF(shape);
+    }
     Py_DECREF(any);
     return arr;
+}
+
+/* A new float64 array (ndim, dims) for the outputs of `count` configurations; NULL with a
+ * MemoryError naming `func` when it does not fit (the same message from both backends). */
+static PyObject *
+new_output(int ndim, npy_intp *dims, const char *func, npy_intp count)
+{
+    PyObject *out = PyArray_SimpleNew(ndim, dims, NPY_DOUBLE);
+    if (out == NULL && (PyErr_ExceptionMatches(PyExc_MemoryError) || PyErr_ExceptionMatches(PyExc_ValueError))) {
+        PyErr_Clear();
+        PyErr_Format(PyExc_MemoryError, "%s: not enough memory for the outputs of %zd configuration(s) - split the "
+                     "batch", func, (Py_ssize_t)count);
+    }
+    return out;
 }
 
 /* A new reference to a C-contiguous float64 array holding `obj`, whose shape
@@ -90,7 +172,7 @@ static PyArrayObject *
 input_array(PyObject *obj, const char *func, const char *arg, npy_intp n,
             const char *what, npy_intp *count, int *batched)
 {
-    PyArrayObject *arr = as_float64(obj, func, arg, what);
+    PyArrayObject *arr = as_real(obj, func, arg, what);
     if (arr == NULL) {
         return NULL;
     }
@@ -108,6 +190,10 @@ input_array(PyObject *obj, const char *func, const char *arg, npy_intp n,
                      func, arg, shape, (Py_ssize_t)n, (Py_ssize_t)n, what);
         Py_XDECREF(shape);
         Py_DECREF(arr);
+        return NULL;
+    }
+    arr = to_float64(arr, func, arg);
+    if (arr == NULL) {
         return NULL;
     }
     npy_intp bad = first_non_finite((const double *)PyArray_DATA(arr), *count * n);
@@ -167,7 +253,7 @@ py_tool_pose(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *
     }
     {
         npy_intp dims[3] = {count, 4, 4};
-        out[0] = PyArray_SimpleNew(batched ? 3 : 2, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "tool_pose", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -227,7 +313,7 @@ py_jacobian(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *k
     }
     {
         npy_intp dims[3] = {count, 6, 7};
-        out[0] = PyArray_SimpleNew(batched ? 3 : 2, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "jacobian", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -287,14 +373,14 @@ py_tool_pose_jacobian(PyObject *self, PyObject *const *args, Py_ssize_t nargs, P
     }
     {
         npy_intp dims[3] = {count, 4, 4};
-        out[0] = PyArray_SimpleNew(batched ? 3 : 2, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "tool_pose_jacobian", count);
         if (out[0] == NULL) {
             goto fail;
         }
     }
     {
         npy_intp dims[3] = {count, 6, 7};
-        out[1] = PyArray_SimpleNew(batched ? 3 : 2, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[1] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "tool_pose_jacobian", count);
         if (out[1] == NULL) {
             goto fail;
         }
@@ -367,7 +453,7 @@ py_link_poses(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject 
     }
     {
         npy_intp dims[4] = {count, 7, 4, 4};
-        out[0] = PyArray_SimpleNew(batched ? 4 : 3, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 4 : 3, batched ? dims : dims + 1, "link_poses", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -431,7 +517,7 @@ py_jacobian_derivative(PyObject *self, PyObject *const *args, Py_ssize_t nargs, 
     }
     {
         npy_intp dims[3] = {count, 6, 7};
-        out[0] = PyArray_SimpleNew(batched ? 3 : 2, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "jacobian_derivative", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -492,7 +578,7 @@ py_null_space_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, Py
     }
     {
         npy_intp dims[2] = {count, 7};
-        out[0] = PyArray_SimpleNew(batched ? 2 : 1, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "null_space_vector", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -552,7 +638,7 @@ py_mass_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject
     }
     {
         npy_intp dims[3] = {count, 7, 7};
-        out[0] = PyArray_SimpleNew(batched ? 3 : 2, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "mass_matrix", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -612,7 +698,7 @@ py_gravity_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObj
     }
     {
         npy_intp dims[2] = {count, 7};
-        out[0] = PyArray_SimpleNew(batched ? 2 : 1, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "gravity_vector", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -672,7 +758,7 @@ py_christoffel_symbols(PyObject *self, PyObject *const *args, Py_ssize_t nargs, 
     }
     {
         npy_intp dims[4] = {count, 7, 7, 7};
-        out[0] = PyArray_SimpleNew(batched ? 4 : 3, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 4 : 3, batched ? dims : dims + 1, "christoffel_symbols", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -736,7 +822,7 @@ py_coriolis_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyOb
     }
     {
         npy_intp dims[3] = {count, 7, 7};
-        out[0] = PyArray_SimpleNew(batched ? 3 : 2, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "coriolis_matrix", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -801,7 +887,7 @@ py_coriolis_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyOb
     }
     {
         npy_intp dims[2] = {count, 7};
-        out[0] = PyArray_SimpleNew(batched ? 2 : 1, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "coriolis_vector", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -866,7 +952,7 @@ py_nonlinear_effects(PyObject *self, PyObject *const *args, Py_ssize_t nargs, Py
     }
     {
         npy_intp dims[2] = {count, 7};
-        out[0] = PyArray_SimpleNew(batched ? 2 : 1, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "nonlinear_effects", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -935,7 +1021,7 @@ py_inverse_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyO
     }
     {
         npy_intp dims[2] = {count, 7};
-        out[0] = PyArray_SimpleNew(batched ? 2 : 1, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "inverse_dynamics", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -1005,7 +1091,7 @@ py_forward_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyO
     }
     {
         npy_intp dims[2] = {count, 7};
-        out[0] = PyArray_SimpleNew(batched ? 2 : 1, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "forward_dynamics", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -1071,7 +1157,7 @@ py_kinetic_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObj
     }
     {
         npy_intp dims[1] = {count, };
-        out[0] = PyArray_SimpleNew(batched ? 1 : 0, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 1 : 0, batched ? dims : dims + 1, "kinetic_energy", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -1132,7 +1218,7 @@ py_potential_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyO
     }
     {
         npy_intp dims[1] = {count, };
-        out[0] = PyArray_SimpleNew(batched ? 1 : 0, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 1 : 0, batched ? dims : dims + 1, "potential_energy", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -1168,34 +1254,111 @@ fail:
 }
 
 
-/* Optional float64 vector of length n, or NULL for None. New reference in *out. */
+/* An optional float64 vector of n values (NULL for None) in *out (a new reference): q_rest
+ * (finite) or a joint limit (`infinite_ok`: +-inf stands for no limit, NaN is refused). */
 static int
-optional_vector(PyObject *obj, const char *arg, npy_intp n, PyArrayObject **out)
+optional_vector(PyObject *obj, const char *arg, npy_intp n, int infinite_ok, PyArrayObject **out)
 {
     *out = NULL;
     if (obj == Py_None) {
         return 0;
     }
-    npy_intp count;
-    int batched;
-    *out = input_array(obj, "ik.solve", arg, n, "[rad or m per joint]", &count, &batched);
-    if (*out == NULL) {
+    const char *what = "[rad or m per joint]";
+    PyArrayObject *arr = as_real(obj, "ik.solve", arg, what);
+    if (arr == NULL) {
         return -1;
     }
-    if (batched) {
-        PyErr_Format(PyExc_ValueError, "ik.solve: %s must be one vector of %zd values, not a batch", arg, (Py_ssize_t)n);
-        Py_CLEAR(*out);
+    if (PyArray_NDIM(arr) != 1 || PyArray_DIMS(arr)[0] != n) {
+        PyObject *shape = PyObject_GetAttrString((PyObject *)arr, "shape");
+        PyErr_Format(PyExc_ValueError, "ik.solve: %s has shape %R, expected (%zd,): one vector, not a batch - %s",
+                     arg, shape, (Py_ssize_t)n, what);
+        Py_XDECREF(shape);
+        Py_DECREF(arr);
         return -1;
     }
+    arr = to_float64(arr, "ik.solve", arg);
+    if (arr == NULL) {
+        return -1;
+    }
+    const double *x = DATA(arr);
+    for (npy_intp i = 0; i < n; ++i) {
+        if (infinite_ok ? isnan(x[i]) : !isfinite(x[i])) {
+            PyObject *value = PyFloat_FromDouble(x[i]);
+            PyErr_Format(PyExc_ValueError, "ik.solve: %s[%zd] is %R, expected %s - %s", arg, (Py_ssize_t)i, value,
+                         infinite_ok ? "a number or +-inf (no limit)" : "finite values", what);
+            Py_XDECREF(value);
+            Py_DECREF(arr);
+            return -1;
+        }
+    }
+    *out = arr;
     return 0;
 }
 
-/* A C-contiguous float64 array of 4x4 poses, (4, 4) (*count = 1, *batched = 0) or
- * (N, 4, 4); NULL with an exception naming the first bad entry otherwise. */
+/* Rigid-transform tolerance on |R'R - I| and the last row: a pose computed in float64 is
+ * orthonormal to ~1e-15, and 1e-6 still admits one read back from 7 printed digits or from
+ * float32, while a scaled, sheared or projective "pose" (which LM would fit anyway, reporting
+ * success for a target no robot can reach) is refused. */
+#define RIGID_TOLERANCE 1e-6
+
+/* 0 if the pose t (4x4, row-major) is a rigid transform to RIGID_TOLERANCE, else -1 with a
+ * ValueError naming func, arg, the target (batch index k) and what is wrong. ~40 flops. */
+static int
+check_rigid(const double *t, const char *func, const char *arg, npy_intp k, int batched)
+{
+    /* Maxima by comparisons, not fmax (a libm call at the glue's -O2). */
+    double last = fabs(t[15] - 1.0);
+    for (int i = 12; i < 15; ++i) {
+        last = fabs(t[i]) > last ? fabs(t[i]) : last;
+    }
+    double ortho = 0.0; /* max |R'R - I|: the columns' dot products */
+    for (int i = 0; i < 3; ++i) {
+        for (int j = i; j < 3; ++j) {
+            const double dev = fabs(t[i] * t[j] + t[4 + i] * t[4 + j] + t[8 + i] * t[8 + j] - (i == j ? 1.0 : 0.0));
+            ortho = dev > ortho ? dev : ortho;
+        }
+    }
+    const double det = t[0] * (t[5] * t[10] - t[6] * t[9]) - t[1] * (t[4] * t[10] - t[6] * t[8])
+                       + t[2] * (t[4] * t[9] - t[5] * t[8]);
+    if (last <= RIGID_TOLERANCE && ortho <= RIGID_TOLERANCE && det > 0.0) {
+        return 0;
+    }
+    PyObject *where = batched ? PyUnicode_FromFormat("%s[%zd]", arg, (Py_ssize_t)k) : PyUnicode_FromString(arg);
+    PyObject *a = NULL, *b = NULL, *c = NULL, *d = NULL;
+    if (where == NULL) {
+        return -1;
+    }
+    if (!(last <= RIGID_TOLERANCE)) {
+        a = PyFloat_FromDouble(t[12]);
+        b = PyFloat_FromDouble(t[13]);
+        c = PyFloat_FromDouble(t[14]);
+        d = PyFloat_FromDouble(t[15]);
+        PyErr_Format(PyExc_ValueError, "%s: %U is not a rigid transform: its last row is [%R, %R, %R, %R], "
+                     "expected [0, 0, 0, 1] (tolerance 1e-06)", func, where, a, b, c, d);
+    } else if (!(ortho <= RIGID_TOLERANCE)) {
+        a = PyFloat_FromDouble(ortho);
+        PyErr_Format(PyExc_ValueError, "%s: %U is not a rigid transform: its rotation block is not orthonormal "
+                     "(max |R'R - I| = %R, tolerance 1e-06)", func, where, a);
+    } else {
+        a = PyFloat_FromDouble(det);
+        PyErr_Format(PyExc_ValueError, "%s: %U is not a rigid transform: its rotation block is a reflection "
+                     "(det = %R), expected det +1", func, where, a);
+    }
+    Py_DECREF(where);
+    Py_XDECREF(a);
+    Py_XDECREF(b);
+    Py_XDECREF(c);
+    Py_XDECREF(d);
+    return -1;
+}
+
+/* A C-contiguous float64 array of 4x4 poses, (4, 4) (*count = 1, *batched = 0) or (N, 4, 4), each
+ * a rigid transform; NULL with an exception naming the first bad entry or pose otherwise. */
 static PyArrayObject *
 input_poses(PyObject *obj, const char *func, const char *arg, npy_intp *count, int *batched)
 {
-    PyArrayObject *arr = as_float64(obj, func, arg, "4x4 homogeneous poses, row-major");
+    const char *what = "4x4 homogeneous poses (rigid transforms), row-major";
+    PyArrayObject *arr = as_real(obj, func, arg, what);
     if (arr == NULL) {
         return NULL;
     }
@@ -1210,6 +1373,10 @@ input_poses(PyObject *obj, const char *func, const char *arg, npy_intp *count, i
     }
     *batched = ndim == 3;
     *count = ndim == 3 ? dims[0] : 1;
+    arr = to_float64(arr, func, arg);
+    if (arr == NULL) {
+        return NULL;
+    }
     const npy_intp bad = first_non_finite(DATA(arr), *count * 16);
     if (bad >= 0) {
         PyObject *value = PyFloat_FromDouble(DATA(arr)[bad]);
@@ -1224,16 +1391,48 @@ input_poses(PyObject *obj, const char *func, const char *arg, npy_intp *count, i
         Py_DECREF(arr);
         return NULL;
     }
+    for (npy_intp k = 0; k < *count; ++k) {
+        if (check_rigid(DATA(arr) + 16 * k, func, arg, k, *batched) < 0) {
+            Py_DECREF(arr);
+            return NULL;
+        }
+    }
     return arr;
+}
+
+/* Whether obj is a real number as an option takes it: an int or a numpy integer (not bool, not
+ * timedelta64, which numpy counts as an integer), or, unless `integer`, a float or numpy floating. */
+static int
+is_number(PyObject *obj, int integer)
+{
+    if (PyLong_CheckExact(obj) || (!integer && PyFloat_CheckExact(obj))) {
+        return 1; /* the common case first: these checks are per call */
+    }
+    if (PyBool_Check(obj) || PyArray_IsScalar(obj, Bool) || PyArray_IsScalar(obj, Timedelta)) {
+        return 0;
+    }
+    if (PyLong_Check(obj) || PyArray_IsScalar(obj, Integer)) {
+        return 1;
+    }
+    return !integer && (PyFloat_Check(obj) || PyArray_IsScalar(obj, Floating));
 }
 
 /* A float argument that must be finite and >= low (low = -inf: any finite value). */
 static int
 float_option(PyObject *obj, const char *arg, double low, const char *low_text, double *out)
 {
+    if (!is_number(obj, 0)) {
+        PyErr_Format(PyExc_TypeError, "ik.solve: %s must be a real number, got %R (%.100s)", arg, obj,
+                     Py_TYPE(obj)->tp_name);
+        return -1;
+    }
     *out = PyFloat_AsDouble(obj);
     if (*out == -1.0 && PyErr_Occurred()) {
-        return -1;
+        if (!PyErr_ExceptionMatches(PyExc_OverflowError)) {
+            return -1;
+        }
+        PyErr_Clear(); /* an int beyond float64 */
+        *out = INFINITY;
     }
     if (!isfinite(*out) || *out < low) {
         PyErr_Format(PyExc_ValueError, "ik.solve: %s must be a finite number >= %s, got %R", arg, low_text, obj);
@@ -1242,19 +1441,56 @@ float_option(PyObject *obj, const char *arg, double low, const char *low_text, d
     return 0;
 }
 
-/* An integer argument >= low. */
+/* An integer argument in [low, high] (an int or numpy integer: never a float, 2.0 included). */
 static int
-int_option(PyObject *obj, const char *arg, long low, int *out)
+int_option(PyObject *obj, const char *arg, long long low, long long high, const char *high_text, long long *out)
 {
-    const long value = PyLong_AsLong(obj);
-    if (value == -1 && PyErr_Occurred()) {
+    if (!is_number(obj, 1)) {
+        PyErr_Format(PyExc_TypeError, "ik.solve: %s must be an integer, got %R (%.100s)", arg, obj,
+                     Py_TYPE(obj)->tp_name);
         return -1;
     }
-    if (value < low || value > 1000000000L) {
-        PyErr_Format(PyExc_ValueError, "ik.solve: %s must be an integer in [%ld, 1e9], got %ld", arg, low, value);
+    int overflow = 0;
+    PyObject *index = PyNumber_Index(obj);
+    if (index == NULL) {
         return -1;
     }
-    *out = (int)value;
+    *out = PyLong_AsLongLongAndOverflow(index, &overflow);
+    Py_DECREF(index);
+    if (*out == -1 && PyErr_Occurred()) {
+        return -1;
+    }
+    if (overflow != 0 || *out < low || *out > high) {
+        PyErr_Format(PyExc_ValueError, "ik.solve: %s must be an integer in [%lld, %s], got %R", arg, low, high_text,
+                     obj);
+        return -1;
+    }
+    return 0;
+}
+
+/* The seed: an integer in [0, 2^64 - 1], taken exactly (an int or numpy integer, never a float:
+ * a float64 holds only the integers up to 2^53 exactly). */
+static int
+seed_option(PyObject *obj, unsigned long long *out)
+{
+    if (!is_number(obj, 1)) {
+        PyErr_Format(PyExc_TypeError, "ik.solve: seed must be an integer, got %R (%.100s)", obj, Py_TYPE(obj)->tp_name);
+        return -1;
+    }
+    PyObject *index = PyNumber_Index(obj);
+    if (index == NULL) {
+        return -1;
+    }
+    *out = PyLong_AsUnsignedLongLong(index);
+    Py_DECREF(index);
+    if (*out == (unsigned long long)-1 && PyErr_Occurred()) {
+        if (!PyErr_ExceptionMatches(PyExc_OverflowError)) {
+            return -1;
+        }
+        PyErr_Clear(); /* negative or >= 2^64 */
+        PyErr_Format(PyExc_ValueError, "ik.solve: seed must be an integer in [0, 2**64 - 1], got %R", obj);
+        return -1;
+    }
     return 0;
 }
 
@@ -1262,8 +1498,9 @@ int_option(PyObject *obj, const char *arg, long low, int *out)
  *    lambda_min, time_limit, lower|None, upper|None, q_rest|None, null_gain, seed)
  *   one target: -> (q (n,), success, residual, iterations, restart) as Python scalars
  *   a batch:    -> (q (N, n), success (N,), residual (N,), iterations (N,), restart (N,))
- * One q0 for a whole batch is used for every target. Every argument is checked here (names
- * as in armgen.runtime.ik.solve, which documents the API), so that wrapper stays thin. */
+ * One q0 for a whole batch is used for every target; target k of a batch uses seed + k (mod 2^64).
+ * Every argument is checked here (names as in armgen.runtime.ik.solve, which documents the API),
+ * so that wrapper stays thin. */
 static PyObject *
 py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
@@ -1277,22 +1514,22 @@ py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     PyArrayObject *targets = NULL, *q0 = NULL, *lower = NULL, *upper = NULL, *rest = NULL;
     PyObject *q = NULL, *success = NULL, *iterations = NULL, *restart = NULL, *residual = NULL;
     welding7_ik_options o;
-    o.task = (int)PyLong_AsLong(args[2]);
-    if (o.task == -1 && PyErr_Occurred()) {
-        return NULL;
-    }
-    if (int_option(args[3], "max_iterations", 1, &o.max_iterations) < 0
-        || int_option(args[4], "restarts", 0, &o.restarts) < 0
+    long long task, max_iterations, restarts;
+    /* Iterations and restarts up to 1e9 each: the counts are C ints (2^31), and the time limit
+     * bounds the work anyway. */
+    if (int_option(args[2], "task", 0, 2, "2", &task) < 0
+        || int_option(args[3], "max_iterations", 1, 1000000000LL, "1e9", &max_iterations) < 0
+        || int_option(args[4], "restarts", 0, 1000000000LL, "1e9", &restarts) < 0
         || float_option(args[5], "tolerance", 0.0, "0", &o.tolerance) < 0
         || float_option(args[6], "lambda_min", 0.0, "0", &o.lambda_min) < 0
         || float_option(args[7], "time_limit", -INFINITY, "-inf", &o.time_limit) < 0
-        || float_option(args[11], "null_gain", 0.0, "0", &o.null_gain) < 0) {
+        || float_option(args[11], "null_gain", 0.0, "0", &o.null_gain) < 0
+        || seed_option(args[12], &o.seed) < 0) {
         return NULL;
     }
-    o.seed = PyLong_AsUnsignedLongLongMask(args[12]);
-    if (PyErr_Occurred()) {
-        return NULL;
-    }
+    o.task = (int)task;
+    o.max_iterations = (int)max_iterations;
+    o.restarts = (int)restarts;
     targets = input_poses(args[0], "ik.solve", "base_T_target", &count, &batched);
     if (targets == NULL) {
         goto fail;
@@ -1307,10 +1544,24 @@ py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
                      (Py_ssize_t)count_q, batched ? " or one row per target" : " for one target");
         goto fail;
     }
-    if (optional_vector(args[8], "lower", 7, &lower) < 0
-        || optional_vector(args[9], "upper", 7, &upper) < 0
-        || optional_vector(args[10], "q_rest", 7, &rest) < 0) {
+    if (optional_vector(args[8], "lower", 7, 1, &lower) < 0
+        || optional_vector(args[9], "upper", 7, 1, &upper) < 0
+        || optional_vector(args[10], "q_rest", 7, 0, &rest) < 0) {
         goto fail;
+    }
+    if ((lower == NULL) != (upper == NULL)) {
+        PyErr_SetString(PyExc_ValueError, "ik.solve: lower and upper must both be given or both be None");
+        goto fail;
+    }
+    for (int i = 0; lower != NULL && i < 7; ++i) {
+        if (!(DATA(lower)[i] <= DATA(upper)[i])) {
+            PyObject *lo = PyFloat_FromDouble(DATA(lower)[i]), *hi = PyFloat_FromDouble(DATA(upper)[i]);
+            PyErr_Format(PyExc_ValueError, "ik.solve: joint %d has lower %R > upper %R, expected lower <= upper",
+                         i + 1, lo, hi);
+            Py_XDECREF(lo);
+            Py_XDECREF(hi);
+            goto fail;
+        }
     }
     o.lower = lower ? DATA(lower) : NULL;
     o.upper = upper ? DATA(upper) : NULL;
@@ -1331,7 +1582,7 @@ py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     }
     {
         npy_intp dims[2] = {count, 7};
-        q = PyArray_SimpleNew(2, dims, NPY_DOUBLE);
+        q = new_output(2, dims, "ik.solve", count);
         success = PyArray_SimpleNew(1, dims, NPY_BOOL);
         iterations = PyArray_SimpleNew(1, dims, NPY_INT32);
         restart = PyArray_SimpleNew(1, dims, NPY_INT32);

@@ -55,32 +55,114 @@ first_non_finite(const double *x, npy_intp size)
     return -1;
 }
 
-/* A new reference to `obj` as a C-contiguous float64 array (no copy when it already is one);
- * NULL with a TypeError naming `func`, `arg` and `what` for non-real dtypes. */
-static PyArrayObject *
-as_float64(PyObject *obj, const char *func, const char *arg, const char *what)
+/* 1 if `obj` is a numpy.ma.MaskedArray (refused: its mask would be silently ignored), 0 if not,
+ * -1 on error. numpy.ma is only looked up when it is already imported: without it there are none. */
+static int
+is_masked(PyObject *obj)
 {
-    if (PyArray_CheckExact(obj) && PyArray_TYPE((PyArrayObject *)obj) == NPY_DOUBLE
-        && PyArray_ISCARRAY_RO((PyArrayObject *)obj) && PyArray_ISNOTSWAPPED((PyArrayObject *)obj)) {
-        Py_INCREF(obj);
-        return (PyArrayObject *)obj;  /* the fast path: no copy, no conversion */
+    static PyObject *name = NULL;
+    if (!PyArray_Check(obj) || PyArray_CheckExact(obj)) {
+        return 0;
+    }
+    if (name == NULL && (name = PyUnicode_InternFromString("numpy.ma")) == NULL) {
+        return -1;
+    }
+    PyObject *ma = PyImport_GetModule(name);
+    if (ma == NULL) {
+        return PyErr_Occurred() ? -1 : 0;
+    }
+    PyObject *cls = PyObject_GetAttrString(ma, "MaskedArray");
+    Py_DECREF(ma);
+    if (cls == NULL) {
+        PyErr_Clear();
+        return 0;
+    }
+    const int masked = PyObject_IsInstance(obj, cls);
+    Py_DECREF(cls);
+    return masked;
+}
+
+/* A new reference to `obj` as a numpy array of a real dtype (integer or floating, any byte order
+ * and layout); NULL with an exception naming `func`, `arg` and `what` otherwise: a masked array,
+ * a sequence numpy cannot read (ragged, too deep) or a non-real dtype. The messages are those of
+ * armgen.runtime.robot.check_input, the CasADi backend's checks. */
+static PyArrayObject *
+as_real(PyObject *obj, const char *func, const char *arg, const char *what)
+{
+    if (PyArray_CheckExact(obj)) {
+        const int type = PyArray_TYPE((PyArrayObject *)obj);
+        if (type == NPY_DOUBLE || PyTypeNum_ISINTEGER(type) || PyTypeNum_ISFLOAT(type)) {
+            Py_INCREF(obj);
+            return (PyArrayObject *)obj; /* the fast path: no conversion, no lookups */
+        }
+    }
+    const int masked = is_masked(obj);
+    if (masked != 0) {
+        if (masked > 0) {
+            PyErr_Format(PyExc_TypeError, "%s: %s is a masked array, expected plain values: its mask would be "
+                         "ignored (pass %s.filled(value) or leave the masked entries out) - %s", func, arg, arg, what);
+        }
+        return NULL;
     }
     PyArrayObject *any = (PyArrayObject *)PyArray_FROMANY(obj, NPY_NOTYPE, 0, 0, 0);
     if (any == NULL) {
+        const int value_error = PyErr_ExceptionMatches(PyExc_ValueError);
+        if (value_error || PyErr_ExceptionMatches(PyExc_TypeError)) {
+            PyObject *type, *value, *traceback;
+            PyErr_Fetch(&type, &value, &traceback);
+            PyErr_NormalizeException(&type, &value, &traceback);
+            PyErr_Format(value_error ? PyExc_ValueError : PyExc_TypeError,
+                         "%s: %s cannot be read as an array of numbers (%S) - %s", func, arg, value, what);
+            Py_XDECREF(type);
+            Py_XDECREF(value);
+            Py_XDECREF(traceback);
+        }
         return NULL;
     }
-    int type = PyArray_TYPE(any);
+    const int type = PyArray_TYPE(any);
     if (!(PyTypeNum_ISFLOAT(type) || PyTypeNum_ISINTEGER(type))) {
         PyErr_Format(PyExc_TypeError, "%s: %s has dtype %S, expected real numbers (float64) - %s",
                      func, arg, (PyObject *)PyArray_DESCR(any), what);
         Py_DECREF(any);
         return NULL;
     }
-    /* FORCECAST: float128 is narrowed as the CasADi backend narrows it */
+    return any;
+}
+
+/* `any` (a reference that this steals) as a C-contiguous, native float64 array (no copy when it
+ * already is one: FORCECAST narrows float128 as the CasADi backend does); NULL with a MemoryError
+ * naming `func` and `arg` when the copy does not fit in memory. */
+static PyArrayObject *
+to_float64(PyArrayObject *any, const char *func, const char *arg)
+{
+    if (PyArray_TYPE(any) == NPY_DOUBLE && PyArray_ISCARRAY_RO(any) && PyArray_ISNOTSWAPPED(any)) {
+        return any;
+    }
     PyArrayObject *arr = (PyArrayObject *)PyArray_FROM_OTF((PyObject *)any, NPY_DOUBLE,
                                                            NPY_ARRAY_CARRAY_RO | NPY_ARRAY_FORCECAST);
+    if (arr == NULL && (PyErr_ExceptionMatches(PyExc_MemoryError) || PyErr_ExceptionMatches(PyExc_ValueError))) {
+        PyErr_Clear(); /* numpy's "Unable to allocate" or "array is too big" */
+        PyObject *shape = PyObject_GetAttrString((PyObject *)any, "shape");
+        PyErr_Format(PyExc_MemoryError, "%s: not enough memory to convert %s (shape %R) to float64 - split the batch",
+                     func, arg, shape);
+        Py_XDECREF(shape);
+    }
     Py_DECREF(any);
     return arr;
+}
+
+/* A new float64 array (ndim, dims) for the outputs of `count` configurations; NULL with a
+ * MemoryError naming `func` when it does not fit (the same message from both backends). */
+static PyObject *
+new_output(int ndim, npy_intp *dims, const char *func, npy_intp count)
+{
+    PyObject *out = PyArray_SimpleNew(ndim, dims, NPY_DOUBLE);
+    if (out == NULL && (PyErr_ExceptionMatches(PyExc_MemoryError) || PyErr_ExceptionMatches(PyExc_ValueError))) {
+        PyErr_Clear();
+        PyErr_Format(PyExc_MemoryError, "%s: not enough memory for the outputs of %zd configuration(s) - split the "
+                     "batch", func, (Py_ssize_t)count);
+    }
+    return out;
 }
 
 /* A new reference to a C-contiguous float64 array holding `obj`, whose shape
@@ -90,7 +172,7 @@ static PyArrayObject *
 input_array(PyObject *obj, const char *func, const char *arg, npy_intp n,
             const char *what, npy_intp *count, int *batched)
 {
-    PyArrayObject *arr = as_float64(obj, func, arg, what);
+    PyArrayObject *arr = as_real(obj, func, arg, what);
     if (arr == NULL) {
         return NULL;
     }
@@ -108,6 +190,10 @@ input_array(PyObject *obj, const char *func, const char *arg, npy_intp n,
                      func, arg, shape, (Py_ssize_t)n, (Py_ssize_t)n, what);
         Py_XDECREF(shape);
         Py_DECREF(arr);
+        return NULL;
+    }
+    arr = to_float64(arr, func, arg);
+    if (arr == NULL) {
         return NULL;
     }
     npy_intp bad = first_non_finite((const double *)PyArray_DATA(arr), *count * n);
@@ -171,7 +257,7 @@ py_tool_pose(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *
     }
     {
         npy_intp dims[3] = {count, 4, 4};
-        out[0] = PyArray_SimpleNew(batched ? 3 : 2, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "tool_pose", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -236,7 +322,7 @@ py_jacobian(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *k
     }
     {
         npy_intp dims[3] = {count, 6, 7};
-        out[0] = PyArray_SimpleNew(batched ? 3 : 2, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "jacobian", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -301,14 +387,14 @@ py_tool_pose_jacobian(PyObject *self, PyObject *const *args, Py_ssize_t nargs, P
     }
     {
         npy_intp dims[3] = {count, 4, 4};
-        out[0] = PyArray_SimpleNew(batched ? 3 : 2, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "tool_pose_jacobian", count);
         if (out[0] == NULL) {
             goto fail;
         }
     }
     {
         npy_intp dims[3] = {count, 6, 7};
-        out[1] = PyArray_SimpleNew(batched ? 3 : 2, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[1] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "tool_pose_jacobian", count);
         if (out[1] == NULL) {
             goto fail;
         }
@@ -386,7 +472,7 @@ py_link_poses(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject 
     }
     {
         npy_intp dims[4] = {count, 7, 4, 4};
-        out[0] = PyArray_SimpleNew(batched ? 4 : 3, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 4 : 3, batched ? dims : dims + 1, "link_poses", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -455,7 +541,7 @@ py_jacobian_derivative(PyObject *self, PyObject *const *args, Py_ssize_t nargs, 
     }
     {
         npy_intp dims[3] = {count, 6, 7};
-        out[0] = PyArray_SimpleNew(batched ? 3 : 2, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "jacobian_derivative", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -521,7 +607,7 @@ py_null_space_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, Py
     }
     {
         npy_intp dims[2] = {count, 7};
-        out[0] = PyArray_SimpleNew(batched ? 2 : 1, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "null_space_vector", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -586,7 +672,7 @@ py_mass_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject
     }
     {
         npy_intp dims[3] = {count, 7, 7};
-        out[0] = PyArray_SimpleNew(batched ? 3 : 2, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "mass_matrix", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -651,7 +737,7 @@ py_gravity_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObj
     }
     {
         npy_intp dims[2] = {count, 7};
-        out[0] = PyArray_SimpleNew(batched ? 2 : 1, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "gravity_vector", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -716,7 +802,7 @@ py_christoffel_symbols(PyObject *self, PyObject *const *args, Py_ssize_t nargs, 
     }
     {
         npy_intp dims[4] = {count, 7, 7, 7};
-        out[0] = PyArray_SimpleNew(batched ? 4 : 3, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 4 : 3, batched ? dims : dims + 1, "christoffel_symbols", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -785,7 +871,7 @@ py_coriolis_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyOb
     }
     {
         npy_intp dims[3] = {count, 7, 7};
-        out[0] = PyArray_SimpleNew(batched ? 3 : 2, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "coriolis_matrix", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -855,7 +941,7 @@ py_coriolis_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyOb
     }
     {
         npy_intp dims[2] = {count, 7};
-        out[0] = PyArray_SimpleNew(batched ? 2 : 1, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "coriolis_vector", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -925,7 +1011,7 @@ py_nonlinear_effects(PyObject *self, PyObject *const *args, Py_ssize_t nargs, Py
     }
     {
         npy_intp dims[2] = {count, 7};
-        out[0] = PyArray_SimpleNew(batched ? 2 : 1, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "nonlinear_effects", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -999,7 +1085,7 @@ py_inverse_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyO
     }
     {
         npy_intp dims[2] = {count, 7};
-        out[0] = PyArray_SimpleNew(batched ? 2 : 1, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "inverse_dynamics", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -1074,7 +1160,7 @@ py_forward_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyO
     }
     {
         npy_intp dims[2] = {count, 7};
-        out[0] = PyArray_SimpleNew(batched ? 2 : 1, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "forward_dynamics", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -1145,7 +1231,7 @@ py_kinetic_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObj
     }
     {
         npy_intp dims[1] = {count, };
-        out[0] = PyArray_SimpleNew(batched ? 1 : 0, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 1 : 0, batched ? dims : dims + 1, "kinetic_energy", count);
         if (out[0] == NULL) {
             goto fail;
         }
@@ -1211,7 +1297,7 @@ py_potential_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyO
     }
     {
         npy_intp dims[1] = {count, };
-        out[0] = PyArray_SimpleNew(batched ? 1 : 0, batched ? dims : dims + 1, NPY_DOUBLE);
+        out[0] = new_output(batched ? 1 : 0, batched ? dims : dims + 1, "potential_energy", count);
         if (out[0] == NULL) {
             goto fail;
         }
