@@ -1179,7 +1179,7 @@ py_forward_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyO
         if (bad >= 0) {
             PyErr_Format(PyExc_FloatingPointError,
                          "forward_dynamics: qdd is not finite for finite inputs (configuration %zd): "
-                         "the mass matrix D(q) is singular here (a joint that moves no mass and has no rotor inertia?)", (Py_ssize_t)(bad / 7));
+                         "the mass matrix D(q) is singular here (a joint that moves no mass and has no rotor inertia\?)", (Py_ssize_t)(bad / 7));
             goto fail;
         }
     }
