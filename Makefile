@@ -32,8 +32,9 @@ check-generated: $(STAMP)  ## fail with a diff when generated/ is stale
 test: $(STAMP)  ## run the test suite
 	$(PY) -m pytest -q
 
-lint: $(STAMP)  ## ruff
+lint: $(STAMP)  ## ruff, then the runtime's layering contract (import-linter, pyproject [tool.importlinter])
 	$(PY) -m ruff check derive runtime tests bench
+	$(VENV)/bin/lint-imports
 
 demo: $(STAMP)  ## the main job on welding7: derive if needed, build, print poses and Jacobians
 	$(PY) -m armgen.runtime.cli demo

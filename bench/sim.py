@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 from armgen.derive.model import load_model
-from armgen.runtime import Robot, build, load, report, sim
+from armgen.runtime import Robot, build, load, sim
 
 from . import ROOT, system
 from . import report as bench_report
@@ -224,20 +224,20 @@ def floor() -> dict[str, Any] | None:
             "measured": data["system"]["date"], "source": "bench/results/dynamics.json"}
 
 
-def alternation(result: sim.SimResult, settle: float = report.SETTLE) -> list[float]:
+def alternation(result: sim.SimResult, settle: float = sim.SETTLE) -> list[float]:
     """Per joint, the fraction of control steps after ``settle`` [s] where Δq changes sign (about 1: the angle
     oscillates at the control rate's Nyquist frequency, period 2 steps)."""
     d = np.diff(result.q[result.t >= settle], axis=0)
     return np.mean(np.sign(d[1:]) != np.sign(d[:-1]), axis=0).tolist()
 
 
-def tracking(robot: Robot, log: Callable[[str], None]) -> dict[str, report.RateComparison]:
+def tracking(robot: Robot, log: Callable[[str], None]) -> dict[str, sim.RateComparison]:
     """Each controller at 166.67 Hz and 5 kHz (physics 5 kHz), the shipped control file's other settings."""
     base = sim.load_control(CONTROL_FILE)
     out = {}
     for controller in CONTROLLERS:
         log(f"  tracking: {controller} at 166.67 Hz and 5 kHz ...")
-        out[controller] = report.compare_rates(robot, base.with_(controller=controller), HOME, duration=DURATION)
+        out[controller] = sim.compare_rates(robot, base.with_(controller=controller), HOME, duration=DURATION)
     return out
 
 
@@ -345,7 +345,7 @@ def notes(res: dict[str, Any]) -> list[str]:
         "- The report loop is kinematic (its PID output is the joint angle, no torques), so its peak torque is 0 "
         "and its physics rate is irrelevant. With K_p = 1 and the estimate ≈ the angle it is q_{k+1} = q_ref,k − "
         "q_k + I_k: a closed-loop pole at z = −1, so the angle alternates every control step (Δq changes sign on "
-        + ", ".join(f"{report.rate_label(float(r))}: {min(v):.2f}–{max(v):.2f}"
+        + ", ".join(f"{sim.rate_label(float(r))}: {min(v):.2f}–{max(v):.2f}"
                     for r, v in res["report_loop_sign_change_fraction"].items())
         + " of the steps, joints min–max), and the integral reset at 0.7 keeps I below the |q_ref| > 0.7 rad that "
         "q3 needs (home 60°). Its errors are therefore large at both rates and its rate comparison says little; "
@@ -386,7 +386,7 @@ def main(out: Path, log: Callable[[str], None], rounds: int = ROUNDS) -> int:
         "group": "sim",
         "system": system.describe(cc),
         "settings": {"duration_s": DURATION, "rate_hz": RATE, "rounds": rounds, "armgen_per_round": ARMGEN_PER_ROUND,
-                     "settle_s": report.SETTLE, "home_deg": np.degrees(HOME).tolist(),
+                     "settle_s": sim.SETTLE, "home_deg": np.degrees(HOME).tolist(),
                      "control_file": str(CONTROL_FILE.relative_to(ROOT)),
                      "config": dict(vars(config)), "sim_flags": list(build.IK_FLAGS),
                      "agreement_tolerance_rad": AGREEMENT},

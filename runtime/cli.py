@@ -23,14 +23,15 @@ from typing import Any
 
 import numpy as np
 
-from . import report, sim
-from .build import CacheError, CompileError, LockTimeoutError
-from .ik_analytic import IKError
-from .manifest import ManifestError
-from .motors import CatalogueError
-from .planner import PlanningError
-from .robot import Robot, load
-from .seams import SeamError
+from . import sim
+from .core.build import CacheError, CompileError, LockTimeoutError
+from .core.manifest import ManifestError
+from .core.robot import Robot, load
+from .kinematics.ik_analytic import IKError
+from .plots import timeseries
+from .welding.motors import CatalogueError
+from .welding.planner import PlanningError
+from .welding.seams import SeamError
 
 # Demo poses for welding7 [deg]: q = 0 is singular (stretched, joints 2-4 parallel).
 DEMO_POSES_DEG = {
@@ -79,7 +80,7 @@ def _info(robot_name: str) -> int:
 # ---------------------------------------------------------------------------
 # armgen simulate
 
-CONTROLS_DIR = Path(__file__).resolve().parent / "controls"  # <robot>.toml: a robot's default control file
+CONTROLS_DIR = Path(__file__).resolve().parent / "sim" / "controls"  # <robot>.toml: a robot's default control file
 EXIT_SIMULATION = 1  # the run diverged or left the limits, or the simulator could not be built
 EXIT_CONFIG = 2  # bad control file or arguments (argparse uses 2 as well)
 
@@ -115,8 +116,8 @@ def _add_simulate(sub: Any) -> None:
     p.add_argument("--seed", type=int, metavar="N", help="noise seed (default: the control file's)")
     p.add_argument("--compare-rates", action="store_true",
                    help="also run at the report's 166.67 Hz and 5 kHz and compare them (rates.png, summary.md)")
-    p.add_argument("--settle", type=float, default=report.SETTLE, metavar="S",
-                   help=f"seconds left out of the statistics (default {report.SETTLE})")
+    p.add_argument("--settle", type=float, default=sim.SETTLE, metavar="S",
+                   help=f"seconds left out of the statistics (default {sim.SETTLE})")
     p.add_argument("--home", metavar="Q1,Q2,...",
                    help="start pose, deg (revolute) or m (prismatic), comma-separated; write --home=-10,... "
                         "when it starts with a minus sign "
@@ -142,7 +143,7 @@ def _first_line(exc: BaseException) -> str:
 
 def _home(robot: Robot, text: str | None) -> np.ndarray:
     if text is None:
-        return report.default_home(robot)
+        return sim.default_home(robot)
     try:
         values = [float(v) for v in text.replace(" ", "").split(",") if v]
     except ValueError:
@@ -182,12 +183,12 @@ def _config(robot: Robot, args: argparse.Namespace) -> tuple[sim.ControlConfig, 
 def _run(robot: Robot, config: sim.ControlConfig, args: argparse.Namespace, home: np.ndarray,
          stage: Any) -> tuple[sim.SimResult, float]:
     """One simulation, as one C call; returns the result and the wall time [s]."""
-    rate = report.effective_rate(config)
+    rate = sim.effective_rate(config)
     physics = config.physics_rate or config.control_rate
-    _, q, qd, qdd = report.reference(robot, config, args.duration, home, amplitude=args.amplitude,
+    _, q, qd, qdd = sim.reference(robot, config, args.duration, home, amplitude=args.amplitude,
                                      seed=args.reference_seed)
     stage(f"simulating {args.duration:g} s: {len(q):,} control steps of {config.controller} at "
-          f"{report.rate_label(rate)}, {config.integrator} at {report.rate_label(physics)} "
+          f"{sim.rate_label(rate)}, {config.integrator} at {sim.rate_label(physics)} "
           f"({len(q) * round(physics / rate):,} physics steps, one compiled call) ...")
     start = time.perf_counter()
     try:
@@ -261,28 +262,28 @@ def _simulate_or_fail(args: argparse.Namespace) -> int:
         raise
     comparison = None
     if args.compare_rates:
-        physics = config.physics_rate or max(report.REPORT_RATES)
+        physics = config.physics_rate or max(sim.REPORT_RATES)
         main_physics = config.physics_rate or config.control_rate
         results = []
-        for rate in report.REPORT_RATES:
+        for rate in sim.REPORT_RATES:
             c = config.with_(control_rate=rate, physics_rate=physics)
-            same = abs(report.effective_rate(c) - report.effective_rate(config)) < 1e-9 * rate and \
+            same = abs(sim.effective_rate(c) - sim.effective_rate(config)) < 1e-9 * rate and \
                 physics == main_physics
             results.append(result if same else _run(robot, c, args, home, stage)[0])
-        comparison = report.compare_rates(robot, results=results, settle=args.settle)
+        comparison = sim.compare_rates(robot, results=results, settle=args.settle)
 
     stage(f"writing {out}/ ...")
     npz, csv = write_trajectory(result, robot, out)
     plots: list[Path] = []
     if not args.no_plots:
-        plots += report.plot_result(result, out / "tracking", robot, settle=args.settle)
+        plots += timeseries.plot_result(result, out / "tracking", robot, settle=args.settle)
         if comparison is not None:
-            plots += report.plot_rates(comparison, out / "rates")
-    table = report.summary_table(result, args.settle, robot)
+            plots += timeseries.plot_rates(comparison, out / "rates")
+    table = sim.summary_table(result, args.settle, robot)
     lines = [
-        f"# armgen simulate: {robot.name}, {config.controller} at {report.rate_label(report.control_rate(result))}",
+        f"# armgen simulate: {robot.name}, {config.controller} at {sim.rate_label(sim.control_rate(result))}",
         "",
-        f"- loop: {report.describe(result, robot)}",
+        f"- loop: {sim.describe(result, robot)}",
         f"- control file: {control_path if control_path is not None else 'none (ControlConfig defaults)'}",
         f"- gains: kp = {_vector(result.extra['kp'])}, ki = {_vector(result.extra['ki'])}, "
         f"kd = {_vector(result.extra['kd'])}",
@@ -298,18 +299,18 @@ def _simulate_or_fail(args: argparse.Namespace) -> int:
         "",
     ]
     if comparison is not None:
-        lines += [f"## {' vs '.join(report.rate_label(r) for r in comparison.rates)}", "",
+        lines += [f"## {' vs '.join(sim.rate_label(r) for r in comparison.rates)}", "",
                   comparison.verdict(), "", comparison.table(), ""]
     files = [p.name for p in (npz, csv, *plots)]
     lines += [f"Files: {', '.join(files)}, summary.json", ""]
     (out / "summary.md").write_text("\n".join(lines), encoding="utf-8")
     summary: dict[str, Any] = {"robot": robot.name, "config": vars(config), "wall_s": wall,
                                "real_time_factor": args.duration / wall,
-                               "tracking": report.summary_dict(result, args.settle, robot)}
+                               "tracking": sim.summary_dict(result, args.settle, robot)}
     if comparison is not None:
         summary["compare_rates"] = comparison.to_dict()
     (out / "summary.json").write_text(json.dumps(summary, indent=1, default=_json_default) + "\n", encoding="utf-8")
-    print(report.describe(result, robot))
+    print(sim.describe(result, robot))
     print(table)
     if comparison is not None:
         print()

@@ -18,8 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from . import motors, planner, report, seams, viz
-from .robot import Robot, load
+from .core.robot import Robot, load
+from .plots import timeseries, viz
+from .welding import execution, motors, planner, seams
 
 # Poses shown first [deg]: q = 0 is singular (stretched, joints 2-4 parallel).
 SHOWCASE_DEG = {
@@ -82,7 +83,7 @@ def run(out: str | Path = "out", *, robot_name: str = "welding7", animation_fps:
     executions = {}
     for rate in (FAST_RATE, REPORT_RATE):
         progress.stage(f"executing the plan: computed torque + Kalman filters at {rate:.2f} Hz, RK4 physics 5 kHz")
-        executions[rate] = planner.execute(robot, plan, "computed-torque", rate, physics_rate=FAST_RATE)
+        executions[rate] = execution.execute(robot, plan, "computed-torque", rate, physics_rate=FAST_RATE)
     fast = executions[FAST_RATE]
 
     progress.stage("sizing the motors along the planned motion (EXAMPLE catalogue)")
@@ -99,7 +100,7 @@ def run(out: str | Path = "out", *, robot_name: str = "welding7", animation_fps:
                out=out / "weld_path.png", title="tool path followed (5 kHz) and planned (dashed)")
     viz.plot_joints(fast.result.t, fast.result.q, fast.result.qd, fast.result.tau, out=out / "joints.png",
                     robot=robot)
-    report.plot_result(fast.result, out / "tracking", robot)
+    timeseries.plot_result(fast.result, out / "tracking", robot)
 
     progress.stage(f"animating the weld ({animation_fps:g} frames per second of motion)")
     animation = viz.animate(robot, fast.result.q, t=fast.result.t, out=out / "weld.gif", fps=animation_fps,

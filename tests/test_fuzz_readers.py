@@ -33,10 +33,9 @@ from armgen.runtime import load, motors, seams, sim
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-RUNTIME = Path(sim.__file__).resolve().parent
-CONTROL_FILE = RUNTIME / "controls" / "welding7.toml"
-SEAM_FILE = RUNTIME / "seams" / "default.toml"
-CATALOGUE_FILE = RUNTIME / "catalogues" / "example_servos.toml"
+CONTROL_FILE = Path(sim.__file__).resolve().parent / "controls" / "welding7.toml"
+SEAM_FILE = Path(seams.__file__).resolve().parent / "seams" / "default.toml"
+CATALOGUE_FILE = Path(motors.__file__).resolve().parent / "catalogues" / "example_servos.toml"
 HOME = np.radians([0.0, -30.0, 60.0, -30.0, 45.0, 30.0, 0.0])
 
 # Examples per reader (~25 s for all of them on 2 cores); ARMGEN_FUZZ_SCALE=10 for a deeper hunt.

@@ -489,7 +489,7 @@ def test_checks_can_fail(robot):
 
 
 def test_runtime_module_never_imports_sympy():
-    code = ("import sys; import armgen.runtime.ik_analytic as ik; "
+    code = ("import sys; import armgen.runtime.kinematics.ik_analytic as ik; "
             "bad = [m for m in ('sympy', 'symengine') if m in sys.modules]; print(bad); sys.exit(bool(bad))")
     result = subprocess.run([PYTHON, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=60)
     assert result.returncode == 0, result.stdout + result.stderr

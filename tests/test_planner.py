@@ -10,8 +10,9 @@ import time
 import numpy as np
 import pytest
 from armgen.runtime import load, planner, seams, sim
-from armgen.runtime.planner import PlannerConfig, PlanningError
-from armgen.runtime.seams import Move, Seam, Weave
+from armgen.runtime.welding import execution
+from armgen.runtime.welding.planner import PlannerConfig, PlanningError
+from armgen.runtime.welding.seams import Move, Seam, Weave
 
 MOVE = Move(0.03, 0.05)
 
@@ -249,8 +250,8 @@ def test_execution_follows_the_seam_at_both_rates(robot, default) -> None:
     ±0.5 mm torch positioning tolerance of arc welding.
     """
     _, plan, _ = default
-    fast = planner.execute(robot, plan, rate=5000.0)
-    slow = planner.execute(robot, plan, rate=1000.0 / 6.0)
+    fast = execution.execute(robot, plan, rate=5000.0)
+    slow = execution.execute(robot, plan, rate=1000.0 / 6.0)
     assert fast.result.status == "ok" and slow.result.status == "ok"
     assert fast.weld.mean() > 0.8
     assert fast.max_error_mm < 0.15 and fast.rms_error_mm < 0.05, fast.summary()
@@ -264,7 +265,7 @@ def test_noise_free_execution_shows_the_plan_is_consistent(robot, woven_arc) -> 
     """Exact state, exact model: q, q̇, q̈ of the plan agree, so computed torque follows it to < 5 µm."""
     _, plan = woven_arc
     config = sim.ControlConfig(kalman="ideal", encoder_std=0.0)
-    run = planner.execute(robot, plan, rate=5000.0, config=config)
+    run = execution.execute(robot, plan, rate=5000.0, config=config)
     assert run.max_tracking_mm < 0.005, run.summary()
-    other = planner.execute(robot, plan, rate=300.0, config=config)  # not a divisor of 5 kHz: interpolated
+    other = execution.execute(robot, plan, rate=300.0, config=config)  # not a divisor of 5 kHz: interpolated
     assert other.max_error_mm < 0.1, other.summary()

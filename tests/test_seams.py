@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from armgen.runtime import seams
-from armgen.runtime.seams import Move, Seam, SeamError, Weave
+from armgen.runtime.welding.seams import Move, Seam, SeamError, Weave
 
 BASE = """
 [[seams]]

@@ -228,12 +228,11 @@ def test_configs_made_in_python_are_validated_by_simulate(robot) -> None:
 
 
 def test_report_helpers_validate_before_rounding(robot) -> None:
-    from armgen.runtime import report
 
     with pytest.raises(sim.ControlError, match=r"physics_rate: expected a finite number"):
-        report.effective_rate(sim.ControlConfig(physics_rate=math.nan))
+        sim.effective_rate(sim.ControlConfig(physics_rate=math.nan))
     with pytest.raises(sim.ControlError, match=r"control_rate: expected a finite number"):
-        report.reference(robot, sim.ControlConfig(control_rate=math.inf), 1.0)
+        sim.reference(robot, sim.ControlConfig(control_rate=math.inf), 1.0)
 
 
 def test_empty_and_malformed_references_are_named(robot) -> None:

@@ -12,7 +12,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from armgen.runtime import cli, report, sim
+from armgen.runtime import cli, sim
+from armgen.runtime.plots import timeseries
 
 HOME = np.radians([0.0, -30.0, 60.0, -30.0, 45.0, 30.0, 0.0])
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,9 +34,9 @@ def noisy_result(robot) -> sim.SimResult:
 
 
 @pytest.fixture(scope="module")
-def comparison(robot) -> report.RateComparison:
+def comparison(robot) -> sim.RateComparison:
     config = sim.ControlConfig(controller="computed-torque", encoder_std=1e-4, seed=1)
-    return report.compare_rates(robot, config, HOME, duration=2.0)
+    return sim.compare_rates(robot, config, HOME, duration=2.0)
 
 
 def parse_table(markdown: str) -> tuple[list[str], dict[str, list[float]]]:
@@ -56,7 +57,7 @@ def parse_table(markdown: str) -> tuple[list[str], dict[str, list[float]]]:
 
 def test_summary_table_equals_statistics_recomputed_from_the_arrays(noisy_result, robot) -> None:
     settle = 0.5
-    header, rows = parse_table(report.summary_table(noisy_result, settle, robot))
+    header, rows = parse_table(sim.summary_table(noisy_result, settle, robot))
     assert header == ["joint", "RMS error [mrad]", "max error [mrad]", "peak torque [N·m]", "estimate RMS [mrad]",
                       "measurement RMS [mrad]", "estimate/measurement"]
     keep = noisy_result.t >= settle
@@ -74,20 +75,20 @@ def test_summary_table_equals_statistics_recomputed_from_the_arrays(noisy_result
                                                  np.max(np.abs(tau)), 1e3 * np.sqrt(np.mean(est**2)),
                                                  1e3 * np.sqrt(np.mean(meas**2))], rtol=6e-4)
     assert rows["all"][4] == pytest.approx(1.0, rel=0.05), "encoder sigma 1e-3 rad = 1 mrad"
-    d = report.summary_dict(noisy_result, settle, robot)
+    d = sim.summary_dict(noisy_result, settle, robot)
     assert d["joints"]["q3"]["rms_error"] == pytest.approx(np.sqrt(np.mean(e[:, 2] ** 2)), rel=1e-15)
     with pytest.raises(ValueError, match=r"no samples at t >= settle = 5 s \(the run ends at t = 1.999 s\)"):
-        report.summary_table(noisy_result, 5.0)
+        sim.summary_table(noisy_result, 5.0)
 
 
 def test_summary_table_units_follow_the_joint_types(noisy_result) -> None:
     joints = [SimpleNamespace(name=f"j{i}", type="prismatic" if i == 2 else "revolute") for i in range(7)]
     fake = SimpleNamespace(dof=7, joints=joints, name="mixed")
-    header, rows = parse_table(report.summary_table(noisy_result, 0.5, fake))  # type: ignore[arg-type]
+    header, rows = parse_table(sim.summary_table(noisy_result, 0.5, fake))  # type: ignore[arg-type]
     assert header[1] == "RMS error [mrad or mm]" and "all" not in rows
     assert "j2 [mm, N]" in rows and "j1 [mrad, N·m]" in rows
     with pytest.raises(ValueError, match="the result has 7 joints, robot r4 has 4"):
-        report.summary_table(noisy_result, 0.5, SimpleNamespace(dof=4, joints=[], name="r4"))  # type: ignore
+        sim.summary_table(noisy_result, 0.5, SimpleNamespace(dof=4, joints=[], name="r4"))  # type: ignore
 
 
 def test_compare_rates_side_by_side(comparison, robot) -> None:
@@ -95,7 +96,7 @@ def test_compare_rates_side_by_side(comparison, robot) -> None:
     assert low == pytest.approx(1000.0 / 6.0) and high == 5000.0
     for rate in (low, high):
         r = comparison.results[rate]
-        assert r.status == "ok" and report.control_rate(r) == pytest.approx(rate, rel=1e-12)
+        assert r.status == "ok" and sim.control_rate(r) == pytest.approx(rate, rel=1e-12)
         assert r.config.physics_rate == 5000.0, "both rates integrate the same physics"
     header, rows = parse_table(comparison.table())
     assert header[1:4] == ["RMS 166.67 Hz [mrad]", "RMS 5000 Hz [mrad]", "RMS 166.67 Hz/5000 Hz"]
@@ -109,18 +110,18 @@ def test_compare_rates_side_by_side(comparison, robot) -> None:
     assert comparison.overall_ratio() > 1.0, "computed torque at 5 kHz tracks better than at 166.67 Hz"
     assert "5000 Hz tracks better than 166.67 Hz" in comparison.verdict()
     # Results run elsewhere give the same comparison.
-    again = report.compare_rates(robot, results=[comparison.results[high], comparison.results[low]])
+    again = sim.compare_rates(robot, results=[comparison.results[high], comparison.results[low]])
     assert again.rates == comparison.rates and again.table() == comparison.table()
     assert json.loads(json.dumps(comparison.to_dict()))["higher_rate_tracks_better"] is True
 
 
 def test_compare_rates_rejects_bad_input(robot, noisy_result) -> None:
     with pytest.raises(ValueError, match="expected two results, got 1"):
-        report.compare_rates(robot, results=[noisy_result])
+        sim.compare_rates(robot, results=[noisy_result])
     with pytest.raises(ValueError, match="the same control rate"):
-        report.compare_rates(robot, results=[noisy_result, noisy_result])
+        sim.compare_rates(robot, results=[noisy_result, noisy_result])
     with pytest.raises(ValueError, match="physics_rate: expected a whole multiple"):
-        report.compare_rates(robot, sim.ControlConfig(physics_rate=7000.0), HOME, duration=0.1)
+        sim.compare_rates(robot, sim.ControlConfig(physics_rate=7000.0), HOME, duration=0.1)
 
 
 # ---------------------------------------------------------------------------
@@ -137,14 +138,14 @@ def _check_image(path: Path) -> None:
 
 
 def test_plots_are_written_headless(tmp_path, noisy_result, comparison, robot) -> None:
-    paths = report.plot_result(noisy_result, tmp_path / "plots" / "tracking", robot)
-    paths += report.plot_rates(comparison, tmp_path / "plots" / "rates", formats=("png",))
+    paths = timeseries.plot_result(noisy_result, tmp_path / "plots" / "tracking", robot)
+    paths += timeseries.plot_rates(comparison, tmp_path / "plots" / "rates", formats=("png",))
     assert [p.name for p in paths] == ["tracking.png", "tracking.svg", "rates.png"]
     for p in paths:
         _check_image(p)
     assert "matplotlib.pyplot" not in sys.modules, "plots use Figure + the Agg canvas, not pyplot"
     with pytest.raises(ValueError, match="format must be one of png, svg"):
-        report.plot_result(noisy_result, tmp_path / "x", formats=("jpg",))
+        timeseries.plot_result(noisy_result, tmp_path / "x", formats=("jpg",))
 
 
 def test_envelope_keeps_the_extremes_in_time_order() -> None:
@@ -152,16 +153,16 @@ def test_envelope_keeps_the_extremes_in_time_order() -> None:
     t = np.arange(100_003) * 1e-4
     y = rng.normal(size=t.size)
     y[54_321] = 40.0
-    tt, yy = report.envelope(t, y, 1000)
+    tt, yy = timeseries.envelope(t, y, 1000)
     assert len(tt) <= 1000 and np.all(np.diff(tt) > 0)
     assert yy.max() == 40.0 and yy.min() == y.min()
     assert set(yy) <= set(y)
     short = np.arange(10.0)
-    assert report.envelope(short, short, 1000)[1] is short
+    assert timeseries.envelope(short, short, 1000)[1] is short
 
 
 def test_runtime_imports_neither_matplotlib_nor_sympy() -> None:
-    code = ("import sys, armgen.runtime, armgen.runtime.report, armgen.runtime.cli; "
+    code = ("import sys, armgen.runtime, armgen.runtime.sim, armgen.runtime.plots.timeseries, armgen.runtime.cli; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('matplotlib', 'sympy', 'symengine')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
@@ -172,8 +173,8 @@ def test_runtime_imports_neither_matplotlib_nor_sympy() -> None:
 
 
 def test_shipped_control_file_holds_the_spec_values(robot) -> None:
-    path = resources.files("armgen.runtime") / "controls" / "welding7.toml"
-    assert path.is_file(), "shipped as package data (pyproject: armgen.runtime controls/*.toml)"
+    path = resources.files("armgen.runtime.sim") / "controls" / "welding7.toml"
+    assert path.is_file(), "shipped as package data (pyproject: armgen.runtime.sim controls/*.toml)"
     config = sim.load_control(Path(str(path)))
     assert config.report_filter == (0.5, 5.0, 100.0), "the report's filter: A = 0.5, Q = 5, R = 100"
     assert config.integral_reset == 0.7
@@ -184,7 +185,7 @@ def test_shipped_control_file_holds_the_spec_values(robot) -> None:
     np.testing.assert_array_equal(ki, [0, 0.1, 0.2, 0.2, 0.2, 0.2, 0.1])
     np.testing.assert_array_equal(kd, np.zeros(7))
     assert "controls/*.toml" in tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"][
-        "package-data"]["armgen.runtime"]
+        "package-data"]["armgen.runtime.sim"]
 
 
 # ---------------------------------------------------------------------------
@@ -218,7 +219,7 @@ def test_cli_simulate_end_to_end(tmp_path, capsys, robot) -> None:
     np.testing.assert_allclose(csv[:, 15:], data["tau"], rtol=1e-9, atol=1e-9)
     # The table (printed and in summary.md) holds the statistics of the arrays.
     summary = (out / "summary.md").read_text()
-    table = report.summary_table(direct, 0.5, robot)
+    table = sim.summary_table(direct, 0.5, robot)
     assert table in summary and table in captured.out
     assert "## 166.67 Hz vs 5000 Hz" in summary
     assert "tracks better" in captured.out

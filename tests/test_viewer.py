@@ -99,12 +99,12 @@ def display() -> Iterator[str]:
 
 
 class ViewerProcess:
-    """``python -m armgen.runtime.viewer --trace`` on ``display``; its JSON events arrive on a queue."""
+    """``python -m armgen.runtime.plots.viewer --trace`` on ``display``; its JSON events arrive on a queue."""
 
     def __init__(self, display: str, *args: str) -> None:
         self.env = {**os.environ, "DISPLAY": display}
-        self.proc = subprocess.Popen([sys.executable, "-m", "armgen.runtime.viewer", "--trace", "--exit-after", "60",
-                                      *args], cwd=ROOT, env=self.env, stdout=subprocess.PIPE,
+        self.proc = subprocess.Popen([sys.executable, "-m", "armgen.runtime.plots.viewer", "--trace", "--exit-after",
+                                      "60", *args], cwd=ROOT, env=self.env, stdout=subprocess.PIPE,
                                      stderr=subprocess.PIPE, text=True)
         self.events: queue.Queue[dict[str, Any]] = queue.Queue()
         self.seen: list[dict[str, Any]] = []
@@ -235,8 +235,8 @@ def test_headless_writes_one_png_per_configuration_and_motion_frames(robot, tmp_
 
 def test_no_display_falls_back_to_images(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    run = subprocess.run([sys.executable, "-m", "armgen.runtime.viewer", "--out", str(tmp_path)], cwd=ROOT, env=env,
-                         capture_output=True, text=True, timeout=120)
+    run = subprocess.run([sys.executable, "-m", "armgen.runtime.plots.viewer", "--out", str(tmp_path)], cwd=ROOT,
+                         env=env, capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     assert "no DISPLAY" in run.stderr
     assert (tmp_path / "pose_1.png").stat().st_size > 10_000

@@ -44,7 +44,7 @@ def box_centres(robot, q: np.ndarray) -> np.ndarray:
 
 
 def test_import_does_not_need_matplotlib():
-    code = ("import sys, armgen.runtime, armgen.runtime.viz, armgen.runtime.viewer; "
+    code = ("import sys, armgen.runtime, armgen.runtime.plots.viz, armgen.runtime.plots.viewer; "
             "print('matplotlib' in sys.modules, 'tkinter' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["False", "False"]

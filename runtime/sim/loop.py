@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from .robot import Robot
+from ..core.robot import Robot
 
 CONTROLLERS = {"report": 0, "pid": 1, "computed-torque": 2, "free": 3}
 INTEGRATORS = {"rk4": 0, "semi-implicit-euler": 1}
@@ -167,7 +167,6 @@ _GAIN_MAX = 1e15  # |gain| beyond any physical loop (a 1 rad error would ask 1e1
 _FILTER_A_MAX = 1e3  # |A| of the report's scalar model x = A x: A² P + Q stays finite (P <= R)
 _FILTER_QR_MAX = 1e12  # Q, R [rad²] of the report's filter
 _PHYSICS_PER_CONTROL_MAX = 10**6  # physics steps per control step (a C int in the loop)
-_REFERENCE_STEPS_MAX = 10**9  # samples of smooth_reference: 10^9 x n doubles is already ~56 GB
 _SEED_LIMIT = 2**53  # the seed travels to C in a float64: exact below 2^53
 
 
@@ -348,44 +347,6 @@ def default_gains(robot: Robot, config: ControlConfig, q0: np.ndarray) -> tuple[
                 raise ValueError(f"ControlConfig.{name}: expected {n} gains, got {arr.shape[0] if arr.ndim else 1}")
             chosen.append(arr)
     return chosen[0], chosen[1], chosen[2]
-
-
-def smooth_reference(robot: Robot, duration: float, rate: float, q_home: np.ndarray, *,
-                     amplitude: float = 0.3, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """A smooth joint reference: q_home + sums of two sines per joint, eased in from rest.
-
-    Returns ``(t, q_ref, qd_ref, qdd_ref)`` sampled at ``rate`` [Hz] for
-    ``duration`` [s]; amplitudes [rad or m], frequencies 0.1-0.4 Hz (seeded).
-    The ease-in s(t) = 1 - exp(-(t/τ)²) keeps q_ref(0) = q_home, q̇_ref(0) = 0.
-    """
-    for name, value in (("duration", duration), ("rate", rate)):
-        if _as_float(value) is None or not value > 0:
-            raise ValueError(f"sim.smooth_reference: {name}: expected a positive finite number, got {_show(value)}")
-    if _as_float(amplitude) is None:
-        raise ValueError(f"sim.smooth_reference: amplitude: expected a finite number [rad], got {_show(amplitude)}")
-    steps = round(float(duration) * float(rate)) if math.isfinite(float(duration) * float(rate)) else -1
-    if not 1 <= steps <= _REFERENCE_STEPS_MAX:
-        raise ValueError(f"sim.smooth_reference: duration x rate = {float(duration) * float(rate):.6g} samples; "
-                         f"expected 1 to {_REFERENCE_STEPS_MAX:,}")
-    rng = np.random.default_rng(seed)
-    n = robot.dof
-    t = np.arange(steps) / rate
-    f = rng.uniform(0.1, 0.4, (2, n))
-    phase = rng.uniform(0, 2 * math.pi, (2, n))
-    amp = amplitude * np.array([1.0 if j.type == "revolute" else 0.1 for j in robot.joints])
-    w = 2 * math.pi * f
-    arg = w[:, None, :] * t[None, :, None] + phase[:, None, :]
-    wave = (np.sin(arg) - np.sin(phase)[:, None, :]).sum(0)            # zero at t = 0
-    wave_d = (w[:, None, :] * np.cos(arg)).sum(0)
-    wave_dd = (-(w[:, None, :] ** 2) * np.sin(arg)).sum(0)
-    tau_e = 1.0
-    s = 1 - np.exp(-((t / tau_e) ** 2))
-    sd = 2 * t / tau_e**2 * np.exp(-((t / tau_e) ** 2))
-    sdd = (2 / tau_e**2 - 4 * t**2 / tau_e**4) * np.exp(-((t / tau_e) ** 2))
-    q = q_home + amp * (s[:, None] * wave)
-    qd = amp * (sd[:, None] * wave + s[:, None] * wave_d)
-    qdd = amp * (sdd[:, None] * wave + 2 * sd[:, None] * wave_d + s[:, None] * wave_dd)
-    return t, q, qd, qdd
 
 
 def _reference_array(name: str, value: Any, n: int) -> np.ndarray:

@@ -48,8 +48,9 @@ from typing import Any
 
 import numpy as np
 
-from . import report, viz
-from .robot import Robot, load
+from .. import sim
+from ..core.robot import Robot, load
+from . import viz
 
 FPS = 25.0  # target redraw rate while playing [Hz]; frames are dropped to keep motion time = wall time
 SPEEDS = ("0.25×", "0.5×", "1×", "2×", "4×")
@@ -204,7 +205,7 @@ def render_images(robot: Robot, out: str | Path = DEFAULT_OUT, configs: Sequence
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     if not configs and motion is None:
-        configs = [report.default_home(robot)]
+        configs = [sim.default_home(robot)]
     scene_kw = {} if motion is None else {"path": motion.path, "planned": motion.planned, "points": motion.points}
     for k, q in enumerate(configs, start=1):
         s = viz.Scene(robot, q, bounds="workspace", dpi=100,
@@ -236,7 +237,7 @@ class Viewer:
 
     Args:
         robot: the loaded robot.
-        q: the start pose [rad or m] (default ``report.default_home``, or the motion's first sample).
+        q: the start pose [rad or m] (default ``sim.default_home``, or the motion's first sample).
         motion: a motion to play (``load_motion``, ``motion_from_arrays``); *Open motion…* loads one too.
         trace: print JSON events on stdout (see the module doc).
         size: the drawing's size [in] at ``dpi``.
@@ -259,7 +260,7 @@ class Viewer:
         self.scale = display_scale(robot)
         self.ranges = slider_range(robot)
         self.resolution = 0.1  # slider step [deg or mm]
-        start = q if q is not None else (motion.q[0] if motion is not None else report.default_home(robot))
+        start = q if q is not None else (motion.q[0] if motion is not None else sim.default_home(robot))
         self.home = np.asarray(start, dtype=float).copy()
         self.q = self.home.copy()
         self.playing = False

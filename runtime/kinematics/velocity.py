@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .robot import Robot, check_input
+from ..core.robot import Robot, check_input
 
 SecondaryObjective = Callable[[Robot, np.ndarray], np.ndarray]
 

@@ -13,7 +13,7 @@ link-frame axes, ``center`` [m] in the link frame) is fixed to DH frame
 ``base_T_link = robot.link_poses(q)[i]``. Links given by mass and centre of
 mass only are drawn as a marker at the COM, massless links without a box as
 a smaller one. Joint angles are radians (metres for prismatic joints) in the
-API; plots show degrees (mm) like ``armgen.runtime.report``.
+API; plots show degrees (mm) like ``armgen.runtime.plots.timeseries``.
 
 The drawing is a matplotlib ``Axes3D`` with equal aspect: one
 ``Poly3DCollection`` holds every box face (so matplotlib depth-sorts them
@@ -40,7 +40,10 @@ from typing import Any
 
 import numpy as np
 
-from .robot import Robot
+from .. import sim
+from ..core.robot import Robot
+from ..core.spatial import pose, rpy_from_matrix  # re-exported: viz.pose, viz.rpy_from_matrix
+from . import timeseries
 
 LINK_COLOR = "#e8772e"  # the boxes (the report's patches): an industrial orange
 BASE_COLOR = "#5a5f66"  # the pedestal under DH frame 0
@@ -62,30 +65,6 @@ BOX_FACES = np.array([[0, 4, 6, 2], [1, 3, 7, 5], [0, 1, 5, 4], [2, 6, 7, 3], [0
 
 # ---------------------------------------------------------------------------
 # Geometry (numpy only)
-
-
-def pose(xyz: Sequence[float], rpy: Sequence[float]) -> np.ndarray:
-    """``T(xyz) Rz(yaw) Ry(pitch) Rx(roll)``, (4, 4): xyz [m], rpy = (roll, pitch, yaw) [rad], the model's
-    convention for its base and tool poses."""
-    roll, pitch, yaw = (float(v) for v in rpy)
-    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), \
-        math.sin(yaw)
-    T = np.eye(4)
-    T[:3, :3] = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                 [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                 [-sp, cp * sr, cp * cr]]
-    T[:3, 3] = [float(v) for v in xyz]
-    return T
-
-
-def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
-    """(roll, pitch, yaw) [rad] with ``R = Rz(yaw) Ry(pitch) Rx(roll)``; pitch in [−π/2, π/2]. At pitch = ±π/2
-    (gimbal lock) roll is set to 0 and yaw carries the whole rotation about z."""
-    R = np.asarray(R, dtype=float)[:3, :3]
-    pitch = math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
-    if math.hypot(R[0, 0], R[1, 0]) < 1e-9:
-        return np.array([0.0, pitch, math.atan2(-R[0, 1], R[1, 1])])
-    return np.array([math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])])
 
 
 def pose_text(base_T_tool: np.ndarray) -> str:
@@ -664,10 +643,8 @@ def plot_joints(t: np.ndarray, q: np.ndarray, qd: np.ndarray | None = None, tau:
     ``t`` (K,) [s]; ``q`` (K, n) [rad or m], shown in deg (mm); ``qd`` (K, n) [rad/s or m/s], shown in deg/s
     (mm/s), default the numerical derivative of ``q``; ``tau`` (K, n) [N·m or N], column left out when None.
     With ``robot``: joint names and types, and its position, velocity and effort limits dotted. Long series
-    are drawn as their min/max envelope (``report.envelope``). Writes ``out`` (format by suffix).
+    are drawn as their min/max envelope (``timeseries.envelope``). Writes ``out`` (format by suffix).
     """
-    from . import report
-
     t = np.asarray(t, dtype=float)
     q = np.asarray(q, dtype=float)
     if q.ndim != 2 or t.shape != (len(q),):
@@ -682,8 +659,8 @@ def plot_joints(t: np.ndarray, q: np.ndarray, qd: np.ndarray | None = None, tau:
     for name, a in columns:
         if a.shape != q.shape:
             raise ValueError(f"plot_joints: {name} has shape {a.shape}, expected {q.shape} like q")
-    labels = report.joint_labels(n, robot)
-    fig = report._figure(4.6 * len(columns), 1.55 * n + 0.9)
+    labels = sim.joint_labels(n, robot)
+    fig = timeseries.figure(4.6 * len(columns), 1.55 * n + 0.9)
     axes = fig.subplots(n, len(columns), sharex=True, squeeze=False)
     fig.suptitle(title or (f"{robot.name}: " if robot is not None else "") + "joint angles, speeds"
                  + (" and torques" if tau is not None else "") + " over time", fontsize=10)
@@ -703,7 +680,7 @@ def plot_joints(t: np.ndarray, q: np.ndarray, qd: np.ndarray | None = None, tau:
         for c, (name, a) in enumerate(columns):
             ax = axes[i, c]
             y = scales[c] * a[:, i]
-            ax.plot(*report.envelope(t, y, max_points), color=colors[c], lw=0.9)
+            ax.plot(*timeseries.envelope(t, y, max_points), color=colors[c], lw=0.9)
             lo, hi = (float(np.min(y)), float(np.max(y))) if len(y) else (0.0, 1.0)
             pad = 0.12 * max(hi - lo, 1e-6 + 0.02 * max(abs(lo), abs(hi)))
             ax.set_ylim(lo - pad, hi + pad)  # the data, not the limits, sets the scale; a near limit shows

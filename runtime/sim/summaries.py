@@ -1,20 +1,16 @@
-"""Results of closed-loop simulations (``armgen.runtime.sim``): Markdown tables, rate comparisons, plots.
+"""Results of closed-loop simulations (``armgen.runtime.sim``): statistics, Markdown tables, rate comparisons.
 
-    >>> from armgen.runtime import report, sim
+    >>> from armgen.runtime import sim
     >>> result = sim.simulate(robot, config, q_ref, qd_ref, qdd_ref)
-    >>> print(report.summary_table(result, settle=0.5, robot=robot))
-    >>> cmp = report.compare_rates(robot, config, duration=10.0)   # 166.67 Hz and 5 kHz
+    >>> print(sim.summary_table(result, settle=0.5, robot=robot))
+    >>> cmp = sim.compare_rates(robot, config, duration=10.0)   # 166.67 Hz and 5 kHz
     >>> print(cmp.table()); cmp.verdict()
-    >>> report.plot_result(result, "out/tracking", robot=robot)   # tracking.png, tracking.svg
 
-Units in tables and plots: tracking and estimation errors in mrad (revolute)
-or mm (prismatic); angles in deg (or mm); torques in N·m (or N); times in s.
+Units in tables: tracking and estimation errors in mrad (revolute) or mm
+(prismatic); angles in deg (or mm); torques in N·m (or N); times in s.
 Statistics skip the first ``settle`` seconds (the reference's ease-in and
-the filters' start-up).
-
-matplotlib is imported only by the plotting functions, and only its Agg
-(raster) and SVG canvases are used: no window, no display, no global pyplot
-state. ``import armgen.runtime`` never needs it.
+the filters' start-up). The plots of these results are in
+``armgen.runtime.plots.timeseries``.
 """
 
 from __future__ import annotations
@@ -22,19 +18,17 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import sim
-from .robot import Robot
+from ..core.robot import Robot
+from . import loop as sim  # the loop module, spelled as users know it (sim.SimResult, sim.simulate)
+from .references import reference
 
 # The seed report's two control rates [Hz]: Ts = 6 ms and 0.2 ms (spec: welding7.md, "Control, as the report ran it").
 REPORT_RATES: tuple[float, float] = (1000.0 / 6.0, 5000.0)
 SETTLE = 0.5  # [s] skipped by the statistics by default
-PLOT_POINTS = 4000  # samples per plotted line at most (min/max envelope beyond)
-FORMATS: tuple[str, ...] = ("png", "svg")
 
 
 @dataclass(frozen=True)
@@ -205,34 +199,6 @@ def describe(result: sim.SimResult, robot: Robot | None = None) -> str:
 # Two control rates
 
 
-def default_home(robot: Robot) -> np.ndarray:
-    """A start pose [rad or m]: welding7's HOME (0, −30, 60, −30, 45, 30, 0)° (away from the wrist
-    singularity q6 = ±90°), else the middle of each joint's limits (0 where a limit is infinite)."""
-    if robot.name == "welding7":
-        return np.radians([0.0, -30.0, 60.0, -30.0, 45.0, 30.0, 0.0])
-    lower, upper = robot.lower, robot.upper
-    mid = np.where(np.isfinite(lower) & np.isfinite(upper), (lower + upper) / 2, 0.0)
-    return mid.astype(float)
-
-
-def effective_rate(config: sim.ControlConfig) -> float:
-    """The control rate the loop will run at [Hz]: physics rate / round(physics rate / control rate).
-
-    Raises:
-        sim.ControlError: ``config`` is invalid (``sim.validate_config``).
-    """
-    sim.validate_config(config)
-    physics = config.physics_rate or config.control_rate
-    return physics / max(1, round(physics / config.control_rate))
-
-
-def reference(robot: Robot, config: sim.ControlConfig, duration: float, q_home: np.ndarray | None = None, *,
-              amplitude: float = 0.3, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``sim.smooth_reference`` sampled at the loop's effective control rate: (t, q_ref, qd_ref, qdd_ref)."""
-    home = default_home(robot) if q_home is None else np.asarray(q_home, dtype=float)
-    return sim.smooth_reference(robot, duration, effective_rate(config), home, amplitude=amplitude, seed=seed)
-
-
 @dataclass(frozen=True)
 class RateComparison:
     """One controller at two control rates: ``results[rate]`` (``rates[0]`` the lower), statistics after
@@ -364,132 +330,3 @@ def _echo(comparison: RateComparison, echo: bool) -> RateComparison:
         print(comparison.verdict())
         print(comparison.table())
     return comparison
-
-
-# ---------------------------------------------------------------------------
-# Plots (matplotlib, lazily)
-
-
-def _figure(width: float, height: float) -> Any:
-    """A matplotlib Figure on the Agg canvas (no pyplot, no display)."""
-    try:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-    except ImportError as exc:  # pragma: no cover - matplotlib is in the test extra
-        raise ImportError("armgen.runtime.report: plots need matplotlib (pip install matplotlib)") from exc
-    fig = Figure(figsize=(width, height), layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def envelope(t: np.ndarray, y: np.ndarray, max_points: int = PLOT_POINTS) -> tuple[np.ndarray, np.ndarray]:
-    """At most ``max_points`` samples of ``y(t)`` keeping each bucket's min and max, in time order.
-
-    Plain striding would alias noise and hide spikes; this keeps the envelope
-    (every extreme the eye would see at plot resolution) with real samples.
-    """
-    k = len(t)
-    if k <= max_points or max_points < 4:
-        return t, y
-    buckets = max_points // 2
-    size = -(-k // buckets)
-    padded = np.concatenate([y, np.full(buckets * size - k, y[-1])]).reshape(buckets, size)
-    base = np.arange(buckets) * size
-    i_min = np.minimum(base + padded.argmin(axis=1), k - 1)
-    i_max = np.minimum(base + padded.argmax(axis=1), k - 1)
-    idx = np.stack([np.minimum(i_min, i_max), np.maximum(i_min, i_max)], axis=1).ravel()
-    idx = idx[np.concatenate([[True], np.diff(idx) != 0])]
-    return t[idx], y[idx]
-
-
-def _save(fig: Any, stem: Path, formats: Sequence[str]) -> list[Path]:
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for fmt in formats:
-        if fmt not in FORMATS:
-            raise ValueError(f"report: format must be one of {', '.join(FORMATS)}, got {fmt!r}")
-        path = stem.with_name(f"{stem.name}.{fmt}")
-        fig.savefig(path, format=fmt, dpi=110)
-        paths.append(path)
-    return paths
-
-
-def plot_result(result: sim.SimResult, stem: str | Path, robot: Robot | None = None, *,
-                formats: Sequence[str] = FORMATS, settle: float = SETTLE,
-                max_points: int = PLOT_POINTS) -> list[Path]:
-    """One row per joint: reference / estimate / true angle [deg or mm], tracking error q − q_ref
-    [mrad or mm], commanded torque [N·m or N] (± the effort limit when ``robot`` is given).
-
-    Writes ``<stem>.png`` and ``<stem>.svg`` (``formats``); returns the paths.
-    Lines longer than ``max_points`` are drawn as their min/max envelope.
-    """
-    labels = joint_labels(result.q.shape[1], robot)
-    n = len(labels)
-    fig = _figure(15.0, 1.9 * n + 1.0)
-    axes = fig.subplots(n, 3, sharex=True, squeeze=False)
-    t = result.t
-    fig.suptitle(describe(result, robot), fontsize=9)
-    for i, lab in enumerate(labels):
-        s = lab.position_scale()
-        ax = axes[i, 0]
-        ax.plot(*envelope(t, s * result.q_ref[:, i], max_points), "k--", lw=1.0, label="reference")
-        ax.plot(*envelope(t, s * result.q_est[:, i], max_points), color="tab:orange", lw=0.8, label="estimate")
-        ax.plot(*envelope(t, s * result.q[:, i], max_points), color="tab:blue", lw=0.8, label="true")
-        ax.set_ylabel(f"{lab.name} [{lab.position_unit}]")
-        ax = axes[i, 1]
-        ax.plot(*envelope(t, 1e3 * (result.q[:, i] - result.q_ref[:, i]), max_points), color="tab:red", lw=0.7)
-        if settle > 0:
-            ax.axvspan(0, min(settle, t[-1] if len(t) else settle), color="0.9", lw=0)
-        ax.axhline(0.0, color="0.5", lw=0.5)
-        ax.set_ylabel(f"q − q_ref [{lab.error_unit}]")
-        ax = axes[i, 2]
-        ax.plot(*envelope(t, result.tau[:, i], max_points), color="tab:green", lw=0.7)
-        if robot is not None and math.isfinite(robot.joints[i].effort):
-            for sign in (1, -1):
-                ax.axhline(sign * robot.joints[i].effort, color="0.5", lw=0.6, ls=":")
-        ax.set_ylabel(f"τ [{lab.torque_unit}]")
-    axes[0, 0].legend(loc="upper right", fontsize=7)
-    axes[0, 0].set_title("angle: reference, estimate, true", fontsize=9)
-    axes[0, 1].set_title("tracking error (grey: settling, not in the statistics)", fontsize=9)
-    axes[0, 2].set_title("commanded torque (dotted: effort limit)", fontsize=9)
-    for ax in axes[-1]:
-        ax.set_xlabel("t [s]")
-    return _save(fig, Path(stem), formats)
-
-
-def plot_rates(comparison: RateComparison, stem: str | Path, *, formats: Sequence[str] = FORMATS,
-               max_points: int = PLOT_POINTS) -> list[Path]:
-    """The two rates side by side: per joint the tracking error at each rate on a shared axis, and the
-    per-joint RMS error at both rates (bars, log scale). Writes ``<stem>.png``/``.svg``."""
-    low, high = comparison.rates
-    labels = comparison.labels
-    n = len(labels)
-    fig = _figure(13.0, 1.8 * n + 3.5)
-    grid = fig.add_gridspec(n + 2, 2)
-    fig.suptitle(comparison.verdict(), fontsize=9)
-    first = None
-    for col, rate in enumerate((low, high)):
-        r = comparison.results[rate]
-        for i, lab in enumerate(labels):
-            ax = fig.add_subplot(grid[i, col], sharex=first, sharey=fig.axes[i] if col else None)
-            first = first or ax
-            ax.plot(*envelope(r.t, 1e3 * (r.q[:, i] - r.q_ref[:, i]), max_points), color="tab:red", lw=0.7)
-            ax.axhline(0.0, color="0.5", lw=0.5)
-            if comparison.settle > 0:
-                ax.axvspan(0, comparison.settle, color="0.9", lw=0)
-            if col == 0:
-                ax.set_ylabel(f"{lab.name} [{lab.error_unit}]")
-            if i == 0:
-                ax.set_title(f"q − q_ref at {rate_label(rate)} (status {r.status})", fontsize=9)
-            if i == n - 1:
-                ax.set_xlabel("t [s]")
-    ax = fig.add_subplot(grid[n:, :])
-    x = np.arange(n)
-    for k, rate in enumerate((low, high)):
-        ax.bar(x + (k - 0.5) * 0.4, 1e3 * comparison.rms(rate), width=0.4, label=rate_label(rate))
-    ax.set_xticks(x, [lab.name for lab in labels])
-    ax.set_yscale("log")
-    same = len({lab.prismatic for lab in labels}) == 1
-    ax.set_ylabel(f"RMS error after {comparison.settle:g} s [{labels[0].error_unit if same else 'mrad or mm'}]")
-    ax.legend(fontsize=8)
-    return _save(fig, Path(stem), formats)

@@ -94,8 +94,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..core.spatial import pose
+
 if TYPE_CHECKING:
-    from .robot import Robot
+    from ..core.robot import Robot
 
 __all__ = [
     "AnalyticIK",
@@ -194,20 +196,6 @@ def _rz(c: np.ndarray, s: np.ndarray) -> np.ndarray:
 def _rx(angle: float) -> np.ndarray:
     c, s = math.cos(angle), math.sin(angle)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _pose(xyz: Sequence[float], rpy: Sequence[float]) -> np.ndarray:
-    """``T(xyz) Rz(yaw) Ry(pitch) Rx(roll)`` with rpy = (roll, pitch, yaw) [rad], as the model defines poses."""
-    roll, pitch, yaw = (float(v) for v in rpy)
-    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), \
-        math.sin(yaw)
-    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    out = np.eye(4)
-    out[:3, :3] = rz @ ry @ rx
-    out[:3, 3] = [float(v) for v in xyz]
-    return out
 
 
 def _inv(t: np.ndarray) -> np.ndarray:
@@ -377,8 +365,8 @@ class Geometry:
                                       "expects 'standard' (distal) DH")
         base = model.get("base") or {"xyz": (0, 0, 0), "rpy": (0, 0, 0)}
         tool = model.get("tool") or {"xyz": (0, 0, 0), "rpy": (0, 0, 0)}
-        return cls.from_joints(joints, base_T_link0=_pose(base["xyz"], base["rpy"]),
-                               link7_T_tool=_pose(tool["xyz"], tool["rpy"]), name=name)
+        return cls.from_joints(joints, base_T_link0=pose(base["xyz"], base["rpy"]),
+                               link7_T_tool=pose(tool["xyz"], tool["rpy"]), name=name)
 
     @classmethod
     def from_joints(cls, joints: Sequence[dict[str, Any]], *, base_T_link0: np.ndarray | None = None,
@@ -617,7 +605,7 @@ class AnalyticIK:
             if robot is None:
                 import json
 
-                from .robot import find_generated
+                from ..core.robot import find_generated
 
                 manifest = json.loads((find_generated("welding7") / "manifest.json").read_text())
             else:

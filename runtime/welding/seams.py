@@ -120,6 +120,8 @@ from typing import Any
 
 import numpy as np
 
+from ..core.spatial import rotation_rpy
+
 __all__ = [
     "DEFAULT_SEAM_FILE",
     "KINDS",
@@ -178,15 +180,6 @@ class SeamError(ValueError):
 
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-
-def _rpy(rpy: Sequence[float]) -> np.ndarray:
-    """``Rz(yaw) Ry(pitch) Rx(roll)`` for rpy = (roll, pitch, yaw) [rad]."""
-    r, p, y = (float(a) for a in rpy)
-    rz = np.array([[math.cos(y), -math.sin(y), 0.0], [math.sin(y), math.cos(y), 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[math.cos(p), 0.0, math.sin(p)], [0.0, 1.0, 0.0], [-math.sin(p), 0.0, math.cos(p)]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(r), -math.sin(r)], [0.0, math.sin(r), math.cos(r)]])
-    return rz @ ry @ rx
 
 
 def torch_rotation(tangent: np.ndarray, normal: np.ndarray, work_angle: float, travel_angle: float) -> np.ndarray:
@@ -1051,7 +1044,7 @@ def parse(data: Mapping[str, Any], source: str = "<seams>") -> list[Seam]:
     if (f := top.sub("frame")) is not None:
         f.check_keys(("xyz", "rpy"))
         base_T_frame[:3, 3] = f.vector("xyz", "mm", default=(0.0, 0.0, 0.0)) * 1e-3
-        base_T_frame[:3, :3] = _rpy(np.radians(f.vector("rpy", "deg", default=(0.0, 0.0, 0.0))))
+        base_T_frame[:3, :3] = rotation_rpy(np.radians(f.vector("rpy", "deg", default=(0.0, 0.0, 0.0))))
     tables = top.tables("seams")
     if not tables:
         raise top.error("seams", "expected at least one [[seams]] table, got none")

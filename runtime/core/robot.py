@@ -27,7 +27,7 @@ import numpy as np
 from . import build
 from . import manifest as manifest_mod
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]  # runtime/core/robot.py -> the repository (or installed) root
 GENERATED = ROOT / "generated"
 BACKENDS = ("c", "casadi")
 

@@ -88,8 +88,8 @@ from typing import Any
 
 import numpy as np
 
-from .robot import Robot
-from .sim import SimResult
+from ..core.robot import Robot
+from ..sim import SimResult
 
 RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
 CATALOGUES = Path(__file__).resolve().parent / "catalogues"

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .robot import Robot
+from ..core.robot import Robot
 
 TASKS = {"pose": 0, "position": 1, "weld": 2}
 
