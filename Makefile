@@ -33,7 +33,7 @@ test: $(STAMP)  ## run the test suite
 	$(PY) -m pytest -q
 
 lint: $(STAMP)  ## ruff, then the runtime's layering contract (import-linter, pyproject [tool.importlinter])
-	$(PY) -m ruff check derive runtime tests bench
+	$(PY) -m ruff check derive runtime testing tests bench
 	$(VENV)/bin/lint-imports
 
 demo: $(STAMP)  ## the main job on welding7: derive if needed, build, print poses and Jacobians

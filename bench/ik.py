@@ -1,8 +1,7 @@
 """Inverse-kinematics benchmark: armgen ``ik.solve`` against Robotics Toolbox ``ets().ik_LM``.
 
 ``python -m bench --only ik`` (part of a plain ``python -m bench`` too). For
-each robot (welding7, and a Puma560-like 6-DOF arm derived here into
-``bench/.cache/ik/``): N seeded reachable targets ``T = FK(q)`` with ``q``
+each robot (welding7 and puma560, the shipped ``robots/*.toml``): N seeded reachable targets ``T = FK(q)`` with ``q``
 uniform within the joint limits, and N seeded starts ``q0`` uniform within the
 limits, the same for every solver: armgen's ``ik.solve``, ``ik_LM`` with its
 defaults, and ``ik_LM`` asked for armgen's accuracy. Each is called on one
@@ -30,8 +29,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from armgen.derive import emit, pipeline
-from armgen.derive.model import Box, Limits, RobotBuilder, RobotModel
 from armgen.runtime import Robot, build, ik, ik_analytic, load
 
 from . import CACHE_DIR, ROOT, report, system
@@ -57,41 +54,6 @@ RTB_DEFAULTS: dict[str, Any] = {"ilimit": 30, "slimit": 100, "tol": 1e-6, "mask"
                                 "k": 1.0, "method": "chan"}
 
 _D = math.radians
-
-
-def puma560_model() -> RobotModel:
-    """A Puma560-like 6-DOF arm, standard DH (``A_i = Rz(q_i) Tz(d_i) Tx(a_i) Rx(α_i)``).
-
-    DH numbers and joint limits are those of Robotics Toolbox's
-    ``rtb.models.DH.Puma560`` (Corke): d1 = 0.67183 m, a2 = 0.4318 m,
-    a3 = 0.0203 m, d3 = 0.15005 m, d4 = 0.4318 m, α = (90°, 0, −90°, 90°,
-    −90°, 0), no offsets; the tool frame is the wrist centre (d6 = 0), no base
-    or tool transform. Velocity/effort limits and the links (solid aluminium
-    boxes in DH frame i, roughly the arm's shape) are armgen's choice: they
-    do not enter IK.
-    """
-    al = 2700.0  # kg/m³
-    return (RobotBuilder("puma560")
-            .revolute(a=0.0, alpha=_D(90), d=0.67183, limits=Limits((_D(-160), _D(160)), _D(180), 100.0),
-                      link=Box((0.15, 0.5, 0.15), (0.0, -0.25, 0.0), al))
-            .revolute(a=0.4318, alpha=0.0, d=0.0, limits=Limits((_D(-45), _D(225)), _D(180), 100.0),
-                      link=Box((0.5, 0.1, 0.1), (-0.2159, 0.0, 0.0), al))
-            .revolute(a=0.0203, alpha=_D(-90), d=0.15005, limits=Limits((_D(-225), _D(45)), _D(180), 100.0),
-                      link=Box((0.08, 0.08, 0.45), (0.0, 0.0, 0.2159), al))
-            .revolute(a=0.0, alpha=_D(90), d=0.4318, limits=Limits((_D(-110), _D(170)), _D(360), 20.0),
-                      link=Box((0.06, 0.06, 0.06), (0.0, 0.0, 0.0), al))
-            .revolute(a=0.0, alpha=_D(-90), d=0.0, limits=Limits((_D(-100), _D(100)), _D(360), 20.0),
-                      link=Box((0.05, 0.05, 0.05), (0.0, 0.0, 0.0), al))
-            .revolute(a=0.0, alpha=0.0, d=0.0, limits=Limits((_D(-266), _D(266)), _D(360), 20.0),
-                      link=Box((0.05, 0.05, 0.02), (0.0, 0.0, -0.01), al))
-            .build())
-
-
-def derive_into_cache(model: RobotModel, folder: Path) -> Path:
-    """Derive ``model`` (kinematics and dynamics) into ``folder``; only changed files are rewritten."""
-    folder.mkdir(parents=True, exist_ok=True)
-    emit.write_tree(pipeline.derive_model(model), folder)
-    return folder
 
 
 def rtb_robot(model: dict[str, Any]) -> Any:
@@ -839,8 +801,7 @@ def render_markdown(res: dict[str, Any]) -> str:
         "alternating on every call; the garbage collector is off during the timed loops",
         "- success columns: 'own flag' is what the solver reports; the residual columns recompute "
         "|(p_T − p, log(R_T Rᵀ))| from FK(q) and also require q within the limits (±1e-12)",
-        "- robots: welding7 (`robots/welding7.toml`); puma560: `bench.ik.puma560_model()`, Robotics Toolbox's "
-        "Puma560 DH numbers and limits, derived into bench/.cache/ik/",
+        "- robots: welding7 (`robots/welding7.toml`) and puma560 (`robots/puma560.toml`), the shipped models",
         "",
     ]
     body = [report.markdown_table(*t) for t in tables(res)]
@@ -860,7 +821,7 @@ def write(res: dict[str, Any], folder: Path) -> tuple[Path, Path]:
 
 
 def main(n: int, out: Path, log: Callable[[str], None]) -> int:
-    """Run the IK benchmark on welding7 and the Puma560-like arm; write ``out/ik.md`` and ``out/ik.json``.
+    """Run the IK benchmark on welding7 and puma560 (the shipped models); write ``out/ik.md`` and ``out/ik.json``.
 
     Returns 0, or 1 when a solver's reported success disagrees with the FK check (armgen only).
     """
@@ -871,9 +832,7 @@ def main(n: int, out: Path, log: Callable[[str], None]) -> int:
     cc = build.compiler()
     if cc is None:
         raise SystemExit("bench ik: no C compiler ($CC, else cc)")
-    log("deriving the Puma560-like arm into bench/.cache/ik/puma560 ...")
-    puma_dir = derive_into_cache(puma560_model(), CACHE_DIR / "ik" / "puma560")
-    robots = [load("welding7", backend="c"), load(puma_dir, backend="c")]
+    robots = [load("welding7", backend="c"), load("puma560", backend="c")]  # the shipped models
     sysinfo = system.describe(cc)
     sysinfo["ik_flags"] = list(getattr(build, "IK_FLAGS", ()))
     sysinfo["versions"].update({d: system._version(d) for d in ("roboticstoolbox-python", "spatialmath-python")})

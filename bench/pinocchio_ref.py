@@ -1,6 +1,6 @@
 """Pinocchio as a reference: the model from ``tests/references.py``, Python calls, C++ model file.
 
-The model is ``tests.references.pinocchio_model`` (the one the unit tests
+The model is ``armgen.testing.references.pinocchio_model`` (the one the unit tests
 check armgen against), so the benchmark and the tests agree on what
 "the same robot" is.
 """
@@ -20,10 +20,10 @@ from . import ROOT
 
 
 def pinocchio_model(model: RobotModel) -> tuple[Any, int]:
-    """``(pin.Model, tool_frame_id)`` from ``tests.references.pinocchio_model``."""
+    """``(pin.Model, tool_frame_id)`` from ``armgen.testing.references.pinocchio_model``."""
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
-    from tests.references import pinocchio_model as build
+    from armgen.testing.references import pinocchio_model as build
 
     return build(model)
 

@@ -1,7 +1,7 @@
 """Scaling with the number of joints: ``python -m bench --only scaling``.
 
 For seeded random serial chains of n = 2, 4, ..., 12 joints
-(``tests.references.random_model``, standard DH, one seed for every n, so the
+(``armgen.testing.references.random_model``, standard DH, one seed for every n, so the
 n-joint chain is the first n joints of the longer ones up to its last link's
 inertia and the base/tool poses; the seed is the first from ``SEED_START``
 whose chains all have a nonsingular M(q), see ``choose_seed``) this measures:
@@ -85,7 +85,7 @@ def chain_model(n: int, seed: int) -> RobotModel:
     """The seeded random n-joint chain (standard DH), named ``chain<n>``."""
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
-    from tests.references import random_model
+    from armgen.testing.references import random_model
 
     return random_model(np.random.default_rng(seed), n, "standard", name=f"chain{n}")
 
@@ -605,7 +605,7 @@ def markdown(res: dict[str, Any]) -> str:
     why = "; ".join(f"seed {k}: max cond(M) " + ", ".join(f"{c:.0e} (n = {n})" for n, c in v.items()
                                                           if c >= res["cond_limit"]) for k, v in skipped.items())
     out.append(f"`python -m bench --only scaling` — seeded random serial chains "
-               f"(`tests.references.random_model(numpy.random.default_rng({res['seed']}), n, \"standard\")`, "
+               f"(`armgen.testing.references.random_model(numpy.random.default_rng({res['seed']}), n, \"standard\")`, "
                f"one seed for every n: the n-joint chain is the first n joints of the longer ones, except for its "
                f"last link's inertia and the base/tool poses). The seed is the first from {res['seed_start']} "
                f"whose chains all have max cond(M(q)) < {res['cond_limit']:.0e} over {COND_SAMPLES} random q "

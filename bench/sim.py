@@ -16,7 +16,7 @@ file ``runtime/controls/welding7.toml``.
   Python/numpy around Pinocchio's Python bindings: ``pin.aba`` in RK4,
   ``pin.rnea`` for computed torque (as the compiled loop's inverse_dynamics), the same
   Kalman equations vectorised over the joints in numpy, the same rates,
-  saturation and limit check. The model is ``tests.references.pinocchio_model``.
+  saturation and limit check. The model is ``armgen.testing.references.pinocchio_model``.
 
 Before timing, both run without noise and their trajectories must agree
 (max |Δq| ≤ ``AGREEMENT`` rad); the timed runs have the encoder noise on
@@ -68,7 +68,7 @@ class PinocchioLoop:
     written in Python around Pinocchio: the same equations in the same order, vectorised over the joints.
 
     Args:
-        pm: the Pinocchio model (``tests.references.pinocchio_model``).
+        pm: the Pinocchio model (``armgen.testing.references.pinocchio_model``).
         robot: for the joint and effort limits.
         config: rates [Hz], encoder σ [rad], Kalman process noise, saturation, limit check, seed.
         kp, ki, kd: the gains the compiled run used (``SimResult.extra``) [1/s², 1/s³, 1/s].

@@ -1,2 +1,2 @@
-"""armgen's test suite. A package so that ``tests.references`` is importable from the repository root
-(the benchmarks under ``bench/`` reuse its independent reference implementations)."""
+"""armgen's test suite (a package so that ``tests.helpers`` is importable). The independent references it shares
+with ``bench/`` are ``armgen.testing.references``."""

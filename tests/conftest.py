@@ -143,7 +143,7 @@ def derived(tmp_path_factory: pytest.TempPathFactory) -> Derived:
 
 def random_case_model(case: tuple[int, str, int]) -> RobotModel:
     """The seeded ``random_model`` of one ``RANDOM_CASES`` entry ``(n, convention, seed)``."""
-    from tests.references import random_model
+    from armgen.testing.references import random_model
 
     n, conv, seed = case
     return random_model(np.random.default_rng(seed), n, conv)

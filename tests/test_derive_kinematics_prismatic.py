@@ -12,9 +12,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from armgen.derive.model import Box, Inertial, RobotBuilder
+from armgen.testing.references import dh_forward, dh_jacobian, pinocchio_model
 
 from tests.helpers import BACKENDS, assert_close, fd_jacobian, random_q
-from tests.references import dh_forward, dh_jacobian, pinocchio_model
 
 TOL = 1e-12
 

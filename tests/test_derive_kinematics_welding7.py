@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 import pytest
+from armgen.testing.references import elementary_forward, pose_matrix
 
 from tests.helpers import BACKENDS, assert_close, random_q
-from tests.references import elementary_forward, pose_matrix
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from armgen.testing.references import pinocchio_model
 
 from tests.helpers import BACKENDS, assert_close, random_q
-from tests.references import pinocchio_model
 
 TOL = 1e-12
 

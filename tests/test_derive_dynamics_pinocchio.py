@@ -1,4 +1,4 @@
-"""Generated dynamics against Pinocchio built from the same model (tests.references.pinocchio_model).
+"""Generated dynamics against Pinocchio built from the same model (armgen.testing.references.pinocchio_model).
 
 welding7, scara4 and the seeded random robots of RANDOM_CASES (n = 2..8, standard
 and modified DH, random joint types, offsets, inertias, base and tool poses),
@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from armgen.testing.references import pinocchio_model
 
 from tests.helpers import BACKENDS, random_q
-from tests.references import pinocchio_model
 
 STATES = 4
 RTOL = 1e-10

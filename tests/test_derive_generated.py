@@ -32,7 +32,7 @@ sys.path.insert(0, {repo!r})
 import numpy as np
 from armgen.derive.emit import write_tree
 from armgen.derive.pipeline import derive_model, main
-from tests.references import random_model
+from armgen.testing.references import random_model
 out = Path(sys.argv[1])
 rc = main(["--out", str(out / "shipped")])
 for conv in ("standard", "modified"):

@@ -13,9 +13,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from armgen.derive.model import Box, RobotBuilder
+from armgen.testing.references import dh_forward, dh_jacobian, elementary_forward, pinocchio_model, random_model
 
 from tests.helpers import assert_close
-from tests.references import dh_forward, dh_jacobian, elementary_forward, pinocchio_model, random_model
 
 # welding7 at q = 0 (spec, "Inertia" table): box extents in world axes -> (mass, COM, world-axis diag inertia).
 DENSITY = 2700.0

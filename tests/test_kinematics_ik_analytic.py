@@ -22,9 +22,9 @@ import numpy as np
 import pytest
 from armgen.derive import Limits, RobotBuilder
 from armgen.runtime import ik_analytic as ik
+from armgen.testing.references import dh_forward
 
 from tests.helpers import GENERATED, PYTHON, REPO
-from tests.references import dh_forward
 
 FK_TOL = 1e-9  # max |ΔT| over the 3x4 block of base_T_tool (m and unitless)
 Q_TOL = 1e-7  # recovered joint angles [rad] (random draws are away from singularities)

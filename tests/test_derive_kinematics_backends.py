@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from armgen.testing.references import dh_forward, dh_jacobian, pose_matrix
 
 from tests.helpers import BACKENDS, KIN_FUNCTIONS, assert_close, random_q
-from tests.references import dh_forward, dh_jacobian, pose_matrix
 
 TOL = 1e-12
 

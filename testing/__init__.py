@@ -1,0 +1,1 @@
+"""armgen.testing: independent references (a numpy DH chain, a Pinocchio builder) shared by tests/ and bench/."""
