@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from armgen.derive import pipeline
+from armgen.derive import emit, pipeline
 from armgen.derive.model import load_model
 
 from tests.helpers import GENERATED, KIN_FUNCTIONS, PYTHON, REPO, ROBOTS
@@ -30,6 +30,7 @@ import sys
 from pathlib import Path
 sys.path.insert(0, {repo!r})
 import numpy as np
+from armgen.derive import emit
 from armgen.derive.emit import write_tree
 from armgen.derive.pipeline import derive_model, main
 from armgen.testing.references import random_model
@@ -44,8 +45,9 @@ HASH_SEEDS = ("0", "4242")
 
 
 def tree(root: Path) -> dict[str, bytes]:
-    """Every file under ``root`` by relative path."""
-    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+    """Every file under ``root`` by relative path (not derive's lock files: they are not output, and untracked)."""
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*"))
+            if p.is_file() and not p.name.endswith(emit.DERIVE_LOCK)}
 
 
 def generated_dirs() -> list[Path]:

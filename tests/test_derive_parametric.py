@@ -56,6 +56,11 @@ def test_changed_parameters_equal_a_fresh_derive(parametric, welding7_model: Rob
     """Scale lengths and masses; compare with the model rebuilt with those numbers."""
     rng = np.random.default_rng(4)
     scale = dict(zip(parametric.parameters, rng.uniform(0.6, 1.5, len(parametric.parameters)), strict=True))
+    # One scale for a link's three principal moments: independent ones can break the triangle inequality,
+    # and the fresh derive refuses a physically unrealisable inertia (the parametric build takes any p).
+    for key in parametric.parameters:
+        if key.endswith(("_Iyy", "_Izz")):
+            scale[key] = scale[key[:-3] + "Ixx"]
     p = parametric.nominal_parameters * np.array([scale[k] for k in parametric.parameters])
     value = dict(zip(parametric.parameters, p, strict=True))
     joints = []
