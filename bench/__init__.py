@@ -3,7 +3,7 @@
 Times armgen's generated functions against references that do the same work:
 
 - a CasADi SX graph of the same DH chain, code-generated to C and compiled
-  with the same flags as armgen's math (``runtime/build.py`` ``MATH_FLAGS``),
+  with the same flags as armgen's math (``runtime/core/build.py`` ``MATH_FLAGS``),
   timed in one C harness with no Python in the loop;
 - Pinocchio, through its Python binding and (optionally, cached) its C++
   headers;

@@ -59,6 +59,8 @@ def trans(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> np.ndarray:
     return t
 
 
+# Its own builder on purpose (exact quarter turns, as the derivation has them): the CasADi reference is
+# written apart from armgen, not with armgen.runtime.core.spatial.
 def pose(p: Pose) -> np.ndarray:
     """``T(xyz) Rz(yaw) Ry(pitch) Rx(roll)`` with exact quarter turns, shape (4, 4)."""
     roll, pitch, yaw = p.rpy

@@ -72,7 +72,8 @@ def rtb_robot(model: dict[str, Any]) -> Any:
             links.append(rtb.PrismaticDH(a=j["a"], alpha=j["alpha"], theta=j["theta"], offset=j["offset"],
                                          qlim=qlim))
 
-    def pose(p: dict[str, Any]) -> Any:  # T(xyz) Rz(yaw) Ry(pitch) Rx(roll), as armgen's Pose
+    # T(xyz) Rz(yaw) Ry(pitch) Rx(roll), as armgen's Pose; in spatialmath on purpose (the reference side).
+    def pose(p: dict[str, Any]) -> Any:
         roll, pitch, yaw = p["rpy"]
         return SE3(*p["xyz"]) * SE3.Rz(yaw) * SE3.Ry(pitch) * SE3.Rx(roll)
 

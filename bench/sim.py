@@ -8,7 +8,7 @@ computed torque (τ = D(q̂)(q̈_ref + K_d ė + K_p e) + C(q̂, q̇̂)q̇̂ + g(
 at 5 kHz, RK4 physics at the control rate, seven constant-velocity Kalman
 filters on noisy encoder readings (σ = 1e-4 rad), torque saturation at the
 effort limits and a joint-limit check every control step: the shipped control
-file ``runtime/controls/welding7.toml``.
+file ``runtime/sim/controls/welding7.toml``.
 
 - **armgen**: ``armgen.runtime.sim.simulate`` — one call into the compiled C
   loop (``generated/welding7/welding7_sim.c``), Python wrapper included.

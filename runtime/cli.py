@@ -101,7 +101,7 @@ def _add_simulate(sub: Any) -> None:
                     "tracking error, peak torque, estimate vs measurement), trajectory.npz (every array) and "
                     "trajectory.csv (t, q, q_ref, tau), tracking.png/.svg and, with --compare-rates, "
                     "rates.png/.svg. Settings come from --control FILE (default: the robot's shipped control file, "
-                    "runtime/controls/<robot>.toml, else armgen.runtime.sim.ControlConfig's defaults); "
+                    "runtime/sim/controls/<robot>.toml, else armgen.runtime.sim.ControlConfig's defaults); "
                     "--controller, --rate, --physics-rate and --seed override it.",
         epilog="exit status: 0 ok; 1 the simulation stopped (diverged, left the joint limits) or could not be "
                "built; 2 bad control file or arguments")

@@ -1,7 +1,7 @@
 """The main job (``make demo``, ``armgen demo``): a weld on welding7, end to end.
 
 Stages: load and compile the robot; show its kinematics at a few poses;
-plan the default seam (a polyline with a weave, ``runtime/seams/default.toml``);
+plan the default seam (a polyline with a weave, ``runtime/welding/seams/default.toml``);
 execute it in the compiled closed loop at 5 kHz and at the report's
 166.67 Hz; size the motors along the planned motion; draw the robot, the
 seam and the path followed, animate the weld, plot joints and tracking; write

@@ -87,6 +87,7 @@ def trans(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> np.ndarray:
     return t
 
 
+# Deliberately not armgen.runtime.core.spatial.pose: a reference written apart from the code it checks.
 def pose_matrix(pose: Pose) -> np.ndarray:
     """``T(xyz) Rz(yaw) Ry(pitch) Rx(roll)`` of a ``Pose``, shape (4, 4)."""
     roll, pitch, yaw = pose.rpy

@@ -375,7 +375,7 @@ import time
 from pathlib import Path
 from armgen.derive import emit
 from armgen.derive.pipeline import derive_model
-from tests.test_hardening import arm_model
+from tests.test_core_hardening import arm_model
 folder = Path(sys.argv[1])
 gens = [derive_model(arm_model(description=d), dynamics=False) for d in ("generation A", "generation B")]
 emit.write_tree(gens[0], folder)

@@ -1,4 +1,4 @@
-"""The interactive viewer (armgen.runtime.viewer), tested as a person would use it: a real Tk window on a
+"""The interactive viewer (armgen.runtime.plots.viewer), tested as a person would use it: a real Tk window on a
 virtual X screen (Xvfb, started here on a free display), a screenshot that must show the robot, a joint slider
 dragged with the mouse (xdotool), a motion played with the Play button. Plus the headless mode and the
 motion files.
@@ -29,7 +29,7 @@ pytest.importorskip("PIL")
 from armgen.runtime import cli, sim, viewer
 from PIL import Image
 
-from tests.test_viz import HOME, link_mask
+from tests.test_plots_viz import HOME, link_mask
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = "apt-get install -y xvfb xdotool"

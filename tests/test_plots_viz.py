@@ -1,4 +1,4 @@
-"""Drawing (armgen.runtime.viz): the robot is in the picture where its links project, pictures change with q,
+"""Drawing (armgen.runtime.plots.viz): the robot is in the picture where its links project, pictures change with q,
 animations and joint plots are written headless, and the geometry under the drawing is right."""
 
 from __future__ import annotations

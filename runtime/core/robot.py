@@ -210,7 +210,7 @@ def load(robot: str | Path = "welding7", *, backend: str | None = None) -> Robot
                 raise build.CompileError(f"{library}: built from {path} but cannot be imported: {exc}") from None
         calls = {f["name"]: getattr(module, f["name"]) for f in manifest["functions"]}
         if manifest.get("ik"):
-            calls["ik"] = module.ik  # raw solver; armgen.runtime.ik.solve is the API
+            calls["ik"] = module.ik  # raw solver; armgen.runtime.kinematics.ik.solve is the API
         if manifest.get("sim"):
             calls["simulate"] = module.simulate  # raw loop; armgen.runtime.sim is the API
     return Robot(path, manifest, calls, backend)

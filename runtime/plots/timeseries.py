@@ -36,7 +36,7 @@ def figure(width: float, height: float) -> Any:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
     except ImportError as exc:  # pragma: no cover - matplotlib is in the test extra
-        raise ImportError("armgen.runtime.report: plots need matplotlib (pip install matplotlib)") from exc
+        raise ImportError("armgen.runtime.plots: plots need matplotlib (pip install matplotlib)") from exc
     fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
     return fig

@@ -1,10 +1,10 @@
 """The interactive viewer (the seed report's "GUI"): jog each joint, read the tool pose, play a motion.
 
-    python -m armgen.runtime.viewer [--robot welding7] [--q DEG,DEG,...] [--play trajectory.npz] [--autoplay]
+    python -m armgen.runtime.plots.viewer [--robot welding7] [--q DEG,DEG,...] [--play trajectory.npz] [--autoplay]
                                     [--headless --out DIR [--frames N] [--gif]]
 
 With a display it opens a Tk window: the robot drawn as its box links
-(``armgen.runtime.viz``; drag with the mouse to turn the view), one slider
+(``armgen.runtime.plots.viz``; drag with the mouse to turn the view), one slider
 per joint (the model's limits, degrees for revolute and mm for prismatic
 joints), the tool pose in the base frame printed live (position in mm, roll /
 pitch / yaw in degrees, ``R = Rz(yaw) Ry(pitch) Rx(roll)``), and, with a
@@ -555,8 +555,8 @@ def view(robot: Robot, q: np.ndarray | None = None, *, t: Any = None, motion_q: 
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m armgen.runtime.viewer``: see the module doc. Exit 0, or 2 on bad arguments/files."""
-    parser = argparse.ArgumentParser(prog="python -m armgen.runtime.viewer",
+    """``python -m armgen.runtime.plots.viewer``: see the module doc. Exit 0, or 2 on bad arguments/files."""
+    parser = argparse.ArgumentParser(prog="python -m armgen.runtime.plots.viewer",
                                      description="Jog the robot's joints, read the tool pose, play a motion.")
     parser.add_argument("--robot", default="welding7", help="a shipped robot or a generated folder (welding7)")
     parser.add_argument("--q", action="append", default=[], metavar="DEG,DEG,...",

@@ -256,7 +256,7 @@ def _figure(size: tuple[float, float], dpi: float) -> Any:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
     except ImportError as exc:  # pragma: no cover - matplotlib is in the test extra
-        raise ImportError("armgen.runtime.viz: drawing needs matplotlib (pip install matplotlib)") from exc
+        raise ImportError("armgen.runtime.plots.viz: drawing needs matplotlib (pip install matplotlib)") from exc
     fig = Figure(figsize=size, dpi=dpi, facecolor=BACKGROUND)
     FigureCanvasAgg(fig)
     return fig

@@ -1091,5 +1091,5 @@ def load(path: str | Path) -> list[Seam]:
 
 
 def load_default() -> list[Seam]:
-    """The shipped default seam for welding7 (``runtime/seams/default.toml``)."""
+    """The shipped default seam for welding7 (``runtime/welding/seams/default.toml``)."""
     return load(DEFAULT_SEAM_FILE)
