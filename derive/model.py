@@ -20,14 +20,15 @@ import json
 import math
 import numbers
 import reprlib
-import sys
-import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal, NoReturn
 
 import numpy as np
+from armgen.runtime.core import tomlfile
+from armgen.runtime.core.tomlfile import InputError, Table, number_problem
+from armgen.runtime.core.tomlfile import show as _show
 
 JointType = Literal["revolute", "prismatic"]
 DHConvention = Literal["standard", "modified"]
@@ -49,8 +50,8 @@ MAX_DESCRIPTION = 1000
 MAX_JOINTS = 100
 # An elementary sequence restates the chain: a few steps per joint plus the constant ones.
 MAX_STEPS = 10 * MAX_JOINTS
-# A model file is a few kB; a 100-joint one is ~40 kB. Anything this large is not a model.
-MAX_FILE_BYTES = 1 << 20
+# A model file is a few kB; a 100-joint one is ~40 kB. Anything this large is not a model (the one reader's limit).
+MAX_FILE_BYTES = tomlfile.MAX_FILE_BYTES
 
 # Robot names that would shadow a system header: the generated ``<name>.h`` sits in the folder the
 # extension is compiled in, which is on the include path, so ``name = "math"`` made ``#include <math.h>``
@@ -64,28 +65,16 @@ RESERVED_NAMES = frozenset("""
 """.split())
 
 
-class ModelError(ValueError):
-    """A model description is invalid; the message names the file and field."""
+class ModelError(InputError):
+    """A model description is invalid: ``file: field.path: expected X, got Y`` (``tomlfile.InputError``)."""
 
 
 _DEG = math.pi / 180.0  # the factor math.radians uses: bounds in deg and rad then agree exactly
 
 
-@dataclass(frozen=True)
-class Quantity:
-    """A kind of number in a model: its unit in a model file, and the magnitude admitted there.
-
-    ``scale`` converts the file's unit to SI (``si_unit``), which is what a ``RobotModel`` holds.
-    """
-
-    unit: str
-    bound: float  # |value| <= bound [unit]
-    si_unit: str = ""
-    scale: float = 1.0
-
-    def si(self) -> Quantity:
-        """The same quantity in SI units (the Python builder's and the model's)."""
-        return Quantity(self.si_unit or self.unit, self.bound * self.scale)
+# A kind of number in a model: its unit in a model file, the magnitude admitted there (|value| <= bound), and
+# ``scale`` to SI (``si_unit``), which is what a ``RobotModel`` holds: the one reader's field declaration.
+Quantity = tomlfile.Number
 
 
 # Sane ranges. They admit any real arm, from micro-manipulators to cranes (booms ~100 m, a few hundred tonnes),
@@ -94,8 +83,9 @@ class Quantity:
 # below ~1e21 and a gravity torque below ~1e18; even their squares (a solve, a norm) are far from float64's
 # 1.8e308. A value beyond these ranges is a typo (mm for m) or an attack, not a robot.
 LENGTH = Quantity("m", 1e3)  # lengths, offsets, positions, COMs, box sizes: 1 km
-ANGLE = Quantity("deg", 36000.0, "rad", _DEG)  # DH angles, offsets, rpy, revolute limits: 100 turns (multi-turn axes)
-ANGULAR_SPEED = Quantity("deg/s", 1e6, "rad/s", _DEG)  # ~170,000 rpm: above any spindle
+# DH angles, offsets, rpy, revolute limits: 100 turns (multi-turn axes)
+ANGLE = Quantity("deg", 36000.0, si_unit="rad", scale=_DEG)
+ANGULAR_SPEED = Quantity("deg/s", 1e6, si_unit="rad/s", scale=_DEG)  # ~170,000 rpm: above any spindle
 LINEAR_SPEED = Quantity("m/s", 1e3)  # linear motors do ~10 m/s
 MASS = Quantity("kg", 1e7)  # 10,000 t per link
 INERTIA = Quantity("kg·m²", 1e13)  # a 1e7 kg, 1 km box has ~1e12
@@ -110,40 +100,6 @@ VISCOUS_LINEAR = Quantity("N·s/m", 1e10)
 # Lower bounds where the runtime divides by the value (planner: q̇ / velocity limit; motors: torque / ratio):
 MIN_LIMIT = 1e-9  # velocity [rad/s or m/s] and effort [N·m or N] limits
 MIN_GEAR_RATIO = 1e-3  # no transmission is a 1000:1 overdrive
-
-_SHOW = reprlib.Repr()
-_SHOW.maxstring = _SHOW.maxother = 60
-_SHOW.maxlong = 40  # integers up to 128 bits cut to 40 characters (longer ones: their digit count, _show)
-_SHOW.maxlevel = 3  # deeply nested arrays are shown as [[[...]]] (repr would recurse without bound)
-
-
-def number_problem(value: Any, quantity: Quantity) -> str | None:
-    """Why ``value`` is not an admissible number of ``quantity`` (in ``quantity.unit``), or None.
-
-    Order matters for the messages: type, then finiteness, then range. Integers are compared exactly, so a
-    400-digit literal is a range error here, not an OverflowError in ``float()``.
-    """
-    unit = quantity.unit
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        return f"expected a number [{unit}], got {_show(value)}"
-    sane = f"in a sane range (|x| <= {quantity.bound:g})"
-    if isinstance(value, numbers.Integral):
-        if abs(int(value)) > quantity.bound:
-            return f"expected a finite number [{unit}] {sane}, got {_show(int(value))}"
-        return None
-    try:
-        x = float(value)
-    except (OverflowError, ValueError):
-        return f"expected a finite number [{unit}], got {_show(value)}"
-    if not math.isfinite(x):
-        return f"expected a finite number [{unit}], got {x}"
-    if abs(x) > quantity.bound:
-        return f"expected a finite number [{unit}] {sane}, got {x:g}"
-    # A subnormal is no physical value; it has lost precision and its reciprocal overflows to inf.
-    if x != 0.0 and abs(x) < sys.float_info.min:
-        return f"expected 0 or a normal number [{unit}] (|x| >= {sys.float_info.min:g}), got {x:g} (subnormal)"
-    return None
-
 
 @dataclass(frozen=True)
 class Limits:
@@ -563,118 +519,13 @@ def _check_inertial(link: Inertial, where: str, fail: Any) -> None:
 # TOML loading
 
 
-def _key(key: Any) -> str:
-    """A table key for a field path: as written when it is a plain word, else quoted and cut short."""
-    text = str(key)
-    if text and len(text) <= 60 and all(ch.isalnum() or ch in "_-" for ch in text) and text.isascii():
-        return text
-    return _show(text)
-
-
-class _Reader:
-    """Typed access to one TOML table, with errors naming the field path."""
-
-    def __init__(self, source: str, path: str, table: Mapping[str, Any]) -> None:
-        self.source, self.path, self.table = source, path, table
-
-    def _where(self, key: str) -> str:
-        return f"{self.path}.{key}" if self.path else key
-
-    def error(self, key: str, msg: str) -> ModelError:
-        return ModelError(f"{self.source}: {self._where(key)}: {msg}")
-
-    def check_keys(self, allowed: Sequence[str]) -> None:
-        for key in self.table:
-            if key not in allowed:
-                raise self.error(_key(key), f"unknown field; expected one of {', '.join(sorted(allowed))}")
-
-    def has(self, key: str) -> bool:
-        return key in self.table
-
-    def number(self, key: str, quantity: Quantity, default: float | None = None) -> float:
-        if key not in self.table:
-            if default is None:
-                raise self.error(key, f"missing; expected a number [{quantity.unit}]")
-            return default
-        return self._as_number(key, self.table[key], quantity)
-
-    def _as_number(self, key: str, value: Any, quantity: Quantity) -> float:
-        problem = number_problem(value, quantity)
-        if problem:
-            raise self.error(key, problem)
-        return float(value) + 0.0  # + 0.0: -0.0 becomes 0.0, so equal models are equal data (and hashes)
-
-    def vector(self, key: str, length: int, quantity: Quantity,
-               default: Sequence[float] | None = None) -> tuple[float, ...]:
-        if key not in self.table:
-            if default is None:
-                raise self.error(key, f"missing; expected {length} numbers [{quantity.unit}]")
-            return tuple(default)
-        value = self.table[key]
-        if not isinstance(value, list) or len(value) != length:
-            raise self.error(key, f"expected an array of {length} numbers [{quantity.unit}], got {_show(value)}")
-        return tuple(self._as_number(f"{key}[{k}]", v, quantity) for k, v in enumerate(value))
-
-    def string(self, key: str, choices: Sequence[str] | None = None, default: str | None = None,
-               max_length: int | None = None) -> str:
-        if key not in self.table:
-            if default is None:
-                raise self.error(key, "missing; expected a string")
-            return default
-        value = self.table[key]
-        if not isinstance(value, str):
-            raise self.error(key, f"expected a string, got {_show(value)}")
-        if choices is not None and value not in choices:
-            raise self.error(key, f"expected one of {', '.join(repr(c) for c in choices)}, got {_show_name(value)}")
-        if max_length is not None and len(value) > max_length:
-            raise self.error(key, f"expected a string of at most {max_length} characters, got {len(value)}")
-        return value
-
-    def sub(self, key: str) -> _Reader | None:
-        if key not in self.table:
-            return None
-        value = self.table[key]
-        if not isinstance(value, dict):
-            raise self.error(key, f"expected a table, got {_show(value)}")
-        return _Reader(self.source, self._where(key), value)
-
-    def tables(self, key: str, most: int) -> list[_Reader]:
-        value = self.table.get(key, [])
-        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
-            raise self.error(key, f"expected an array of tables, got {_show(value)}")
-        if len(value) > most:
-            raise self.error(key, f"expected at most {most} tables, got {len(value)}")
-        return [_Reader(self.source, f"{self._where(key)}[{i}]", v) for i, v in enumerate(value)]
-
-
-def _show(value: Any) -> str:
-    """A value as the user wrote it, for error messages: short, and safe for any value (a 5,000-digit integer,
-    an array nested 10,000 deep, a megabyte string)."""
-    if isinstance(value, str):
-        return json.dumps(value if len(value) <= 60 else value[:57] + "...")
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, dict):
-        return "a table"
-    if isinstance(value, int) and value.bit_length() > 128:
-        return f"an integer of {_digits(value)} digits"
-    try:
-        text = _SHOW.repr(value)
-    except (ValueError, RecursionError):  # e.g. an array holding a 5,000-digit integer (int -> str limit)
-        text = f"a {type(value).__name__}"
-    return text if len(text) < 60 else text[:57] + "..."
+def _reader(source: str, data: Mapping[str, Any]) -> Table:
+    return Table(source, "", data, ModelError)
 
 
 def _show_name(value: str) -> str:
     """A name or choice as repr shows it, cut short (a hostile name may be a megabyte)."""
     return repr(value) if len(value) <= 60 else repr(value[:57]) + "..."
-
-
-def _digits(value: int) -> str:
-    """The decimal digit count of an integer, without str() where Python refuses it (beyond 4,300 digits)."""
-    estimate = int(abs(value).bit_length() * math.log10(2)) + 1
-    limit = sys.get_int_max_str_digits()
-    return str(len(str(abs(value)))) if not limit or estimate < limit else f"~{estimate}"
 
 
 def load_model(path: str | Path) -> RobotModel:
@@ -683,30 +534,7 @@ def load_model(path: str | Path) -> RobotModel:
     Raises:
         ModelError: naming the file, the field path and what was expected.
     """
-    path = Path(path)
-    source = path.name
-    try:
-        with path.open("rb") as stream:
-            raw = stream.read(MAX_FILE_BYTES + 1)
-    except FileNotFoundError:
-        raise ModelError(f"{path}: no such model file") from None
-    except OSError as exc:  # a folder, no permission, ...
-        raise ModelError(f"{path}: cannot read the model file: {exc.strerror or exc}") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise ModelError(f"{source}: larger than {MAX_FILE_BYTES // 1024} KiB; a model file is a few kB of TOML")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ModelError(f"{source}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelError(f"{source}: not valid TOML: {exc}") from None
-    except RecursionError:
-        raise ModelError(f"{source}: not valid TOML for a model: arrays or tables nested too deeply") from None
-    except ValueError:  # an integer literal beyond Python's int/str conversion limit
-        raise ModelError(f"{source}: not valid TOML for a model: an integer literal of more than "
-                         f"{sys.get_int_max_str_digits()} digits") from None
+    data, source = tomlfile.read(path, "model", ModelError)
     return parse_model(data, source)
 
 
@@ -714,14 +542,12 @@ def parse_model(data: Mapping[str, Any], source: str = "<model>") -> RobotModel:
     """Build a model from already-parsed TOML data (see ``load_model``)."""
     if not isinstance(data, Mapping):
         raise ModelError(f"{source}: expected a table of model fields, got {_show(data)}")
-    top = _Reader(source, "", data)
+    top = _reader(source, data)
     top.check_keys(["name", "description", "gravity", "dh_convention", "base", "tool", "joints", "elementary"])
     name = top.string("name")
     convention = top.string("dh_convention", ["standard", "modified"], default="standard")
     gravity = top.vector("gravity", 3, ACCELERATION, default=(0.0, 0.0, -9.81))
-    joint_tables = top.tables("joints", MAX_JOINTS)
-    if not joint_tables:
-        raise top.error("joints", "missing; expected at least one [[joints]] table")
+    joint_tables = top.tables("joints", MAX_JOINTS, required=True)
     joints = tuple(_parse_joint(j, i) for i, j in enumerate(joint_tables))
     steps = tuple(_parse_step(s) for s in top.tables("elementary", MAX_STEPS))
     model = RobotModel(
@@ -737,7 +563,7 @@ def parse_model(data: Mapping[str, Any], source: str = "<model>") -> RobotModel:
     return validate(model, source)
 
 
-def _parse_pose(r: _Reader | None) -> Pose:
+def _parse_pose(r: Table | None) -> Pose:
     if r is None:
         return Pose()
     r.check_keys(["xyz", "rpy"])
@@ -746,7 +572,7 @@ def _parse_pose(r: _Reader | None) -> Pose:
     return Pose(xyz=xyz, rpy=tuple(math.radians(v) for v in rpy))  # type: ignore[arg-type]
 
 
-def _parse_joint(r: _Reader, index: int) -> Joint:
+def _parse_joint(r: Table, index: int) -> Joint:
     r.check_keys(["name", "type", "a", "alpha", "d", "offset", "theta", "limits", "link", "drive"])
     jtype = r.string("type", ["revolute", "prismatic"])
     revolute = jtype == "revolute"
@@ -769,7 +595,7 @@ def _parse_joint(r: _Reader, index: int) -> Joint:
     )
 
 
-def _parse_drive(r: _Reader | None, revolute: bool) -> Drive:
+def _parse_drive(r: Table | None, revolute: bool) -> Drive:
     if r is None:
         return Drive()
     r.check_keys(["rotor_inertia", "gear_ratio", "viscous", "coulomb"])
@@ -787,7 +613,7 @@ def _parse_drive(r: _Reader | None, revolute: bool) -> Drive:
     return drive
 
 
-def _parse_limits(r: _Reader | None, revolute: bool) -> Limits:
+def _parse_limits(r: Table | None, revolute: bool) -> Limits:
     if r is None:
         return Limits()
     r.check_keys(["position", "velocity", "effort"])
@@ -803,7 +629,7 @@ def _parse_limits(r: _Reader | None, revolute: bool) -> Limits:
     )
 
 
-def _parse_link(r: _Reader) -> Inertial:
+def _parse_link(r: Table) -> Inertial:
     r.check_keys(["box", "mass", "com", "inertia"])
     box = r.sub("box")
     if box is not None:
@@ -830,7 +656,7 @@ def _parse_link(r: _Reader) -> Inertial:
     return Inertial(mass=mass, com=com, inertia=inertia)  # type: ignore[arg-type]
 
 
-def _parse_step(r: _Reader) -> ElementaryStep:
+def _parse_step(r: Table) -> ElementaryStep:
     r.check_keys(["op", "joint", "value"])
     op = r.string("op", list(_OPS))
     if r.has("joint") == r.has("value"):
@@ -935,10 +761,15 @@ def _as_floats(value: Any) -> Any:
         return items
 
 
+_REPR = reprlib.Repr()
+_REPR.maxstring = _REPR.maxother = 60
+_REPR.maxlevel = 3
+
+
 def _show_repr(value: Any) -> str:
     """repr of a Python argument, cut short (``_show`` writes TOML's spelling: true, "text")."""
     try:
-        text = _SHOW.repr(value)
+        text = _REPR.repr(value)
     except (ValueError, RecursionError):
         text = f"a {type(value).__name__}"
     return text if len(text) < 60 else text[:57] + "..."

@@ -65,8 +65,8 @@ BOX = "box = { size = [0.1, 0.1, 0.1], center = [0.0, 0.0, 0.0], density = 1000.
 MALFORMED = [
     ("not-toml", 'name = "arm\n', "arm.toml: not valid TOML: "),
     ("missing-joints", 'name = "arm"\n', "arm.toml: joints: missing; expected at least one [[joints]] table"),
-    ("empty-joints", 'name = "arm"\njoints = []\n', "arm.toml: joints: missing; expected at least one [[joints]]"),
-    ("joints-not-tables", 'name = "arm"\njoints = 5\n', "arm.toml: joints: expected an array of tables, got 5"),
+    ("empty-joints", 'name = "arm"\njoints = []\n', "arm.toml: joints: expected at least one [[joints]] table, got none"),
+    ("joints-not-tables", 'name = "arm"\njoints = 5\n', "arm.toml: joints: expected an array of tables ([[joints]]), got 5"),
     ("unknown-joint-field", model_text(joint0="lenght = 0.3"),
      "arm.toml: joints[0].lenght: unknown field; expected one of a, alpha, d,"),
     ("unknown-top-field", model_text(top='colour = "red"'), "arm.toml: colour: unknown field; expected one of base,"),
@@ -333,7 +333,7 @@ HOSTILE = [
     ("int-400-digits-in-limits", model_text(joint0="limits = { velocity = 1" + "0" * 399 + " }"),
      f"arm.toml: joints[0].limits.velocity: expected a finite number [deg/s] {SANE}"),
     ("int-5000-digits", model_text(replace=("a = 0.5", "a = 1" + "0" * 4999)),
-     "arm.toml: not valid TOML for a model: an integer literal of more than 4300 digits"),
+     "arm.toml: not valid TOML: an integer literal of more than 4300 digits"),
     ("elementary-joint-400-digits", model_text(top='elementary = [{ op = "Rz", joint = 1' + "0" * 399 + " }]"),
      "arm.toml: elementary[0].joint: expected a joint number 1..4, got an integer of 400 digits"),
     ("box-size-1e308", model_text(joint0="link = { box = { size = [1e308, 0.1, 0.1], center = [0, 0, 0], "
@@ -397,7 +397,7 @@ HOSTILE = [
     ("description-too-long", model_text(top='description = "' + "x" * 1001 + '"'),
      "arm.toml: description: expected a string of at most 1000 characters, got 1001"),
     ("nested-too-deep", model_text(top="gravity = " + "[" * 5000 + "]" * 5000),
-     "arm.toml: not valid TOML for a model: arrays or tables nested too deeply"),
+     "arm.toml: not valid TOML: arrays or tables nested too deeply"),
     ("deep-array-shown-short", model_text(top="gravity = [0.0, 0.0, " + "[" * 100 + "]" * 100 + "]"),
      "arm.toml: gravity[2]: expected a number [m/s²], got [[[[...]]]]"),
     ("too-many-joints", model_text() + '[[joints]]\ntype = "revolute"\na = 0.0\nalpha = 0.0\nd = 0.0\n' * 97,
@@ -422,7 +422,7 @@ def test_hostile_file_itself(tmp_path):
     """A folder, a file over 1 MiB: one line naming the file (IsADirectoryError / a slow parse before)."""
     folder = tmp_path / "arm.toml"
     folder.mkdir()
-    with pytest.raises(ModelError, match=r"arm\.toml: cannot read the model file: Is a directory"):
+    with pytest.raises(ModelError, match=r"arm\.toml: is a folder, expected a model file \(TOML\)"):
         load_model(folder)
     path = tmp_path / "big.toml"
     path.write_text(model_text(top="description = 'x'\n" + "# padding\n" * 120_000))
