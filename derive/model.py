@@ -305,14 +305,14 @@ class _Checker:
         self.source = source
 
     def fail(self, path: str, msg: str) -> NoReturn:
-        raise ModelError(f"{self.source}: {path}: {msg}")
+        raise ModelError(self.source, path, detail=msg)
 
     def num(self, path: str, value: Any, quantity: Quantity, allow_inf: bool = False) -> float:
         if allow_inf and isinstance(value, float) and math.isinf(value):  # an unset limit
             return value
         problem = number_problem(value, quantity.si())
         if problem:
-            self.fail(path, problem)
+            raise ModelError(self.source, path, problem.expected, value, detail=problem.text)
         return float(value)
 
     def vec(self, path: str, value: Any, length: int, quantity: Quantity) -> tuple[float, ...]:
@@ -541,7 +541,7 @@ def load_model(path: str | Path) -> RobotModel:
 def parse_model(data: Mapping[str, Any], source: str = "<model>") -> RobotModel:
     """Build a model from already-parsed TOML data (see ``load_model``)."""
     if not isinstance(data, Mapping):
-        raise ModelError(f"{source}: expected a table of model fields, got {_show(data)}")
+        raise ModelError(source, detail=f"expected a table of model fields, got {_show(data)}")
     top = _reader(source, data)
     top.check_keys(["name", "description", "gravity", "dh_convention", "base", "tool", "joints", "elementary"])
     name = top.string("name")
@@ -724,7 +724,8 @@ class RobotBuilder:
             link = Inertial.from_box(link)
         for key, value in (("a", a), ("alpha", alpha), ("d", d), ("offset", offset), ("theta", theta)):
             if not _is_finite_number(value):
-                raise ModelError(f"{self._source}: {where}.{key}: expected a finite number, got {_show_repr(value)}")
+                raise ModelError(self._source, f"{where}.{key}", "a finite number", value,
+                                 detail=f"expected a finite number, got {_show_repr(value)}")
         self._joints.append(Joint(
             name=name or f"q{len(self._joints) + 1}", type=jtype, a=float(a), alpha=float(alpha),
             d=float(d), offset=float(offset), theta=float(theta),

@@ -163,20 +163,20 @@ def test_encoder_noise_is_standard_normal_scaled(robot) -> None:
     ("report_filter = [0.5, 5, 0]", "ctrl.toml: report_filter[2]: expected R (a variance) in (0, 1e+12], got 0.0"),
     ("report_filter = [0.5, -5, 100]", "ctrl.toml: report_filter[1]: expected Q (a variance) in [0, 1e+12], got -5"),
     ("control_rate = 1e300", "ctrl.toml: control_rate: expected a number in [0.001, 1e+07] [Hz], got 1e+300"),
-    ("control_rate = " + "9" * 400, "ctrl.toml: control_rate: expected a finite number [Hz], got 999"),
+    ("control_rate = " + "9" * 400, "ctrl.toml: control_rate: expected a finite number [Hz], got an integer of 400 digits"),
     ("control_rate = 1.0\nphysics_rate = 5e6", "ctrl.toml: physics_rate: expected at most 1,000,000 physics steps"),
-    ("bandwidth = 0", "ctrl.toml: bandwidth: expected a number in (0, 100000] [Hz], got 0.0"),
+    ("bandwidth = 0", "ctrl.toml: bandwidth: expected a number in (0, 100000] [Hz], got 0"),
     ("encoder_std = -1e-300", "ctrl.toml: encoder_std: expected a number in [0, 1000] [rad or m], got -1e-300"),
     ("seed = 1.5", "ctrl.toml: seed: expected a whole number >= 0 (below 2^53), got 1.5"),
     ("seed = 9007199254740992", "ctrl.toml: seed: expected a whole number >= 0 (below 2^53)"),
     ("kp = [1, 2, nan]", "ctrl.toml: kp[2]: expected a finite number, got nan"),
     ("kd = [1, -2]", "ctrl.toml: kd[1]: expected a gain in [0, 1e+15]"),
-    ('ki = "fast"', "ctrl.toml: ki: expected an array of numbers, one per joint, got 'fast'"),
-    ("zeta = true", "ctrl.toml: zeta: expected a finite number [damping ratio], got True"),
+    ('ki = "fast"', "ctrl.toml: ki: expected an array of numbers, one per joint, got \"fast\""),
+    ("zeta = true", "ctrl.toml: zeta: expected a number [damping ratio], got true"),
     ("controller = 3", "ctrl.toml: controller: expected one of report, pid, computed-torque, free, got 3"),
     ('"" = 1', 'ctrl.toml: "": unknown field'),
     ("a = " + "[" * 2000 + "]" * 2000, "ctrl.toml: not valid TOML: arrays or tables nested too deeply"),
-    ("a = " + "9" * 5000, "ctrl.toml: not valid TOML: an integer literal too long to read"),
+    ("a = " + "9" * 5000, "ctrl.toml: not valid TOML: an integer literal of more than 4300 digits"),
 ])
 def test_control_file_values_are_checked(tmp_path, line: str, message: str) -> None:
     path = tmp_path / "ctrl.toml"
@@ -195,7 +195,7 @@ def test_control_error_names_file_field_expected_got(tmp_path) -> None:
     e = info.value
     assert (e.where, e.field, e.expected) == ("ctrl.toml", "report_filter[2]", "a finite number (R)")
     assert e.got == math.inf
-    with pytest.raises(sim.ControlError, match=r"missing\.toml: no such file"):
+    with pytest.raises(sim.ControlError, match=r"missing\.toml: no such control file"):
         sim.load_control(tmp_path / "missing.toml")
     with pytest.raises(sim.ControlError, match="is a folder"):
         sim.load_control(tmp_path)

@@ -26,9 +26,10 @@ import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, NamedTuple, TypeVar
 
-__all__ = ["REQUIRED", "InputError", "Number", "Table", "key_text", "number_problem", "parse_text", "read", "show"]
+__all__ = ["REQUIRED", "InputError", "Number", "Problem", "Table", "key_text", "number_problem", "parse_text", "read",
+           "show"]
 
 # Every input file is a few kB (a 100-joint model ~40 kB, a seam of a thousand points ~30 kB); a megabyte is no
 # input file, and reading it whole would let a mistaken path (a log, an image) fill memory first.
@@ -147,31 +148,42 @@ class Number:
         return f"a number in {'(' if self.low_open else '['}{lo:g}, {hi:g}] [{self.unit}]"
 
 
-def number_problem(value: Any, spec: Number) -> str | None:
-    """Why ``value`` is not an admissible ``spec`` number (``expected ..., got ...``), or None.
+class Problem(NamedTuple):
+    """Why a value is not admissible: what was expected, the value, and the sentence ``expected ..., got ...``."""
+
+    expected: str
+    got: Any
+    text: str
+
+
+def number_problem(value: Any, spec: Number) -> Problem | None:
+    """Why ``value`` is not an admissible ``spec`` number, or None.
 
     Type, then finiteness, then the sane magnitude, then the range: the first that fails is the message.
     Integers are compared exactly, so a 400-digit literal is a range error here, not an OverflowError.
     """
+    def problem(expected: str, shown: str) -> Problem:
+        return Problem(expected, value, f"expected {expected}, got {shown}")
+
     unit = spec.unit
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        return f"expected a number [{unit}], got {show(value)}"
-    sane = f"in a sane range (|x| <= {spec.bound:g})"
+        return problem(f"a number [{unit}]", show(value))
+    sane = f"a finite number [{unit}] in a sane range (|x| <= {spec.bound:g})"
     if isinstance(value, numbers.Integral) and abs(int(value)) > spec.bound:
-        return f"expected a finite number [{unit}] {sane}, got {show(int(value))}"
+        return problem(sane, show(int(value)))
     try:
         x = float(value)
     except (OverflowError, ValueError):
-        return f"expected a finite number [{unit}], got {show(value)}"
+        return problem(f"a finite number [{unit}]", show(value))
     if not math.isfinite(x):
-        return f"expected a finite number [{unit}], got {x}"
+        return problem(f"a finite number [{unit}]", str(x))
     if abs(x) > spec.bound:
-        return f"expected a finite number [{unit}] {sane}, got {x:g}"
+        return problem(sane, f"{x:g}")
     below = spec.low is not None and (x <= spec.low if spec.low_open else x < spec.low)
     if below or (spec.high is not None and x > spec.high):
-        return f"expected {spec.range_text()}, got {x:g}"
+        return problem(spec.range_text(), f"{x:g}")
     if not spec.allow_subnormal and x != 0.0 and abs(x) < sys.float_info.min:
-        return f"expected 0 or a normal number [{unit}] (|x| >= {sys.float_info.min:g}), got {x:g} (subnormal)"
+        return problem(f"0 or a normal number [{unit}] (|x| >= {sys.float_info.min:g})", f"{x:g} (subnormal)")
     return None
 
 
@@ -250,7 +262,7 @@ class Table:
     def check_number(self, key: str, value: Any, spec: Number) -> float:
         problem = number_problem(value, spec)
         if problem:
-            raise self.error(key, problem)
+            raise self.error_type(self.source, self.where(key), problem.expected, value, detail=problem.text)
         return float(value) + 0.0  # + 0.0: -0.0 becomes 0.0, so equal inputs are equal data (and hashes)
 
     def vector(self, key: str, length: int | None, spec: Number, default: Any = REQUIRED) -> tuple[float, ...]:

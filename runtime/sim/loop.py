@@ -19,11 +19,8 @@ Controllers (``ControlConfig.controller``):
 
 from __future__ import annotations
 
-import json
 import math
 import numbers
-import re
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -31,7 +28,9 @@ from typing import Any
 
 import numpy as np
 
+from ..core import tomlfile
 from ..core.robot import Robot
+from ..core.tomlfile import InputError, Number, number_problem
 
 CONTROLLERS = {"report": 0, "pid": 1, "computed-torque": 2, "free": 3}
 INTEGRATORS = {"rk4": 0, "semi-implicit-euler": 1}
@@ -113,23 +112,17 @@ class SimResult:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-class ControlError(ValueError):
+class ControlError(InputError):
     """A control setting is invalid: the message names the file (or ``ControlConfig``), the field, what was
-    expected and what was given; the same four are attributes (``field`` is None for a file that does not read)."""
+    expected and what was given; the same four are attributes (``tomlfile.InputError``; ``where`` is ``source``,
+    and ``field`` is None for a file that does not read)."""
 
-    def __init__(self, where: str, field: str | None, expected: str, got: Any = None, *,
-                 message: str | None = None) -> None:
-        if message is None:
-            message = f"{where}: {field}: expected {expected}, got {_show(got)}" if field else \
-                f"{where}: {expected}"
-        super().__init__(message)
-        self.where, self.field, self.expected, self.got = where, field, expected, got
+    @property
+    def where(self) -> str:
+        return self.source
 
 
-def _show(value: Any) -> str:
-    """A value as given, for messages (long ones cut: a 400-digit integer is not worth printing whole)."""
-    text = repr(value.tolist() if isinstance(value, np.ndarray) else value)
-    return text if len(text) <= 60 else text[:57] + "..."
+_show = tomlfile.show
 
 
 def _is_real(value: Any) -> bool:
@@ -149,29 +142,26 @@ def _as_float(value: Any) -> float | None:
 
 # Ranges of the numeric settings: (lowest, lowest allowed?, highest, unit). Each bound is far outside any
 # real setting and keeps the loop's arithmetic (w², A² P, steps per control period as a C int) finite.
-_RANGES: dict[str, tuple[float, bool, float, str]] = {
+_RANGES: dict[str, Number] = {
     # [Hz] a control period over 1000 s is no loop, and none runs faster than 10 MHz (dt = 0.1 µs)
-    "control_rate": (1e-3, True, 1e7, "Hz"),
-    "physics_rate": (1e-3, True, 1e7, "Hz"),
+    "control_rate": Number("Hz", low=1e-3, high=1e7),
+    "physics_rate": Number("Hz", low=1e-3, high=1e7),
     # [Hz] closed-loop bandwidth: 100 kHz is past any servo; (2π bandwidth)² stays ~4e11
-    "bandwidth": (0.0, False, 1e5, "Hz"),
-    "zeta": (0.0, False, 1e3, "damping ratio"),
+    "bandwidth": Number("Hz", low=0.0, low_open=True, high=1e5),
+    "zeta": Number("damping ratio", low=0.0, low_open=True, high=1e3),
     # noise and process-noise magnitudes: 0 is off; the bounds are absurd values, not limits of taste
-    "encoder_std": (0.0, True, 1e3, "rad or m"),
-    "disturbance_std": (0.0, True, 1e9, "N·m or N"),
-    "kalman_accel_psd": (0.0, True, 1e12, "(rad/s²)² s"),
+    # (a subnormal standard deviation is just tiny noise: allowed)
+    "encoder_std": Number("rad or m", low=0.0, high=1e3, allow_subnormal=True),
+    "disturbance_std": Number("N·m or N", low=0.0, high=1e9, allow_subnormal=True),
+    "kalman_accel_psd": Number("(rad/s²)² s", low=0.0, high=1e12, allow_subnormal=True),
     # <= 0 turns the report's reset off
-    "integral_reset": (-1e12, True, 1e12, "rad"),
+    "integral_reset": Number("rad", low=-1e12, high=1e12, allow_subnormal=True),
 }
 _GAIN_MAX = 1e15  # |gain| beyond any physical loop (a 1 rad error would ask 1e15 N·m); keeps kp·e finite
 _FILTER_A_MAX = 1e3  # |A| of the report's scalar model x = A x: A² P + Q stays finite (P <= R)
 _FILTER_QR_MAX = 1e12  # Q, R [rad²] of the report's filter
 _PHYSICS_PER_CONTROL_MAX = 10**6  # physics steps per control step (a C int in the loop)
 _SEED_LIMIT = 2**53  # the seed travels to C in a float64: exact below 2^53
-
-
-def _range_text(lo: float, lo_closed: bool, hi: float) -> str:
-    return f"{'[' if lo_closed else '('}{lo:g}, {hi:g}]"
 
 
 def validate_config(config: ControlConfig, where: str = "ControlConfig", dof: int | None = None) -> None:
@@ -200,25 +190,25 @@ def validate_config(config: ControlConfig, where: str = "ControlConfig", dof: in
     seed = config.seed
     if not isinstance(seed, numbers.Integral) or isinstance(seed, (bool, np.bool_)) or not 0 <= seed < _SEED_LIMIT:
         raise bad("seed", "a whole number >= 0 (below 2^53)")
-    for name, (lo, lo_closed, hi, unit) in _RANGES.items():
+    for name, spec in _RANGES.items():
         raw = getattr(config, name)
         if name == "physics_rate" and raw is None:
             continue
-        value = _as_float(raw)
-        if value is None:
-            raise bad(name, f"a finite number [{unit}]")
-        if not ((value >= lo if lo_closed else value > lo) and value <= hi):
-            raise bad(name, f"a number in {_range_text(lo, lo_closed, hi)} [{unit}]")
+        problem = number_problem(raw, spec)
+        if problem:
+            raise ControlError(where, name, problem.expected, raw, detail=problem.text)
     if config.physics_rate is not None:
         ratio = float(config.physics_rate) / float(config.control_rate)
         if ratio < 1 or abs(ratio - round(ratio)) > 1e-4 * ratio:
-            raise ControlError(where, "physics_rate", "", message=(
-                f"{where}: physics_rate: expected a whole multiple of control_rate ({config.control_rate} Hz), "
-                f"got {config.physics_rate} Hz"))
+            raise ControlError(where, "physics_rate", "a whole multiple of control_rate", config.physics_rate,
+                               detail=f"expected a whole multiple of control_rate ({config.control_rate} Hz), "
+                                      f"got {config.physics_rate} Hz")
         if round(ratio) > _PHYSICS_PER_CONTROL_MAX:
-            raise ControlError(where, "physics_rate", "", message=(
-                f"{where}: physics_rate: expected at most {_PHYSICS_PER_CONTROL_MAX:,} physics steps per control "
-                f"step, got {round(ratio):,} ({config.physics_rate} Hz / {config.control_rate} Hz)"))
+            raise ControlError(where, "physics_rate", f"at most {_PHYSICS_PER_CONTROL_MAX:,} physics steps per "
+                               "control step", config.physics_rate,
+                               detail=f"expected at most {_PHYSICS_PER_CONTROL_MAX:,} physics steps per control "
+                                      f"step, got {round(ratio):,} ({config.physics_rate} Hz / "
+                                      f"{config.control_rate} Hz)")
     a1_q_r = _numbers(config.report_filter)
     if a1_q_r is None or len(a1_q_r) != 3:
         raise bad("report_filter", "3 numbers (A, Q, R)")
@@ -240,8 +230,8 @@ def validate_config(config: ControlConfig, where: str = "ControlConfig", dof: in
         if gains is None:
             raise bad(name, "an array of numbers, one per joint")
         if dof is not None and len(gains) != dof:
-            raise ControlError(where, name, "", message=(
-                f"{where}: {name}: expected {dof} gains, one per joint, got {len(gains)}"))
+            raise ControlError(where, name, f"{dof} gains, one per joint", raw,
+                               detail=f"expected {dof} gains, one per joint, got {len(gains)}")
         for k, value in enumerate(gains):
             if value is None:
                 raise ControlError(where, f"{name}[{k}]", "a finite number", raw[k])
@@ -267,33 +257,6 @@ _FLOAT_FIELDS = ("control_rate", "physics_rate", "bandwidth", "zeta", "encoder_s
 _ARRAY_FIELDS = ("kp", "ki", "kd", "report_filter")
 
 
-def _key_text(key: str) -> str:
-    """A TOML key as a file would spell it: bare if it can be, else quoted (an empty or spaced key stays visible)."""
-    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key, ensure_ascii=False)
-
-
-def _read_toml(path: Path) -> dict[str, Any]:
-    where = path.name
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise ControlError(str(path), None, "no such file") from None
-    except IsADirectoryError:
-        raise ControlError(str(path), None, "is a folder, expected a control file (TOML)") from None
-    except UnicodeDecodeError as exc:
-        raise ControlError(where, None, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except OSError as exc:
-        raise ControlError(str(path), None, f"cannot be read ({exc.strerror or exc})") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ControlError(where, None, f"not valid TOML: {exc}") from None
-    except ValueError:  # tomllib's integer literal of more than 4300 digits
-        raise ControlError(where, None, "not valid TOML: an integer literal too long to read") from None
-    except RecursionError:
-        raise ControlError(where, None, "not valid TOML: arrays or tables nested too deeply") from None
-
-
 def load_control(path: str | Path) -> ControlConfig:
     """Read a control file (TOML): any ``ControlConfig`` field, gains as arrays.
 
@@ -302,14 +265,9 @@ def load_control(path: str | Path) -> ControlConfig:
             fields or bad values (``validate_config``); gains' lengths are checked by ``simulate`` and the CLI,
             which know the robot.
     """
-    path = Path(path)
-    where = path.name
-    data = _read_toml(path)
-    known = list(ControlConfig.__dataclass_fields__)
+    data, where = tomlfile.read(path, "control", ControlError)
+    tomlfile.Table(where, "", data, ControlError).check_keys(list(ControlConfig.__dataclass_fields__))
     for key, value in data.items():
-        if key not in known:
-            raise ControlError(where, key, "", message=(
-                f"{where}: {_key_text(key)}: unknown field; expected one of {', '.join(sorted(known))}"))
         if key in _ARRAY_FIELDS and isinstance(value, list):
             data[key] = tuple(float(v) if _as_float(v) is not None else v for v in value)
         elif key in _FLOAT_FIELDS and _as_float(value) is not None:
