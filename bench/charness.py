@@ -1,7 +1,7 @@
 """The C harness: armgen's generated C and the CasADi reference, timed with no Python.
 
-Each implementation's source (armgen's ``<robot>.c``, the CasADi-generated
-``cref.c``) is compiled once per flag set, its global symbols renamed with a
+Each implementation's source (armgen's function units ``<robot>_<function>.c``,
+joined by ``cc -r``; the CasADi-generated ``cref.c``) is compiled once per flag set, its global symbols renamed with a
 per-flag-set prefix (``objcopy --redefine-syms``), and everything is linked
 into one harness binary (``bench/c/harness.c.in``) so all variants are timed
 interleaved in one process. The harness loop itself is compiled with
@@ -12,10 +12,11 @@ with ``-ffast-math`` (it would set flush-to-zero for the whole process).
 from __future__ import annotations
 
 import json
+import os
 import shlex
-import shutil
 import subprocess
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -95,10 +96,25 @@ def _undefined(obj: Path, cwd: Path) -> list[str]:
     return sorted({line.split()[0] for line in out.splitlines() if line.strip()})
 
 
-def compile_renamed(cc: list[str], source: Path, flags: Sequence[str], prefix: str, obj: Path) -> list[str]:
-    """Compile ``source`` with ``flags`` to ``obj`` and prefix its global symbols; returns the libm calls."""
+def math_sources(gen_dir: Path) -> list[Path]:
+    """The generated functions' C units (``<robot>_<function>.c``: the manifest's math units), as runtime.load
+    compiles them (each on its own, no cross-function inlining: no generated function calls another)."""
+    manifest = json.loads((gen_dir / "manifest.json").read_text())
+    return [gen_dir / u["source"] for u in manifest["units"] if u["flags"] == "math"]
+
+
+def compile_renamed(cc: list[str], sources: Path | Sequence[Path], flags: Sequence[str], prefix: str,
+                    obj: Path) -> list[str]:
+    """Compile ``sources`` with ``flags`` (each its own translation unit, several at once) into ``obj`` and prefix
+    its global symbols; returns the libm calls. Several units are joined by a relocatable link (``cc -r``)."""
     cwd = obj.parent
-    _run([*cc, *flags, f"-I{source.parent}", "-c", str(source), "-o", str(obj)], cwd)
+    sources = [sources] if isinstance(sources, Path) else list(sources)
+    parts = [obj] if len(sources) == 1 else [cwd / f"{obj.stem}.{k}.o" for k in range(len(sources))]
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        list(pool.map(lambda job: _run([*cc, *flags, f"-I{job[0].parent}", "-c", str(job[0]), "-o", str(job[1])],
+                                       cwd), zip(sources, parts, strict=True)))
+    if len(parts) > 1:
+        _run([*cc, "-r", "-nostdlib", *map(str, parts), "-o", str(obj)], cwd)
     syms = _defined_globals(obj, cwd)
     mapping = cwd / f"{obj.stem}.syms"
     mapping.write_text("".join(f"{s} {prefix}{s}\n" for s in syms))
@@ -286,21 +302,20 @@ def build_harness(work: Path, gen_dir: Path, robot: str, c_prefix: str, dof: int
                   others: Sequence[Any] = ()) -> Build:
     """Compile every (implementation, flag set) and link the harness in ``work``."""
     work.mkdir(parents=True, exist_ok=True)
-    for name in (f"{robot}.c", f"{robot}.h"):
-        shutil.copyfile(gen_dir / name, work / name)
+    units = math_sources(gen_dir)
     floor = work / "sincos_floor.c"
     floor.write_text(SINCOS_FLOOR.replace("@DOF@", str(dof)))
     objects, libm = [], {}
     for fs in sets:
         libm[fs.key] = {
-            "armgen": compile_renamed(cc, work / f"{robot}.c", fs.flags, f"{fs.key}_", work / f"armgen_{fs.key}.o"),
+            "armgen": compile_renamed(cc, units, fs.flags, f"{fs.key}_", work / f"armgen_{fs.key}.o"),
             "casadi": compile_renamed(cc, cref_c, fs.flags, f"{fs.key}_", work / f"cref_{fs.key}.o"),
         }
         objects += [work / f"armgen_{fs.key}.o", work / f"cref_{fs.key}.o"]
     mf = math_flag_set(sets)
     compile_renamed(cc, floor, mf.flags, f"{mf.key}_", work / "sincos_floor.o")
     trig = ("-include", str(BENCH_DIR / "c" / "fast_trig.h"))
-    libm[EXPERIMENT_KEY] = {"armgen": compile_renamed(cc, work / f"{robot}.c", (*mf.flags, *trig), f"{EXPERIMENT_KEY}_",
+    libm[EXPERIMENT_KEY] = {"armgen": compile_renamed(cc, units, (*mf.flags, *trig), f"{EXPERIMENT_KEY}_",
                                                       work / f"armgen_{EXPERIMENT_KEY}.o")}
     objects += [work / "sincos_floor.o", work / f"armgen_{EXPERIMENT_KEY}.o"]
     source, variants = generate(funcs, robot, c_prefix, dof, sets, others)

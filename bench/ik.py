@@ -389,7 +389,7 @@ int main(int argc, char **argv)
 def time_closed_form_c(case: Case, folder: Path) -> dict[str, Any] | None:
     """The generated ``<robot>_ik_analytic.c`` timed in C alone (no Python), per call, with and without FK checks.
 
-    Compiled as the runtime compiles it (``<robot>.c`` with MATH_FLAGS, the
+    Compiled as the runtime compiles it (``<robot>_tool_pose.c`` with MATH_FLAGS, the
     solver with IK_FLAGS) and linked into a small harness (-O2) that calls it
     on every target (limits on, no q_ref) ``HARNESS_ROUNDS`` times; each call
     is timed with a clock_gettime pair, whose own cost is reported beside.
@@ -402,7 +402,7 @@ def time_closed_form_c(case: Case, folder: Path) -> dict[str, Any] | None:
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "harness.c").write_text(HARNESS_C.replace("@ROBOT@", robot))
     inc = [f"-I{gen}"]
-    cmds = [[*cc, *build.MATH_FLAGS, "-c", str(gen / f"{robot}.c"), "-o", "robot.o"],
+    cmds = [[*cc, *build.MATH_FLAGS, *inc, "-c", str(gen / f"{robot}_tool_pose.c"), "-o", "robot.o"],
             [*cc, *build.IK_FLAGS, *inc, "-c", str(gen / f"{robot}_ik_analytic.c"), "-o", "ika.o"],
             [*cc, "-O2", "-std=c99", "-D_POSIX_C_SOURCE=199309L", *inc, "-c", "harness.c", "-o", "harness.o"],
             [*cc, "harness.o", "ika.o", "robot.o", "-lm", "-o", "harness"]]

@@ -168,7 +168,9 @@ def worker(n: int, variant: str, out: Path, seed: int) -> int:
     sizes = {f.name: len(f.text.encode()) for f in files}
     record = {
         "status": "ok", "n": n, "variant": variant, "derive_s": derive_s, "stages_s": stages,
-        "lower": lowered_times, "c_bytes": sizes.get(f"{model.name}.c", 0),
+        "lower": lowered_times,
+        "c_bytes": sum(sizes[u["source"]] for u in json.loads((gen / "manifest.json").read_text())["units"]
+                       if u["flags"] == "math"),  # the generated functions' units (one file each)
         "c_total_bytes": sum(v for k, v in sizes.items() if k.endswith((".c", ".h"))), "files_bytes": sizes,
         "max_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
@@ -371,16 +373,17 @@ def time_calls(n: int, seed: int, gen_dir: Path, build_dir: Path, work: Path, bl
     casadi_info = {"build_cse_s": t1 - t0, "codegen_s": t2 - t1, "compile_s": t3 - t2,
                    "c_bytes": cref_c.stat().st_size, "ops": {k: _casadi_ops(f) for k, f in cas.items()}}
 
-    # armgen: the object runtime.load compiled (same MATH_FLAGS), renamed; compiled here if absent.
+    # armgen: the function objects runtime.load compiled (same MATH_FLAGS), joined and renamed; compiled
+    # here if absent.
     obj = work / "armgen.o"
-    built = sorted(build_dir.glob(f"{robot}-*/{robot}.o"))
-    if built:
-        shutil.copyfile(built[0], obj)
+    units = charness.math_sources(gen_dir)
+    entries = sorted(build_dir.glob(f"{robot}-*/"))
+    built = [entries[0] / f"{u.stem}.o" for u in units] if entries else []
+    if built and all(o.is_file() for o in built):
+        subprocess.run([*cc, "-r", "-nostdlib", *map(str, built), "-o", str(obj)], cwd=work, check=True)
         _rename_globals(obj, f"{fs.key}_")
     else:
-        shutil.copyfile(gen_dir / f"{robot}.c", work / f"{robot}.c")
-        shutil.copyfile(gen_dir / f"{robot}.h", work / f"{robot}.h")
-        charness.compile_renamed(cc, work / f"{robot}.c", fs.flags, f"{fs.key}_", obj)
+        charness.compile_renamed(cc, units, fs.flags, f"{fs.key}_", obj)
 
     w = charness._Writer()  # the harness writer of bench.charness (same loops, same dumps)
     for s in funcs:
@@ -644,7 +647,8 @@ def markdown(res: dict[str, Any]) -> str:
             f"{cas_cell} |")
     out += ["", "*derive*: wall time of the derivation in a worker process (its stages are `derive_model`'s log "
             "lines; *cse* is the lowering of every function: CSE, dead-code removal, operation count). *C*: the "
-            "robot's `<robot>.c` (the math). *compile*: `armgen.runtime.load` on a cold `ARMGEN_CACHE_DIR` (the "
+            "robot's function units `<robot>_<function>.c` (the math). *compile*: `armgen.runtime.load` on a cold "
+            "`ARMGEN_CACHE_DIR` (the "
             "math at `MATH_FLAGS`, the Python glue, the IK and sim loops, the link). *CasADi*: building the "
             "reference's three functions (`bench.casadi_ref`, SX graph + `casadi.cse`), `CodeGenerator`, and "
             "compiling that C at `MATH_FLAGS`."]
@@ -666,7 +670,7 @@ def markdown(res: dict[str, Any]) -> str:
         out += ["", f"**Bottleneck (n = {big['n']}, full).** Lowering {' and '.join(CHRISTOFFEL_FUNCS)} takes "
                 f"{el:.0f} s of the {d['derive_s']:.0f} s derive ({100 * el / d['derive_s']:.0f} %); they are "
                 f"{el_ops:,} of the {sum(big['variants']['full']['ops'].values()):,} generated operations"
-                + (f", and without them `<robot>.c` shrinks from {_kib(d['c_bytes'])} to "
+                + (f", and without them the function units shrink from {_kib(d['c_bytes'])} to "
                    f"{_kib(noc['derive']['c_bytes'])} KiB and the cold compile from "
                    f"{_fmt_s(big['variants']['full']['compile']['compile_s'])} to "
                    f"{_fmt_s(noc['compile']['compile_s'])} s" if noc.get("compile") else "") + "."]
@@ -822,7 +826,7 @@ def plot(res: dict[str, Any], path: Path) -> None:
     ax = axes[0, 2]
     for variant, style in (("full", "-"), ("no_christoffel", "--")):
         line(ax, lambda r, v=variant: (r["variants"].get(v, {}).get("derive", {}).get("c_bytes") or 0) / 1024 or None,
-             ls=style, color="C0", label=f"armgen <robot>.c ({variant})")
+             ls=style, color="C0", label=f"armgen <robot>_<function>.c ({variant})")
     line(ax, lambda r: r["casadi"]["c_bytes"] / 1024 if "casadi" in r else None, color="C2",
          label="CasADi C (3 functions)")
     ax.set_title("C source size [KiB]")

@@ -255,23 +255,38 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         else analytic_ik.template_context(model),
     }
     context["ik_analytic"] = context["ika"] is not None
+    context["kernels_guard"] = f"ARMGEN_{model.name.upper()}_KERNELS_H"
     env = _environment()
-    files = [
-        GeneratedFile(f"{model.name}.h", env.get_template("c/robot.h.jinja").render(context)),
-        GeneratedFile(f"{model.name}.c", env.get_template("c/robot.c.jinja").render(context)),
-        GeneratedFile(f"{model.name}_python.c", env.get_template("c/python_module.c.jinja").render(context)),
-        GeneratedFile(f"{model.name}_casadi.py", env.get_template("casadi/functions.py.jinja").render(context)),
-    ]
-    if context["ik"]:
-        files.append(GeneratedFile(f"{model.name}_ik.c", env.get_template("c/ik.c.jinja").render(context)))
-    if context["sim"]:
-        files.append(GeneratedFile(f"{model.name}_sim.c", env.get_template("c/sim.c.jinja").render(context)))
-    if context["ik_analytic"]:
-        for ext in ("h", "c"):
-            files.append(GeneratedFile(f"{model.name}_ik_analytic.{ext}",
-                                       env.get_template(f"c/ik_analytic.{ext}.jinja").render(context)))
-    files = [GeneratedFile(f.name, _normalise(f.text)) for f in files]
-    files.append(GeneratedFile("manifest.json", _manifest(model, functions, digest, files, parameters)))
+
+    def rendered(name: str, template: str, **extra: Any) -> GeneratedFile:
+        return GeneratedFile(name, _normalise(env.get_template(template).render({**context, **extra})))
+
+    # One C unit per generated function (SymForce's layout): <robot>_<function>.c with its own header,
+    # compiled and cached on its own; the trig and lane kernels they share in <robot>_kernels.h.
+    files = [rendered(f"{model.name}.h", "c/robot.h.jinja"),
+             rendered(f"{prefix}kernels.h", "c/kernels.h.jinja")]
+    units = []
+    for f in functions:
+        header = f"{prefix}{f['name']}.h"
+        guard = f"ARMGEN_{(prefix + f['name']).upper()}_H"
+        files.append(rendered(header, "c/function.h.jinja", f={**f, "guard": guard}))
+        files.append(rendered(f"{prefix}{f['name']}.c", "c/function.c.jinja", f=f))
+        units.append({"source": f"{prefix}{f['name']}.c", "flags": "math", "headers": [header, f"{prefix}kernels.h"]})
+    # The glue and the solvers include <robot>.h, hence every header. Solvers: no fast-math (limits, infinities).
+    solvers = [part for part in ("ik", "sim", "ik_analytic") if context[part]]
+    for part in solvers:
+        files.append(rendered(f"{prefix}{part}.h", f"c/{part}.h.jinja"))
+        files.append(rendered(f"{prefix}{part}.c", f"c/{part}.c.jinja"))
+    files.append(rendered(f"{prefix}python.c", "c/python_module.c.jinja"))
+    files.append(rendered(f"{prefix}casadi.py", "casadi/functions.py.jinja"))
+    names = [f.name for f in files]
+    clash = sorted({n for n in names if names.count(n) > 1})
+    if clash:  # a function named like a fixed file (ik, sim, python, kernels): derive's bug, not the model's
+        raise ValueError(f"{model.name}: generated file names clash: {', '.join(clash)}")
+    headers = sorted(n for n in names if n.endswith(".h"))
+    units += [{"source": f"{prefix}{part}.c", "flags": "solver", "headers": headers} for part in solvers]
+    units.append({"source": f"{prefix}python.c", "flags": "glue", "headers": headers})
+    files.append(GeneratedFile("manifest.json", _manifest(model, functions, digest, files, parameters, units)))
     return files
 
 
@@ -281,7 +296,7 @@ def _normalise(text: str) -> str:
 
 
 def _manifest(model: RobotModel, functions: list[dict[str, Any]], digest: str, files: list[GeneratedFile],
-              parameters: Sequence[Parameter]) -> str:
+              parameters: Sequence[Parameter], units: list[dict[str, Any]]) -> str:
     manifest = {
         "generated_by": "armgen derive (`make derive`); do not edit by hand",
         "robot": model.name,
@@ -308,6 +323,10 @@ def _manifest(model: RobotModel, functions: list[dict[str, Any]], digest: str, f
         "parameters": [{"name": p.name, "value": p.value, "unit": p.unit} for p in parameters],
         "model": model.to_dict(),
         "files": {f.name: hashlib.sha256(f.text.encode()).hexdigest() for f in files},
+        # The C translation units the runtime compiles (each to its own cached object, in parallel), the
+        # flags class of each (math: fast-math; solver: no fast-math; glue: the CPython module) and the
+        # generated headers it includes (part of its cache key).
+        "units": units,
     }
     # The runtime (armgen.runtime.manifest.canonical_sha256) recomputes this to refuse a manifest edited by hand.
     canonical = json.dumps(manifest, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)

@@ -12,8 +12,11 @@ inline trig (|q| >= 2^19) are recomputed by the single call.
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import subprocess
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -152,33 +155,42 @@ def test_lane_trig_over_its_whole_range(robot):
         assert np.max(_relative(batch, libm)) <= TOL, f"{name}: batch vs libm"
 
 
+def _compile_math_units(tmp_path: Path, flags: list[str]) -> None:
+    """Every function unit (<robot>_<function>.c, the manifest's math units) of every shipped robot, compiled
+    with ``flags`` warning-free, as many at once as there are CPUs."""
+    jobs = []
+    for name in ROBOTS:
+        folder = GENERATED / name
+        for unit in json.loads((folder / "manifest.json").read_text())["units"]:
+            if unit["flags"] == "math":
+                jobs.append((["cc", *flags, "-c", unit["source"], "-o", str(tmp_path / f"{unit['source']}.o")], folder))
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
+        procs = list(pool.map(lambda job: subprocess.run(job[0], cwd=job[1], capture_output=True, text=True,
+                                                          check=False), jobs))
+    failures = [f"{' '.join(cmd)}:\n{proc.stdout}{proc.stderr}" for (cmd, _), proc in zip(jobs, procs, strict=True)
+                if proc.returncode != 0 or proc.stderr]
+    assert not failures, "\n".join(failures)
+
+
 @pytest.mark.parametrize("lanes", [2, 4, 8])
 def test_lane_kernels_compile_without_warnings(tmp_path, lanes):
     """The vector kernels are only compiled where the CPU has the SIMD (ARMGEN_LANES > 1); force them here."""
-    for name in ROBOTS:
-        folder = GENERATED / name
-        cmd = ["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1", f"-DARMGEN_LANES={lanes}",
-               "-c", f"{name}.c", "-o", str(tmp_path / f"{name}-{lanes}.o")]
-        proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True, check=False)
-        assert proc.returncode == 0 and not proc.stderr, f"{' '.join(cmd)}:\n{proc.stdout}{proc.stderr}"
+    _compile_math_units(tmp_path, ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1",
+                                   f"-DARMGEN_LANES={lanes}"])
 
 
 @pytest.mark.parametrize("march", ["-mavx2 -mfma", "-mavx512f -mavx512dq -mfma"])
 def test_lane_kernels_compile_without_warnings_with_simd_flags(tmp_path, march):
     """With the SIMD enabled by the flags (as -march=native does where the CPU has it): the AVX2
     lanes and the AVX-512 lanes with their register transposes, at the build's optimisation."""
-    for name in ROBOTS:
-        folder = GENERATED / name
-        cmd = ["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O3", "-ffast-math", *march.split(),
-               "-c", f"{name}.c", "-o", str(tmp_path / f"{name}.o")]
-        proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True, check=False)
-        assert proc.returncode == 0 and not proc.stderr, f"{' '.join(cmd)}:\n{proc.stdout}{proc.stderr}"
+    _compile_math_units(tmp_path, ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O3", "-ffast-math",
+                                   *march.split()])
 
 
 def test_generated_batch_uses_the_lane_kernels():
     """Every shipped function of the issue's list has a lane kernel (none fell back to the plain loop)."""
     for name in ROBOTS:
-        source = (GENERATED / name / f"{name}.c").read_text()
+        source = "".join(p.read_text() for p in sorted((GENERATED / name).glob(f"{name}_*.c")))
         for func in ("tool_pose", "jacobian", "mass_matrix", "inverse_dynamics", "forward_dynamics"):
             assert f"static void {name}_{func}_lanes(" in source, (name, func)
             assert f"{name}_{func}_lanes(q + k * " in source, (name, func)

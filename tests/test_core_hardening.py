@@ -162,7 +162,8 @@ def test_hostile_descriptions_compile_under_the_strict_flags(tmp_path, lowered_a
     for k, description in enumerate(HOSTILE[:3]):
         folder = tmp_path / str(k)
         emit.write_tree(emit.render(arm_model(description=description), *lowered_arm), folder)
-        for source, extra in (("hard2.c", ["-pedantic"]), ("hard2_python.c", includes)):
+        units = json.loads((folder / "manifest.json").read_text())["units"]
+        for source, extra in ((u["source"], includes if u["flags"] == "glue" else ["-pedantic"]) for u in units):
             proc = subprocess.run(["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", *extra, "-fsyntax-only", source],
                                   cwd=folder, capture_output=True, text=True, check=False)
             assert proc.returncode == 0, proc.stderr
@@ -201,7 +202,7 @@ def test_derive_leaves_files_it_did_not_write(tmp_path, capsys):
     assert pipeline.main(["--out", str(out), str(_arm_file(tmp_path))]) == 0
     assert mine.read_text() == "int main(void) { return 0; }\n"
     written = json.loads((out / "hard2" / "manifest.json").read_text())["files"]
-    assert "main.c" not in written and "hard2.c" in written
+    assert "main.c" not in written and "hard2_tool_pose.c" in written
     # A second derive with fewer files removes only its own old ones.
     folder = out / "hard2"
     old = set(written)
@@ -215,11 +216,11 @@ def test_derive_leaves_files_it_did_not_write(tmp_path, capsys):
 def test_derive_refuses_to_overwrite_a_file_it_did_not_write(tmp_path, capsys):
     out = tmp_path / "gen"
     (out / "hard2").mkdir(parents=True)
-    theirs = out / "hard2" / "hard2.c"
+    theirs = out / "hard2" / "hard2_tool_pose.c"
     theirs.write_text("/* the user's own file */\n")
     assert pipeline.main(["--out", str(out), str(_arm_file(tmp_path))]) == 2
     err = capsys.readouterr().err
-    assert "hard2.c exist(s) and no armgen manifest there lists them" in err and "Traceback" not in err
+    assert "hard2_tool_pose.c exist(s) and no armgen manifest there lists them" in err and "Traceback" not in err
     assert theirs.read_text() == "/* the user's own file */\n"
     assert not (out / "hard2" / "manifest.json").exists()
 
@@ -493,7 +494,7 @@ def test_a_garbage_library_with_a_matching_stamp_is_rebuilt(tmp_path):
     code = (f"import json, numpy as np, armgen.runtime as rt; r = rt.load({str(folder)!r}, backend='c'); "
             f"print(json.dumps(r.tool_pose(np.array({q})).tolist()))")
     first = json.loads(subprocess.run([PYTHON, "-c", code], capture_output=True, text=True, check=True, env=env).stdout)
-    (entry,) = [p for p in (tmp_path / "cache").iterdir() if p.is_dir()]
+    (entry,) = [p for p in (tmp_path / "cache").iterdir() if p.is_dir() and p.name != build.OBJECTS]
     (library,) = entry.glob("*.so")
     library.write_bytes(b"\x7fELF garbage")
     stamp = json.loads((entry / build.STAMP).read_text())

@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import shutil
 import subprocess
 import textwrap
@@ -15,9 +16,12 @@ from pathlib import Path
 import armgen.runtime as rt
 import numpy as np
 import pytest
+from armgen.derive import pipeline as derive_pipeline
 from armgen.runtime import CompileError
+from armgen.runtime.core import build
+from armgen.runtime.core import manifest as manifest_mod
 
-from tests.helpers import BACKENDS, GENERATED, KIN_FUNCTIONS, PYTHON, random_q
+from tests.helpers import BACKENDS, GENERATED, KIN_FUNCTIONS, PYTHON, REPO, random_q
 
 WHAT = "q1..q7 of welding7 [rad]"
 
@@ -344,7 +348,7 @@ def test_compiler_failure_raises_compile_error_with_its_output(tmp_path, monkeyp
     with pytest.raises(CompileError) as info:
         rt.load("welding7", backend="c")
     message = str(info.value)
-    assert "fake-cc: deliberate failure on" in message and "welding7.c" in message
+    assert "fake-cc: deliberate failure on" in message and re.search(r"welding7_\w+\.c", message)
     assert "fake-cc: to stderr" in message
     assert "exit 1" in message
     entries = [p for p in (tmp_path / "cache").iterdir() if not p.name.endswith(".lock")]
@@ -378,7 +382,7 @@ def test_concurrent_cold_cache_builds_one_entry(tmp_path, scara4):
     for out, _ in outputs:
         assert np.allclose(json.loads(out.strip().splitlines()[-1])["pose"], expected, rtol=0, atol=1e-12)
     names = sorted(p.name for p in cache.iterdir())
-    entries = [n for n in names if not n.startswith(".")]
+    entries = [n for n in names if not n.startswith(".") and n != "objects"]
     assert len(entries) == 1 and entries[0].startswith("scara4-"), names
     leftovers = [n for n in names if n.startswith(".") and not n.endswith(".lock")]
     assert leftovers == [], f"temporary build folders left behind: {leftovers}"
@@ -399,7 +403,7 @@ def test_damaged_cache_entry_is_detected_and_rebuilt(tmp_path, scara4, damage):
     env = {"ARMGEN_CACHE_DIR": str(cache)}
     expected = scara4["casadi"].tool_pose(np.array([0.3, -0.2, 0.1, 0.5]))
     first = run_python(LOAD_AND_CHECK, env=env)
-    (entry,) = [p for p in cache.iterdir() if p.is_dir() and not p.name.startswith(".")]
+    (entry,) = [p for p in cache.iterdir() if p.is_dir() and not p.name.startswith(".") and p.name != "objects"]
     (library,) = [p for p in entry.iterdir() if p.suffix == ".so"]
     size = library.stat().st_size
     if damage == "truncate":
@@ -418,6 +422,77 @@ def test_damaged_cache_entry_is_detected_and_rebuilt(tmp_path, scara4, damage):
     assert stamp["sha256"] == hashlib.sha256(rebuilt.read_bytes()).hexdigest()
 
 
+def _build(folder: Path) -> dict:
+    """Build ``folder``'s extension (the cache from $ARMGEN_CACHE_DIR); its entry's stamp."""
+    data, manifest = manifest_mod.read(folder)
+    library = build.build_extension(folder, data, manifest, build.compiler())
+    return json.loads((library.parent / build.STAMP).read_text())
+
+
+def _rewrite_manifest(folder: Path, **changes: object) -> None:
+    """Give ``folder``'s manifest new entries and its own hashes again (as a re-derive would)."""
+    manifest = json.loads((folder / "manifest.json").read_text())
+    manifest.update(changes)
+    manifest["files"] = {name: hashlib.sha256((folder / name).read_bytes()).hexdigest() for name in manifest["files"]}
+    manifest["manifest_sha256"] = manifest_mod.canonical_sha256(manifest)
+    (folder / "manifest.json").write_text(json.dumps(manifest, indent=2))
+
+
+def test_a_changed_function_recompiles_only_its_unit(tmp_path, monkeypatch):
+    """Units are compiled and cached on their own: after a change to one function's source, the next
+    build compiles that unit alone and links it with the cached objects of the others."""
+    monkeypatch.setenv("ARMGEN_CACHE_DIR", str(tmp_path / "cache"))
+    folder = tmp_path / "welding7"
+    shutil.copytree(GENERATED / "welding7", folder)
+    units = [u["source"] for u in json.loads((folder / "manifest.json").read_text())["units"]]
+    assert sorted(_build(folder)["compiled"]) == sorted(units)
+    source = folder / "welding7_gravity_vector.c"
+    source.write_text(source.read_text().replace("{\n", "{\n    /* a changed function */\n", 1))
+    _rewrite_manifest(folder)
+    assert _build(folder)["compiled"] == ["welding7_gravity_vector.c"]
+    assert len(list((tmp_path / "cache" / "objects").iterdir())) == len(units) + 1
+
+
+def test_a_model_change_recompiles_only_the_functions_it_changes(tmp_path, monkeypatch):
+    """A re-derive after a link mass changed: every file's stamp changes (inputs sha256), but the
+    kinematics units' code does not, and their cached objects are used (the stamp is no part of a key)."""
+    monkeypatch.setenv("ARMGEN_CACHE_DIR", str(tmp_path / "cache"))
+    text = (REPO / "robots" / "scara4.toml").read_text()
+    assert text.count("mass = 0.4,") == 1
+    heavier = tmp_path / "scara4.toml"
+    heavier.write_text(text.replace("mass = 0.4,", "mass = 0.5,"))
+    first = _build(GENERATED / "scara4")
+    assert derive_pipeline.main(["--out", str(tmp_path / "gen"), str(heavier)]) == 0
+    second = _build(tmp_path / "gen" / "scara4")
+    assert len(second["compiled"]) < len(first["compiled"])
+    assert {"scara4_mass_matrix.c", "scara4_python.c"} <= set(second["compiled"])
+    assert not {"scara4_tool_pose.c", "scara4_jacobian.c", "scara4_link_poses.c"} & set(second["compiled"])
+
+
+def test_a_damaged_cached_object_is_compiled_again(tmp_path, monkeypatch):
+    monkeypatch.setenv("ARMGEN_CACHE_DIR", str(tmp_path / "cache"))
+    folder = tmp_path / "scara4"
+    shutil.copytree(GENERATED / "scara4", folder)
+    _build(folder)
+    objects = sorted((tmp_path / "cache" / "objects").iterdir())
+    (objects[0] / "unit.o").write_bytes(b"\0" * 64)
+    for entry in (tmp_path / "cache").glob("scara4-*"):
+        shutil.rmtree(entry)  # the linked library too, so the next load builds
+    assert len(_build(folder)["compiled"]) == 1
+    assert len(list((tmp_path / "cache" / "objects").iterdir())) == len(objects)
+
+
+def test_a_manifest_without_units_is_refused(tmp_path, monkeypatch):
+    monkeypatch.setenv("ARMGEN_CACHE_DIR", str(tmp_path / "cache"))
+    folder = tmp_path / "scara4"
+    shutil.copytree(GENERATED / "scara4", folder)
+    for units in (None, [{"source": "../scara4_tool_pose.c", "flags": "math", "headers": []}],
+                  [{"source": "scara4_tool_pose.c", "flags": "O0", "headers": []}]):
+        _rewrite_manifest(folder, units=units)
+        with pytest.raises(manifest_mod.ManifestError, match=r"scara4 manifest\.json: units.*regenerate the folder"):
+            _build(folder)
+
+
 def edited_copy(tmp_path: Path, filename: str) -> Path:
     copy = tmp_path / "welding7"
     shutil.copytree(GENERATED / "welding7", copy)
@@ -430,16 +505,17 @@ def edited_copy(tmp_path: Path, filename: str) -> Path:
 
 
 def test_edited_generated_c_is_refused_on_a_cold_cache(tmp_path, monkeypatch):
-    copy = edited_copy(tmp_path, "welding7.c")
+    copy = edited_copy(tmp_path, "welding7_tool_pose.c")
     monkeypatch.setenv("ARMGEN_CACHE_DIR", str(tmp_path / "cache"))
-    with pytest.raises(RuntimeError, match=r"welding7/welding7\.c does not match its manifest \(edited by hand\?\)"):
+    with pytest.raises(RuntimeError,
+                       match=r"welding7/welding7_tool_pose\.c does not match its manifest \(edited by hand\?\)"):
         rt.load(copy, backend="c")
 
 
 def test_edited_generated_c_is_refused_on_a_warm_cache(tmp_path, welding7):
     assert welding7["c"].backend == "c"  # the session cache holds the unedited welding7
-    copy = edited_copy(tmp_path, "welding7.c")
-    with pytest.raises(RuntimeError, match=r"welding7\.c does not match its manifest"):
+    copy = edited_copy(tmp_path, "welding7_tool_pose.c")
+    with pytest.raises(RuntimeError, match=r"welding7_tool_pose\.c does not match its manifest"):
         rt.load(copy, backend="c")
 
 

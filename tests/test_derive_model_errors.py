@@ -7,6 +7,7 @@ model as the TOML file.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import subprocess
 import sysconfig
@@ -222,7 +223,9 @@ def test_names_and_description_cannot_break_the_generated_c(tmp_path, field):
     write_tree(derive_files(model, kinematics_only=True), out)
     import numpy
 
-    for source in ("arm.c", "arm_python.c"):
+    units = json.loads((out / "manifest.json").read_text())["units"]
+    assert "arm_python.c" in [u["source"] for u in units]
+    for source in (u["source"] for u in units):
         proc = subprocess.run(["cc", "-std=c99", "-fsyntax-only", "-Werror", f"-I{sysconfig.get_paths()['include']}",
                                f"-I{numpy.get_include()}", source], cwd=out, capture_output=True, text=True,
                               check=False)

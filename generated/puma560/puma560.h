@@ -7,221 +7,38 @@
 /*
  * Unimation Puma 560 (6R, spherical wrist), standard DH, Robotics Toolbox numbers
  *
- * Conventions for every function below:
+ * Conventions for every function of the headers included below:
  * - Joint coordinates q are ordered q1, q2, q3, q4, q5, q6; units: rad.
  * - Matrices are stored row-major: element (r, c) of an R x C matrix is at [C*r + c].
  * - Frames are named in the argument: base_T_tool maps tool coordinates to base coordinates.
  * - No allocation, no globals, no state: every function is reentrant.
  * - Batch forms take `count` configurations stored one after another (row-major
  *   (count, n) arrays) and write `count` outputs one after another. Where the CPU
- *   has the SIMD (ARMGEN_LANES in puma560.c) they evaluate several
+ *   has the SIMD (ARMGEN_LANES in puma560_kernels.h) they evaluate several
  *   configurations at once and agree with the single call to rounding (a few ulp;
  *   forward dynamics: times cond(M)), not bit for bit; a configuration's result never
  *   depends on its position in the batch.
  */
 
-#include <stddef.h>
-
-#ifdef __cplusplus
-extern "C" {
-#endif
-
 #define PUMA560_DOF 6
 
-/* tool_pose: Pose of the tool frame in the base frame.
- *   in  q[6]: joint coordinates (q1, q2, q3, q4, q5, q6) [rad]
- *   out base_T_tool[16]: homogeneous transform base_T_tool; 4 x 4, row-major (C order) [m (translation column), 1 (rotation)]
- *   128 operations. */
-void puma560_tool_pose(const double q[6], double base_T_tool[16]);
-void puma560_tool_pose_batch(size_t count, const double *q, double *base_T_tool);
-
-/* jacobian: Geometric Jacobian of the tool origin in the base frame: rows (v; omega).
- *   in  q[6]: joint coordinates (q1, q2, q3, q4, q5, q6) [rad]
- *   out base_J_tool[36]: rows 0-2 linear velocity of the tool origin, rows 3-5 angular velocity, both in base axes; 6 x 6, row-major (C order) [m/s and rad/s per unit joint rate]
- *   155 operations. */
-void puma560_jacobian(const double q[6], double base_J_tool[36]);
-void puma560_jacobian_batch(size_t count, const double *q, double *base_J_tool);
-
-/* tool_pose_jacobian: tool_pose and jacobian in one call, sharing their common subexpressions (an IK iteration needs both).
- *   in  q[6]: joint coordinates (q1, q2, q3, q4, q5, q6) [rad]
- *   out base_T_tool[16]: homogeneous transform base_T_tool, as tool_pose; 4 x 4, row-major (C order) [m (translation column), 1 (rotation)]
- *   out base_J_tool[36]: geometric Jacobian, rows (v; omega), as jacobian; 6 x 6, row-major (C order) [m/s and rad/s per unit joint rate]
- *   193 operations. */
-void puma560_tool_pose_jacobian(const double q[6], double base_T_tool[16], double base_J_tool[36]);
-void puma560_tool_pose_jacobian_batch(size_t count, const double *q, double *base_T_tool, double *base_J_tool);
-
-/* link_poses: Pose of every DH link frame 1..n in the base frame (for drawing and link-level checks).
- *   in  q[6]: joint coordinates (q1, q2, q3, q4, q5, q6) [rad]
- *   out base_T_link[96]: base_T_link[i] is the frame of link i+1; 6 x 4 x 4, row-major (C order) [m (translation column), 1 (rotation)]
- *   138 operations. */
-void puma560_link_poses(const double q[6], double base_T_link[96]);
-void puma560_link_poses_batch(size_t count, const double *q, double *base_T_link);
-
-/* jacobian_derivative: Time derivative of the geometric Jacobian, dJ/dt = sum_k dJ/dq_k qd_k.
- *   in  q[6]: joint coordinates (q1, q2, q3, q4, q5, q6) [rad]
- *   in  qd[6]: joint velocities [rad/s]
- *   out base_Jdot_tool[36]: J'(q, qd) of jacobian; J qdd + J' qd is the tool's spatial acceleration (v'; w'); 6 x 6, row-major (C order) [m/s and rad/s per unit joint rate, per second]
- *   418 operations. */
-void puma560_jacobian_derivative(const double q[6], const double qd[6], double base_Jdot_tool[36]);
-void puma560_jacobian_derivative_batch(size_t count, const double *q, const double *qd, double *base_Jdot_tool);
-
-/* mass_matrix: Joint-space inertia matrix D(q) (includes reflected rotor inertia), Newton-Euler.
- *   in  q[6]: joint coordinates (q1, q2, q3, q4, q5, q6) [rad]
- *   out D[36]: mass matrix D(q), symmetric; 6 x 6, row-major (C order) [kg·m² (revolute), kg (prismatic)]
- *   449 operations. */
-void puma560_mass_matrix(const double q[6], double D[36]);
-void puma560_mass_matrix_batch(size_t count, const double *q, double *D);
-
-/* gravity_vector: Gravity torques g(q) = dP/dq.
- *   in  q[6]: joint coordinates (q1, q2, q3, q4, q5, q6) [rad]
- *   out g[6]: generalized gravity; vector [N·m]
- *   73 operations. */
-void puma560_gravity_vector(const double q[6], double g[6]);
-void puma560_gravity_vector_batch(size_t count, const double *q, double *g);
-
-/* christoffel_symbols: Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j).
- *   in  q[6]: joint coordinates (q1, q2, q3, q4, q5, q6) [rad]
- *   out c[216]: c[i][j][k] = (dd_kj/dq_i + dd_ki/dq_j - dd_ij/dq_k)/2; 6 x 6 x 6, row-major (C order) [N·m·s²]
- *   5182 operations. */
-void puma560_christoffel_symbols(const double q[6], double c[216]);
-void puma560_christoffel_symbols_batch(size_t count, const double *q, double *c);
-
-/* coriolis_matrix: Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i].
- *   in  q[6]: joint coordinates (q1, q2, q3, q4, q5, q6) [rad]
- *   in  qd[6]: joint velocities [rad/s]
- *   out C[36]: D' - 2C is skew-symmetric; 6 x 6, row-major (C order) [N·m·s]
- *   5578 operations. */
-void puma560_coriolis_matrix(const double q[6], const double qd[6], double C[36]);
-void puma560_coriolis_matrix_batch(size_t count, const double *q, const double *qd, double *C);
-
-/* coriolis_vector: Coriolis and centrifugal torques C(q, qd) qd, recursive Newton-Euler.
- *   in  q[6]: joint coordinates (q1, q2, q3, q4, q5, q6) [rad]
- *   in  qd[6]: joint velocities [rad/s]
- *   out Cqd[6]: C(q, qd) qd; vector [N·m]
- *   443 operations. */
-void puma560_coriolis_vector(const double q[6], const double qd[6], double Cqd[6]);
-void puma560_coriolis_vector_batch(size_t count, const double *q, const double *qd, double *Cqd);
-
-/* nonlinear_effects: C(q, qd) qd + g(q) by recursive Newton-Euler (no friction).
- *   in  q[6]: joint coordinates (q1, q2, q3, q4, q5, q6) [rad]
- *   in  qd[6]: joint velocities [rad/s]
- *   out h[6]: C(q, qd) qd + g(q); vector [N·m]
- *   450 operations. */
-void puma560_nonlinear_effects(const double q[6], const double qd[6], double h[6]);
-void puma560_nonlinear_effects_batch(size_t count, const double *q, const double *qd, double *h);
-
-/* inverse_dynamics: Joint torques tau = D qdd + C qd + g + friction, recursive Newton-Euler.
- *   in  q[6]: joint coordinates (q1, q2, q3, q4, q5, q6) [rad]
- *   in  qd[6]: joint velocities [rad/s]
- *   in  qdd[6]: joint accelerations [rad/s²]
- *   out tau[6]: joint torques/forces; vector [N·m]
- *   481 operations. */
-void puma560_inverse_dynamics(const double q[6], const double qd[6], const double qdd[6], double tau[6]);
-void puma560_inverse_dynamics_batch(size_t count, const double *q, const double *qd, const double *qdd, double *tau);
-
-/* forward_dynamics: Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve.
- *   in  q[6]: joint coordinates (q1, q2, q3, q4, q5, q6) [rad]
- *   in  qd[6]: joint velocities [rad/s]
- *   in  tau[6]: joint torques/forces [N·m]
- *   out qdd[6]: joint accelerations; vector [rad/s²]
- *   1077 operations. */
-void puma560_forward_dynamics(const double q[6], const double qd[6], const double tau[6], double qdd[6]);
-void puma560_forward_dynamics_batch(size_t count, const double *q, const double *qd, const double *tau, double *qdd);
-
-/* kinetic_energy: Kinetic energy qd' D qd / 2.
- *   in  q[6]: joint coordinates (q1, q2, q3, q4, q5, q6) [rad]
- *   in  qd[6]: joint velocities [rad/s]
- *   out T[1]: kinetic energy; , row-major (C order) [J]
- *   1240 operations. */
-void puma560_kinetic_energy(const double q[6], const double qd[6], double T[1]);
-void puma560_kinetic_energy_batch(size_t count, const double *q, const double *qd, double *T);
-
-/* potential_energy: Gravitational potential energy, zero at the base origin.
- *   in  q[6]: joint coordinates (q1, q2, q3, q4, q5, q6) [rad]
- *   out P[1]: potential energy; , row-major (C order) [J]
- *   48 operations. */
-void puma560_potential_energy(const double q[6], double P[1]);
-void puma560_potential_energy_batch(size_t count, const double *q, double *P);
-
-
-/* Numeric inverse kinematics (puma560_ik.c): Levenberg-Marquardt on tool_pose and jacobian.
- * Tasks: POSE, the full tool pose (residual: position error [m] and rotation vector [rad]);
- * POSITION, the tool origin only; WELD, tool origin and tool axis z (rotation about z free). */
-#define PUMA560_IK_POSE 0
-#define PUMA560_IK_POSITION 1
-#define PUMA560_IK_WELD 2
-
-typedef struct {
-    int task;                 /* PUMA560_IK_POSE, _POSITION or _WELD */
-    int max_iterations;       /* per start */
-    int restarts;             /* random restarts after the first start from q0 */
-    double tolerance;         /* success when the residual norm is at or below this */
-    double lambda_min;        /* damping floor; lambda = |e|^2 / 2 + lambda_min (Sugihara) */
-    double time_limit;        /* seconds (monotonic clock) for one solve; <= 0: none */
-    const double *lower;      /* joint limits [6], or NULL for none */
-    const double *upper;
-    const double *q_rest;     /* null-space pull toward q_rest with gain null_gain, or NULL */
-    double null_gain;
-    unsigned long long seed;  /* restart configurations */
-} puma560_ik_options;
-
-typedef struct {
-    int success;     /* residual <= tolerance */
-    int iterations;  /* over all starts */
-    int restart;     /* the start that gave q: 0 = q0 */
-    double residual; /* norm of the task error at q */
-} puma560_ik_result;
-
-/* Solve for q (out, 6) from the start q0; returns the best found when not successful. */
-puma560_ik_result puma560_ik(const double base_T_target[16], const double q0[6],
-                                     const puma560_ik_options *options, double q[6]);
-
-/* Closed-loop simulation (puma560_sim.c). Controllers: */
-#define PUMA560_SIM_REPORT 0          /* the seed report's loop: PID output taken as the joint angle */
-#define PUMA560_SIM_PID_GRAVITY 1     /* tau = Kp e + Ki int e + Kd e' + g(q) */
-#define PUMA560_SIM_COMPUTED_TORQUE 2 /* tau = inverse_dynamics(q, qd, qdd_ref + Kd e' + Kp e + Ki int e) */
-#define PUMA560_SIM_FREE 3            /* tau = 0: free motion (verification) */
-#define PUMA560_SIM_RK4 0
-#define PUMA560_SIM_SEMI_IMPLICIT_EULER 1
-#define PUMA560_SIM_OK 0
-#define PUMA560_SIM_DIVERGED 1        /* non-finite state */
-#define PUMA560_SIM_LIMIT 2           /* a joint left its position limits */
-
-typedef struct {
-    int controller, integrator;
-    int physics_per_control;   /* physics steps per control step (zero-order hold) */
-    long control_steps;        /* length of the run, in control steps */
-    int kalman;                /* 0: raw readings, 1: constant-velocity Kalman, 2: driven by the commanded acceleration,
-                                  3: ideal (the controller sees the true state) */
-    unsigned long long seed;   /* noise generator */
-    double dt_control;         /* control period [s] */
-    double encoder_std;        /* encoder noise, standard deviation [rad or m] */
-    double disturbance_std;    /* disturbance torque per physics step [N m] (report mode: added to the angle [rad]) */
-    double integral_reset;     /* report mode: reset the integral when it exceeds this (<= 0: never) */
-    double kalman_accel_psd;   /* Kalman process noise: white acceleration spectral density [(rad/s^2)^2 s] */
-    double report_a1, report_q, report_r; /* report mode's scalar filter */
-    const double *q0, *qd0;    /* initial state [6] */
-    const double *kp, *ki, *kd;
-    const double *lower, *upper, *effort; /* limits (NULL: none); torques are saturated at +-effort */
-} puma560_sim_config;
-
-/* Arrays of control_steps x 6, row-major, written at each control instant. */
-typedef struct {
-    double *q, *qd, *q_est, *qd_est, *q_meas, *tau;
-} puma560_sim_log;
-
-typedef struct {
-    int code;   /* PUMA560_SIM_OK, _DIVERGED or _LIMIT */
-    long step;  /* control step of the failure, -1 if none */
-    int joint;  /* 0-based joint of the failure, -1 if none */
-} puma560_sim_status;
-
-/* References q_ref, qd_ref, qdd_ref: control_steps x 6, sampled at the control instants. */
-puma560_sim_status puma560_simulate(const puma560_sim_config *config, const double *q_ref,
-                                            const double *qd_ref, const double *qdd_ref, puma560_sim_log *log);
-
-#ifdef __cplusplus
-}
-#endif
+/* One header per function (puma560_<function>.h with its source puma560_<function>.c), each usable alone. */
+#include "puma560_tool_pose.h"
+#include "puma560_jacobian.h"
+#include "puma560_tool_pose_jacobian.h"
+#include "puma560_link_poses.h"
+#include "puma560_jacobian_derivative.h"
+#include "puma560_mass_matrix.h"
+#include "puma560_gravity_vector.h"
+#include "puma560_christoffel_symbols.h"
+#include "puma560_coriolis_matrix.h"
+#include "puma560_coriolis_vector.h"
+#include "puma560_nonlinear_effects.h"
+#include "puma560_inverse_dynamics.h"
+#include "puma560_forward_dynamics.h"
+#include "puma560_kinetic_energy.h"
+#include "puma560_potential_energy.h"
+#include "puma560_ik.h"
+#include "puma560_sim.h"
 
 #endif /* ARMGEN_PUMA560_H */

@@ -7,221 +7,38 @@
 /*
  * 4-axis SCARA (RRPR) with a prismatic quill, on a rotated pedestal
  *
- * Conventions for every function below:
+ * Conventions for every function of the headers included below:
  * - Joint coordinates q are ordered shoulder, elbow, quill, wrist; units: rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad.
  * - Matrices are stored row-major: element (r, c) of an R x C matrix is at [C*r + c].
  * - Frames are named in the argument: base_T_tool maps tool coordinates to base coordinates.
  * - No allocation, no globals, no state: every function is reentrant.
  * - Batch forms take `count` configurations stored one after another (row-major
  *   (count, n) arrays) and write `count` outputs one after another. Where the CPU
- *   has the SIMD (ARMGEN_LANES in scara4.c) they evaluate several
+ *   has the SIMD (ARMGEN_LANES in scara4_kernels.h) they evaluate several
  *   configurations at once and agree with the single call to rounding (a few ulp;
  *   forward dynamics: times cond(M)), not bit for bit; a configuration's result never
  *   depends on its position in the batch.
  */
 
-#include <stddef.h>
-
-#ifdef __cplusplus
-extern "C" {
-#endif
-
 #define SCARA4_DOF 4
 
-/* tool_pose: Pose of the tool frame in the base frame.
- *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
- *   out base_T_tool[16]: homogeneous transform base_T_tool; 4 x 4, row-major (C order) [m (translation column), 1 (rotation)]
- *   66 operations. */
-void scara4_tool_pose(const double q[4], double base_T_tool[16]);
-void scara4_tool_pose_batch(size_t count, const double *q, double *base_T_tool);
-
-/* jacobian: Geometric Jacobian of the tool origin in the base frame: rows (v; omega).
- *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
- *   out base_J_tool[24]: rows 0-2 linear velocity of the tool origin, rows 3-5 angular velocity, both in base axes; 6 x 4, row-major (C order) [m/s and rad/s per unit joint rate]
- *   45 operations. */
-void scara4_jacobian(const double q[4], double base_J_tool[24]);
-void scara4_jacobian_batch(size_t count, const double *q, double *base_J_tool);
-
-/* tool_pose_jacobian: tool_pose and jacobian in one call, sharing their common subexpressions (an IK iteration needs both).
- *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
- *   out base_T_tool[16]: homogeneous transform base_T_tool, as tool_pose; 4 x 4, row-major (C order) [m (translation column), 1 (rotation)]
- *   out base_J_tool[24]: geometric Jacobian, rows (v; omega), as jacobian; 6 x 4, row-major (C order) [m/s and rad/s per unit joint rate]
- *   74 operations. */
-void scara4_tool_pose_jacobian(const double q[4], double base_T_tool[16], double base_J_tool[24]);
-void scara4_tool_pose_jacobian_batch(size_t count, const double *q, double *base_T_tool, double *base_J_tool);
-
-/* link_poses: Pose of every DH link frame 1..n in the base frame (for drawing and link-level checks).
- *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
- *   out base_T_link[64]: base_T_link[i] is the frame of link i+1; 4 x 4 x 4, row-major (C order) [m (translation column), 1 (rotation)]
- *   67 operations. */
-void scara4_link_poses(const double q[4], double base_T_link[64]);
-void scara4_link_poses_batch(size_t count, const double *q, double *base_T_link);
-
-/* jacobian_derivative: Time derivative of the geometric Jacobian, dJ/dt = sum_k dJ/dq_k qd_k.
- *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
- *   in  qd[4]: joint velocities [rad/s (revolute) or m/s (prismatic): shoulder rad/s, elbow rad/s, quill m/s, wrist rad/s]
- *   out base_Jdot_tool[24]: J'(q, qd) of jacobian; J qdd + J' qd is the tool's spatial acceleration (v'; w'); 6 x 4, row-major (C order) [m/s and rad/s per unit joint rate, per second]
- *   64 operations. */
-void scara4_jacobian_derivative(const double q[4], const double qd[4], double base_Jdot_tool[24]);
-void scara4_jacobian_derivative_batch(size_t count, const double *q, const double *qd, double *base_Jdot_tool);
-
-/* mass_matrix: Joint-space inertia matrix D(q) (includes reflected rotor inertia), Newton-Euler.
- *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
- *   out D[16]: mass matrix D(q), symmetric; 4 x 4, row-major (C order) [kg·m² (revolute), kg (prismatic)]
- *   57 operations. */
-void scara4_mass_matrix(const double q[4], double D[16]);
-void scara4_mass_matrix_batch(size_t count, const double *q, double *D);
-
-/* gravity_vector: Gravity torques g(q) = dP/dq.
- *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
- *   out g[4]: generalized gravity; vector [N·m or N]
- *   0 operations. */
-void scara4_gravity_vector(const double q[4], double g[4]);
-void scara4_gravity_vector_batch(size_t count, const double *q, double *g);
-
-/* christoffel_symbols: Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j).
- *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
- *   out c[64]: c[i][j][k] = (dd_kj/dq_i + dd_ki/dq_j - dd_ij/dq_k)/2; 4 x 4 x 4, row-major (C order) [N·m or N·s²]
- *   112 operations. */
-void scara4_christoffel_symbols(const double q[4], double c[64]);
-void scara4_christoffel_symbols_batch(size_t count, const double *q, double *c);
-
-/* coriolis_matrix: Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i].
- *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
- *   in  qd[4]: joint velocities [rad/s (revolute) or m/s (prismatic): shoulder rad/s, elbow rad/s, quill m/s, wrist rad/s]
- *   out C[16]: D' - 2C is skew-symmetric; 4 x 4, row-major (C order) [N·m or N·s]
- *   224 operations. */
-void scara4_coriolis_matrix(const double q[4], const double qd[4], double C[16]);
-void scara4_coriolis_matrix_batch(size_t count, const double *q, const double *qd, double *C);
-
-/* coriolis_vector: Coriolis and centrifugal torques C(q, qd) qd, recursive Newton-Euler.
- *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
- *   in  qd[4]: joint velocities [rad/s (revolute) or m/s (prismatic): shoulder rad/s, elbow rad/s, quill m/s, wrist rad/s]
- *   out Cqd[4]: C(q, qd) qd; vector [N·m or N]
- *   57 operations. */
-void scara4_coriolis_vector(const double q[4], const double qd[4], double Cqd[4]);
-void scara4_coriolis_vector_batch(size_t count, const double *q, const double *qd, double *Cqd);
-
-/* nonlinear_effects: C(q, qd) qd + g(q) by recursive Newton-Euler (no friction).
- *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
- *   in  qd[4]: joint velocities [rad/s (revolute) or m/s (prismatic): shoulder rad/s, elbow rad/s, quill m/s, wrist rad/s]
- *   out h[4]: C(q, qd) qd + g(q); vector [N·m or N]
- *   57 operations. */
-void scara4_nonlinear_effects(const double q[4], const double qd[4], double h[4]);
-void scara4_nonlinear_effects_batch(size_t count, const double *q, const double *qd, double *h);
-
-/* inverse_dynamics: Joint torques tau = D qdd + C qd + g + friction, recursive Newton-Euler.
- *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
- *   in  qd[4]: joint velocities [rad/s (revolute) or m/s (prismatic): shoulder rad/s, elbow rad/s, quill m/s, wrist rad/s]
- *   in  qdd[4]: joint accelerations [rad/s² (revolute) or m/s² (prismatic): shoulder rad/s², elbow rad/s², quill m/s², wrist rad/s²]
- *   out tau[4]: joint torques/forces; vector [N·m or N]
- *   77 operations. */
-void scara4_inverse_dynamics(const double q[4], const double qd[4], const double qdd[4], double tau[4]);
-void scara4_inverse_dynamics_batch(size_t count, const double *q, const double *qd, const double *qdd, double *tau);
-
-/* forward_dynamics: Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve.
- *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
- *   in  qd[4]: joint velocities [rad/s (revolute) or m/s (prismatic): shoulder rad/s, elbow rad/s, quill m/s, wrist rad/s]
- *   in  tau[4]: joint torques/forces [N·m or N]
- *   out qdd[4]: joint accelerations; vector [rad/s² (revolute) or m/s² (prismatic): shoulder rad/s², elbow rad/s², quill m/s², wrist rad/s²]
- *   147 operations. */
-void scara4_forward_dynamics(const double q[4], const double qd[4], const double tau[4], double qdd[4]);
-void scara4_forward_dynamics_batch(size_t count, const double *q, const double *qd, const double *tau, double *qdd);
-
-/* kinetic_energy: Kinetic energy qd' D qd / 2.
- *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
- *   in  qd[4]: joint velocities [rad/s (revolute) or m/s (prismatic): shoulder rad/s, elbow rad/s, quill m/s, wrist rad/s]
- *   out T[1]: kinetic energy; , row-major (C order) [J]
- *   134 operations. */
-void scara4_kinetic_energy(const double q[4], const double qd[4], double T[1]);
-void scara4_kinetic_energy_batch(size_t count, const double *q, const double *qd, double *T);
-
-/* potential_energy: Gravitational potential energy, zero at the base origin.
- *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
- *   out P[1]: potential energy; , row-major (C order) [J]
- *   8 operations. */
-void scara4_potential_energy(const double q[4], double P[1]);
-void scara4_potential_energy_batch(size_t count, const double *q, double *P);
-
-
-/* Numeric inverse kinematics (scara4_ik.c): Levenberg-Marquardt on tool_pose and jacobian.
- * Tasks: POSE, the full tool pose (residual: position error [m] and rotation vector [rad]);
- * POSITION, the tool origin only; WELD, tool origin and tool axis z (rotation about z free). */
-#define SCARA4_IK_POSE 0
-#define SCARA4_IK_POSITION 1
-#define SCARA4_IK_WELD 2
-
-typedef struct {
-    int task;                 /* SCARA4_IK_POSE, _POSITION or _WELD */
-    int max_iterations;       /* per start */
-    int restarts;             /* random restarts after the first start from q0 */
-    double tolerance;         /* success when the residual norm is at or below this */
-    double lambda_min;        /* damping floor; lambda = |e|^2 / 2 + lambda_min (Sugihara) */
-    double time_limit;        /* seconds (monotonic clock) for one solve; <= 0: none */
-    const double *lower;      /* joint limits [4], or NULL for none */
-    const double *upper;
-    const double *q_rest;     /* null-space pull toward q_rest with gain null_gain, or NULL */
-    double null_gain;
-    unsigned long long seed;  /* restart configurations */
-} scara4_ik_options;
-
-typedef struct {
-    int success;     /* residual <= tolerance */
-    int iterations;  /* over all starts */
-    int restart;     /* the start that gave q: 0 = q0 */
-    double residual; /* norm of the task error at q */
-} scara4_ik_result;
-
-/* Solve for q (out, 4) from the start q0; returns the best found when not successful. */
-scara4_ik_result scara4_ik(const double base_T_target[16], const double q0[4],
-                                     const scara4_ik_options *options, double q[4]);
-
-/* Closed-loop simulation (scara4_sim.c). Controllers: */
-#define SCARA4_SIM_REPORT 0          /* the seed report's loop: PID output taken as the joint angle */
-#define SCARA4_SIM_PID_GRAVITY 1     /* tau = Kp e + Ki int e + Kd e' + g(q) */
-#define SCARA4_SIM_COMPUTED_TORQUE 2 /* tau = inverse_dynamics(q, qd, qdd_ref + Kd e' + Kp e + Ki int e) */
-#define SCARA4_SIM_FREE 3            /* tau = 0: free motion (verification) */
-#define SCARA4_SIM_RK4 0
-#define SCARA4_SIM_SEMI_IMPLICIT_EULER 1
-#define SCARA4_SIM_OK 0
-#define SCARA4_SIM_DIVERGED 1        /* non-finite state */
-#define SCARA4_SIM_LIMIT 2           /* a joint left its position limits */
-
-typedef struct {
-    int controller, integrator;
-    int physics_per_control;   /* physics steps per control step (zero-order hold) */
-    long control_steps;        /* length of the run, in control steps */
-    int kalman;                /* 0: raw readings, 1: constant-velocity Kalman, 2: driven by the commanded acceleration,
-                                  3: ideal (the controller sees the true state) */
-    unsigned long long seed;   /* noise generator */
-    double dt_control;         /* control period [s] */
-    double encoder_std;        /* encoder noise, standard deviation [rad or m] */
-    double disturbance_std;    /* disturbance torque per physics step [N m] (report mode: added to the angle [rad]) */
-    double integral_reset;     /* report mode: reset the integral when it exceeds this (<= 0: never) */
-    double kalman_accel_psd;   /* Kalman process noise: white acceleration spectral density [(rad/s^2)^2 s] */
-    double report_a1, report_q, report_r; /* report mode's scalar filter */
-    const double *q0, *qd0;    /* initial state [4] */
-    const double *kp, *ki, *kd;
-    const double *lower, *upper, *effort; /* limits (NULL: none); torques are saturated at +-effort */
-} scara4_sim_config;
-
-/* Arrays of control_steps x 4, row-major, written at each control instant. */
-typedef struct {
-    double *q, *qd, *q_est, *qd_est, *q_meas, *tau;
-} scara4_sim_log;
-
-typedef struct {
-    int code;   /* SCARA4_SIM_OK, _DIVERGED or _LIMIT */
-    long step;  /* control step of the failure, -1 if none */
-    int joint;  /* 0-based joint of the failure, -1 if none */
-} scara4_sim_status;
-
-/* References q_ref, qd_ref, qdd_ref: control_steps x 4, sampled at the control instants. */
-scara4_sim_status scara4_simulate(const scara4_sim_config *config, const double *q_ref,
-                                            const double *qd_ref, const double *qdd_ref, scara4_sim_log *log);
-
-#ifdef __cplusplus
-}
-#endif
+/* One header per function (scara4_<function>.h with its source scara4_<function>.c), each usable alone. */
+#include "scara4_tool_pose.h"
+#include "scara4_jacobian.h"
+#include "scara4_tool_pose_jacobian.h"
+#include "scara4_link_poses.h"
+#include "scara4_jacobian_derivative.h"
+#include "scara4_mass_matrix.h"
+#include "scara4_gravity_vector.h"
+#include "scara4_christoffel_symbols.h"
+#include "scara4_coriolis_matrix.h"
+#include "scara4_coriolis_vector.h"
+#include "scara4_nonlinear_effects.h"
+#include "scara4_inverse_dynamics.h"
+#include "scara4_forward_dynamics.h"
+#include "scara4_kinetic_energy.h"
+#include "scara4_potential_energy.h"
+#include "scara4_ik.h"
+#include "scara4_sim.h"
 
 #endif /* ARMGEN_SCARA4_H */

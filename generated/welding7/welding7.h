@@ -7,228 +7,40 @@
 /*
  * 7-DOF welding arm of the seed report: planar 3R shoulder/elbow and a spherical wrist
  *
- * Conventions for every function below:
+ * Conventions for every function of the headers included below:
  * - Joint coordinates q are ordered q1, q2, q3, q4, q5, q6, q7; units: rad.
  * - Matrices are stored row-major: element (r, c) of an R x C matrix is at [C*r + c].
  * - Frames are named in the argument: base_T_tool maps tool coordinates to base coordinates.
  * - No allocation, no globals, no state: every function is reentrant.
  * - Batch forms take `count` configurations stored one after another (row-major
  *   (count, n) arrays) and write `count` outputs one after another. Where the CPU
- *   has the SIMD (ARMGEN_LANES in welding7.c) they evaluate several
+ *   has the SIMD (ARMGEN_LANES in welding7_kernels.h) they evaluate several
  *   configurations at once and agree with the single call to rounding (a few ulp;
  *   forward dynamics: times cond(M)), not bit for bit; a configuration's result never
  *   depends on its position in the batch.
  */
 
-#include <stddef.h>
-
-#ifdef __cplusplus
-extern "C" {
-#endif
-
 #define WELDING7_DOF 7
 
-/* tool_pose: Pose of the tool frame in the base frame.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   out base_T_tool[16]: homogeneous transform base_T_tool; 4 x 4, row-major (C order) [m (translation column), 1 (rotation)]
- *   166 operations. */
-void welding7_tool_pose(const double q[7], double base_T_tool[16]);
-void welding7_tool_pose_batch(size_t count, const double *q, double *base_T_tool);
-
-/* jacobian: Geometric Jacobian of the tool origin in the base frame: rows (v; omega).
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   out base_J_tool[42]: rows 0-2 linear velocity of the tool origin, rows 3-5 angular velocity, both in base axes; 6 x 7, row-major (C order) [m/s and rad/s per unit joint rate]
- *   204 operations. */
-void welding7_jacobian(const double q[7], double base_J_tool[42]);
-void welding7_jacobian_batch(size_t count, const double *q, double *base_J_tool);
-
-/* tool_pose_jacobian: tool_pose and jacobian in one call, sharing their common subexpressions (an IK iteration needs both).
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   out base_T_tool[16]: homogeneous transform base_T_tool, as tool_pose; 4 x 4, row-major (C order) [m (translation column), 1 (rotation)]
- *   out base_J_tool[42]: geometric Jacobian, rows (v; omega), as jacobian; 6 x 7, row-major (C order) [m/s and rad/s per unit joint rate]
- *   241 operations. */
-void welding7_tool_pose_jacobian(const double q[7], double base_T_tool[16], double base_J_tool[42]);
-void welding7_tool_pose_jacobian_batch(size_t count, const double *q, double *base_T_tool, double *base_J_tool);
-
-/* link_poses: Pose of every DH link frame 1..n in the base frame (for drawing and link-level checks).
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   out base_T_link[112]: base_T_link[i] is the frame of link i+1; 7 x 4 x 4, row-major (C order) [m (translation column), 1 (rotation)]
- *   177 operations. */
-void welding7_link_poses(const double q[7], double base_T_link[112]);
-void welding7_link_poses_batch(size_t count, const double *q, double *base_T_link);
-
-/* jacobian_derivative: Time derivative of the geometric Jacobian, dJ/dt = sum_k dJ/dq_k qd_k.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  qd[7]: joint velocities [rad/s]
- *   out base_Jdot_tool[42]: J'(q, qd) of jacobian; J qdd + J' qd is the tool's spatial acceleration (v'; w'); 6 x 7, row-major (C order) [m/s and rad/s per unit joint rate, per second]
- *   561 operations. */
-void welding7_jacobian_derivative(const double q[7], const double qd[7], double base_Jdot_tool[42]);
-void welding7_jacobian_derivative_batch(size_t count, const double *q, const double *qd, double *base_Jdot_tool);
-
-/* null_space_vector: Null-space vector of the 6x7 Jacobian: n_i = (-1)^i det(J without column i).
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   out n[7]: J n = 0; |n| = sqrt(det(J J')), zero where J loses rank; vector [m³ (product of six Jacobian rows)]
- *   885 operations. */
-void welding7_null_space_vector(const double q[7], double n[7]);
-void welding7_null_space_vector_batch(size_t count, const double *q, double *n);
-
-/* mass_matrix: Joint-space inertia matrix D(q) (includes reflected rotor inertia), Newton-Euler.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   out D[49]: mass matrix D(q), symmetric; 7 x 7, row-major (C order) [kg·m² (revolute), kg (prismatic)]
- *   416 operations. */
-void welding7_mass_matrix(const double q[7], double D[49]);
-void welding7_mass_matrix_batch(size_t count, const double *q, double *D);
-
-/* gravity_vector: Gravity torques g(q) = dP/dq.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   out g[7]: generalized gravity; vector [N·m]
- *   130 operations. */
-void welding7_gravity_vector(const double q[7], double g[7]);
-void welding7_gravity_vector_batch(size_t count, const double *q, double *g);
-
-/* christoffel_symbols: Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j).
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   out c[343]: c[i][j][k] = (dd_kj/dq_i + dd_ki/dq_j - dd_ij/dq_k)/2; 7 x 7 x 7, row-major (C order) [N·m·s²]
- *   3159 operations. */
-void welding7_christoffel_symbols(const double q[7], double c[343]);
-void welding7_christoffel_symbols_batch(size_t count, const double *q, double *c);
-
-/* coriolis_matrix: Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i].
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  qd[7]: joint velocities [rad/s]
- *   out C[49]: D' - 2C is skew-symmetric; 7 x 7, row-major (C order) [N·m·s]
- *   3796 operations. */
-void welding7_coriolis_matrix(const double q[7], const double qd[7], double C[49]);
-void welding7_coriolis_matrix_batch(size_t count, const double *q, const double *qd, double *C);
-
-/* coriolis_vector: Coriolis and centrifugal torques C(q, qd) qd, recursive Newton-Euler.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  qd[7]: joint velocities [rad/s]
- *   out Cqd[7]: C(q, qd) qd; vector [N·m]
- *   374 operations. */
-void welding7_coriolis_vector(const double q[7], const double qd[7], double Cqd[7]);
-void welding7_coriolis_vector_batch(size_t count, const double *q, const double *qd, double *Cqd);
-
-/* nonlinear_effects: C(q, qd) qd + g(q) by recursive Newton-Euler (no friction).
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  qd[7]: joint velocities [rad/s]
- *   out h[7]: C(q, qd) qd + g(q); vector [N·m]
- *   380 operations. */
-void welding7_nonlinear_effects(const double q[7], const double qd[7], double h[7]);
-void welding7_nonlinear_effects_batch(size_t count, const double *q, const double *qd, double *h);
-
-/* inverse_dynamics: Joint torques tau = D qdd + C qd + g + friction, recursive Newton-Euler.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  qd[7]: joint velocities [rad/s]
- *   in  qdd[7]: joint accelerations [rad/s²]
- *   out tau[7]: joint torques/forces; vector [N·m]
- *   426 operations. */
-void welding7_inverse_dynamics(const double q[7], const double qd[7], const double qdd[7], double tau[7]);
-void welding7_inverse_dynamics_batch(size_t count, const double *q, const double *qd, const double *qdd, double *tau);
-
-/* forward_dynamics: Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  qd[7]: joint velocities [rad/s]
- *   in  tau[7]: joint torques/forces [N·m]
- *   out qdd[7]: joint accelerations; vector [rad/s²]
- *   1051 operations. */
-void welding7_forward_dynamics(const double q[7], const double qd[7], const double tau[7], double qdd[7]);
-void welding7_forward_dynamics_batch(size_t count, const double *q, const double *qd, const double *tau, double *qdd);
-
-/* kinetic_energy: Kinetic energy qd' D qd / 2.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  qd[7]: joint velocities [rad/s]
- *   out T[1]: kinetic energy; , row-major (C order) [J]
- *   965 operations. */
-void welding7_kinetic_energy(const double q[7], const double qd[7], double T[1]);
-void welding7_kinetic_energy_batch(size_t count, const double *q, const double *qd, double *T);
-
-/* potential_energy: Gravitational potential energy, zero at the base origin.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   out P[1]: potential energy; , row-major (C order) [J]
- *   57 operations. */
-void welding7_potential_energy(const double q[7], double P[1]);
-void welding7_potential_energy_batch(size_t count, const double *q, double *P);
-
-
-/* Numeric inverse kinematics (welding7_ik.c): Levenberg-Marquardt on tool_pose and jacobian.
- * Tasks: POSE, the full tool pose (residual: position error [m] and rotation vector [rad]);
- * POSITION, the tool origin only; WELD, tool origin and tool axis z (rotation about z free). */
-#define WELDING7_IK_POSE 0
-#define WELDING7_IK_POSITION 1
-#define WELDING7_IK_WELD 2
-
-typedef struct {
-    int task;                 /* WELDING7_IK_POSE, _POSITION or _WELD */
-    int max_iterations;       /* per start */
-    int restarts;             /* random restarts after the first start from q0 */
-    double tolerance;         /* success when the residual norm is at or below this */
-    double lambda_min;        /* damping floor; lambda = |e|^2 / 2 + lambda_min (Sugihara) */
-    double time_limit;        /* seconds (monotonic clock) for one solve; <= 0: none */
-    const double *lower;      /* joint limits [7], or NULL for none */
-    const double *upper;
-    const double *q_rest;     /* null-space pull toward q_rest with gain null_gain, or NULL */
-    double null_gain;
-    unsigned long long seed;  /* restart configurations */
-} welding7_ik_options;
-
-typedef struct {
-    int success;     /* residual <= tolerance */
-    int iterations;  /* over all starts */
-    int restart;     /* the start that gave q: 0 = q0 */
-    double residual; /* norm of the task error at q */
-} welding7_ik_result;
-
-/* Solve for q (out, 7) from the start q0; returns the best found when not successful. */
-welding7_ik_result welding7_ik(const double base_T_target[16], const double q0[7],
-                                     const welding7_ik_options *options, double q[7]);
-
-/* Closed-loop simulation (welding7_sim.c). Controllers: */
-#define WELDING7_SIM_REPORT 0          /* the seed report's loop: PID output taken as the joint angle */
-#define WELDING7_SIM_PID_GRAVITY 1     /* tau = Kp e + Ki int e + Kd e' + g(q) */
-#define WELDING7_SIM_COMPUTED_TORQUE 2 /* tau = inverse_dynamics(q, qd, qdd_ref + Kd e' + Kp e + Ki int e) */
-#define WELDING7_SIM_FREE 3            /* tau = 0: free motion (verification) */
-#define WELDING7_SIM_RK4 0
-#define WELDING7_SIM_SEMI_IMPLICIT_EULER 1
-#define WELDING7_SIM_OK 0
-#define WELDING7_SIM_DIVERGED 1        /* non-finite state */
-#define WELDING7_SIM_LIMIT 2           /* a joint left its position limits */
-
-typedef struct {
-    int controller, integrator;
-    int physics_per_control;   /* physics steps per control step (zero-order hold) */
-    long control_steps;        /* length of the run, in control steps */
-    int kalman;                /* 0: raw readings, 1: constant-velocity Kalman, 2: driven by the commanded acceleration,
-                                  3: ideal (the controller sees the true state) */
-    unsigned long long seed;   /* noise generator */
-    double dt_control;         /* control period [s] */
-    double encoder_std;        /* encoder noise, standard deviation [rad or m] */
-    double disturbance_std;    /* disturbance torque per physics step [N m] (report mode: added to the angle [rad]) */
-    double integral_reset;     /* report mode: reset the integral when it exceeds this (<= 0: never) */
-    double kalman_accel_psd;   /* Kalman process noise: white acceleration spectral density [(rad/s^2)^2 s] */
-    double report_a1, report_q, report_r; /* report mode's scalar filter */
-    const double *q0, *qd0;    /* initial state [7] */
-    const double *kp, *ki, *kd;
-    const double *lower, *upper, *effort; /* limits (NULL: none); torques are saturated at +-effort */
-} welding7_sim_config;
-
-/* Arrays of control_steps x 7, row-major, written at each control instant. */
-typedef struct {
-    double *q, *qd, *q_est, *qd_est, *q_meas, *tau;
-} welding7_sim_log;
-
-typedef struct {
-    int code;   /* WELDING7_SIM_OK, _DIVERGED or _LIMIT */
-    long step;  /* control step of the failure, -1 if none */
-    int joint;  /* 0-based joint of the failure, -1 if none */
-} welding7_sim_status;
-
-/* References q_ref, qd_ref, qdd_ref: control_steps x 7, sampled at the control instants. */
-welding7_sim_status welding7_simulate(const welding7_sim_config *config, const double *q_ref,
-                                            const double *qd_ref, const double *qdd_ref, welding7_sim_log *log);
-
-#ifdef __cplusplus
-}
-#endif
+/* One header per function (welding7_<function>.h with its source welding7_<function>.c), each usable alone. */
+#include "welding7_tool_pose.h"
+#include "welding7_jacobian.h"
+#include "welding7_tool_pose_jacobian.h"
+#include "welding7_link_poses.h"
+#include "welding7_jacobian_derivative.h"
+#include "welding7_null_space_vector.h"
+#include "welding7_mass_matrix.h"
+#include "welding7_gravity_vector.h"
+#include "welding7_christoffel_symbols.h"
+#include "welding7_coriolis_matrix.h"
+#include "welding7_coriolis_vector.h"
+#include "welding7_nonlinear_effects.h"
+#include "welding7_inverse_dynamics.h"
+#include "welding7_forward_dynamics.h"
+#include "welding7_kinetic_energy.h"
+#include "welding7_potential_energy.h"
+#include "welding7_ik.h"
+#include "welding7_sim.h"
+#include "welding7_ik_analytic.h"
 
 #endif /* ARMGEN_WELDING7_H */

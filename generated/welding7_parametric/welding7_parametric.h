@@ -7,24 +7,18 @@
 /*
  * 7-DOF welding arm of the seed report: planar 3R shoulder/elbow and a spherical wrist
  *
- * Conventions for every function below:
+ * Conventions for every function of the headers included below:
  * - Joint coordinates q are ordered q1, q2, q3, q4, q5, q6, q7; units: rad.
  * - Matrices are stored row-major: element (r, c) of an R x C matrix is at [C*r + c].
  * - Frames are named in the argument: base_T_tool maps tool coordinates to base coordinates.
  * - No allocation, no globals, no state: every function is reentrant.
  * - Batch forms take `count` configurations stored one after another (row-major
  *   (count, n) arrays) and write `count` outputs one after another. Where the CPU
- *   has the SIMD (ARMGEN_LANES in welding7_parametric.c) they evaluate several
+ *   has the SIMD (ARMGEN_LANES in welding7_parametric_kernels.h) they evaluate several
  *   configurations at once and agree with the single call to rounding (a few ulp;
  *   forward dynamics: times cond(M)), not bit for bit; a configuration's result never
  *   depends on its position in the batch.
  */
-
-#include <stddef.h>
-
-#ifdef __cplusplus
-extern "C" {
-#endif
 
 #define WELDING7_PARAMETRIC_DOF 7
 #define WELDING7_PARAMETRIC_NUM_PARAMETERS 30
@@ -62,147 +56,22 @@ extern "C" {
  *   p[29] link7_Izz = 0.0008437500000000002 [kg·m²]
  */
 
-/* tool_pose: Pose of the tool frame in the base frame.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
- *   out base_T_tool[16]: homogeneous transform base_T_tool; 4 x 4, row-major (C order) [m (translation column), 1 (rotation)]
- *   166 operations. */
-void welding7_parametric_tool_pose(const double q[7], const double p[30], double base_T_tool[16]);
-void welding7_parametric_tool_pose_batch(size_t count, const double *q, const double *p, double *base_T_tool);
-
-/* jacobian: Geometric Jacobian of the tool origin in the base frame: rows (v; omega).
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
- *   out base_J_tool[42]: rows 0-2 linear velocity of the tool origin, rows 3-5 angular velocity, both in base axes; 6 x 7, row-major (C order) [m/s and rad/s per unit joint rate]
- *   204 operations. */
-void welding7_parametric_jacobian(const double q[7], const double p[30], double base_J_tool[42]);
-void welding7_parametric_jacobian_batch(size_t count, const double *q, const double *p, double *base_J_tool);
-
-/* tool_pose_jacobian: tool_pose and jacobian in one call, sharing their common subexpressions (an IK iteration needs both).
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
- *   out base_T_tool[16]: homogeneous transform base_T_tool, as tool_pose; 4 x 4, row-major (C order) [m (translation column), 1 (rotation)]
- *   out base_J_tool[42]: geometric Jacobian, rows (v; omega), as jacobian; 6 x 7, row-major (C order) [m/s and rad/s per unit joint rate]
- *   241 operations. */
-void welding7_parametric_tool_pose_jacobian(const double q[7], const double p[30], double base_T_tool[16], double base_J_tool[42]);
-void welding7_parametric_tool_pose_jacobian_batch(size_t count, const double *q, const double *p, double *base_T_tool, double *base_J_tool);
-
-/* link_poses: Pose of every DH link frame 1..n in the base frame (for drawing and link-level checks).
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
- *   out base_T_link[112]: base_T_link[i] is the frame of link i+1; 7 x 4 x 4, row-major (C order) [m (translation column), 1 (rotation)]
- *   177 operations. */
-void welding7_parametric_link_poses(const double q[7], const double p[30], double base_T_link[112]);
-void welding7_parametric_link_poses_batch(size_t count, const double *q, const double *p, double *base_T_link);
-
-/* jacobian_derivative: Time derivative of the geometric Jacobian, dJ/dt = sum_k dJ/dq_k qd_k.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  qd[7]: joint velocities [rad/s]
- *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
- *   out base_Jdot_tool[42]: J'(q, qd) of jacobian; J qdd + J' qd is the tool's spatial acceleration (v'; w'); 6 x 7, row-major (C order) [m/s and rad/s per unit joint rate, per second]
- *   563 operations. */
-void welding7_parametric_jacobian_derivative(const double q[7], const double qd[7], const double p[30], double base_Jdot_tool[42]);
-void welding7_parametric_jacobian_derivative_batch(size_t count, const double *q, const double *qd, const double *p, double *base_Jdot_tool);
-
-/* null_space_vector: Null-space vector of the 6x7 Jacobian: n_i = (-1)^i det(J without column i).
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
- *   out n[7]: J n = 0; |n| = sqrt(det(J J')), zero where J loses rank; vector [m³ (product of six Jacobian rows)]
- *   885 operations. */
-void welding7_parametric_null_space_vector(const double q[7], const double p[30], double n[7]);
-void welding7_parametric_null_space_vector_batch(size_t count, const double *q, const double *p, double *n);
-
-/* mass_matrix: Joint-space inertia matrix D(q) (includes reflected rotor inertia), Newton-Euler.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
- *   out D[49]: mass matrix D(q), symmetric; 7 x 7, row-major (C order) [kg·m² (revolute), kg (prismatic)]
- *   484 operations. */
-void welding7_parametric_mass_matrix(const double q[7], const double p[30], double D[49]);
-void welding7_parametric_mass_matrix_batch(size_t count, const double *q, const double *p, double *D);
-
-/* gravity_vector: Gravity torques g(q) = dP/dq.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
- *   out g[7]: generalized gravity; vector [N·m]
- *   216 operations. */
-void welding7_parametric_gravity_vector(const double q[7], const double p[30], double g[7]);
-void welding7_parametric_gravity_vector_batch(size_t count, const double *q, const double *p, double *g);
-
-/* christoffel_symbols: Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j).
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
- *   out c[343]: c[i][j][k] = (dd_kj/dq_i + dd_ki/dq_j - dd_ij/dq_k)/2; 7 x 7 x 7, row-major (C order) [N·m·s²]
- *   3233 operations. */
-void welding7_parametric_christoffel_symbols(const double q[7], const double p[30], double c[343]);
-void welding7_parametric_christoffel_symbols_batch(size_t count, const double *q, const double *p, double *c);
-
-/* coriolis_matrix: Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i].
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  qd[7]: joint velocities [rad/s]
- *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
- *   out C[49]: D' - 2C is skew-symmetric; 7 x 7, row-major (C order) [N·m·s]
- *   3870 operations. */
-void welding7_parametric_coriolis_matrix(const double q[7], const double qd[7], const double p[30], double C[49]);
-void welding7_parametric_coriolis_matrix_batch(size_t count, const double *q, const double *qd, const double *p, double *C);
-
-/* coriolis_vector: Coriolis and centrifugal torques C(q, qd) qd, recursive Newton-Euler.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  qd[7]: joint velocities [rad/s]
- *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
- *   out Cqd[7]: C(q, qd) qd; vector [N·m]
- *   479 operations. */
-void welding7_parametric_coriolis_vector(const double q[7], const double qd[7], const double p[30], double Cqd[7]);
-void welding7_parametric_coriolis_vector_batch(size_t count, const double *q, const double *qd, const double *p, double *Cqd);
-
-/* nonlinear_effects: C(q, qd) qd + g(q) by recursive Newton-Euler (no friction).
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  qd[7]: joint velocities [rad/s]
- *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
- *   out h[7]: C(q, qd) qd + g(q); vector [N·m]
- *   483 operations. */
-void welding7_parametric_nonlinear_effects(const double q[7], const double qd[7], const double p[30], double h[7]);
-void welding7_parametric_nonlinear_effects_batch(size_t count, const double *q, const double *qd, const double *p, double *h);
-
-/* inverse_dynamics: Joint torques tau = D qdd + C qd + g + friction, recursive Newton-Euler.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  qd[7]: joint velocities [rad/s]
- *   in  qdd[7]: joint accelerations [rad/s²]
- *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
- *   out tau[7]: joint torques/forces; vector [N·m]
- *   524 operations. */
-void welding7_parametric_inverse_dynamics(const double q[7], const double qd[7], const double qdd[7], const double p[30], double tau[7]);
-void welding7_parametric_inverse_dynamics_batch(size_t count, const double *q, const double *qd, const double *qdd, const double *p, double *tau);
-
-/* forward_dynamics: Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  qd[7]: joint velocities [rad/s]
- *   in  tau[7]: joint torques/forces [N·m]
- *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
- *   out qdd[7]: joint accelerations; vector [rad/s²]
- *   1229 operations. */
-void welding7_parametric_forward_dynamics(const double q[7], const double qd[7], const double tau[7], const double p[30], double qdd[7]);
-void welding7_parametric_forward_dynamics_batch(size_t count, const double *q, const double *qd, const double *tau, const double *p, double *qdd);
-
-/* kinetic_energy: Kinetic energy qd' D qd / 2.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  qd[7]: joint velocities [rad/s]
- *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
- *   out T[1]: kinetic energy; , row-major (C order) [J]
- *   1011 operations. */
-void welding7_parametric_kinetic_energy(const double q[7], const double qd[7], const double p[30], double T[1]);
-void welding7_parametric_kinetic_energy_batch(size_t count, const double *q, const double *qd, const double *p, double *T);
-
-/* potential_energy: Gravitational potential energy, zero at the base origin.
- *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
- *   in  p[30]: model parameters (d1, a2, a3, a4, ...) [m, kg, kg·m² (see the manifest's parameters)]
- *   out P[1]: potential energy; , row-major (C order) [J]
- *   69 operations. */
-void welding7_parametric_potential_energy(const double q[7], const double p[30], double P[1]);
-void welding7_parametric_potential_energy_batch(size_t count, const double *q, const double *p, double *P);
-
-
-#ifdef __cplusplus
-}
-#endif
+/* One header per function (welding7_parametric_<function>.h with its source welding7_parametric_<function>.c), each usable alone. */
+#include "welding7_parametric_tool_pose.h"
+#include "welding7_parametric_jacobian.h"
+#include "welding7_parametric_tool_pose_jacobian.h"
+#include "welding7_parametric_link_poses.h"
+#include "welding7_parametric_jacobian_derivative.h"
+#include "welding7_parametric_null_space_vector.h"
+#include "welding7_parametric_mass_matrix.h"
+#include "welding7_parametric_gravity_vector.h"
+#include "welding7_parametric_christoffel_symbols.h"
+#include "welding7_parametric_coriolis_matrix.h"
+#include "welding7_parametric_coriolis_vector.h"
+#include "welding7_parametric_nonlinear_effects.h"
+#include "welding7_parametric_inverse_dynamics.h"
+#include "welding7_parametric_forward_dynamics.h"
+#include "welding7_parametric_kinetic_energy.h"
+#include "welding7_parametric_potential_energy.h"
 
 #endif /* ARMGEN_WELDING7_PARAMETRIC_H */

@@ -1,12 +1,18 @@
 """Compile a generated folder into a CPython extension, cached per user.
 
-The cache entry is keyed by the manifest's bytes (which hold the sha256 of
-every generated source), the compiler and its flags, the Python ABI, numpy and
-the CPU (``-march=native``). Building happens in a temporary folder beside the
-entry and is published by one ``rename``; a file lock serialises builders, so
-two processes loading a cold cache at once both end up with one good entry. A
-stamp holds the sha256 of the built library, so a truncated or damaged entry
-is detected and rebuilt.
+A generated folder is a set of C translation units (the manifest's ``units``:
+one per generated function, the solvers, the glue). Each unit is compiled on
+its own, in parallel (at most one compiler per CPU), to an object cached under
+``objects/`` and keyed by what the compiler sees: the unit's source and the
+generated headers it includes (stamp comments aside), the compiler, its flags
+and the CPU (``-march=native``). A re-derive that changes one function
+recompiles that unit only, and links. The linked extension is cached too, keyed
+by the manifest's bytes (which hold the sha256 of every generated source), the
+compiler and its flags, the Python ABI, numpy and the CPU. Every cache entry is
+built in a temporary folder beside it and published by one ``rename``; a file
+lock serialises builders of one extension, so two processes loading a cold
+cache at once both end up with one good entry. Stamps hold the sha256 of the
+built object or library, so a truncated or damaged entry is detected and rebuilt.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import importlib.util
 import json
 import math
 import os
+import re
 import shlex
 import shutil
 import signal
@@ -30,6 +37,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -46,11 +54,14 @@ GLUE_FLAGS = ("-O2", "-fPIC", "-std=c99")
 # The IK solver and the simulator handle infinite limits and detect divergence: no fast-math.
 IK_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fPIC", "-std=c99")
 STAMP = "armgen-build.json"
+# The manifest's flags class of each unit (derive/emit.py writes it): the generated math, the solvers, the glue.
+UNIT_FLAGS = {"math": MATH_FLAGS, "solver": IK_FLAGS, "glue": GLUE_FLAGS}
+OBJECTS = "objects"  # <cache root>/objects/<unit key>/: one compiled unit each
 
 
 # Seconds one compile may take before it is killed (the lock released, its folder removed); waiters
-# on the build lock wait this long plus a margin. welding7 compiles in ~8 s on 2 cores; a 12-joint chain
-# with Christoffel symbols in ~130 s.
+# on the build lock wait this long plus a margin. One deadline covers all units of a build: welding7's
+# 20 units take ~15 s of CPU (~8 s on 2 cores); a 12-joint chain with Christoffel symbols ~130 s.
 COMPILE_TIMEOUT_ENV = "ARMGEN_COMPILE_TIMEOUT"
 COMPILE_TIMEOUT_DEFAULT = 900.0
 CACHE_ENV = "ARMGEN_CACHE_DIR"
@@ -196,37 +207,62 @@ def _run(cmd: list[str], cwd: Path, what: str) -> None:
     _run_all([(cmd, what)], cwd)
 
 
+def _workers() -> int:
+    """Compilers run at once: the CPUs this process may use (at most os.cpu_count())."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
 def _run_all(jobs: list[tuple[list[str], str]], cwd: Path) -> None:
-    """Run the commands at once (the translation units are independent; the robot's math takes
-    most of the time, the glue and solvers compile beside it), then raise for the first failure.
-    All of them share one deadline (the compile timeout); at it, each one's process group is killed."""
+    """Run the commands, at most ``_workers()`` at once, in the order given (longest first pays off).
+    After a failure no more are started; the first failure is raised once the running ones have ended.
+    They share one deadline (the compile timeout); at it, each running one's process group is killed.
+    Output goes to files, not pipes, so a compiler writing pages of errors never blocks on a full pipe."""
     timeout = compile_timeout()
     deadline = time.monotonic() + timeout
-    procs = []
+    workers = _workers()
+    pending = list(jobs)
+    running: list[tuple[subprocess.Popen, list[str], str, Any]] = []
+    outputs = []
     try:
-        for cmd, what in jobs:
-            try:
-                proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                        start_new_session=True)
-            except OSError as exc:
-                raise CompileError(f"cannot run the C compiler {shlex.join(cmd[:1])} ({exc.strerror}); set CC "
-                                   f"to a working compiler or use backend='casadi'") from None
-            procs.append((proc, cmd, what))
-        outputs = []
-        for proc, cmd, what in procs:
-            try:
-                output = proc.communicate(timeout=max(deadline - time.monotonic(), 0.0))[0]
-            except subprocess.TimeoutExpired:
+        while pending or running:
+            while pending and len(running) < workers:
+                cmd, what = pending.pop(0)
+                log = tempfile.TemporaryFile(mode="w+", encoding="utf-8", errors="replace")
+                try:
+                    proc = subprocess.Popen(cmd, cwd=cwd, stdout=log, stderr=subprocess.STDOUT, text=True,
+                                            start_new_session=True)
+                except OSError as exc:
+                    log.close()
+                    raise CompileError(f"cannot run the C compiler {shlex.join(cmd[:1])} ({exc.strerror}); set CC "
+                                       f"to a working compiler or use backend='casadi'") from None
+                running.append((proc, cmd, what, log))
+            for item in [r for r in running if r[0].poll() is not None]:
+                proc, cmd, what, log = item
+                running.remove(item)
+                log.seek(0)
+                outputs.append((log.read(), proc.returncode, cmd, what))
+                log.close()
+                if proc.returncode != 0:
+                    pending.clear()  # the build has failed: report it without compiling the rest
+            if not running:
+                continue
+            if time.monotonic() > deadline:
+                _, cmd, what, _ = running[0]
                 raise CompileError(f"{shlex.join(cmd[:1])} timed out on {what} after {timeout:g} s (killed); "
                                    f"command:\n  {shlex.join(cmd)}\nset ${COMPILE_TIMEOUT_ENV} [s] for a longer "
-                                   f"limit") from None
-            outputs.append((output, proc.returncode, cmd, what))
+                                   f"limit")
+            with contextlib.suppress(subprocess.TimeoutExpired):  # wake when the oldest ends, or soon
+                running[0][0].wait(timeout=0.01)
     finally:
-        for proc, _, _ in procs:
+        for proc, _, _, log in running:
             if proc.poll() is None:
                 with contextlib.suppress(ProcessLookupError):
                     os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
+            proc.wait()
+            log.close()
     for output, code, cmd, what in outputs:
         if code != 0:
             raise CompileError(
@@ -235,32 +271,113 @@ def _run_all(jobs: list[tuple[list[str], str]], cwd: Path) -> None:
             )
 
 
-def _compile(gen_dir: Path, manifest: dict, cc: list[str], out_dir: Path) -> Path:
-    robot = manifest["robot"]
+_PLAIN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+# The stamp comment that opens every generated file: its inputs sha256 and function list change with any
+# model edit, the code of most units does not. Left out of an object's key (line count kept).
+_STAMP_BLOCK = re.compile(rb"\A/\* Generated by `make derive`.*?\*/", re.S)
+
+
+def _units(manifest: dict) -> list[dict]:
+    """The manifest's compile units, checked: plain file names it lists, a known flags class.
+
+    Raises:
+        ManifestError: no ``units`` (a manifest from an older armgen) or a malformed one.
+    """
+    where = f"{manifest.get('robot', '?')} manifest.json: units"
+    units = manifest.get("units")
+    if not isinstance(units, list) or not units:
+        raise manifest_mod.ManifestError(f"{where}: missing or empty (a manifest from an older armgen): "
+                                         f"regenerate the folder with `armgen derive`")
+    files = manifest["files"]
+    for k, unit in enumerate(units):
+        ok = (isinstance(unit, dict) and isinstance(unit.get("source"), str) and unit.get("flags") in UNIT_FLAGS
+              and isinstance(unit.get("headers"), list)
+              and all(isinstance(n, str) and _PLAIN.fullmatch(n) and n in files
+                      for n in [unit["source"], *unit["headers"]]))
+        if not ok:
+            raise manifest_mod.ManifestError(
+                f"{where}[{k}]: expected {{source, flags ({', '.join(UNIT_FLAGS)}), headers}} naming files the "
+                f"manifest lists, got {unit!r}: regenerate the folder with `armgen derive`")
+    return units
+
+
+def _unit_key(folder: Path, unit: dict, cmd: list[str], cc_version: str) -> str:
+    """What a unit's object is a function of: its source and headers (stamps aside), the command, the CPU."""
+    texts = {name: hashlib.sha256(_STAMP_BLOCK.sub(lambda m: b"\n" * m.group(0).count(b"\n"),
+                                                   (folder / name).read_bytes())).hexdigest()
+             for name in [unit["source"], *unit["headers"]]}
+    parts = {"sources": texts, "cmd": cmd, "cc_version": cc_version, "cpu": _cpu_signature()}
+    if unit["flags"] == "glue":  # compiled against Python's and numpy's headers
+        parts |= {"python": sys.implementation.cache_tag, "numpy": np.__version__}
+    return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:24]
+
+
+def _valid_object(entry: Path) -> Path | None:
+    """The object in an object cache entry if the entry is complete and intact."""
+    try:
+        stamp = json.loads((entry / STAMP).read_text())
+        obj = entry / "unit.o"
+        if _sha256(obj) == stamp["sha256"]:
+            return obj
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    return None
+
+
+def _publish_object(built: Path, entry: Path) -> None:
+    """Move a freshly compiled object into the cache as ``entry`` (a folder published by one rename)."""
+    entry.parent.mkdir(exist_ok=True)  # here, not up front: a failed build leaves the cache as it was
+    tmp = Path(tempfile.mkdtemp(prefix=f".{entry.name}.", dir=entry.parent))
+    try:
+        shutil.copyfile(built, tmp / "unit.o")
+        (tmp / STAMP).write_text(json.dumps({"sha256": _sha256(tmp / "unit.o")}) + "\n")
+        if entry.exists() and _valid_object(entry) is None:
+            shutil.rmtree(entry, ignore_errors=True)  # damaged; a valid one (another process's) is kept
+        try:
+            os.replace(tmp, entry)
+        except OSError:
+            if _valid_object(entry) is None:  # not another process's good entry, won the race: a real error
+                raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _compile(gen_dir: Path, manifest: dict, cc: list[str], out_dir: Path, objects_dir: Path) -> Path:
     module = manifest["python_module"]
+    units = _units(manifest)
     # Copy the sources, then verify the copies, so the build never mixes generations.
     for name in manifest["files"]:
         shutil.copyfile(gen_dir / name, out_dir / name)
     manifest_mod.verify_sources(out_dir, manifest)
     # -iquote, not -I: the generated headers are found by "name.h" only, so a robot named like a system
     # header (math, stdio) can never stand in for <math.h>.
-    includes = [f"-I{sysconfig.get_paths()['include']}", f"-I{np.get_include()}", "-iquote", "."]
-    jobs = [([*cc, *MATH_FLAGS, "-c", f"{robot}.c", "-o", f"{robot}.o"], f"{gen_dir / robot}.c"),
-            ([*cc, *GLUE_FLAGS, *includes, "-c", f"{robot}_python.c", "-o", f"{robot}_python.o"],
-             f"{gen_dir / robot}_python.c")]
-    objects = [f"{robot}.o", f"{robot}_python.o"]
-    for part in ("ik", "sim", "ik_analytic"):  # solvers: compiled without fast-math (limits, infinities)
-        if manifest.get(part):
-            source = f"{robot}_{part}.c"
-            jobs.append(([*cc, *IK_FLAGS, "-c", source, "-o", f"{robot}_{part}.o"], str(gen_dir / source)))
-            objects.append(f"{robot}_{part}.o")
+    includes = {"glue": [f"-I{sysconfig.get_paths()['include']}", f"-I{np.get_include()}", "-iquote", "."],
+                "math": ["-iquote", "."], "solver": ["-iquote", "."]}
+    cc_version = _compiler_version(cc)
+    objects, jobs, fresh = [], [], []
+    for unit in units:
+        source = unit["source"]
+        obj = f"{Path(source).stem}.o"
+        cmd = [*cc, *UNIT_FLAGS[unit["flags"]], *includes[unit["flags"]], "-c", source, "-o", obj]
+        entry = objects_dir / _unit_key(out_dir, unit, cmd, cc_version)
+        cached = _valid_object(entry)
+        if cached is not None:
+            shutil.copyfile(cached, out_dir / obj)
+        else:
+            jobs.append((cmd, str(gen_dir / source)))
+            fresh.append((out_dir / obj, entry))
+        objects.append(obj)
+    # Longest first: on 2 cores the big units would otherwise finish last, one core idle.
+    jobs.sort(key=lambda job: -(out_dir / job[0][-3]).stat().st_size)
     _run_all(jobs, out_dir)
+    for built, entry in fresh:
+        _publish_object(built, entry)
     library = f"{module}{importlib.machinery.EXTENSION_SUFFIXES[0]}"
     link = ["-shared"] + (["-undefined", "dynamic_lookup"] if sys.platform == "darwin" else [])
     _run([*cc, *link, *objects, "-lm", "-o", library], out_dir, "the extension (link)")
     (out_dir / STAMP).write_text(json.dumps({
         "library": library, "sha256": _sha256(out_dir / library), "cc": cc,
-        "math_flags": MATH_FLAGS, "glue_flags": GLUE_FLAGS,
+        "math_flags": MATH_FLAGS, "glue_flags": GLUE_FLAGS, "compiled": [str(Path(j[0][-3]).name) for j in jobs],
     }, indent=2) + "\n")
     return out_dir / library
 
@@ -305,7 +422,7 @@ def build_extension(gen_dir: Path, manifest_bytes: bytes, manifest: dict, cc: li
         except OSError as exc:
             raise _cache_error(root, exc) from None
         try:
-            built = _compile(gen_dir, manifest, cc, tmp)
+            built = _compile(gen_dir, manifest, cc, tmp, root / OBJECTS)
             os.replace(tmp, entry)
         except OSError as exc:
             shutil.rmtree(tmp, ignore_errors=True)
