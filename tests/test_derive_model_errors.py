@@ -66,8 +66,10 @@ BOX = "box = { size = [0.1, 0.1, 0.1], center = [0.0, 0.0, 0.0], density = 1000.
 MALFORMED = [
     ("not-toml", 'name = "arm\n', "arm.toml: not valid TOML: "),
     ("missing-joints", 'name = "arm"\n', "arm.toml: joints: missing; expected at least one [[joints]] table"),
-    ("empty-joints", 'name = "arm"\njoints = []\n', "arm.toml: joints: expected at least one [[joints]] table, got none"),
-    ("joints-not-tables", 'name = "arm"\njoints = 5\n', "arm.toml: joints: expected an array of tables ([[joints]]), got 5"),
+    ("empty-joints", 'name = "arm"\njoints = []\n',
+     "arm.toml: joints: expected at least one [[joints]] table, got none"),
+    ("joints-not-tables", 'name = "arm"\njoints = 5\n',
+     "arm.toml: joints: expected an array of tables ([[joints]]), got 5"),
     ("unknown-joint-field", model_text(joint0="lenght = 0.3"),
      "arm.toml: joints[0].lenght: unknown field; expected one of a, alpha, d,"),
     ("unknown-top-field", model_text(top='colour = "red"'), "arm.toml: colour: unknown field; expected one of base,"),

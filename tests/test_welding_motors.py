@@ -442,7 +442,7 @@ RANGE_CATALOGUES = [
                                                         "\\[rpm\\], got 9999"),
     ("empty-key", _motor(**{'""': "1"}), 're:^motors\\[0\\]\\."": unknown field'),
     ("deep-nesting", "a = " + "[" * 2000 + "]" * 2000 + "\n", "not valid TOML: arrays or tables nested too deeply"),
-    ("integer-5000-digits", "a = " + "9" * 5000 + "\n", "not valid TOML: an integer literal too long to read"),
+    ("integer-5000-digits", "a = " + "9" * 5000 + "\n", "not valid TOML: an integer literal of more than 4300 digits"),
 ]
 
 

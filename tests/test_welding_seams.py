@@ -303,14 +303,16 @@ def test_python_api_errors(build, message: str) -> None:
 @pytest.mark.parametrize("line, message", [
     # 1e300 mm loaded and gave NaN poses (squared distances overflowed)
     ("points = [[1e300, -80, 400], [980, -30, 400]]",
-     "seams[0].points[0][0]: expected a number within ±1e+06 [mm], got 1e+300"),
+     "seams[0].points[0][0]: expected a finite number [mm] in a sane range (|x| <= 1e+06), got 1e+300"),
     # a 400-digit integer: OverflowError from math.isfinite
-    ("speed = " + "9" * 400, "seams[0].speed: expected a finite number [mm/s], got 999"),
+    ("speed = " + "9" * 400,
+     "seams[0].speed: expected a finite number [mm/s] in a sane range (|x| <= 100000), got an integer of 400 digits"),
     ("points = [[900, -80, 400], [980, -30, " + "1" * 400 + "]]",
-     "seams[0].points[1][2]: expected a finite number [mm], got 111"),
+     "seams[0].points[1][2]: expected a finite number [mm] in a sane range (|x| <= 1e+06), got an integer of 400"),
     ("speed = 1e-300", "seams[0].speed: expected a speed of at least 0.001 [mm/s], got 1e-300"),
-    ("speed = 1e300", "seams[0].speed: expected a number within ±100000 [mm/s], got 1e+300"),
-    ("normal = [1e200, 1e200, 0]", "seams[0].normal[0]: expected a number within ±1e+06 [direction], got 1e+200"),
+    ("speed = 1e300", "seams[0].speed: expected a finite number [mm/s] in a sane range (|x| <= 100000), got 1e+300"),
+    ("normal = [1e200, 1e200, 0]",
+     "seams[0].normal[0]: expected a finite number [direction] in a sane range (|x| <= 1e+06), got 1e+200"),
     ('weave = { pattern = "sine", amplitude = 5e5, frequency = 1 }',
      "seams[0].weave.amplitude: expected a weave amplitude of 0.001 mm to 1000 mm, got 500000 [mm]"),
     # 5e-324 mm is 0 m: the error came from Weave() and Move() and named no file
@@ -321,11 +323,11 @@ def test_python_api_errors(build, message: str) -> None:
     ("approach = { distance = 5e-324, speed = 50 }",
      "seams[0].approach.distance: expected a distance of at least 0.001 mm, got 4.94066e-324 [mm]"),
     ('weave = { pattern = "sine", amplitude = 2, frequency = 1e9 }',
-     "seams[0].weave.frequency: expected a number within ±1000 [Hz], got 1e+09"),
+     "seams[0].weave.frequency: expected a finite number [Hz] in a sane range (|x| <= 1000), got 1e+09"),
     ("approach = { distance = 50, speed = 5e-324 }",
      "seams[0].approach.speed: expected a speed of at least 0.001 [mm/s], got 4.94066e-324"),
     ("approach = { distance = 1e300, speed = 50 }",
-     "seams[0].approach.distance: expected a number within ±1e+06 [mm], got 1e+300"),
+     "seams[0].approach.distance: expected a finite number [mm] in a sane range (|x| <= 1e+06), got 1e+300"),
     ('"" = 1', 'seams[0]."": unknown field; expected one of'),
 ])
 def test_seam_numbers_in_range(tmp_path: Path, line: str, message: str) -> None:
@@ -337,15 +339,16 @@ def test_seam_numbers_in_range(tmp_path: Path, line: str, message: str) -> None:
 
 def test_seam_frame_circle_and_whole_file_failures(tmp_path: Path) -> None:
     for text, message in (
-            ("frame = { xyz = [0, 0, 1e300] }\n" + BASE, "seam.toml: frame.xyz[2]: expected a number within ±1e+06"),
-            ("frame = { rpy = [0, 0, 1e20] }\n" + BASE, "seam.toml: frame.rpy[2]: expected a number within ±3600 "
-                                                        "[deg]"),
+            ("frame = { xyz = [0, 0, 1e300] }\n" + BASE,
+             "seam.toml: frame.xyz[2]: expected a finite number [mm] in a sane range (|x| <= 1e+06)"),
+            ("frame = { rpy = [0, 0, 1e20] }\n" + BASE,
+             "seam.toml: frame.rpy[2]: expected a finite number [deg] in a sane range (|x| <= 3600)"),
             # three points a hair off a line: a circumradius of ~1e6 km, a seam no planner could sample
             (BASE.replace("polyline", "circle").replace("[[900, -80, 400], [980, -30, 400], [980, 30, 400]]",
                                                         "[[0, 0, 400], [1000, 1e-5, 400], [2000, 0, 400]]"),
              "seam.toml: seams[0].points: the three points are nearly collinear"),
             ("a = " + "[" * 2000 + "]" * 2000 + "\n", "seam.toml: not valid TOML: arrays or tables nested too deeply"),
-            ("a = " + "9" * 5000 + "\n", "seam.toml: not valid TOML: an integer literal too long to read")):
+            ("a = " + "9" * 5000 + "\n", "seam.toml: not valid TOML: an integer literal of more than 4300 digits")):
         with pytest.raises(SeamError) as info:
             _load(tmp_path, text)
         assert str(info.value).startswith(message), str(info.value)
@@ -354,15 +357,20 @@ def test_seam_frame_circle_and_whole_file_failures(tmp_path: Path) -> None:
 
 
 def test_seam_python_api_ranges() -> None:
-    with pytest.raises(SeamError, match=r"Seam.line: start: expected a number within ±1000 \[m\]"):
+    with pytest.raises(SeamError, match=r"Seam.line: start: expected a finite number \[m\] in a sane "
+                                         r"range \(\|x\| <= 1000\)"):
         Seam.line([1e300, 0, 0.4], [0.9, 0.1, 0.4], speed=0.01)
-    with pytest.raises(SeamError, match=r"Seam.polyline: points\[1\]\[0\]: expected a number within ±1000 \[m\]"):
+    with pytest.raises(SeamError, match=r"Seam.polyline: points\[1\]\[0\]: expected a finite number "
+                                         r"\[m\] in a sane range \(\|x\| <= 1000\)"):
         Seam.polyline([[0.9, 0, 0.4], [-1e12, 0.1, 0.4]], speed=0.01)
-    with pytest.raises(SeamError, match=r"Seam.line: speed: expected a finite number \[m/s\], got 1000"):
+    with pytest.raises(SeamError, match=r"Seam.line: speed: expected a finite number \[m/s\] in a sane "
+                                         r"range \(\|x\| <= 100\), got an integer of 401 digits"):
         Seam.line([0.9, 0, 0.4], [0.9, 0.1, 0.4], speed=10**400)
-    with pytest.raises(SeamError, match=r"Seam.circle: start_angle: expected a number within ±62.8319 \[rad\]"):
+    with pytest.raises(SeamError, match=r"Seam.circle: start_angle: expected a finite number \[rad\] in a "
+                                         r"sane range \(\|x\| <= 62.8319\)"):
         Seam.circle([0.9, 0, 0.4], 0.05, speed=0.01, start_angle=1e300)
-    with pytest.raises(SeamError, match=r"Seam.arc_about: reference: expected a number within ±1e\+06 \[direction\]"):
+    with pytest.raises(SeamError, match=r"Seam.arc_about: reference: expected a finite number \[direction\] "
+                                         r"in a sane range \(\|x\| <= 1e\+06\)"):
         Seam.arc_about([0.9, 0, 0.4], 0.05, 0.0, 1.0, speed=0.01, reference=[1e300, 0, 0])
     with pytest.raises(SeamError, match=r"Weave: amplitude: expected a weave amplitude of 1e-06 m to 1 m"):
         Weave("sine", 3.0, 1.0)

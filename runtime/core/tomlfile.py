@@ -26,7 +26,7 @@ import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NamedTuple, TypeVar
+from typing import Any, NamedTuple, Self, TypeVar
 
 __all__ = ["REQUIRED", "InputError", "Number", "Problem", "Table", "key_text", "number_problem", "parse_text", "read",
            "show"]
@@ -294,16 +294,16 @@ class Table:
             raise self.error(key, f"expected a string of at most {max_length} characters, got {len(value)}")
         return value
 
-    def sub(self, key: str) -> Table | None:
+    def sub(self, key: str) -> Self | None:
         """The table at ``key``, or None when there is none."""
         if key not in self.table:
             return None
         value = self.table[key]
         if not isinstance(value, dict):
             raise self.error(key, f"expected a table, got {show(value)}")
-        return Table(self.source, self.where(key), value, self.error_type)
+        return type(self)(self.source, self.where(key), value, self.error_type)
 
-    def tables(self, key: str, most: int | None = None, required: bool = False) -> list[Table]:
+    def tables(self, key: str, most: int | None = None, required: bool = False) -> list[Self]:
         """The array of tables ``[[key]]``: at most ``most``; ``required``: at least one."""
         if key not in self.table:
             if required:
@@ -316,7 +316,7 @@ class Table:
             raise self.error(key, f"expected at least one [[{key}]] table, got none")
         if most is not None and len(value) > most:
             raise self.error(key, f"expected at most {most} tables, got {len(value)}")
-        return [Table(self.source, f"{self.where(key)}[{i}]", v, self.error_type) for i, v in enumerate(value)]
+        return [type(self)(self.source, f"{self.where(key)}[{i}]", v, self.error_type) for i, v in enumerate(value)]
 
 
 def _number_text(spec: Number) -> str:

@@ -109,10 +109,7 @@ In Python (SI units)::
 
 from __future__ import annotations
 
-import json
 import math
-import re
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -120,7 +117,9 @@ from typing import Any
 
 import numpy as np
 
+from ..core import tomlfile
 from ..core.spatial import rotation_rpy
+from ..core.tomlfile import InputError, Number, Table, number_problem
 
 __all__ = [
     "DEFAULT_SEAM_FILE",
@@ -170,8 +169,8 @@ _UNIT_LIMIT = {"mm": MAX_COORDINATE, "m": MAX_COORDINATE, "mm/s": MAX_SPEED, "m/
                "rad": MAX_ANGLE, "direction": MAX_DIRECTION, "Hz": MAX_WEAVE_FREQUENCY}
 
 
-class SeamError(ValueError):
-    """A seam description is invalid; the message names the source, the field path and what was expected."""
+class SeamError(InputError):
+    """A seam description is invalid: ``source: field.path: expected X, got Y`` (``tomlfile.InputError``)."""
 
 
 # ---------------------------------------------------------------------------
@@ -594,31 +593,31 @@ class _Ctx:
         return f"{self.path}.{key}" if self.path else key
 
     def error(self, key: str, msg: str) -> SeamError:
-        where = self.where(key)
-        return SeamError(f"{self.source}: {where}: {msg}" if where else f"{self.source}: {msg}")
+        return SeamError(self.source, self.where(key) or None, detail=msg)
 
     def length(self, metres: float) -> str:
         return f"{metres / self.scale:.6g} {self.unit}"
 
 
+def _spec(unit: str) -> Number:
+    """The declaration of a number in ``unit``: its sane magnitude (``_UNIT_LIMIT``, in that unit). Subnormals
+    pass here: the minimum of each quantity (speed, amplitude, distance) refuses them with its own message."""
+    limit = _UNIT_LIMIT.get(unit)
+    return Number(unit, math.inf if limit is None else limit / _UNIT_SCALE[unit], allow_subnormal=True)
+
+
 def _finite(ctx: _Ctx, key: str, value: Any, unit: str) -> float:
     """``value`` as a float: a real number, finite, and within the sane range of ``unit`` (``_UNIT_LIMIT``)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ctx.error(key, f"expected a number [{unit}], got {_show(value)}")
-    try:
-        out = float(value)
-    except OverflowError:  # an integer beyond the float range
-        raise ctx.error(key, f"expected a finite number [{unit}], got {_show(value)}") from None
-    if not math.isfinite(out):
-        raise ctx.error(key, f"expected a finite number [{unit}], got {value}")
-    _check_limit(ctx, key, abs(out), unit, f"{out:g}")
-    return out
+    problem = number_problem(value, _spec(unit))
+    if problem:
+        raise SeamError(ctx.source, ctx.where(key), problem.expected, value, detail=problem.text)
+    return float(value)
 
 
 def _check_limit(ctx: _Ctx, key: str, magnitude: float, unit: str, shown: str) -> None:
-    limit = _UNIT_LIMIT.get(unit)
-    if limit is not None and magnitude * _UNIT_SCALE[unit] > limit:
-        raise ctx.error(key, f"expected a number within ±{limit / _UNIT_SCALE[unit]:.6g} [{unit}], got {shown}")
+    bound = _spec(unit).bound
+    if magnitude > bound:
+        raise ctx.error(key, f"expected a finite number [{unit}] in a sane range (|x| <= {bound:g}), got {shown}")
 
 
 def _positive(ctx: _Ctx, key: str, value: Any, unit: str) -> float:
@@ -854,53 +853,21 @@ def _build_about(ctx: _Ctx, kind: str, name: str, centre: np.ndarray, radius: fl
 # Files
 
 
-def _show(value: Any) -> str:
-    """A value as the user wrote it, for error messages."""
-    if isinstance(value, str):
-        return json.dumps(value)
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, dict):
-        return "a table"
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    text = repr(value)
-    return text if len(text) < 60 else text[:57] + "..."
+_show = tomlfile.show
 
 
-class _Reader:
-    """Typed access to one TOML table, with errors naming the field path (lengths in mm, angles in deg)."""
+class _Reader(Table):
+    """A seam file's table: lengths in mm, angles in deg (``ctx``), numbers declared by their unit (``_spec``)."""
 
-    def __init__(self, ctx: _Ctx, table: Mapping[str, Any]) -> None:
-        self.ctx, self.table = ctx, table
+    @property
+    def ctx(self) -> _Ctx:
+        return _Ctx(self.source, self.path, "mm", 1e-3, "deg")
 
-    def error(self, key: str, msg: str) -> SeamError:
-        return self.ctx.error(key, msg)
+    def value(self, key: str, unit: str, default: Any = tomlfile.REQUIRED) -> float:
+        return self.number(key, _spec(unit), default)
 
-    def check_keys(self, allowed: Sequence[str]) -> None:
-        for key in self.table:
-            if key not in allowed:
-                raise self.error(_key_text(key), f"unknown field; expected one of {', '.join(sorted(allowed))}")
-
-    def has(self, key: str) -> bool:
-        return key in self.table
-
-    def number(self, key: str, unit: str, default: float | None = None) -> float:
-        if key not in self.table:
-            if default is None:
-                raise self.error(key, f"missing; expected a number [{unit}]")
-            return default
-        return _finite(self.ctx, key, self.table[key], unit)
-
-    def vector(self, key: str, unit: str, default: Sequence[float] | None = None) -> np.ndarray:
-        if key not in self.table:
-            if default is None:
-                raise self.error(key, f"missing; expected 3 numbers [{unit}]")
-            return np.array(default, dtype=float)
-        value = self.table[key]
-        if not isinstance(value, list) or len(value) != 3:
-            raise self.error(key, f"expected an array of 3 numbers [{unit}], got {_show(value)}")
-        return np.array([_finite(self.ctx, f"{key}[{k}]", v, unit) for k, v in enumerate(value)])
+    def vec3(self, key: str, unit: str, default: Any = tomlfile.REQUIRED) -> np.ndarray:
+        return np.array(self.vector(key, 3, _spec(unit), default), dtype=float)
 
     def points(self, key: str, unit: str) -> np.ndarray:
         if key not in self.table:
@@ -912,47 +879,8 @@ class _Reader:
         for i, p in enumerate(value):
             if not isinstance(p, list) or len(p) != 3:
                 raise self.error(f"{key}[{i}]", f"expected a point [x, y, z] of 3 numbers [{unit}], got {_show(p)}")
-            out.append([_finite(self.ctx, f"{key}[{i}][{k}]", v, unit) for k, v in enumerate(p)])
+            out.append([self.check_number(f"{key}[{i}][{k}]", v, _spec(unit)) for k, v in enumerate(p)])
         return np.array(out, dtype=float).reshape(-1, 3)
-
-    def string(self, key: str, choices: Sequence[str] | None = None, default: str | None = None) -> str:
-        if key not in self.table:
-            if default is None:
-                raise self.error(key, "missing; expected a string" + (
-                    f", one of {', '.join(map(repr, choices))}" if choices else ""))
-            return default
-        value = self.table[key]
-        if not isinstance(value, str):
-            raise self.error(key, f"expected a string, got {_show(value)}")
-        if choices is not None and value not in choices:
-            raise self.error(key, f"expected one of {', '.join(repr(c) for c in choices)}, got {value!r}")
-        return value
-
-    def sub(self, key: str) -> _Reader | None:
-        if key not in self.table:
-            return None
-        value = self.table[key]
-        if not isinstance(value, dict):
-            raise self.error(key, f"expected a table, got {_show(value)}")
-        return _Reader(_at(self.ctx, self.ctx.where(key)), value)
-
-    def tables(self, key: str) -> list[_Reader]:
-        if key not in self.table:
-            raise self.error(key, "missing; expected at least one [[seams]] table")
-        value = self.table[key]
-        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
-            raise self.error(key, f"expected an array of tables ([[{key}]]), got {_show(value)}")
-        return [_Reader(_at(self.ctx, f"{self.ctx.where(key)}[{i}]"), v) for i, v in enumerate(value)]
-
-
-def _key_text(key: str) -> str:
-    """A TOML key as a file would spell it: bare if it can be, else quoted (an empty or spaced key stays visible)."""
-    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key, ensure_ascii=False)
-
-
-def _at(ctx: _Ctx, path: str) -> _Ctx:
-    """The same source and units at another field path."""
-    return _Ctx(ctx.source, path, ctx.unit, ctx.scale, ctx.angle_unit)
 
 
 SEAM_KEYS = {
@@ -975,17 +903,17 @@ def _parse_seam(r: _Reader, index: int, base_T_frame: np.ndarray) -> Seam:
     def to_base(p: np.ndarray) -> np.ndarray:
         return (p * mm) @ rot.T + origin
 
-    normal = r.vector("normal", "direction", default=(0.0, 0.0, 1.0))
+    normal = r.vec3("normal", "direction", default=(0.0, 0.0, 1.0))
     if float(np.linalg.norm(normal)) < 1e-9:
         raise r.error("normal", f"expected a nonzero direction, got {normal.tolist()}")
     normal = rot @ (normal / np.linalg.norm(normal))
-    speed = r.number("speed", "mm/s")
+    speed = r.value("speed", "mm/s")
     weave = None
     if (w := r.sub("weave")) is not None:
         w.check_keys(("pattern", "amplitude", "frequency", "blend"))
         pattern = w.string("pattern", PATTERNS)
-        amplitude, frequency = w.number("amplitude", "mm"), w.number("frequency", "Hz")
-        blend = w.number("blend", "fraction of a period", default=0.2)
+        amplitude, frequency = w.value("amplitude", "mm"), w.value("frequency", "Hz")
+        blend = w.value("blend", "fraction of a period", default=0.2)
         _check_weave_values(w.ctx, pattern, amplitude, frequency, blend)
         weave = Weave(pattern, amplitude * mm, frequency, blend)
     moves: dict[str, Move | None] = {}
@@ -993,15 +921,15 @@ def _parse_seam(r: _Reader, index: int, base_T_frame: np.ndarray) -> Seam:
         moves[key] = None
         if (m := r.sub(key)) is not None:
             m.check_keys(("distance", "speed"))
-            distance, move_speed = m.number("distance", "mm"), m.number("speed", "mm/s")
+            distance, move_speed = m.value("distance", "mm"), m.value("speed", "mm/s")
             _check_move_values(m.ctx, distance, move_speed)
             moves[key] = Move(distance * mm, move_speed * mm)
     # Speeds and angles in file units; the builders convert (speed by ctx.scale, angles by ctx.angle_unit).
-    proc = _process(ctx, speed, r.number("work_angle", "deg", 0.0), r.number("travel_angle", "deg", 0.0), weave,
+    proc = _process(ctx, speed, r.value("work_angle", "deg", 0.0), r.value("travel_angle", "deg", 0.0), weave,
                     moves["approach"], moves["retract"])
     if kind in ("line", "polyline"):
         if kind == "line":
-            pts = np.array([to_base(r.vector("start", "mm")), to_base(r.vector("end", "mm"))])
+            pts = np.array([to_base(r.vec3("start", "mm")), to_base(r.vec3("end", "mm"))])
             return _build_polyline(ctx, kind, name, pts, normal, proc)
         raw = r.points("points", "mm")
         if len(raw) < 2:
@@ -1018,14 +946,14 @@ def _parse_seam(r: _Reader, index: int, base_T_frame: np.ndarray) -> Seam:
         return _build_arc3(ctx, kind, name, to_base(raw), normal, proc)
     if not r.has("center"):
         raise r.error("center", f"missing; expected either points (3 points on the {kind}) or center [mm] and radius")
-    centre = to_base(r.vector("center", "mm"))
-    radius = _positive(ctx, "radius", r.number("radius", "mm"), "mm") * mm
-    start = math.radians(r.number("start_angle", "deg", 0.0))
-    reference = rot @ r.vector("reference", "direction") if r.has("reference") else None
+    centre = to_base(r.vec3("center", "mm"))
+    radius = _positive(ctx, "radius", r.value("radius", "mm"), "mm") * mm
+    start = math.radians(r.value("start_angle", "deg", 0.0))
+    reference = rot @ r.vec3("reference", "direction") if r.has("reference") else None
     if reference is None and kind in ("arc", "circle"):
         reference = rot[:, 0] if abs(float(np.dot(rot[:, 0], normal))) < 1 - 1e-9 else rot[:, 1]
     if kind == "arc":
-        end = math.radians(r.number("end_angle", "deg"))
+        end = math.radians(r.value("end_angle", "deg"))
         return _build_about(ctx, kind, name, centre, radius, start, end - start, reference, normal, proc)
     direction = r.string("direction", ("ccw", "cw"), default="ccw")
     sweep = 2.0 * math.pi * (1.0 if direction == "ccw" else -1.0)
@@ -1038,16 +966,14 @@ def parse(data: Mapping[str, Any], source: str = "<seams>") -> list[Seam]:
     Raises:
         SeamError: naming ``source``, the field path and what was expected.
     """
-    top = _Reader(_Ctx(source, "", "mm", 1e-3, "deg"), data)
+    top = _Reader(source, "", data, SeamError)
     top.check_keys(("frame", "seams"))
     base_T_frame = np.eye(4)
     if (f := top.sub("frame")) is not None:
         f.check_keys(("xyz", "rpy"))
-        base_T_frame[:3, 3] = f.vector("xyz", "mm", default=(0.0, 0.0, 0.0)) * 1e-3
-        base_T_frame[:3, :3] = rotation_rpy(np.radians(f.vector("rpy", "deg", default=(0.0, 0.0, 0.0))))
-    tables = top.tables("seams")
-    if not tables:
-        raise top.error("seams", "expected at least one [[seams]] table, got none")
+        base_T_frame[:3, 3] = f.vec3("xyz", "mm", default=(0.0, 0.0, 0.0)) * 1e-3
+        base_T_frame[:3, :3] = rotation_rpy(np.radians(f.vec3("rpy", "deg", default=(0.0, 0.0, 0.0))))
+    tables = top.tables("seams", required=True)
     out = [_parse_seam(r, i, base_T_frame) for i, r in enumerate(tables)]
     names = [s.name for s in out]
     for i, name in enumerate(names):
@@ -1059,15 +985,7 @@ def parse(data: Mapping[str, Any], source: str = "<seams>") -> list[Seam]:
 
 def loads(text: str, source: str = "<seams>") -> list[Seam]:
     """Seams from TOML text; errors name ``source`` (see ``load``)."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SeamError(f"{source}: not valid TOML: {exc}") from None
-    except ValueError:  # tomllib's integer literal of more than 4300 digits
-        raise SeamError(f"{source}: not valid TOML: an integer literal too long to read") from None
-    except RecursionError:
-        raise SeamError(f"{source}: not valid TOML: arrays or tables nested too deeply") from None
-    return parse(data, source)
+    return parse(tomlfile.parse_text(text, source, SeamError), source)
 
 
 def load(path: str | Path) -> list[Seam]:
@@ -1076,18 +994,8 @@ def load(path: str | Path) -> list[Seam]:
     Raises:
         SeamError: naming the file, the field path, what was expected and what was there.
     """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SeamError(f"{path}: no such seam file") from None
-    except IsADirectoryError:
-        raise SeamError(f"{path}: is a folder, expected a seam file (TOML)") from None
-    except UnicodeDecodeError as exc:
-        raise SeamError(f"{path.name}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except OSError as exc:
-        raise SeamError(f"{path}: cannot be read ({exc.strerror or exc})") from None
-    return loads(text, path.name)
+    data, source = tomlfile.read(path, "seam", SeamError)
+    return parse(data, source)
 
 
 def load_default() -> list[Seam]:
