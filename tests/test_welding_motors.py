@@ -439,7 +439,7 @@ RANGE_CATALOGUES = [
      "motors[0].gearbox_efficiency: expected an efficiency of at least 0.01, got 1e-300"),
     ("mass-huge", _motor(mass="1e30"), "motors[0].mass: expected a number in [1e-06, 100000] [kg], got 1e+30"),
     ("speed-400-digits", _motor(max_speed="9" * 400), "re:^motors\\[0\\]\\.max_speed: expected a finite number "
-                                                        "\\[rpm\\], got 9999"),
+                                                        "\\[rpm\\], got an integer of 400 digits"),
     ("empty-key", _motor(**{'""': "1"}), 're:^motors\\[0\\]\\."": unknown field'),
     ("deep-nesting", "a = " + "[" * 2000 + "]" * 2000 + "\n", "not valid TOML: arrays or tables nested too deeply"),
     ("integer-5000-digits", "a = " + "9" * 5000 + "\n", "not valid TOML: an integer literal of more than 4300 digits"),

@@ -79,8 +79,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
-import tomllib
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -88,7 +86,9 @@ from typing import Any
 
 import numpy as np
 
+from ..core import tomlfile
 from ..core.robot import Robot
+from ..core.tomlfile import InputError, Number, Table
 from ..sim import SimResult
 
 RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
@@ -114,8 +114,9 @@ _RANGES: dict[str, tuple[float, float]] = {
 }
 
 
-class CatalogueError(ValueError):
-    """A motor catalogue file is missing, unreadable or invalid (the message names file and field)."""
+class CatalogueError(InputError):
+    """A motor catalogue file is missing, unreadable or invalid: ``file: field.path: expected X, got Y``
+    (``tomlfile.InputError``)."""
 
 
 # ---------------------------------------------------------------------------
@@ -187,80 +188,27 @@ class Catalogue:
         return [m.name for m in self.motors]
 
 
-def _show(value: Any) -> str:
-    """A value as the file spelled it, for error messages."""
-    if isinstance(value, str):
-        return json.dumps(value, ensure_ascii=False)
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, dict):
-        return "a table"
-    if isinstance(value, list):
-        text = "[" + ", ".join(_show(v) for v in value) + "]"
-    else:
-        text = repr(value)
-    return text if len(text) < 60 else text[:57] + "..."
+_show = tomlfile.show
 
 
-class _Fields:
-    """Typed access to one TOML table; errors name ``source: path.key``."""
-
-    def __init__(self, source: str, path: str, table: Mapping[str, Any]) -> None:
-        self.source, self.path, self.table = source, path, table
-
-    def error(self, key: str, msg: str) -> CatalogueError:
-        where = f"{self.path}.{key}" if self.path and key else (self.path or key)
-        return CatalogueError(f"{self.source}: {where}: {msg}")
-
-    def check_keys(self, allowed: Sequence[str]) -> None:
-        for key in self.table:
-            if key not in allowed:
-                shown = key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key, ensure_ascii=False)
-                raise self.error(shown, f"unknown field; expected one of {', '.join(sorted(allowed))}")
-
-    def _number(self, key: str, value: Any, unit: str) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(key, f"expected a number [{unit}], got {_show(value)}")
-        try:
-            out = float(value)
-        except OverflowError:  # an integer beyond the float range
-            raise self.error(key, f"expected a finite number [{unit}], got {_show(value)}") from None
-        if not math.isfinite(out):
-            raise self.error(key, f"expected a finite number [{unit}], got {value}")
-        return out
+class _Fields(Table):
+    """One catalogue table: positive numbers, then their sane range (``_RANGES``)."""
 
     def in_range(self, key: str, value: float, field: str, unit: str) -> float:
-        """``value`` (already a finite number) within ``_RANGES[field]``."""
+        """``value`` (already a positive number) within ``_RANGES[field]``."""
         lo, hi = _RANGES[field]
-        if not lo <= value <= hi:
-            raise self.error(key, f"expected a number in [{lo:g}, {hi:g}] [{unit}], got {value:g}")
-        return value
+        return self.check_number(key, value, Number(unit, low=lo, high=hi))
 
     def positive(self, key: str, unit: str, default: float | None = None, *, required: bool = True,
                  ranged: bool = True) -> float | None:
-        if key not in self.table:
-            if required:
-                raise self.error(key, f"missing; expected a positive number [{unit}]")
-            return default
-        value = self._number(key, self.table[key], unit)
-        if value <= 0:
-            raise self.error(key, f"expected a positive number [{unit}], got {_show(self.table[key])}")
-        return self.in_range(key, value, key, unit) if ranged else value
-
-    def string(self, key: str, *, required: bool) -> str:
-        if key not in self.table:
-            if required:
-                raise self.error(key, "missing; expected a string")
-            return ""
-        value = self.table[key]
-        if not isinstance(value, str):
-            raise self.error(key, f"expected a string, got {_show(value)}")
-        return value
+        value = self.number(key, Number(unit, low=0.0, low_open=True, allow_subnormal=True),
+                            tomlfile.REQUIRED if required else default)
+        return self.in_range(key, value, key, unit) if ranged and value is not None else value
 
 
 def _parse_motor(fields: _Fields) -> Motor:
     fields.check_keys(_MOTOR_KEYS)
-    name = fields.string("name", required=True)
+    name = fields.string("name")
     if not name.strip():
         raise fields.error("name", f"expected a non-empty name, got {_show(name)}")
     rated = fields.positive("rated_torque", "N·m")
@@ -280,7 +228,8 @@ def _parse_motor(fields: _Fields) -> Motor:
         raise fields.error("gear_ratios", "expected a non-empty array of positive gear ratios, got []")
     ratios: list[float] = []
     for k, value in enumerate(raw):
-        ratio = fields._number(f"gear_ratios[{k}]", value, "motor turns per joint turn")
+        ratio = fields.check_number(f"gear_ratios[{k}]", value, Number("motor turns per joint turn",
+                                                                        allow_subnormal=True))
         if ratio <= 0:
             raise fields.error(f"gear_ratios[{k}]", f"expected a positive gear ratio, got {_show(value)}")
         fields.in_range(f"gear_ratios[{k}]", ratio, "gear_ratios", "motor turns per joint turn")
@@ -298,7 +247,7 @@ def _parse_motor(fields: _Fields) -> Motor:
     mass = fields.positive("mass", "kg", None, required=False)
     return Motor(name=name, rated_torque=rated, peak_torque=peak, max_speed=max_speed * RPM,
                  rotor_inertia=inertia, gear_ratios=tuple(sorted(ratios)), gearbox_efficiency=efficiency,
-                 mass=mass, notes=fields.string("notes", required=False))
+                 mass=mass, notes=fields.string("notes", default=""))
 
 
 def parse_catalogue(data: Mapping[str, Any], source: str = "<catalogue>") -> Catalogue:
@@ -307,25 +256,18 @@ def parse_catalogue(data: Mapping[str, Any], source: str = "<catalogue>") -> Cat
     Raises:
         CatalogueError: naming ``source``, the field path, what was expected and what was found.
     """
-    top = _Fields(source, "", data)
+    top = _Fields(source, "", data, CatalogueError)
     top.check_keys(_TOP_KEYS)
-    if "motors" not in data:
-        raise top.error("motors", "missing; expected at least one [[motors]] table")
-    tables = data["motors"]
-    if not isinstance(tables, list) or not all(isinstance(m, dict) for m in tables):
-        raise top.error("motors", f"expected an array of tables ([[motors]]), got {_show(tables)}")
-    if not tables:
-        raise top.error("motors", "expected at least one [[motors]] table, got none")
+    tables = top.tables("motors", required=True)
     motors: list[Motor] = []
-    for i, table in enumerate(tables):
-        fields = _Fields(source, f"motors[{i}]", table)
+    for fields in tables:
         motor = _parse_motor(fields)
         for k, other in enumerate(motors):
             if other.name == motor.name:
                 raise fields.error("name", f"expected a unique name, got {_show(motor.name)} "
                                            f"(also motors[{k}].name)")
         motors.append(motor)
-    return Catalogue(source=source, description=top.string("description", required=False), motors=tuple(motors))
+    return Catalogue(source=source, description=top.string("description", default=""), motors=tuple(motors))
 
 
 def load_catalogue(path: str | Path) -> Catalogue:
@@ -338,26 +280,7 @@ def load_catalogue(path: str | Path) -> Catalogue:
             range (non-positive, peak < rated, efficiency > 1), an empty or repeated ratio list, a duplicate
             name or an unknown field; the message names the file and the field path.
     """
-    path = Path(path)
-    source = path.name
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise CatalogueError(f"{path}: no such catalogue file") from None
-    except IsADirectoryError:
-        raise CatalogueError(f"{path}: is a folder, expected a catalogue file (TOML)") from None
-    except UnicodeDecodeError as exc:
-        raise CatalogueError(f"{source}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except OSError as exc:
-        raise CatalogueError(f"{path}: cannot be read ({exc.strerror or exc})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise CatalogueError(f"{source}: not valid TOML: {exc}") from None
-    except ValueError:  # tomllib's integer literal of more than 4300 digits
-        raise CatalogueError(f"{source}: not valid TOML: an integer literal too long to read") from None
-    except RecursionError:
-        raise CatalogueError(f"{source}: not valid TOML: arrays or tables nested too deeply") from None
+    data, source = tomlfile.read(path, "catalogue", CatalogueError)
     return parse_catalogue(data, source)
 
 
