@@ -20,7 +20,7 @@ import json
 import math
 import numbers
 import reprlib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal, NoReturn
@@ -248,7 +248,9 @@ class RobotModel:
     ``link_n_T_tool``.
     ``elementary`` optionally restates the chain as elementary transforms
     (the seed report's "homogeneous transformation" form); derivation checks
-    that it equals the DH chain.
+    that it equals the DH chain. ``configurations`` are named joint vectors
+    (``("home", q)``, like the Robotics Toolbox's qz/qr) [rad or m per joint],
+    each within the joint limits, in file order.
     """
 
     name: str
@@ -259,6 +261,7 @@ class RobotModel:
     tool: Pose = field(default_factory=Pose)
     elementary: tuple[ElementaryStep, ...] = ()
     description: str = ""
+    configurations: tuple[tuple[str, tuple[float, ...]], ...] = ()
 
     @property
     def dof(self) -> int:
@@ -417,6 +420,33 @@ class _Checker:
         if ratio < MIN_GEAR_RATIO:
             self.fail(f"{where}.gear_ratio", f"expected a positive ratio >= {MIN_GEAR_RATIO:g}, got {ratio}")
 
+    def configurations(self, model: RobotModel) -> None:
+        configurations = model.configurations
+        if not isinstance(configurations, (tuple, list)):
+            self.fail("configurations", f"expected a sequence of (name, q) pairs, got {_show(configurations)}")
+        if len(configurations) > MAX_CONFIGURATIONS:
+            self.fail("configurations", f"expected at most {MAX_CONFIGURATIONS} configurations, "
+                                        f"got {len(configurations)}")
+        seen: set[str] = set()
+        for k, item in enumerate(configurations):
+            if not _is_sequence(item, 2):
+                self.fail(f"configurations[{k}]", f"expected a (name, q) pair, got {_show(item)}")
+            name, q = item
+            problem = _configuration_name_problem(name)
+            if problem:
+                self.fail(f"configurations[{k}]", problem)
+            where = f"configurations.{name}"
+            if name in seen:
+                self.fail(where, "duplicate configuration name")
+            seen.add(name)
+            if not _is_sequence(q, model.dof):
+                self.fail(where, f"expected {model.dof} joint positions [rad or m], one per joint, got {_show(q)}")
+            for i, (value, joint) in enumerate(zip(q, model.joints, strict=True)):
+                self.num(f"{where}[{i}]", value, ANGLE if joint.type == "revolute" else LENGTH)
+                outside = _within_limits(float(value), joint, 1.0)
+                if outside:
+                    self.fail(f"{where}[{i}]", outside)
+
     def elementary(self, model: RobotModel) -> None:
         steps = model.elementary
         if not isinstance(steps, (tuple, list)):
@@ -445,6 +475,28 @@ class _Checker:
                 wanted = "Rx, Ry or Rz" if joint.type == "revolute" else "Tx, Ty or Tz"
                 self.fail(f"elementary[{k}].op", f"joint {step.joint} ({joint.name}) is {joint.type}: its "
                                                  f"coordinate must be used by {wanted}, got {step.op}")
+
+
+# Named poses are a handful (home, ready, park, ...); a thousand is a trajectory, not a list of names.
+MAX_CONFIGURATIONS = 1000
+CONFIGURATION_NAME_CHARS = JOINT_NAME_CHARS | set("-")
+
+
+def _configuration_name_problem(name: Any) -> str | None:
+    """Why ``name`` cannot name a configuration (a TOML bare key: letters, digits, _ and -), or None."""
+    if not isinstance(name, str) or not name or len(name) > MAX_NAME or not set(name) <= CONFIGURATION_NAME_CHARS:
+        return f"expected a name of at most {MAX_NAME} letters, digits, _ or -, got {_show(name)}"
+    return None
+
+
+def _within_limits(q: float, joint: Joint, scale: float) -> str | None:
+    """Why ``q`` (in the joint's unit / ``scale``) lies outside the joint's position limits, or None."""
+    lo, hi = joint.limits.position
+    if lo <= q * scale <= hi:
+        return None
+    unit = "deg" if joint.type == "revolute" and scale != 1.0 else joint.unit
+    return (f"expected a position within joint {joint.name}'s limits [{lo / scale:g}, {hi / scale:g}] [{unit}], "
+            f"got {q:g}")
 
 
 def _is_sequence(value: Any, length: int) -> bool:
@@ -488,6 +540,7 @@ def validate(model: RobotModel, source: str = "<model>") -> RobotModel:
         if names.count(name) > 1:
             check.fail(f"joints[{i}].name", f"duplicate joint name {name!r}")
     check.elementary(model)
+    check.configurations(model)
     return model
 
 
@@ -543,7 +596,8 @@ def parse_model(data: Mapping[str, Any], source: str = "<model>") -> RobotModel:
     if not isinstance(data, Mapping):
         raise ModelError(source, detail=f"expected a table of model fields, got {_show(data)}")
     top = _reader(source, data)
-    top.check_keys(["name", "description", "gravity", "dh_convention", "base", "tool", "joints", "elementary"])
+    top.check_keys(["name", "description", "gravity", "dh_convention", "base", "tool", "joints", "elementary",
+                    "configurations"])
     name = top.string("name")
     convention = top.string("dh_convention", ["standard", "modified"], default="standard")
     gravity = top.vector("gravity", 3, ACCELERATION, default=(0.0, 0.0, -9.81))
@@ -559,8 +613,36 @@ def parse_model(data: Mapping[str, Any], source: str = "<model>") -> RobotModel:
         base=_parse_pose(top.sub("base")),
         tool=_parse_pose(top.sub("tool")),
         elementary=steps,
+        configurations=_parse_configurations(top.sub("configurations"), joints),
     )
     return validate(model, source)
+
+
+def _parse_configurations(r: Table | None, joints: tuple[Joint, ...]) -> tuple[tuple[str, tuple[float, ...]], ...]:
+    """``[configurations]``: name = [q1, ...] in the file's units (deg for revolute joints, m for prismatic),
+    checked against the joint limits as written; returned in SI units."""
+    if r is None:
+        return ()
+    if len(r.table) > MAX_CONFIGURATIONS:
+        raise r.error("", f"expected at most {MAX_CONFIGURATIONS} configurations, got {len(r.table)}")
+    out = []
+    for name, value in r.table.items():
+        problem = _configuration_name_problem(name)
+        if problem:
+            raise r.error(tomlfile.key_text(name), problem)
+        if not isinstance(value, list) or len(value) != len(joints):
+            raise r.error(name, f"expected an array of {len(joints)} joint positions (deg for revolute joints, m "
+                                f"for prismatic), one per joint, got {_show(value)}")
+        q = []
+        for i, (v, joint) in enumerate(zip(value, joints, strict=True)):
+            revolute = joint.type == "revolute"
+            x = r.check_number(f"{name}[{i}]", v, ANGLE if revolute else LENGTH)
+            outside = _within_limits(x, joint, _DEG if revolute else 1.0)
+            if outside:
+                raise r.error(f"{name}[{i}]", outside)
+            q.append(math.radians(x) if revolute else x)
+        out.append((name, tuple(q)))
+    return tuple(out)
 
 
 def _parse_pose(r: Table | None) -> Pose:
@@ -696,6 +778,7 @@ class RobotBuilder:
         self._joints: list[Joint] = []
         self._base = Pose()
         self._tool = Pose()
+        self._configurations: list[tuple[str, tuple[float, ...]]] = []
 
     def revolute(self, *, a: float, alpha: float, d: float, offset: float = 0.0,
                  limits: Limits | None = None, link: Inertial | Box | None = None,
@@ -733,9 +816,16 @@ class RobotBuilder:
         ))
         return self
 
+    def configuration(self, name: str, q: Sequence[float]) -> RobotBuilder:
+        """A named joint vector (``"home"``, ``"ready"``) [rad or m per joint]; ``build`` checks it against the
+        joints added by then (length, finiteness, limits)."""
+        self._configurations.append((name, _as_floats(q)))
+        return self
+
     def build(self) -> RobotModel:
         model = RobotModel(name=self._name, joints=tuple(self._joints), gravity=_as_floats(self._gravity),
-                           convention=self._convention, base=self._base, tool=self._tool)
+                           convention=self._convention, base=self._base, tool=self._tool,
+                           configurations=tuple(self._configurations))
         return validate(model, self._source)
 
 

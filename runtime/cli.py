@@ -33,14 +33,6 @@ from .welding.motors import CatalogueError
 from .welding.planner import PlanningError
 from .welding.seams import SeamError
 
-# Demo poses for welding7 [deg]: q = 0 is singular (stretched, joints 2-4 parallel).
-DEMO_POSES_DEG = {
-    "home (stretched, singular)": [0, 0, 0, 0, 0, 0, 0],
-    "weld-ready": [0, -30, 60, -30, 45, 0, 0],
-    "reach left": [60, -45, 30, 45, -30, 20, 90],
-    "folded": [-90, -80, 120, -60, 90, -45, 30],
-}
-
 
 def _poses(robot_name: str) -> int:
     start = time.perf_counter()
@@ -48,14 +40,12 @@ def _poses(robot_name: str) -> int:
     print(f"{robot.name}: {robot.dof} joints, {len(robot.functions)} generated functions, backend {robot.backend}, "
           f"ready in {time.perf_counter() - start:.2f} s (the first run compiles into the cache)")
     np.set_printoptions(precision=4, suppress=True, linewidth=120)
-    for label, q_deg in DEMO_POSES_DEG.items():
-        if len(q_deg) != robot.dof:
-            q_deg = (q_deg * robot.dof)[: robot.dof]
-        q = np.radians(np.array(q_deg, dtype=float))
+    # The model file's [configurations] (a robot without them: zero and mid-range, labelled as defaults).
+    for label, q in robot.poses().items():
         base_T_tool = robot.tool_pose(q)
         base_J_tool = robot.jacobian(q)
         sigma = np.linalg.svd(base_J_tool, compute_uv=False)
-        print(f"\n{label}: q = {q_deg} deg")
+        print(f"\n{label}: q = {_display_q(robot, q)}")
         print(f"  tool position [m]: {base_T_tool[:3, 3]}")
         print(f"  tool axis z:       {base_T_tool[:3, 2]}")
         condition = sigma[0] / sigma[-1] if sigma[-1] > 1e-12 * sigma[0] else np.inf
@@ -65,6 +55,13 @@ def _poses(robot_name: str) -> int:
             print(f"  mass matrix diagonal [kg·m²]: {np.diag(robot.mass_matrix(q))}")
             print(f"  gravity torques g(q) [N·m]:   {robot.gravity_vector(q)}")
     return 0
+
+
+def _display_q(robot: Robot, q: np.ndarray) -> str:
+    """q as a model file writes it: deg for revolute joints, m for prismatic."""
+    parts = [f"{math.degrees(v):g}°" if j.type == "revolute" else f"{v:g} m" for j, v in zip(robot.joints, q,
+                                                                                              strict=True)]
+    return "[" + ", ".join(parts) + "]"
 
 
 def _info(robot_name: str) -> int:
@@ -118,10 +115,10 @@ def _add_simulate(sub: Any) -> None:
                    help="also run at the report's 166.67 Hz and 5 kHz and compare them (rates.png, summary.md)")
     p.add_argument("--settle", type=float, default=sim.SETTLE, metavar="S",
                    help=f"seconds left out of the statistics (default {sim.SETTLE})")
-    p.add_argument("--home", metavar="Q1,Q2,...",
-                   help="start pose, deg (revolute) or m (prismatic), comma-separated; write --home=-10,... "
-                        "when it starts with a minus sign "
-                        "(default: welding7 0,-30,60,-30,45,30,0; other robots: the middle of the limits)")
+    p.add_argument("--home", metavar="Q1,Q2,...|NAME",
+                   help="start pose, deg (revolute) or m (prismatic), comma-separated, or the name of one of the "
+                        "model file's configurations; write --home=-10,... when it starts with a minus sign "
+                        "(default: the model's home configuration, else the middle of the limits)")
     p.add_argument("--amplitude", type=float, default=0.3, metavar="RAD",
                    help="reference amplitude per sine [rad] (default 0.3)")
     p.add_argument("--reference-seed", type=int, default=0, metavar="N", help="reference seed (default 0)")
@@ -143,11 +140,15 @@ def _first_line(exc: BaseException) -> str:
 
 def _home(robot: Robot, text: str | None) -> np.ndarray:
     if text is None:
-        return sim.default_home(robot)
+        return sim.default_home(robot)  # the model file's home configuration, else mid-range (labelled default)
+    poses = robot.poses()
+    if text.strip() in poses:
+        return np.array(poses[text.strip()], dtype=float)
     try:
         values = [float(v) for v in text.replace(" ", "").split(",") if v]
     except ValueError:
-        raise _CliError(f"--home: expected {robot.dof} comma-separated numbers, got {text!r}", EXIT_CONFIG) from None
+        raise _CliError(f"--home: expected {robot.dof} comma-separated numbers or a configuration name "
+                        f"({', '.join(poses)}), got {text!r}", EXIT_CONFIG) from None
     if len(values) != robot.dof:
         raise _CliError(f"--home: expected {robot.dof} values (one per joint), got {len(values)}", EXIT_CONFIG)
     return np.array([math.radians(v) if j.type == "revolute" else v for v, j in zip(values, robot.joints,

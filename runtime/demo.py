@@ -11,6 +11,7 @@ everything under ``out/`` with a Markdown summary, and print the summary.
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -22,11 +23,6 @@ from .core.robot import Robot, load
 from .plots import timeseries, viz
 from .welding import execution, motors, planner, seams
 
-# Poses shown first [deg]: q = 0 is singular (stretched, joints 2-4 parallel).
-SHOWCASE_DEG = {
-    "home (stretched, singular)": [0, 0, 0, 0, 0, 0, 0],
-    "weld-ready": [0, -30, 60, -30, 45, 30, 0],
-}
 REPORT_RATE = 1000.0 / 6.0  # the seed report's Ts = 6 ms
 FAST_RATE = 5000.0
 
@@ -53,12 +49,14 @@ class _Progress:
 
 def _kinematics_lines(robot: Robot) -> list[str]:
     lines = []
-    for label, q_deg in SHOWCASE_DEG.items():
-        q = np.radians(np.array(q_deg, dtype=float))
+    # The model file's [configurations] (welding7: zero, home, ...), or the labelled defaults.
+    for label, q in robot.poses().items():
+        q_deg = [round(math.degrees(v), 6) if j.type == "revolute" else float(v) for j, v in zip(robot.joints, q,
+                                                                                                 strict=True)]
         base_T_tool = robot.tool_pose(q)
         sigma = np.linalg.svd(robot.jacobian(q), compute_uv=False)
         tip = ", ".join(f"{v:.4f}" for v in base_T_tool[:3, 3])
-        lines.append(f"- {label}, q = {q_deg} deg: tool tip ({tip}) m, Jacobian singular values "
+        lines.append(f"- {label}, q = {q_deg} (deg, m for prismatic): tool tip ({tip}) m, Jacobian singular values "
                      f"{', '.join(f'{s:.3g}' for s in sigma)}; gravity torques "
                      f"{', '.join(f'{g:.2f}' for g in robot.gravity_vector(q))} N·m")
     return lines

@@ -94,6 +94,16 @@ class Robot:
         self._lower = np.array([j.lower for j in self.joints])
         self._upper = np.array([j.upper for j in self.joints])
         self._lower.flags.writeable = self._upper.flags.writeable = False
+        # Named configurations of the model file ([configurations]), SI units, file order; read-only arrays.
+        self.configurations: dict[str, np.ndarray] = {}
+        for entry in manifest["model"].get("configurations", []):
+            name, q = entry
+            arr = np.array(q, dtype=float)
+            if arr.shape != (self.dof,) or not np.all(np.isfinite(arr)):
+                raise manifest_mod.ManifestError(f"{path}: manifest.json: model.configurations.{name}: expected "
+                                                 f"{self.dof} finite joint positions, got {q!r}: regenerate it")
+            arr.flags.writeable = False
+            self.configurations[str(name)] = arr
         # Parametric builds: the names, units and nominal values of the last argument p.
         self.parameters = tuple(p["name"] for p in manifest.get("parameters", []))
         self.parameter_units = tuple(p["unit"] for p in manifest.get("parameters", []))
@@ -115,11 +125,43 @@ class Robot:
         """Upper position limits, shape (n,) [rad or m] (read-only)."""
         return self._upper
 
+    def home(self) -> tuple[str, np.ndarray]:
+        """The start pose (label, q [rad or m]): the model file's ``home`` configuration, else the middle of
+        each joint's limits (0 where a limit is infinite), labelled as a default."""
+        if "home" in self.configurations:
+            return "home", self.configurations["home"]
+        return MID_RANGE, _read_only(np.where(np.isfinite(self._lower) & np.isfinite(self._upper),
+                                              (self._lower + self._upper) / 2, 0.0))
+
+    def poses(self) -> dict[str, np.ndarray]:
+        """Labelled configurations to show (label -> q [rad or m]): the model file's ``[configurations]``, or
+        for a model without them the defaults, labelled as such: ``ZERO`` (when q = 0 is within the limits)
+        and ``MID_RANGE``."""
+        if self.configurations:
+            return dict(self.configurations)
+        out = {}
+        zero = np.zeros(self.dof)
+        if np.all(self._lower <= zero) and np.all(zero <= self._upper):
+            out[ZERO] = _read_only(zero)
+        out[MID_RANGE] = self.home()[1]
+        return out
+
     def __repr__(self) -> str:
         return f"<armgen Robot {self.name}: {self.dof} joints, backend {self.backend}, {len(self.functions)} functions>"
 
     def __dir__(self) -> list[str]:
         return sorted(set(super().__dir__()) | set(self.functions))
+
+
+# Labels of the poses a robot without [configurations] gets (``Robot.poses``, ``Robot.home``).
+ZERO = "zero (default)"
+MID_RANGE = "mid-range of the limits (default)"
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.flags.writeable = False
+    return a
 
 
 def _function_info(f: dict[str, Any]) -> FunctionInfo:

@@ -174,11 +174,17 @@ def slider_range(robot: Robot) -> list[tuple[float, float]]:
 
 
 def parse_q(text: str, robot: Robot) -> np.ndarray:
-    """``"0,-30,60,-30,45,30,0"`` [deg or mm] → q [rad or m], checked against the limits."""
+    """``"0,-30,60,-30,45,30,0"`` [deg or mm] → q [rad or m], checked against the limits; or the name of one of
+    the model's configurations (``"home"``, ``robot.poses()``)."""
+    poses = robot.poses()
+    if text.strip() in poses:
+        return np.array(poses[text.strip()], dtype=float)
     try:
         values = [float(v) for v in text.replace(" ", "").split(",") if v != ""]
     except ValueError:
-        raise ValueError(f"--q {text!r}: expected {robot.dof} comma-separated numbers [deg or mm]") from None
+        names = ", ".join(poses)
+        raise ValueError(f"--q {text!r}: expected {robot.dof} comma-separated numbers [deg or mm] or a "
+                         f"configuration name ({names})") from None
     if len(values) != robot.dof:
         raise ValueError(f"--q {text!r}: {len(values)} values, {robot.name} has {robot.dof} joints")
     for (lo, hi), v, name in zip(slider_range(robot), values, robot.joint_names, strict=True):
@@ -559,8 +565,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m armgen.runtime.plots.viewer",
                                      description="Jog the robot's joints, read the tool pose, play a motion.")
     parser.add_argument("--robot", default="welding7", help="a shipped robot or a generated folder (welding7)")
-    parser.add_argument("--q", action="append", default=[], metavar="DEG,DEG,...",
-                        help="a configuration [deg, mm for prismatic]; the start pose, or one image each headless")
+    parser.add_argument("--q", action="append", default=[], metavar="DEG,DEG,...|NAME",
+                        help="a configuration [deg, mm for prismatic] or the name of one in the model file "
+                             "(home, ...); the start pose, or one image each headless")
     parser.add_argument("--play", type=Path, metavar="FILE.npz", help="a motion: t (K,) [s], q (K, n) [rad or m]")
     parser.add_argument("--autoplay", action="store_true", help="start playing the motion at once")
     parser.add_argument("--headless", action="store_true", help="write images instead of opening a window")

@@ -51,13 +51,9 @@ def smooth_reference(robot: Robot, duration: float, rate: float, q_home: np.ndar
 
 
 def default_home(robot: Robot) -> np.ndarray:
-    """A start pose [rad or m]: welding7's HOME (0, −30, 60, −30, 45, 30, 0)° (away from the wrist
-    singularity q6 = ±90°), else the middle of each joint's limits (0 where a limit is infinite)."""
-    if robot.name == "welding7":
-        return np.radians([0.0, -30.0, 60.0, -30.0, 45.0, 30.0, 0.0])
-    lower, upper = robot.lower, robot.upper
-    mid = np.where(np.isfinite(lower) & np.isfinite(upper), (lower + upper) / 2, 0.0)
-    return mid.astype(float)
+    """The start pose [rad or m] (a copy): the model file's ``home`` configuration, else the middle of each
+    joint's limits, 0 where a limit is infinite (``Robot.home``)."""
+    return np.array(robot.home()[1], dtype=float)
 
 
 def effective_rate(config: ControlConfig) -> float:
