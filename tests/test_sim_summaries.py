@@ -235,7 +235,7 @@ def test_cli_bad_control_file_exits_nonzero_naming_the_field(tmp_path, capsys) -
     control = tmp_path / "ctrl.toml"
     for text, message in (('controler = "pid"\n', "ctrl.toml: controler: unknown field"),
                           ('kalman = "magic"\n', "ctrl.toml: kalman: expected one of"),
-                          ('saturate = "yes"\n', "ctrl.toml: saturate: expected true or false, got 'yes'"),
+                          ('saturate = "yes"\n', "ctrl.toml: saturate: expected true or false, got \"yes\""),
                           ("seed = -1\n", "ctrl.toml: seed: expected a whole number >= 0"),
                           ("kp = [1, 2]\n", "ctrl.toml: kp: expected 7 gains, one per joint"),
                           ("report_filter = [0.5]\n", "ctrl.toml: report_filter: expected 3 numbers"),
@@ -249,7 +249,7 @@ def test_cli_bad_control_file_exits_nonzero_naming_the_field(tmp_path, capsys) -
         assert err[-1].startswith(f"armgen simulate: {message}"), err
     assert not (tmp_path / "o").exists(), "nothing written for a bad control file"
     code = cli.main(["simulate", "--control", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o")])
-    assert code == cli.EXIT_CONFIG and "missing.toml: no such file" in capsys.readouterr().err
+    assert code == cli.EXIT_CONFIG and "missing.toml: no such control file" in capsys.readouterr().err
     code = cli.main(["simulate", "--rate", "3000", "--duration", "0.1", "--out", str(tmp_path / "o")])
     assert code == cli.EXIT_CONFIG
     assert "welding7.toml with --rate: physics_rate: expected a whole multiple" in capsys.readouterr().err
@@ -272,4 +272,5 @@ def test_cli_other_commands_unchanged(capsys) -> None:
     assert cli.main(["info", "--robot", "welding7"]) == 0
     assert "forward_dynamics(" in capsys.readouterr().out
     assert cli.main(["poses"]) == 0
-    assert "weld-ready" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "home: q = [0°, -30°, 60°, -30°, 45°, 30°, 0°]" in out and "reach-left" in out

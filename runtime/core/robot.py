@@ -130,8 +130,10 @@ class Robot:
         each joint's limits (0 where a limit is infinite), labelled as a default."""
         if "home" in self.configurations:
             return "home", self.configurations["home"]
-        return MID_RANGE, _read_only(np.where(np.isfinite(self._lower) & np.isfinite(self._upper),
-                                              (self._lower + self._upper) / 2, 0.0))
+        finite = np.isfinite(self._lower) & np.isfinite(self._upper)
+        mid = np.zeros(self.dof)
+        mid[finite] = (self._lower[finite] + self._upper[finite]) / 2
+        return MID_RANGE, _read_only(mid)
 
     def poses(self) -> dict[str, np.ndarray]:
         """Labelled configurations to show (label -> q [rad or m]): the model file's ``[configurations]``, or
