@@ -277,7 +277,23 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
     for part in solvers:
         files.append(rendered(f"{prefix}{part}.h", f"c/{part}.h.jinja"))
         files.append(rendered(f"{prefix}{part}.c", f"c/{part}.c.jinja"))
-    files.append(rendered(f"{prefix}python.c", "c/python_module.c.jinja"))
+    # The CPython glue, one unit per binding group (compiled in parallel): the generated functions, each solver,
+    # and the module (method table, init). <robot>_python.h holds the checks they share.
+    bindings = [{"name": f["name"], "c_name": f"{prefix}py_{f['name']}", "keywords": True, "doc": f["doc"]}
+                for f in functions]
+    solver_bindings = {"ik": ("ik", "Numeric IK (see armgen.runtime.ik.solve)."),
+                       "sim": ("simulate", "Simulation (see armgen.runtime.sim)."),
+                       "ik_analytic": ("ik_analytic", "Closed-form IK (see armgen.runtime.ik_analytic).")}
+    bindings += [{"name": name, "c_name": f"{prefix}py_{name}", "keywords": False, "doc": doc}
+                 for name, doc in (solver_bindings[part] for part in solvers)]
+    glue_context = {"bindings": bindings, "python_guard": f"ARMGEN_{model.name.upper()}_PYTHON_H"}
+    files.append(rendered(f"{prefix}python.h", "c/python.h.jinja", **glue_context))
+    glue_sources = [f"{prefix}python_{part}.c" for part in (["functions"] if functions else []) + solvers]
+    for source in glue_sources:
+        template = f"c/{source.removeprefix(prefix)}.jinja"
+        files.append(rendered(source, template, **glue_context))
+    files.append(rendered(f"{prefix}python.c", "c/python_module.c.jinja", **glue_context))
+    glue_sources.append(f"{prefix}python.c")
     files.append(rendered(f"{prefix}casadi.py", "casadi/functions.py.jinja"))
     names = [f.name for f in files]
     clash = sorted({n for n in names if names.count(n) > 1})
@@ -285,7 +301,7 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         raise ValueError(f"{model.name}: generated file names clash: {', '.join(clash)}")
     headers = sorted(n for n in names if n.endswith(".h"))
     units += [{"source": f"{prefix}{part}.c", "flags": "solver", "headers": headers} for part in solvers]
-    units.append({"source": f"{prefix}python.c", "flags": "glue", "headers": headers})
+    units += [{"source": source, "flags": "glue", "headers": headers} for source in glue_sources]
     files.append(GeneratedFile("manifest.json", _manifest(model, functions, digest, files, parameters, units)))
     return files
 

@@ -127,13 +127,15 @@ def test_generated_c_compiles_without_warnings(tmp_path, fresh_derives):
         robot = json.loads((folder / "manifest.json").read_text())["robot"]
         obj = tmp_path / robot
         # The function units and any other plain-C part (e.g. <robot>_ik.c): C99, pedantic.
-        plain = sorted(p.name for p in folder.glob(f"{robot}_*.c") if p.name != f"{robot}_python.c")
+        plain = sorted(p.name for p in folder.glob(f"{robot}_*.c") if not p.name.startswith(f"{robot}_python"))
         assert len(plain) >= len(KIN_FUNCTIONS), folder
         for source in plain:
             jobs.append((["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-c", source,
                           "-o", f"{tmp_path / source}.o"], folder))
-        jobs.append((["-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", *includes, "-c", f"{robot}_python.c",
-                      "-o", f"{obj}_python.o"], folder))
+        # The CPython glue units (<robot>_python.c and one per binding group).
+        for source in sorted(p.name for p in folder.glob(f"{robot}_python*.c")):
+            jobs.append((["-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", *includes, "-c", source,
+                          "-o", f"{obj}_{source}.o"], folder))
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
         results = list(pool.map(lambda job: _cc(*job), jobs))
     failures = [f"{' '.join(cmd)} (in {job[1]}):\n{proc.stdout}{proc.stderr}"
