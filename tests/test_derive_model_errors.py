@@ -291,6 +291,9 @@ def welding7_by_builder() -> RobotBuilder:
                  link=Inertial())
     arm.revolute(name="q7", a=0.0, alpha=0.0, d=0.2, limits=limits(-360, 360, 360, 100),
                  link=box((0.05, 0.05, 0.3), (0.0, 0.0, -0.1)))
+    for name, q_deg in (("zero", [0] * 7), ("home", [0, -30, 60, -30, 45, 30, 0]),
+                        ("reach-left", [60, -45, 30, 45, -30, 20, 90]), ("folded", [-90, -80, 120, -60, 90, -45, 30])):
+        arm.configuration(name, [deg(v) for v in q_deg])
     return arm
 
 
