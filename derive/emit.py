@@ -215,6 +215,38 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
     }
 
 
+# The simulator's scalar options (<robot>_sim.h's <robot>_sim_options, in this order): C type and meaning.
+# The extension builds the numpy dtype Python fills from this struct's offsetof layout (<robot>_python_sim.c),
+# so the only Python mirror is the field names armgen.runtime.sim.loop sets.
+SIM_OPTIONS = (
+    ("controller", "int32_t", "<PREFIX>SIM_REPORT, _PID_GRAVITY, _COMPUTED_TORQUE or _FREE"),
+    ("integrator", "int32_t", "<PREFIX>SIM_RK4 or _SEMI_IMPLICIT_EULER"),
+    ("physics_per_control", "int32_t", "physics steps per control step (zero-order hold), >= 1"),
+    ("kalman", "int32_t", "0: raw readings, 1: constant-velocity Kalman, 2: driven by the commanded "
+                          "acceleration, 3: ideal (the controller sees the true state)"),
+    ("control_steps", "int64_t", "length of the run, in control steps, >= 1"),
+    ("seed", "uint64_t", "noise generator"),
+    ("dt_control", "double", "control period [s], > 0"),
+    ("encoder_std", "double", "encoder noise, standard deviation [rad or m]"),
+    ("disturbance_std", "double", "disturbance torque per physics step [N m] (report mode: added to the angle "
+                                  "[rad])"),
+    ("integral_reset", "double", "report mode: reset the integral when it exceeds this (<= 0: never)"),
+    ("kalman_accel_psd", "double", "Kalman process noise: white acceleration spectral density [(rad/s^2)^2 s]"),
+    ("report_a1", "double", "report mode's scalar filter: state coefficient"),
+    ("report_q", "double", "report mode's scalar filter: process variance"),
+    ("report_r", "double", "report mode's scalar filter: measurement variance"),
+)
+# numpy's type characters for the C types above (the dtype's formats, checked by the extension's layout).
+_NUMPY_TYPES = {"int32_t": "i4", "int64_t": "i8", "uint64_t": "u8", "double": "f8"}
+
+
+def _sim_options(prefix: str) -> list[dict[str, Any]]:
+    width = max(len(f"{ctype} {name};") for name, ctype, _ in SIM_OPTIONS)
+    return [{"name": name, "ctype": ctype, "numpy": _NUMPY_TYPES[ctype],
+             "doc": doc.replace("<PREFIX>", prefix.upper()), "pad": width + 1 - len(f"{ctype} {name};")}
+            for name, ctype, doc in SIM_OPTIONS]
+
+
 def inputs_sha256(model: RobotModel) -> str:
     """What the generated files are a function of, besides the code: model and versions."""
     text = json.dumps({"model": model.sha256(), "versions": tool_versions()}, sort_keys=True)
@@ -255,6 +287,7 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         else analytic_ik.template_context(model),
     }
     context["ik_analytic"] = context["ika"] is not None
+    context["sim_options"] = _sim_options(prefix)
     context["kernels_guard"] = f"ARMGEN_{model.name.upper()}_KERNELS_H"
     env = _environment()
 

@@ -287,13 +287,61 @@ def test_a_non_finite_estimate_with_a_finite_state_is_diverged(robot, kalman: st
     filter's estimate NaN while the free-falling state stays finite; the loop must stop, not say "ok"."""
     q, qd, qdd = _reference(robot, 0.05, 1000.0)
     steps = len(q)
-    ints = np.array([sim.CONTROLLERS["free"], sim.INTEGRATORS["rk4"], 1, steps, sim.KALMAN[kalman], 0], dtype=float)
-    floats = np.array([1e-3, 1e-4, 0.0, 0.7, np.inf, 0.5, 5.0, 100.0])  # kalman_accel_psd = inf
+    options = np.zeros((), dtype=robot.simulate.__self__.sim_options_dtype)  # <robot>_sim_options
+    for name, value in {"controller": sim.CONTROLLERS["free"], "integrator": sim.INTEGRATORS["rk4"],
+                        "physics_per_control": 1, "control_steps": steps, "kalman": sim.KALMAN[kalman], "seed": 0,
+                        "dt_control": 1e-3, "encoder_std": 1e-4, "disturbance_std": 0.0, "integral_reset": 0.7,
+                        "kalman_accel_psd": np.inf, "report_a1": 0.5, "report_q": 5.0, "report_r": 100.0}.items():
+        options[name] = value
     outs = list(np.empty((6, steps, 7)))
     zeros = np.zeros(7)
-    code, step, joint = robot.simulate(ints, floats, q[0].copy(), zeros.copy(), zeros, zeros, zeros, None, None,
+    code, step, joint = robot.simulate(options, q[0].copy(), zeros.copy(), zeros, zeros, zeros, None, None,
                                        None, q, qd, qdd, *outs)
     assert code == 1, "diverged"
     assert step == 1 and joint == 0
     assert np.all(np.isfinite(outs[0][: step + 1])), "the state itself was finite"
     assert not np.all(np.isfinite(outs[2][step])), "the logged row shows the estimate that failed"
+
+
+def _raw_run(robot, options: dict, q, qd, qdd) -> list[np.ndarray]:
+    """The compiled loop called directly with one <robot>_sim_options record (fields by name)."""
+    record = np.zeros((), dtype=robot.simulate.__self__.sim_options_dtype)
+    for name, value in options.items():
+        record[name] = value
+    outs = list(np.empty((6, len(q), 7)))
+    zeros = np.zeros(7)
+    code, _, _ = robot.simulate(record, q[0].copy(), zeros.copy(), zeros, zeros, zeros, None, None, None,
+                                q, qd, qdd, *outs)
+    assert code == 0
+    return outs
+
+
+def test_the_seed_crosses_as_uint64_not_float64(robot) -> None:
+    """Seeds 2^53 and 2^53 + 1 were one float64 (the options crossed as float64 arrays): now they are
+    two different noise sequences, and 2^64 - 1 is accepted as it is."""
+    q, qd, qdd = _reference(robot, 0.02, 1000.0)
+    base = {"controller": sim.CONTROLLERS["free"], "integrator": sim.INTEGRATORS["rk4"], "physics_per_control": 1,
+            "control_steps": len(q), "kalman": sim.KALMAN["none"],
+            "dt_control": 1e-3, "encoder_std": 1e-3}
+    a = _raw_run(robot, {**base, "seed": 2**53}, q, qd, qdd)
+    b = _raw_run(robot, {**base, "seed": 2**53 + 1}, q, qd, qdd)
+    c = _raw_run(robot, {**base, "seed": 2**53 + 1}, q, qd, qdd)
+    assert not np.array_equal(a[4], b[4]), "q_meas: different seeds, different noise"
+    assert np.array_equal(b[4], c[4])
+    _raw_run(robot, {**base, "seed": 2**64 - 1}, q, qd, qdd)
+
+
+def test_sim_options_dtype_is_the_headers_struct(robot) -> None:
+    """The record Python fills is <robot>_sim_options of welding7_sim.h: same fields, order and C types."""
+    import re
+    from pathlib import Path
+
+    header = (Path(sim.__file__).resolve().parents[2] / "generated" / "welding7" / "welding7_sim.h").read_text()
+    body = re.search(r"typedef struct \{\n(.*?)\} welding7_sim_options;", header, re.S)[1]
+    fields = re.findall(r"^\s+(\w+) (\w+);", body, re.M)
+    dtype = robot.simulate.__self__.sim_options_dtype
+    c_types = {"int32_t": np.int32, "int64_t": np.int64, "uint64_t": np.uint64, "double": np.float64}
+    assert list(dtype.names) == [name for _, name in fields]
+    assert [dtype[name].type for name in dtype.names] == [c_types[ctype] for ctype, _ in fields]
+    with pytest.raises(TypeError, match="options must be one record of the module's sim_options_dtype"):
+        robot.simulate(np.zeros(6), *([None] * 17))

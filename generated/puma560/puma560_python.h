@@ -22,6 +22,7 @@
 #include <numpy/arrayobject.h>
 
 #include <math.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <string.h>
 
@@ -253,5 +254,7 @@ PyObject *puma560_py_kinetic_energy(PyObject *self, PyObject *const *args, Py_ss
 PyObject *puma560_py_potential_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *puma560_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
 PyObject *puma560_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
+/* The numpy dtype of puma560_sim_options (its offsetof layout), a new reference; the module's sim_options_dtype. */
+PyObject *puma560_sim_options_dtype(void);
 
 #endif /* ARMGEN_PUMA560_PYTHON_H */

@@ -28,60 +28,85 @@ optional_exact(PyObject *obj, const char *arg, npy_intp size)
     return obj == Py_None ? NULL : exact_array(obj, arg, size, 0);
 }
 
-/* simulate(ints[6], floats[8], q0, qd0, kp, ki, kd, lower|None, upper|None, effort|None,
+/* The numpy dtype of puma560_sim_options, built from the struct's own layout (offsetof, sizeof): the one
+ * description Python fills by field name (the module's `sim_options_dtype`). A new reference; NULL on error. */
+static PyArray_Descr *options_descr = NULL;
+
+PyObject *
+puma560_sim_options_dtype(void)
+{
+    if (options_descr == NULL) {
+        PyObject *spec = Py_BuildValue(
+            "{s:[ssssssssssssss],s:[ssssssssssssss],s:[nnnnnnnnnnnnnn],s:n}",
+            "names", "controller", "integrator", "physics_per_control", "kalman", "control_steps", "seed", "dt_control", "encoder_std", "disturbance_std", "integral_reset", "kalman_accel_psd", "report_a1", "report_q", "report_r",
+            "formats", "i4", "i4", "i4", "i4", "i8", "u8", "f8", "f8", "f8", "f8", "f8", "f8", "f8", "f8",
+            "offsets", (Py_ssize_t)offsetof(puma560_sim_options, controller), (Py_ssize_t)offsetof(puma560_sim_options, integrator), (Py_ssize_t)offsetof(puma560_sim_options, physics_per_control), (Py_ssize_t)offsetof(puma560_sim_options, kalman), (Py_ssize_t)offsetof(puma560_sim_options, control_steps), (Py_ssize_t)offsetof(puma560_sim_options, seed), (Py_ssize_t)offsetof(puma560_sim_options, dt_control), (Py_ssize_t)offsetof(puma560_sim_options, encoder_std), (Py_ssize_t)offsetof(puma560_sim_options, disturbance_std), (Py_ssize_t)offsetof(puma560_sim_options, integral_reset), (Py_ssize_t)offsetof(puma560_sim_options, kalman_accel_psd), (Py_ssize_t)offsetof(puma560_sim_options, report_a1), (Py_ssize_t)offsetof(puma560_sim_options, report_q), (Py_ssize_t)offsetof(puma560_sim_options, report_r),
+            "itemsize", (Py_ssize_t)sizeof(puma560_sim_options));
+        if (spec == NULL) {
+            return NULL;
+        }
+        const int ok = PyArray_DescrConverter(spec, &options_descr);
+        Py_DECREF(spec);
+        if (!ok) {
+            options_descr = NULL;
+            return NULL;
+        }
+    }
+    Py_INCREF(options_descr);
+    return (PyObject *)options_descr;
+}
+
+/* simulate(options (a record of sim_options_dtype), q0, qd0, kp, ki, kd, lower|None, upper|None, effort|None,
  *          q_ref, qd_ref, qdd_ref, out_q, out_qd, out_q_est, out_qd_est, out_q_meas, out_tau)
  *   -> (code, step, joint). Called by armgen.runtime.sim, which documents the API. */
 PyObject *
 puma560_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     (void)self;
-    if (nargs != 19) {
-        PyErr_Format(PyExc_TypeError, "simulate() takes 19 arguments, got %zd (use armgen.runtime.sim)", nargs);
-        return NULL;
-    }
-    const double *ints = exact_array(args[0], "ints", 6, 0);
-    const double *floats = exact_array(args[1], "floats", 8, 0);
-    if (ints == NULL || floats == NULL) {
+    if (nargs != 18) {
+        PyErr_Format(PyExc_TypeError, "simulate() takes 18 arguments, got %zd (use armgen.runtime.sim)", nargs);
         return NULL;
     }
     puma560_sim_config c;
-    c.controller = (int)ints[0];
-    c.integrator = (int)ints[1];
-    c.physics_per_control = (int)ints[2];
-    c.control_steps = (long)ints[3];
-    c.kalman = (int)ints[4];
-    c.seed = (unsigned long long)ints[5];
-    c.dt_control = floats[0];
-    c.encoder_std = floats[1];
-    c.disturbance_std = floats[2];
-    c.integral_reset = floats[3];
-    c.kalman_accel_psd = floats[4];
-    c.report_a1 = floats[5];
-    c.report_q = floats[6];
-    c.report_r = floats[7];
-    if (c.physics_per_control < 1 || c.control_steps < 1 || !(c.dt_control > 0.0)) {
+    PyArrayObject *record = PyArray_Check(args[0]) ? (PyArrayObject *)args[0] : NULL;
+    if (options_descr == NULL || record == NULL || PyArray_SIZE(record) != 1 || !PyArray_ISCARRAY_RO(record)
+        || PyArray_ITEMSIZE(record) != (npy_intp)sizeof c.options
+        || !PyArray_EquivTypes(PyArray_DESCR(record), options_descr)) {
+        PyErr_SetString(PyExc_TypeError, "simulate: options must be one record of the module's sim_options_dtype "
+                        "(use armgen.runtime.sim)");
+        return NULL;
+    }
+    memcpy(&c.options, PyArray_DATA(record), sizeof c.options);
+    const puma560_sim_options *const o = &c.options;
+    if (o->controller < 0 || o->controller > 3 || o->integrator < 0 || o->integrator > 1 || o->kalman < 0
+        || o->kalman > 3) {
+        PyErr_Format(PyExc_ValueError, "simulate: controller %d, integrator %d or kalman %d out of range, expected "
+                     "0..3, 0..1, 0..3", (int)o->controller, (int)o->integrator, (int)o->kalman);
+        return NULL;
+    }
+    if (o->physics_per_control < 1 || o->control_steps < 1 || !(o->dt_control > 0.0)) {
         PyErr_SetString(PyExc_ValueError, "simulate: need physics_per_control >= 1, control_steps >= 1, dt > 0");
         return NULL;
     }
-    const npy_intp n = 6, cells = (npy_intp)c.control_steps * n;
-    c.q0 = exact_array(args[2], "q0", n, 0);
-    c.qd0 = exact_array(args[3], "qd0", n, 0);
-    c.kp = exact_array(args[4], "kp", n, 0);
-    c.ki = exact_array(args[5], "ki", n, 0);
-    c.kd = exact_array(args[6], "kd", n, 0);
-    c.lower = optional_exact(args[7], "lower", n);
-    c.upper = optional_exact(args[8], "upper", n);
-    c.effort = optional_exact(args[9], "effort", n);
-    const double *q_ref = exact_array(args[10], "q_ref", cells, 0);
-    const double *qd_ref = exact_array(args[11], "qd_ref", cells, 0);
-    const double *qdd_ref = exact_array(args[12], "qdd_ref", cells, 0);
+    const npy_intp n = 6, cells = (npy_intp)o->control_steps * n;
+    c.q0 = exact_array(args[1], "q0", n, 0);
+    c.qd0 = exact_array(args[2], "qd0", n, 0);
+    c.kp = exact_array(args[3], "kp", n, 0);
+    c.ki = exact_array(args[4], "ki", n, 0);
+    c.kd = exact_array(args[5], "kd", n, 0);
+    c.lower = optional_exact(args[6], "lower", n);
+    c.upper = optional_exact(args[7], "upper", n);
+    c.effort = optional_exact(args[8], "effort", n);
+    const double *q_ref = exact_array(args[9], "q_ref", cells, 0);
+    const double *qd_ref = exact_array(args[10], "qd_ref", cells, 0);
+    const double *qdd_ref = exact_array(args[11], "qdd_ref", cells, 0);
     puma560_sim_log log;
-    log.q = exact_array(args[13], "out_q", cells, 1);
-    log.qd = exact_array(args[14], "out_qd", cells, 1);
-    log.q_est = exact_array(args[15], "out_q_est", cells, 1);
-    log.qd_est = exact_array(args[16], "out_qd_est", cells, 1);
-    log.q_meas = exact_array(args[17], "out_q_meas", cells, 1);
-    log.tau = exact_array(args[18], "out_tau", cells, 1);
+    log.q = exact_array(args[12], "out_q", cells, 1);
+    log.qd = exact_array(args[13], "out_qd", cells, 1);
+    log.q_est = exact_array(args[14], "out_q_est", cells, 1);
+    log.qd_est = exact_array(args[15], "out_qd_est", cells, 1);
+    log.q_meas = exact_array(args[16], "out_q_meas", cells, 1);
+    log.tau = exact_array(args[17], "out_tau", cells, 1);
     if (PyErr_Occurred() || !c.q0 || !c.qd0 || !c.kp || !c.ki || !c.kd || !q_ref || !qd_ref || !qdd_ref
         || !log.q || !log.qd || !log.q_est || !log.qd_est || !log.q_meas || !log.tau) {
         return NULL;
@@ -108,5 +133,5 @@ puma560_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     Py_BEGIN_ALLOW_THREADS
     status = puma560_simulate(&c, q_ref, qd_ref, qdd_ref, &log);
     Py_END_ALLOW_THREADS
-    return Py_BuildValue("(ili)", status.code, status.step, status.joint);
+    return Py_BuildValue("(iLi)", status.code, (long long)status.step, status.joint);
 }

@@ -176,13 +176,14 @@ static void sim_step(int integrator, double h, double q[NJ], double qd[NJ], cons
 puma560_sim_status puma560_simulate(const puma560_sim_config *c, const double *q_ref, const double *qd_ref,
                                             const double *qdd_ref, puma560_sim_log *log)
 {
+    const puma560_sim_options *const o = &c->options;
     puma560_sim_status status = {0, -1, -1};
     sim_rng rng;
-    sim_rng_init(&rng, c->seed);
+    sim_rng_init(&rng, o->seed);
     sim_staged staged;
     staged.count = 0;
     staged.first = 0;
-    const double T = c->dt_control, h = c->dt_control / (double)c->physics_per_control;
+    const double T = o->dt_control, h = o->dt_control / (double)o->physics_per_control;
     double q[NJ], qd[NJ], est_q[NJ], est_v[NJ], integral[NJ], prev_error[NJ], u_prev[NJ];
     double P00[NJ], P01[NJ], P11[NJ]; /* per joint P = [[p00, p01], [p01, p11]] */
     double tau[NJ] = {0.0}, accel_cmd[NJ] = {0.0};
@@ -191,7 +192,7 @@ puma560_sim_status puma560_simulate(const puma560_sim_config *c, const double *q
     for (int i = 0; i < NJ; ++i) {
         est_q[i] = c->q0[i];
         est_v[i] = c->qd0[i];
-        P00[i] = c->encoder_std * c->encoder_std + 1e-12;
+        P00[i] = o->encoder_std * o->encoder_std + 1e-12;
         P01[i] = 0.0;
         P11[i] = 1.0;
         integral[i] = 0.0;
@@ -207,9 +208,9 @@ puma560_sim_status puma560_simulate(const puma560_sim_config *c, const double *q
     for (int i = 0; i < NJ; ++i) {
         p_report[i] = 1.0;
     }
-    for (long k = 0; k < c->control_steps; ++k) {
+    for (int64_t k = 0; k < o->control_steps; ++k) {
         if (staged.count == 0) { /* the reference rows of the next block, read in one go */
-            const long rows = c->control_steps - k < SIM_LOG_CHUNK ? c->control_steps - k : SIM_LOG_CHUNK;
+            const long rows = o->control_steps - k < SIM_LOG_CHUNK ? o->control_steps - k : SIM_LOG_CHUNK;
             const size_t bytes = sizeof(double) * NJ * (size_t)rows;
             memcpy(staged.q_ref, q_ref + NJ * k, bytes);
             memcpy(staged.qd_ref, qd_ref + NJ * k, bytes);
@@ -220,22 +221,22 @@ puma560_sim_status puma560_simulate(const puma560_sim_config *c, const double *q
         /* 1. measure (encoder noise) */
         double y[NJ];
         for (int i = 0; i < NJ; ++i) {
-            y[i] = c->encoder_std > 0.0 ? q[i] + c->encoder_std * sim_normal(&rng) : q[i];
+            y[i] = o->encoder_std > 0.0 ? q[i] + o->encoder_std * sim_normal(&rng) : q[i];
         }
         /* 2. estimate (one branch per step, then loops over the joints that vectorise) */
-        if (c->controller == PUMA560_SIM_REPORT) {
+        if (o->controller == PUMA560_SIM_REPORT) {
             /* The report: prior = the PID output, P = A1 P A1 + Q, then the measurement update. */
             for (int i = 0; i < NJ; ++i) {
                 const double xp = u_prev[i];
-                double pp = c->report_a1 * p_report[i] * c->report_a1 + c->report_q;
-                const double gain = pp / (pp + c->report_r);
+                double pp = o->report_a1 * p_report[i] * o->report_a1 + o->report_q;
+                const double gain = pp / (pp + o->report_r);
                 est_q[i] = xp + gain * (y[i] - xp);
                 p_report[i] = (1.0 - gain) * pp;
                 est_v[i] = 0.0;
             }
-        } else if (c->kalman == 1 || c->kalman == 2) {
+        } else if (o->kalman == 1 || o->kalman == 2) {
             /* measurement update of [q, qd] with H = [1 0], R = encoder_std^2 */
-            const double r = c->encoder_std * c->encoder_std + 1e-18;
+            const double r = o->encoder_std * o->encoder_std + 1e-18;
             for (int i = 0; i < NJ; ++i) {
                 const double s = P00[i] + r;
                 const double k0 = P00[i] / s, k1 = P01[i] / s;
@@ -248,7 +249,7 @@ puma560_sim_status puma560_simulate(const puma560_sim_config *c, const double *q
                 P01[i] = p01;
                 P11[i] = p11;
             }
-        } else if (c->kalman == 3) {
+        } else if (o->kalman == 3) {
             memcpy(est_q, q, sizeof q); /* ideal: the true state, no sensor (verification runs) */
             memcpy(est_v, qd, sizeof qd);
         } else {
@@ -258,10 +259,10 @@ puma560_sim_status puma560_simulate(const puma560_sim_config *c, const double *q
             }
         }
         /* 3. control */
-        if (c->controller == PUMA560_SIM_REPORT) {
+        if (o->controller == PUMA560_SIM_REPORT) {
             for (int i = 0; i < NJ; ++i) {
                 const double error = qr[i] - est_q[i];
-                if (c->integral_reset > 0.0 && integral[i] > c->integral_reset) {
+                if (o->integral_reset > 0.0 && integral[i] > o->integral_reset) {
                     integral[i] = 0.0; /* the report's crude anti-windup */
                 }
                 integral[i] += c->ki[i] * T / 2.0 * (error + prev_error[i]);
@@ -276,12 +277,12 @@ puma560_sim_status puma560_simulate(const puma560_sim_config *c, const double *q
                 e[i] = qr[i] - est_q[i];
                 ed[i] = vr[i] - est_v[i];
             }
-            if (c->controller == PUMA560_SIM_FREE) {
+            if (o->controller == PUMA560_SIM_FREE) {
                 for (int i = 0; i < NJ; ++i) {
                     tau[i] = 0.0;
                     accel_cmd[i] = 0.0;
                 }
-            } else if (c->controller == PUMA560_SIM_COMPUTED_TORQUE) {
+            } else if (o->controller == PUMA560_SIM_COMPUTED_TORQUE) {
                 for (int i = 0; i < NJ; ++i) {
                     integral[i] += e[i] * T;
                     accel_cmd[i] = ar[i] + c->kd[i] * ed[i] + c->kp[i] * e[i] + c->ki[i] * integral[i];
@@ -325,9 +326,9 @@ puma560_sim_status puma560_simulate(const puma560_sim_config *c, const double *q
             }
         }
         /* 5. plant over one control period (zero-order hold) */
-        if (c->controller == PUMA560_SIM_REPORT) {
+        if (o->controller == PUMA560_SIM_REPORT) {
             for (int i = 0; i < NJ; ++i) {
-                const double next = u_prev[i] + c->disturbance_std * sim_normal(&rng); /* angle = PID output */
+                const double next = u_prev[i] + o->disturbance_std * sim_normal(&rng); /* angle = PID output */
                 qd[i] = (next - q[i]) / T;
                 q[i] = next;
             }
@@ -340,12 +341,12 @@ puma560_sim_status puma560_simulate(const puma560_sim_config *c, const double *q
                 return status;
             }
         } else {
-            for (int s = 0; s < c->physics_per_control; ++s) {
+            for (int s = 0; s < o->physics_per_control; ++s) {
                 double applied[NJ];
                 for (int i = 0; i < NJ; ++i) {
-                    applied[i] = c->disturbance_std > 0.0 ? tau[i] + c->disturbance_std * sim_normal(&rng) : tau[i];
+                    applied[i] = o->disturbance_std > 0.0 ? tau[i] + o->disturbance_std * sim_normal(&rng) : tau[i];
                 }
-                sim_step(c->integrator, h, q, qd, applied);
+                sim_step(o->integrator, h, q, qd, applied);
                 if (!all_finite(q, NJ) || !all_finite(qd, NJ)) {
                     status.code = PUMA560_SIM_DIVERGED;
                     status.step = k;
@@ -372,8 +373,8 @@ puma560_sim_status puma560_simulate(const puma560_sim_config *c, const double *q
             }
         }
         /* 6. Kalman time update to the next control instant (constant velocity, or driven by accel_cmd) */
-        if (c->controller != PUMA560_SIM_REPORT && (c->kalman == 1 || c->kalman == 2)) {
-            const double qa = c->kalman_accel_psd, driven = c->kalman == 2 ? 1.0 : 0.0;
+        if (o->controller != PUMA560_SIM_REPORT && (o->kalman == 1 || o->kalman == 2)) {
+            const double qa = o->kalman_accel_psd, driven = o->kalman == 2 ? 1.0 : 0.0;
             for (int i = 0; i < NJ; ++i) {
                 const double u = driven * accel_cmd[i];
                 est_q[i] += T * est_v[i] + 0.5 * T * T * u;

@@ -49,5 +49,12 @@ PyInit__armgen_welding7(void)
         Py_DECREF(mod);
         return NULL;
     }
+    /* The simulator's options record type, from welding7_sim_options' layout (armgen.runtime.sim fills it). */
+    PyObject *dtype = welding7_sim_options_dtype();
+    if (dtype == NULL || PyModule_AddObject(mod, "sim_options_dtype", dtype) < 0) {
+        Py_XDECREF(dtype);
+        Py_DECREF(mod);
+        return NULL;
+    }
     return mod;
 }

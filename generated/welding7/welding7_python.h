@@ -22,6 +22,7 @@
 #include <numpy/arrayobject.h>
 
 #include <math.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <string.h>
 
@@ -255,5 +256,7 @@ PyObject *welding7_py_potential_energy(PyObject *self, PyObject *const *args, Py
 PyObject *welding7_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
 PyObject *welding7_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
 PyObject *welding7_py_ik_analytic(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
+/* The numpy dtype of welding7_sim_options (its offsetof layout), a new reference; the module's sim_options_dtype. */
+PyObject *welding7_sim_options_dtype(void);
 
 #endif /* ARMGEN_WELDING7_PYTHON_H */

@@ -4,6 +4,8 @@
 #ifndef ARMGEN_WELDING7_H_SIM
 #define ARMGEN_WELDING7_H_SIM
 
+#include <stdint.h>
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -19,19 +21,27 @@ extern "C" {
 #define WELDING7_SIM_DIVERGED 1        /* non-finite state */
 #define WELDING7_SIM_LIMIT 2           /* a joint left its position limits */
 
+/* The run's scalar options, plain data of fixed-width types: armgen.runtime.sim fills one as a numpy
+ * record whose dtype the extension builds from this layout (its `sim_options_dtype`, by offsetof), so
+ * integers cross as integers (the seed as uint64) and Python names every field, never a position. */
 typedef struct {
-    int controller, integrator;
-    int physics_per_control;   /* physics steps per control step (zero-order hold) */
-    long control_steps;        /* length of the run, in control steps */
-    int kalman;                /* 0: raw readings, 1: constant-velocity Kalman, 2: driven by the commanded acceleration,
-                                  3: ideal (the controller sees the true state) */
-    unsigned long long seed;   /* noise generator */
-    double dt_control;         /* control period [s] */
-    double encoder_std;        /* encoder noise, standard deviation [rad or m] */
-    double disturbance_std;    /* disturbance torque per physics step [N m] (report mode: added to the angle [rad]) */
-    double integral_reset;     /* report mode: reset the integral when it exceeds this (<= 0: never) */
-    double kalman_accel_psd;   /* Kalman process noise: white acceleration spectral density [(rad/s^2)^2 s] */
-    double report_a1, report_q, report_r; /* report mode's scalar filter */
+    int32_t controller;          /* WELDING7_SIM_REPORT, _PID_GRAVITY, _COMPUTED_TORQUE or _FREE */
+    int32_t integrator;          /* WELDING7_SIM_RK4 or _SEMI_IMPLICIT_EULER */
+    int32_t physics_per_control; /* physics steps per control step (zero-order hold), >= 1 */
+    int32_t kalman;              /* 0: raw readings, 1: constant-velocity Kalman, 2: driven by the commanded acceleration, 3: ideal (the controller sees the true state) */
+    int64_t control_steps;       /* length of the run, in control steps, >= 1 */
+    uint64_t seed;               /* noise generator */
+    double dt_control;           /* control period [s], > 0 */
+    double encoder_std;          /* encoder noise, standard deviation [rad or m] */
+    double disturbance_std;      /* disturbance torque per physics step [N m] (report mode: added to the angle [rad]) */
+    double integral_reset;       /* report mode: reset the integral when it exceeds this (<= 0: never) */
+    double kalman_accel_psd;     /* Kalman process noise: white acceleration spectral density [(rad/s^2)^2 s] */
+    double report_a1;            /* report mode's scalar filter: state coefficient */
+    double report_q;             /* report mode's scalar filter: process variance */
+    double report_r;             /* report mode's scalar filter: measurement variance */
+} welding7_sim_options;
+typedef struct {
+    welding7_sim_options options;
     const double *q0, *qd0;    /* initial state [7] */
     const double *kp, *ki, *kd;
     const double *lower, *upper, *effort; /* limits (NULL: none); torques are saturated at +-effort */
@@ -44,7 +54,7 @@ typedef struct {
 
 typedef struct {
     int code;   /* WELDING7_SIM_OK, _DIVERGED or _LIMIT */
-    long step;  /* control step of the failure, -1 if none */
+    int64_t step; /* control step of the failure, -1 if none */
     int joint;  /* 0-based joint of the failure, -1 if none */
 } welding7_sim_status;
 

@@ -360,11 +360,17 @@ def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.
     physics = config.physics_rate or config.control_rate
     per_control = round(physics / config.control_rate)
     dt_control = per_control / physics  # e.g. 166.6667 Hz with 5 kHz physics: exactly 30 steps, 6 ms
-    ints = np.array([CONTROLLERS[config.controller], INTEGRATORS[config.integrator], per_control, steps,
-                     KALMAN[config.kalman], config.seed], dtype=float)
+    # The C struct <robot>_sim_options as one numpy record: the extension builds its dtype from the struct's
+    # layout (the module is the binding's __self__), fields set by name, integers as integers (seed: uint64).
+    options = np.zeros((), dtype=run.__self__.sim_options_dtype)
     a1, rq, rr = config.report_filter
-    floats = np.array([dt_control, config.encoder_std, config.disturbance_std,
-                       config.integral_reset, config.kalman_accel_psd, a1, rq, rr])
+    for name, value in (("controller", CONTROLLERS[config.controller]), ("integrator", INTEGRATORS[config.integrator]),
+                        ("physics_per_control", per_control), ("kalman", KALMAN[config.kalman]),
+                        ("control_steps", steps), ("seed", config.seed), ("dt_control", dt_control),
+                        ("encoder_std", config.encoder_std), ("disturbance_std", config.disturbance_std),
+                        ("integral_reset", config.integral_reset), ("kalman_accel_psd", config.kalman_accel_psd),
+                        ("report_a1", a1), ("report_q", rq), ("report_r", rr)):
+        options[name] = value
     limits = (robot.lower, robot.upper) if config.check_limits else (None, None)
     effort = np.array([j.effort for j in robot.joints]) if config.saturate else None
     # One block for the six logs (views of it): numpy backs blocks of 4 MiB and more with huge
@@ -372,7 +378,7 @@ def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.
     # 10 s run at 5 kHz when the six arrays were allocated separately. The loop writes every
     # row it keeps (and checks the inputs).
     outs = list(np.empty((6, steps, n)))
-    code, step, joint = run(ints, floats, q0, qd0, kp, ki, kd, limits[0], limits[1], effort, *refs, *outs)
+    code, step, joint = run(options, q0, qd0, kp, ki, kd, limits[0], limits[1], effort, *refs, *outs)
     t = np.arange(steps) * dt_control
     status = {0: "ok", 1: "diverged", 2: "limit"}[code]
     kept = steps if code == 0 else step + 1
