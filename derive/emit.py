@@ -215,6 +215,10 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
     }
 
 
+# The numeric IK's options after the target and q0: the fields of <robot>_ik_options (<robot>_ik.h), in its order,
+# which the binding takes by position or by these names (armgen.runtime.kinematics.ik passes them by name).
+IK_OPTIONS = ("task", "max_iterations", "restarts", "tolerance", "lambda_min", "time_limit", "lower", "upper",
+              "q_rest", "null_gain", "seed")
 # The simulator's scalar options (<robot>_sim.h's <robot>_sim_options, in this order): C type and meaning.
 # The extension builds the numpy dtype Python fills from this struct's offsetof layout (<robot>_python_sim.c),
 # so the only Python mirror is the field names armgen.runtime.sim.loop sets.
@@ -288,6 +292,7 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
     }
     context["ik_analytic"] = context["ika"] is not None
     context["sim_options"] = _sim_options(prefix)
+    context["ik_options"] = list(IK_OPTIONS)
     context["kernels_guard"] = f"ARMGEN_{model.name.upper()}_KERNELS_H"
     env = _environment()
 
@@ -317,7 +322,7 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
     solver_bindings = {"ik": ("ik", "Numeric IK (see armgen.runtime.ik.solve)."),
                        "sim": ("simulate", "Simulation (see armgen.runtime.sim)."),
                        "ik_analytic": ("ik_analytic", "Closed-form IK (see armgen.runtime.ik_analytic).")}
-    bindings += [{"name": name, "c_name": f"{prefix}py_{name}", "keywords": False, "doc": doc}
+    bindings += [{"name": name, "c_name": f"{prefix}py_{name}", "keywords": name == "ik", "doc": doc}
                  for name, doc in (solver_bindings[part] for part in solvers)]
     glue_context = {"bindings": bindings, "python_guard": f"ARMGEN_{model.name.upper()}_PYTHON_H"}
     files.append(rendered(f"{prefix}python.h", "c/python.h.jinja", **glue_context))

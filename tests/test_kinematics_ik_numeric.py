@@ -361,3 +361,29 @@ def test_overflowing_task_error_gives_an_infinite_residual_not_nan(welding7) -> 
         result = ik.solve(robot, target, limits=limits, tolerance=1e300, restarts=2)
         assert result.residual == np.inf and not result.success
         assert np.all(np.isfinite(result.q))
+
+
+def test_raw_ik_options_are_the_headers_struct_by_name(welding7) -> None:
+    """The raw binding's options are the fields of welding7_ik_options (welding7_ik.h), in its order, by position
+    or by name (as ik.solve passes them); unknown, doubled and missing options are TypeErrors naming them."""
+    import re
+    from pathlib import Path
+
+    from armgen.derive import emit
+
+    robot = welding7["c"]
+    header = (Path(emit.ROOT) / "generated" / "welding7" / "welding7_ik.h").read_text()
+    body = re.search(r"typedef struct \{\n(.*?)\} welding7_ik_options;", header, re.S)[1]
+    assert re.findall(r"^\s+[\w ]+?\*?(\w+);", body, re.M) == list(emit.IK_OPTIONS)
+    target = _rigid(robot)
+    values = (0, 100, 20, 1e-10, 1e-12, 0.05, robot.lower, robot.upper, None, 0.0, 7)
+    by_position = robot.ik(target, np.zeros(7), *values)
+    by_name = robot.ik(target, np.zeros(7), **dict(zip(emit.IK_OPTIONS, values, strict=True)))
+    mixed = robot.ik(target, np.zeros(7), *values[:3], **dict(zip(emit.IK_OPTIONS[3:], values[3:], strict=True)))
+    assert np.array_equal(by_position[0], by_name[0]) and np.array_equal(by_position[0], mixed[0])
+    with pytest.raises(TypeError, match=r"ik\(\) got an unknown option 'sead'"):
+        robot.ik(target, np.zeros(7), *values[:-1], sead=7)
+    with pytest.raises(TypeError, match=r"ik\(\) got two values for option seed"):
+        robot.ik(target, np.zeros(7), *values, seed=7)
+    with pytest.raises(TypeError, match=r"ik\(\) missing option seed"):
+        robot.ik(target, np.zeros(7), *values[:-1])

@@ -25,7 +25,7 @@ static PyMethodDef methods[] = {
     {"forward_dynamics", (PyCFunction)(void (*)(void))scara4_py_forward_dynamics, METH_FASTCALL | METH_KEYWORDS, "Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve."},
     {"kinetic_energy", (PyCFunction)(void (*)(void))scara4_py_kinetic_energy, METH_FASTCALL | METH_KEYWORDS, "Kinetic energy qd' D qd / 2."},
     {"potential_energy", (PyCFunction)(void (*)(void))scara4_py_potential_energy, METH_FASTCALL | METH_KEYWORDS, "Gravitational potential energy, zero at the base origin."},
-    {"ik", (PyCFunction)(void (*)(void))scara4_py_ik, METH_FASTCALL, "Numeric IK (see armgen.runtime.ik.solve)."},
+    {"ik", (PyCFunction)(void (*)(void))scara4_py_ik, METH_FASTCALL | METH_KEYWORDS, "Numeric IK (see armgen.runtime.ik.solve)."},
     {"simulate", (PyCFunction)(void (*)(void))scara4_py_simulate, METH_FASTCALL, "Simulation (see armgen.runtime.sim)."},
     {NULL, NULL, 0, NULL},
 };

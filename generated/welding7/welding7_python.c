@@ -26,7 +26,7 @@ static PyMethodDef methods[] = {
     {"forward_dynamics", (PyCFunction)(void (*)(void))welding7_py_forward_dynamics, METH_FASTCALL | METH_KEYWORDS, "Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve."},
     {"kinetic_energy", (PyCFunction)(void (*)(void))welding7_py_kinetic_energy, METH_FASTCALL | METH_KEYWORDS, "Kinetic energy qd' D qd / 2."},
     {"potential_energy", (PyCFunction)(void (*)(void))welding7_py_potential_energy, METH_FASTCALL | METH_KEYWORDS, "Gravitational potential energy, zero at the base origin."},
-    {"ik", (PyCFunction)(void (*)(void))welding7_py_ik, METH_FASTCALL, "Numeric IK (see armgen.runtime.ik.solve)."},
+    {"ik", (PyCFunction)(void (*)(void))welding7_py_ik, METH_FASTCALL | METH_KEYWORDS, "Numeric IK (see armgen.runtime.ik.solve)."},
     {"simulate", (PyCFunction)(void (*)(void))welding7_py_simulate, METH_FASTCALL, "Simulation (see armgen.runtime.sim)."},
     {"ik_analytic", (PyCFunction)(void (*)(void))welding7_py_ik_analytic, METH_FASTCALL, "Closed-form IK (see armgen.runtime.ik_analytic)."},
     {NULL, NULL, 0, NULL},

@@ -253,7 +253,7 @@ PyObject *welding7_py_inverse_dynamics(PyObject *self, PyObject *const *args, Py
 PyObject *welding7_py_forward_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *welding7_py_kinetic_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *welding7_py_potential_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
-PyObject *welding7_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
+PyObject *welding7_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *welding7_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
 PyObject *welding7_py_ik_analytic(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
 /* The numpy dtype of welding7_sim_options (its offsetof layout), a new reference; the module's sim_options_dtype. */

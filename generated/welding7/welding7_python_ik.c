@@ -244,19 +244,85 @@ seed_option(PyObject *obj, unsigned long long *out)
     return 0;
 }
 
+/* The options after base_T_target and q0: the fields of welding7_ik_options, in its order
+ * (derive/emit.IK_OPTIONS), each given by position or by that name. */
+static const char *const option_names[11] = {
+    "task",
+    "max_iterations",
+    "restarts",
+    "tolerance",
+    "lambda_min",
+    "time_limit",
+    "lower",
+    "upper",
+    "q_rest",
+    "null_gain",
+    "seed",
+};
+static PyObject *option_keys[11]; /* the names interned: a call's keywords are the same objects */
+
+/* Fill opt[] from the positional arguments after the first two and the keywords; -1 with a TypeError naming
+ * the option when one is unknown, given twice or missing. */
+static int
+options_from(PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames, PyObject **opt)
+{
+    const Py_ssize_t n = 11, nkw = kwnames == NULL ? 0 : PyTuple_GET_SIZE(kwnames);
+    if (nargs < 2 || nargs > 2 + n) {
+        PyErr_Format(PyExc_TypeError, "ik() takes base_T_target, q0 and 11 options, got %zd "
+                     "positional argument(s) (use armgen.runtime.ik.solve)", nargs);
+        return -1;
+    }
+    for (Py_ssize_t k = 0; k < n; ++k) {
+        if (option_keys[k] == NULL && (option_keys[k] = PyUnicode_InternFromString(option_names[k])) == NULL) {
+            return -1;
+        }
+        opt[k] = k < nargs - 2 ? args[2 + k] : NULL;
+    }
+    for (Py_ssize_t j = 0; j < nkw; ++j) {
+        PyObject *key = PyTuple_GET_ITEM(kwnames, j);
+        Py_ssize_t k = 0;
+        while (k < n && key != option_keys[k]) {
+            ++k; /* by identity first: the caller's literal keywords are interned */
+        }
+        for (Py_ssize_t i = 0; k == n && i < n; ++i) {
+            if (PyUnicode_Compare(key, option_keys[i]) == 0) {
+                k = i;
+            }
+        }
+        if (k == n) {
+            PyErr_Format(PyExc_TypeError, "ik() got an unknown option %R (options: task, max_iterations, restarts, tolerance, lambda_min, time_limit, lower, upper, q_rest, null_gain, seed)",
+                         key);
+            return -1;
+        }
+        if (opt[k] != NULL) {
+            PyErr_Format(PyExc_TypeError, "ik() got two values for option %s", option_names[k]);
+            return -1;
+        }
+        opt[k] = args[nargs + j];
+    }
+    for (Py_ssize_t k = 0; k < n; ++k) {
+        if (opt[k] == NULL) {
+            PyErr_Format(PyExc_TypeError, "ik() missing option %s (use armgen.runtime.ik.solve)", option_names[k]);
+            return -1;
+        }
+    }
+    return 0;
+}
+
 /* ik(base_T_target (4, 4) | (N, 4, 4), q0 (n,) | (N, n), task, max_iterations, restarts, tolerance,
  *    lambda_min, time_limit, lower|None, upper|None, q_rest|None, null_gain, seed)
+ *   the options by position or by name (the fields of welding7_ik_options, welding7_ik.h)
  *   one target: -> (q (n,), success, residual, iterations, restart) as Python scalars
  *   a batch:    -> (q (N, n), success (N,), residual (N,), iterations (N,), restart (N,))
  * One q0 for a whole batch is used for every target; target k of a batch uses seed + k (mod 2^64).
  * Every argument is checked here (names as in armgen.runtime.ik.solve, which documents the API),
  * so that wrapper stays thin. */
 PyObject *
-welding7_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+welding7_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
-    if (nargs != 13) {
-        PyErr_Format(PyExc_TypeError, "ik() takes 13 arguments, got %zd (use armgen.runtime.ik.solve)", nargs);
+    PyObject *opt[11];
+    if (options_from(args, nargs, kwnames, opt) < 0) {
         return NULL;
     }
     npy_intp count = 1, count_q = 1;
@@ -267,14 +333,14 @@ welding7_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     long long task, max_iterations, restarts;
     /* Iterations and restarts up to 1e9 each: the counts are C ints (2^31), and the time limit
      * bounds the work anyway. */
-    if (int_option(args[2], "task", 0, 2, "2", &task) < 0
-        || int_option(args[3], "max_iterations", 1, 1000000000LL, "1e9", &max_iterations) < 0
-        || int_option(args[4], "restarts", 0, 1000000000LL, "1e9", &restarts) < 0
-        || float_option(args[5], "tolerance", 0.0, "0", &o.tolerance) < 0
-        || float_option(args[6], "lambda_min", 0.0, "0", &o.lambda_min) < 0
-        || float_option(args[7], "time_limit", -INFINITY, "-inf", &o.time_limit) < 0
-        || float_option(args[11], "null_gain", 0.0, "0", &o.null_gain) < 0
-        || seed_option(args[12], &o.seed) < 0) {
+    if (int_option(opt[0], "task", 0, 2, "2", &task) < 0
+        || int_option(opt[1], "max_iterations", 1, 1000000000LL, "1e9", &max_iterations) < 0
+        || int_option(opt[2], "restarts", 0, 1000000000LL, "1e9", &restarts) < 0
+        || float_option(opt[3], "tolerance", 0.0, "0", &o.tolerance) < 0
+        || float_option(opt[4], "lambda_min", 0.0, "0", &o.lambda_min) < 0
+        || float_option(opt[5], "time_limit", -INFINITY, "-inf", &o.time_limit) < 0
+        || float_option(opt[9], "null_gain", 0.0, "0", &o.null_gain) < 0
+        || seed_option(opt[10], &o.seed) < 0) {
         return NULL;
     }
     o.task = (int)task;
@@ -294,9 +360,9 @@ welding7_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
                      (Py_ssize_t)count_q, batched ? " or one row per target" : " for one target");
         goto fail;
     }
-    if (optional_vector(args[8], "lower", 7, 1, &lower) < 0
-        || optional_vector(args[9], "upper", 7, 1, &upper) < 0
-        || optional_vector(args[10], "q_rest", 7, 0, &rest) < 0) {
+    if (optional_vector(opt[6], "lower", 7, 1, &lower) < 0
+        || optional_vector(opt[7], "upper", 7, 1, &upper) < 0
+        || optional_vector(opt[8], "q_rest", 7, 0, &rest) < 0) {
         goto fail;
     }
     if ((lower == NULL) != (upper == NULL)) {

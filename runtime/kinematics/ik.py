@@ -99,12 +99,11 @@ def solve(robot: Robot, base_T_target: np.ndarray, q0: np.ndarray | None = None,
         raise TypeError(f"ik.solve: limits must be True or False, got {limits!r} ({type(limits).__name__})")
     if q0 is None:
         q0 = _mid_range(robot)
-    if limits:
-        result = ik(base_T_target, q0, code, max_iterations, restarts, tolerance, lambda_min, time_limit,
-                    robot._lower, robot._upper, q_rest, null_gain, seed)
-    else:
-        result = ik(base_T_target, q0, code, max_iterations, restarts, tolerance, lambda_min, time_limit,
-                    None, None, q_rest, null_gain, seed)
+    lower, upper = (robot._lower, robot._upper) if limits else (None, None)
+    # The options by name: the fields of <robot>_ik_options (<robot>_ik.h), which the binding parses into it.
+    result = ik(base_T_target, q0, task=code, max_iterations=max_iterations, restarts=restarts, tolerance=tolerance,
+                lambda_min=lambda_min, time_limit=time_limit, lower=lower, upper=upper, q_rest=q_rest,
+                null_gain=null_gain, seed=seed)
     return IKResult(*result)
 
 
