@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import jinja2
+import symengine as se
 
 from . import analytic_ik
 from .functions import FunctionSpec
@@ -112,46 +113,42 @@ def _arg_what(model: RobotModel, arg_name: str, doc: str, unit: str) -> str:
 
 # Functions with more operations get the plain batch loop: bounds the vector kernels' compile time.
 LANE_MAX_OPS = 3000
-_TRIG_CALL = re.compile(r"armgen_(sin|cos)\((\w+)\)")
-_WORD = re.compile(r"\w+")
-_CONSTANT = re.compile(r"-?[0-9.]+(e[-+]?[0-9]+)?")
 
 
-def _lane_plan(loads: list[dict[str, Any]], assigns: list[dict[str, str]], stores: list[dict[str, Any]],
-               ops: int) -> dict[str, Any] | None:
-    """The vector kernel of the batch form (templates/c/robot.c.jinja), or None for a plain loop.
+def _lane_plan(low: Lowered, loads: list[dict[str, Any]], assigns: list[dict[str, str]]) -> dict[str, Any] | None:
+    """The vector kernel of the batch form (templates/c/function.c.jinja), or None for a plain loop.
 
     The kernel takes sin and cos of every angle, for all lanes, in one loop before the body:
     independent chains that the core overlaps (inside the body they queued behind each other's
     polynomials). The single call takes its angles' sin and cos together in the same vector code.
     So each sin/cos must be a whole assignment of an input entry (``trig``, before ``rest``); a
     function with other trig, or none of its inputs read, keeps scalar trig and the loop of
-    single calls.
+    single calls. Decided from the lowering's structure (``Lowered.trig``, ``nested_trig``, the
+    expressions' symbols), not from printed code.
     """
-    if not loads or ops > LANE_MAX_OPS:
+    if not loads or low.ops > LANE_MAX_OPS or low.nested_trig:
         return None
     by_local = {ld["local"]: ld for ld in loads}
     angles: list[dict[str, Any]] = []
     slot: dict[str, int] = {}
-    trig, rest = [], []
-    for a in assigns:
-        whole = _TRIG_CALL.fullmatch(a["code"])
-        if whole and whole[2] in by_local:
-            func, local = whole[1], whole[2]
+    trig, rest, read = [], [], set()
+    for a, (_, expr), whole in zip(assigns, low.assigns, low.trig or [None] * len(assigns), strict=True):
+        if whole is not None and whole[1] in by_local:
+            func, local = whole
             if local not in slot:
                 slot[local] = len(angles)
                 ld = by_local[local]
                 angles.append({"local": local, "arg": ld["arg"], "index": ld["index"]})
             trig.append({"name": a["name"], "func": func, "slot": slot[local]})
-        elif "armgen_sin(" in a["code"] or "armgen_cos(" in a["code"]:
-            return None
+        elif whole is not None:
+            return None  # sin/cos of a temporary: scalar trig
         else:
             rest.append(a)
-    if any("armgen_sin(" in st["code"] or "armgen_cos(" in st["code"] for st in stores):
-        return None
+            read |= {sym.name for sym in expr.free_symbols}
+    for _, _, expr in low.stores:
+        read |= {sym.name for sym in expr.free_symbols}
     # The loads the lane body still reads (angles that only feed sin and cos are read by the trig loop).
-    used = set(_WORD.findall(" ".join([a["code"] for a in rest] + [st["code"] for st in stores])))
-    return {"angles": angles, "trig": trig, "rest": rest, "loads": [ld for ld in loads if ld["local"] in used]}
+    return {"angles": angles, "trig": trig, "rest": rest, "loads": [ld for ld in loads if ld["local"] in read]}
 
 
 def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str, Any]:
@@ -171,24 +168,22 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
     py_outputs: dict[str, list[str]] = {a.name: [] for a in spec.outputs}
     for arg, _, expr in low.stores:
         py_outputs[arg].append(py_print(expr))
-    params = [f"const double {a['name']}[{a['size']}]" for a in inputs]
-    params += [f"double {a['name']}[{a['size']}]" for a in outputs]
-    batch_params = ["size_t count"] + [f"const double *{a['name']}" for a in inputs]
-    batch_params += [f"double *{a['name']}" for a in outputs]
-    batch_call = [f"{a['name']} + k * {a['size']}" for a in inputs + outputs]
+    # The C argument list as data (templates/c/args.jinja prints the prototypes and calls from it).
+    args = [{"name": a["name"], "size": a["size"], "input": True, "slot": k} for k, a in enumerate(inputs)]
+    args += [{"name": a["name"], "size": a["size"], "input": False, "slot": k} for k, a in enumerate(outputs)]
     loads = [{"local": loc, "arg": arg, "index": i} for loc, arg, i in low.loads]
     assigns = [{"name": n, "code": c_print(e)} for n, e in low.assigns]
     stores = [{"arg": a, "index": i, "code": c_print(e)} for a, i, e in low.stores]
     # An output equal to an earlier one (D's mirrored half, a Christoffel symbol's twin) is copied
     # from it in memory: gcc's SLP vectoriser may otherwise compute the value again inside a vector,
     # contracted differently under -ffast-math, and D(q) comes out 1 ulp from symmetric.
-    first: dict[str, dict[str, Any]] = {}
+    first: dict[Any, dict[str, Any]] = {}
     copies = []
-    for st in stores:
-        if st["code"] in first:
-            copies.append({"arg": st["arg"], "index": st["index"], "source": first[st["code"]]})
-        elif not _CONSTANT.fullmatch(st["code"]):
-            first[st["code"]] = st
+    for st, (_, _, expr) in zip(stores, low.stores, strict=True):
+        if expr in first:
+            copies.append({"arg": st["arg"], "index": st["index"], "source": first[expr]})
+        elif not isinstance(expr, se.Number):  # constants are written as themselves
+            first[expr] = st
     copied = {(c["arg"], c["index"]) for c in copies}
     return {
         "name": spec.name,
@@ -196,20 +191,14 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
         "inputs": inputs,
         "outputs": outputs,
         "ops": low.ops,
-        "c_params": ", ".join(params),
-        "c_batch_params": ", ".join(batch_params),
-        "batch_call": ", ".join(batch_call),
-        "py_single_args": ", ".join(f"DATA(in[{i}])" for i in range(len(inputs)))
-        + "".join(f", DATA(out[{i}])" for i in range(len(outputs))),
-        "py_batch_args": ", ".join(f"DATA(in[{i}])" for i in range(len(inputs)))
-        + "".join(f", DATA(out[{i}])" for i in range(len(outputs))),
+        "args": args,
         "loads": loads,
         "assigns": assigns,
         "py_assigns": [{"name": n, "code": py_print(e)} for n, e in low.assigns],
         "stores": stores,
         "c_stores": [st for st in stores if (st["arg"], st["index"]) not in copied],
         "c_copies": copies,
-        "lanes": _lane_plan(loads, assigns, stores, low.ops),
+        "lanes": _lane_plan(low, loads, assigns),
         "py_outputs": py_outputs,
         "singular_hint": SINGULAR_HINTS.get(spec.name, "overflow in the generated expressions"),
     }

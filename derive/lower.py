@@ -24,7 +24,11 @@ class Lowered:
     ``loads``: (local, argument, index) input reads; ``assigns``: (local,
     expression) in evaluation order (trig, CSE temporaries, then the spec's
     explicit steps); ``stores``: (argument, index, expression). ``names`` maps
-    symbol names to the locals printed for them.
+    symbol names to the locals printed for them. ``trig``, one entry per
+    assign: ("sin" or "cos", the local it is of) when the assign is exactly the
+    sine or cosine of a local, else None; ``nested_trig``: whether a sine or
+    cosine appears anywhere else (inside an assign or a store). The emitter
+    plans the vector kernel from these, never from printed code.
     """
 
     spec: FunctionSpec
@@ -33,6 +37,15 @@ class Lowered:
     stores: tuple[tuple[str, int, se.Basic], ...]
     names: dict[str, str]
     ops: int
+    trig: tuple[tuple[str, str] | None, ...] = ()
+    nested_trig: bool = False
+
+
+def _whole_trig(expr: se.Basic) -> tuple[str, str] | None:
+    """("sin" or "cos", symbol name) when ``expr`` is exactly sin or cos of one symbol."""
+    if isinstance(expr, (se.sin, se.cos)) and isinstance(expr.args[0], se.Symbol):
+        return ("sin" if isinstance(expr, se.sin) else "cos", expr.args[0].name)
+    return None
 
 
 def count_ops(expr: se.Basic) -> int:
@@ -115,7 +128,11 @@ def lower(spec: FunctionSpec, cse_cache: CseCache | None = None) -> Lowered:
             stores.append((arg.name, i, final[k]))
             k += 1
     ops = sum(count_ops(e) for _, e in body) + sum(count_ops(e) for _, _, e in stores)
-    return Lowered(spec, tuple(loads), tuple((s.name, e) for s, e in body), tuple(stores), names, ops)
+    trig_of = tuple(_whole_trig(e) for _, e in body)
+    nested = any(bool(e.atoms(se.sin, se.cos)) for (_, e), whole in zip(body, trig_of, strict=True) if whole is None) \
+        or any(bool(e.atoms(se.sin, se.cos)) for _, _, e in stores)
+    return Lowered(spec, tuple(loads), tuple((s.name, e) for s, e in body), tuple(stores), names, ops,
+                   trig_of, nested)
 
 
 def float_literal(value: float) -> str:
