@@ -28,7 +28,7 @@ import symengine as se
 from . import analytic_ik
 from .functions import FunctionSpec
 from .kinematics import Parameter
-from .lower import Lowered, Printer, float_literal, lower
+from .lower import CasadiPrinter, CPrinter, Lowered, float_literal, lower
 from .model import RobotModel, validate
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -153,8 +153,8 @@ def _lane_plan(low: Lowered, loads: list[dict[str, Any]], assigns: list[dict[str
 
 def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str, Any]:
     spec = low.spec
-    c_print = Printer(low.names, "c")
-    py_print = Printer(low.names, "casadi")
+    c_print = CPrinter(low.names)
+    py_print = CasadiPrinter(low.names)
     inputs = [
         {"name": a.name, "size": a.size, "shape": list(a.shape), "unit": a.unit, "doc": a.doc,
          "storage": a.storage, "what": _arg_what(model, a.name, a.doc, a.unit)}

@@ -1,7 +1,7 @@
 """Lower a ``FunctionSpec`` to straight-line code shared by every emitter.
 
 Steps: the sin/cos symbols that are used become one temporary each;
-common subexpressions become numbered temporaries ``t0, t1, …`` (SymPy's
+common subexpressions become numbered temporaries ``t0, t1, …`` (SymEngine's
 ``cse``, canonical order, so the result is deterministic); exact zeros and
 ones have already folded in the symbolic products. The C and CasADi printers
 then print the same sequence of assignments, so both backends perform the
@@ -150,17 +150,26 @@ _ATOM, _POW, _MUL, _ADD = 4, 3, 2, 1
 
 
 class Printer:
-    """Prints SymEngine expressions as C99 (``lang="c"``) or as Python over
-    CasADi SX (``lang="casadi"``): the same operations in the same order.
+    """Prints SymEngine expressions as straight-line code; one subclass per backend (``CPrinter``,
+    ``CasadiPrinter``) supplies the function calls, the rest (operator order, parentheses, signs) is
+    shared, so both backends perform the same operations in the same order.
 
     Terms of a sum and factors of a product are printed in sorted order, so
     the text never depends on hash or memory order.
     """
 
-    def __init__(self, names: dict[str, str], lang: str) -> None:
+    def __init__(self, names: dict[str, str]) -> None:
         self.names = names
-        self.lang = lang
-        self.fn = "ca." if lang == "casadi" else ""
+
+    def _call(self, name: str, args: tuple[se.Basic, ...]) -> str:
+        """A call of sin, cos, tan, atan2 or sqrt."""
+        raise NotImplementedError
+
+    def _sign(self, arg: str) -> str:
+        raise NotImplementedError
+
+    def _power(self, base: str, exp: str) -> str:
+        raise NotImplementedError
 
     def __call__(self, expr: se.Basic) -> str:
         return self._print(expr)[0]
@@ -188,15 +197,10 @@ class Printer:
         if isinstance(expr, se.Pow):
             return self._pow(expr)
         name = type(expr).__name__.lower()
-        if name in ("sin", "cos") and self.lang == "c":
-            return f"armgen_{name}({self(expr.args[0])})", _ATOM  # inline, see templates/c/robot.c.jinja
         if name in ("sin", "cos", "tan", "atan2", "sqrt"):
-            return f"{self.fn}{name}({', '.join(self(a) for a in expr.args)})", _ATOM
+            return self._call(name, expr.args), _ATOM
         if name == "sign":
-            arg = self(expr.args[0])
-            if self.lang == "c":
-                return f"((double)(({arg}) > 0.0) - (double)(({arg}) < 0.0))", _ATOM
-            return f"ca.sign({arg})", _ATOM
+            return self._sign(self(expr.args[0])), _ATOM
         raise NotImplementedError(f"no printer for {type(expr).__name__}: {expr}")
 
     def _wrap(self, expr: se.Basic, strength: int) -> str:
@@ -252,11 +256,36 @@ class Printer:
             if k < 0:
                 return f"1.0/({self(se.Pow(base, -exp))})", _MUL
         if exp == se.Rational(1, 2):
-            return f"{self.fn}sqrt({self(base)})", _ATOM
-        e = self(exp)
-        if self.lang == "c":
-            return f"pow({self(base)}, {e})", _ATOM
-        return f"ca.power({self(base)}, {e})", _ATOM
+            return self._call("sqrt", (base,)), _ATOM
+        return self._power(self(base), self(exp)), _ATOM
+
+
+class CPrinter(Printer):
+    """C99: sin and cos through the inline kernels (templates/c/kernels.h.jinja), libm otherwise."""
+
+    def _call(self, name: str, args: tuple[se.Basic, ...]) -> str:
+        if name in ("sin", "cos"):
+            return f"armgen_{name}({self(args[0])})"
+        return f"{name}({', '.join(self(a) for a in args)})"
+
+    def _sign(self, arg: str) -> str:
+        return f"((double)(({arg}) > 0.0) - (double)(({arg}) < 0.0))"
+
+    def _power(self, base: str, exp: str) -> str:
+        return f"pow({base}, {exp})"
+
+
+class CasadiPrinter(Printer):
+    """Python over CasADi SX (``ca.`` functions)."""
+
+    def _call(self, name: str, args: tuple[se.Basic, ...]) -> str:
+        return f"ca.{name}({', '.join(self(a) for a in args)})"
+
+    def _sign(self, arg: str) -> str:
+        return f"ca.sign({arg})"
+
+    def _power(self, base: str, exp: str) -> str:
+        return f"ca.power({base}, {exp})"
 
 
 def _split_sign(expr: se.Basic) -> tuple[bool, se.Basic]:
