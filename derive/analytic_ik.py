@@ -80,7 +80,8 @@ def _inv(t: np.ndarray) -> np.ndarray:
 
 
 def template_context(model: RobotModel) -> dict[str, Any] | None:
-    """The constants of ``<robot>_ik_analytic.c`` as C literals, or None when the structure does not match."""
+    """The constants of ``<robot>_ik_analytic.c`` (numbers as C literals, the fixed chain products as
+    data), or None when the structure does not match."""
     if structure_error(model) is not None:
         return None
     joints = model.joints
@@ -122,9 +123,11 @@ def template_context(model: RobotModel) -> dict[str, Any] | None:
     }
 
 
-def _left_product(const: np.ndarray, name: str, var: str) -> list[str]:
-    """``name = const @ var`` (3x4 blocks of rigid transforms; var's last row (0, 0, 0, 1))."""
-    lines = []
+def _left_product(const: np.ndarray, name: str, var: str) -> dict[str, Any]:
+    """``name = const @ var`` (3x4 blocks of rigid transforms; var's last row (0, 0, 0, 1)), as data:
+    one entry per element of ``name``, each a list of terms (a coefficient literal or None for 1, and
+    the entry of ``var`` or None for a constant term). templates/c/ik_analytic.c.jinja prints it."""
+    rows = []
     for r in range(3):
         for c in range(4):
             terms = []
@@ -134,17 +137,17 @@ def _left_product(const: np.ndarray, name: str, var: str) -> list[str]:
                     continue
                 if k == 3:
                     if c == 3:
-                        terms.append(float_literal(value))
+                        terms.append({"coeff": float_literal(value), "ref": None})
                     continue
-                ref = f"{var}[{4 * k + c}]"
-                terms.append(ref if value == 1.0 else f"{float_literal(value)} * {ref}")
-            lines.append(f"{name}[{4 * r + c}] = {' + '.join(terms) if terms else '0.0'};")
-    return lines
+                terms.append({"coeff": None if value == 1.0 else float_literal(value), "ref": 4 * k + c})
+            rows.append({"index": 4 * r + c, "terms": terms})
+    return {"name": name, "var": var, "rows": rows}
 
 
-def _right_product(const: np.ndarray, name: str, var: str) -> list[str]:
-    """``name = var @ const`` (3x4 blocks of rigid transforms; var's last row (0, 0, 0, 1))."""
-    lines = []
+def _right_product(const: np.ndarray, name: str, var: str) -> dict[str, Any]:
+    """``name = var @ const`` (3x4 blocks of rigid transforms; var's last row (0, 0, 0, 1)), as data
+    (see ``_left_product``)."""
+    rows = []
     for r in range(3):
         for c in range(4):
             terms = []
@@ -153,9 +156,8 @@ def _right_product(const: np.ndarray, name: str, var: str) -> list[str]:
                 if value == 0.0:
                     continue
                 if k == 3:  # var's entry (r, 3) times const's (3, c): const's last row is (0, 0, 0, 1)
-                    terms.append(f"{var}[{4 * r + 3}]")
+                    terms.append({"coeff": None, "ref": 4 * r + 3})
                     continue
-                ref = f"{var}[{4 * r + k}]"
-                terms.append(ref if value == 1.0 else f"{float_literal(value)} * {ref}")
-            lines.append(f"{name}[{4 * r + c}] = {' + '.join(terms) if terms else '0.0'};")
-    return lines
+                terms.append({"coeff": None if value == 1.0 else float_literal(value), "ref": 4 * r + k})
+            rows.append({"index": 4 * r + c, "terms": terms})
+    return {"name": name, "var": var, "rows": rows}
