@@ -173,41 +173,238 @@ static void sim_step(int integrator, double h, double q[NJ], double qd[NJ], cons
     }
 }
 
+/* The loop's state between control instants: the plant, the estimator, the controller's memory. */
+typedef struct {
+    double q[NJ], qd[NJ];                  /* the plant */
+    double est_q[NJ], est_v[NJ];           /* the estimate the controller sees */
+    double P00[NJ], P01[NJ], P11[NJ];      /* Kalman: per joint P = [[p00, p01], [p01, p11]] */
+    double p_report[NJ];                   /* report mode: its scalar filter's variance */
+    double integral[NJ], prev_error[NJ], u_prev[NJ];
+    double tau[NJ], accel_cmd[NJ];         /* the command of this control step */
+    double effort[NJ];                     /* saturation; +inf: none */
+    sim_rng rng;
+} sim_state;
+
+static void sim_init(sim_state *st, const puma560_sim_config *c, const double *q_ref)
+{
+    const puma560_sim_options *const o = &c->options;
+    sim_rng_init(&st->rng, o->seed);
+    memcpy(st->q, c->q0, sizeof st->q);
+    memcpy(st->qd, c->qd0, sizeof st->qd);
+    for (int i = 0; i < NJ; ++i) {
+        st->est_q[i] = c->q0[i];
+        st->est_v[i] = c->qd0[i];
+        st->P00[i] = o->encoder_std * o->encoder_std + 1e-12;
+        st->P01[i] = 0.0;
+        st->P11[i] = 1.0;
+        st->integral[i] = 0.0;
+        st->prev_error[i] = q_ref[i] - c->q0[i];
+        st->u_prev[i] = c->q0[i];
+        st->tau[i] = 0.0;
+        st->accel_cmd[i] = 0.0;
+        st->effort[i] = c->effort != NULL && isfinite(c->effort[i]) ? c->effort[i] : INFINITY;
+        st->p_report[i] = 1.0; /* report mode: model x = A1 x, no dynamics */
+    }
+}
+
+/* 1. measure: the encoder readings y (noise of encoder_std). */
+static void sim_measure(sim_state *st, const puma560_sim_options *o, double y[NJ])
+{
+    for (int i = 0; i < NJ; ++i) {
+        y[i] = o->encoder_std > 0.0 ? st->q[i] + o->encoder_std * sim_normal(&st->rng) : st->q[i];
+    }
+}
+
+/* 2. estimate from y (one branch per step, then loops over the joints that vectorise). */
+static void sim_estimate(sim_state *st, const puma560_sim_options *o, const double y[NJ], double T)
+{
+    if (o->controller == PUMA560_SIM_REPORT) {
+        /* The report: prior = the PID output, P = A1 P A1 + Q, then the measurement update. */
+        for (int i = 0; i < NJ; ++i) {
+            const double xp = st->u_prev[i];
+            double pp = o->report_a1 * st->p_report[i] * o->report_a1 + o->report_q;
+            const double gain = pp / (pp + o->report_r);
+            st->est_q[i] = xp + gain * (y[i] - xp);
+            st->p_report[i] = (1.0 - gain) * pp;
+            st->est_v[i] = 0.0;
+        }
+    } else if (o->kalman == 1 || o->kalman == 2) {
+        /* measurement update of [q, qd] with H = [1 0], R = encoder_std^2 */
+        const double r = o->encoder_std * o->encoder_std + 1e-18;
+        for (int i = 0; i < NJ; ++i) {
+            const double s = st->P00[i] + r;
+            const double k0 = st->P00[i] / s, k1 = st->P01[i] / s;
+            const double innovation = y[i] - st->est_q[i];
+            st->est_q[i] += k0 * innovation;
+            st->est_v[i] += k1 * innovation;
+            const double p00 = (1.0 - k0) * st->P00[i], p01 = (1.0 - k0) * st->P01[i];
+            const double p11 = st->P11[i] - k1 * st->P01[i];
+            st->P00[i] = p00;
+            st->P01[i] = p01;
+            st->P11[i] = p11;
+        }
+    } else if (o->kalman == 3) {
+        memcpy(st->est_q, st->q, sizeof st->q); /* ideal: the true state, no sensor (verification runs) */
+        memcpy(st->est_v, st->qd, sizeof st->qd);
+    } else {
+        for (int i = 0; i < NJ; ++i) {
+            st->est_v[i] = (y[i] - st->est_q[i]) / T; /* raw: finite difference of readings */
+            st->est_q[i] = y[i];
+        }
+    }
+}
+
+/* 3. control: tau (and accel_cmd) from the estimate and the reference row (qr, vr, ar). */
+static void sim_control(sim_state *st, const puma560_sim_config *c, const double *qr, const double *vr,
+                        const double *ar, double T)
+{
+    const puma560_sim_options *const o = &c->options;
+    if (o->controller == PUMA560_SIM_REPORT) {
+        for (int i = 0; i < NJ; ++i) {
+            const double error = qr[i] - st->est_q[i];
+            if (o->integral_reset > 0.0 && st->integral[i] > o->integral_reset) {
+                st->integral[i] = 0.0; /* the report's crude anti-windup */
+            }
+            st->integral[i] += c->ki[i] * T / 2.0 * (error + st->prev_error[i]);
+            const double u = c->kp[i] * error + st->integral[i] + c->kd[i] * (error - st->prev_error[i]) / T;
+            st->prev_error[i] = error;
+            st->u_prev[i] = u;
+            st->tau[i] = 0.0;
+        }
+        return;
+    }
+    double e[NJ], ed[NJ];
+    for (int i = 0; i < NJ; ++i) {
+        e[i] = qr[i] - st->est_q[i];
+        ed[i] = vr[i] - st->est_v[i];
+    }
+    if (o->controller == PUMA560_SIM_FREE) {
+        for (int i = 0; i < NJ; ++i) {
+            st->tau[i] = 0.0;
+            st->accel_cmd[i] = 0.0;
+        }
+    } else if (o->controller == PUMA560_SIM_COMPUTED_TORQUE) {
+        for (int i = 0; i < NJ; ++i) {
+            st->integral[i] += e[i] * T;
+            st->accel_cmd[i] = ar[i] + c->kd[i] * ed[i] + c->kp[i] * e[i] + c->ki[i] * st->integral[i];
+        }
+        /* D(q) a + C(q, qd) qd + g(q) (+ the model's friction and rotor inertia) in one
+         * Newton-Euler pass: cheaper than forming D and multiplying. */
+        puma560_inverse_dynamics(st->est_q, st->est_v, st->accel_cmd, st->tau);
+    } else { /* PID + gravity compensation */
+        double g[NJ];
+        puma560_gravity_vector(st->est_q, g);
+        for (int i = 0; i < NJ; ++i) {
+            st->integral[i] += e[i] * T;
+            st->tau[i] = c->kp[i] * e[i] + c->ki[i] * st->integral[i] + c->kd[i] * ed[i] + g[i];
+            st->accel_cmd[i] = 0.0;
+        }
+    }
+    for (int i = 0; i < NJ; ++i) {
+        const double t = st->tau[i], limit = st->effort[i];
+        st->tau[i] = t > limit ? limit : (t < -limit ? -limit : t);
+    }
+}
+
+/* 4. log this control instant (staged on the stack, written out every SIM_LOG_CHUNK steps). */
+static void sim_log_row(sim_staged *staged, const sim_state *st, const double y[NJ], puma560_sim_log *log)
+{
+    memcpy(staged->q[staged->count], st->q, sizeof st->q);
+    memcpy(staged->qd[staged->count], st->qd, sizeof st->qd);
+    memcpy(staged->q_est[staged->count], st->est_q, sizeof st->est_q);
+    memcpy(staged->qd_est[staged->count], st->est_v, sizeof st->est_v);
+    memcpy(staged->q_meas[staged->count], y, sizeof st->q);
+    memcpy(staged->tau[staged->count], st->tau, sizeof st->tau);
+    if (++staged->count == SIM_LOG_CHUNK) {
+        sim_flush(staged, log);
+    }
+}
+
+/* 5. integrate the plant over one control period (zero-order hold): the first joint whose state is not
+ * finite, -1 if none. */
+static int sim_integrate(sim_state *st, const puma560_sim_options *o, double T, double h)
+{
+    if (o->controller == PUMA560_SIM_REPORT) {
+        for (int i = 0; i < NJ; ++i) {
+            const double next = st->u_prev[i] + o->disturbance_std * sim_normal(&st->rng); /* angle = PID output */
+            st->qd[i] = (next - st->q[i]) / T;
+            st->q[i] = next;
+        }
+        return sim_first_non_finite(st->q, st->qd, st->q); /* a PID output that overflowed */
+    }
+    for (int s = 0; s < o->physics_per_control; ++s) {
+        double applied[NJ];
+        for (int i = 0; i < NJ; ++i) {
+            applied[i] = o->disturbance_std > 0.0 ? st->tau[i] + o->disturbance_std * sim_normal(&st->rng)
+                                                  : st->tau[i];
+        }
+        sim_step(o->integrator, h, st->q, st->qd, applied);
+        if (!all_finite(st->q, NJ) || !all_finite(st->qd, NJ)) {
+            for (int i = 0; i < NJ; ++i) {
+                if (!isfinite(st->q[i]) || !isfinite(st->qd[i])) {
+                    return i;
+                }
+            }
+        }
+    }
+    return -1;
+}
+
+/* The first joint outside its position limits, -1 if none (or no limits). */
+static int sim_outside_limits(const sim_state *st, const puma560_sim_config *c)
+{
+    if (c->lower != NULL && c->upper != NULL) {
+        for (int i = 0; i < NJ; ++i) {
+            if (st->q[i] < c->lower[i] || st->q[i] > c->upper[i]) {
+                return i;
+            }
+        }
+    }
+    return -1;
+}
+
+/* 6. Kalman time update to the next control instant (constant velocity, or driven by accel_cmd). */
+static void sim_predict(sim_state *st, const puma560_sim_options *o, double T)
+{
+    if (o->controller == PUMA560_SIM_REPORT || !(o->kalman == 1 || o->kalman == 2)) {
+        return;
+    }
+    const double qa = o->kalman_accel_psd, driven = o->kalman == 2 ? 1.0 : 0.0;
+    for (int i = 0; i < NJ; ++i) {
+        const double u = driven * st->accel_cmd[i];
+        st->est_q[i] += T * st->est_v[i] + 0.5 * T * T * u;
+        st->est_v[i] += T * u;
+        const double p00 = st->P00[i] + 2.0 * T * st->P01[i] + T * T * st->P11[i] + qa * T * T * T / 3.0;
+        const double p01 = st->P01[i] + T * st->P11[i] + qa * T * T / 2.0;
+        const double p11 = st->P11[i] + qa * T;
+        st->P00[i] = p00;
+        st->P01[i] = p01;
+        st->P11[i] = p11;
+    }
+}
+
+/* The run stops at control step k: code and joint, the staged rows written out. */
+static puma560_sim_status sim_stop(int code, int64_t k, int joint, sim_staged *staged, puma560_sim_log *log)
+{
+    puma560_sim_status status;
+    status.code = code;
+    status.step = k;
+    status.joint = joint;
+    sim_flush(staged, log);
+    return status;
+}
+
 puma560_sim_status puma560_simulate(const puma560_sim_config *c, const double *q_ref, const double *qd_ref,
                                             const double *qdd_ref, puma560_sim_log *log)
 {
     const puma560_sim_options *const o = &c->options;
     puma560_sim_status status = {0, -1, -1};
-    sim_rng rng;
-    sim_rng_init(&rng, o->seed);
+    sim_state st;
+    sim_init(&st, c, q_ref);
     sim_staged staged;
     staged.count = 0;
     staged.first = 0;
     const double T = o->dt_control, h = o->dt_control / (double)o->physics_per_control;
-    double q[NJ], qd[NJ], est_q[NJ], est_v[NJ], integral[NJ], prev_error[NJ], u_prev[NJ];
-    double P00[NJ], P01[NJ], P11[NJ]; /* per joint P = [[p00, p01], [p01, p11]] */
-    double tau[NJ] = {0.0}, accel_cmd[NJ] = {0.0};
-    memcpy(q, c->q0, sizeof q);
-    memcpy(qd, c->qd0, sizeof qd);
-    for (int i = 0; i < NJ; ++i) {
-        est_q[i] = c->q0[i];
-        est_v[i] = c->qd0[i];
-        P00[i] = o->encoder_std * o->encoder_std + 1e-12;
-        P01[i] = 0.0;
-        P11[i] = 1.0;
-        integral[i] = 0.0;
-        prev_error[i] = q_ref[i] - c->q0[i];
-        u_prev[i] = c->q0[i];
-    }
-    double effort[NJ]; /* saturation; +inf: none */
-    for (int i = 0; i < NJ; ++i) {
-        effort[i] = c->effort != NULL && isfinite(c->effort[i]) ? c->effort[i] : INFINITY;
-    }
-    /* Report mode: its scalar filter (model x = A1 x, no dynamics) with variance p. */
-    double p_report[NJ];
-    for (int i = 0; i < NJ; ++i) {
-        p_report[i] = 1.0;
-    }
     for (int64_t k = 0; k < o->control_steps; ++k) {
         if (staged.count == 0) { /* the reference rows of the next block, read in one go */
             const long rows = o->control_steps - k < SIM_LOG_CHUNK ? o->control_steps - k : SIM_LOG_CHUNK;
@@ -218,175 +415,21 @@ puma560_sim_status puma560_simulate(const puma560_sim_config *c, const double *q
         }
         const double *qr = staged.q_ref[staged.count], *vr = staged.qd_ref[staged.count];
         const double *ar = staged.qdd_ref[staged.count];
-        /* 1. measure (encoder noise) */
         double y[NJ];
-        for (int i = 0; i < NJ; ++i) {
-            y[i] = o->encoder_std > 0.0 ? q[i] + o->encoder_std * sim_normal(&rng) : q[i];
-        }
-        /* 2. estimate (one branch per step, then loops over the joints that vectorise) */
-        if (o->controller == PUMA560_SIM_REPORT) {
-            /* The report: prior = the PID output, P = A1 P A1 + Q, then the measurement update. */
-            for (int i = 0; i < NJ; ++i) {
-                const double xp = u_prev[i];
-                double pp = o->report_a1 * p_report[i] * o->report_a1 + o->report_q;
-                const double gain = pp / (pp + o->report_r);
-                est_q[i] = xp + gain * (y[i] - xp);
-                p_report[i] = (1.0 - gain) * pp;
-                est_v[i] = 0.0;
-            }
-        } else if (o->kalman == 1 || o->kalman == 2) {
-            /* measurement update of [q, qd] with H = [1 0], R = encoder_std^2 */
-            const double r = o->encoder_std * o->encoder_std + 1e-18;
-            for (int i = 0; i < NJ; ++i) {
-                const double s = P00[i] + r;
-                const double k0 = P00[i] / s, k1 = P01[i] / s;
-                const double innovation = y[i] - est_q[i];
-                est_q[i] += k0 * innovation;
-                est_v[i] += k1 * innovation;
-                const double p00 = (1.0 - k0) * P00[i], p01 = (1.0 - k0) * P01[i];
-                const double p11 = P11[i] - k1 * P01[i];
-                P00[i] = p00;
-                P01[i] = p01;
-                P11[i] = p11;
-            }
-        } else if (o->kalman == 3) {
-            memcpy(est_q, q, sizeof q); /* ideal: the true state, no sensor (verification runs) */
-            memcpy(est_v, qd, sizeof qd);
-        } else {
-            for (int i = 0; i < NJ; ++i) {
-                est_v[i] = (y[i] - est_q[i]) / T; /* raw: finite difference of readings */
-                est_q[i] = y[i];
-            }
-        }
-        /* 3. control */
-        if (o->controller == PUMA560_SIM_REPORT) {
-            for (int i = 0; i < NJ; ++i) {
-                const double error = qr[i] - est_q[i];
-                if (o->integral_reset > 0.0 && integral[i] > o->integral_reset) {
-                    integral[i] = 0.0; /* the report's crude anti-windup */
-                }
-                integral[i] += c->ki[i] * T / 2.0 * (error + prev_error[i]);
-                const double u = c->kp[i] * error + integral[i] + c->kd[i] * (error - prev_error[i]) / T;
-                prev_error[i] = error;
-                u_prev[i] = u;
-                tau[i] = 0.0;
-            }
-        } else {
-            double e[NJ], ed[NJ];
-            for (int i = 0; i < NJ; ++i) {
-                e[i] = qr[i] - est_q[i];
-                ed[i] = vr[i] - est_v[i];
-            }
-            if (o->controller == PUMA560_SIM_FREE) {
-                for (int i = 0; i < NJ; ++i) {
-                    tau[i] = 0.0;
-                    accel_cmd[i] = 0.0;
-                }
-            } else if (o->controller == PUMA560_SIM_COMPUTED_TORQUE) {
-                for (int i = 0; i < NJ; ++i) {
-                    integral[i] += e[i] * T;
-                    accel_cmd[i] = ar[i] + c->kd[i] * ed[i] + c->kp[i] * e[i] + c->ki[i] * integral[i];
-                }
-                /* D(q) a + C(q, qd) qd + g(q) (+ the model's friction and rotor inertia) in one
-                 * Newton-Euler pass: cheaper than forming D and multiplying. */
-                puma560_inverse_dynamics(est_q, est_v, accel_cmd, tau);
-            } else { /* PID + gravity compensation */
-                double g[NJ];
-                puma560_gravity_vector(est_q, g);
-                for (int i = 0; i < NJ; ++i) {
-                    integral[i] += e[i] * T;
-                    tau[i] = c->kp[i] * e[i] + c->ki[i] * integral[i] + c->kd[i] * ed[i] + g[i];
-                    accel_cmd[i] = 0.0;
-                }
-            }
-            for (int i = 0; i < NJ; ++i) {
-                tau[i] = tau[i] > effort[i] ? effort[i] : (tau[i] < -effort[i] ? -effort[i] : tau[i]);
-            }
-        }
-        /* 4. log this control instant (staged on the stack, written out every SIM_LOG_CHUNK steps) */
-        memcpy(staged.q[staged.count], q, sizeof q);
-        memcpy(staged.qd[staged.count], qd, sizeof qd);
-        memcpy(staged.q_est[staged.count], est_q, sizeof est_q);
-        memcpy(staged.qd_est[staged.count], est_v, sizeof est_v);
-        memcpy(staged.q_meas[staged.count], y, sizeof y);
-        memcpy(staged.tau[staged.count], tau, sizeof tau);
-        if (++staged.count == SIM_LOG_CHUNK) {
-            sim_flush(&staged, log);
-        }
+        sim_measure(&st, o, y);
+        sim_estimate(&st, o, y, T);
+        sim_control(&st, c, qr, vr, ar, T);
+        sim_log_row(&staged, &st, y, log);
         /* A non-finite estimate or torque (an overflowing filter, a gain that blows up the command) is
          * divergence whatever the controller and filter: checked after logging, so the row kept shows it. */
-        {
-            const int bad = sim_first_non_finite(est_q, est_v, tau);
-            if (bad >= 0) {
-                status.code = PUMA560_SIM_DIVERGED;
-                status.step = k;
-                status.joint = bad;
-                sim_flush(&staged, log);
-                return status;
-            }
+        int bad = sim_first_non_finite(st.est_q, st.est_v, st.tau);
+        if (bad >= 0 || (bad = sim_integrate(&st, o, T, h)) >= 0) {
+            return sim_stop(PUMA560_SIM_DIVERGED, k, bad, &staged, log);
         }
-        /* 5. plant over one control period (zero-order hold) */
-        if (o->controller == PUMA560_SIM_REPORT) {
-            for (int i = 0; i < NJ; ++i) {
-                const double next = u_prev[i] + o->disturbance_std * sim_normal(&rng); /* angle = PID output */
-                qd[i] = (next - q[i]) / T;
-                q[i] = next;
-            }
-            const int bad = sim_first_non_finite(q, qd, q); /* a PID output that overflowed */
-            if (bad >= 0) {
-                status.code = PUMA560_SIM_DIVERGED;
-                status.step = k;
-                status.joint = bad;
-                sim_flush(&staged, log);
-                return status;
-            }
-        } else {
-            for (int s = 0; s < o->physics_per_control; ++s) {
-                double applied[NJ];
-                for (int i = 0; i < NJ; ++i) {
-                    applied[i] = o->disturbance_std > 0.0 ? tau[i] + o->disturbance_std * sim_normal(&rng) : tau[i];
-                }
-                sim_step(o->integrator, h, q, qd, applied);
-                if (!all_finite(q, NJ) || !all_finite(qd, NJ)) {
-                    status.code = PUMA560_SIM_DIVERGED;
-                    status.step = k;
-                    for (int i = 0; i < NJ; ++i) {
-                        if (!isfinite(q[i]) || !isfinite(qd[i])) {
-                            status.joint = i;
-                            break;
-                        }
-                    }
-                    sim_flush(&staged, log);
-                    return status;
-                }
-            }
+        if ((bad = sim_outside_limits(&st, c)) >= 0) {
+            return sim_stop(PUMA560_SIM_LIMIT, k, bad, &staged, log);
         }
-        if (c->lower != NULL && c->upper != NULL) {
-            for (int i = 0; i < NJ; ++i) {
-                if (q[i] < c->lower[i] || q[i] > c->upper[i]) {
-                    status.code = PUMA560_SIM_LIMIT;
-                    status.step = k;
-                    status.joint = i;
-                    sim_flush(&staged, log);
-                    return status;
-                }
-            }
-        }
-        /* 6. Kalman time update to the next control instant (constant velocity, or driven by accel_cmd) */
-        if (o->controller != PUMA560_SIM_REPORT && (o->kalman == 1 || o->kalman == 2)) {
-            const double qa = o->kalman_accel_psd, driven = o->kalman == 2 ? 1.0 : 0.0;
-            for (int i = 0; i < NJ; ++i) {
-                const double u = driven * accel_cmd[i];
-                est_q[i] += T * est_v[i] + 0.5 * T * T * u;
-                est_v[i] += T * u;
-                const double p00 = P00[i] + 2.0 * T * P01[i] + T * T * P11[i] + qa * T * T * T / 3.0;
-                const double p01 = P01[i] + T * P11[i] + qa * T * T / 2.0;
-                const double p11 = P11[i] + qa * T;
-                P00[i] = p00;
-                P01[i] = p01;
-                P11[i] = p11;
-            }
-        }
+        sim_predict(&st, o, T);
     }
     sim_flush(&staged, log);
     return status;
