@@ -10,13 +10,11 @@ from __future__ import annotations
 
 import contextlib
 import difflib
-import fcntl
 import hashlib
 import json
 import os
-import re
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -24,6 +22,8 @@ from typing import Any
 
 import jinja2
 import symengine as se
+from armgen.runtime.core import build
+from armgen.runtime.core import manifest as manifest_mod
 
 from . import analytic_ik
 from .functions import FunctionSpec
@@ -396,14 +396,8 @@ def write_atomic(path: Path, text: str) -> None:
 # Held (exclusive) by write_tree while it writes a generated folder; armgen.runtime.robot.load waits on it
 # (shared) before it trusts what it read. Beside the folder, not in it (the folder holds only what the
 # manifest lists); never removed: unlinking a lock file races with its next user.
-DERIVE_LOCK = ".armgen-derive.lock"
-
-
-def derive_lock_path(out_dir: Path) -> Path:
-    """``<parent>/.<name>.armgen-derive.lock`` for the folder ``<parent>/<name>``."""
-    folder = out_dir.resolve()  # "." or "gen/arm/.." name the folder too
-    return folder.parent / f".{folder.name}{DERIVE_LOCK}"
-_PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+DERIVE_LOCK = manifest_mod.DERIVE_LOCK
+derive_lock_path = manifest_mod.derive_lock_path
 
 
 class OutputError(RuntimeError):
@@ -429,18 +423,13 @@ def owned_files(out_dir: Path) -> set[str]:
         raise OutputError(f"{path}: not a manifest written by armgen derive (no generated_by and files); "
                           f"not touching this folder: remove it or choose another output folder")
     # Only plain names in the folder itself: a manifest must not make derive delete ../anything.
-    return {name for name in files if isinstance(name, str) and _PLAIN_NAME.fullmatch(name)} | {"manifest.json"}
+    plain = {name for name in files if isinstance(name, str) and manifest_mod.PLAIN_NAME.fullmatch(name)}
+    return plain | {"manifest.json"}
 
 
-@contextlib.contextmanager
-def derive_lock(out_dir: Path) -> Iterator[None]:
-    """Hold the folder's derive lock (exclusive) while the body writes it."""
-    with open(derive_lock_path(out_dir), "a") as handle:
-        fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
+def derive_lock(out_dir: Path) -> contextlib.AbstractContextManager[None]:
+    """Hold the folder's derive lock (exclusive) while the body writes it (waits are bounded, as the runtime's)."""
+    return build.locked(derive_lock_path(out_dir), f"another armgen derive writing {out_dir}")
 
 
 def write_tree(files: list[GeneratedFile], out_dir: Path) -> list[str]:

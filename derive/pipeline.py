@@ -11,6 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import symengine as se
+from armgen.runtime.core.build import LockTimeoutError
 
 from . import emit
 from . import kinematics as kin
@@ -207,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
                 size = sum(len(f.text.encode()) for f in files if f.name.endswith((".c", ".h")))
                 print(f"  {label}: wrote {len(changed)} changed file(s) to {out_dir} "
                       f"(C sources {size / 1024:.1f} KiB)", flush=True)
-    except (ModelError, emit.OutputError) as exc:
+    except (ModelError, emit.OutputError, LockTimeoutError) as exc:
         print(f"armgen derive: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # the output folder: read-only, no space

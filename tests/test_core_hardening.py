@@ -327,6 +327,18 @@ def test_a_manifest_that_is_not_one_is_one_clear_error(tmp_path, content):
         rt.load(folder, backend="casadi")
 
 
+def test_a_manifest_listing_a_path_is_refused_even_with_a_matching_hash(tmp_path):
+    """A forged manifest (hash recomputed) still cannot make the build copy from or to ../ or /."""
+    folder = _copy(tmp_path)
+    data = json.loads((folder / "manifest.json").read_text())
+    data["files"]["../outside.c"] = "0" * 64
+    data["manifest_sha256"] = manifest.canonical_sha256(data)
+    (folder / "manifest.json").write_text(json.dumps(data))
+    message = r"files: expected plain file names in this folder, got '\.\./outside\.c'"
+    with pytest.raises(manifest.ManifestError, match=message):
+        rt.load(folder, backend="c")
+
+
 def test_a_source_from_another_derivation_is_refused(tmp_path):
     """Sources and manifest swapped together with matching hashes still must carry the manifest's inputs stamp."""
     folder = _copy(tmp_path)

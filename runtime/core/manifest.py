@@ -19,11 +19,12 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import re
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-# The same lock as armgen.derive.emit.derive_lock_path (a test checks it; the runtime never imports derive).
+# armgen.derive.emit takes the same lock through derive_lock_path (the runtime never imports derive).
 DERIVE_LOCK = ".armgen-derive.lock"
 
 
@@ -31,6 +32,8 @@ def derive_lock_path(gen_dir: Path) -> Path:
     """``<parent>/.<name>.armgen-derive.lock``: where ``armgen derive`` locks the folder ``<parent>/<name>``."""
     folder = gen_dir.resolve()  # "." or "gen/arm/.." name the folder too
     return folder.parent / f".{folder.name}{DERIVE_LOCK}"
+# A file a manifest lists: a plain name in the folder itself, never a path (../x, /etc/x).
+PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 # What the runtime reads from a manifest, with the JSON type each must have.
 REQUIRED = {"robot": str, "dof": int, "python_module": str, "functions": list, "model": dict, "files": dict,
             "inputs_sha256": str, "manifest_sha256": str}
@@ -71,6 +74,10 @@ def read(gen_dir: Path) -> tuple[bytes, dict[str, Any]]:
         if not isinstance(manifest[key], kind) or isinstance(manifest[key], bool):
             raise ManifestError(f"{path}: {key}: expected a JSON {kind.__name__}, got "
                                 f"{type(manifest[key]).__name__}: {regenerate}")
+    bad = sorted(repr(n) for n in manifest["files"] if not PLAIN_NAME.fullmatch(n))
+    if bad:
+        raise ManifestError(f"{path}: files: expected plain file names in this folder, got {', '.join(bad)}: "
+                            f"{regenerate}")
     if canonical_sha256(manifest) != manifest["manifest_sha256"]:
         raise ManifestError(f"{path}: does not match its manifest_sha256 (edited by hand, or damaged); "
                             f"a manifest is derive's output, not a settings file: {regenerate}")
