@@ -189,13 +189,6 @@ class Dynamics:
                         out[a, b, k] = out[a, b, k] + term
         return out
 
-    def kinetic_energy(self) -> Expr:
-        """½ q̇ᵀ D q̇ [J]."""
-        d = self.mass_matrix()
-        qd = self.state.qd
-        return se.Rational(1, 2) * sum((qd[a] * d[a, b] * qd[b] for a in range(self.n) for b in range(self.n)),
-                                       se.Integer(0))
-
     def potential_energy(self) -> Expr:
         """P(q) = -Σ m_i gᵀ p_ci [J], zero at the base-frame origin."""
         g = vec(self.model.gravity)

@@ -289,8 +289,7 @@ def dynamics_functions(chain: Chain, christoffel: bool = True) -> list[FunctionS
         spec("inverse_dynamics", "Joint torques tau = D qdd + C qd + g + friction, recursive Newton-Euler.",
              (q_in, qd_in, qdd_in), Arg("tau", (n,), effort, "joint torques/forces", flat([tau]))),
         _forward_dynamics(model, q_in, qd_in, tau_in, qdd_in, trig, D, nle + friction),
-        spec("kinetic_energy", "Kinetic energy qd' D qd / 2.", (q_in, qd_in),
-             Arg("T", (), "J", "kinetic energy", (dyn.kinetic_energy(),))),
+        _kinetic_energy(q_in, qd_in, trig, D),
         spec("potential_energy", "Gravitational potential energy, zero at the base origin.", (q_in,),
              Arg("P", (), "J", "potential energy", (dyn.potential_energy(),))),
     ]
@@ -376,6 +375,26 @@ def _forward_dynamics(model: RobotModel, q_in: Arg, qd_in: Arg, tau_in: Arg, qdd
         "forward_dynamics", "Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve.",
         (q_in, qd_in, tau_in), (Arg("qdd", (n,), qdd_in.unit, "joint accelerations", tuple(x)),),
         trig, (Block(tuple(prelude)), Block(tuple(steps), cse=False)))
+
+
+def _kinetic_energy(q_in: Arg, qd_in: Arg, trig: tuple[TrigSymbol, ...], D: se.DenseMatrix) -> FunctionSpec:
+    """T = ½ q̇ᵀ D q̇ from the Newton–Euler D as a block: D's CSE is shared and the quadratic form
+    costs ~n² more operations (expanding ½ q̇ᵀ D q̇ first doubled welding7's count, 965 against 500)."""
+    n = D.rows
+    prelude, d_sym = [], {}
+    for a in range(n):
+        for b in range(a + 1):
+            if D[a, b] != 0:
+                d_sym[a, b] = se.Symbol(f"D{a}_{b}")
+                prelude.append((d_sym[a, b], D[a, b]))
+    qd = qd_in.values
+    zero = se.Integer(0)
+    # ½ Σ_a q̇_a (D_aa q̇_a + 2 Σ_{b<a} D_ab q̇_b): the symmetric half once.
+    terms = (qd[a] * (se.Rational(1, 2) * d_sym.get((a, a), zero) * qd[a]
+                      + sum((d_sym.get((a, b), zero) * qd[b] for b in range(a)), zero)) for a in range(n))
+    total = sum(terms, zero)
+    return FunctionSpec("kinetic_energy", "Kinetic energy qd' D qd / 2.", (q_in, qd_in),
+                        (Arg("T", (), "J", "kinetic energy", (total,)),), trig, (Block(tuple(prelude)),))
 
 
 def with_parameters(chain: Chain, specs: list[FunctionSpec]) -> list[FunctionSpec]:

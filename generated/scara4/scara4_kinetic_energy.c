@@ -3,7 +3,7 @@
  * armgen 0.1.0  sympy 1.14.0  symengine 0.15.0  casadi 3.8.2  inputs sha256: fe149908a2eb95ca7f41082d6954d0a548173e675252e65dcb56bc4777a15a68 */
 /*
  * scara4_kinetic_energy: Kinetic energy qd' D qd / 2.
- * The single call, its lane kernel and its batch form (134 operations in the single call).
+ * The single call, its lane kernel and its batch form (78 operations in the single call).
  * Compiles alone: this file, scara4_kinetic_energy.h and scara4_kernels.h, C99.
  */
 #include "scara4_kinetic_energy.h"
@@ -14,15 +14,15 @@
 
 void scara4_kinetic_energy(const double q[4], const double qd[4], double T[1])
 {
-    const double q1 = q[0];
     const double q2 = q[1];
+    const double q4 = q[3];
     const double qd1 = qd[0];
     const double qd2 = qd[1];
     const double qd3 = qd[2];
     const double qd4 = qd[3];
 #if ARMGEN_LANES > 1
     /* sin and cos of the angles together, in the lane kernels' vector code (libm beyond 2^19 rad) */
-    double armgen_angle[ARMGEN_ROUND_UP(2)] = {q1, q2};
+    double armgen_angle[ARMGEN_ROUND_UP(2)] = {q2, q4};
     double armgen_sin_of[ARMGEN_ROUND_UP(2)], armgen_cos_of[ARMGEN_ROUND_UP(2)];
     for (int armgen_j = 0; armgen_j < ARMGEN_ROUND_UP(2); armgen_j += ARMGEN_LANES) {
         armgen_lane_sincos(armgen_angle + armgen_j, armgen_sin_of + armgen_j, armgen_cos_of + armgen_j);
@@ -33,48 +33,34 @@ void scara4_kinetic_energy(const double q[4], const double qd[4], double T[1])
             armgen_cos_of[armgen_j] = cos(armgen_angle[armgen_j]);
         }
     }
-    const double s1 = armgen_sin_of[0];
-    const double c1 = armgen_cos_of[0];
-    const double s2 = armgen_sin_of[1];
-    const double c2 = armgen_cos_of[1];
+    const double s2 = armgen_sin_of[0];
+    const double c2 = armgen_cos_of[0];
+    const double s4 = armgen_sin_of[1];
+    const double c4 = armgen_cos_of[1];
 #else
-    const double s1 = armgen_sin(q1);
-    const double c1 = armgen_cos(q1);
     const double s2 = armgen_sin(q2);
     const double c2 = armgen_cos(q2);
+    const double s4 = armgen_sin(q4);
+    const double c4 = armgen_cos(q4);
 #endif
-    const double t0 = 0.2814582562299426*c1 - 0.16249999999999998*s1;
-    const double t1 = 0.1 + t0;
-    const double t2 = 0.49999999999999994*c1;
-    const double t3 = 0.8660254037844387*s1;
+    const double t0 = 0.984807753012208*c2 - 0.17364817766693033*s2;
+    const double t1 = -(0.325*t0);
+    const double t2 = t1 - 0.15500000000000003;
+    const double t3 = t1 - 0.275;
     const double t4 = 0.17364817766693033*c2 + 0.984807753012208*s2;
-    const double t5 = (-t2 - t3)*t4;
-    const double t6 = 0.8660254037844387*c1 - 0.49999999999999994*s1;
-    const double t7 = 0.984807753012208*c2 - 0.17364817766693033*s2;
-    const double t8 = t6*t7;
-    const double t9 = 0.275*t5 + 0.275*t8;
-    const double t10 = t1 + t9;
-    const double t11 = 0.0;
-    const double t12 = 0.16249999999999998*c1 + 0.2814582562299426*s1;
-    const double t13 = t12 - 0.05;
-    const double t14 = t4*t6;
-    const double t15 = t2 + t3;
-    const double t16 = t15*t7;
-    const double t17 = 0.275*t14 + 0.275*t16;
-    const double t18 = t13 + t17;
-    const double t19 = 0.0;
-    const double t20 = t10 - t1;
-    const double t21 = t18 - t13;
-    const double t22 = 2.0*qd2;
-    const double t23 = -(0.12*(t5 + t8));
-    const double t24 = t20 + t23;
-    const double t25 = -(0.12*(t14 + t16));
-    const double t26 = t21 + t25;
-    const double t27 = t0 + t9;
-    const double t28 = t12 + t17;
-    const double t29 = t23 + t27;
-    const double t30 = t25 + t28;
-    T[0] = ((0.0001 + 0.4*(t11*t11 + t19*t19))*(qd4*qd4) + (0.027417925 + 2.5195*(t20*t20 + t21*t21) + 4.2*(t24*t24 + t26*t26))*(qd2*qd2) + (0.027417925 + 2.5195*(t20*t27 + t21*t28) + 4.2*(t24*t29 + t26*t30))*qd1*t22 + (0.25120911249999994 + 13.77*((t0 - 0.1625*t6)*(t0 - 0.1625*t6) + (t12 - 0.1625*t15)*(t12 - 0.1625*t15)) + 2.5195*(t27*t27 + t28*t28) + 4.2*(t29*t29 + t30*t30))*(qd1*qd1) + (0.4*(-t11*t20 - t19*t21) - 0.0001)*qd4*t22 + 2.0*(0.4*(-t11*t27 - t19*t28) - 0.0001)*qd1*qd4 + 2.5195*(qd3*qd3))*(1.0/2.0);
+    const double t5 = 0.325*t4;
+    const double t6 = 0.4*(c4*t3 - s4*t5);
+    const double t7 = 0.4*(c4*t5 + s4*t3);
+    const double t8 = 2.1195*t3 + c4*t6 + s4*t7;
+    const double t9 = -(0.275*t8 + 0.6510000000000001*t2 - 0.027417925);
+    const double D0_0 = 0.325*((2.0538375*t4 + c4*t7 - s4*t6)*t4 - (4.2*t2 + t8)*t0) + 0.58740525 + t9;
+    const double D1_0 = t9;
+    const double D1_1 = -(0.275*(-0.11000000000000001*(c4*c4) - 0.11000000000000001*(s4*s4) - 0.5828625000000001) - 0.12832292500000003);
+    const double D2_2 = 2.5195;
+    const double D3_0 = -0.0001;
+    const double D3_1 = -0.0001;
+    const double D3_3 = 0.0001;
+    T[0] = ((1.0/2.0)*D1_1*qd2 + D1_0*qd1)*qd2 + ((1.0/2.0)*D3_3*qd4 + D3_0*qd1 + D3_1*qd2)*qd4 + (1.0/2.0)*(qd1*qd1)*D0_0 + (1.0/2.0)*(qd3*qd3)*D2_2;
 }
 #if ARMGEN_LANES > 1
 /* kinetic_energy of ARMGEN_LANES configurations (arrays as in the batch form). */
@@ -95,8 +81,8 @@ static void scara4_kinetic_energy_lanes(const double *q, const double *qd, doubl
             armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 4 + armgen_i];
         }
     }
-    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
-    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
+    memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
     long armgen_wide = 0;
     for (int armgen_j = 0; armgen_j < 2 * ARMGEN_LANES; ++armgen_j) {
@@ -110,42 +96,28 @@ static void scara4_kinetic_energy_lanes(const double *q, const double *qd, doubl
         const double qd2 = armgen_in_qd[1][armgen_l];
         const double qd3 = armgen_in_qd[2][armgen_l];
         const double qd4 = armgen_in_qd[3][armgen_l];
-        const double s1 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
-        const double c1 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
-        const double s2 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
-        const double c2 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
-        const double t0 = 0.2814582562299426*c1 - 0.16249999999999998*s1;
-        const double t1 = 0.1 + t0;
-        const double t2 = 0.49999999999999994*c1;
-        const double t3 = 0.8660254037844387*s1;
+        const double s2 = armgen_sin_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double c2 = armgen_cos_lanes[0 * ARMGEN_LANES + armgen_l];
+        const double s4 = armgen_sin_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double c4 = armgen_cos_lanes[1 * ARMGEN_LANES + armgen_l];
+        const double t0 = 0.984807753012208*c2 - 0.17364817766693033*s2;
+        const double t1 = -(0.325*t0);
+        const double t2 = t1 - 0.15500000000000003;
+        const double t3 = t1 - 0.275;
         const double t4 = 0.17364817766693033*c2 + 0.984807753012208*s2;
-        const double t5 = (-t2 - t3)*t4;
-        const double t6 = 0.8660254037844387*c1 - 0.49999999999999994*s1;
-        const double t7 = 0.984807753012208*c2 - 0.17364817766693033*s2;
-        const double t8 = t6*t7;
-        const double t9 = 0.275*t5 + 0.275*t8;
-        const double t10 = t1 + t9;
-        const double t11 = 0.0;
-        const double t12 = 0.16249999999999998*c1 + 0.2814582562299426*s1;
-        const double t13 = t12 - 0.05;
-        const double t14 = t4*t6;
-        const double t15 = t2 + t3;
-        const double t16 = t15*t7;
-        const double t17 = 0.275*t14 + 0.275*t16;
-        const double t18 = t13 + t17;
-        const double t19 = 0.0;
-        const double t20 = t10 - t1;
-        const double t21 = t18 - t13;
-        const double t22 = 2.0*qd2;
-        const double t23 = -(0.12*(t5 + t8));
-        const double t24 = t20 + t23;
-        const double t25 = -(0.12*(t14 + t16));
-        const double t26 = t21 + t25;
-        const double t27 = t0 + t9;
-        const double t28 = t12 + t17;
-        const double t29 = t23 + t27;
-        const double t30 = t25 + t28;
-        armgen_out_T[0][armgen_l] = ((0.0001 + 0.4*(t11*t11 + t19*t19))*(qd4*qd4) + (0.027417925 + 2.5195*(t20*t20 + t21*t21) + 4.2*(t24*t24 + t26*t26))*(qd2*qd2) + (0.027417925 + 2.5195*(t20*t27 + t21*t28) + 4.2*(t24*t29 + t26*t30))*qd1*t22 + (0.25120911249999994 + 13.77*((t0 - 0.1625*t6)*(t0 - 0.1625*t6) + (t12 - 0.1625*t15)*(t12 - 0.1625*t15)) + 2.5195*(t27*t27 + t28*t28) + 4.2*(t29*t29 + t30*t30))*(qd1*qd1) + (0.4*(-t11*t20 - t19*t21) - 0.0001)*qd4*t22 + 2.0*(0.4*(-t11*t27 - t19*t28) - 0.0001)*qd1*qd4 + 2.5195*(qd3*qd3))*(1.0/2.0);
+        const double t5 = 0.325*t4;
+        const double t6 = 0.4*(c4*t3 - s4*t5);
+        const double t7 = 0.4*(c4*t5 + s4*t3);
+        const double t8 = 2.1195*t3 + c4*t6 + s4*t7;
+        const double t9 = -(0.275*t8 + 0.6510000000000001*t2 - 0.027417925);
+        const double D0_0 = 0.325*((2.0538375*t4 + c4*t7 - s4*t6)*t4 - (4.2*t2 + t8)*t0) + 0.58740525 + t9;
+        const double D1_0 = t9;
+        const double D1_1 = -(0.275*(-0.11000000000000001*(c4*c4) - 0.11000000000000001*(s4*s4) - 0.5828625000000001) - 0.12832292500000003);
+        const double D2_2 = 2.5195;
+        const double D3_0 = -0.0001;
+        const double D3_1 = -0.0001;
+        const double D3_3 = 0.0001;
+        armgen_out_T[0][armgen_l] = ((1.0/2.0)*D1_1*qd2 + D1_0*qd1)*qd2 + ((1.0/2.0)*D3_3*qd4 + D3_0*qd1 + D3_1*qd2)*qd4 + (1.0/2.0)*(qd1*qd1)*D0_0 + (1.0/2.0)*(qd3*qd3)*D2_2;
     }
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {

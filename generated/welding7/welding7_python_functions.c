@@ -2,1030 +2,644 @@
  * robot: welding7 (7 joints)  functions: tool_pose, jacobian, tool_pose_jacobian, link_poses, jacobian_derivative, null_space_vector, mass_matrix, gravity_vector, christoffel_symbols, coriolis_matrix, coriolis_vector, nonlinear_effects, inverse_dynamics, forward_dynamics, kinetic_energy, potential_energy
  * armgen 0.1.0  sympy 1.14.0  symengine 0.15.0  casadi 3.8.2  inputs sha256: 7fcf5666c52b59c482f1b7b41429e295ba2cc75f2357f2cadf4c5d359a2e3009 */
 /* CPython bindings of the generated functions: numpy arrays of shape (n,) or (N, n) in, new arrays of
- * shape out_shape or (N,) + out_shape out. */
+ * shape out_shape or (N,) + out_shape out. One generic binding, `call`, reads a table entry per
+ * function (names, sizes, shapes, the single and batch kernels behind two small adapters), so this
+ * unit stays small however many functions the robot has; the indirect call costs nanoseconds. */
 #include "welding7_python.h"
+
+#define MAX_IN 3
+#define MAX_OUT 2
+#define MAX_RANK 3
+
+typedef struct {
+    const char *name;
+    const char *arg_names; /* "q, qd": for the messages */
+    int n_in;
+    int n_out;
+    const char *in_name[MAX_IN];
+    npy_intp in_size[MAX_IN];
+    const char *in_what[MAX_IN];
+    const char *out_name[MAX_OUT];
+    int out_rank[MAX_OUT];
+    npy_intp out_shape[MAX_OUT][MAX_RANK + 1]; /* +1: a C array may not be empty when MAX_RANK is 0 */
+    npy_intp out_size[MAX_OUT];
+    const char *hint; /* why finite inputs can give non-finite outputs */
+    void (*single)(const double *const *in, double *const *out);
+    void (*batch)(size_t count, const double *const *in, double *const *out);
+} binding;
+
+static PyObject *
+call(const binding *f, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
+{
+    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
+        PyErr_Format(PyExc_TypeError, "%s() takes no keyword arguments; pass %s positionally", f->name,
+                     f->arg_names);
+        return NULL;
+    }
+    if (nargs != f->n_in) {
+        PyErr_Format(PyExc_TypeError, "%s() takes %d argument(s) (%s), got %zd", f->name, f->n_in, f->arg_names,
+                     nargs);
+        return NULL;
+    }
+    PyArrayObject *in[MAX_IN] = {NULL};
+    PyObject *out[MAX_OUT] = {NULL};
+    const double *in_data[MAX_IN];
+    double *out_data[MAX_OUT];
+    npy_intp count = 1;
+    int batched = 0;
+    for (int i = 0; i < f->n_in; ++i) {
+        npy_intp count_i = 1;
+        int batched_i = 0;
+        in[i] = input_array(args[i], f->name, f->in_name[i], f->in_size[i], f->in_what[i], &count_i, &batched_i);
+        if (in[i] == NULL) {
+            goto fail;
+        }
+        if (i == 0) {
+            count = count_i;
+            batched = batched_i;
+        } else if (same_batch(f->name, f->in_name[i], count, batched, count_i, batched_i) < 0) {
+            goto fail;
+        }
+        in_data[i] = DATA(in[i]);
+    }
+    for (int k = 0; k < f->n_out; ++k) {
+        npy_intp dims[MAX_RANK + 1];
+        dims[0] = count;
+        for (int r = 0; r < f->out_rank[k]; ++r) {
+            dims[r + 1] = f->out_shape[k][r];
+        }
+        out[k] = new_output(batched ? f->out_rank[k] + 1 : f->out_rank[k], batched ? dims : dims + 1, f->name, count);
+        if (out[k] == NULL) {
+            goto fail;
+        }
+        out_data[k] = DATA(out[k]);
+    }
+    if (!batched) {
+        f->single(in_data, out_data);
+    } else if (count < RELEASE_GIL_COUNT) {
+        f->batch((size_t)count, in_data, out_data);
+    } else {
+        Py_BEGIN_ALLOW_THREADS
+        f->batch((size_t)count, in_data, out_data);
+        Py_END_ALLOW_THREADS
+    }
+    for (int k = 0; k < f->n_out; ++k) {
+        npy_intp bad = first_non_finite(out_data[k], count * f->out_size[k]);
+        if (bad >= 0) {
+            PyErr_Format(PyExc_FloatingPointError, "%s: %s is not finite for finite inputs (configuration %zd): %s",
+                         f->name, f->out_name[k], (Py_ssize_t)(bad / f->out_size[k]), f->hint);
+            goto fail;
+        }
+    }
+    for (int i = 0; i < f->n_in; ++i) {
+        Py_DECREF(in[i]);
+    }
+    if (f->n_out == 1) {
+        return out[0];
+    }
+    PyObject *result = PyTuple_New(f->n_out);
+    for (int k = 0; k < f->n_out; ++k) {
+        if (result != NULL) {
+            PyTuple_SET_ITEM(result, k, out[k]); /* steals the reference */
+        } else {
+            Py_DECREF(out[k]);
+        }
+    }
+    return result;
+fail:
+    for (int i = 0; i < MAX_IN; ++i) {
+        Py_XDECREF(in[i]);
+    }
+    for (int k = 0; k < MAX_OUT; ++k) {
+        Py_XDECREF(out[k]);
+    }
+    return NULL;
+}
+
+static void
+tool_pose_single(const double *const *in, double *const *out)
+{
+    welding7_tool_pose(in[0], out[0]);
+}
+
+static void
+tool_pose_batch(size_t count, const double *const *in, double *const *out)
+{
+    welding7_tool_pose_batch(count, in[0], out[0]);
+}
+
+static const binding tool_pose_binding = {
+    "tool_pose", "q", 1, 1,
+    {"q"},
+    {7},
+    {"q1..q7 of welding7 [rad]"},
+    {"base_T_tool"},
+    {2},
+    {{4, 4}},
+    {16},
+    "overflow in the generated expressions",
+    tool_pose_single,
+    tool_pose_batch,
+};
 
 PyObject *
 welding7_py_tool_pose(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
-    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
-        PyErr_SetString(PyExc_TypeError,
-                        "tool_pose() takes no keyword arguments; pass q positionally");
-        return NULL;
-    }
-    if (nargs != 1) {
-        PyErr_Format(PyExc_TypeError, "tool_pose() takes 1 argument(s) (q), got %zd", nargs);
-        return NULL;
-    }
-    PyArrayObject *in[1] = {NULL};
-    PyObject *out[1] = {NULL};
-    npy_intp count = 1, count_k = 1;
-    int batched = 0, batched_k = 0;
-    (void)count_k;
-    (void)batched_k;
-    in[0] = input_array(args[0], "tool_pose", "q", 7, "q1..q7 of welding7 [rad]", &count, &batched);
-    if (in[0] == NULL) {
-        goto fail;
-    }
-    {
-        npy_intp dims[3] = {count, 4, 4};
-        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "tool_pose", count);
-        if (out[0] == NULL) {
-            goto fail;
-        }
-    }
-    if (!batched) {
-        welding7_tool_pose(DATA(in[0]), DATA(out[0]));
-    } else if (count < RELEASE_GIL_COUNT) {
-        welding7_tool_pose_batch((size_t)count, DATA(in[0]), DATA(out[0]));
-    } else {
-        Py_BEGIN_ALLOW_THREADS
-        welding7_tool_pose_batch((size_t)count, DATA(in[0]), DATA(out[0]));
-        Py_END_ALLOW_THREADS
-    }
-    {
-        npy_intp bad = first_non_finite(DATA(out[0]), count * 16);
-        if (bad >= 0) {
-            PyErr_Format(PyExc_FloatingPointError,
-                         "tool_pose: base_T_tool is not finite for finite inputs (configuration %zd): "
-                         "overflow in the generated expressions", (Py_ssize_t)(bad / 16));
-            goto fail;
-        }
-    }
-    Py_DECREF(in[0]);
-    return out[0];
-fail:
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(in[i]);
-    }
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(out[i]);
-    }
-    return NULL;
+    return call(&tool_pose_binding, args, nargs, kwnames);
 }
+
+static void
+jacobian_single(const double *const *in, double *const *out)
+{
+    welding7_jacobian(in[0], out[0]);
+}
+
+static void
+jacobian_batch(size_t count, const double *const *in, double *const *out)
+{
+    welding7_jacobian_batch(count, in[0], out[0]);
+}
+
+static const binding jacobian_binding = {
+    "jacobian", "q", 1, 1,
+    {"q"},
+    {7},
+    {"q1..q7 of welding7 [rad]"},
+    {"base_J_tool"},
+    {2},
+    {{6, 7}},
+    {42},
+    "overflow in the generated expressions",
+    jacobian_single,
+    jacobian_batch,
+};
 
 PyObject *
 welding7_py_jacobian(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
-    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
-        PyErr_SetString(PyExc_TypeError,
-                        "jacobian() takes no keyword arguments; pass q positionally");
-        return NULL;
-    }
-    if (nargs != 1) {
-        PyErr_Format(PyExc_TypeError, "jacobian() takes 1 argument(s) (q), got %zd", nargs);
-        return NULL;
-    }
-    PyArrayObject *in[1] = {NULL};
-    PyObject *out[1] = {NULL};
-    npy_intp count = 1, count_k = 1;
-    int batched = 0, batched_k = 0;
-    (void)count_k;
-    (void)batched_k;
-    in[0] = input_array(args[0], "jacobian", "q", 7, "q1..q7 of welding7 [rad]", &count, &batched);
-    if (in[0] == NULL) {
-        goto fail;
-    }
-    {
-        npy_intp dims[3] = {count, 6, 7};
-        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "jacobian", count);
-        if (out[0] == NULL) {
-            goto fail;
-        }
-    }
-    if (!batched) {
-        welding7_jacobian(DATA(in[0]), DATA(out[0]));
-    } else if (count < RELEASE_GIL_COUNT) {
-        welding7_jacobian_batch((size_t)count, DATA(in[0]), DATA(out[0]));
-    } else {
-        Py_BEGIN_ALLOW_THREADS
-        welding7_jacobian_batch((size_t)count, DATA(in[0]), DATA(out[0]));
-        Py_END_ALLOW_THREADS
-    }
-    {
-        npy_intp bad = first_non_finite(DATA(out[0]), count * 42);
-        if (bad >= 0) {
-            PyErr_Format(PyExc_FloatingPointError,
-                         "jacobian: base_J_tool is not finite for finite inputs (configuration %zd): "
-                         "overflow in the generated expressions", (Py_ssize_t)(bad / 42));
-            goto fail;
-        }
-    }
-    Py_DECREF(in[0]);
-    return out[0];
-fail:
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(in[i]);
-    }
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(out[i]);
-    }
-    return NULL;
+    return call(&jacobian_binding, args, nargs, kwnames);
 }
+
+static void
+tool_pose_jacobian_single(const double *const *in, double *const *out)
+{
+    welding7_tool_pose_jacobian(in[0], out[0], out[1]);
+}
+
+static void
+tool_pose_jacobian_batch(size_t count, const double *const *in, double *const *out)
+{
+    welding7_tool_pose_jacobian_batch(count, in[0], out[0], out[1]);
+}
+
+static const binding tool_pose_jacobian_binding = {
+    "tool_pose_jacobian", "q", 1, 2,
+    {"q"},
+    {7},
+    {"q1..q7 of welding7 [rad]"},
+    {"base_T_tool", "base_J_tool"},
+    {2, 2},
+    {{4, 4}, {6, 7}},
+    {16, 42},
+    "overflow in the generated expressions",
+    tool_pose_jacobian_single,
+    tool_pose_jacobian_batch,
+};
 
 PyObject *
 welding7_py_tool_pose_jacobian(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
-    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
-        PyErr_SetString(PyExc_TypeError,
-                        "tool_pose_jacobian() takes no keyword arguments; pass q positionally");
-        return NULL;
-    }
-    if (nargs != 1) {
-        PyErr_Format(PyExc_TypeError, "tool_pose_jacobian() takes 1 argument(s) (q), got %zd", nargs);
-        return NULL;
-    }
-    PyArrayObject *in[1] = {NULL};
-    PyObject *out[2] = {NULL};
-    npy_intp count = 1, count_k = 1;
-    int batched = 0, batched_k = 0;
-    (void)count_k;
-    (void)batched_k;
-    in[0] = input_array(args[0], "tool_pose_jacobian", "q", 7, "q1..q7 of welding7 [rad]", &count, &batched);
-    if (in[0] == NULL) {
-        goto fail;
-    }
-    {
-        npy_intp dims[3] = {count, 4, 4};
-        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "tool_pose_jacobian", count);
-        if (out[0] == NULL) {
-            goto fail;
-        }
-    }
-    {
-        npy_intp dims[3] = {count, 6, 7};
-        out[1] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "tool_pose_jacobian", count);
-        if (out[1] == NULL) {
-            goto fail;
-        }
-    }
-    if (!batched) {
-        welding7_tool_pose_jacobian(DATA(in[0]), DATA(out[0]), DATA(out[1]));
-    } else if (count < RELEASE_GIL_COUNT) {
-        welding7_tool_pose_jacobian_batch((size_t)count, DATA(in[0]), DATA(out[0]), DATA(out[1]));
-    } else {
-        Py_BEGIN_ALLOW_THREADS
-        welding7_tool_pose_jacobian_batch((size_t)count, DATA(in[0]), DATA(out[0]), DATA(out[1]));
-        Py_END_ALLOW_THREADS
-    }
-    {
-        npy_intp bad = first_non_finite(DATA(out[0]), count * 16);
-        if (bad >= 0) {
-            PyErr_Format(PyExc_FloatingPointError,
-                         "tool_pose_jacobian: base_T_tool is not finite for finite inputs (configuration %zd): "
-                         "overflow in the generated expressions", (Py_ssize_t)(bad / 16));
-            goto fail;
-        }
-    }
-    {
-        npy_intp bad = first_non_finite(DATA(out[1]), count * 42);
-        if (bad >= 0) {
-            PyErr_Format(PyExc_FloatingPointError,
-                         "tool_pose_jacobian: base_J_tool is not finite for finite inputs (configuration %zd): "
-                         "overflow in the generated expressions", (Py_ssize_t)(bad / 42));
-            goto fail;
-        }
-    }
-    Py_DECREF(in[0]);
-    PyObject *result = PyTuple_Pack(2, out[0], out[1]);
-    for (int i = 0; i < 2; ++i) {
-        Py_DECREF(out[i]);
-    }
-    return result;
-fail:
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(in[i]);
-    }
-    for (int i = 0; i < 2; ++i) {
-        Py_XDECREF(out[i]);
-    }
-    return NULL;
+    return call(&tool_pose_jacobian_binding, args, nargs, kwnames);
 }
+
+static void
+link_poses_single(const double *const *in, double *const *out)
+{
+    welding7_link_poses(in[0], out[0]);
+}
+
+static void
+link_poses_batch(size_t count, const double *const *in, double *const *out)
+{
+    welding7_link_poses_batch(count, in[0], out[0]);
+}
+
+static const binding link_poses_binding = {
+    "link_poses", "q", 1, 1,
+    {"q"},
+    {7},
+    {"q1..q7 of welding7 [rad]"},
+    {"base_T_link"},
+    {3},
+    {{7, 4, 4}},
+    {112},
+    "overflow in the generated expressions",
+    link_poses_single,
+    link_poses_batch,
+};
 
 PyObject *
 welding7_py_link_poses(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
-    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
-        PyErr_SetString(PyExc_TypeError,
-                        "link_poses() takes no keyword arguments; pass q positionally");
-        return NULL;
-    }
-    if (nargs != 1) {
-        PyErr_Format(PyExc_TypeError, "link_poses() takes 1 argument(s) (q), got %zd", nargs);
-        return NULL;
-    }
-    PyArrayObject *in[1] = {NULL};
-    PyObject *out[1] = {NULL};
-    npy_intp count = 1, count_k = 1;
-    int batched = 0, batched_k = 0;
-    (void)count_k;
-    (void)batched_k;
-    in[0] = input_array(args[0], "link_poses", "q", 7, "q1..q7 of welding7 [rad]", &count, &batched);
-    if (in[0] == NULL) {
-        goto fail;
-    }
-    {
-        npy_intp dims[4] = {count, 7, 4, 4};
-        out[0] = new_output(batched ? 4 : 3, batched ? dims : dims + 1, "link_poses", count);
-        if (out[0] == NULL) {
-            goto fail;
-        }
-    }
-    if (!batched) {
-        welding7_link_poses(DATA(in[0]), DATA(out[0]));
-    } else if (count < RELEASE_GIL_COUNT) {
-        welding7_link_poses_batch((size_t)count, DATA(in[0]), DATA(out[0]));
-    } else {
-        Py_BEGIN_ALLOW_THREADS
-        welding7_link_poses_batch((size_t)count, DATA(in[0]), DATA(out[0]));
-        Py_END_ALLOW_THREADS
-    }
-    {
-        npy_intp bad = first_non_finite(DATA(out[0]), count * 112);
-        if (bad >= 0) {
-            PyErr_Format(PyExc_FloatingPointError,
-                         "link_poses: base_T_link is not finite for finite inputs (configuration %zd): "
-                         "overflow in the generated expressions", (Py_ssize_t)(bad / 112));
-            goto fail;
-        }
-    }
-    Py_DECREF(in[0]);
-    return out[0];
-fail:
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(in[i]);
-    }
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(out[i]);
-    }
-    return NULL;
+    return call(&link_poses_binding, args, nargs, kwnames);
 }
+
+static void
+jacobian_derivative_single(const double *const *in, double *const *out)
+{
+    welding7_jacobian_derivative(in[0], in[1], out[0]);
+}
+
+static void
+jacobian_derivative_batch(size_t count, const double *const *in, double *const *out)
+{
+    welding7_jacobian_derivative_batch(count, in[0], in[1], out[0]);
+}
+
+static const binding jacobian_derivative_binding = {
+    "jacobian_derivative", "q, qd", 2, 1,
+    {"q", "qd"},
+    {7, 7},
+    {"q1..q7 of welding7 [rad]", "q1..q7 of welding7 [rad/s]"},
+    {"base_Jdot_tool"},
+    {2},
+    {{6, 7}},
+    {42},
+    "overflow in the generated expressions",
+    jacobian_derivative_single,
+    jacobian_derivative_batch,
+};
 
 PyObject *
 welding7_py_jacobian_derivative(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
-    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
-        PyErr_SetString(PyExc_TypeError,
-                        "jacobian_derivative() takes no keyword arguments; pass q, qd positionally");
-        return NULL;
-    }
-    if (nargs != 2) {
-        PyErr_Format(PyExc_TypeError, "jacobian_derivative() takes 2 argument(s) (q, qd), got %zd", nargs);
-        return NULL;
-    }
-    PyArrayObject *in[2] = {NULL};
-    PyObject *out[1] = {NULL};
-    npy_intp count = 1, count_k = 1;
-    int batched = 0, batched_k = 0;
-    (void)count_k;
-    (void)batched_k;
-    in[0] = input_array(args[0], "jacobian_derivative", "q", 7, "q1..q7 of welding7 [rad]", &count, &batched);
-    if (in[0] == NULL) {
-        goto fail;
-    }
-    in[1] = input_array(args[1], "jacobian_derivative", "qd", 7, "q1..q7 of welding7 [rad/s]", &count_k, &batched_k);
-    if (in[1] == NULL || same_batch("jacobian_derivative", "qd", count, batched, count_k, batched_k) < 0) {
-        goto fail;
-    }
-    {
-        npy_intp dims[3] = {count, 6, 7};
-        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "jacobian_derivative", count);
-        if (out[0] == NULL) {
-            goto fail;
-        }
-    }
-    if (!batched) {
-        welding7_jacobian_derivative(DATA(in[0]), DATA(in[1]), DATA(out[0]));
-    } else if (count < RELEASE_GIL_COUNT) {
-        welding7_jacobian_derivative_batch((size_t)count, DATA(in[0]), DATA(in[1]), DATA(out[0]));
-    } else {
-        Py_BEGIN_ALLOW_THREADS
-        welding7_jacobian_derivative_batch((size_t)count, DATA(in[0]), DATA(in[1]), DATA(out[0]));
-        Py_END_ALLOW_THREADS
-    }
-    {
-        npy_intp bad = first_non_finite(DATA(out[0]), count * 42);
-        if (bad >= 0) {
-            PyErr_Format(PyExc_FloatingPointError,
-                         "jacobian_derivative: base_Jdot_tool is not finite for finite inputs (configuration %zd): "
-                         "overflow in the generated expressions", (Py_ssize_t)(bad / 42));
-            goto fail;
-        }
-    }
-    Py_DECREF(in[0]);
-    Py_DECREF(in[1]);
-    return out[0];
-fail:
-    for (int i = 0; i < 2; ++i) {
-        Py_XDECREF(in[i]);
-    }
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(out[i]);
-    }
-    return NULL;
+    return call(&jacobian_derivative_binding, args, nargs, kwnames);
 }
+
+static void
+null_space_vector_single(const double *const *in, double *const *out)
+{
+    welding7_null_space_vector(in[0], out[0]);
+}
+
+static void
+null_space_vector_batch(size_t count, const double *const *in, double *const *out)
+{
+    welding7_null_space_vector_batch(count, in[0], out[0]);
+}
+
+static const binding null_space_vector_binding = {
+    "null_space_vector", "q", 1, 1,
+    {"q"},
+    {7},
+    {"q1..q7 of welding7 [rad]"},
+    {"n"},
+    {1},
+    {{7}},
+    {7},
+    "overflow in the generated expressions",
+    null_space_vector_single,
+    null_space_vector_batch,
+};
 
 PyObject *
 welding7_py_null_space_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
-    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
-        PyErr_SetString(PyExc_TypeError,
-                        "null_space_vector() takes no keyword arguments; pass q positionally");
-        return NULL;
-    }
-    if (nargs != 1) {
-        PyErr_Format(PyExc_TypeError, "null_space_vector() takes 1 argument(s) (q), got %zd", nargs);
-        return NULL;
-    }
-    PyArrayObject *in[1] = {NULL};
-    PyObject *out[1] = {NULL};
-    npy_intp count = 1, count_k = 1;
-    int batched = 0, batched_k = 0;
-    (void)count_k;
-    (void)batched_k;
-    in[0] = input_array(args[0], "null_space_vector", "q", 7, "q1..q7 of welding7 [rad]", &count, &batched);
-    if (in[0] == NULL) {
-        goto fail;
-    }
-    {
-        npy_intp dims[2] = {count, 7};
-        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "null_space_vector", count);
-        if (out[0] == NULL) {
-            goto fail;
-        }
-    }
-    if (!batched) {
-        welding7_null_space_vector(DATA(in[0]), DATA(out[0]));
-    } else if (count < RELEASE_GIL_COUNT) {
-        welding7_null_space_vector_batch((size_t)count, DATA(in[0]), DATA(out[0]));
-    } else {
-        Py_BEGIN_ALLOW_THREADS
-        welding7_null_space_vector_batch((size_t)count, DATA(in[0]), DATA(out[0]));
-        Py_END_ALLOW_THREADS
-    }
-    {
-        npy_intp bad = first_non_finite(DATA(out[0]), count * 7);
-        if (bad >= 0) {
-            PyErr_Format(PyExc_FloatingPointError,
-                         "null_space_vector: n is not finite for finite inputs (configuration %zd): "
-                         "overflow in the generated expressions", (Py_ssize_t)(bad / 7));
-            goto fail;
-        }
-    }
-    Py_DECREF(in[0]);
-    return out[0];
-fail:
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(in[i]);
-    }
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(out[i]);
-    }
-    return NULL;
+    return call(&null_space_vector_binding, args, nargs, kwnames);
 }
+
+static void
+mass_matrix_single(const double *const *in, double *const *out)
+{
+    welding7_mass_matrix(in[0], out[0]);
+}
+
+static void
+mass_matrix_batch(size_t count, const double *const *in, double *const *out)
+{
+    welding7_mass_matrix_batch(count, in[0], out[0]);
+}
+
+static const binding mass_matrix_binding = {
+    "mass_matrix", "q", 1, 1,
+    {"q"},
+    {7},
+    {"q1..q7 of welding7 [rad]"},
+    {"D"},
+    {2},
+    {{7, 7}},
+    {49},
+    "overflow in the generated expressions",
+    mass_matrix_single,
+    mass_matrix_batch,
+};
 
 PyObject *
 welding7_py_mass_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
-    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
-        PyErr_SetString(PyExc_TypeError,
-                        "mass_matrix() takes no keyword arguments; pass q positionally");
-        return NULL;
-    }
-    if (nargs != 1) {
-        PyErr_Format(PyExc_TypeError, "mass_matrix() takes 1 argument(s) (q), got %zd", nargs);
-        return NULL;
-    }
-    PyArrayObject *in[1] = {NULL};
-    PyObject *out[1] = {NULL};
-    npy_intp count = 1, count_k = 1;
-    int batched = 0, batched_k = 0;
-    (void)count_k;
-    (void)batched_k;
-    in[0] = input_array(args[0], "mass_matrix", "q", 7, "q1..q7 of welding7 [rad]", &count, &batched);
-    if (in[0] == NULL) {
-        goto fail;
-    }
-    {
-        npy_intp dims[3] = {count, 7, 7};
-        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "mass_matrix", count);
-        if (out[0] == NULL) {
-            goto fail;
-        }
-    }
-    if (!batched) {
-        welding7_mass_matrix(DATA(in[0]), DATA(out[0]));
-    } else if (count < RELEASE_GIL_COUNT) {
-        welding7_mass_matrix_batch((size_t)count, DATA(in[0]), DATA(out[0]));
-    } else {
-        Py_BEGIN_ALLOW_THREADS
-        welding7_mass_matrix_batch((size_t)count, DATA(in[0]), DATA(out[0]));
-        Py_END_ALLOW_THREADS
-    }
-    {
-        npy_intp bad = first_non_finite(DATA(out[0]), count * 49);
-        if (bad >= 0) {
-            PyErr_Format(PyExc_FloatingPointError,
-                         "mass_matrix: D is not finite for finite inputs (configuration %zd): "
-                         "overflow in the generated expressions", (Py_ssize_t)(bad / 49));
-            goto fail;
-        }
-    }
-    Py_DECREF(in[0]);
-    return out[0];
-fail:
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(in[i]);
-    }
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(out[i]);
-    }
-    return NULL;
+    return call(&mass_matrix_binding, args, nargs, kwnames);
 }
+
+static void
+gravity_vector_single(const double *const *in, double *const *out)
+{
+    welding7_gravity_vector(in[0], out[0]);
+}
+
+static void
+gravity_vector_batch(size_t count, const double *const *in, double *const *out)
+{
+    welding7_gravity_vector_batch(count, in[0], out[0]);
+}
+
+static const binding gravity_vector_binding = {
+    "gravity_vector", "q", 1, 1,
+    {"q"},
+    {7},
+    {"q1..q7 of welding7 [rad]"},
+    {"g"},
+    {1},
+    {{7}},
+    {7},
+    "overflow in the generated expressions",
+    gravity_vector_single,
+    gravity_vector_batch,
+};
 
 PyObject *
 welding7_py_gravity_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
-    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
-        PyErr_SetString(PyExc_TypeError,
-                        "gravity_vector() takes no keyword arguments; pass q positionally");
-        return NULL;
-    }
-    if (nargs != 1) {
-        PyErr_Format(PyExc_TypeError, "gravity_vector() takes 1 argument(s) (q), got %zd", nargs);
-        return NULL;
-    }
-    PyArrayObject *in[1] = {NULL};
-    PyObject *out[1] = {NULL};
-    npy_intp count = 1, count_k = 1;
-    int batched = 0, batched_k = 0;
-    (void)count_k;
-    (void)batched_k;
-    in[0] = input_array(args[0], "gravity_vector", "q", 7, "q1..q7 of welding7 [rad]", &count, &batched);
-    if (in[0] == NULL) {
-        goto fail;
-    }
-    {
-        npy_intp dims[2] = {count, 7};
-        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "gravity_vector", count);
-        if (out[0] == NULL) {
-            goto fail;
-        }
-    }
-    if (!batched) {
-        welding7_gravity_vector(DATA(in[0]), DATA(out[0]));
-    } else if (count < RELEASE_GIL_COUNT) {
-        welding7_gravity_vector_batch((size_t)count, DATA(in[0]), DATA(out[0]));
-    } else {
-        Py_BEGIN_ALLOW_THREADS
-        welding7_gravity_vector_batch((size_t)count, DATA(in[0]), DATA(out[0]));
-        Py_END_ALLOW_THREADS
-    }
-    {
-        npy_intp bad = first_non_finite(DATA(out[0]), count * 7);
-        if (bad >= 0) {
-            PyErr_Format(PyExc_FloatingPointError,
-                         "gravity_vector: g is not finite for finite inputs (configuration %zd): "
-                         "overflow in the generated expressions", (Py_ssize_t)(bad / 7));
-            goto fail;
-        }
-    }
-    Py_DECREF(in[0]);
-    return out[0];
-fail:
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(in[i]);
-    }
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(out[i]);
-    }
-    return NULL;
+    return call(&gravity_vector_binding, args, nargs, kwnames);
 }
+
+static void
+christoffel_symbols_single(const double *const *in, double *const *out)
+{
+    welding7_christoffel_symbols(in[0], out[0]);
+}
+
+static void
+christoffel_symbols_batch(size_t count, const double *const *in, double *const *out)
+{
+    welding7_christoffel_symbols_batch(count, in[0], out[0]);
+}
+
+static const binding christoffel_symbols_binding = {
+    "christoffel_symbols", "q", 1, 1,
+    {"q"},
+    {7},
+    {"q1..q7 of welding7 [rad]"},
+    {"c"},
+    {3},
+    {{7, 7, 7}},
+    {343},
+    "overflow in the generated expressions",
+    christoffel_symbols_single,
+    christoffel_symbols_batch,
+};
 
 PyObject *
 welding7_py_christoffel_symbols(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
-    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
-        PyErr_SetString(PyExc_TypeError,
-                        "christoffel_symbols() takes no keyword arguments; pass q positionally");
-        return NULL;
-    }
-    if (nargs != 1) {
-        PyErr_Format(PyExc_TypeError, "christoffel_symbols() takes 1 argument(s) (q), got %zd", nargs);
-        return NULL;
-    }
-    PyArrayObject *in[1] = {NULL};
-    PyObject *out[1] = {NULL};
-    npy_intp count = 1, count_k = 1;
-    int batched = 0, batched_k = 0;
-    (void)count_k;
-    (void)batched_k;
-    in[0] = input_array(args[0], "christoffel_symbols", "q", 7, "q1..q7 of welding7 [rad]", &count, &batched);
-    if (in[0] == NULL) {
-        goto fail;
-    }
-    {
-        npy_intp dims[4] = {count, 7, 7, 7};
-        out[0] = new_output(batched ? 4 : 3, batched ? dims : dims + 1, "christoffel_symbols", count);
-        if (out[0] == NULL) {
-            goto fail;
-        }
-    }
-    if (!batched) {
-        welding7_christoffel_symbols(DATA(in[0]), DATA(out[0]));
-    } else if (count < RELEASE_GIL_COUNT) {
-        welding7_christoffel_symbols_batch((size_t)count, DATA(in[0]), DATA(out[0]));
-    } else {
-        Py_BEGIN_ALLOW_THREADS
-        welding7_christoffel_symbols_batch((size_t)count, DATA(in[0]), DATA(out[0]));
-        Py_END_ALLOW_THREADS
-    }
-    {
-        npy_intp bad = first_non_finite(DATA(out[0]), count * 343);
-        if (bad >= 0) {
-            PyErr_Format(PyExc_FloatingPointError,
-                         "christoffel_symbols: c is not finite for finite inputs (configuration %zd): "
-                         "overflow in the generated expressions", (Py_ssize_t)(bad / 343));
-            goto fail;
-        }
-    }
-    Py_DECREF(in[0]);
-    return out[0];
-fail:
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(in[i]);
-    }
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(out[i]);
-    }
-    return NULL;
+    return call(&christoffel_symbols_binding, args, nargs, kwnames);
 }
+
+static void
+coriolis_matrix_single(const double *const *in, double *const *out)
+{
+    welding7_coriolis_matrix(in[0], in[1], out[0]);
+}
+
+static void
+coriolis_matrix_batch(size_t count, const double *const *in, double *const *out)
+{
+    welding7_coriolis_matrix_batch(count, in[0], in[1], out[0]);
+}
+
+static const binding coriolis_matrix_binding = {
+    "coriolis_matrix", "q, qd", 2, 1,
+    {"q", "qd"},
+    {7, 7},
+    {"q1..q7 of welding7 [rad]", "q1..q7 of welding7 [rad/s]"},
+    {"C"},
+    {2},
+    {{7, 7}},
+    {49},
+    "overflow in the generated expressions",
+    coriolis_matrix_single,
+    coriolis_matrix_batch,
+};
 
 PyObject *
 welding7_py_coriolis_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
-    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
-        PyErr_SetString(PyExc_TypeError,
-                        "coriolis_matrix() takes no keyword arguments; pass q, qd positionally");
-        return NULL;
-    }
-    if (nargs != 2) {
-        PyErr_Format(PyExc_TypeError, "coriolis_matrix() takes 2 argument(s) (q, qd), got %zd", nargs);
-        return NULL;
-    }
-    PyArrayObject *in[2] = {NULL};
-    PyObject *out[1] = {NULL};
-    npy_intp count = 1, count_k = 1;
-    int batched = 0, batched_k = 0;
-    (void)count_k;
-    (void)batched_k;
-    in[0] = input_array(args[0], "coriolis_matrix", "q", 7, "q1..q7 of welding7 [rad]", &count, &batched);
-    if (in[0] == NULL) {
-        goto fail;
-    }
-    in[1] = input_array(args[1], "coriolis_matrix", "qd", 7, "q1..q7 of welding7 [rad/s]", &count_k, &batched_k);
-    if (in[1] == NULL || same_batch("coriolis_matrix", "qd", count, batched, count_k, batched_k) < 0) {
-        goto fail;
-    }
-    {
-        npy_intp dims[3] = {count, 7, 7};
-        out[0] = new_output(batched ? 3 : 2, batched ? dims : dims + 1, "coriolis_matrix", count);
-        if (out[0] == NULL) {
-            goto fail;
-        }
-    }
-    if (!batched) {
-        welding7_coriolis_matrix(DATA(in[0]), DATA(in[1]), DATA(out[0]));
-    } else if (count < RELEASE_GIL_COUNT) {
-        welding7_coriolis_matrix_batch((size_t)count, DATA(in[0]), DATA(in[1]), DATA(out[0]));
-    } else {
-        Py_BEGIN_ALLOW_THREADS
-        welding7_coriolis_matrix_batch((size_t)count, DATA(in[0]), DATA(in[1]), DATA(out[0]));
-        Py_END_ALLOW_THREADS
-    }
-    {
-        npy_intp bad = first_non_finite(DATA(out[0]), count * 49);
-        if (bad >= 0) {
-            PyErr_Format(PyExc_FloatingPointError,
-                         "coriolis_matrix: C is not finite for finite inputs (configuration %zd): "
-                         "overflow in the generated expressions", (Py_ssize_t)(bad / 49));
-            goto fail;
-        }
-    }
-    Py_DECREF(in[0]);
-    Py_DECREF(in[1]);
-    return out[0];
-fail:
-    for (int i = 0; i < 2; ++i) {
-        Py_XDECREF(in[i]);
-    }
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(out[i]);
-    }
-    return NULL;
+    return call(&coriolis_matrix_binding, args, nargs, kwnames);
 }
+
+static void
+coriolis_vector_single(const double *const *in, double *const *out)
+{
+    welding7_coriolis_vector(in[0], in[1], out[0]);
+}
+
+static void
+coriolis_vector_batch(size_t count, const double *const *in, double *const *out)
+{
+    welding7_coriolis_vector_batch(count, in[0], in[1], out[0]);
+}
+
+static const binding coriolis_vector_binding = {
+    "coriolis_vector", "q, qd", 2, 1,
+    {"q", "qd"},
+    {7, 7},
+    {"q1..q7 of welding7 [rad]", "q1..q7 of welding7 [rad/s]"},
+    {"Cqd"},
+    {1},
+    {{7}},
+    {7},
+    "overflow in the generated expressions",
+    coriolis_vector_single,
+    coriolis_vector_batch,
+};
 
 PyObject *
 welding7_py_coriolis_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
-    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
-        PyErr_SetString(PyExc_TypeError,
-                        "coriolis_vector() takes no keyword arguments; pass q, qd positionally");
-        return NULL;
-    }
-    if (nargs != 2) {
-        PyErr_Format(PyExc_TypeError, "coriolis_vector() takes 2 argument(s) (q, qd), got %zd", nargs);
-        return NULL;
-    }
-    PyArrayObject *in[2] = {NULL};
-    PyObject *out[1] = {NULL};
-    npy_intp count = 1, count_k = 1;
-    int batched = 0, batched_k = 0;
-    (void)count_k;
-    (void)batched_k;
-    in[0] = input_array(args[0], "coriolis_vector", "q", 7, "q1..q7 of welding7 [rad]", &count, &batched);
-    if (in[0] == NULL) {
-        goto fail;
-    }
-    in[1] = input_array(args[1], "coriolis_vector", "qd", 7, "q1..q7 of welding7 [rad/s]", &count_k, &batched_k);
-    if (in[1] == NULL || same_batch("coriolis_vector", "qd", count, batched, count_k, batched_k) < 0) {
-        goto fail;
-    }
-    {
-        npy_intp dims[2] = {count, 7};
-        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "coriolis_vector", count);
-        if (out[0] == NULL) {
-            goto fail;
-        }
-    }
-    if (!batched) {
-        welding7_coriolis_vector(DATA(in[0]), DATA(in[1]), DATA(out[0]));
-    } else if (count < RELEASE_GIL_COUNT) {
-        welding7_coriolis_vector_batch((size_t)count, DATA(in[0]), DATA(in[1]), DATA(out[0]));
-    } else {
-        Py_BEGIN_ALLOW_THREADS
-        welding7_coriolis_vector_batch((size_t)count, DATA(in[0]), DATA(in[1]), DATA(out[0]));
-        Py_END_ALLOW_THREADS
-    }
-    {
-        npy_intp bad = first_non_finite(DATA(out[0]), count * 7);
-        if (bad >= 0) {
-            PyErr_Format(PyExc_FloatingPointError,
-                         "coriolis_vector: Cqd is not finite for finite inputs (configuration %zd): "
-                         "overflow in the generated expressions", (Py_ssize_t)(bad / 7));
-            goto fail;
-        }
-    }
-    Py_DECREF(in[0]);
-    Py_DECREF(in[1]);
-    return out[0];
-fail:
-    for (int i = 0; i < 2; ++i) {
-        Py_XDECREF(in[i]);
-    }
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(out[i]);
-    }
-    return NULL;
+    return call(&coriolis_vector_binding, args, nargs, kwnames);
 }
+
+static void
+nonlinear_effects_single(const double *const *in, double *const *out)
+{
+    welding7_nonlinear_effects(in[0], in[1], out[0]);
+}
+
+static void
+nonlinear_effects_batch(size_t count, const double *const *in, double *const *out)
+{
+    welding7_nonlinear_effects_batch(count, in[0], in[1], out[0]);
+}
+
+static const binding nonlinear_effects_binding = {
+    "nonlinear_effects", "q, qd", 2, 1,
+    {"q", "qd"},
+    {7, 7},
+    {"q1..q7 of welding7 [rad]", "q1..q7 of welding7 [rad/s]"},
+    {"h"},
+    {1},
+    {{7}},
+    {7},
+    "overflow in the generated expressions",
+    nonlinear_effects_single,
+    nonlinear_effects_batch,
+};
 
 PyObject *
 welding7_py_nonlinear_effects(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
-    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
-        PyErr_SetString(PyExc_TypeError,
-                        "nonlinear_effects() takes no keyword arguments; pass q, qd positionally");
-        return NULL;
-    }
-    if (nargs != 2) {
-        PyErr_Format(PyExc_TypeError, "nonlinear_effects() takes 2 argument(s) (q, qd), got %zd", nargs);
-        return NULL;
-    }
-    PyArrayObject *in[2] = {NULL};
-    PyObject *out[1] = {NULL};
-    npy_intp count = 1, count_k = 1;
-    int batched = 0, batched_k = 0;
-    (void)count_k;
-    (void)batched_k;
-    in[0] = input_array(args[0], "nonlinear_effects", "q", 7, "q1..q7 of welding7 [rad]", &count, &batched);
-    if (in[0] == NULL) {
-        goto fail;
-    }
-    in[1] = input_array(args[1], "nonlinear_effects", "qd", 7, "q1..q7 of welding7 [rad/s]", &count_k, &batched_k);
-    if (in[1] == NULL || same_batch("nonlinear_effects", "qd", count, batched, count_k, batched_k) < 0) {
-        goto fail;
-    }
-    {
-        npy_intp dims[2] = {count, 7};
-        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "nonlinear_effects", count);
-        if (out[0] == NULL) {
-            goto fail;
-        }
-    }
-    if (!batched) {
-        welding7_nonlinear_effects(DATA(in[0]), DATA(in[1]), DATA(out[0]));
-    } else if (count < RELEASE_GIL_COUNT) {
-        welding7_nonlinear_effects_batch((size_t)count, DATA(in[0]), DATA(in[1]), DATA(out[0]));
-    } else {
-        Py_BEGIN_ALLOW_THREADS
-        welding7_nonlinear_effects_batch((size_t)count, DATA(in[0]), DATA(in[1]), DATA(out[0]));
-        Py_END_ALLOW_THREADS
-    }
-    {
-        npy_intp bad = first_non_finite(DATA(out[0]), count * 7);
-        if (bad >= 0) {
-            PyErr_Format(PyExc_FloatingPointError,
-                         "nonlinear_effects: h is not finite for finite inputs (configuration %zd): "
-                         "overflow in the generated expressions", (Py_ssize_t)(bad / 7));
-            goto fail;
-        }
-    }
-    Py_DECREF(in[0]);
-    Py_DECREF(in[1]);
-    return out[0];
-fail:
-    for (int i = 0; i < 2; ++i) {
-        Py_XDECREF(in[i]);
-    }
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(out[i]);
-    }
-    return NULL;
+    return call(&nonlinear_effects_binding, args, nargs, kwnames);
 }
+
+static void
+inverse_dynamics_single(const double *const *in, double *const *out)
+{
+    welding7_inverse_dynamics(in[0], in[1], in[2], out[0]);
+}
+
+static void
+inverse_dynamics_batch(size_t count, const double *const *in, double *const *out)
+{
+    welding7_inverse_dynamics_batch(count, in[0], in[1], in[2], out[0]);
+}
+
+static const binding inverse_dynamics_binding = {
+    "inverse_dynamics", "q, qd, qdd", 3, 1,
+    {"q", "qd", "qdd"},
+    {7, 7, 7},
+    {"q1..q7 of welding7 [rad]", "q1..q7 of welding7 [rad/s]", "q1..q7 of welding7 [rad/s²]"},
+    {"tau"},
+    {1},
+    {{7}},
+    {7},
+    "overflow in the generated expressions",
+    inverse_dynamics_single,
+    inverse_dynamics_batch,
+};
 
 PyObject *
 welding7_py_inverse_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
-    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
-        PyErr_SetString(PyExc_TypeError,
-                        "inverse_dynamics() takes no keyword arguments; pass q, qd, qdd positionally");
-        return NULL;
-    }
-    if (nargs != 3) {
-        PyErr_Format(PyExc_TypeError, "inverse_dynamics() takes 3 argument(s) (q, qd, qdd), got %zd", nargs);
-        return NULL;
-    }
-    PyArrayObject *in[3] = {NULL};
-    PyObject *out[1] = {NULL};
-    npy_intp count = 1, count_k = 1;
-    int batched = 0, batched_k = 0;
-    (void)count_k;
-    (void)batched_k;
-    in[0] = input_array(args[0], "inverse_dynamics", "q", 7, "q1..q7 of welding7 [rad]", &count, &batched);
-    if (in[0] == NULL) {
-        goto fail;
-    }
-    in[1] = input_array(args[1], "inverse_dynamics", "qd", 7, "q1..q7 of welding7 [rad/s]", &count_k, &batched_k);
-    if (in[1] == NULL || same_batch("inverse_dynamics", "qd", count, batched, count_k, batched_k) < 0) {
-        goto fail;
-    }
-    in[2] = input_array(args[2], "inverse_dynamics", "qdd", 7, "q1..q7 of welding7 [rad/s²]", &count_k, &batched_k);
-    if (in[2] == NULL || same_batch("inverse_dynamics", "qdd", count, batched, count_k, batched_k) < 0) {
-        goto fail;
-    }
-    {
-        npy_intp dims[2] = {count, 7};
-        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "inverse_dynamics", count);
-        if (out[0] == NULL) {
-            goto fail;
-        }
-    }
-    if (!batched) {
-        welding7_inverse_dynamics(DATA(in[0]), DATA(in[1]), DATA(in[2]), DATA(out[0]));
-    } else if (count < RELEASE_GIL_COUNT) {
-        welding7_inverse_dynamics_batch((size_t)count, DATA(in[0]), DATA(in[1]), DATA(in[2]), DATA(out[0]));
-    } else {
-        Py_BEGIN_ALLOW_THREADS
-        welding7_inverse_dynamics_batch((size_t)count, DATA(in[0]), DATA(in[1]), DATA(in[2]), DATA(out[0]));
-        Py_END_ALLOW_THREADS
-    }
-    {
-        npy_intp bad = first_non_finite(DATA(out[0]), count * 7);
-        if (bad >= 0) {
-            PyErr_Format(PyExc_FloatingPointError,
-                         "inverse_dynamics: tau is not finite for finite inputs (configuration %zd): "
-                         "overflow in the generated expressions", (Py_ssize_t)(bad / 7));
-            goto fail;
-        }
-    }
-    Py_DECREF(in[0]);
-    Py_DECREF(in[1]);
-    Py_DECREF(in[2]);
-    return out[0];
-fail:
-    for (int i = 0; i < 3; ++i) {
-        Py_XDECREF(in[i]);
-    }
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(out[i]);
-    }
-    return NULL;
+    return call(&inverse_dynamics_binding, args, nargs, kwnames);
 }
+
+static void
+forward_dynamics_single(const double *const *in, double *const *out)
+{
+    welding7_forward_dynamics(in[0], in[1], in[2], out[0]);
+}
+
+static void
+forward_dynamics_batch(size_t count, const double *const *in, double *const *out)
+{
+    welding7_forward_dynamics_batch(count, in[0], in[1], in[2], out[0]);
+}
+
+static const binding forward_dynamics_binding = {
+    "forward_dynamics", "q, qd, tau", 3, 1,
+    {"q", "qd", "tau"},
+    {7, 7, 7},
+    {"q1..q7 of welding7 [rad]", "q1..q7 of welding7 [rad/s]", "joint torques/forces of welding7 [N·m]"},
+    {"qdd"},
+    {1},
+    {{7}},
+    {7},
+    "the mass matrix D(q) is singular here (a joint that moves no mass and has no rotor inertia\?)",
+    forward_dynamics_single,
+    forward_dynamics_batch,
+};
 
 PyObject *
 welding7_py_forward_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
-    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
-        PyErr_SetString(PyExc_TypeError,
-                        "forward_dynamics() takes no keyword arguments; pass q, qd, tau positionally");
-        return NULL;
-    }
-    if (nargs != 3) {
-        PyErr_Format(PyExc_TypeError, "forward_dynamics() takes 3 argument(s) (q, qd, tau), got %zd", nargs);
-        return NULL;
-    }
-    PyArrayObject *in[3] = {NULL};
-    PyObject *out[1] = {NULL};
-    npy_intp count = 1, count_k = 1;
-    int batched = 0, batched_k = 0;
-    (void)count_k;
-    (void)batched_k;
-    in[0] = input_array(args[0], "forward_dynamics", "q", 7, "q1..q7 of welding7 [rad]", &count, &batched);
-    if (in[0] == NULL) {
-        goto fail;
-    }
-    in[1] = input_array(args[1], "forward_dynamics", "qd", 7, "q1..q7 of welding7 [rad/s]", &count_k, &batched_k);
-    if (in[1] == NULL || same_batch("forward_dynamics", "qd", count, batched, count_k, batched_k) < 0) {
-        goto fail;
-    }
-    in[2] = input_array(args[2], "forward_dynamics", "tau", 7, "joint torques/forces of welding7 [N·m]", &count_k, &batched_k);
-    if (in[2] == NULL || same_batch("forward_dynamics", "tau", count, batched, count_k, batched_k) < 0) {
-        goto fail;
-    }
-    {
-        npy_intp dims[2] = {count, 7};
-        out[0] = new_output(batched ? 2 : 1, batched ? dims : dims + 1, "forward_dynamics", count);
-        if (out[0] == NULL) {
-            goto fail;
-        }
-    }
-    if (!batched) {
-        welding7_forward_dynamics(DATA(in[0]), DATA(in[1]), DATA(in[2]), DATA(out[0]));
-    } else if (count < RELEASE_GIL_COUNT) {
-        welding7_forward_dynamics_batch((size_t)count, DATA(in[0]), DATA(in[1]), DATA(in[2]), DATA(out[0]));
-    } else {
-        Py_BEGIN_ALLOW_THREADS
-        welding7_forward_dynamics_batch((size_t)count, DATA(in[0]), DATA(in[1]), DATA(in[2]), DATA(out[0]));
-        Py_END_ALLOW_THREADS
-    }
-    {
-        npy_intp bad = first_non_finite(DATA(out[0]), count * 7);
-        if (bad >= 0) {
-            PyErr_Format(PyExc_FloatingPointError,
-                         "forward_dynamics: qdd is not finite for finite inputs (configuration %zd): "
-                         "the mass matrix D(q) is singular here (a joint that moves no mass and has no rotor inertia\?)", (Py_ssize_t)(bad / 7));
-            goto fail;
-        }
-    }
-    Py_DECREF(in[0]);
-    Py_DECREF(in[1]);
-    Py_DECREF(in[2]);
-    return out[0];
-fail:
-    for (int i = 0; i < 3; ++i) {
-        Py_XDECREF(in[i]);
-    }
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(out[i]);
-    }
-    return NULL;
+    return call(&forward_dynamics_binding, args, nargs, kwnames);
 }
+
+static void
+kinetic_energy_single(const double *const *in, double *const *out)
+{
+    welding7_kinetic_energy(in[0], in[1], out[0]);
+}
+
+static void
+kinetic_energy_batch(size_t count, const double *const *in, double *const *out)
+{
+    welding7_kinetic_energy_batch(count, in[0], in[1], out[0]);
+}
+
+static const binding kinetic_energy_binding = {
+    "kinetic_energy", "q, qd", 2, 1,
+    {"q", "qd"},
+    {7, 7},
+    {"q1..q7 of welding7 [rad]", "q1..q7 of welding7 [rad/s]"},
+    {"T"},
+    {0},
+    {{0}},
+    {1},
+    "overflow in the generated expressions",
+    kinetic_energy_single,
+    kinetic_energy_batch,
+};
 
 PyObject *
 welding7_py_kinetic_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
-    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
-        PyErr_SetString(PyExc_TypeError,
-                        "kinetic_energy() takes no keyword arguments; pass q, qd positionally");
-        return NULL;
-    }
-    if (nargs != 2) {
-        PyErr_Format(PyExc_TypeError, "kinetic_energy() takes 2 argument(s) (q, qd), got %zd", nargs);
-        return NULL;
-    }
-    PyArrayObject *in[2] = {NULL};
-    PyObject *out[1] = {NULL};
-    npy_intp count = 1, count_k = 1;
-    int batched = 0, batched_k = 0;
-    (void)count_k;
-    (void)batched_k;
-    in[0] = input_array(args[0], "kinetic_energy", "q", 7, "q1..q7 of welding7 [rad]", &count, &batched);
-    if (in[0] == NULL) {
-        goto fail;
-    }
-    in[1] = input_array(args[1], "kinetic_energy", "qd", 7, "q1..q7 of welding7 [rad/s]", &count_k, &batched_k);
-    if (in[1] == NULL || same_batch("kinetic_energy", "qd", count, batched, count_k, batched_k) < 0) {
-        goto fail;
-    }
-    {
-        npy_intp dims[1] = {count, };
-        out[0] = new_output(batched ? 1 : 0, batched ? dims : dims + 1, "kinetic_energy", count);
-        if (out[0] == NULL) {
-            goto fail;
-        }
-    }
-    if (!batched) {
-        welding7_kinetic_energy(DATA(in[0]), DATA(in[1]), DATA(out[0]));
-    } else if (count < RELEASE_GIL_COUNT) {
-        welding7_kinetic_energy_batch((size_t)count, DATA(in[0]), DATA(in[1]), DATA(out[0]));
-    } else {
-        Py_BEGIN_ALLOW_THREADS
-        welding7_kinetic_energy_batch((size_t)count, DATA(in[0]), DATA(in[1]), DATA(out[0]));
-        Py_END_ALLOW_THREADS
-    }
-    {
-        npy_intp bad = first_non_finite(DATA(out[0]), count * 1);
-        if (bad >= 0) {
-            PyErr_Format(PyExc_FloatingPointError,
-                         "kinetic_energy: T is not finite for finite inputs (configuration %zd): "
-                         "overflow in the generated expressions", (Py_ssize_t)(bad / 1));
-            goto fail;
-        }
-    }
-    Py_DECREF(in[0]);
-    Py_DECREF(in[1]);
-    return out[0];
-fail:
-    for (int i = 0; i < 2; ++i) {
-        Py_XDECREF(in[i]);
-    }
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(out[i]);
-    }
-    return NULL;
+    return call(&kinetic_energy_binding, args, nargs, kwnames);
 }
+
+static void
+potential_energy_single(const double *const *in, double *const *out)
+{
+    welding7_potential_energy(in[0], out[0]);
+}
+
+static void
+potential_energy_batch(size_t count, const double *const *in, double *const *out)
+{
+    welding7_potential_energy_batch(count, in[0], out[0]);
+}
+
+static const binding potential_energy_binding = {
+    "potential_energy", "q", 1, 1,
+    {"q"},
+    {7},
+    {"q1..q7 of welding7 [rad]"},
+    {"P"},
+    {0},
+    {{0}},
+    {1},
+    "overflow in the generated expressions",
+    potential_energy_single,
+    potential_energy_batch,
+};
 
 PyObject *
 welding7_py_potential_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
 {
     (void)self;
-    if (kwnames != NULL && PyTuple_GET_SIZE(kwnames) > 0) {
-        PyErr_SetString(PyExc_TypeError,
-                        "potential_energy() takes no keyword arguments; pass q positionally");
-        return NULL;
-    }
-    if (nargs != 1) {
-        PyErr_Format(PyExc_TypeError, "potential_energy() takes 1 argument(s) (q), got %zd", nargs);
-        return NULL;
-    }
-    PyArrayObject *in[1] = {NULL};
-    PyObject *out[1] = {NULL};
-    npy_intp count = 1, count_k = 1;
-    int batched = 0, batched_k = 0;
-    (void)count_k;
-    (void)batched_k;
-    in[0] = input_array(args[0], "potential_energy", "q", 7, "q1..q7 of welding7 [rad]", &count, &batched);
-    if (in[0] == NULL) {
-        goto fail;
-    }
-    {
-        npy_intp dims[1] = {count, };
-        out[0] = new_output(batched ? 1 : 0, batched ? dims : dims + 1, "potential_energy", count);
-        if (out[0] == NULL) {
-            goto fail;
-        }
-    }
-    if (!batched) {
-        welding7_potential_energy(DATA(in[0]), DATA(out[0]));
-    } else if (count < RELEASE_GIL_COUNT) {
-        welding7_potential_energy_batch((size_t)count, DATA(in[0]), DATA(out[0]));
-    } else {
-        Py_BEGIN_ALLOW_THREADS
-        welding7_potential_energy_batch((size_t)count, DATA(in[0]), DATA(out[0]));
-        Py_END_ALLOW_THREADS
-    }
-    {
-        npy_intp bad = first_non_finite(DATA(out[0]), count * 1);
-        if (bad >= 0) {
-            PyErr_Format(PyExc_FloatingPointError,
-                         "potential_energy: P is not finite for finite inputs (configuration %zd): "
-                         "overflow in the generated expressions", (Py_ssize_t)(bad / 1));
-            goto fail;
-        }
-    }
-    Py_DECREF(in[0]);
-    return out[0];
-fail:
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(in[i]);
-    }
-    for (int i = 0; i < 1; ++i) {
-        Py_XDECREF(out[i]);
-    }
-    return NULL;
+    return call(&potential_energy_binding, args, nargs, kwnames);
 }
