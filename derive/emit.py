@@ -188,6 +188,7 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
     return {
         "name": spec.name,
         "doc": spec.doc,
+        "on_first_call": spec.on_first_call,
         "inputs": inputs,
         "outputs": outputs,
         "ops": low.ops,
@@ -298,37 +299,60 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         guard = f"ARMGEN_{(prefix + f['name']).upper()}_H"
         files.append(rendered(header, "c/function.h.jinja", f={**f, "guard": guard}))
         files.append(rendered(f"{prefix}{f['name']}.c", "c/function.c.jinja", f=f))
-        units.append({"source": f"{prefix}{f['name']}.c", "flags": "math", "headers": [header, f"{prefix}kernels.h"]})
+        units.append({"source": f"{prefix}{f['name']}.c", "flags": "math", "headers": [header, f"{prefix}kernels.h"],
+                      "module": f"{context['module']}_on_first_call" if f["on_first_call"] else context["module"]})
     # The glue and the solvers include <robot>.h, hence every header. Solvers: no fast-math (limits, infinities).
     solvers = [part for part in ("ik", "sim", "ik_analytic") if context[part]]
     for part in solvers:
         files.append(rendered(f"{prefix}{part}.h", f"c/{part}.h.jinja"))
         files.append(rendered(f"{prefix}{part}.c", f"c/{part}.c.jinja"))
     # The CPython glue, one unit per binding group (compiled in parallel): the generated functions, each solver,
-    # and the module (method table, init). <robot>_python.h holds the checks they share.
-    bindings = [{"name": f["name"], "c_name": f"{prefix}py_{f['name']}", "keywords": True, "doc": f["doc"]}
-                for f in functions]
+    # and the module (method table, init). <robot>_python.h holds the checks they share. Functions marked
+    # on_first_call get a second extension, <module>_on_first_call, that the runtime compiles when one of
+    # them is first called: load() compiles only the main one.
+    main_functions = [f for f in functions if not f["on_first_call"]]
+    later_functions = [f for f in functions if f["on_first_call"]]
+    module = context["module"]
+    later_module = f"{module}_on_first_call"
+
+    def binding(name: str, doc: str, keywords: bool = True) -> dict[str, Any]:
+        return {"name": name, "c_name": f"{prefix}py_{name}", "keywords": keywords, "doc": doc}
+
     solver_bindings = {"ik": ("ik", "Numeric IK (see armgen.runtime.ik.solve)."),
                        "sim": ("simulate", "Simulation (see armgen.runtime.sim)."),
                        "ik_analytic": ("ik_analytic", "Closed-form IK (see armgen.runtime.ik_analytic).")}
-    bindings += [{"name": name, "c_name": f"{prefix}py_{name}", "keywords": name == "ik", "doc": doc}
-                 for name, doc in (solver_bindings[part] for part in solvers)]
-    glue_context = {"bindings": bindings, "python_guard": f"ARMGEN_{model.name.upper()}_PYTHON_H"}
+    main_bindings = [binding(f["name"], f["doc"]) for f in main_functions]
+    main_bindings += [binding(name, doc, name == "ik") for name, doc in (solver_bindings[part] for part in solvers)]
+    later_bindings = [binding(f["name"], f["doc"]) for f in later_functions]
+    glue_context = {"bindings": main_bindings + later_bindings, "python_guard": f"ARMGEN_{model.name.upper()}_PYTHON_H"}
     files.append(rendered(f"{prefix}python.h", "c/python.h.jinja", **glue_context))
-    glue_sources = [f"{prefix}python_{part}.c" for part in (["functions"] if functions else []) + solvers]
-    for source in glue_sources:
-        template = f"c/{source.removeprefix(prefix)}.jinja"
-        files.append(rendered(source, template, **glue_context))
-    files.append(rendered(f"{prefix}python.c", "c/python_module.c.jinja", **glue_context))
-    glue_sources.append(f"{prefix}python.c")
+    glue_units: list[tuple[str, str]] = []  # (source, module)
+    if main_functions:
+        files.append(rendered(f"{prefix}python_functions.c", "c/python_functions.c.jinja", functions=main_functions))
+        glue_units.append((f"{prefix}python_functions.c", module))
+    for part in solvers:
+        files.append(rendered(f"{prefix}python_{part}.c", f"c/python_{part}.c.jinja", **glue_context))
+        glue_units.append((f"{prefix}python_{part}.c", module))
+    files.append(rendered(f"{prefix}python.c", "c/python_module.c.jinja",
+                          **{**glue_context, "bindings": main_bindings}))
+    glue_units.append((f"{prefix}python.c", module))
+    if later_functions:
+        files.append(rendered(f"{prefix}python_on_first_call_functions.c", "c/python_functions.c.jinja",
+                              functions=later_functions))
+        files.append(rendered(f"{prefix}python_on_first_call.c", "c/python_module.c.jinja",
+                              **{**glue_context, "bindings": later_bindings, "module": later_module, "sim": False}))
+        glue_units += [(f"{prefix}python_on_first_call_functions.c", later_module),
+                       (f"{prefix}python_on_first_call.c", later_module)]
     files.append(rendered(f"{prefix}casadi.py", "casadi/functions.py.jinja"))
     names = [f.name for f in files]
     clash = sorted({n for n in names if names.count(n) > 1})
     if clash:  # a function named like a fixed file (ik, sim, python, kernels): derive's bug, not the model's
         raise ValueError(f"{model.name}: generated file names clash: {', '.join(clash)}")
     headers = sorted(n for n in names if n.endswith(".h"))
-    units += [{"source": f"{prefix}{part}.c", "flags": "solver", "headers": headers} for part in solvers]
-    units += [{"source": source, "flags": "glue", "headers": headers} for source in glue_sources]
+    units += [{"source": f"{prefix}{part}.c", "flags": "solver", "headers": headers, "module": module}
+              for part in solvers]
+    units += [{"source": source, "flags": "glue", "headers": headers, "module": unit_module}
+              for source, unit_module in glue_units]
     files.append(GeneratedFile("manifest.json", _manifest(model, functions, digest, files, parameters, units)))
     return files
 
@@ -358,6 +382,9 @@ def _manifest(model: RobotModel, functions: list[dict[str, Any]], digest: str, f
                 "doc": f["doc"],
                 "ops": f["ops"],
                 "non_finite_hint": f["singular_hint"],
+                # The extension module holding its binding: python_module, compiled by load(), or
+                # python_module + "_on_first_call", compiled when one of its functions is first called.
+                "module": f"_armgen_{model.name}_on_first_call" if f["on_first_call"] else f"_armgen_{model.name}",
                 "inputs": [{k: a[k] for k in ("name", "shape", "unit", "doc", "what")} for a in f["inputs"]],
                 "outputs": [{k: a[k] for k in ("name", "shape", "unit", "doc")} for a in f["outputs"]],
             }
@@ -367,8 +394,8 @@ def _manifest(model: RobotModel, functions: list[dict[str, Any]], digest: str, f
         "model": model.to_dict(),
         "files": {f.name: hashlib.sha256(f.text.encode()).hexdigest() for f in files},
         # The C translation units the runtime compiles (each to its own cached object, in parallel), the
-        # flags class of each (math: fast-math; solver: no fast-math; glue: the CPython module) and the
-        # generated headers it includes (part of its cache key).
+        # flags class of each (math: fast-math; solver: no fast-math; glue: the CPython module), the
+        # generated headers it includes (part of its cache key) and the extension module it is linked into.
         "units": units,
     }
     # The runtime (armgen.runtime.manifest.canonical_sha256) recomputes this to refuse a manifest edited by hand.

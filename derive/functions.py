@@ -72,6 +72,9 @@ class FunctionSpec:
     outputs: tuple[Arg, ...]
     trig: tuple[TrigSymbol, ...] = ()
     blocks: tuple[Block, ...] = ()
+    # Compiled into a second extension module on the first call, not by load(): for the O(n³)
+    # Euler–Lagrange outputs, most of a cold build's compile time and needed by few users.
+    on_first_call: bool = False
 
 
 def flat(matrices: list[se.DenseMatrix]) -> tuple[Expr, ...]:
@@ -312,10 +315,10 @@ def dynamics_functions(chain: Chain, christoffel: bool = True) -> list[FunctionS
                          (q_in,), (Arg("c", (n, n, n), f"{effort}·s²",
                                        "c[i][j][k] = (dd_kj/dq_i + dd_ki/dq_j - dd_ij/dq_k)/2",
                                        tuple(cs(i, j, k) for i in range(n) for j in range(n) for k in range(n))),),
-                         trig, (block,)),
+                         trig, (block,), on_first_call=True),
             FunctionSpec("coriolis_matrix", "Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i].",
                          (q_in, qd_in), (Arg("C", (n, n), f"{effort}·s", "D' - 2C is skew-symmetric", coriolis),),
-                         trig, (block,)),
+                         trig, (block,), on_first_call=True),
         ]
     return specs
 

@@ -444,7 +444,8 @@ def test_a_changed_function_recompiles_only_its_unit(tmp_path, monkeypatch):
     monkeypatch.setenv("ARMGEN_CACHE_DIR", str(tmp_path / "cache"))
     folder = tmp_path / "welding7"
     shutil.copytree(GENERATED / "welding7", folder)
-    units = [u["source"] for u in json.loads((folder / "manifest.json").read_text())["units"]]
+    manifest = json.loads((folder / "manifest.json").read_text())
+    units = [u["source"] for u in manifest["units"] if u["module"] == manifest["python_module"]]
     assert sorted(_build(folder)["compiled"]) == sorted(units)
     source = folder / "welding7_gravity_vector.c"
     source.write_text(source.read_text().replace("{\n", "{\n    /* a changed function */\n", 1))
@@ -546,3 +547,33 @@ def test_velocity_functions_check_their_jacobian_and_options():
     with pytest.raises(TypeError, match=r"^velocity\.dls: damping_factor must be a real number, got None"):
         velocity.dls(np.eye(6), None)
     assert velocity.measures([[1.0, 0.0], [0.0, 2.0]]).condition == 2.0
+
+
+def test_the_euler_lagrange_functions_are_compiled_on_their_first_call(tmp_path, monkeypatch):
+    """load() compiles the main extension only; christoffel_symbols and coriolis_matrix (most of a cold
+    build's compile time) get theirs on the first call, once; their values then agree with Newton-Euler."""
+    monkeypatch.setenv("ARMGEN_CACHE_DIR", str(tmp_path / "cache"))
+    robot = rt.load("welding7", backend="c")
+    entries = lambda: sorted(p.name.split("-")[0] for p in (tmp_path / "cache").glob("welding7*-*"))  # noqa: E731
+    assert entries() == ["welding7"]
+    assert "compiled on its first call" in repr(robot.coriolis_matrix)
+    with pytest.raises(TypeError, match="takes no keyword arguments"):
+        robot.coriolis_matrix(q=np.zeros(7), qd=np.zeros(7))  # the binding's own message, through the stub
+    assert entries() == ["welding7", "welding7_on_first_call"]
+    rng = np.random.default_rng(3)
+    q, qd = rng.uniform(-1, 1, (2, 7))
+    c = robot.christoffel_symbols(q)
+    assert np.allclose(robot.coriolis_matrix(q, qd) @ qd, robot.coriolis_vector(q, qd), rtol=0, atol=1e-11)
+    assert np.allclose(np.einsum("ijk,i,j->k", c, qd, qd), robot.coriolis_vector(q, qd), rtol=0, atol=1e-11)
+    assert "(compiled)" in repr(robot.coriolis_matrix)
+
+
+def test_a_folder_re_derived_after_load_is_not_built_on_a_first_call(tmp_path, monkeypatch):
+    """The first call builds from what load() read, or refuses: never a module of a newer generation."""
+    monkeypatch.setenv("ARMGEN_CACHE_DIR", str(tmp_path / "cache"))
+    folder = tmp_path / "scara4"
+    shutil.copytree(GENERATED / "scara4", folder)
+    robot = rt.load(folder, backend="c")
+    _rewrite_manifest(folder, dof=4, generated_by="a later derive")
+    with pytest.raises(manifest_mod.ManifestError, match="re-derived since this robot was loaded"):
+        robot.christoffel_symbols(np.zeros(4))

@@ -17,8 +17,6 @@ static PyMethodDef methods[] = {
     {"jacobian_derivative", (PyCFunction)(void (*)(void))puma560_py_jacobian_derivative, METH_FASTCALL | METH_KEYWORDS, "Time derivative of the geometric Jacobian, dJ/dt = sum_k dJ/dq_k qd_k."},
     {"mass_matrix", (PyCFunction)(void (*)(void))puma560_py_mass_matrix, METH_FASTCALL | METH_KEYWORDS, "Joint-space inertia matrix D(q) (includes reflected rotor inertia), Newton-Euler."},
     {"gravity_vector", (PyCFunction)(void (*)(void))puma560_py_gravity_vector, METH_FASTCALL | METH_KEYWORDS, "Gravity torques g(q) = dP/dq."},
-    {"christoffel_symbols", (PyCFunction)(void (*)(void))puma560_py_christoffel_symbols, METH_FASTCALL | METH_KEYWORDS, "Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j)."},
-    {"coriolis_matrix", (PyCFunction)(void (*)(void))puma560_py_coriolis_matrix, METH_FASTCALL | METH_KEYWORDS, "Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i]."},
     {"coriolis_vector", (PyCFunction)(void (*)(void))puma560_py_coriolis_vector, METH_FASTCALL | METH_KEYWORDS, "Coriolis and centrifugal torques C(q, qd) qd, recursive Newton-Euler."},
     {"nonlinear_effects", (PyCFunction)(void (*)(void))puma560_py_nonlinear_effects, METH_FASTCALL | METH_KEYWORDS, "C(q, qd) qd + g(q) by recursive Newton-Euler (no friction)."},
     {"inverse_dynamics", (PyCFunction)(void (*)(void))puma560_py_inverse_dynamics, METH_FASTCALL | METH_KEYWORDS, "Joint torques tau = D qdd + C qd + g + friction, recursive Newton-Euler."},

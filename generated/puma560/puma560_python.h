@@ -244,8 +244,6 @@ PyObject *puma560_py_link_poses(PyObject *self, PyObject *const *args, Py_ssize_
 PyObject *puma560_py_jacobian_derivative(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *puma560_py_mass_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *puma560_py_gravity_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
-PyObject *puma560_py_christoffel_symbols(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
-PyObject *puma560_py_coriolis_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *puma560_py_coriolis_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *puma560_py_nonlinear_effects(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *puma560_py_inverse_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
@@ -254,6 +252,8 @@ PyObject *puma560_py_kinetic_energy(PyObject *self, PyObject *const *args, Py_ss
 PyObject *puma560_py_potential_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *puma560_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *puma560_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
+PyObject *puma560_py_christoffel_symbols(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
+PyObject *puma560_py_coriolis_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 /* The numpy dtype of puma560_sim_options (its offsetof layout), a new reference; the module's sim_options_dtype. */
 PyObject *puma560_sim_options_dtype(void);
 

@@ -244,8 +244,6 @@ PyObject *scara4_py_link_poses(PyObject *self, PyObject *const *args, Py_ssize_t
 PyObject *scara4_py_jacobian_derivative(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *scara4_py_mass_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *scara4_py_gravity_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
-PyObject *scara4_py_christoffel_symbols(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
-PyObject *scara4_py_coriolis_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *scara4_py_coriolis_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *scara4_py_nonlinear_effects(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *scara4_py_inverse_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
@@ -254,6 +252,8 @@ PyObject *scara4_py_kinetic_energy(PyObject *self, PyObject *const *args, Py_ssi
 PyObject *scara4_py_potential_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *scara4_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *scara4_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
+PyObject *scara4_py_christoffel_symbols(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
+PyObject *scara4_py_coriolis_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 /* The numpy dtype of scara4_sim_options (its offsetof layout), a new reference; the module's sim_options_dtype. */
 PyObject *scara4_sim_options_dtype(void);
 

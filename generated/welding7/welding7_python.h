@@ -245,8 +245,6 @@ PyObject *welding7_py_jacobian_derivative(PyObject *self, PyObject *const *args,
 PyObject *welding7_py_null_space_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *welding7_py_mass_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *welding7_py_gravity_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
-PyObject *welding7_py_christoffel_symbols(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
-PyObject *welding7_py_coriolis_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *welding7_py_coriolis_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *welding7_py_nonlinear_effects(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *welding7_py_inverse_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
@@ -256,6 +254,8 @@ PyObject *welding7_py_potential_energy(PyObject *self, PyObject *const *args, Py
 PyObject *welding7_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *welding7_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
 PyObject *welding7_py_ik_analytic(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
+PyObject *welding7_py_christoffel_symbols(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
+PyObject *welding7_py_coriolis_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 /* The numpy dtype of welding7_sim_options (its offsetof layout), a new reference; the module's sim_options_dtype. */
 PyObject *welding7_sim_options_dtype(void);
 

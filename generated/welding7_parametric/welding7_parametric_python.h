@@ -245,13 +245,13 @@ PyObject *welding7_parametric_py_jacobian_derivative(PyObject *self, PyObject *c
 PyObject *welding7_parametric_py_null_space_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *welding7_parametric_py_mass_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *welding7_parametric_py_gravity_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
-PyObject *welding7_parametric_py_christoffel_symbols(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
-PyObject *welding7_parametric_py_coriolis_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *welding7_parametric_py_coriolis_vector(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *welding7_parametric_py_nonlinear_effects(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *welding7_parametric_py_inverse_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *welding7_parametric_py_forward_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *welding7_parametric_py_kinetic_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *welding7_parametric_py_potential_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
+PyObject *welding7_parametric_py_christoffel_symbols(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
+PyObject *welding7_parametric_py_coriolis_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 
 #endif /* ARMGEN_WELDING7_PARAMETRIC_PYTHON_H */

@@ -294,12 +294,12 @@ def _units(manifest: dict) -> list[dict]:
     files = manifest["files"]
     for k, unit in enumerate(units):
         ok = (isinstance(unit, dict) and isinstance(unit.get("source"), str) and unit.get("flags") in UNIT_FLAGS
-              and isinstance(unit.get("headers"), list)
+              and isinstance(unit.get("headers"), list) and isinstance(unit.get("module"), str)
               and all(isinstance(n, str) and n in files  # manifest.read: every listed file is a plain name
                       for n in [unit["source"], *unit["headers"]]))
         if not ok:
             raise manifest_mod.ManifestError(
-                f"{where}[{k}]: expected {{source, flags ({', '.join(UNIT_FLAGS)}), headers}} naming files the "
+                f"{where}[{k}]: expected {{source, flags ({', '.join(UNIT_FLAGS)}), headers, module}} naming files the "
                 f"manifest lists, got {unit!r}: regenerate the folder with `armgen derive`")
     return units
 
@@ -338,9 +338,11 @@ def _publish_object(built: Path, entry: Path) -> None:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _compile(gen_dir: Path, manifest: dict, cc: list[str], out_dir: Path, objects_dir: Path) -> Path:
-    module = manifest["python_module"]
-    units = _units(manifest)
+def _compile(gen_dir: Path, manifest: dict, cc: list[str], out_dir: Path, objects_dir: Path, module: str) -> Path:
+    units = [unit for unit in _units(manifest) if unit["module"] == module]
+    if not units:
+        raise manifest_mod.ManifestError(f"{manifest['robot']} manifest.json: no unit is linked into {module}: "
+                                         f"regenerate the folder with `armgen derive`")
     # Copy the sources, then verify the copies, so the build never mixes generations.
     for name in manifest["files"]:
         shutil.copyfile(gen_dir / name, out_dir / name)
@@ -384,8 +386,9 @@ def _cache_error(root: Path, exc: OSError) -> CacheError:
 
 
 def build_extension(gen_dir: Path, manifest_bytes: bytes, manifest: dict, cc: list[str], *,
-                    rebuild: bool = False) -> Path:
-    """Path of the compiled extension for ``gen_dir``, building it if needed (or if ``rebuild``).
+                    module: str | None = None, rebuild: bool = False) -> Path:
+    """Path of the compiled extension ``module`` (default: the manifest's ``python_module``, the one
+    load() imports) for ``gen_dir``, building it if needed (or if ``rebuild``): the units linked into it.
 
     The sources are verified against the manifest first, on every load: a
     cached build is only reused for the exact sources it was built from.
@@ -398,7 +401,9 @@ def build_extension(gen_dir: Path, manifest_bytes: bytes, manifest: dict, cc: li
     manifest_mod.verify_sources(gen_dir, manifest)
     root = cache_root()
     key = cache_key(manifest_bytes, cc)
-    entry = root / f"{manifest['robot']}-{key}"
+    module = module or manifest["python_module"]
+    later = module.removeprefix(manifest["python_module"])  # "" or "_on_first_call"
+    entry = root / f"{manifest['robot']}{later}-{key}"
     library = None if rebuild else _valid_entry(entry)
     if library is not None:
         return library
@@ -418,7 +423,7 @@ def build_extension(gen_dir: Path, manifest_bytes: bytes, manifest: dict, cc: li
         except OSError as exc:
             raise _cache_error(root, exc) from None
         try:
-            built = _compile(gen_dir, manifest, cc, tmp, root / OBJECTS)
+            built = _compile(gen_dir, manifest, cc, tmp, root / OBJECTS, module)
             os.replace(tmp, entry)
         except OSError as exc:
             shutil.rmtree(tmp, ignore_errors=True)

@@ -16,10 +16,12 @@ from __future__ import annotations
 import importlib.util
 import math
 import sys
+import threading
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -252,12 +254,63 @@ def load(robot: str | Path = "welding7", *, backend: str | None = None) -> Robot
                 module = build.import_extension(library, manifest["python_module"])
             except ImportError as exc:
                 raise build.CompileError(f"{library}: built from {path} but cannot be imported: {exc}") from None
-        calls = {f["name"]: getattr(module, f["name"]) for f in manifest["functions"]}
+        main = manifest["python_module"]
+        later = _LaterModule(path, manifest_bytes, manifest, cc)
+        calls = {f["name"]: getattr(module, f["name"]) if f.get("module", main) == main
+                 else _OnFirstCall(f["name"], later) for f in manifest["functions"]}
         if manifest.get("ik"):
             calls["ik"] = module.ik  # raw solver; armgen.runtime.kinematics.ik.solve is the API
         if manifest.get("sim"):
             calls["simulate"] = module.simulate  # raw loop; armgen.runtime.sim is the API
     return Robot(path, manifest, calls, backend)
+
+
+class _LaterModule:
+    """The extension of the functions compiled on first call (the manifest's functions whose ``module``
+    is not ``python_module``: the O(n³) Euler–Lagrange outputs), built and imported once, when needed."""
+
+    def __init__(self, path: Path, manifest_bytes: bytes, manifest: dict[str, Any], cc: list[str]) -> None:
+        self._args = (path, manifest_bytes, manifest, cc)
+        self._module: ModuleType | None = None
+        self._lock = threading.Lock()
+
+    def function(self, name: str) -> Callable[..., Any]:
+        with self._lock:
+            if self._module is None:
+                path, manifest_bytes, manifest, cc = self._args
+                module_name = next(f["module"] for f in manifest["functions"] if f["name"] == name)
+                with manifest_mod.settled(path):
+                    # The folder may have been re-derived since load(): build only from what load() read.
+                    if manifest_mod.read(path)[0] != manifest_bytes:
+                        raise manifest_mod.ManifestError(
+                            f"{path}: re-derived since this robot was loaded; load it again to call {name}")
+                    library = build.build_extension(path, manifest_bytes, manifest, cc, module=module_name)
+                    try:
+                        self._module = build.import_extension(library, module_name)
+                    except ImportError:  # a damaged cache entry whose stamp still matches: build it once more
+                        library = build.build_extension(path, manifest_bytes, manifest, cc, module=module_name,
+                                                        rebuild=True)
+                        self._module = build.import_extension(library, module_name)
+            return getattr(self._module, name)
+
+
+class _OnFirstCall:
+    """A generated function whose extension is compiled on its first call (seconds, once per cache);
+    after that, each call costs one attribute lookup more than a function of the main extension."""
+
+    def __init__(self, name: str, module: _LaterModule) -> None:
+        self.__name__ = name
+        self._module = module
+        self._call: Callable[..., Any] | None = None
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        if self._call is None:
+            self._call = self._module.function(self.__name__)
+        return self._call(*args, **kwargs)
+
+    def __repr__(self) -> str:
+        state = "compiled" if self._call is not None else "compiled on its first call"
+        return f"<armgen function {self.__name__} ({state})>"
 
 
 # ---------------------------------------------------------------------------
