@@ -180,11 +180,12 @@ def test_scaled_geometry_from_the_parametric_build(scaled):
         ik.solve(rt.load("welding7"), fk(q), ik.phi_of(q), limits=False)
 
 
-def test_solver_without_robot_uses_the_shipped_geometry(robot):
+def test_solver_from_a_geometry_verifies_by_the_numpy_dh_product(robot):
+    geometry = ik.Geometry.from_manifest(robot.manifest)
     rng = np.random.default_rng(404)
     for q in random_q(rng, robot, 10):
         target = robot.tool_pose(q)
-        sols = ik.solve(None, target, ik.phi_of(q), q_ref=q)
+        sols = ik.solve(geometry, target, ik.phi_of(q), q_ref=q)
         check_solutions(robot.tool_pose, target, ik.phi_of(q), sols)
         np.testing.assert_allclose(ik.closest(sols, q).q, q, atol=1e-9, rtol=0)
 
@@ -399,11 +400,14 @@ def test_best_phi_arguments(robot):
         ik.best_phi(robot, target, "closest")
     with pytest.raises(ValueError, match="criterion is 'fastest'"):
         ik.best_phi(robot, target, "fastest", q_ref=np.zeros(7))
+    geometry = ik.Geometry.from_manifest(robot.manifest)
     with pytest.raises(ValueError, match="needs a loaded robot"):
-        ik.best_phi(None, target, "manipulability")
+        ik.best_phi(geometry, target, "manipulability")
+    with pytest.raises(TypeError, match=r"robot is NoneType, expected a loaded armgen Robot"):
+        ik.best_phi(None, target, "limits")  # no robot is no longer the shipped welding7
     with pytest.raises(ValueError, match="grid is 3"):
         ik.best_phi(robot, target, "limits", grid=3)
-    best = ik.best_phi(None, target, "limits")  # no robot: numpy FK verification
+    best = ik.best_phi(geometry, target, "limits")  # no robot: numpy FK verification
     assert fk_residual(robot.tool_pose, best.q, target) <= FK_TOL
 
 
@@ -798,7 +802,9 @@ def test_structure_check_at_derive_time(puma560_model, scara4_model, welding7_mo
     with pytest.raises(ValueError, match=r"compiled=True.*a parametric build"):
         ik.AnalyticIK(parametric, compiled=True)
     with pytest.raises(ValueError, match=r"compiled=True.*no robot"):
-        ik.AnalyticIK(None, compiled=True)
+        ik.AnalyticIK(geometry=ik.Geometry.from_manifest(parametric.manifest), compiled=True)
+    with pytest.raises(TypeError, match=r"give a loaded Robot .* or a geometry"):
+        ik.AnalyticIK(None)
 
 
 def test_casadi_backend_uses_the_numpy_path():

@@ -579,8 +579,8 @@ class AnalyticIK:
     Args:
         robot: a loaded ``Robot`` (its manifest gives the geometry, its
             ``tool_pose`` verifies the solutions and its ``jacobian`` serves
-            the manipulability criterion), or None: the shipped welding7
-            geometry, verified by the numpy DH product.
+            the manipulability criterion), or None with ``geometry``: solutions
+            verified by the numpy DH product.
         p: a parametric build's parameter vector (see ``Geometry.from_manifest``);
             also passed to the robot's functions.
         geometry: use this geometry instead of the robot's manifest.
@@ -603,14 +603,9 @@ class AnalyticIK:
         self.p = None if p is None else np.array(p, dtype=float)
         if geometry is None:
             if robot is None:
-                import json
-
-                from ..core.robot import find_generated
-
-                manifest = json.loads((find_generated("welding7") / "manifest.json").read_text())
-            else:
-                manifest = robot.manifest
-            geometry = Geometry.from_manifest(manifest, self.p)
+                raise TypeError("AnalyticIK: give a loaded Robot (e.g. armgen.runtime.load('welding7')) or a "
+                                "geometry, got neither")
+            geometry = Geometry.from_manifest(robot.manifest, self.p)
         self.geometry = g = geometry
         self._reach_tol = 1e-10 * max(1.0, g.a2 + g.a3 + g.a4 + abs(g.d1) + abs(g.d7))
         self._base_inv = _inv(g.base_T_link0)
@@ -1194,10 +1189,9 @@ def _dot(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
 # Module-level convenience: one solver per robot (and parameter vector), cached.
 
 _solvers: weakref.WeakKeyDictionary[Any, dict[tuple[float, ...] | None, AnalyticIK]] = weakref.WeakKeyDictionary()
-_default: dict[str, AnalyticIK] = {}
 
 
-def _solver(robot: Robot | AnalyticIK | Geometry | None, p: Any = None) -> AnalyticIK:
+def _solver(robot: Robot | AnalyticIK | Geometry, p: Any = None) -> AnalyticIK:
     if p is None:
         try:
             return _solvers[robot][None]  # the common case first: a robot seen before
@@ -1207,15 +1201,9 @@ def _solver(robot: Robot | AnalyticIK | Geometry | None, p: Any = None) -> Analy
         return robot
     if isinstance(robot, Geometry):
         return AnalyticIK(None, geometry=robot)
-    if robot is None:
-        if p is not None:
-            raise ValueError("solve: p needs a parametric robot, got robot None")
-        if "welding7" not in _default:
-            _default["welding7"] = AnalyticIK(None)
-        return _default["welding7"]
     if not hasattr(robot, "manifest"):
-        raise TypeError(f"solve: robot is {type(robot).__name__}, expected a loaded armgen Robot, an AnalyticIK, "
-                        "a Geometry or None")
+        raise TypeError(f"solve: robot is {type(robot).__name__}, expected a loaded armgen Robot (e.g. "
+                        "armgen.runtime.load('welding7')), an AnalyticIK or a Geometry")
     key = None if p is None else tuple(float(v) for v in np.asarray(p, dtype=float).reshape(-1))
     per_robot = _solvers.setdefault(robot, {})
     if key not in per_robot:
@@ -1223,14 +1211,13 @@ def _solver(robot: Robot | AnalyticIK | Geometry | None, p: Any = None) -> Analy
     return per_robot[key]
 
 
-def solve(robot: Robot | AnalyticIK | Geometry | None, base_T_tool: Any, phi: float, *, q_ref: Any = None,
+def solve(robot: Robot | AnalyticIK | Geometry, base_T_tool: Any, phi: float, *, q_ref: Any = None,
           limits: bool = True, theta1: float | None = None, verify: bool = True, p: Any = None) -> list[IKSolution]:
     """Every solution for ``base_T_tool`` with redundancy parameter φ; see ``AnalyticIK.solve``.
 
     Args:
         robot: a loaded welding7-type ``Robot`` (verified with its ``tool_pose``),
-            an ``AnalyticIK``, a ``Geometry``, or None for the shipped welding7
-            geometry verified by the numpy DH product.
+            an ``AnalyticIK``, or a ``Geometry`` (verified by the numpy DH product).
         base_T_tool: the target, (4, 4) rigid transform, tool in base frame [m].
         phi: φ = q2 + q3 + q4 [rad].
         q_ref, limits, theta1, verify: see ``AnalyticIK.solve``.
@@ -1239,7 +1226,7 @@ def solve(robot: Robot | AnalyticIK | Geometry | None, base_T_tool: Any, phi: fl
     return _solver(robot, p).solve(base_T_tool, phi, q_ref=q_ref, limits=limits, theta1=theta1, verify=verify)
 
 
-def solve_arrays(robot: Robot | AnalyticIK | Geometry | None, base_T_tool: Any, phi: float, *, q_ref: Any = None,
+def solve_arrays(robot: Robot | AnalyticIK | Geometry, base_T_tool: Any, phi: float, *, q_ref: Any = None,
                  limits: bool = True, theta1: float | None = None, verify: bool = True,
                  p: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
     """``solve`` as arrays ``(q (k, 7), branch (k, 3), error (k,), shoulder_singular)``; see
@@ -1248,7 +1235,7 @@ def solve_arrays(robot: Robot | AnalyticIK | Geometry | None, base_T_tool: Any, 
                                           verify=verify)
 
 
-def best_phi(robot: Robot | AnalyticIK | Geometry | None, base_T_tool: Any, criterion: str = "closest", *,
+def best_phi(robot: Robot | AnalyticIK | Geometry, base_T_tool: Any, criterion: str = "closest", *,
              q_ref: Any = None, limits: bool = True, weights: Any = None, grid: int = 72, xtol: float = 1e-9,
              theta1: float | None = None, p: Any = None) -> IKSolution:
     """The best solution over φ by ``criterion``; see ``AnalyticIK.best_phi``."""
