@@ -39,6 +39,8 @@ def structure_error(model: RobotModel) -> str | None:
     for i, j in enumerate(model.joints):
         if j.type != "revolute":
             return f"joint {i + 1} is {j.type}, expected revolute"
+        if j.placed or j.flip:
+            return f"joint {i + 1} is {'placed by origin' if j.placed else 'flipped'}, expected a plain DH row"
     a = [j.a for j in model.joints]
     alpha = [j.alpha for j in model.joints]
     d = [j.d for j in model.joints]

@@ -259,19 +259,24 @@ class Dynamics:
         zero = se.Integer(0)
         qd = qd if qd is not None else [zero] * n
         qdd = qdd if qdd is not None else [zero] * n
-        z = vec((0.0, 0.0, 1.0))
+        z_axis = vec((0.0, 0.0, 1.0))
         base_R = rotation(pose_matrix(self.model.base))
         g = vec(self.model.gravity) if gravity else vec((0.0, 0.0, 0.0))
         w = vec((0.0, 0.0, 0.0))
         wd = vec((0.0, 0.0, 0.0))
         vd = transpose(base_R) * (-g)  # base acceleration -g stands in for gravity
-        standard = self.model.convention == "standard"
+        # Placed joints move at the end of their local transform, about an axis through the frame origin,
+        # as modified DH rows do: Craig's recursion with that axis for z (validate keeps them out of
+        # standard-DH chains).
+        standard = self.model.convention == "standard" and not any(j.placed for j in self.model.joints)
         rots, pstars, forces, moments = [], [], [], []
         for i, joint in enumerate(self.model.joints):
             local = self.chain.local[i]
             r = rotation(local)  # frame i axes in frame i-1
             rt = transpose(r)
             revolute = joint.type == "revolute"
+            # The joint axis in its frame, pointing the way it moves for increasing q (flipped: reversed).
+            z = (self.chain.axis(i) if joint.placed else z_axis) * joint.sign
             if standard:
                 ca, sa = trig(joint.alpha)
                 d = self.chain.dh_d(i)
@@ -308,6 +313,7 @@ class Dynamics:
         nn = vec((0.0, 0.0, 0.0))
         for i in reversed(range(n)):
             joint = self.model.joints[i]
+            z = (self.chain.axis(i) if joint.placed else z_axis) * joint.sign
             _, com, _ = self.chain.inertial(i)
             if standard:
                 rn = rots[i + 1] if i + 1 < n else None

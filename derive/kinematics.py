@@ -170,24 +170,52 @@ class Chain:
         return mass, com, inertia
 
     def theta_trig(self, i: int) -> tuple[Expr, Expr]:
-        """(cos θ, sin θ) of row i as polynomials in the trig symbols."""
+        """(cos θ, sin θ) of row i as polynomials in the trig symbols (a placed joint: of its angle
+        about its axis); θ = ±q + offset, − for a flipped joint."""
         joint = self.model.joints[i]
         if joint.type == "prismatic":
             return trig(joint.theta)
         co, so = trig(joint.offset)
-        c, s = self.cos[i], self.sin[i]
-        return c * co - s * so, s * co + c * so  # cos(q + o), sin(q + o)
+        c, s = self.cos[i], self.sin[i] * joint.sign  # sin(−q) = −sin q
+        return c * co - s * so, s * co + c * so  # cos(±q + o), sin(±q + o)
 
     def dh_d(self, i: int) -> Expr:
-        """The z offset d of row i [m] (includes q for prismatic joints)."""
+        """The z offset d of row i [m] (includes ±q for prismatic joints; a placed joint: its travel)."""
         joint = self.model.joints[i]
         d = self.value(joint.d, f"d{i + 1}", "m")
         if joint.type == "prismatic":
-            d = d + self.q[i] + constant(joint.offset)
+            d = d + joint.sign * self.q[i] + constant(joint.offset)
         return d
+
+    def origin(self, i: int) -> Matrix:
+        """``link_{i}_T_joint_{i+1}`` of a placed joint: its fixed ``origin`` (lengths as model values)."""
+        pose = self.model.joints[i].origin
+        assert pose is not None
+        roll, pitch, yaw = pose.rpy
+        xyz = [self.value(v, f"origin{i + 1}_{ax}", "m") for v, ax in zip(pose.xyz, "xyz", strict=True)]
+        return trans(*xyz) * rot_z(*trig(yaw)) * rot_y(*trig(pitch)) * rot_x(*trig(roll))
+
+    def axis(self, i: int) -> Matrix:
+        """The unit axis of a placed joint in its joint frame (exact 0 and ±1 where the numbers are)."""
+        return Matrix([constant(v) for v in self.model.joints[i].axis])
+
+    def _motion(self, i: int) -> Matrix:
+        """The placed joint's motion: turn about / slide along its axis by ±q + offset."""
+        k = self.axis(i)
+        if self.model.joints[i].type == "prismatic":
+            d = self.dh_d(i)
+            return trans(k[0] * d, k[1] * d, k[2] * d)
+        c, s = self.theta_trig(i)
+        # Rodrigues, R = c I + s [k]x + (1 - c) k kᵀ: for k = ±x, ±y, ±z the zero terms fold away exactly.
+        skew = Matrix([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        r = se.eye(3) * c + skew * s + (k * k.T) * (1 - c)
+        return Matrix([[r[0, 0], r[0, 1], r[0, 2], 0], [r[1, 0], r[1, 1], r[1, 2], 0],
+                       [r[2, 0], r[2, 1], r[2, 2], 0], [0, 0, 0, 1]])
 
     def _dh_transform(self, i: int) -> Matrix:
         joint: Joint = self.model.joints[i]
+        if joint.placed:
+            return self.origin(i) * self._motion(i)
         ct, st = self.theta_trig(i)
         ca, sa = trig(joint.alpha)
         d = self.dh_d(i)
@@ -201,18 +229,26 @@ class Chain:
         return self.frames[-1] * self.tool
 
     def joint_axes(self) -> list[tuple[Matrix, Matrix]]:
-        """(unit axis z, a point p on it) of every joint, in the base frame.
+        """(unit axis z, a point p on it) of every joint, in the base frame; z points the way the joint
+        moves for increasing q (reversed for a flipped joint).
 
         Standard DH moves joint i about/along z of frame i-1; modified DH about
-        z of frame i itself (its ``Rz Tz`` factors come last).
+        z of frame i itself (its ``Rz Tz`` factors come last); a placed joint
+        about its axis in the frame ``link_{i-1} · origin``.
         """
-        if self.model.convention == "standard":
-            axis_frames = self.frames[:-1]
-        else:
-            axis_frames = []
-            for i, joint in enumerate(self.model.joints):
-                axis_frames.append(self.frames[i] * rot_x(*trig(joint.alpha)) * trans(x=self.link_a(i)))
-        return [(_sub(f, range(3), range(2, 3)), translation(f)) for f in axis_frames]
+        out = []
+        for i, joint in enumerate(self.model.joints):
+            if joint.placed:
+                f = self.frames[i] * self.origin(i)
+                z = rotation(f) * self.axis(i)
+            else:
+                if self.model.convention == "standard":
+                    f = self.frames[i]
+                else:
+                    f = self.frames[i] * rot_x(*trig(joint.alpha)) * trans(x=self.link_a(i))
+                z = _sub(f, range(3), range(2, 3))
+            out.append((z * joint.sign, translation(f)))
+        return out
 
     def jacobian(self, point: Matrix, upto: int | None = None) -> Matrix:
         """Geometric Jacobian 6×n of ``point`` (base frame), rows (v; ω).

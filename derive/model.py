@@ -15,6 +15,7 @@ number, string, array or table of the documented kind.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -91,6 +92,8 @@ MASS = Quantity("kg", 1e7)  # 10,000 t per link
 INERTIA = Quantity("kg·m²", 1e13)  # a 1e7 kg, 1 km box has ~1e12
 DENSITY = Quantity("kg/m³", 1e5)  # osmium, the densest element, is 22,590
 ACCELERATION = Quantity("m/s²", 1e3)  # gravity: ~100 g
+UNIT_AXIS = Quantity("1", 1e3)  # axis components, normalised by the readers (|axis| = 1)
+AXIS_TOL = 1e-9  # |axis| within this of 1: a reader normalises it, so anything else is a caller's slip
 ROTOR_INERTIA = Quantity("kg·m²", 1e3)  # motor rotors are < 10 kg·m²
 GEAR_RATIO = Quantity("motor turns per joint turn", 1e5)  # multi-stage and worm reductions reach ~1e4
 TORQUE = Quantity("N·m", 1e10)  # efforts and friction; the largest cranes' load moments are ~1e9 N·m
@@ -184,34 +187,6 @@ class Drive:
 
 
 @dataclass(frozen=True)
-class Joint:
-    """One row of the DH table and the link it moves.
-
-    Standard DH: ``A_i = Rz(theta) Tz(d) Tx(a) Rx(alpha)``; modified (Craig):
-    ``A_i = Rx(alpha) Tx(a) Rz(theta) Tz(d)``, where ``a``, ``alpha`` are then
-    the previous link's. Revolute: ``theta = q + offset``; prismatic:
-    ``d = d + q + offset`` and ``theta`` fixed at 0. ``a``, ``d`` [m]; ``alpha``
-    [rad]; ``offset`` [rad] (revolute) or [m] (prismatic).
-    """
-
-    name: str
-    type: JointType
-    a: float
-    alpha: float
-    d: float
-    offset: float = 0.0
-    theta: float = 0.0  # prismatic only: the fixed rotation about z [rad]
-    limits: Limits = field(default_factory=Limits)
-    link: Inertial = field(default_factory=Inertial)
-    drive: Drive = field(default_factory=Drive)
-
-    @property
-    def unit(self) -> str:
-        """Unit of this joint's coordinate."""
-        return "rad" if self.type == "revolute" else "m"
-
-
-@dataclass(frozen=True)
 class Pose:
     """A rigid transform: translation ``xyz`` [m], then rotation
     ``R = Rz(yaw) Ry(pitch) Rx(roll)`` from ``rpy`` = (roll, pitch, yaw) [rad]."""
@@ -222,6 +197,56 @@ class Pose:
     @property
     def is_identity(self) -> bool:
         return self.xyz == (0.0, 0.0, 0.0) and self.rpy == (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Joint:
+    """One joint and the link it moves, placed by a DH row or by a fixed transform.
+
+    DH row (``origin`` None), standard: ``A_i = Rz(theta) Tz(d) Tx(a) Rx(alpha)``;
+    modified (Craig): ``A_i = Rx(alpha) Tx(a) Rz(theta) Tz(d)``, where ``a``,
+    ``alpha`` are then the previous link's. Revolute: ``theta = q + offset``;
+    prismatic: ``d = d + q + offset`` and ``theta`` fixed.
+
+    Placed (``origin`` given, URDF's form): ``A_i = origin · M(q)``, where
+    ``origin`` is the joint frame in the previous link's frame and ``M`` turns
+    about (revolute) or slides along (prismatic) the unit ``axis`` of the joint
+    frame by ``q + offset``; the link frame is the joint frame moved. ``a``,
+    ``alpha``, ``d``, ``theta`` are then 0.
+
+    ``flip``: the joint moves by ``-q`` (``theta = -q + offset``, as Kinova arms
+    in the Robotics Toolbox). ``a``, ``d`` [m]; ``alpha`` [rad]; ``offset``
+    [rad] (revolute) or [m] (prismatic).
+    """
+
+    name: str
+    type: JointType
+    a: float = 0.0
+    alpha: float = 0.0
+    d: float = 0.0
+    offset: float = 0.0
+    theta: float = 0.0  # prismatic only: the fixed rotation about z [rad]
+    limits: Limits = field(default_factory=Limits)
+    link: Inertial = field(default_factory=Inertial)
+    drive: Drive = field(default_factory=Drive)
+    origin: Pose | None = None  # set: placed by this transform instead of a DH row
+    axis: Vec3 = (0.0, 0.0, 1.0)  # placed joints: unit axis in the joint frame
+    flip: bool = False
+
+    @property
+    def placed(self) -> bool:
+        """Placed by ``origin`` and ``axis`` (not a DH row)."""
+        return self.origin is not None
+
+    @property
+    def sign(self) -> int:
+        """-1 for a flipped joint (it moves by -q), else +1."""
+        return -1 if self.flip else 1
+
+    @property
+    def unit(self) -> str:
+        """Unit of this joint's coordinate."""
+        return "rad" if self.type == "revolute" else "m"
 
 
 @dataclass(frozen=True)
@@ -268,8 +293,16 @@ class RobotModel:
         return len(self.joints)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data form (SI units), for hashing and the manifest."""
-        return _finite_json(asdict(self))
+        """Plain-data form (SI units), for hashing and the manifest. A DH joint's dict has no
+        ``origin``/``axis`` and an unflipped joint no ``flip``: models from before joints could be placed
+        by a transform keep their hash."""
+        data = _finite_json(asdict(self))
+        for joint in data["joints"]:
+            if joint["origin"] is None:
+                del joint["origin"], joint["axis"]
+            if not joint["flip"]:
+                del joint["flip"]
+        return data
 
     def sha256(self) -> str:
         """Hash of the model's content, independent of file formatting."""
@@ -355,6 +388,23 @@ class _Checker:
         self.num(f"{where}.d", joint.d, LENGTH)
         self.num(f"{where}.offset", joint.offset, ANGLE if revolute else LENGTH)
         self.num(f"{where}.theta", joint.theta, ANGLE)
+        if not isinstance(joint.flip, bool):
+            self.fail(f"{where}.flip", f"expected true or false, got {_show(joint.flip)}")
+        if joint.origin is not None:
+            self.kind(f"{where}.origin", joint.origin, Pose)
+            self.vec(f"{where}.origin.xyz", joint.origin.xyz, 3, LENGTH)
+            self.vec(f"{where}.origin.rpy", joint.origin.rpy, 3, ANGLE)
+            axis = self.vec(f"{where}.axis", joint.axis, 3, UNIT_AXIS)
+            if abs(math.hypot(*axis) - 1.0) > AXIS_TOL:
+                self.fail(f"{where}.axis", f"expected a unit vector (|axis| = 1 within {AXIS_TOL:g}), got "
+                                           f"{list(axis)} (|axis| = {math.hypot(*axis):.9g})")
+            for key in ("a", "alpha", "d", "theta"):
+                if getattr(joint, key) != 0:
+                    self.fail(f"{where}.{key}", f"a joint placed by origin has no DH {key}; put it in origin, "
+                                                f"got {key} = {getattr(joint, key)!r}")
+        elif joint.axis != (0.0, 0.0, 1.0):
+            self.fail(f"{where}.axis", f"a DH joint moves about z; axis needs origin (a placed joint), got "
+                                       f"{list(joint.axis)}")
         self.limits(joint.limits, revolute, f"{where}.limits")
         self.link(joint.link, f"{where}.link")
         self.drive(joint.drive, revolute, f"{where}.drive")
@@ -535,6 +585,12 @@ def validate(model: RobotModel, source: str = "<model>") -> RobotModel:
         check.vec(f"{key}.rpy", pose.rpy, 3, ANGLE)
     for i, joint in enumerate(model.joints):
         check.joint(joint, f"joints[{i}]")
+    placed = [i for i, j in enumerate(model.joints) if j.placed]
+    if placed and len(placed) < len(model.joints) and model.convention == "standard":
+        dh = next(i for i, j in enumerate(model.joints) if not j.placed)
+        check.fail(f"joints[{placed[0]}].origin", f"joints placed by origin move at the end of their transform and "
+                                                  f"standard DH rows (joints[{dh}]) at the start: mix them only with "
+                                                  f"dh_convention = 'modified', or place every joint by origin")
     names = [j.name for j in model.joints]
     for i, name in enumerate(names):
         if names.count(name) > 1:
@@ -655,7 +711,8 @@ def _parse_pose(r: Table | None) -> Pose:
 
 
 def _parse_joint(r: Table, index: int) -> Joint:
-    r.check_keys(["name", "type", "a", "alpha", "d", "offset", "theta", "limits", "link", "drive"])
+    r.check_keys(["name", "type", "a", "alpha", "d", "offset", "theta", "origin", "axis", "flip", "limits", "link",
+                  "drive"])
     jtype = r.string("type", ["revolute", "prismatic"])
     revolute = jtype == "revolute"
     if revolute and r.has("theta"):
@@ -663,17 +720,37 @@ def _parse_joint(r: Table, index: int) -> Joint:
     offset = r.number("offset", ANGLE if revolute else LENGTH, default=0.0)
     limits = _parse_limits(r.sub("limits"), revolute)
     link_reader = r.sub("link")
+    flip = r.table.get("flip", False)
+    if not isinstance(flip, bool):
+        raise r.error("flip", f"expected true or false (the joint moves by -q), got {_show(flip)}")
+    common = {
+        "name": r.string("name", default=f"q{index + 1}"),
+        "type": jtype,
+        "offset": math.radians(offset) if revolute else offset,
+        "limits": limits,
+        "link": _parse_link(link_reader) if link_reader else Inertial(),
+        "drive": _parse_drive(r.sub("drive"), revolute),
+        "flip": flip,
+    }
+    if r.has("origin"):  # placed by a fixed transform (URDF's form), not a DH row
+        for key in ("a", "alpha", "d", "theta"):
+            if r.has(key):
+                raise r.error(key, f"a joint placed by origin has no DH {key}: give origin (and axis) or the DH "
+                                   f"row a, alpha, d, not both")
+        axis = r.vector("axis", 3, UNIT_AXIS, default=(0.0, 0.0, 1.0))
+        norm = math.hypot(*axis)
+        if norm < 1e-6:
+            raise r.error("axis", f"expected a direction (a nonzero vector, normalised on reading), got {list(axis)}")
+        return Joint(**common, origin=_parse_pose(r.sub("origin")),  # type: ignore[arg-type]
+                     axis=tuple(v / norm for v in axis))  # type: ignore[arg-type]
+    if r.has("axis"):
+        raise r.error("axis", "a DH joint moves about z: axis needs origin (a joint placed by a fixed transform)")
     return Joint(
-        name=r.string("name", default=f"q{index + 1}"),
-        type=jtype,  # type: ignore[arg-type]
+        **common,  # type: ignore[arg-type]
         a=r.number("a", LENGTH),
         alpha=math.radians(r.number("alpha", ANGLE)),
         d=r.number("d", LENGTH, default=None if revolute else 0.0),  # prismatic: q adds to d
-        offset=math.radians(offset) if revolute else offset,
         theta=math.radians(r.number("theta", ANGLE, default=0.0)),
-        limits=limits,
-        link=_parse_link(link_reader) if link_reader else Inertial(),
-        drive=_parse_drive(r.sub("drive"), revolute),
     )
 
 
@@ -790,6 +867,24 @@ class RobotBuilder:
                   drive: Drive | None = None, name: str | None = None) -> RobotBuilder:
         return self._add("prismatic", a, alpha, d, offset, theta, limits, link, drive, name)
 
+    def placed(self, jtype: JointType, *, xyz: Vec3 = (0.0, 0.0, 0.0), rpy: Vec3 = (0.0, 0.0, 0.0),
+               axis: Vec3 = (0.0, 0.0, 1.0), offset: float = 0.0, flip: bool = False, limits: Limits | None = None,
+               link: Inertial | Box | None = None, drive: Drive | None = None, name: str | None = None
+               ) -> RobotBuilder:
+        """A joint placed by a fixed transform (URDF's form): the joint frame at ``xyz`` [m], turned by
+        ``rpy`` [rad] in the previous link's frame, moving about or along ``axis`` (normalised here)."""
+        self._add(jtype, 0.0, 0.0, 0.0, offset, 0.0, limits, link, drive, name)
+        where = f"joints[{len(self._joints) - 1}]"
+        axis = _as_floats(axis)
+        if not _is_sequence(axis, 3) or not all(_is_finite_number(v) for v in axis) or math.hypot(*axis) < 1e-6:
+            raise ModelError(self._source, f"{where}.axis", "a nonzero direction (3 finite numbers)", axis,
+                             detail=f"expected a nonzero direction (3 finite numbers), got {_show_repr(axis)}")
+        norm = math.hypot(*axis)
+        self._joints[-1] = dataclasses.replace(
+            self._joints[-1], origin=Pose(_as_floats(xyz), _as_floats(rpy)),
+            axis=tuple(float(v) / norm for v in axis), flip=flip)  # type: ignore[arg-type]
+        return self
+
     def base(self, xyz: Vec3 = (0.0, 0.0, 0.0), rpy: Vec3 = (0.0, 0.0, 0.0)) -> RobotBuilder:
         self._base = Pose(_as_floats(xyz), _as_floats(rpy))
         return self
@@ -864,3 +959,73 @@ def _show_repr(value: Any) -> str:
     except (ValueError, RecursionError):
         text = f"a {type(value).__name__}"
     return text if len(text) < 60 else text[:57] + "..."
+
+
+# ---------------------------------------------------------------------------
+# A DH table written as placed joints
+
+_CLEAN = 1e-14  # |xyz| [m] and |rpy| [rad] below this after a product of fixed transforms are rounding: 0
+
+
+def _pose_of(matrix: np.ndarray) -> Pose:
+    """The ``Pose`` of a 4×4 rigid transform, with rounding residue (|v| < 1e-14) set to exact 0."""
+    from armgen.runtime.core.spatial import rpy_from_matrix
+
+    def clean(values: Any) -> tuple[float, float, float]:
+        return tuple(0.0 if abs(v) < _CLEAN else float(v) for v in values)  # type: ignore[return-value]
+
+    return Pose(xyz=clean(matrix[:3, 3]), rpy=clean(rpy_from_matrix(matrix)))
+
+
+def as_placed(model: RobotModel) -> RobotModel:
+    """The same arm with every joint placed by ``origin`` and ``axis`` (URDF's form): identical link poses
+    up to rounding, link frames moved to the joint frames (inertias carried along), the last row's fixed
+    part folded into the tool. A model already placed is returned as it is.
+
+    A DH row is ``pre · M(q) · post``: standard, revolute ``Rz(q) · Tz(d) Tx(a) Rx(α)``, prismatic
+    ``Rz(θ) Tz(d) · Tz(q) · Tx(a) Rx(α)``; modified ``Rx(α) Tx(a) Tz(d) · Rz(q)`` or
+    ``Rx(α) Tx(a) Rz(θ) Tz(d) · Tz(q)``. Placed joint i's origin is ``post_{i-1} · pre_i``.
+    """
+    from armgen.runtime.core.spatial import pose as pose_4x4
+
+    if all(j.placed for j in model.joints):
+        return model
+
+    def rx(a: float) -> np.ndarray:
+        return pose_4x4((0, 0, 0), (a, 0, 0))
+
+    def rz(a: float) -> np.ndarray:
+        return pose_4x4((0, 0, 0), (0, 0, a))
+
+    def tr(x: float = 0.0, z: float = 0.0) -> np.ndarray:
+        return pose_4x4((x, 0, z), (0, 0, 0))
+
+    joints, post_prev = [], np.eye(4)
+    for joint in model.joints:
+        revolute = joint.type == "revolute"
+        if joint.placed:  # a modified-DH chain may hold placed joints already
+            pre, post = pose_4x4(joint.origin.xyz, joint.origin.rpy), np.eye(4)  # type: ignore[union-attr]
+            axis = joint.axis
+        elif model.convention == "standard":
+            pre = np.eye(4) if revolute else rz(joint.theta) @ tr(z=joint.d)
+            post = (tr(z=joint.d) if revolute else np.eye(4)) @ tr(x=joint.a) @ rx(joint.alpha)
+            axis = (0.0, 0.0, 1.0)
+        else:
+            pre = rx(joint.alpha) @ tr(x=joint.a) @ (tr(z=joint.d) if revolute else rz(joint.theta) @ tr(z=joint.d))
+            post = np.eye(4)
+            axis = (0.0, 0.0, 1.0)
+        link = joint.link
+        if link.mass or any(any(row) for row in link.inertia):
+            rot = post[:3, :3]
+            com = post[:3, :3] @ np.array(link.com) + post[:3, 3]
+            inertia = rot @ np.array(link.inertia) @ rot.T
+            link = Inertial(mass=link.mass,
+                            com=tuple(0.0 if abs(v) < _CLEAN else float(v) for v in com),  # type: ignore[arg-type]
+                            inertia=tuple(tuple(0.0 if abs(v) < _CLEAN * max(1.0, float(np.abs(inertia).max()))
+                                                else float(v) for v in row) for row in (inertia + inertia.T) / 2),
+                            box=None)  # type: ignore[arg-type]
+        joints.append(dataclasses.replace(joint, a=0.0, alpha=0.0, d=0.0, theta=0.0, link=link,
+                                          origin=_pose_of(post_prev @ pre), axis=axis))
+        post_prev = post
+    tool = _pose_of(post_prev @ pose_4x4(model.tool.xyz, model.tool.rpy))
+    return validate(dataclasses.replace(model, joints=tuple(joints), tool=tool, elementary=()), model.name)

@@ -402,6 +402,9 @@ class Geometry:
         for i, j in enumerate(joints):
             if j.get("type", "revolute") != "revolute":
                 raise bad(i, "expected a revolute joint", repr(j.get("type")))
+            if j.get("origin") is not None or j.get("flip"):
+                raise bad(i, "expected a plain DH row", "a joint placed by origin" if j.get("origin") is not None
+                          else "a flipped joint")
         checks = [(0, "a", a[0], 0.0), (0, "|sin alpha|", abs(math.sin(alpha[0])), 1.0)]
         checks += [(i, "alpha", alpha[i], 0.0) for i in (1, 2, 3)]
         checks += [(i, "d", d[i], 0.0) for i in (1, 2, 3, 4, 5)]
