@@ -279,7 +279,9 @@ def ensure_compiled(folder: Path, fresh: bool, phase: Callable[[str], None], lab
     os.environ["ARMGEN_CACHE_DIR"] = str(build_dir)
     try:
         start = time.perf_counter()
-        load(folder / "gen", backend="c")
+        robot = load(folder / "gen", backend="c")
+        if "christoffel_symbols" in robot.functions:  # its extension is compiled on the first call: count it
+            robot.christoffel_symbols(np.zeros(robot.dof))
         compile_s = time.perf_counter() - start
     finally:
         if old is None:

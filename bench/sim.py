@@ -43,7 +43,7 @@ from . import ROOT, system
 from . import report as bench_report
 from .pinocchio_ref import pinocchio_model
 
-CONTROL_FILE = ROOT / "runtime" / "controls" / "welding7.toml"
+CONTROL_FILE = ROOT / "runtime" / "sim" / "controls" / "welding7.toml"
 DURATION = 10.0  # [s] simulated per run
 RATE = 5000.0  # [Hz] control = physics
 HOME = np.radians([0.0, -30.0, 60.0, -30.0, 45.0, 30.0, 0.0])
