@@ -21,6 +21,7 @@ import json
 import math
 import numbers
 import reprlib
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -70,6 +71,10 @@ class ModelError(InputError):
     """A model description is invalid: ``file: field.path: expected X, got Y`` (``tomlfile.InputError``)."""
 
 
+class ModelWarning(UserWarning):
+    """A model file reads, but a value looks like a slip (a DH angle in radians in a file in degrees)."""
+
+
 _DEG = math.pi / 180.0  # the factor math.radians uses: bounds in deg and rad then agree exactly
 
 
@@ -87,6 +92,8 @@ LENGTH = Quantity("m", 1e3)  # lengths, offsets, positions, COMs, box sizes: 1 k
 # DH angles, offsets, rpy, revolute limits: 100 turns (multi-turn axes)
 ANGLE = Quantity("deg", 36000.0, si_unit="rad", scale=_DEG)
 ANGULAR_SPEED = Quantity("deg/s", 1e6, si_unit="rad/s", scale=_DEG)  # ~170,000 rpm: above any spindle
+ANGLE_RAD = Quantity("rad", 36000.0 * _DEG)  # the same bounds for a file with angle_unit = "rad"
+ANGULAR_SPEED_RAD = Quantity("rad/s", 1e6 * _DEG)
 LINEAR_SPEED = Quantity("m/s", 1e3)  # linear motors do ~10 m/s
 MASS = Quantity("kg", 1e7)  # 10,000 t per link
 INERTIA = Quantity("kg·m²", 1e13)  # a 1e7 kg, 1 km box has ~1e12
@@ -539,12 +546,12 @@ def _configuration_name_problem(name: Any) -> str | None:
     return None
 
 
-def _within_limits(q: float, joint: Joint, scale: float) -> str | None:
-    """Why ``q`` (in the joint's unit / ``scale``) lies outside the joint's position limits, or None."""
+def _within_limits(q: float, joint: Joint, scale: float, unit: str | None = None) -> str | None:
+    """Why ``q`` (in ``unit``, ``scale`` to SI) lies outside the joint's position limits, or None."""
     lo, hi = joint.limits.position
     if lo <= q * scale <= hi:
         return None
-    unit = "deg" if joint.type == "revolute" and scale != 1.0 else joint.unit
+    unit = (unit or ("deg" if scale != 1.0 else "rad")) if joint.type == "revolute" else joint.unit
     return (f"expected a position within joint {joint.name}'s limits [{lo / scale:g}, {hi / scale:g}] [{unit}], "
             f"got {q:g}")
 
@@ -647,35 +654,63 @@ def load_model(path: str | Path) -> RobotModel:
     return parse_model(data, source)
 
 
+@dataclass(frozen=True)
+class _Angles:
+    """The model file's angle unit (``angle_unit``): the quantities angles and revolute speeds are read as,
+    and the factor to radians."""
+
+    unit: str
+    angle: Quantity
+    speed: Quantity
+    scale: float
+
+
+_ANGLE_UNITS = {"deg": _Angles("deg", ANGLE, ANGULAR_SPEED, _DEG), "rad": _Angles("rad", ANGLE_RAD, ANGULAR_SPEED_RAD, 1.0)}
+
+
+def _warn_if_radians(r: Table, key: str, value: float, u: _Angles) -> None:
+    """A DH angle of a degree file that is a small non-integer near a multiple of 45° in radians (1.5708,
+    3.1416, 0.7854) is almost surely radians: say so (it still reads, as degrees)."""
+    if u.unit != "deg" or value == int(value) or not 0 < abs(value) < 6.3:
+        return
+    k = round(value / (math.pi / 4))
+    if k and abs(value - k * math.pi / 4) < 5e-3:
+        warnings.warn(f"{r.source}: {r.where(key)}: {value:g} deg looks like radians ({k}π/4 rad = {k * 45} deg); write "
+                      f"{k * 45} (degrees) or set angle_unit = \"rad\" at the top of the file", ModelWarning,
+                      stacklevel=6)
+
+
 def parse_model(data: Mapping[str, Any], source: str = "<model>") -> RobotModel:
     """Build a model from already-parsed TOML data (see ``load_model``)."""
     if not isinstance(data, Mapping):
         raise ModelError(source, detail=f"expected a table of model fields, got {_show(data)}")
     top = _reader(source, data)
-    top.check_keys(["name", "description", "gravity", "dh_convention", "base", "tool", "joints", "elementary",
-                    "configurations"])
+    top.check_keys(["name", "description", "angle_unit", "gravity", "dh_convention", "base", "tool", "joints",
+                    "elementary", "configurations"])
     name = top.string("name")
+    u = _ANGLE_UNITS[top.string("angle_unit", list(_ANGLE_UNITS), default="deg")]
     convention = top.string("dh_convention", ["standard", "modified"], default="standard")
     gravity = top.vector("gravity", 3, ACCELERATION, default=(0.0, 0.0, -9.81))
     joint_tables = top.tables("joints", MAX_JOINTS, required=True)
-    joints = tuple(_parse_joint(j, i) for i, j in enumerate(joint_tables))
-    steps = tuple(_parse_step(s) for s in top.tables("elementary", MAX_STEPS))
+    joints = tuple(_parse_joint(j, i, u) for i, j in enumerate(joint_tables))
+    steps = tuple(_parse_step(s, u) for s in top.tables("elementary", MAX_STEPS))
     model = RobotModel(
         name=name,
         description=top.string("description", default="", max_length=MAX_DESCRIPTION),
         joints=joints,
         gravity=gravity,  # type: ignore[arg-type]
         convention=convention,  # type: ignore[arg-type]
-        base=_parse_pose(top.sub("base")),
-        tool=_parse_pose(top.sub("tool")),
+        base=_parse_pose(top.sub("base"), u),
+        tool=_parse_pose(top.sub("tool"), u),
         elementary=steps,
-        configurations=_parse_configurations(top.sub("configurations"), joints),
+        configurations=_parse_configurations(top.sub("configurations"), joints, u),
     )
     return validate(model, source)
 
 
-def _parse_configurations(r: Table | None, joints: tuple[Joint, ...]) -> tuple[tuple[str, tuple[float, ...]], ...]:
-    """``[configurations]``: name = [q1, ...] in the file's units (deg for revolute joints, m for prismatic),
+def _parse_configurations(r: Table | None, joints: tuple[Joint, ...], u: _Angles
+                          ) -> tuple[tuple[str, tuple[float, ...]], ...]:
+    """``[configurations]``: name = [q1, ...] in the file's units (angle_unit for revolute joints, m for prismatic),
     checked against the joint limits as written; returned in SI units."""
     if r is None:
         return ()
@@ -692,33 +727,33 @@ def _parse_configurations(r: Table | None, joints: tuple[Joint, ...]) -> tuple[t
         q = []
         for i, (v, joint) in enumerate(zip(value, joints, strict=True)):
             revolute = joint.type == "revolute"
-            x = r.check_number(f"{name}[{i}]", v, ANGLE if revolute else LENGTH)
-            outside = _within_limits(x, joint, _DEG if revolute else 1.0)
+            x = r.check_number(f"{name}[{i}]", v, u.angle if revolute else LENGTH)
+            outside = _within_limits(x, joint, u.scale if revolute else 1.0, u.unit)
             if outside:
                 raise r.error(f"{name}[{i}]", outside)
-            q.append(math.radians(x) if revolute else x)
+            q.append(x * u.scale if revolute else x)
         out.append((name, tuple(q)))
     return tuple(out)
 
 
-def _parse_pose(r: Table | None) -> Pose:
+def _parse_pose(r: Table | None, u: _Angles) -> Pose:
     if r is None:
         return Pose()
     r.check_keys(["xyz", "rpy"])
     xyz = r.vector("xyz", 3, LENGTH, default=(0.0, 0.0, 0.0))
-    rpy = r.vector("rpy", 3, ANGLE, default=(0.0, 0.0, 0.0))
-    return Pose(xyz=xyz, rpy=tuple(math.radians(v) for v in rpy))  # type: ignore[arg-type]
+    rpy = r.vector("rpy", 3, u.angle, default=(0.0, 0.0, 0.0))
+    return Pose(xyz=xyz, rpy=tuple(v * u.scale for v in rpy))  # type: ignore[arg-type]
 
 
-def _parse_joint(r: Table, index: int) -> Joint:
+def _parse_joint(r: Table, index: int, u: _Angles) -> Joint:
     r.check_keys(["name", "type", "a", "alpha", "d", "offset", "theta", "origin", "axis", "flip", "limits", "link",
                   "drive"])
     jtype = r.string("type", ["revolute", "prismatic"])
     revolute = jtype == "revolute"
     if revolute and r.has("theta"):
         raise r.error("theta", "only prismatic joints have a fixed theta; a revolute joint uses offset")
-    offset = r.number("offset", ANGLE if revolute else LENGTH, default=0.0)
-    limits = _parse_limits(r.sub("limits"), revolute)
+    offset = r.number("offset", u.angle if revolute else LENGTH, default=0.0)
+    limits = _parse_limits(r.sub("limits"), revolute, u)
     link_reader = r.sub("link")
     flip = r.table.get("flip", False)
     if not isinstance(flip, bool):
@@ -726,7 +761,7 @@ def _parse_joint(r: Table, index: int) -> Joint:
     common = {
         "name": r.string("name", default=f"q{index + 1}"),
         "type": jtype,
-        "offset": math.radians(offset) if revolute else offset,
+        "offset": offset * u.scale if revolute else offset,
         "limits": limits,
         "link": _parse_link(link_reader) if link_reader else Inertial(),
         "drive": _parse_drive(r.sub("drive"), revolute),
@@ -741,16 +776,19 @@ def _parse_joint(r: Table, index: int) -> Joint:
         norm = math.hypot(*axis)
         if norm < 1e-6:
             raise r.error("axis", f"expected a direction (a nonzero vector, normalised on reading), got {list(axis)}")
-        return Joint(**common, origin=_parse_pose(r.sub("origin")),  # type: ignore[arg-type]
+        return Joint(**common, origin=_parse_pose(r.sub("origin"), u),  # type: ignore[arg-type]
                      axis=tuple(v / norm for v in axis))  # type: ignore[arg-type]
     if r.has("axis"):
         raise r.error("axis", "a DH joint moves about z: axis needs origin (a joint placed by a fixed transform)")
+    alpha, theta = r.number("alpha", u.angle), r.number("theta", u.angle, default=0.0)
+    for key, value in (("alpha", alpha), ("theta", theta), ("offset", offset if revolute else 0.0)):
+        _warn_if_radians(r, key, value, u)
     return Joint(
         **common,  # type: ignore[arg-type]
         a=r.number("a", LENGTH),
-        alpha=math.radians(r.number("alpha", ANGLE)),
+        alpha=alpha * u.scale,
         d=r.number("d", LENGTH, default=None if revolute else 0.0),  # prismatic: q adds to d
-        theta=math.radians(r.number("theta", ANGLE, default=0.0)),
+        theta=theta * u.scale,
     )
 
 
@@ -772,18 +810,18 @@ def _parse_drive(r: Table | None, revolute: bool) -> Drive:
     return drive
 
 
-def _parse_limits(r: Table | None, revolute: bool) -> Limits:
+def _parse_limits(r: Table | None, revolute: bool, u: _Angles) -> Limits:
     if r is None:
         return Limits()
     r.check_keys(["position", "velocity", "effort"])
-    scale = math.pi / 180.0 if revolute else 1.0
-    lo, hi = r.vector("position", 2, ANGLE if revolute else LENGTH, default=(-math.inf, math.inf))
+    scale = u.scale if revolute else 1.0
+    lo, hi = r.vector("position", 2, u.angle if revolute else LENGTH, default=(-math.inf, math.inf))
     if not lo < hi:
-        unit = "deg" if revolute else "m"
+        unit = u.unit if revolute else "m"
         raise r.error("position", f"expected lower < upper [{unit}], got [{lo:g}, {hi:g}]")
     return Limits(
         position=(lo * scale, hi * scale),
-        velocity=r.number("velocity", ANGULAR_SPEED if revolute else LINEAR_SPEED, default=math.inf) * scale,
+        velocity=r.number("velocity", u.speed if revolute else LINEAR_SPEED, default=math.inf) * scale,
         effort=r.number("effort", TORQUE if revolute else FORCE, default=math.inf),
     )
 
@@ -809,13 +847,23 @@ def _parse_link(r: Table) -> Inertial:
     if mass < 0:
         raise r.error("mass", f"expected a mass >= 0 [kg], got {mass}")
     com = r.vector("com", 3, LENGTH, default=(0.0, 0.0, 0.0))
-    # Six numbers (Ixx, Iyy, Izz, Ixy, Ixz, Iyz), the common URDF-like order.
-    ixx, iyy, izz, ixy, ixz, iyz = r.vector("inertia", 6, INERTIA, default=(0.0,) * 6)
+    # By name: a positional 6-vector has three orders in use (armgen's old (Ixx, Iyy, Izz, Ixy, Ixz, Iyz), URDF's
+    # ixx ixy ixz iyy iyz izz, the Robotics Toolbox's (Ixx, Iyy, Izz, Ixy, Iyz, Ixz)), and a swap is silent.
+    if r.has("inertia") and not isinstance(r.table["inertia"], Mapping):
+        raise r.error("inertia", f"expected the tensor's entries by name, inertia = {{ ixx = ..., iyy = ..., "
+                                 f"izz = ..., ixy = ..., ixz = ..., iyz = ... }} [kg·m², about the COM, link-frame "
+                                 f"axes, ixy = -∫xy dm as in URDF; unnamed ones are 0], got "
+                                 f"{_show(r.table['inertia'])}: positional orders differ between tools")
+    inertia_r = r.sub("inertia")
+    names = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
+    if inertia_r is not None:
+        inertia_r.check_keys(list(names))
+    ixx, iyy, izz, ixy, ixz, iyz = (inertia_r.number(k, INERTIA, default=0.0) if inertia_r else 0.0 for k in names)
     inertia = ((ixx, ixy, ixz), (ixy, iyy, iyz), (ixz, iyz, izz))
     return Inertial(mass=mass, com=com, inertia=inertia)  # type: ignore[arg-type]
 
 
-def _parse_step(r: Table) -> ElementaryStep:
+def _parse_step(r: Table, u: _Angles) -> ElementaryStep:
     r.check_keys(["op", "joint", "value"])
     op = r.string("op", list(_OPS))
     if r.has("joint") == r.has("value"):
@@ -826,8 +874,8 @@ def _parse_step(r: Table) -> ElementaryStep:
             raise r.error("joint", f"expected a joint number (integer), got {_show(joint)}")
         return ElementaryStep(op=op, joint=joint)  # type: ignore[arg-type]
     rotation = op.startswith("R")
-    value = r.number("value", ANGLE if rotation else LENGTH)
-    return ElementaryStep(op=op, value=math.radians(value) if rotation else value)  # type: ignore[arg-type]
+    value = r.number("value", u.angle if rotation else LENGTH)
+    return ElementaryStep(op=op, value=value * u.scale if rotation else value)  # type: ignore[arg-type]
 
 
 # ---------------------------------------------------------------------------

@@ -42,14 +42,14 @@ type = "revolute"
 a = 0.5
 alpha = 0.0
 d = 0.1
-link = {{ mass = 1.0, com = [-0.25, 0.0, 0.0], inertia = [0.01, 0.02, 0.02, 0.0, 0.0, 0.0] }}
+link = {{ mass = 1.0, com = [-0.25, 0.0, 0.0], inertia = {{ ixx = 0.01, iyy = 0.02, izz = 0.02 }} }}
 
 [[joints]]
 type = "revolute"
 a = 0.4
 alpha = 90.0
 d = 0.0
-link = {{ mass = 0.5, com = [-0.2, 0.0, 0.0], inertia = [0.01, 0.01, 0.01, 0.0, 0.0, 0.0] }}
+link = {{ mass = 0.5, com = [-0.2, 0.0, 0.0], inertia = {{ ixx = 0.01, iyy = 0.01, izz = 0.01 }} }}
 """
 
 HOSTILE = [

@@ -71,7 +71,7 @@ type = "revolute"
 a = 0.3
 alpha = 90.0
 d = 0.0
-link = { mass = 4.2, com = [-0.12, 0.0, 0.05], inertia = [0.004, 0.028, 0.027, 0.0, 0.0015, 0.0] }
+link = { mass = 4.2, com = [-0.12, 0.0, 0.05], inertia = { ixx = 0.004, iyy = 0.028, izz = 0.027, ixz = 0.0015 } }
 
 [[joints]]
 name = "quill"

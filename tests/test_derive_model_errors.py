@@ -71,8 +71,8 @@ MALFORMED = [
     ("joints-not-tables", 'name = "arm"\njoints = 5\n',
      "arm.toml: joints: expected an array of tables ([[joints]]), got 5"),
     ("unknown-joint-field", model_text(joint0="lenght = 0.3"),
-     "arm.toml: joints[0].lenght: unknown field; expected one of a, alpha, d,"),
-    ("unknown-top-field", model_text(top='colour = "red"'), "arm.toml: colour: unknown field; expected one of base,"),
+     "arm.toml: joints[0].lenght: unknown field; expected one of a, alpha, axis, d,"),
+    ("unknown-top-field", model_text(top='colour = "red"'), "arm.toml: colour: unknown field; expected one of angle_unit, base,"),
     ("missing-number", model_text(replace=("a = 0.5\n", "")), "arm.toml: joints[0].a: missing; expected a number [m]"),
     ("string-angle", model_text(alpha4='"pi/2"'), 'arm.toml: joints[3].alpha: expected a number [deg], got "pi/2"'),
     ("bool-number", model_text(replace=("a = 0.5", "a = true")),
@@ -98,12 +98,15 @@ MALFORMED = [
     ("box-zero-density", model_text(joint0="link = { box = { size = [0.1, 0.1, 0.1], center = [0, 0, 0], "
                                            "density = 0.0 } }"),
      "arm.toml: joints[0].link.box.density: expected a positive density [kg/m³], got 0.0"),
-    ("inertia-not-realisable", model_text(joint0="link = { mass = 1.0, inertia = [1.0, 1.0, 3.0, 0.0, 0.0, 0.0] }"),
+    ("inertia-not-realisable", model_text(joint0="link = { mass = 1.0, inertia = { ixx = 1.0, iyy = 1.0, izz = 3.0 } }"),
      "arm.toml: joints[0].link.inertia: not physically realisable"),
-    ("inertia-negative", model_text(joint0="link = { mass = 1.0, inertia = [-1.0, 1.0, 1.0, 0.0, 0.0, 0.0] }"),
+    ("inertia-negative", model_text(joint0="link = { mass = 1.0, inertia = { ixx = -1.0, iyy = 1.0, izz = 1.0 } }"),
      "arm.toml: joints[0].link.inertia: expected non-negative diagonal"),
-    ("inertia-five-numbers", model_text(joint0="link = { mass = 1.0, inertia = [1.0, 1.0, 1.0, 0.0, 0.0] }"),
-     "arm.toml: joints[0].link.inertia: expected an array of 6 numbers [kg·m²]"),
+    ("inertia-positional", model_text(joint0="link = { mass = 1.0, inertia = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0] }"),
+     "arm.toml: joints[0].link.inertia: expected the tensor's entries by name, inertia = { ixx = ..., iyy = ..., "
+     "izz = ..., ixy = ..., ixz = ..., iyz = ... }"),
+    ("inertia-unknown-name", model_text(joint0="link = { mass = 1.0, inertia = { Ixx = 1.0, iyy = 1.0, izz = 1.0 } }"),
+     "arm.toml: joints[0].link.inertia.Ixx: unknown field; expected one of ixx, ixy, ixz, iyy, iyz, izz"),
     ("limits-reversed", model_text(joint0="limits = { position = [10.0, -10.0] }"),
      "arm.toml: joints[0].limits.position: expected lower < upper"),
     ("limits-equal", model_text(joint0="limits = { position = [10.0, 10.0] }"),
@@ -115,7 +118,7 @@ MALFORMED = [
     ("digit-name", model_text(replace=('name = "arm"', 'name = "7arm"')), "arm.toml: name: expected a C identifier"),
     ("bad-joint-name", model_text(replace=('name = "j2"', 'name = "j 2"')),
      "arm.toml: joints[1].name: expected an identifier (letters, digits, _), got 'j 2'"),
-    ("inertia-indefinite", model_text(joint0="link = { mass = 1.0, inertia = [1.0, 1.0, 1.0, 2.0, 0.0, 0.0] }"),
+    ("inertia-indefinite", model_text(joint0="link = { mass = 1.0, inertia = { ixx = 1.0, iyy = 1.0, izz = 1.0, ixy = 2.0 } }"),
      "arm.toml: joints[0].link.inertia: not physically realisable"),
     ("duplicate-joint-name", model_text(replace=('name = "j2"', 'name = "q1"')),
      "arm.toml: joints[0].name: duplicate joint name 'q1'"),
@@ -138,8 +141,8 @@ MALFORMED = [
      "arm.toml: gravity[2]: expected a finite number [m/s²], got -inf"),
     ("nan-in-limits", model_text(joint0="limits = { position = [nan, 1.0] }"),
      "arm.toml: joints[0].limits.position[0]: expected a finite number [deg], got nan"),
-    ("nan-in-inertia", model_text(joint0="link = { mass = 1.0, inertia = [1.0, 1.0, nan, 0.0, 0.0, 0.0] }"),
-     "arm.toml: joints[0].link.inertia[2]: expected a finite number [kg·m²], got nan"),
+    ("nan-in-inertia", model_text(joint0="link = { mass = 1.0, inertia = { ixx = 1.0, iyy = 1.0, izz = nan, ixy = 0.0, ixz = 0.0, iyz = 0.0 } }"),
+     "arm.toml: joints[0].link.inertia.izz: expected a finite number [kg·m²], got nan"),
 ]
 
 
@@ -172,7 +175,7 @@ def test_not_utf8_and_missing_file(tmp_path):
 def test_indefinite_inertia_tensor_is_refused(tmp_path):
     """Diagonal (1, 1, 1) with Ixy = 2: eigenvalues 3, 1, -1 — not an inertia of any body."""
     path = tmp_path / "arm.toml"
-    path.write_text(model_text(joint0="link = { mass = 1.0, inertia = [1.0, 1.0, 1.0, 2.0, 0.0, 0.0] }"))
+    path.write_text(model_text(joint0="link = { mass = 1.0, inertia = { ixx = 1.0, iyy = 1.0, izz = 1.0, ixy = 2.0 } }"))
     assert np.linalg.eigvalsh([[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]).min() < 0
     with pytest.raises(ModelError, match=r"arm\.toml: joints\[0\]\.link\.inertia: "):
         load_model(path)
@@ -214,7 +217,7 @@ def test_names_and_description_cannot_break_the_generated_c(tmp_path, field):
     text = model_text(
         replace=('name = "j2"', 'name = "j2 */ int broken; /* \\""') if field == "joint name" else None,
         top='description = "ends a comment */ int broken;"' if field == "description" else "",
-        joint0="link = { mass = 1.0, inertia = [0.1, 0.1, 0.1, 0.0, 0.0, 0.0] }")
+        joint0="link = { mass = 1.0, inertia = { ixx = 0.1, iyy = 0.1, izz = 0.1 } }")
     path = tmp_path / "arm.toml"
     path.write_text(text)
     try:
@@ -328,7 +331,7 @@ def test_model_hash_does_not_depend_on_int_or_float_spelling():
 # ---------------------------------------------------------------------------
 # Issue 12: every number finite and in a sane range, no internal exception from a hostile file
 
-LINK = "link = {{ mass = 1.0, com = [{com}], inertia = [0.1, 0.1, 0.1, 0.0, 0.0, 0.0] }}"
+LINK = "link = {{ mass = 1.0, com = [{com}], inertia = {{ ixx = 0.1, iyy = 0.1, izz = 0.1 }} }}"
 SANE = "in a sane range"
 ELEMENTARY = 'elementary = [{{ op = "Rz", joint = 1 }}, {{ op = "Rz", joint = 2 }}, {{ op = "{op3}", joint = 3 }}, ' \
              '{{ op = "Rz", joint = 4 }}]'
@@ -357,8 +360,8 @@ HOSTILE = [
      f"arm.toml: joints[0].link.com[0]: expected a finite number [m] {SANE}"),
     ("mass-1e30", model_text(joint0="link = { mass = 1e30 }"),
      f"arm.toml: joints[0].link.mass: expected a finite number [kg] {SANE}"),
-    ("inertia-1e300", model_text(joint0="link = { mass = 1.0, inertia = [1e300, 1e300, 1e300, 0, 0, 0] }"),
-     f"arm.toml: joints[0].link.inertia[0]: expected a finite number [kg·m²] {SANE}"),
+    ("inertia-1e300", model_text(joint0="link = { mass = 1.0, inertia = { ixx = 1e300, iyy = 1e300, izz = 1e300 } }"),
+     f"arm.toml: joints[0].link.inertia.ixx: expected a finite number [kg·m²] {SANE}"),
     ("gravity-1e300", model_text(top="gravity = [0.0, 0.0, -1e300]"),
      f"arm.toml: gravity[2]: expected a finite number [m/s²] {SANE}"),
     ("base-xyz-1e300", model_text(top="base = { xyz = [1e300, 0, 0] }"),
@@ -443,7 +446,7 @@ def test_bounds_admit_real_arms(tmp_path):
     path = tmp_path / "arm.toml"
     path.write_text(model_text(
         replace=("a = 0.5", "a = 200.0"),
-        joint0="link = { mass = 5e5, com = [-100.0, 0, 0], inertia = [1e6, 1.6e9, 1.6e9, 0, 0, 0] }\n"
+        joint0="link = { mass = 5e5, com = [-100.0, 0, 0], inertia = { ixx = 1e6, iyy = 1.6e9, izz = 1.6e9 } }\n"
                "limits = { position = [-3600, 3600], velocity = 0.5, effort = 5e8 }\n"
                "drive = { rotor_inertia = 5.0, gear_ratio = 5000.0, viscous = 1e6, coulomb = 1e6 }",
         alpha4="0.0").replace("d = 0.0\n\n[[joints]]\nname = \"j4\"",
