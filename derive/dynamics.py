@@ -241,8 +241,15 @@ class Dynamics:
             term = se.Integer(0)
             if joint.drive.viscous:
                 term = term + self.chain.value(joint.drive.viscous, f"viscous{i + 1}", "N·m·s/rad") * v
-            if joint.drive.coulomb:
-                term = term + self.chain.value(joint.drive.coulomb, f"coulomb{i + 1}", "N·m") * se.sign(v)
+            drive = joint.drive
+            if drive.coulomb_negative is not None and drive.coulomb_negative != drive.coulomb:
+                # c+ for v > 0, -c- for v < 0, 0 at rest: the mean times sign(v) plus half the difference
+                # times sign(v)² (1 when moving).
+                pos = self.chain.value(drive.coulomb, f"coulomb{i + 1}", "N·m")
+                neg = self.chain.value(drive.coulomb_negative, f"coulomb_negative{i + 1}", "N·m")
+                term = term + (pos + neg) / 2 * se.sign(v) + (pos - neg) / 2 * se.sign(v) ** 2
+            elif drive.coulomb:
+                term = term + self.chain.value(drive.coulomb, f"coulomb{i + 1}", "N·m") * se.sign(v)
             out.append(term)
         return Matrix(out)
 

@@ -361,9 +361,11 @@ def _forward_dynamics(model: RobotModel, q_in: Arg, qd_in: Arg, tau_in: Arg, qdd
         if dj == 0:
             joint = model.joints[j]
             raise ModelError(
-                f"{model.name}: joints[{j}] ({joint.name}) moves no mass and has no rotor inertia, so D(q) is "
-                f"singular for every q and forward dynamics is undefined: give link {j + 1} or a later link "
-                f"mass and inertia, or the joint a drive.rotor_inertia")
+                f"{model.name}: joints[{j}] ({joint.name}): no inertia about (or along) this joint's axis, so D(q) "
+                f"is singular for every q and forward dynamics is undefined: the links it moves have no mass off "
+                f"its axis and no rotational inertia about it (mass on the axis does not count). Give the joint a "
+                f"drive.rotor_inertia (reflected through its gear_ratio), or link {j + 1} or a later link inertia "
+                f"about that axis; or derive kinematics only")
         inv_d.append(step(f"ldl_dinv{j}", 1 / dj))
         for i in range(j + 1, n):
             E[i, j] = step(f"ldl_e{i}_{j}", d_sym[i, j] - sum((L[i, k] * E[j, k] for k in range(j)), zero))

@@ -177,15 +177,17 @@ class Drive:
     """The joint's motor and transmission, and its friction.
 
     ``rotor_inertia`` [kg·m²] of the motor, reflected through ``gear_ratio``
-    (motor turns per joint turn) as ``gear_ratio² · rotor_inertia`` on the
+    (motor turns per joint turn, signed) as ``gear_ratio² · rotor_inertia`` on the
     diagonal of D(q); ``viscous`` [N·m·s/rad or N·s/m] and ``coulomb``
-    [N·m or N] friction at the joint.
+    [N·m or N] friction at the joint: ``coulomb`` against positive q̇,
+    ``coulomb_negative`` against negative q̇ (the same when None).
     """
 
     rotor_inertia: float = 0.0
-    gear_ratio: float = 1.0
+    gear_ratio: float = 1.0  # signed: negative when the motor turns the other way (|ratio| >= MIN_GEAR_RATIO)
     viscous: float = 0.0
-    coulomb: float = 0.0
+    coulomb: float = 0.0  # for q̇ > 0 (and q̇ < 0 unless coulomb_negative is given)
+    coulomb_negative: float | None = None  # magnitude for q̇ < 0 when it differs (None: symmetric)
 
     @property
     def reflected_inertia(self) -> float:
@@ -309,6 +311,8 @@ class RobotModel:
                 del joint["origin"], joint["axis"]
             if not joint["flip"]:
                 del joint["flip"]
+            if joint["drive"]["coulomb_negative"] is None:
+                del joint["drive"]["coulomb_negative"]
         return data
 
     def sha256(self) -> str:
@@ -473,9 +477,14 @@ class _Checker:
             value = self.num(f"{where}.{key}", getattr(drive, key), quantity)
             if value < 0:
                 self.fail(f"{where}.{key}", f"expected a value >= 0, got {value}")
+        if drive.coulomb_negative is not None:
+            value = self.num(f"{where}.coulomb_negative", drive.coulomb_negative, TORQUE if revolute else FORCE)
+            if value < 0:
+                self.fail(f"{where}.coulomb_negative", f"expected a magnitude >= 0, got {value}")
         ratio = self.num(f"{where}.gear_ratio", drive.gear_ratio, GEAR_RATIO)
-        if ratio < MIN_GEAR_RATIO:
-            self.fail(f"{where}.gear_ratio", f"expected a positive ratio >= {MIN_GEAR_RATIO:g}, got {ratio}")
+        if abs(ratio) < MIN_GEAR_RATIO:
+            self.fail(f"{where}.gear_ratio", f"expected a ratio with |ratio| >= {MIN_GEAR_RATIO:g} (negative: the "
+                                             f"motor turns the other way), got {ratio}")
 
     def configurations(self, model: RobotModel) -> None:
         configurations = model.configurations
@@ -665,7 +674,8 @@ class _Angles:
     scale: float
 
 
-_ANGLE_UNITS = {"deg": _Angles("deg", ANGLE, ANGULAR_SPEED, _DEG), "rad": _Angles("rad", ANGLE_RAD, ANGULAR_SPEED_RAD, 1.0)}
+_ANGLE_UNITS = {"deg": _Angles("deg", ANGLE, ANGULAR_SPEED, _DEG),
+                "rad": _Angles("rad", ANGLE_RAD, ANGULAR_SPEED_RAD, 1.0)}
 
 
 def _warn_if_radians(r: Table, key: str, value: float, u: _Angles) -> None:
@@ -675,8 +685,8 @@ def _warn_if_radians(r: Table, key: str, value: float, u: _Angles) -> None:
         return
     k = round(value / (math.pi / 4))
     if k and abs(value - k * math.pi / 4) < 5e-3:
-        warnings.warn(f"{r.source}: {r.where(key)}: {value:g} deg looks like radians ({k}π/4 rad = {k * 45} deg); write "
-                      f"{k * 45} (degrees) or set angle_unit = \"rad\" at the top of the file", ModelWarning,
+        warnings.warn(f"{r.source}: {r.where(key)}: {value:g} deg looks like radians ({k}π/4 rad = {k * 45} deg); "
+                      f"write {k * 45} (degrees) or set angle_unit = \"rad\" at the top of the file", ModelWarning,
                       stacklevel=6)
 
 
@@ -796,17 +806,31 @@ def _parse_drive(r: Table | None, revolute: bool) -> Drive:
     if r is None:
         return Drive()
     r.check_keys(["rotor_inertia", "gear_ratio", "viscous", "coulomb"])
+    friction = TORQUE if revolute else FORCE
+    coulomb, coulomb_negative = 0.0, None
+    if r.has("coulomb") and isinstance(r.table["coulomb"], Mapping):  # asymmetric: { positive, negative }
+        c = r.sub("coulomb")
+        assert c is not None
+        c.check_keys(["positive", "negative"])
+        coulomb, coulomb_negative = c.number("positive", friction), c.number("negative", friction)
+        for key, value in (("positive", coulomb), ("negative", coulomb_negative)):
+            if value < 0:
+                raise c.error(key, f"expected a magnitude >= 0 (the friction opposes the motion either way), "
+                                   f"got {value}")
+    elif r.has("coulomb"):
+        coulomb = r.number("coulomb", friction)
     drive = Drive(
         rotor_inertia=r.number("rotor_inertia", ROTOR_INERTIA, default=0.0),
         gear_ratio=r.number("gear_ratio", GEAR_RATIO, default=1.0),
         viscous=r.number("viscous", VISCOUS_ROTARY if revolute else VISCOUS_LINEAR, default=0.0),
-        coulomb=r.number("coulomb", TORQUE if revolute else FORCE, default=0.0),
+        coulomb=coulomb, coulomb_negative=coulomb_negative,
     )
     for key in ("rotor_inertia", "viscous", "coulomb"):
         if getattr(drive, key) < 0:
             raise r.error(key, f"expected a value >= 0, got {getattr(drive, key)}")
-    if drive.gear_ratio < MIN_GEAR_RATIO:
-        raise r.error("gear_ratio", f"expected a positive ratio >= {MIN_GEAR_RATIO:g}, got {drive.gear_ratio}")
+    if abs(drive.gear_ratio) < MIN_GEAR_RATIO:
+        raise r.error("gear_ratio", f"expected a ratio with |ratio| >= {MIN_GEAR_RATIO:g} (negative: the motor "
+                                    f"turns the other way), got {drive.gear_ratio}")
     return drive
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from armgen.derive import ModelError, RobotBuilder
+from armgen.derive.model import Drive
 from armgen.derive.pipeline import derive_model
 
 from tests.helpers import BACKENDS, random_q
@@ -178,8 +179,23 @@ def test_batch_dynamics_equal_single_calls(welding7) -> None:
 
 def test_zero_mass_chain_is_refused_at_derive() -> None:
     model = RobotBuilder("massless").revolute(a=0.5, alpha=0.0, d=0.0).revolute(a=0.4, alpha=0.0, d=0.0).build()
-    with pytest.raises(ModelError, match=r"massless: joints\[0\] \(q1\) moves no mass and has no rotor inertia"):
+    with pytest.raises(ModelError, match=r"massless: joints\[0\] \(q1\): no inertia about .* this joint's axis.*"
+                                         r"drive\.rotor_inertia"):
         derive_model(model)
+
+
+def test_a_point_mass_on_the_axis_is_named_as_what_is_missing() -> None:
+    """A link whose mass sits on its joint's axis moves mass but no inertia about that axis: the message
+    says so (it said "moves no mass", which was wrong) and names the fix."""
+    from armgen.derive import Inertial
+
+    on_axis = Inertial(mass=2.0, com=(0.0, 0.0, -0.1))
+    model = RobotBuilder("onaxis").revolute(a=0.0, alpha=0.0, d=0.3, link=on_axis).build()
+    with pytest.raises(ModelError, match=r"joints\[0\] \(q1\): no inertia about .*mass on the axis does not count"):
+        derive_model(model)
+    with_rotor = RobotBuilder("onaxis2").revolute(a=0.0, alpha=0.0, d=0.3, link=Inertial(mass=2.0, com=(0, 0, -0.1)),
+                                                  drive=Drive(rotor_inertia=1e-4, gear_ratio=-50.0)).build()
+    derive_model(with_rotor)  # a signed gear ratio and the reflected rotor inertia make D regular
 
 
 def test_singular_mass_matrix_at_runtime_raises(derived) -> None:
