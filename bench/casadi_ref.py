@@ -1,11 +1,14 @@
 """The CasADi SX reference: the same robot built directly as a CasADi graph.
 
-Nothing here uses armgen's derivation: the DH product is multiplied out in
+Nothing here uses armgen's derivation: the chain (DH rows, and joints placed
+by a fixed transform, ``origin · M(axis, ±q + offset)``) is multiplied out in
 CasADi SX from the ``RobotModel`` numbers. Constants that are exactly 0 or ±1
-(α, offsets, fixed θ and base/tool angles at multiples of 90°, zero lengths)
-enter as exact numbers, so SX folds them while the graph is built (``0·x``,
-``1·x``, ``x + 0``); the result then goes through ``casadi.cse``. This is the
-strong form of the reference: the fastest tool the notes measured.
+(α, offsets, fixed θ, origin and base/tool angles at multiples of 90°, zero
+lengths, coordinate axes ±x, ±y, ±z) enter as exact numbers, so SX folds them
+while the graph is built (``0·x``, ``1·x``, ``x + 0``); the result then goes
+through ``casadi.cse``. This is the strong form of the reference: the fastest
+tool the notes measured. A flipped joint (it moves by -q) is the same joint
+about the negated axis.
 
 Every expression is returned as a dense column of the row-major entries of
 armgen's output (``(4, 4)`` → 16 entries in C order), so the generated C writes
@@ -19,6 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -67,6 +71,41 @@ def pose(p: Pose) -> np.ndarray:
     return trans(*p.xyz) @ rot_z(*trig(yaw)) @ rot_y(*trig(pitch)) @ rot_x(*trig(roll))
 
 
+def axis_rotation(k: Sequence[float], c: float, s: float) -> np.ndarray:
+    """Homogeneous rotation about the unit axis ``k`` with cos ``c``, sin ``s`` (numbers), shape (4, 4)."""
+    return _rotation_4x4(_rodrigues(np.array(k, dtype=float), c, s))
+
+
+def _rodrigues(k: np.ndarray, c: Any, s: Any) -> Any:
+    """``c I + s [k]x + (1 - c) k kᵀ`` (numbers or SX): for a coordinate axis the elementary rotation, built
+    entry by entry so that its exact 0 and ±1 stay exact (SX would not fold ``c + (1 - c)`` to 1)."""
+    axis = _coordinate(k)
+    if axis is not None:
+        j, sign = axis
+        a, b = (j + 1) % 3, (j + 2) % 3
+        r = ca.SX.eye(3) if isinstance(c, ca.SX) or isinstance(s, ca.SX) else np.eye(3)
+        r[a, a], r[a, b], r[b, a], r[b, b] = c, -sign * s, sign * s, c
+        return r
+    skew = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    if isinstance(c, ca.SX) or isinstance(s, ca.SX):
+        return c * ca.SX.eye(3) + s * _sx(skew) + (1 - c) * _sx(np.outer(k, k))
+    return c * np.eye(3) + s * skew + (1.0 - c) * np.outer(k, k)
+
+
+def _coordinate(k: Sequence[float]) -> tuple[int, int] | None:
+    """(index, sign) when ``k`` is exactly ±x, ±y or ±z, else None."""
+    nonzero = [j for j in range(3) if k[j] != 0.0]
+    if len(nonzero) == 1 and abs(k[nonzero[0]]) == 1.0:
+        return nonzero[0], 1 if k[nonzero[0]] > 0 else -1
+    return None
+
+
+def _rotation_4x4(r: np.ndarray) -> np.ndarray:
+    out = np.eye(4)
+    out[:3, :3] = r
+    return out
+
+
 def row_major(x: ca.SX) -> ca.SX:
     """Dense column of the entries of ``x`` in row-major (C) order."""
     return ca.densify(ca.vec(x.T))
@@ -104,24 +143,45 @@ class SXModel:
     # -- kinematics ---------------------------------------------------------
 
     def _theta(self, i: int) -> tuple[ca.SX, ca.SX]:
-        """(cos θ_i, sin θ_i): revolute θ = q + offset by the angle-sum identity."""
+        """(cos θ_i, sin θ_i): revolute θ = ±q + offset by the angle-sum identity (− when flipped)."""
         joint = self.model.joints[i]
         if joint.type == "prismatic":
             c, s = trig(joint.theta)
             return ca.SX(c), ca.SX(s)
         co, so = trig(joint.offset)
         c, s = self._cs[i]
+        if joint.flip:
+            s = -s  # sin(-q)
         return c * co - s * so, s * co + c * so
+
+    def _travel(self, i: int) -> ca.SX:
+        """A prismatic joint's ±q + offset [m] (placed joints; a DH row adds d)."""
+        joint = self.model.joints[i]
+        return (-self.q[i] if joint.flip else self.q[i]) + joint.offset
+
+    def _placed(self, i: int) -> ca.SX:
+        """``link_{i-1}_T_link_i`` of a placed joint: ``origin · M(axis, ±q + offset)`` (4 × 4 SX)."""
+        joint: Joint = self.model.joints[i]
+        assert joint.origin is not None
+        k = np.array(joint.axis, dtype=float)
+        motion = ca.SX.eye(4)
+        if joint.type == "prismatic":
+            motion[:3, 3] = _sx(k) * self._travel(i)
+        else:
+            motion[:3, :3] = _rodrigues(k, *self._theta(i))
+        return _sx(pose(joint.origin)) @ motion
 
     def _dh(self, i: int) -> ca.SX:
         """``link_{i-1}_T_link_i`` (4 × 4 SX)."""
         joint: Joint = self.model.joints[i]
+        if joint.origin is not None:
+            return self._placed(i)
         ct, st = self._theta(i)
         rz = ca.SX.eye(4)
         rz[0, 0], rz[0, 1], rz[1, 0], rz[1, 1] = ct, -st, st, ct
         d = ca.SX(joint.d)
         if joint.type == "prismatic":
-            d = d + self.q[i] + joint.offset
+            d = d + (-self.q[i] if joint.flip else self.q[i]) + joint.offset
         tz = ca.SX.eye(4)
         tz[2, 3] = d
         ca_, sa = trig(joint.alpha)
@@ -151,11 +211,18 @@ class SXModel:
         p_tool = (frames[-1] @ _sx(pose(self.model.tool)))[:3, 3]
         cols = []
         for i, joint in enumerate(self.model.joints):
-            if self.model.convention == "standard":
+            if joint.origin is not None:
+                f = frames[i] @ _sx(pose(joint.origin))
+                z = f[:3, :3] @ _sx(np.array(joint.axis, dtype=float))
+            elif self.model.convention == "standard":
                 f = frames[i]
+                z = f[:3, 2]
             else:
                 f = frames[i] @ _sx(rot_x(*trig(joint.alpha)) @ trans(x=joint.a))
-            z, p = f[:3, 2], f[:3, 3]
+                z = f[:3, 2]
+            p = f[:3, 3]
+            if joint.flip:
+                z = -z
             if joint.type == "revolute":
                 cols.append(ca.vertcat(_cross(z, p_tool - p), z))
             else:
@@ -166,22 +233,37 @@ class SXModel:
 
     def _joint_frames(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per joint: (placement of the joint frame in the previous joint frame,
-        placement of DH frame i (the link's inertial frame) in the joint frame).
+        placement of link frame i (the link's inertial frame) in the joint frame).
 
         Standard DH ``A_i = Rz(q_i) L_i``: joint i sits at ``L_{i-1}`` (``L_0``
         the base pose), body i at ``L_i``. Modified ``A_i = P_i Rz(q_i)``:
         joint i sits at ``P_i`` (base · P_1 for joint 1), body i at identity.
-        The motion itself is ``Rz(q)`` or ``Tz(q)``.
+        The motion itself is ``Rz(q)`` or ``Tz(q)`` (about ``_joint_axis``).
+        A placed joint ``origin · M(axis, ±q + offset)`` sits at ``origin · M(axis,
+        offset)`` after the previous link frame (``L_{i-1}``, the base pose, or
+        identity), body i at identity.
         """
         out = []
         prev = pose(self.model.base)
+        after_body = False  # prev is the previous body's placement (standard DH), not to be applied again
         for i, joint in enumerate(self.model.joints):
+            if joint.origin is not None:
+                k = np.array(joint.axis, dtype=float)
+                if joint.type == "revolute":
+                    motion = axis_rotation(k, *trig(joint.offset))
+                else:
+                    motion = trans(*(joint.offset * k))
+                fixed = pose(joint.origin) @ motion
+                out.append((prev @ fixed if i == 0 or after_body else fixed, np.eye(4)))
+                after_body = False
+                continue
             fixed_theta = joint.offset if joint.type == "revolute" else joint.theta
             fixed_d = joint.d if joint.type == "revolute" else joint.d + joint.offset
             if self.model.convention == "standard":
                 const = rot_z(*trig(fixed_theta)) @ trans(z=fixed_d) @ trans(x=joint.a) @ rot_x(*trig(joint.alpha))
                 out.append((prev, const))
                 prev = const
+                after_body = True
             else:
                 const = rot_x(*trig(joint.alpha)) @ trans(x=joint.a) @ rot_z(*trig(fixed_theta)) @ trans(z=fixed_d)
                 out.append((prev @ const if i == 0 else const, np.eye(4)))
@@ -196,6 +278,8 @@ class SXModel:
         n = self.n
         zero3 = ca.SX.zeros(3, 1)
         ez = ca.SX(ca.DM([0.0, 0.0, 1.0]))
+        # The axis each joint moves about/along for increasing q (a flipped joint's is negated) in its frame.
+        axes = [self._joint_axis(i, ez) for i in range(n)]
         g = np.array(self.model.gravity, dtype=float) if gravity else np.zeros(3)
         w, wd, a = zero3, zero3, _sx(-g)
         rots, poss, forces, moments = [], [], [], []
@@ -204,23 +288,27 @@ class SXModel:
             qdi = qd[i] if qd is not None else ca.SX(0.0)
             qddi = qdd[i] if qdd is not None else ca.SX(0.0)
             a_origin = a + _cross(wd, pj) + _cross(w, _cross(w, pj))  # parent point at the joint, parent axes
+            k = axes[i]
             if joint.type == "revolute":
                 c, s = self._cs[i]
-                rq = ca.SX.eye(3)
-                rq[0, 0], rq[0, 1], rq[1, 0], rq[1, 1] = c, -s, s, c
+                if k is ez:
+                    rq = ca.SX.eye(3)
+                    rq[0, 0], rq[0, 1], rq[1, 0], rq[1, 1] = c, -s, s, c
+                else:
+                    rq = _rodrigues(self._axis(i), c, s)
                 R = rj @ rq
                 wp = R.T @ w
-                w = wp + ez * qdi
-                wd = R.T @ wd + ez * qddi + _cross(wp, ez * qdi)
+                w = wp + k * qdi
+                wd = R.T @ wd + k * qddi + _cross(wp, k * qdi)
                 a = R.T @ a_origin
                 p = pj
             else:
                 R = rj
-                p = pj + rj @ ez * self.q[i]
+                p = pj + rj @ k * self.q[i]
                 a_origin = a + _cross(wd, p) + _cross(w, _cross(w, p))
                 w = R.T @ w
                 wd = R.T @ wd
-                a = R.T @ a_origin + 2 * _cross(w, ez * qdi) + ez * qddi
+                a = R.T @ a_origin + 2 * _cross(w, k * qdi) + k * qddi
             link = joint.link
             rb, pb = body[:3, :3], body[:3, 3]
             com = _sx(rb @ np.array(link.com) + pb)
@@ -241,9 +329,23 @@ class SXModel:
                 n_i = moments[i] + rots[i + 1] @ n_next + _cross(poss[i + 1], fr)
             else:
                 f_i, n_i = forces[i], moments[i]
-            tau.append(n_i[2] if self.model.joints[i].type == "revolute" else f_i[2])
+            along = n_i if self.model.joints[i].type == "revolute" else f_i
+            tau.append(along[2] if axes[i] is ez else ca.dot(axes[i], along))
             f_next, n_next = f_i, n_i
         return ca.densify(ca.vertcat(*reversed(tau)))
+
+    def _axis(self, i: int) -> np.ndarray:
+        """Joint i's motion axis in its joint frame, for increasing q (a flipped joint's negated), shape (3,)."""
+        joint = self.model.joints[i]
+        k = np.array(joint.axis if joint.origin is not None else (0.0, 0.0, 1.0), dtype=float)
+        return -k if joint.flip else k
+
+    def _joint_axis(self, i: int, ez: ca.SX) -> ca.SX:
+        """``_axis(i)`` as an SX constant (``ez`` itself for an unflipped DH row: its graph as before)."""
+        joint = self.model.joints[i]
+        if joint.origin is None and not joint.flip:
+            return ez
+        return _sx(self._axis(i))
 
     def mass_matrix_sx(self) -> ca.SX:
         """Joint-space inertia matrix M(q) (n × n SX), column j = RNEA(q, 0, e_j) without gravity."""
