@@ -56,11 +56,25 @@ RTB_DEFAULTS: dict[str, Any] = {"ilimit": 30, "slimit": 100, "tol": 1e-6, "mask"
 _D = math.radians
 
 
+def rtb_unsupported(model: dict[str, Any]) -> str | None:
+    """Why a manifest's ``model`` has no ``DHRobot`` twin here, or None: the mapping below covers standard DH
+    rows only (joints placed by ``origin``/``axis`` are no DH row, and flipped joints are not mapped)."""
+    placed = [j["name"] for j in model["joints"] if j.get("origin") is not None]
+    if placed:
+        return f"joints placed by a fixed transform ({', '.join(placed)}) are not mapped to a Robotics Toolbox DHRobot"
+    flipped = [j["name"] for j in model["joints"] if j.get("flip")]
+    if flipped:
+        return f"flipped joints ({', '.join(flipped)}) are not mapped to a Robotics Toolbox DHRobot"
+    return None
+
+
 def rtb_robot(model: dict[str, Any]) -> Any:
     """A Robotics Toolbox ``DHRobot`` from a manifest's ``model`` (standard DH, revolute/prismatic joints)."""
     import roboticstoolbox as rtb
     from spatialmath import SE3
 
+    if (why := rtb_unsupported(model)) is not None:
+        raise SystemExit(f"bench ik: {model['name']}: {why}")
     if model["convention"] != "standard":
         raise SystemExit(f"bench ik: {model['name']}: only standard DH is mapped to Robotics Toolbox")
     links = []
@@ -833,7 +847,15 @@ def main(n: int, out: Path, log: Callable[[str], None]) -> int:
     cc = build.compiler()
     if cc is None:
         raise SystemExit("bench ik: no C compiler ($CC, else cc)")
-    robots = [load("welding7", backend="c"), load("puma560", backend="c")]  # the shipped models
+    robots = []
+    for robot in (load("welding7", backend="c"), load("puma560", backend="c")):  # the shipped models
+        if (why := rtb_unsupported(robot.manifest["model"])) is not None:
+            print(f"bench ik: skipping {robot.name}: {why}")
+            continue
+        robots.append(robot)
+    if not robots:
+        print("bench ik: no robot to compare with the Robotics Toolbox; nothing written")
+        return 0
     sysinfo = system.describe(cc)
     sysinfo["ik_flags"] = list(getattr(build, "IK_FLAGS", ()))
     sysinfo["versions"].update({d: system._version(d) for d in ("roboticstoolbox-python", "spatialmath-python")})
