@@ -9,6 +9,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import symengine as se
 from armgen.runtime.core.build import LockTimeoutError
@@ -32,9 +33,9 @@ def shipped_models() -> list[Path]:
 
 
 def resolve_model(name_or_path: str) -> Path:
-    """A shipped robot's name (``welding7``) or a path to a model file."""
+    """A shipped robot's name (``welding7``) or a path to a model file (TOML) or a URDF file."""
     path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
+    if path.suffix in (".toml", ".urdf") or path.exists():
         return path
     shipped = ROBOTS / f"{name_or_path}.toml"
     if shipped.exists():
@@ -168,11 +169,127 @@ def _output_folder(path: Path, model: RobotModel, label: str, out: Path | None) 
     return out_dir
 
 
+def is_urdf(path: Path) -> bool:
+    """A URDF file (by its suffix; anything else is read as a model file)."""
+    return path.suffix.lower() in (".urdf", ".xml")
+
+
+def has_inertia(model: RobotModel) -> bool:
+    """Whether any link or motor of ``model`` has mass or inertia (else only its kinematics can be derived)."""
+    return any(j.link.mass > 0 or any(any(row) for row in j.link.inertia) or j.drive.rotor_inertia > 0
+               for j in model.joints)
+
+
+def _add_urdf_options(parser: Any) -> None:
+    parser.add_argument("--base", metavar="LINK", help="URDF: the chain's first link (default: the root link)")
+    parser.add_argument("--tip", metavar="LINK", help="URDF: the chain's last link (default: the single deepest leaf)")
+    parser.add_argument("--name", help="URDF: the robot's name (default: the URDF robot name as a C identifier)")
+    parser.add_argument("--hold", action="append", default=[], metavar="JOINT=VALUE",
+                        help="URDF: hold a joint off the chain at VALUE [rad or m] (default 0); repeatable")
+
+
+def _hold(items: list[str]) -> dict[str, float]:
+    """``--hold JOINT=VALUE`` options as a mapping (the URDF reader checks names and ranges)."""
+    out: dict[str, float] = {}
+    for item in items:
+        joint, sep, value = item.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = math.nan
+        if not sep or not joint or not math.isfinite(number):
+            raise ModelError("--hold", item, detail=f"expected JOINT=VALUE with a finite VALUE [rad or m], got "
+                                                    f"{item!r}")
+        if joint in out:
+            raise ModelError("--hold", joint, detail="given twice")
+        out[joint] = number
+    return out
+
+
+def read_urdf_model(path: Path, args: Any) -> tuple[RobotModel, Any]:
+    """(model, ``urdf.UrdfImport``) of a URDF file with the --base/--tip/--name/--hold options in ``args``."""
+    from .urdf import read_urdf
+
+    result = read_urdf(path, base=args.base, tip=args.tip, name=args.name, hold=_hold(args.hold))
+    return result.model, result
+
+
+def urdf_notes(result: Any) -> list[str]:
+    """Comment lines for a model imported from a URDF file: the chain and what the reading did."""
+    from .urdf import SNAP_ANGLE, SNAP_LENGTH
+
+    model = result.model
+    notes = [f"URDF chain {result.base} -> {result.tip}: {model.dof} moving joints; fixed joints merged (their "
+             f"transforms into the next joint's origin, base or tool, their links' inertia into the carrying link)."]
+    if result.held:
+        held = ", ".join(f"{name} = {value:g}" for name, value in result.held)
+        notes.append(f"Held off the chain (merged into the link that carries them): {held}.")
+    if result.snaps:
+        notes.append(f"Snapped on reading ({len(result.snaps)}): angles within {SNAP_ANGLE:g} rad of a multiple of "
+                     f"90 deg, lengths below {SNAP_LENGTH:g} m:")
+        notes += [f"  {s.where}: {s.value!r} -> {s.snapped!r}" for s in result.snaps[:40]]
+        if len(result.snaps) > 40:
+            notes.append(f"  ... and {len(result.snaps) - 40} more")
+    if result.renamed:
+        notes.append("Joints renamed to identifiers: " + ", ".join(f"{a!r} -> {b}" for a, b in result.renamed))
+    if result.meshes:
+        notes.append(f"{len(result.meshes)} visual mesh(es) in the URDF are not part of this file (viewer only).")
+    return notes
+
+
+def import_main(argv: list[str] | None = None) -> int:
+    """``armgen import ARM.urdf [--base LINK] [--tip LINK] [--name NAME]``: the model file (TOML) on stdout."""
+    import argparse
+
+    from .model_file import dumps
+
+    parser = argparse.ArgumentParser(prog="armgen import",
+                                     description="Read a URDF file's serial chain and print it as an armgen model "
+                                                 "file (TOML): armgen import arm.urdf > arm.toml")
+    parser.add_argument("urdf", type=Path, help="the URDF file")
+    _add_urdf_options(parser)
+    args = parser.parse_args(argv)
+    try:
+        _, result = read_urdf_model(args.urdf, args)
+        text = dumps(result.model, source=args.urdf.name, notes=urdf_notes(result))
+    except ModelError as exc:
+        print(f"armgen import: error: {exc}", file=sys.stderr)
+        return 2
+    sys.stdout.write(text)
+    return 0
+
+
+def export_urdf_main(argv: list[str] | None = None) -> int:
+    """``armgen export-urdf ROBOT_OR_FILE``: the model as a URDF on stdout."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="armgen export-urdf",
+                                     description="Write a model (a shipped robot's name or a model file) as a URDF "
+                                                 "file on stdout: armgen export-urdf welding7 > welding7.urdf")
+    parser.add_argument("model", help="shipped robot name or model file (TOML)")
+    args = parser.parse_args(argv)
+    try:
+        from .urdf_export import to_urdf
+    except ImportError:
+        print("armgen export-urdf: error: the URDF exporter (armgen.derive.urdf_export) is not installed",
+              file=sys.stderr)
+        return 2
+    try:
+        path = resolve_model(args.model)
+        text = to_urdf(load_model(path))
+    except ModelError as exc:
+        print(f"armgen export-urdf: error: {exc}", file=sys.stderr)
+        return 2
+    sys.stdout.write(text)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     import argparse
 
     parser = argparse.ArgumentParser(prog="armgen derive", description="Derive robot models and generate code.")
-    parser.add_argument("models", nargs="*", help="shipped robot names or model files (default: every shipped robot)")
+    parser.add_argument("models", nargs="*", help="shipped robot names, model files (TOML) or URDF files (*.urdf; "
+                                                  "see --base, --tip) (default: every shipped robot)")
     parser.add_argument("--out", type=Path, default=None,
                         help="output folder; <out>/<robot>/ per model (default, and only for the shipped robots: "
                              "the package's generated/)")
@@ -181,6 +298,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="emit <name>_parametric: functions taking the model's lengths and inertias as p")
     parser.add_argument("--no-christoffel", action="store_true",
                         help="omit christoffel_symbols and coriolis_matrix (O(n^3) outputs; long chains)")
+    parser.add_argument("--kinematics-only", action="store_true",
+                        help="emit the kinematic functions only (automatic for a model without inertial data)")
+    _add_urdf_options(parser)
     args = parser.parse_args(argv)
     stale = False
     start = time.perf_counter()
@@ -190,13 +310,22 @@ def main(argv: list[str] | None = None) -> int:
         else:
             jobs = [(path, False) for path in shipped_models()]
             jobs += [(ROBOTS / f"{name}.toml", True) for name in SHIPPED_PARAMETRIC]
+        urdf_options = [f"--{k}" for k in ("base", "tip", "name", "hold") if getattr(args, k)]
+        if urdf_options and not any(is_urdf(path) for path, _ in jobs):
+            raise ModelError("armgen derive", ", ".join(urdf_options),
+                             detail="these options choose a URDF file's chain; no URDF file was given")
         for path, parametric in jobs:
-            model = load_model(path)
+            model = read_urdf_model(path, args)[0] if is_urdf(path) else load_model(path)
             label = f"{model.name}_parametric" if parametric else model.name
             out_dir = _output_folder(path, model, label, args.out)
             print(f"{label} ({path.name}, {model.dof} joints)", flush=True)
+            dynamics = not args.kinematics_only
+            if dynamics and not has_inertia(model):
+                print(f"  note: {model.name} has no inertial data (no link mass or inertia): deriving its "
+                      f"kinematics only, as with --kinematics-only", flush=True)
+                dynamics = False
             files = derive_model(model, log=lambda line: print(line, flush=True), parametric=parametric,
-                                 christoffel=not args.no_christoffel)
+                                 christoffel=not args.no_christoffel, dynamics=dynamics)
             if args.check:
                 diff = emit.diff_tree(files, out_dir)
                 if diff:

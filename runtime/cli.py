@@ -3,6 +3,9 @@
     armgen demo [--out out/] [--seams FILE] the main job: plan, execute and size a weld on welding7
     armgen poses [--robot welding7]       build, print tool poses, Jacobian singular values, D and g
     armgen derive [MODEL ...] [--check]    regenerate generated/ (needs SymPy)
+    armgen derive ARM.urdf [--base LINK] [--tip LINK] --out DIR   derive a URDF arm [--kinematics-only]
+    armgen import ARM.urdf [--base LINK] [--tip LINK] [--name NAME]   the URDF chain as a model file (TOML)
+    armgen export-urdf ROBOT_OR_FILE       the model as a URDF file on stdout
     armgen info [--robot welding7]         functions, shapes, units
     armgen simulate [--robot welding7] [--controller computed-torque] [--rate 5000] [--duration 10]
                     [--out out/] [--control FILE] [--physics-rate HZ] [--seed N] [--compare-rates]
@@ -368,10 +371,11 @@ def _error_text(exc: BaseException) -> str:
 
 def _main(argv: list[str] | None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if argv and argv[0] == "derive":
-        from armgen.derive.pipeline import main as derive_main  # SymPy only for this command
+    if argv and argv[0] in ("derive", "import", "export-urdf"):
+        from armgen.derive import pipeline  # SymPy only for these commands
 
-        return derive_main(argv[1:])
+        command = {"derive": pipeline.main, "import": pipeline.import_main, "export-urdf": pipeline.export_urdf_main}
+        return command[argv[0]](argv[1:])
     parser = argparse.ArgumentParser(prog="armgen", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -381,7 +385,9 @@ def _main(argv: list[str] | None) -> int:
     demo = sub.add_parser("demo", help="the main job: a weld on welding7, written to --out")
     demo.add_argument("--out", default="out", help="output folder (default out/)")
     demo.add_argument("--seams", default=None, help="a seam file (default: the shipped default seam)")
-    sub.add_parser("derive", help="regenerate generated/ (see `armgen derive --help`)")
+    sub.add_parser("derive", help="regenerate generated/, or derive a model or URDF file (see `armgen derive --help`)")
+    sub.add_parser("import", help="a URDF file's chain as a model file: armgen import arm.urdf > arm.toml")
+    sub.add_parser("export-urdf", help="a model as a URDF file: armgen export-urdf welding7 > welding7.urdf")
     _add_simulate(sub)
     args = parser.parse_args(argv)
     if args.command == "demo":
