@@ -95,13 +95,26 @@ def _matrix(pose: Pose) -> np.ndarray:
 
 
 def _rpy(rot: np.ndarray) -> tuple[float, float, float]:
-    """(roll, pitch, yaw) of a rotation, ``R = Rz(yaw) Ry(pitch) Rx(roll)``; rounding residue (< 1e-15)
-    of an exact quarter-turn product cleared, so that 90° stays exactly π/2."""
-    from armgen.runtime.core.spatial import rpy_from_matrix
+    """(roll, pitch, yaw) of a rotation, ``R = Rz(yaw) Ry(pitch) Rx(roll)``, that recompose ``R`` to
+    rounding even near gimbal lock (pitch ±90°).
 
-    clean = np.where(np.abs(rot) < 1e-15, 0.0, rot)
-    clean = np.where(np.abs(np.abs(clean) - 1.0) < 1e-15, np.sign(clean), clean)
-    return tuple(float(v) for v in rpy_from_matrix(clean))  # type: ignore[return-value]
+    ``spatial.rpy_from_matrix`` takes cos(pitch) < 1e-9 as locked (roll 0), so its angles rebuild such an R
+    only to ~cos(pitch) (1e-9, beyond the 1e-10 the export is tested to). Here yaw is taken first
+    (ill-determined there, but any value will do) and roll and pitch from ``Rz(yaw)ᵀ R = Ry(pitch) Rx(roll)``,
+    whose entries stay of order 1 (Shoemake's method, as Eigen's eulerAngles). Rounding residue (< 1e-15) of an
+    exact quarter-turn product is cleared first, so 90° stays exactly π/2.
+    """
+    r = np.where(np.abs(rot) < 1e-15, 0.0, np.asarray(rot, dtype=float)[:3, :3])
+    r = np.where(np.abs(np.abs(r) - 1.0) < 1e-15, np.sign(r), r)
+    yaw = math.atan2(r[1, 0], r[0, 0])
+    # Exact trig only where atan2 gave the very float of a quarter turn (what a reader snaps too); near one,
+    # the true cos/sin, so that the roll and pitch below fit the yaw every reader computes.
+    quarter = round(yaw / (math.pi / 2))
+    cy, sy = _cos_sin(yaw) if yaw == quarter * (math.pi / 2) else (math.cos(yaw), math.sin(yaw))
+    m = np.array([[cy, sy, 0.0], [-sy, cy, 0.0], [0.0, 0.0, 1.0]]) @ r  # Ry(pitch) Rx(roll)
+    pitch = math.atan2(-m[2, 0], m[0, 0])
+    roll = math.atan2(-m[1, 2], m[1, 1])
+    return roll + 0.0, pitch + 0.0, yaw + 0.0  # + 0.0: no -0.0
 
 
 def _post(model: RobotModel, joint: Joint) -> np.ndarray:

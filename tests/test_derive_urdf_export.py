@@ -69,6 +69,21 @@ def _placed_model() -> RobotModel:
     return b.build()
 
 
+def _gimbal_model() -> RobotModel:
+    """Offsets folded into origins near gimbal lock (pitch within 1e-9 of ±90°), where an rpy extraction
+    that treats cos(pitch) < 1e-9 as locked (roll 0) rebuilds the rotation only to ~cos(pitch)."""
+    rng = np.random.default_rng(6)
+    b = RobotBuilder("urdf_gimbal")
+    b.placed("revolute", xyz=(0, 0, 0.2), rpy=(2.5, math.pi / 2 - 8e-10, 0.2), axis=(1, 0, 0), offset=0.4,
+             limits=Limits(position=(-3, 3)), link=_inertial(rng))
+    b.placed("revolute", xyz=(0.3, 0, 0), rpy=(-1.2, -math.pi / 2 + 6e-10, 0.5), axis=(1, 0, 0), offset=-1.0,
+             limits=Limits(position=(-3, 3)), link=_inertial(rng))
+    b.placed("prismatic", xyz=(0.2, 0.1, 0), rpy=(0, 0, 0), axis=(0, 0, 1), offset=0.1,
+             limits=Limits(position=(-0.5, 0.5)), link=_inertial(rng))
+    b.tool(xyz=(0.1, 0.2, 0.3))
+    return b.build()
+
+
 def _models() -> dict[str, RobotModel]:
     out = {name: load_model(REPO / "robots" / f"{name}.toml") for name in ("welding7", "scara4", "puma560")}
     # Seeds whose D(q) is nonsingular (some draws put two prismatic joints in parallel): 71 rrpppp, 87 pprpr.
@@ -76,6 +91,7 @@ def _models() -> dict[str, RobotModel]:
         model = random_model(np.random.default_rng(seed), n, convention, name=f"urdf_rand{seed}", prismatic=0.4)
         out[model.name] = model
     out["urdf_placed"] = _placed_model()
+    out["urdf_gimbal"] = _gimbal_model()
     return out
 
 
@@ -297,7 +313,7 @@ def test_fixed_joint_names_never_take_a_model_joint_name() -> None:
 
 # Arms whose every moving link has mass: MuJoCo refuses a moving body with zero mass ("mass and inertia of
 # moving bodies must be larger than mjMINVAL"), as welding7's wrist links q5, q6 and puma560's link 1 are.
-MUJOCO_MODELS = ("scara4", "urdf_placed")
+MUJOCO_MODELS = ("scara4", "urdf_placed", "urdf_gimbal")
 
 
 @pytest.mark.parametrize("name", MUJOCO_MODELS)
