@@ -42,7 +42,7 @@ from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
-from .model import Inertial, Joint, Pose, RobotModel, as_placed
+from .model import Inertial, Joint, Pose, RobotModel, as_placed, validate
 
 __all__ = ["UNSET_ANGLE", "UNSET_ANGULAR_SPEED", "UNSET_EFFORT", "UNSET_LENGTH", "UNSET_LINEAR_SPEED", "to_urdf"]
 
@@ -246,7 +246,12 @@ def to_urdf(model: RobotModel) -> str:
     The tool pose is the frame of the link ``tool``; Pinocchio's ``buildModelFromXML`` gives the same tool
     pose, mass matrix, gravity, inverse and forward dynamics as armgen's generated functions (friction and
     rotor inertia aside).
+
+    Raises:
+        ModelError: ``model`` is not a valid ``RobotModel`` (it is checked as ``validate`` checks any model, so
+            a hand-made one with a NaN or an out-of-range number is named, never written).
     """
+    model = validate(model, "to_urdf(model)")
     placed = as_placed(model)
     taken = {j.name for j in model.joints}
     lines = ['<?xml version="1.0" encoding="utf-8"?>',

@@ -311,6 +311,18 @@ def test_fixed_joint_names_never_take_a_model_joint_name() -> None:
     assert [pm.names[i] for i in (1, 2)] == ["tool_fixed", "base_fixed"]
 
 
+def test_an_invalid_model_is_named_not_written() -> None:
+    from armgen.derive.model import ModelError
+
+    model = MODELS["scara4"]
+    first = dataclasses.replace(model.joints[0], link=dataclasses.replace(model.joints[0].link, mass=math.nan))
+    bad = dataclasses.replace(model, joints=(first, *model.joints[1:]))
+    with pytest.raises(ModelError, match=r"to_urdf\(model\): joints\[0\]\.link\.mass: expected .*got nan"):
+        to_urdf(bad)
+    with pytest.raises(ModelError, match=r"to_urdf\(model\): model: expected a RobotModel"):
+        to_urdf("robots/scara4.toml")  # type: ignore[arg-type]
+
+
 # Arms whose every moving link has mass: MuJoCo refuses a moving body with zero mass ("mass and inertia of
 # moving bodies must be larger than mjMINVAL"), as welding7's wrist links q5, q6 and puma560's link 1 are.
 MUJOCO_MODELS = ("scara4", "urdf_placed", "urdf_gimbal")
