@@ -75,6 +75,52 @@ def python_calls(pm: Any, fid: int) -> dict[str, PinCall]:
 
 
 _JOINT_CODES = {f"JointModel{c}": c for c in ("RX", "RY", "RZ", "PX", "PY", "PZ")}
+_UNALIGNED = {"JointModelRevoluteUnaligned": "RZ", "JointModelPrismaticUnaligned": "PZ"}
+
+
+def _z_to(k: np.ndarray) -> np.ndarray:
+    """A rotation R = [x y k] with R e_z = k (k a unit vector), orthonormal to rounding, shape (3, 3)."""
+    k = k / np.linalg.norm(k)
+    a = np.eye(3)[int(np.argmin(np.abs(k)))]  # the coordinate axis farthest from k: x well conditioned
+    x = a - (a @ k) * k
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(k, x), k])
+
+
+def aligned_joints(pm: Any, fid: int) -> tuple[list[tuple[str, Any, Any]], Any]:
+    """The model's joints as z-axis joints for the C++ bench (which builds RX..PZ only): per joint
+    (code, placement, inertia in the joint frame), and the tool frame's placement.
+
+    A joint about / along a general unit axis k (``Revolute/PrismaticUnaligned``) is the same joint about z of
+    its frame turned by R (R e_z = k): its placement becomes ``placement · R``, and what hangs off it (its
+    inertia, its children's placements, the tool frame) is expressed in the turned frame (``R^T ·``). The
+    outputs the bench compares (world poses, world-aligned Jacobian, joint-space M, τ, q̈) are unchanged.
+    """
+    import pinocchio as pin
+
+    out = []
+    # Per joint id: the turned frame in the joint's frame (R), None for an aligned joint (nothing recomputed,
+    # so a model of aligned joints is written exactly as Pinocchio holds it).
+    turns: list[Any] = [None]
+    for jid in range(1, pm.njoints):
+        joint = pm.joints[jid]
+        name = joint.shortname()
+        placement, inertia = pm.jointPlacements[jid], pm.inertias[jid]
+        if name in _JOINT_CODES:
+            code, turn = _JOINT_CODES[name], None
+        elif name in _UNALIGNED:
+            code, turn = _UNALIGNED[name], pin.SE3(_z_to(np.array(joint.extract().axis, dtype=float)), np.zeros(3))
+        else:
+            raise ValueError(f"pinocchio C++ bench: unsupported joint {name}")
+        turns.append(turn)
+        if turns[pm.parents[jid]] is not None:
+            placement = turns[pm.parents[jid]].inverse() * placement
+        if turn is not None:
+            placement, inertia = placement * turn, turn.inverse().act(inertia)
+        out.append((code, placement, inertia))
+    frame = pm.frames[fid]
+    parent_turn = turns[frame.parentJoint]
+    return out, frame.placement if parent_turn is None else parent_turn.inverse() * frame.placement
 
 
 def write_model_text(pm: Any, fid: int, path: Path) -> None:
@@ -83,22 +129,19 @@ def write_model_text(pm: Any, fid: int, path: Path) -> None:
     Per joint: type, name, parent, placement (R row-major, p) [m], the joint's
     total inertia in its own frame (mass [kg], COM [m], inertia about the COM
     [kg·m²]); then the tool frame (parent joint, placement); gravity [m/s²].
+    Unaligned joints are written as z-axis joints of a turned frame (``aligned_joints``).
     """
 
     def numbers(values: Any) -> str:
         return " ".join(repr(float(v)) for v in np.asarray(values).ravel())
 
+    joints, tool = aligned_joints(pm, fid)
     lines = ["armgen-pin-model 1", f"gravity {numbers(pm.gravity.linear)}"]
-    for jid in range(1, pm.njoints):
-        joint = pm.joints[jid]
-        code = _JOINT_CODES.get(joint.shortname())
-        if code is None:
-            raise ValueError(f"pinocchio C++ bench: unsupported joint {joint.shortname()}")
-        placement, inertia = pm.jointPlacements[jid], pm.inertias[jid]
+    for jid, (code, placement, inertia) in enumerate(joints, start=1):
         lines.append(f"joint {code} {pm.names[jid]} {pm.parents[jid]} {numbers(placement.rotation)} "
                      f"{numbers(placement.translation)} {float(inertia.mass)!r} {numbers(inertia.lever)} "
                      f"{numbers(inertia.inertia)}")
     frame = pm.frames[fid]
-    lines.append(f"frame {frame.name} {frame.parentJoint} {numbers(frame.placement.rotation)} "
-                 f"{numbers(frame.placement.translation)}")
+    lines.append(f"frame {frame.name} {frame.parentJoint} {numbers(tool.rotation)} "
+                 f"{numbers(tool.translation)}")
     path.write_text("\n".join(lines) + "\n")
