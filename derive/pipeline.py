@@ -230,6 +230,7 @@ def urdf_notes(result: Any) -> list[str]:
         notes += [f"  {s.where}: {s.value!r} -> {s.snapped!r}" for s in result.snaps[:40]]
         if len(result.snaps) > 40:
             notes.append(f"  ... and {len(result.snaps) - 40} more")
+    notes += [f"Read as: {note}." for note in result.notes]
     if result.renamed:
         notes.append("Joints renamed to identifiers: " + ", ".join(f"{a!r} -> {b}" for a, b in result.renamed))
     if result.meshes:
@@ -312,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
             jobs += [(ROBOTS / f"{name}.toml", True) for name in SHIPPED_PARAMETRIC]
         urdf_options = [f"--{k}" for k in ("base", "tip", "name", "hold") if getattr(args, k)]
         if urdf_options and not any(is_urdf(path) for path, _ in jobs):
-            raise ModelError("armgen derive", ", ".join(urdf_options),
+            raise ModelError(", ".join(urdf_options),
                              detail="these options choose a URDF file's chain; no URDF file was given")
         for path, parametric in jobs:
             model = read_urdf_model(path, args)[0] if is_urdf(path) else load_model(path)

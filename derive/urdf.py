@@ -120,6 +120,7 @@ class UrdfImport:
     held: tuple[tuple[str, float], ...]  # joints off the chain and the value they are held at [rad or m]
     meshes: tuple[Mesh, ...]
     renamed: tuple[tuple[str, str], ...]  # (URDF joint name, model joint name) where they differ
+    notes: tuple[str, ...] = ()  # what the reading assumed: a limit of 0 read as none, ...
 
 
 # ---------------------------------------------------------------------------
@@ -134,7 +135,12 @@ class _Origin:
 
 @dataclass
 class _Link:
+    """A URDF link; its <inertial> and <visual>s are read when the chain uses the link (``_link_details``)."""
+
     name: str
+    element: ET.Element
+    read: bool = False  # visuals read
+    read_inertial: bool = False
     mass: float = 0.0
     com: _Origin = dataclasses.field(default_factory=_Origin)
     inertia: np.ndarray | None = None  # 3x3 about the COM, in the <inertial><origin> frame
@@ -143,17 +149,21 @@ class _Link:
 
 @dataclass
 class _Joint:
+    """A URDF joint; origin, axis, limits, dynamics and mimic are read when the chain uses the joint
+    (``_joint_details``): a broken joint elsewhere in a big robot's file does not stop its arm from loading."""
+
     name: str
     type: str
     parent: str
     child: str
-    origin: _Origin
-    axis: tuple[float, float, float]
-    limit: dict[str, float]  # lower, upper, velocity, effort as given
-    has_limit: bool
-    damping: float
-    friction: float
-    mimic: tuple[str, float, float] | None  # (joint, multiplier, offset)
+    element: ET.Element
+    read: bool = False
+    origin: _Origin = dataclasses.field(default_factory=_Origin)
+    axis: tuple[float, float, float] = (1.0, 0.0, 0.0)  # URDF's default
+    limit: dict[str, float] = dataclasses.field(default_factory=dict)  # lower, upper, velocity, effort as used
+    damping: float = 0.0
+    friction: float = 0.0
+    mimic: tuple[str, float, float] | None = None  # (joint, multiplier, offset)
 
 
 class _Reader:
@@ -162,6 +172,7 @@ class _Reader:
     def __init__(self, source: str) -> None:
         self.source = source
         self.snaps: list[Snap] = []
+        self.notes: list[str] = []  # what the reading assumed (a limit of 0 read as none, ...)
 
     def fail(self, where: str, detail: str) -> NoReturn:
         raise ModelError(self.source, where, detail=detail)
@@ -254,38 +265,56 @@ def _read_links(r: _Reader, root: ET.Element) -> dict[str, _Link]:
         name = element.get("name")
         if not name:
             r.fail(f"<link> #{len(links) + 1}", "name: missing; every link needs a name")
-        where = f"link {name!r}"
         if name in links:
-            r.fail(where, "a second link of this name; link names must be unique")
-        link = _Link(name)
-        inertial = r.child(element, "inertial", where)
-        if inertial is not None:
-            iw = f"{where} <inertial>"
-            link.com = r.origin(r.child(inertial, "origin", iw), iw)
-            mass_el = r.child(inertial, "mass", iw, required=True)
-            assert mass_el is not None
-            link.mass = r.number(mass_el, "value", f"{iw} <mass>", MASS)
-            if link.mass < 0:
-                r.fail(f"{iw} <mass> value", f"expected a mass >= 0 [kg], got {link.mass:g}")
-            inertia_el = r.child(inertial, "inertia", iw, required=True)
-            assert inertia_el is not None
-            iw = f"{iw} <inertia>"
-            v = {k: r.number(inertia_el, k, iw, INERTIA) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
-            tensor = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
-                               [v["ixz"], v["iyz"], v["izz"]]])
-            _check_tensor(r, tensor, iw)
-            link.inertia = tensor
-        for k, visual in enumerate(element.findall("visual")):
-            vw = f"{where} <visual> #{k + 1}"
-            geometry = r.child(visual, "geometry", vw)
-            mesh = None if geometry is None else r.child(geometry, "mesh", f"{vw} <geometry>")
-            if mesh is None:
-                continue
-            filename = r.attribute(mesh, "filename", f"{vw} <geometry> <mesh>")
-            scale = r.numbers(mesh.get("scale", "1 1 1"), 3, f"{vw} <geometry> <mesh> scale", LENGTH)
-            link.visuals.append((filename, scale, r.origin(r.child(visual, "origin", vw), vw, snap=False)))  # type: ignore[arg-type]
-        links[name] = link
+            r.fail(f"link {name!r}", "a second link of this name; link names must be unique")
+        links[name] = _Link(name, element)
     return links
+
+
+def _link_details(r: _Reader, link: _Link, inertial: bool = True) -> _Link:
+    """Read a link's visual meshes and (``inertial``: for a link that moves) its <inertial> (checked: mass >= 0,
+    a realisable tensor), once each."""
+    where = f"link {link.name!r}"
+    if inertial and not link.read_inertial:
+        link.read_inertial = True
+        _link_inertial(r, link, where)
+    if not link.read:
+        link.read = True
+        _link_visuals(r, link, where)
+    return link
+
+
+def _link_inertial(r: _Reader, link: _Link, where: str) -> None:
+    inertial = r.child(link.element, "inertial", where)
+    if inertial is not None:
+        iw = f"{where} <inertial>"
+        link.com = r.origin(r.child(inertial, "origin", iw), iw)
+        mass_el = r.child(inertial, "mass", iw, required=True)
+        assert mass_el is not None
+        link.mass = r.number(mass_el, "value", f"{iw} <mass>", MASS)
+        if link.mass < 0:
+            r.fail(f"{iw} <mass> value", f"expected a mass >= 0 [kg], got {link.mass:g}")
+        inertia_el = r.child(inertial, "inertia", iw, required=True)
+        assert inertia_el is not None
+        iw = f"{iw} <inertia>"
+        v = {k: r.number(inertia_el, k, iw, INERTIA) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+        tensor = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
+                           [v["ixz"], v["iyz"], v["izz"]]])
+        _check_tensor(r, tensor, iw)
+        link.inertia = tensor
+
+
+def _link_visuals(r: _Reader, link: _Link, where: str) -> None:
+    for k, visual in enumerate(link.element.findall("visual")):
+        vw = f"{where} <visual> #{k + 1}"
+        geometry = r.child(visual, "geometry", vw)
+        mesh = None if geometry is None else r.child(geometry, "mesh", f"{vw} <geometry>")
+        if mesh is None:
+            continue
+        filename = r.attribute(mesh, "filename", f"{vw} <geometry> <mesh>")
+        scale = r.numbers(mesh.get("scale", "1 1 1"), 3, f"{vw} <geometry> <mesh> scale", LENGTH)
+        origin = r.origin(r.child(visual, "origin", vw), vw, snap=False)
+        link.visuals.append((filename, scale, origin))  # type: ignore[arg-type]
 
 
 def _check_tensor(r: _Reader, tensor: np.ndarray, where: str) -> None:
@@ -299,6 +328,7 @@ def _check_tensor(r: _Reader, tensor: np.ndarray, where: str) -> None:
 
 
 def _read_joints(r: _Reader, root: ET.Element, links: Mapping[str, _Link]) -> dict[str, _Joint]:
+    """Every joint's name, type, parent and child (the tree); the rest is read on use."""
     joints: dict[str, _Joint] = {}
     for element in root.findall("joint"):
         name = element.get("name")
@@ -320,63 +350,74 @@ def _read_joints(r: _Reader, root: ET.Element, links: Mapping[str, _Link]) -> di
             ends[tag] = link
         if ends["parent"] == ends["child"]:
             r.fail(f"{where} <child> link", f"the joint's parent and child are the same link {ends['child']!r}")
-        moving = jtype in ("revolute", "continuous", "prismatic")
-        origin = r.origin(r.child(element, "origin", where), where)
-        axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
-        axis_el = r.child(element, "axis", where)
-        if moving and axis_el is not None:
-            aw = f"{where} <axis> xyz"
-            values = r.numbers(r.attribute(axis_el, "xyz", f"{where} <axis>"), 3, aw, UNIT_AXIS)
-            norm = math.sqrt(sum(v * v for v in values))
-            if norm < 1e-6:
-                r.fail(aw, f"expected a direction (a nonzero vector), got {show(axis_el.get('xyz'))}")
-            unit = [v / norm for v in values]
-            for k, v in enumerate(unit):
-                if v != 0.0 and abs(v) <= SNAP_AXIS:
-                    r.snaps.append(Snap(f"{aw}[{k}]", v, 0.0))
-                    unit[k] = 0.0
-            axis = _unit(unit)
-        limit: dict[str, float] = {}
-        limit_el = r.child(element, "limit", where)
-        if moving and limit_el is not None:
-            lw = f"{where} <limit>"
-            revolute = jtype != "prismatic"
-            position = ANGLE if revolute else LENGTH
-            if jtype != "continuous":  # URDF ignores a continuous joint's lower/upper
-                limit["lower"] = r.number(limit_el, "lower", lw, position, default=0.0)
-                limit["upper"] = r.number(limit_el, "upper", lw, position, default=0.0)
-                if not limit["lower"] < limit["upper"]:
-                    r.fail(f"{lw} upper", f"expected lower < upper [{'rad' if revolute else 'm'}], got lower = "
-                                          f"{limit['lower']:g}, upper = {limit['upper']:g}")
-            for key, quantity in (("velocity", ANGULAR_SPEED if revolute else LINEAR_SPEED),
-                                  ("effort", TORQUE if revolute else FORCE)):
-                value = r.number(limit_el, key, lw, quantity)  # required, as URDF says
-                if value <= 0:
-                    r.fail(f"{lw} {key}", f"expected a positive limit [{quantity.si().unit}], got {value:g}")
-                limit[key] = value
-        elif jtype in ("revolute", "prismatic"):
-            r.fail(f"{where} <limit>", f"missing; a {jtype} joint needs <limit lower upper velocity effort> "
-                                       f"(a revolute joint without position limits is type=\"continuous\")")
-        damping = friction = 0.0
-        dynamics = r.child(element, "dynamics", where)
-        if moving and dynamics is not None:
-            dw = f"{where} <dynamics>"
-            revolute = jtype != "prismatic"
-            damping = r.number(dynamics, "damping", dw, VISCOUS_ROTARY if revolute else VISCOUS_LINEAR, default=0.0)
-            friction = r.number(dynamics, "friction", dw, TORQUE if revolute else FORCE, default=0.0)
-            for key, value in (("damping", damping), ("friction", friction)):
-                if value < 0:
-                    r.fail(f"{dw} {key}", f"expected a value >= 0, got {value:g}")
-        mimic = None
-        mimic_el = r.child(element, "mimic", where)
-        if mimic_el is not None:
-            mw = f"{where} <mimic>"
-            leader = r.attribute(mimic_el, "joint", mw)
-            mimic = (leader, r.number(mimic_el, "multiplier", mw, UNIT_AXIS, default=1.0),
-                     r.number(mimic_el, "offset", mw, ANGLE if jtype != "prismatic" else LENGTH, default=0.0))
-        joints[name] = _Joint(name, jtype, ends["parent"], ends["child"], origin, axis, limit, limit_el is not None,
-                              damping, friction, mimic)
+        joints[name] = _Joint(name, jtype, ends["parent"], ends["child"], element)
     return joints
+
+
+def _joint_details(r: _Reader, joint: _Joint) -> _Joint:
+    """Read a joint's origin, axis, limits, dynamics and mimic, once."""
+    if joint.read:
+        return joint
+    joint.read = True
+    element, jtype, where = joint.element, joint.type, f"joint {joint.name!r}"
+    moving = jtype in ("revolute", "continuous", "prismatic")
+    revolute = jtype != "prismatic"
+    joint.origin = r.origin(r.child(element, "origin", where), where)
+    axis_el = r.child(element, "axis", where)
+    if moving and axis_el is not None:
+        aw = f"{where} <axis> xyz"
+        values = r.numbers(r.attribute(axis_el, "xyz", f"{where} <axis>"), 3, aw, UNIT_AXIS)
+        norm = math.sqrt(sum(v * v for v in values))
+        if norm < 1e-6:
+            r.fail(aw, f"expected a direction (a nonzero vector), got {show(axis_el.get('xyz'))}")
+        unit = [v / norm for v in values]
+        for k, v in enumerate(unit):
+            if v != 0.0 and abs(v) <= SNAP_AXIS:
+                r.snaps.append(Snap(f"{aw}[{k}]", v, 0.0))
+                unit[k] = 0.0
+        joint.axis = _unit(unit)
+    limit_el = r.child(element, "limit", where)
+    if moving and limit_el is not None:
+        lw = f"{where} <limit>"
+        if jtype != "continuous":  # URDF ignores a continuous joint's lower/upper
+            position = ANGLE if revolute else LENGTH
+            lower = r.number(limit_el, "lower", lw, position, default=0.0)
+            upper = r.number(limit_el, "upper", lw, position, default=0.0)
+            if lower == upper == 0.0:  # URDF's defaults: written by tools for "not set"
+                r.notes.append(f"{lw}: lower = upper = 0 read as no position limits")
+            elif not lower < upper:
+                r.fail(f"{lw} upper", f"expected lower < upper [{'rad' if revolute else 'm'}], got lower = "
+                                      f"{lower:g}, upper = {upper:g}")
+            else:
+                joint.limit.update(lower=lower, upper=upper)
+        for key, quantity in (("velocity", ANGULAR_SPEED if revolute else LINEAR_SPEED),
+                              ("effort", TORQUE if revolute else FORCE)):
+            value = r.number(limit_el, key, lw, quantity)  # required, as URDF says
+            if value < 0:
+                r.fail(f"{lw} {key}", f"expected a limit >= 0 [{quantity.si().unit}] (0: not set), got {value:g}")
+            if value == 0.0:  # simulators' files write 0 for "not set"; armgen divides by a limit
+                r.notes.append(f"{lw} {key} = 0 read as no {key} limit")
+            else:
+                joint.limit[key] = value
+    elif jtype in ("revolute", "prismatic"):
+        r.fail(f"{where} <limit>", f"missing; a {jtype} joint needs <limit lower upper velocity effort> "
+                                   f"(a revolute joint without position limits is type=\"continuous\")")
+    dynamics = r.child(element, "dynamics", where)
+    if moving and dynamics is not None:
+        dw = f"{where} <dynamics>"
+        joint.damping = r.number(dynamics, "damping", dw, VISCOUS_ROTARY if revolute else VISCOUS_LINEAR,
+                                 default=0.0)
+        joint.friction = r.number(dynamics, "friction", dw, TORQUE if revolute else FORCE, default=0.0)
+        for key, value in (("damping", joint.damping), ("friction", joint.friction)):
+            if value < 0:
+                r.fail(f"{dw} {key}", f"expected a value >= 0, got {value:g}")
+    mimic_el = r.child(element, "mimic", where)
+    if mimic_el is not None:
+        mw = f"{where} <mimic>"
+        leader = r.attribute(mimic_el, "joint", mw)
+        joint.mimic = (leader, r.number(mimic_el, "multiplier", mw, UNIT_AXIS, default=1.0),
+                       r.number(mimic_el, "offset", mw, ANGLE if revolute else LENGTH, default=0.0))
+    return joint
 
 
 def _unit(vector: list[float]) -> tuple[float, float, float]:
@@ -576,6 +617,7 @@ def reads_urdf(text: str, source: str = "<urdf>", *, base: str | None = None, ti
     on_path = {j.name for j in path}
     moving = [j for j in path if j.type != "fixed"]
     for joint in path:
+        _joint_details(r, joint)
         if joint.type in ("floating", "planar"):
             r.fail(f"joint {joint.name!r} type", f"a {joint.type} joint on the chain: armgen models serial arms "
                                                  f"of revolute, continuous, prismatic and fixed joints")
@@ -601,6 +643,7 @@ def reads_urdf(text: str, source: str = "<urdf>", *, base: str | None = None, ti
         while stack:
             link = stack.pop()
             frame = frames[link]
+            _link_details(r, links[link], inertial=index > 0)  # links fixed to the base never move
             if index > 0:
                 bodies[index].add(links[link], frame)
             for filename, scale, origin in links[link].visuals:
@@ -613,6 +656,7 @@ def reads_urdf(text: str, source: str = "<urdf>", *, base: str | None = None, ti
                     r.fail(f"joint {joint.name!r} type", f"a {joint.type} joint below the base: armgen holds "
                                                          f"branches off the chain at fixed positions, and a "
                                                          f"{joint.type} joint has none")
+                _joint_details(r, joint)
                 step, value = _transform(joint.origin), 0.0
                 if joint.name not in on_path and joint.type != "fixed":
                     value = _held(r, joint, joints, on_path, hold or {})
@@ -636,10 +680,7 @@ def reads_urdf(text: str, source: str = "<urdf>", *, base: str | None = None, ti
         own = _transform(joint.origin)
         origin = _pose(own, joint.origin) if before is None else _pose(before @ own)
         revolute = joint.type != "prismatic"
-        if joint.type == "continuous" or not joint.has_limit:
-            position = (-math.inf, math.inf)
-        else:
-            position = (joint.limit["lower"], joint.limit["upper"])
+        position = (joint.limit.get("lower", -math.inf), joint.limit.get("upper", math.inf))
         limits = Limits(position=position, velocity=joint.limit.get("velocity", math.inf),
                         effort=joint.limit.get("effort", math.inf))
         model_name = _joint_name(joint.name, taken)
@@ -664,7 +705,8 @@ def reads_urdf(text: str, source: str = "<urdf>", *, base: str | None = None, ti
     except ModelError as exc:  # name the URDF joint behind joints[i]
         raise ModelError(source, _where(exc.field, moving), detail=exc.detail) from None
     return UrdfImport(model=model, source=source, base=base, tip=tip, snaps=tuple(r.snaps),
-                      held=tuple(sorted(held.items())), meshes=tuple(meshes), renamed=tuple(renamed))
+                      held=tuple(sorted(held.items())), meshes=tuple(meshes), renamed=tuple(renamed),
+                      notes=tuple(r.notes))
 
 
 def _where(field: str | None, moving: list[_Joint]) -> str:
@@ -681,11 +723,11 @@ def _check_hold(r: _Reader, hold: Mapping[str, float], joints: Mapping[str, _Joi
         where = f"hold {key}"
         if key not in joints:
             r.fail(where, f"no joint named {key!r} in the file")
-        joint = joints[key]
-        if key in on_path:
-            r.fail(where, "a joint on the chain moves; only joints off the chain are held")
+        joint = _joint_details(r, joints[key])
         if joint.type not in ("revolute", "continuous", "prismatic"):
             r.fail(where, f"a {joint.type} joint has no position to hold")
+        if key in on_path:
+            r.fail(where, "a joint on the chain moves; only joints off the chain are held")
         if joint.mimic is not None:
             r.fail(where, f"joint {key!r} follows {joint.mimic[0]!r} (mimic); hold that joint instead")
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
@@ -706,6 +748,7 @@ def _held(r: _Reader, joint: _Joint, joints: Mapping[str, _Joint], on_path: set[
     leader = joints.get(leader_name)
     if leader is None:
         r.fail(where, f"no joint named {leader_name!r} in the file")
+    _joint_details(r, leader)
     if leader_name in on_path:
         r.fail(where, f"follows {leader_name!r}, a joint of the chain: the branch would move with the chain, "
                       f"which a held branch does not")
