@@ -356,7 +356,34 @@ class SXModel:
             cols.append(self.rnea(None, e, gravity=False))
         m = ca.horzcat(*cols)
         # Exactly symmetric: use the upper triangle for both halves.
-        return ca.triu(m) + ca.triu(m, False).T
+        m = ca.triu(m) + ca.triu(m, False).T
+        for j, joint in enumerate(self.model.joints):
+            if joint.drive.reflected_inertia:  # the motor's armature N² J_rotor on the diagonal
+                m[j, j] = m[j, j] + joint.drive.reflected_inertia
+        return m
+
+    def _armature_qdd(self) -> ca.SX:
+        """N² J_rotor q̈ per joint (n × 1; exact zeros where a joint has no rotor inertia)."""
+        return ca.vertcat(*[j.drive.reflected_inertia * self.qdd[i] if j.drive.reflected_inertia else ca.SX(0.0)
+                            for i, j in enumerate(self.model.joints)])
+
+    def friction(self) -> ca.SX:
+        """Joint friction b q̇ + Coulomb (c⁺ for q̇ > 0, −c⁻ for q̇ < 0, 0 at rest), n × 1 [N·m or N]."""
+        out = []
+        for i, joint in enumerate(self.model.joints):
+            drive, v = joint.drive, self.qd[i]
+            term = drive.viscous * v if drive.viscous else ca.SX(0.0)
+            negative = getattr(drive, "coulomb_negative", None)
+            if negative is not None and negative != drive.coulomb:
+                term = term + ca.if_else(v > 0, drive.coulomb, ca.if_else(v < 0, -negative, 0.0))
+            elif drive.coulomb:
+                term = term + drive.coulomb * ca.sign(v)
+            out.append(term)
+        return ca.vertcat(*out)
+
+    def _has_drive_terms(self) -> bool:
+        return any(j.drive.reflected_inertia or j.drive.viscous or j.drive.coulomb
+                   or getattr(j.drive, "coulomb_negative", None) for j in self.model.joints)
 
     def mass_matrix(self) -> ca.SX:
         """M(q), n × n row-major [kg·m² or kg]."""
@@ -371,13 +398,18 @@ class SXModel:
         return self.rnea(None, None)
 
     def inverse_dynamics(self) -> ca.SX:
-        """τ = M q̈ + C q̇ + g, n entries [N·m or N]."""
-        return self.rnea(self.qd, self.qdd)
+        """τ = M q̈ + C q̇ + g (+ armature q̈ + friction, as armgen's), n entries [N·m or N]."""
+        tau = self.rnea(self.qd, self.qdd)
+        if self._has_drive_terms():
+            tau = ca.densify(tau + self._armature_qdd() + self.friction())
+        return tau
 
     def forward_dynamics(self) -> ca.SX:
-        """q̈ = M⁻¹ (τ − C q̇ − g) by a dense LDLᵀ of M, n entries [rad/s² or m/s²]."""
+        """q̈ = M⁻¹ (τ − C q̇ − g (− friction)) by a dense LDLᵀ of M (armature included), n entries [rad/s² or m/s²]."""
         m = self.mass_matrix_sx()
         b = self.tau - self.rnea(self.qd, None)
+        if self._has_drive_terms():
+            b = b - self.friction()
         return ca.densify(ldlt_solve(m, b))
 
 

@@ -20,12 +20,48 @@ from . import ROOT
 
 
 def pinocchio_model(model: RobotModel) -> tuple[Any, int]:
-    """``(pin.Model, tool_frame_id)`` from ``armgen.testing.references.pinocchio_model``."""
+    """``(pin.Model, tool_frame_id)`` from ``armgen.testing.references.pinocchio_model``, with the model's drive
+    terms where it has any: ``armature`` = N² J_rotor (Pinocchio's crba, rnea and aba include it), and
+    viscous / Coulomb friction (which Pinocchio's algorithms do not apply: ``python_calls`` adds them, as
+    armgen's inverse and forward dynamics do; see ``friction_of``)."""
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
     from armgen.testing.references import pinocchio_model as build
 
-    return build(model)
+    pm, fid = build(model)
+    drives = [j.drive for j in model.joints]
+    if any(d.reflected_inertia for d in drives):
+        pm.armature = np.array([d.reflected_inertia for d in drives])
+    if any(d.viscous or d.coulomb or getattr(d, "coulomb_negative", None) for d in drives):
+        pm.damping = np.array([d.viscous for d in drives])
+        pm.friction = np.array([d.coulomb for d in drives])
+        negative = np.array([d.coulomb if getattr(d, "coulomb_negative", None) is None else d.coulomb_negative
+                             for d in drives])
+        _FRICTION[id(pm)] = (pm, Friction(np.array(pm.damping), np.array(pm.friction), negative))
+    return pm, fid
+
+
+@dataclass(frozen=True)
+class Friction:
+    """Joint friction as armgen has it: ``viscous · q̇``, plus ``positive`` for q̇ > 0, ``−negative`` for q̇ < 0."""
+
+    viscous: np.ndarray
+    positive: np.ndarray
+    negative: np.ndarray
+
+    def __call__(self, qd: np.ndarray) -> np.ndarray:
+        return self.viscous * qd + np.where(qd > 0, self.positive, 0.0) - np.where(qd < 0, self.negative, 0.0)
+
+
+# Friction of the models pinocchio_model made, by id (the model is kept with it, so the id is not reused):
+# pin.Model has no field for asymmetric Coulomb friction, and python_calls is given only the model.
+_FRICTION: dict[int, tuple[Any, Friction]] = {}
+
+
+def friction_of(pm: Any) -> Friction | None:
+    """The friction ``pinocchio_model`` attached to ``pm``, or None (a frictionless model)."""
+    entry = _FRICTION.get(id(pm))
+    return entry[1] if entry is not None and entry[0] is pm else None
 
 
 @dataclass
@@ -61,6 +97,14 @@ def python_calls(pm: Any, fid: int) -> dict[str, PinCall]:
         return cfj(pm, data, q, fid, lwa)
 
     crba, nle, grav, rnea, aba = (pin.crba, pin.nonLinearEffects, pin.computeGeneralizedGravity, pin.rnea, pin.aba)
+    if (friction := friction_of(pm)) is not None:  # armgen's τ and q̈ include friction; Pinocchio's do not
+        plain_rnea, plain_aba = rnea, aba
+
+        def rnea(pm: Any, data: Any, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> Any:
+            return plain_rnea(pm, data, q, qd, qdd) + friction(qd)
+
+        def aba(pm: Any, data: Any, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> Any:
+            return plain_aba(pm, data, q, qd, tau - friction(qd))
     return {
         "tool_pose": PinCall(tool_pose, tool_pose_value),
         "jacobian": PinCall(jacobian, lambda q: np.array(jacobian(q))),
