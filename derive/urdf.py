@@ -676,7 +676,7 @@ def reads_urdf(text: str, source: str = "<urdf>", *, base: str | None = None, ti
     renamed = []
     for i, joint in enumerate(moving):
         end = segment_end(i)
-        before = frames[end]
+        before = frames[end] if i > 0 else None  # before the first joint: model.base (below)
         own = _transform(joint.origin)
         origin = _pose(own, joint.origin) if before is None else _pose(before @ own)
         revolute = joint.type != "prismatic"

@@ -309,6 +309,7 @@ def test_fixed_transforms_before_the_first_and_after_the_last_joint_go_to_base_a
     assert result.base == "world"
     assert result.model.base == Pose((0.5, 0.0, 0.0), (0.0, 0.0, math.pi))  # snapped: 2.07e-12 off π
     assert result.model.tool == Pose((0.1, 0.0, 0.0), (0.0, 0.0, 0.0))
+    assert result.model.joints[0].origin == Pose((0.0, 0.0, 0.2), (0.0, 0.0, 0.0))  # not the mount again
     assert [(s.where, s.value, s.snapped) for s in result.snaps] == [
         ("joint 'mount' <origin> rpy[2]", 3.14159265359, math.pi)]
 
