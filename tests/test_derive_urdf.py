@@ -150,8 +150,8 @@ REFUSALS = [
     ("missing effort", _toy(**{'<limit lower="-3" upper="3" velocity="2" effort="10"/></joint>\n  <joint name="j2"':
                                '<limit lower="-3" upper="3" velocity="2"/></joint>\n  <joint name="j2"'}),
      ["joint 'j1' <limit> effort", "missing"]),
-    ("negative velocity", _toy(**{'<limit lower="-3" upper="3" velocity="2" effort="10"/></joint>\n  <joint name="j2"':
-                                  '<limit lower="-3" upper="3" velocity="-2" effort="10"/></joint>\n  <joint name="j2"'}),
+    ("negative velocity", _toy(**{'velocity="2" effort="10"/></joint>\n  <joint name="j2"':
+                                  'velocity="-2" effort="10"/></joint>\n  <joint name="j2"'}),
      ["joint 'j1' <limit> velocity", "expected a limit >= 0 [rad/s] (0: not set)"]),
     ("zero axis", _toy(**{'axis xyz="0 0 1"/><limit lower="-3" upper="3" velocity="2" effort="10"/></joint>\n'
                           '  <joint name="j2"': 'axis xyz="0 0 0"/><limit lower="-3" upper="3" velocity="2" '
@@ -200,10 +200,10 @@ def test_file_errors_name_the_file(tmp_path):
     with pytest.raises(ModelError, match="is a folder"):
         load_urdf(tmp_path)
     (tmp_path / "latin1.urdf").write_bytes(TOY.replace("Toy-Arm", "Toy-\xe4rm").encode("latin-1"))
-    with pytest.raises(ModelError, match="latin1.urdf: not UTF-8"):
+    with pytest.raises(ModelError, match=r"latin1\.urdf: not UTF-8"):
         load_urdf(tmp_path / "latin1.urdf")
     (tmp_path / "huge.urdf").write_bytes(b" " * (MAX_URDF_BYTES + 1))
-    with pytest.raises(ModelError, match="huge.urdf: larger than 8 MiB"):
+    with pytest.raises(ModelError, match=r"huge\.urdf: larger than 8 MiB"):
         load_urdf(tmp_path / "huge.urdf")
     (tmp_path / "toy.urdf").write_text(TOY)
     assert load_urdf(tmp_path / "toy.urdf") == loads_urdf(TOY, "toy.urdf")
@@ -263,7 +263,7 @@ def test_held_branches_are_merged_at_their_hold_value_mimic_included():
         assert link.mass == expected.mass
         np.testing.assert_allclose(link.com, expected.com, rtol=0, atol=1e-15)
         np.testing.assert_allclose(link.inertia, expected.inertia, rtol=0, atol=1e-15)
-    with pytest.raises(ModelError, match="hold fb: joint 'fb' follows 'fa' .mimic.; hold that joint instead"):
+    with pytest.raises(ModelError, match=r"hold fb: joint 'fb' follows 'fa' \(mimic\); hold that joint instead"):
         reads_urdf(fingers, tip="tip", hold={"fb": 0.01})
     with pytest.raises(ModelError, match=r"hold fa: expected a position within the joint's limits \[0, 0.04\]"):
         reads_urdf(fingers, tip="tip", hold={"fa": 0.05})
@@ -492,6 +492,19 @@ def test_fuzz_mutated_urdf_loads_or_raises_model_error(edits, tip):
     assert model.dof >= 1 and all(math.isfinite(v) for j in model.joints for v in (*j.origin.xyz, *j.origin.rpy))
 
 
+def test_the_shipped_panda_is_the_vendor_urdf_imported():
+    """robots/panda.toml = `armgen import panda.urdf --tip panda_hand_tcp --name panda` plus its description and
+    [configurations] (the srdf's default pose): it cannot drift from its source."""
+    shipped = load_model(REPO / "robots" / "panda.toml")
+    imported = load_urdf(ROBOTS_DATA / VENDOR["panda"][0], tip="panda_hand_tcp", name="panda")
+    assert dataclasses.replace(shipped, description=imported.description, configurations=()) == imported
+    assert shipped.configurations == (("home", (0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398)),)
+    text = (REPO / "robots" / "panda.toml").read_text()
+    for needle in ("example-robot-data package 6.0.0", "panda_description/urdf/panda.urdf", "Apache License, "
+                   "Version 2.0", "derivative work"):
+        assert needle in text, needle
+
+
 # ---------------------------------------------------------------------------
 # The commands, in a subprocess
 
@@ -539,3 +552,20 @@ def test_armgen_derive_a_urdf_and_kinematics_only(tmp_path):
     assert no_out.returncode == 2 and "give --out DIR" in no_out.stderr
     stray = _armgen("derive", "scara4", "--tip", "x", "--out", "out", cwd=tmp_path)
     assert stray.returncode == 2 and "--tip: these options choose a URDF file's chain" in stray.stderr
+
+
+@pytest.mark.parametrize("robot", ["scara4", "welding7"])
+def test_armgen_export_urdf_reads_back_as_the_same_chain(robot, tmp_path):
+    """`armgen export-urdf` (derive/urdf_export.py) then this importer: the same tool pose at seeded q."""
+    from armgen.testing.references import dh_forward
+
+    proc = _armgen("export-urdf", robot, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    back = loads_urdf(proc.stdout, f"{robot}.urdf", tip="tool")
+    model = load_model(REPO / "robots" / f"{robot}.toml")
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = [rng.uniform(*j.limits.position) for j in model.joints]
+        np.testing.assert_allclose(dh_forward(back, q)[1], dh_forward(model, q)[1], rtol=0, atol=1e-12)
+    missing = _armgen("export-urdf", "no_such_robot", cwd=tmp_path)
+    assert missing.returncode == 2 and missing.stderr.startswith("armgen export-urdf: error: no_such_robot: ")

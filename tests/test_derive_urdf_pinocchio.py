@@ -193,6 +193,7 @@ def _synthetic(seed: int) -> str:
                 f'{limit}<dynamics damping="{float(rng.uniform(0, 0.5))!r}"/>{extra}</joint>')
 
     links = "".join(link(n) for n in ("mount", "l1", "l1b", "l2", "l3", "l4", "b1", "b2", "b3"))
+    mimic = '<mimic joint="b1_joint" multiplier="0.1" offset="0.05"/>'
     return f"""<robot name="synthetic">
       <link name="base"/>{links}<link name="tool"/>
       {joint("mount_joint", "fixed", "base", "mount")}
@@ -203,7 +204,7 @@ def _synthetic(seed: int) -> str:
       {joint("j4", "revolute", "l3", "l4", axis="0 0 -1")}
       {joint("tool_joint", "fixed", "l4", "tool")}
       {joint("b1_joint", "revolute", "l3", "b1", axis="0 1 1")}
-      {joint("b2_joint", "prismatic", "b1", "b2", axis="1 0 0", extra='<mimic joint="b1_joint" multiplier="0.1" offset="0.05"/>')}
+      {joint("b2_joint", "prismatic", "b1", "b2", axis="1 0 0", extra=mimic)}
       {joint("b3_joint", "fixed", "b2", "b3")}
     </robot>"""
 
