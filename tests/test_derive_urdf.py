@@ -411,6 +411,14 @@ def test_any_model_round_trips_through_the_model_file():
         assert same_axes == model, model.name
 
 
+def test_dumps_escapes_text():
+    hostile = 'a "quoted" \\ back\tslash\x7f\x01 \u00fcn\u00ef \U0001f600 # not a comment'
+    model = dataclasses.replace(loads_urdf(TOY), description=hostile)
+    text = dumps(model, source="evil\nname = \"x\".urdf", notes=["line\nbreak", "tab\there"])
+    assert parse_model(tomllib.loads(text), "x.toml") == model
+    assert text.splitlines()[0] == '# toy_arm: armgen model file, imported from evil name = "x".urdf.'
+
+
 def test_dumps_refuses_a_one_sided_position_limit():
     model = loads_urdf(TOY)
     joint = dataclasses.replace(model.joints[0], limits=Limits((-1.0, math.inf)))
