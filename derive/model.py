@@ -786,8 +786,10 @@ def _parse_joint(r: Table, index: int, u: _Angles) -> Joint:
         norm = math.hypot(*axis)
         if norm < 1e-6:
             raise r.error("axis", f"expected a direction (a nonzero vector, normalised on reading), got {list(axis)}")
+        # Divide only when not already unit: v / 1.0 is exact, but v / 0.9999999999999999 moves a written unit
+        # axis by an ulp, and a model would not read back as it was written.
         return Joint(**common, origin=_parse_pose(r.sub("origin"), u),  # type: ignore[arg-type]
-                     axis=tuple(v / norm for v in axis))  # type: ignore[arg-type]
+                     axis=tuple(axis if norm == 1.0 else (v / norm for v in axis)))  # type: ignore[arg-type]
     if r.has("axis"):
         raise r.error("axis", "a DH joint moves about z: axis needs origin (a joint placed by a fixed transform)")
     alpha, theta = r.number("alpha", u.angle), r.number("theta", u.angle, default=0.0)
@@ -954,7 +956,7 @@ class RobotBuilder:
         norm = math.hypot(*axis)
         self._joints[-1] = dataclasses.replace(
             self._joints[-1], origin=Pose(_as_floats(xyz), _as_floats(rpy)),
-            axis=tuple(float(v) / norm for v in axis), flip=flip)  # type: ignore[arg-type]
+            axis=tuple(float(v) if norm == 1.0 else float(v) / norm for v in axis), flip=flip)  # type: ignore[arg-type]
         return self
 
     def base(self, xyz: Vec3 = (0.0, 0.0, 0.0), rpy: Vec3 = (0.0, 0.0, 0.0)) -> RobotBuilder:
