@@ -109,6 +109,7 @@ VISCOUS_ROTARY = Quantity("N·m·s/rad", 1e10)
 VISCOUS_LINEAR = Quantity("N·s/m", 1e10)
 # Lower bounds where the runtime divides by the value (planner: q̇ / velocity limit; motors: torque / ratio):
 MIN_LIMIT = 1e-9  # velocity [rad/s or m/s] and effort [N·m or N] limits
+MAX_NOTES, MAX_NOTE = 200, 300  # the notes a reader records (URDF snaps, held joints): lines of text
 MIN_GEAR_RATIO = 1e-3  # no transmission is a 1000:1 overdrive
 
 @dataclass(frozen=True)
@@ -296,6 +297,9 @@ class RobotModel:
     elementary: tuple[ElementaryStep, ...] = ()
     description: str = ""
     configurations: tuple[tuple[str, tuple[float, ...]], ...] = ()
+    # What a reader did to the numbers (the URDF import's snaps, held joints, merged links): one line each,
+    # kept in the manifest so a generated folder says how its model differs from its source file.
+    notes: tuple[str, ...] = ()
 
     @property
     def dof(self) -> int:
@@ -313,6 +317,8 @@ class RobotModel:
                 del joint["flip"]
             if joint["drive"]["coulomb_negative"] is None:
                 del joint["drive"]["coulomb_negative"]
+        if not data["notes"]:
+            del data["notes"]
         return data
 
     def sha256(self) -> str:
@@ -613,6 +619,11 @@ def validate(model: RobotModel, source: str = "<model>") -> RobotModel:
             check.fail(f"joints[{i}].name", f"duplicate joint name {name!r}")
     check.elementary(model)
     check.configurations(model)
+    notes = model.notes
+    if not isinstance(notes, (tuple, list)) or len(notes) > MAX_NOTES or not all(
+            isinstance(n, str) and len(n) <= MAX_NOTE and n.isprintable() for n in notes):
+        check.fail("notes", f"expected at most {MAX_NOTES} lines of printable text of at most {MAX_NOTE} characters "
+                            f"each, got {_show(notes)}")
     return model
 
 
@@ -696,7 +707,7 @@ def parse_model(data: Mapping[str, Any], source: str = "<model>") -> RobotModel:
         raise ModelError(source, detail=f"expected a table of model fields, got {_show(data)}")
     top = _reader(source, data)
     top.check_keys(["name", "description", "angle_unit", "gravity", "dh_convention", "base", "tool", "joints",
-                    "elementary", "configurations"])
+                    "elementary", "configurations", "notes"])
     name = top.string("name")
     u = _ANGLE_UNITS[top.string("angle_unit", list(_ANGLE_UNITS), default="deg")]
     convention = top.string("dh_convention", ["standard", "modified"], default="standard")
@@ -714,8 +725,19 @@ def parse_model(data: Mapping[str, Any], source: str = "<model>") -> RobotModel:
         tool=_parse_pose(top.sub("tool"), u),
         elementary=steps,
         configurations=_parse_configurations(top.sub("configurations"), joints, u),
+        notes=_parse_notes(top),
     )
     return validate(model, source)
+
+
+def _parse_notes(top: Table) -> tuple[str, ...]:
+    """``notes = ["...", ...]``: what made the file did to its source's numbers (the URDF import writes them)."""
+    raw = top.table.get("notes", [])
+    if not isinstance(raw, list) or len(raw) > MAX_NOTES or not all(
+            isinstance(n, str) and len(n) <= MAX_NOTE and n.isprintable() for n in raw):
+        raise top.error("notes", f"expected an array of at most {MAX_NOTES} strings of printable text, at most "
+                                 f"{MAX_NOTE} characters each, got {_show(raw)}")
+    return tuple(raw)
 
 
 def _parse_configurations(r: Table | None, joints: tuple[Joint, ...], u: _Angles

@@ -136,6 +136,8 @@ def dumps(model: RobotModel, *, source: str | None = None, notes: Sequence[str] 
               f"name = {_string(model.name)}"]
     if model.description:
         lines.append(f"description = {_string(model.description)}")
+    if model.notes:  # what the import did to the source's numbers; kept in the manifest when derived
+        lines += ["notes = [", *(f"  {_string(n)}," for n in model.notes), "]"]
     lines.append(f"gravity = {_vec(model.gravity)}")
     if model.convention != "standard":
         lines.append(f"dh_convention = {_string(model.convention)}")

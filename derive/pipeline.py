@@ -19,7 +19,7 @@ from . import kinematics as kin
 from .functions import FunctionSpec, dynamics_functions, kinematics_functions, velocity_functions, with_parameters
 from .kinematics import Chain
 from .lower import CseCache, Lowered, lower
-from .model import ModelError, RobotModel, load_model
+from .model import MAX_NOTE, MAX_NOTES, ModelError, RobotModel, load_model
 
 ROBOTS = emit.ROOT / "robots"
 # Shipped robots that also get a parametric build (generated/<name>_parametric/).
@@ -211,7 +211,9 @@ def read_urdf_model(path: Path, args: Any) -> tuple[RobotModel, Any]:
     from .urdf import read_urdf
 
     result = read_urdf(path, base=args.base, tip=args.tip, name=args.name, hold=_hold(args.hold))
-    return result.model, result
+    # The model carries what the reading did (snaps, held joints): a derived folder's manifest records it.
+    notes = tuple(n if len(n) <= MAX_NOTE else n[:MAX_NOTE - 3] + "..." for n in urdf_notes(result))[:MAX_NOTES]
+    return dataclasses.replace(result.model, notes=notes), result
 
 
 def urdf_notes(result: Any) -> list[str]:
@@ -251,8 +253,8 @@ def import_main(argv: list[str] | None = None) -> int:
     _add_urdf_options(parser)
     args = parser.parse_args(argv)
     try:
-        _, result = read_urdf_model(args.urdf, args)
-        text = dumps(result.model, source=args.urdf.name, notes=urdf_notes(result))
+        model, _ = read_urdf_model(args.urdf, args)
+        text = dumps(model, source=args.urdf.name)  # what the reading did is the model's notes
     except ModelError as exc:
         print(f"armgen import: error: {exc}", file=sys.stderr)
         return 2

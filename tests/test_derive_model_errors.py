@@ -382,7 +382,7 @@ HOSTILE = [
     ("gear-1e300", model_text(joint0="drive = { gear_ratio = 1e300 }"),
      f"arm.toml: joints[0].drive.gear_ratio: expected a finite number [motor turns per joint turn] {SANE}"),
     ("gear-tiny", model_text(joint0="drive = { gear_ratio = 1e-6 }"),
-     "arm.toml: joints[0].drive.gear_ratio: expected a positive ratio >= 0.001, got 1e-06"),
+     "arm.toml: joints[0].drive.gear_ratio: expected a ratio with |ratio| >= 0.001 (negative: the motor turns the other way), got 1e-06"),
     ("rotor-1e300", model_text(joint0="drive = { rotor_inertia = 1e300 }"),
      f"arm.toml: joints[0].drive.rotor_inertia: expected a finite number [kg·m²] {SANE}"),
     ("elementary-value-1e300", model_text(top='elementary = [{ op = "Tx", value = 1e300 }]'),

@@ -529,7 +529,11 @@ def test_armgen_import_prints_the_model_file(tmp_path):
     assert proc.stdout.startswith("# hand: armgen model file, imported from hand.urdf.")
     assert "Held off the chain (merged into the link that carries them): fa = 0.01, fb = 0.01." in proc.stdout
     model = parse_model(tomllib.loads(proc.stdout), "hand.toml")
-    assert model == load_urdf(tmp_path / "hand.urdf", tip="tip", name="hand", hold={"fa": 0.01})
+    imported = load_urdf(tmp_path / "hand.urdf", tip="tip", name="hand", hold={"fa": 0.01})
+    assert dataclasses.replace(model, notes=()) == imported
+    # What the reading did is the model's notes, so a folder derived from the file records it in its manifest.
+    assert any("Held off the chain" in note for note in model.notes)
+    assert model.to_dict()["notes"] == list(model.notes)
     refused = _armgen("import", "hand.urdf", cwd=tmp_path)
     assert refused.returncode == 2 and refused.stdout == ""
     assert refused.stderr.startswith("armgen import: error: hand.urdf: tip: the chain's end is ambiguous")
