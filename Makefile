@@ -28,6 +28,7 @@ derive: $(STAMP)  ## regenerate generated/ for every shipped robot
 
 check-generated: $(STAMP)  ## fail with a diff when generated/ is stale
 	$(PY) -m armgen.derive --check
+	@echo "generated/ is up to date"
 
 test: $(STAMP)  ## run the test suite
 	$(PY) -m pytest -q
@@ -36,7 +37,7 @@ lint: $(STAMP)  ## ruff, then the runtime's layering contract (import-linter, py
 	$(PY) -m ruff check derive runtime testing tests bench
 	$(VENV)/bin/lint-imports
 
-demo: $(STAMP)  ## the main job on welding7: derive if needed, build, print poses and Jacobians
+demo: $(STAMP)  ## the main job on welding7: plan, simulate at 5 kHz and 166.67 Hz, size motors; writes out/
 	$(PY) -m armgen.runtime.cli demo
 
 bench: $(BENCH_STAMP)  ## benchmarks against CasADi SX C and Pinocchio (not part of test)

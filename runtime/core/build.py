@@ -18,7 +18,6 @@ built object or library, so a truncated or damaged entry is detected and rebuilt
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import hashlib
 import importlib.machinery
 import importlib.util
@@ -114,11 +113,46 @@ def compiler() -> list[str] | None:
 
 
 def cache_root() -> Path:
-    """``$ARMGEN_CACHE_DIR``, else ``$XDG_CACHE_HOME/armgen``, else ``~/.cache/armgen``."""
+    """``$ARMGEN_CACHE_DIR``, else the user cache folder of the OS (platformdirs: ``$XDG_CACHE_HOME/armgen``
+    or ``~/.cache/armgen`` on Linux, ``~/Library/Caches/armgen`` on macOS, ``%LOCALAPPDATA%\\armgen\\Cache``
+    on Windows)."""
     if os.environ.get(CACHE_ENV):
         return Path(os.environ[CACHE_ENV])
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "armgen"
+    import platformdirs
+
+    return Path(platformdirs.user_cache_dir("armgen", appauthor=False))
+
+
+def _try_lock(handle: Any, shared: bool) -> bool:
+    """Take the lock on an open file without waiting: ``flock`` on POSIX (shared or exclusive), a byte-range
+    lock on Windows (exclusive only: a shared wait there is an exclusive one, slower, never wrong)."""
+    if os.name == "nt":  # pragma: no cover - exercised on Windows only
+        import msvcrt
+
+        try:
+            msvcrt.locking(handle.fileno(), msvcrt.LK_NBLCK, 1)
+            return True
+        except OSError:
+            return False
+    import fcntl
+
+    try:
+        fcntl.flock(handle.fileno(), (fcntl.LOCK_SH if shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
+        return True
+    except BlockingIOError:
+        return False
+
+
+def _unlock(handle: Any) -> None:
+    if os.name == "nt":  # pragma: no cover
+        import msvcrt
+
+        handle.seek(0)
+        msvcrt.locking(handle.fileno(), msvcrt.LK_UNLCK, 1)
+        return
+    import fcntl
+
+    fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
 
 
 def _cpu_signature() -> str:
@@ -167,24 +201,19 @@ def locked(path: Path, what: str, *, shared: bool = False, timeout: float | None
         LockTimeoutError: the lock stayed held; the message names ``what`` and the lock file.
     """
     timeout = compile_timeout() + 60.0 if timeout is None else timeout
-    mode = fcntl.LOCK_SH if shared else fcntl.LOCK_EX
     with open(path, "r" if shared else "a") as handle:
         deadline = time.monotonic() + timeout
         delay = 0.001
-        while True:
-            try:
-                fcntl.flock(handle.fileno(), mode | fcntl.LOCK_NB)
-                break
-            except BlockingIOError:
-                if time.monotonic() > deadline:
-                    raise LockTimeoutError(f"waited {timeout:.0f} s for {what}: another process holds {path} "
-                                      f"(a stuck armgen process? end it, or set ${COMPILE_TIMEOUT_ENV})") from None
-                time.sleep(delay)
-                delay = min(2 * delay, 0.01)  # short: a writer that locks again soon must not starve us
+        while not _try_lock(handle, shared):
+            if time.monotonic() > deadline:
+                raise LockTimeoutError(f"waited {timeout:.0f} s for {what}: another process holds {path} "
+                                       f"(a stuck armgen process? end it, or set ${COMPILE_TIMEOUT_ENV})")
+            time.sleep(delay)
+            delay = min(2 * delay, 0.01)  # short: a writer that locks again soon must not starve us
         try:
             yield
         finally:
-            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
+            _unlock(handle)
 
 
 _sha256 = manifest_mod.sha256_file
