@@ -174,6 +174,10 @@ def write_model_text(pm: Any, fid: int, path: Path) -> None:
     total inertia in its own frame (mass [kg], COM [m], inertia about the COM
     [kg·m²]); then the tool frame (parent joint, placement); gravity [m/s²].
     Unaligned joints are written as z-axis joints of a turned frame (``aligned_joints``).
+    The drive terms come last, each line only when the model has it (a model without drives is written as
+    before, byte for byte): ``armature`` (N² J_rotor per joint [kg·m²], Pinocchio's ``model.armature``) and
+    ``friction`` (viscous [N·m·s/rad] per joint, then Coulomb for q̇ > 0, then Coulomb for q̇ < 0 [N·m], as
+    ``friction_of``), which the C++ adds to rnea's τ and subtracts from τ before aba, as ``python_calls`` does.
     """
 
     def numbers(values: Any) -> str:
@@ -188,4 +192,9 @@ def write_model_text(pm: Any, fid: int, path: Path) -> None:
     frame = pm.frames[fid]
     lines.append(f"frame {frame.name} {frame.parentJoint} {numbers(tool.rotation)} "
                  f"{numbers(tool.translation)}")
+    if np.any(np.asarray(pm.armature) != 0.0):
+        lines.append(f"armature {numbers(pm.armature)}")
+    if (friction := friction_of(pm)) is not None:
+        lines.append(f"friction {numbers(friction.viscous)} {numbers(friction.positive)} "
+                     f"{numbers(friction.negative)}")
     path.write_text("\n".join(lines) + "\n")

@@ -9,6 +9,12 @@
 // The first DUMP configurations' outputs are written row-major to
 // OUT_DIR/pinocchio_<name>.bin for the agreement checks.
 //
+// Drive terms, as armgen's functions (and bench/pinocchio_ref.py python_calls) have them: the model file's
+// `armature` line (N² J_rotor) goes into model.armature (crba, rnea and aba include it); its `friction` line
+// (viscous · q̇, Coulomb +positive for q̇ > 0, −negative for q̇ < 0, 0 at rest) is added to rnea's τ and
+// subtracted from τ before aba, inside the timed calls, since armgen's inverse and forward dynamics compute it
+// too (a few ns). Models without drives have neither line and time exactly the calls they did before.
+//
 // usage: pinocchio_bench MODEL INPUT_DIR N SAMPLES SAMPLE_NS DUMP OUT_DIR NAME...
 //   NAME: tool_pose jacobian mass_matrix nonlinear_effects gravity_vector
 //         inverse_dynamics forward_dynamics
@@ -38,6 +44,12 @@ namespace {
 
 constexpr long kCycle = 256;  // configurations cycled through by single calls
 
+// Joint friction (viscous [N·m·s/rad], Coulomb for q̇ > 0 and for q̇ < 0 [N·m], per joint).
+struct Friction {
+    bool on = false;
+    Eigen::VectorXd viscous, positive, negative;
+};
+
 struct Context {
     const Model *model;
     Data *data;
@@ -45,10 +57,23 @@ struct Context {
     int n;
     const double *q, *qd, *qdd, *tau;  // (N, n) each
     Eigen::MatrixXd jac;
+    const Friction *friction;
+    Eigen::VectorXd tau_in;  // τ − friction for aba (allocated once, outside the timed loop)
     double acc = 0.0;
 };
 
-Model read_model(const std::string &path, pinocchio::FrameIndex &tool)
+// Reads `count` numbers into v (resized); exits naming the file and the line's keyword when they are not there.
+void read_numbers(std::istream &in, Eigen::VectorXd &v, long count, const std::string &path, const char *what)
+{
+    v.resize(count);
+    for (long i = 0; i < count; ++i) in >> v[i];
+    if (!in || count == 0) {
+        std::cerr << path << ": `" << what << "` needs " << count << " numbers after the joints\n";
+        std::exit(2);
+    }
+}
+
+Model read_model(const std::string &path, pinocchio::FrameIndex &tool, Friction &friction)
 {
     std::ifstream in(path);
     std::string word;
@@ -64,6 +89,17 @@ Model read_model(const std::string &path, pinocchio::FrameIndex &tool)
             Eigen::Vector3d g;
             in >> g[0] >> g[1] >> g[2];
             model.gravity = pinocchio::Motion(g, Eigen::Vector3d::Zero());
+        } else if (word == "armature") {
+            Eigen::VectorXd a;
+            read_numbers(in, a, model.nv, path, "armature");
+            model.armature = a;
+        } else if (word == "friction") {
+            Eigen::VectorXd f;
+            read_numbers(in, f, 3L * model.nv, path, "friction");
+            friction.on = true;
+            friction.viscous = f.segment(0, model.nv);
+            friction.positive = f.segment(model.nv, model.nv);
+            friction.negative = f.segment(2 * model.nv, model.nv);
         } else if (word == "joint" || word == "frame") {
             std::string type, name;
             int parent = 0;
@@ -109,6 +145,16 @@ using Vec = Eigen::Map<const Eigen::VectorXd>;
 
 inline Vec row(const double *base, long k, int n) { return Vec(base + (k % kCycle) * n, n); }
 
+// tau += sign · friction(q̇), friction as armgen's: viscous · q̇ + positive (q̇ > 0) − negative (q̇ < 0).
+inline void add_friction(const Friction &f, const Vec &qd, double sign, Eigen::VectorXd &tau)
+{
+    for (Eigen::Index i = 0; i < qd.size(); ++i) {
+        const double v = qd[i];
+        const double coulomb = v > 0.0 ? f.positive[i] : (v < 0.0 ? -f.negative[i] : 0.0);
+        tau[i] += sign * (f.viscous[i] * v + coulomb);
+    }
+}
+
 // One evaluation of `name` at configuration k; writes the result row-major to out if given.
 template <int Which>
 inline double eval(Context &c, long k, double *out)
@@ -148,8 +194,15 @@ inline double eval(Context &c, long k, double *out)
             r = &pinocchio::computeGeneralizedGravity(m, d, row(c.q, k, n));
         } else if constexpr (Which == 5) {
             r = &pinocchio::rnea(m, d, row(c.q, k, n), row(c.qd, k, n), row(c.qdd, k, n));
+            if (c.friction->on) add_friction(*c.friction, row(c.qd, k, n), 1.0, d.tau);  // armgen's τ has it
         } else {
-            r = &pinocchio::aba(m, d, row(c.q, k, n), row(c.qd, k, n), row(c.tau, k, n));
+            if (c.friction->on) {  // armgen's q̈ = M⁻¹ (τ − friction − h): aba of τ − friction
+                c.tau_in = row(c.tau, k, n);
+                add_friction(*c.friction, row(c.qd, k, n), -1.0, c.tau_in);
+                r = &pinocchio::aba(m, d, row(c.q, k, n), row(c.qd, k, n), c.tau_in);
+            } else {
+                r = &pinocchio::aba(m, d, row(c.q, k, n), row(c.qd, k, n), row(c.tau, k, n));
+            }
         }
         if (out) {
             Eigen::Map<Eigen::VectorXd> dst(out, n);
@@ -202,7 +255,8 @@ int main(int argc, char **argv)
         return 2;
     }
     pinocchio::FrameIndex tool = 0;
-    Model model = read_model(argv[1], tool);
+    Friction friction;
+    Model model = read_model(argv[1], tool, friction);
     Data data(model);
     const std::string dir = argv[2];
     const long N = std::atol(argv[3]);
@@ -225,6 +279,8 @@ int main(int argc, char **argv)
     c.qdd = inputs[2];
     c.tau = inputs[3];
     c.jac = Eigen::MatrixXd::Zero(6, n);
+    c.friction = &friction;
+    c.tau_in = Eigen::VectorXd::Zero(n);
     if (dump_count > kCycle) {
         std::fprintf(stderr, "DUMP must be <= %ld\n", kCycle);
         return 2;
