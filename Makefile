@@ -11,17 +11,20 @@ BENCH_STAMP := $(VENV)/.armgen-bench-installed
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 18
 
-$(STAMP): pyproject.toml
+# constraints/generated.txt: the exact versions generated/ is made with (derive, check-generated, tests).
+CONSTRAINTS := constraints/generated.txt
+
+$(STAMP): pyproject.toml $(CONSTRAINTS)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet -c $(CONSTRAINTS) -e '.[test,dev]'
 	touch $@
 
 $(BENCH_STAMP): $(STAMP)
-	$(PY) -m pip install --quiet -e '.[test,bench]'
+	$(PY) -m pip install --quiet -c $(CONSTRAINTS) -e '.[test,dev,bench]'
 	touch $@
 
-setup: $(STAMP)  ## create .venv and install armgen with its test dependencies
+setup: $(STAMP)  ## create .venv and install armgen with its derive, test and dev (ruff) extras
 
 derive: $(STAMP)  ## regenerate generated/ for every shipped robot
 	$(PY) -m armgen.derive

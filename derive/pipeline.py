@@ -11,7 +11,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import symengine as se
+try:  # a base install has the runtime only: say which extra the derivation needs
+    import jinja2  # noqa: F401  (emit renders with it)
+    import symengine as se
+except ModuleNotFoundError as exc:
+    raise ModuleNotFoundError(f"armgen derive needs {exc.name}, which a base install leaves out: "
+                              f"pip install 'armgen[derive]'", name=exc.name) from None
 from armgen.runtime.core.build import LockTimeoutError
 
 from . import emit

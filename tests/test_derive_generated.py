@@ -279,3 +279,15 @@ def test_manifest_describes_the_folder(folder):
             assert all(f"{j.name} {j.unit}" in unit for j in model.joints), unit
     else:
         assert robot.endswith("_parametric") and (ROBOTS / f"{robot.removesuffix('_parametric')}.toml").exists()
+
+
+def test_every_generated_robot_is_a_listed_package() -> None:
+    """Each generated/<robot> folder holds a .py, so setuptools ships it only when pyproject lists it (and
+    warns otherwise): a robot added to generated/ must be added to [tool.setuptools] packages and package-data."""
+    import tomllib
+
+    config = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    for folder in sorted(p for p in (REPO / "generated").iterdir() if (p / "manifest.json").exists()):
+        package = f"armgen.generated.{folder.name}"
+        assert package in config["packages"], f"pyproject.toml: add {package!r} to [tool.setuptools] packages"
+        assert package in config["package-data"], f"pyproject.toml: add {package!r} to package-data"

@@ -363,7 +363,14 @@ def _casadi_calls(path: Path, manifest: dict[str, Any]) -> dict[str, Callable[..
     spec = importlib.util.spec_from_file_location(f"_armgen_casadi_{manifest['robot']}_{digest[:12]}", source)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    try:
+        spec.loader.exec_module(module)
+    except ModuleNotFoundError as exc:
+        if exc.name != "casadi":
+            raise
+        raise ModuleNotFoundError("load(backend='casadi'): the CasADi backend needs the casadi package: "
+                                  "pip install 'armgen[casadi]' (or install a C compiler for the C backend)",
+                                  name="casadi") from None
     functions = module.build()
     return {f["name"]: _CasadiCall(functions[f["name"]], _function_info(f)) for f in manifest["functions"]}
 
