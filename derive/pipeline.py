@@ -153,24 +153,26 @@ def derive_model(model: RobotModel, log: Callable[[str], None] | None = None, *,
 
 
 def _output_folder(path: Path, model: RobotModel, label: str, out: Path | None) -> Path:
-    """Where ``label`` is written: ``out/label``, or the package's generated/ for a shipped robot's own file.
+    """Where ``label`` is written: ``out/label``; without ``--out``, the package's generated/ for a shipped
+    robot's own file and ``./generated/label`` under the current directory for any other model. The one
+    convention of the CLI, ``write_tree`` (which writes into the folder it is given) and ``load`` (which
+    loads the folder holding manifest.json): ``--out DIR`` makes ``DIR/<name>/``, the folder to load.
 
     Raises:
-        ModelError: a model that is not a shipped robot file without ``--out`` (it would write into the
-            installed package, and a name like ``welding7`` would replace the shipped robot).
+        ModelError: a model that is not a shipped robot file would write into the installed package (from
+            the repository's root without ``--out``, or ``--out`` naming the package's generated/).
     """
     shipped = path.resolve() == (ROBOTS / f"{model.name}.toml").resolve()
-    if out is None:
-        if shipped:
-            return GENERATED / label
-        taken = (GENERATED / model.name).exists() or (ROBOTS / f"{model.name}.toml").exists()
-        why = (f"its name {model.name!r} is a shipped robot's, whose generated code would be replaced"
-               if taken else "only the shipped robots are generated into the package")
-        raise ModelError(f"{path}: give --out DIR for your own model (derive writes DIR/{label}/): {why}")
-    out_dir = out / label
-    if not shipped and out_dir.resolve() == (GENERATED / label).resolve():
-        raise ModelError(f"{path}: --out {out}: that is the package's generated/ folder, and {label!r} "
-                         f"would replace a shipped robot; choose another folder")
+    if out is None and shipped:
+        return GENERATED / label
+    out_dir = (Path("generated") if out is None else out) / label
+    if not shipped and out_dir.resolve().parent == GENERATED.resolve():
+        taken = (GENERATED / label).exists() or (ROBOTS / f"{model.name}.toml").exists()
+        why = (f"and {label!r} would replace a shipped robot" if taken
+               else "where only the shipped robots are generated")
+        where = f"--out {out}" if out is not None else "./generated (the current directory's)"
+        raise ModelError(f"{path}: {where} is the package's generated/ folder, {why}; give --out DIR for your "
+                         f"own model (derive writes DIR/{label}/) or run it from another folder")
     return out_dir
 
 
@@ -299,8 +301,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("models", nargs="*", help="shipped robot names, model files (TOML) or URDF files (*.urdf; "
                                                   "see --base, --tip) (default: every shipped robot)")
     parser.add_argument("--out", type=Path, default=None,
-                        help="output folder; <out>/<robot>/ per model (default, and only for the shipped robots: "
-                             "the package's generated/)")
+                        help="output folder: <out>/<robot>/ per model, the folder to load() (default: "
+                             "./generated/<robot>/ under the current directory; the package's generated/ for the "
+                             "shipped robots' own files)")
     parser.add_argument("--check", action="store_true", help="do not write; fail with a diff if anything is stale")
     parser.add_argument("--parametric", action="store_true",
                         help="emit <name>_parametric: functions taking the model's lengths and inertias as p")

@@ -10,6 +10,7 @@ is the same Python AST; so no description can leave its comment.
 from __future__ import annotations
 
 import ast
+import contextlib
 import dataclasses
 import errno
 import json
@@ -253,10 +254,19 @@ def test_a_folder_with_a_foreign_manifest_is_refused(tmp_path):
 def test_a_user_model_never_writes_into_the_package(tmp_path, capsys):
     before = {p.name: p.read_bytes() for p in (GENERATED / "welding7").iterdir() if p.is_file()}
     shadow = _arm_file(tmp_path, "welding7")
-    assert pipeline.main([str(shadow)]) == 2
-    assert "is a shipped robot's" in capsys.readouterr().err
-    assert pipeline.main([str(_arm_file(tmp_path))]) == 2
-    assert "give --out DIR for your own model" in capsys.readouterr().err
+    with contextlib.chdir(GENERATED.parent):
+        assert pipeline.main([str(shadow)]) == 2
+    assert "'welding7' would replace a shipped robot" in capsys.readouterr().err
+    # Without --out a user's model goes to ./generated/<name>/ under the current directory: from the
+    # repository's root that is the package's folder, which is refused.
+    with contextlib.chdir(GENERATED.parent):
+        assert pipeline.main([str(_arm_file(tmp_path))]) == 2
+    assert "is the package's generated/ folder" in capsys.readouterr().err
+    with contextlib.chdir(tmp_path):
+        assert pipeline.main(["--kinematics-only", str(_arm_file(tmp_path))]) == 0
+    assert (tmp_path / "generated" / "hard2" / "manifest.json").exists()
+    with pytest.raises(FileNotFoundError, match=r"this folder holds generated robots: .*hard2: load that folder"):
+        rt.load(tmp_path / "generated")
     assert pipeline.main(["--out", str(GENERATED), str(shadow)]) == 2
     assert "the package's generated/ folder" in capsys.readouterr().err
     assert not (GENERATED / "hard2").exists()

@@ -560,8 +560,8 @@ def test_armgen_derive_a_urdf_and_kinematics_only(tmp_path):
     bare = _armgen("derive", "bare.urdf", "--out", "out", cwd=tmp_path)
     assert bare.returncode == 0, bare.stdout + bare.stderr
     assert "note: toy_arm has no inertial data" in bare.stdout and "kinematics only" in bare.stdout
-    no_out = _armgen("derive", "toy.urdf", cwd=tmp_path)
-    assert no_out.returncode == 2 and "give --out DIR" in no_out.stderr
+    no_out = _armgen("derive", "toy.urdf", "--kinematics-only", cwd=tmp_path)  # ./generated/<name>/ by default
+    assert no_out.returncode == 0 and (tmp_path / "generated" / "toy_arm" / "manifest.json").exists()
     stray = _armgen("derive", "scara4", "--tip", "x", "--out", "out", cwd=tmp_path)
     assert stray.returncode == 2 and "--tip: these options choose a URDF file's chain" in stray.stderr
 

@@ -193,10 +193,14 @@ def find_generated(robot: str | Path) -> Path:
         return path
     if isinstance(robot, str) and "/" not in robot and (GENERATED / robot / "manifest.json").exists():
         return GENERATED / robot
+    below = sorted(p.parent for p in path.glob("*/manifest.json")) if path.is_dir() else []
+    if below:  # `armgen derive --out DIR` makes DIR/<name>/: the robot is one level down
+        raise FileNotFoundError(f"{robot}: no manifest.json here, but this folder holds generated robots: "
+                                f"{', '.join(str(p) for p in below[:5])}: load that folder")
     shipped = sorted(p.parent.name for p in GENERATED.glob("*/manifest.json"))
     raise FileNotFoundError(
         f"{robot}: no generated robot of that name and no manifest.json in that folder "
-        f"(shipped: {', '.join(shipped)}; run `armgen derive MODEL.toml --out DIR` for your own)"
+        f"(shipped: {', '.join(shipped)}; `armgen derive MODEL.toml` makes ./generated/<name>/ for your own)"
     )
 
 
