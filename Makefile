@@ -45,6 +45,8 @@ demo: $(STAMP)  ## the main job on welding7: plan, simulate at 5 kHz and 166.67 
 
 bench: $(BENCH_STAMP)  ## benchmarks against CasADi SX C and Pinocchio (not part of test)
 	$(PY) -m bench
+	$(PY) -m bench --robot puma560 --only functions
+	$(PY) -m bench --robot panda --only functions
 
 clean:  ## remove the virtual environment and build caches (not generated/)
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache
