@@ -257,7 +257,10 @@ def to_urdf(model: RobotModel) -> str:
     lines = ['<?xml version="1.0" encoding="utf-8"?>',
              _comment(f"armgen model {model.name} (sha256 {model.sha256()}), {model.dof} joints, written by "
                       f"armgen's URDF export; joint offsets are folded into the joint origins"),
-             f"<robot name={quoteattr(model.name)}>"]
+             f"<robot name={quoteattr(model.name)}>",
+             # MuJoCo refuses a moving body without mass (welding7's wrist links); it reads this element and
+             # every other URDF reader ignores it. 1e-9 kg and 1e-12 kg·m² change its M by ~1e-9 relative.
+             '  <mujoco><compiler boundmass="1e-9" boundinertia="1e-12" discardvisual="false"/></mujoco>']
     if model.description:
         lines.append(f"  {_comment(model.description)}")
     if tuple(model.gravity) != (0.0, 0.0, -9.81):

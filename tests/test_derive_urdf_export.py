@@ -323,9 +323,11 @@ def test_an_invalid_model_is_named_not_written() -> None:
         to_urdf("robots/scara4.toml")  # type: ignore[arg-type]
 
 
-# Arms whose every moving link has mass: MuJoCo refuses a moving body with zero mass ("mass and inertia of
-# moving bodies must be larger than mjMINVAL"), as welding7's wrist links q5, q6 and puma560's link 1 are.
-MUJOCO_MODELS = ("scara4", "urdf_placed", "urdf_gimbal")
+# MuJoCo refuses a moving body with zero mass ("mass and inertia of moving bodies must be larger than
+# mjMINVAL"), as welding7's wrist links q5, q6 and puma560's link 1 are: the export's <mujoco><compiler
+# boundmass boundinertia> lets it bound them (1e-9 kg, 1e-12 kg·m²), which moves M by ~1e-9 relative there.
+MUJOCO_MODELS = ("scara4", "urdf_placed", "urdf_gimbal", "welding7", "puma560")
+MUJOCO_RTOL = 1e-8  # the bounds move M by up to ~4e-10 relative (they lift any principal moment below them)
 
 
 @pytest.mark.parametrize("name", MUJOCO_MODELS)
@@ -344,4 +346,4 @@ def test_mujoco_compiles_the_urdf_and_agrees_on_the_mass_matrix(name: str, robot
             mujoco.mj_fullM(mj, full, data.qM)
         else:
             mujoco.mj_fullM(mj, data, full)
-        assert _err(full + np.diag(armature), robot.mass_matrix(q)) <= RTOL, name
+        assert _err(full + np.diag(armature), robot.mass_matrix(q)) <= MUJOCO_RTOL, name
