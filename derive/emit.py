@@ -218,14 +218,12 @@ SIM_OPTIONS = (
     ("physics_per_control", "int32_t", "physics steps per control step (zero-order hold), >= 1"),
     ("kalman", "int32_t", "0: raw readings, 1: constant-velocity Kalman, 2: driven by the commanded "
                           "acceleration, 3: ideal (the controller sees the true state)"),
+    ("saturate", "int32_t", "1: clip commands at the effort limits (0: count them only)"),
     ("control_steps", "int64_t", "length of the run, in control steps, >= 1"),
     ("seed", "uint64_t", "noise generator"),
     ("dt_control", "double", "control period [s], > 0"),
-    ("encoder_std", "double", "encoder noise, standard deviation [rad or m]"),
-    ("disturbance_std", "double", "disturbance torque per physics step [N m] (report mode: added to the angle "
-                                  "[rad])"),
+    ("torque_bandwidth", "double", "the drive's current loop: first-order torque lag's bandwidth [Hz] (0: none)"),
     ("integral_reset", "double", "report mode: reset the integral when it exceeds this (<= 0: never)"),
-    ("kalman_accel_psd", "double", "Kalman process noise: white acceleration spectral density [(rad/s^2)^2 s]"),
     ("report_a1", "double", "report mode's scalar filter: state coefficient"),
     ("report_q", "double", "report mode's scalar filter: process variance"),
     ("report_r", "double", "report mode's scalar filter: measurement variance"),

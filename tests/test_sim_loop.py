@@ -283,35 +283,39 @@ def test_every_controller_and_filter_reports_a_blow_up_as_diverged(robot, contro
 
 @pytest.mark.parametrize("kalman", ["constant-velocity", "driven"])
 def test_a_non_finite_estimate_with_a_finite_state_is_diverged(robot, kalman: str) -> None:
-    """The compiled loop itself (the floats Python validates bypassed): an infinite process noise makes the
-    filter's estimate NaN while the free-falling state stays finite; the loop must stop, not say "ok"."""
-    q, qd, qdd = _reference(robot, 0.05, 1000.0)
-    steps = len(q)
+    """The compiled loop itself (the floats Python validates bypassed): a process noise near the largest float
+    overflows the filter's covariance and makes its estimate NaN while the free-falling state stays finite;
+    the loop must stop, not say "ok" (an infinite one is refused by the binding, naming accel_psd)."""
+    q, qd, qdd = (a[:5] for a in _reference(robot, 0.05, 1000.0))
+    steps = len(q)  # control periods of 1 s (1000 physics steps each): the covariance overflows in the 2nd
     options = np.zeros((), dtype=robot.simulate.__self__.sim_options_dtype)  # <robot>_sim_options
     for name, value in {"controller": sim.CONTROLLERS["free"], "integrator": sim.INTEGRATORS["rk4"],
-                        "physics_per_control": 1, "control_steps": steps, "kalman": sim.KALMAN[kalman], "seed": 0,
-                        "dt_control": 1e-3, "encoder_std": 1e-4, "disturbance_std": 0.0, "integral_reset": 0.7,
-                        "kalman_accel_psd": np.inf, "report_a1": 0.5, "report_q": 5.0, "report_r": 100.0}.items():
+                        "physics_per_control": 1000, "control_steps": steps, "kalman": sim.KALMAN[kalman],
+                        "seed": 0, "dt_control": 1.0, "integral_reset": 0.7,
+                        "report_a1": 0.5, "report_q": 5.0, "report_r": 100.0}.items():
         options[name] = value
     outs = list(np.empty((6, steps, 7)))
     zeros = np.zeros(7)
+    # encoder noise 1e-4, no counts, no disturbance, a process noise near the largest float
     code, step, joint = robot.simulate(options, q[0].copy(), zeros.copy(), zeros, zeros, zeros, None, None,
-                                       None, q, qd, qdd, *outs)
+                                       None, None, np.full(7, 1e-4), zeros, zeros, np.full(7, 1.7e308), q, qd,
+                                       qdd, *outs, np.zeros((4, 7), dtype=np.int64))
     assert code == 1, "diverged"
-    assert step == 1 and joint == 0
+    assert step >= 1 and joint == 0
     assert np.all(np.isfinite(outs[0][: step + 1])), "the state itself was finite"
     assert not np.all(np.isfinite(outs[2][step])), "the logged row shows the estimate that failed"
 
 
-def _raw_run(robot, options: dict, q, qd, qdd) -> list[np.ndarray]:
+def _raw_run(robot, options: dict, q, qd, qdd, encoder_std: float = 0.0) -> list[np.ndarray]:
     """The compiled loop called directly with one <robot>_sim_options record (fields by name)."""
     record = np.zeros((), dtype=robot.simulate.__self__.sim_options_dtype)
     for name, value in options.items():
         record[name] = value
     outs = list(np.empty((6, len(q), 7)))
     zeros = np.zeros(7)
-    code, _, _ = robot.simulate(record, q[0].copy(), zeros.copy(), zeros, zeros, zeros, None, None, None,
-                                q, qd, qdd, *outs)
+    code, _, _ = robot.simulate(record, q[0].copy(), zeros.copy(), zeros, zeros, zeros, None, None, None, None,
+                                np.full(7, encoder_std), zeros, zeros, zeros, q, qd, qdd, *outs,
+                                np.zeros((4, 7), dtype=np.int64))
     assert code == 0
     return outs
 
@@ -322,13 +326,13 @@ def test_the_seed_crosses_as_uint64_not_float64(robot) -> None:
     q, qd, qdd = _reference(robot, 0.02, 1000.0)
     base = {"controller": sim.CONTROLLERS["free"], "integrator": sim.INTEGRATORS["rk4"], "physics_per_control": 1,
             "control_steps": len(q), "kalman": sim.KALMAN["none"],
-            "dt_control": 1e-3, "encoder_std": 1e-3}
-    a = _raw_run(robot, {**base, "seed": 2**53}, q, qd, qdd)
-    b = _raw_run(robot, {**base, "seed": 2**53 + 1}, q, qd, qdd)
-    c = _raw_run(robot, {**base, "seed": 2**53 + 1}, q, qd, qdd)
+            "dt_control": 1e-3}
+    a = _raw_run(robot, {**base, "seed": 2**53}, q, qd, qdd, 1e-3)
+    b = _raw_run(robot, {**base, "seed": 2**53 + 1}, q, qd, qdd, 1e-3)
+    c = _raw_run(robot, {**base, "seed": 2**53 + 1}, q, qd, qdd, 1e-3)
     assert not np.array_equal(a[4], b[4]), "q_meas: different seeds, different noise"
     assert np.array_equal(b[4], c[4])
-    _raw_run(robot, {**base, "seed": 2**64 - 1}, q, qd, qdd)
+    _raw_run(robot, {**base, "seed": 2**64 - 1}, q, qd, qdd, 1e-3)
 
 
 def test_sim_options_dtype_is_the_headers_struct(robot) -> None:
@@ -344,4 +348,4 @@ def test_sim_options_dtype_is_the_headers_struct(robot) -> None:
     assert list(dtype.names) == [name for _, name in fields]
     assert [dtype[name].type for name in dtype.names] == [c_types[ctype] for ctype, _ in fields]
     with pytest.raises(TypeError, match="options must be one record of the module's sim_options_dtype"):
-        robot.simulate(np.zeros(6), *([None] * 17))
+        robot.simulate(np.zeros(6), *([None] * 23))

@@ -47,7 +47,7 @@ def parse_table(markdown: str) -> tuple[list[str], dict[str, list[float]]]:
     rows = {}
     for line in lines[2:]:
         cells = [c.strip() for c in line.strip("|").split("|")]
-        rows[cells[0]] = [float(c) for c in cells[1:]]
+        rows[cells[0]] = [float("nan") if c == "–" else float(c) for c in cells[1:]]  # "–": no value (no robot)
     return header, rows
 
 
@@ -58,23 +58,32 @@ def parse_table(markdown: str) -> tuple[list[str], dict[str, list[float]]]:
 def test_summary_table_equals_statistics_recomputed_from_the_arrays(noisy_result, robot) -> None:
     settle = 0.5
     header, rows = parse_table(sim.summary_table(noisy_result, settle, robot))
-    assert header == ["joint", "RMS error [mrad]", "max error [mrad]", "peak torque [N·m]", "estimate RMS [mrad]",
-                      "measurement RMS [mrad]", "estimate/measurement"]
+    assert header == ["joint", "RMS error [mrad]", "max error [mrad]", "peak torque [N·m]", "torque noise [N·m]",
+                      "noise/effort [%]", "estimate RMS [mrad]", "measurement RMS [mrad]", "estimate/measurement"]
     keep = noisy_result.t >= settle
     e = (noisy_result.q - noisy_result.q_ref)[keep]
     est = (noisy_result.q_est - noisy_result.q)[keep]
     meas = (noisy_result.q_meas - noisy_result.q)[keep]
     tau = noisy_result.tau[keep]
+    # the torque noise figure by hand: tau minus its centred 20 ms (20 samples at 1 kHz) moving average
+    full = noisy_result.tau
+    average = np.stack([np.convolve(full[:, i], np.ones(20) / 20, mode="valid") for i in range(7)], axis=1)
+    centred = full[9:9 + len(average)]
+    inside = noisy_result.t[9:9 + len(average)] >= settle
+    noise = np.sqrt(np.mean((centred - average)[inside] ** 2, axis=0))
+    effort = np.array([j.effort for j in robot.joints])
     assert list(rows) == [*robot.joint_names, "all"]
     for i, name in enumerate(robot.joint_names):
         expected = [1e3 * np.sqrt(np.mean(e[:, i] ** 2)), 1e3 * np.max(np.abs(e[:, i])), np.max(np.abs(tau[:, i])),
+                    noise[i], 100 * noise[i] / effort[i],
                     1e3 * np.sqrt(np.mean(est[:, i] ** 2)), 1e3 * np.sqrt(np.mean(meas[:, i] ** 2)),
                     np.sqrt(np.mean(est[:, i] ** 2)) / np.sqrt(np.mean(meas[:, i] ** 2))]
         np.testing.assert_allclose(rows[name], expected, rtol=6e-4, err_msg=name)  # 4 significant digits
-    np.testing.assert_allclose(rows["all"][:5], [1e3 * np.sqrt(np.mean(e**2)), 1e3 * np.max(np.abs(e)),
-                                                 np.max(np.abs(tau)), 1e3 * np.sqrt(np.mean(est**2)),
+    np.testing.assert_allclose(rows["all"][:7], [1e3 * np.sqrt(np.mean(e**2)), 1e3 * np.max(np.abs(e)),
+                                                 np.max(np.abs(tau)), np.max(noise), np.max(100 * noise / effort),
+                                                 1e3 * np.sqrt(np.mean(est**2)),
                                                  1e3 * np.sqrt(np.mean(meas**2))], rtol=6e-4)
-    assert rows["all"][4] == pytest.approx(1.0, rel=0.05), "encoder sigma 1e-3 rad = 1 mrad"
+    assert rows["all"][6] == pytest.approx(1.0, rel=0.05), "encoder sigma 1e-3 rad = 1 mrad"
     d = sim.summary_dict(noisy_result, settle, robot)
     assert d["joints"]["q3"]["rms_error"] == pytest.approx(np.sqrt(np.mean(e[:, 2] ** 2)), rel=1e-15)
     with pytest.raises(ValueError, match=r"no samples at t >= settle = 5 s \(the run ends at t = 1.999 s\)"):

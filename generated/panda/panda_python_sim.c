@@ -22,6 +22,23 @@ exact_array(PyObject *obj, const char *arg, npy_intp size, int writeable)
     return (double *)PyArray_DATA(a);
 }
 
+/* The same for a C-contiguous, aligned, writeable int64 output of exactly `size` values. Borrowed. */
+static int64_t *
+exact_int64(PyObject *obj, const char *arg, npy_intp size)
+{
+    if (!PyArray_Check(obj)) {
+        PyErr_Format(PyExc_TypeError, "simulate: %s must be a numpy array", arg);
+        return NULL;
+    }
+    PyArrayObject *a = (PyArrayObject *)obj;
+    if (PyArray_TYPE(a) != NPY_INT64 || !PyArray_ISCARRAY(a) || PyArray_SIZE(a) != size) {
+        PyErr_Format(PyExc_ValueError, "simulate: %s must be a C-contiguous, writeable int64 array of %zd values",
+                     arg, (Py_ssize_t)size);
+        return NULL;
+    }
+    return (int64_t *)PyArray_DATA(a);
+}
+
 static double *
 optional_exact(PyObject *obj, const char *arg, npy_intp size)
 {
@@ -37,10 +54,10 @@ panda_sim_options_dtype(void)
 {
     if (options_descr == NULL) {
         PyObject *spec = Py_BuildValue(
-            "{s:[ssssssssssssss],s:[ssssssssssssss],s:[nnnnnnnnnnnnnn],s:n}",
-            "names", "controller", "integrator", "physics_per_control", "kalman", "control_steps", "seed", "dt_control", "encoder_std", "disturbance_std", "integral_reset", "kalman_accel_psd", "report_a1", "report_q", "report_r",
-            "formats", "i4", "i4", "i4", "i4", "i8", "u8", "f8", "f8", "f8", "f8", "f8", "f8", "f8", "f8",
-            "offsets", (Py_ssize_t)offsetof(panda_sim_options, controller), (Py_ssize_t)offsetof(panda_sim_options, integrator), (Py_ssize_t)offsetof(panda_sim_options, physics_per_control), (Py_ssize_t)offsetof(panda_sim_options, kalman), (Py_ssize_t)offsetof(panda_sim_options, control_steps), (Py_ssize_t)offsetof(panda_sim_options, seed), (Py_ssize_t)offsetof(panda_sim_options, dt_control), (Py_ssize_t)offsetof(panda_sim_options, encoder_std), (Py_ssize_t)offsetof(panda_sim_options, disturbance_std), (Py_ssize_t)offsetof(panda_sim_options, integral_reset), (Py_ssize_t)offsetof(panda_sim_options, kalman_accel_psd), (Py_ssize_t)offsetof(panda_sim_options, report_a1), (Py_ssize_t)offsetof(panda_sim_options, report_q), (Py_ssize_t)offsetof(panda_sim_options, report_r),
+            "{s:[sssssssssssss],s:[sssssssssssss],s:[nnnnnnnnnnnnn],s:n}",
+            "names", "controller", "integrator", "physics_per_control", "kalman", "saturate", "control_steps", "seed", "dt_control", "torque_bandwidth", "integral_reset", "report_a1", "report_q", "report_r",
+            "formats", "i4", "i4", "i4", "i4", "i4", "i8", "u8", "f8", "f8", "f8", "f8", "f8", "f8",
+            "offsets", (Py_ssize_t)offsetof(panda_sim_options, controller), (Py_ssize_t)offsetof(panda_sim_options, integrator), (Py_ssize_t)offsetof(panda_sim_options, physics_per_control), (Py_ssize_t)offsetof(panda_sim_options, kalman), (Py_ssize_t)offsetof(panda_sim_options, saturate), (Py_ssize_t)offsetof(panda_sim_options, control_steps), (Py_ssize_t)offsetof(panda_sim_options, seed), (Py_ssize_t)offsetof(panda_sim_options, dt_control), (Py_ssize_t)offsetof(panda_sim_options, torque_bandwidth), (Py_ssize_t)offsetof(panda_sim_options, integral_reset), (Py_ssize_t)offsetof(panda_sim_options, report_a1), (Py_ssize_t)offsetof(panda_sim_options, report_q), (Py_ssize_t)offsetof(panda_sim_options, report_r),
             "itemsize", (Py_ssize_t)sizeof(panda_sim_options));
         if (spec == NULL) {
             return NULL;
@@ -57,14 +74,15 @@ panda_sim_options_dtype(void)
 }
 
 /* simulate(options (a record of sim_options_dtype), q0, qd0, kp, ki, kd, lower|None, upper|None, effort|None,
- *          q_ref, qd_ref, qdd_ref, out_q, out_qd, out_q_est, out_qd_est, out_q_meas, out_tau)
+ *          velocity|None, encoder_std, encoder_step, disturbance_std, accel_psd,
+ *          q_ref, qd_ref, qdd_ref, out_q, out_qd, out_q_est, out_qd_est, out_q_meas, out_tau, out_clip (int64, 4 x n))
  *   -> (code, step, joint). Called by armgen.runtime.sim, which documents the API. */
 PyObject *
 panda_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     (void)self;
-    if (nargs != 18) {
-        PyErr_Format(PyExc_TypeError, "simulate() takes 18 arguments, got %zd (use armgen.runtime.sim)", nargs);
+    if (nargs != 24) {
+        PyErr_Format(PyExc_TypeError, "simulate() takes 24 arguments, got %zd (use armgen.runtime.sim)", nargs);
         return NULL;
     }
     panda_sim_config c;
@@ -79,9 +97,14 @@ panda_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     memcpy(&c.options, PyArray_DATA(record), sizeof c.options);
     const panda_sim_options *const o = &c.options;
     if (o->controller < 0 || o->controller > 3 || o->integrator < 0 || o->integrator > 1 || o->kalman < 0
-        || o->kalman > 3) {
-        PyErr_Format(PyExc_ValueError, "simulate: controller %d, integrator %d or kalman %d out of range, expected "
-                     "0..3, 0..1, 0..3", (int)o->controller, (int)o->integrator, (int)o->kalman);
+        || o->kalman > 3 || o->saturate < 0 || o->saturate > 1) {
+        PyErr_Format(PyExc_ValueError, "simulate: controller %d, integrator %d, kalman %d or saturate %d out of "
+                     "range, expected 0..3, 0..1, 0..3, 0..1", (int)o->controller, (int)o->integrator,
+                     (int)o->kalman, (int)o->saturate);
+        return NULL;
+    }
+    if (first_non_finite(&o->torque_bandwidth, 1) >= 0 || o->torque_bandwidth < 0.0) {
+        PyErr_SetString(PyExc_ValueError, "simulate: torque_bandwidth must be finite and >= 0");
         return NULL;
     }
     if (o->physics_per_control < 1 || o->control_steps < 1 || !(o->dt_control > 0.0)) {
@@ -97,28 +120,37 @@ panda_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     c.lower = optional_exact(args[6], "lower", n);
     c.upper = optional_exact(args[7], "upper", n);
     c.effort = optional_exact(args[8], "effort", n);
-    const double *q_ref = exact_array(args[9], "q_ref", cells, 0);
-    const double *qd_ref = exact_array(args[10], "qd_ref", cells, 0);
-    const double *qdd_ref = exact_array(args[11], "qdd_ref", cells, 0);
+    c.velocity = optional_exact(args[9], "velocity", n);
+    c.encoder_std = exact_array(args[10], "encoder_std", n, 0);
+    c.encoder_step = exact_array(args[11], "encoder_step", n, 0);
+    c.disturbance_std = exact_array(args[12], "disturbance_std", n, 0);
+    c.accel_psd = exact_array(args[13], "accel_psd", n, 0);
+    const double *q_ref = exact_array(args[14], "q_ref", cells, 0);
+    const double *qd_ref = exact_array(args[15], "qd_ref", cells, 0);
+    const double *qdd_ref = exact_array(args[16], "qdd_ref", cells, 0);
     panda_sim_log log;
-    log.q = exact_array(args[12], "out_q", cells, 1);
-    log.qd = exact_array(args[13], "out_qd", cells, 1);
-    log.q_est = exact_array(args[14], "out_q_est", cells, 1);
-    log.qd_est = exact_array(args[15], "out_qd_est", cells, 1);
-    log.q_meas = exact_array(args[16], "out_q_meas", cells, 1);
-    log.tau = exact_array(args[17], "out_tau", cells, 1);
-    if (PyErr_Occurred() || !c.q0 || !c.qd0 || !c.kp || !c.ki || !c.kd || !q_ref || !qd_ref || !qdd_ref
-        || !log.q || !log.qd || !log.q_est || !log.qd_est || !log.q_meas || !log.tau) {
+    log.q = exact_array(args[17], "out_q", cells, 1);
+    log.qd = exact_array(args[18], "out_qd", cells, 1);
+    log.q_est = exact_array(args[19], "out_q_est", cells, 1);
+    log.qd_est = exact_array(args[20], "out_qd_est", cells, 1);
+    log.q_meas = exact_array(args[21], "out_q_meas", cells, 1);
+    log.tau = exact_array(args[22], "out_tau", cells, 1);
+    log.clip = exact_int64(args[23], "out_clip", 4 * n);
+    if (PyErr_Occurred() || !c.q0 || !c.qd0 || !c.kp || !c.ki || !c.kd || !c.encoder_std || !c.encoder_step
+        || !c.disturbance_std || !c.accel_psd || !q_ref || !qd_ref || !qdd_ref
+        || !log.q || !log.qd || !log.q_est || !log.qd_est || !log.q_meas || !log.tau || !log.clip) {
         return NULL;
     }
     /* Finite inputs only (a vectorised bit test over the arrays: a tenth of the run's setup in numpy). */
-    const double *checked[] = {c.q0, c.qd0, c.kp, c.ki, c.kd, q_ref, qd_ref, qdd_ref};
-    const char *checked_names[] = {"q0", "qd0", "kp", "ki", "kd", "q_ref", "qd_ref", "qdd_ref"};
-    for (int a = 0; a < 8; ++a) {
-        const npy_intp size = a < 5 ? n : cells, bad = first_non_finite(checked[a], size);
+    const double *checked[] = {c.q0, c.qd0, c.kp, c.ki, c.kd, c.encoder_std, c.encoder_step, c.disturbance_std,
+                               c.accel_psd, q_ref, qd_ref, qdd_ref};
+    const char *checked_names[] = {"q0", "qd0", "kp", "ki", "kd", "encoder_std", "encoder_step",
+                                   "disturbance_std", "accel_psd", "q_ref", "qd_ref", "qdd_ref"};
+    for (int a = 0; a < 12; ++a) {
+        const npy_intp size = a < 9 ? n : cells, bad = first_non_finite(checked[a], size);
         if (bad >= 0) {
             PyObject *value = PyFloat_FromDouble(checked[a][bad]);
-            if (a < 5) {
+            if (a < 9) {
                 PyErr_Format(PyExc_ValueError, "sim.simulate: %s[%zd] is %R, expected finite values",
                              checked_names[a], (Py_ssize_t)bad, value);
             } else {

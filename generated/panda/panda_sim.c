@@ -4,8 +4,10 @@
 /*
  * Closed-loop simulation of panda: the generated forward dynamics
  * integrated at the physics rate (RK4 or semi-implicit Euler), a controller at
- * its own rate with zero-order hold, per-joint Kalman filters on noisy encoder
- * readings, Gaussian disturbance torques, joint limits and divergence checks.
+ * its own rate with zero-order hold, per-joint Kalman filters on noisy, quantised
+ * encoder readings, Gaussian disturbance torques, an optional first-order torque
+ * lag (the drive's current loop), joint limits and divergence checks; every
+ * control instant at an effort or velocity limit is counted per joint.
  * The whole loop runs here; Python only configures it and reads the arrays.
  */
 #include "panda.h"
@@ -181,20 +183,41 @@ typedef struct {
     double p_report[NJ];                   /* report mode: its scalar filter's variance */
     double integral[NJ], prev_error[NJ], u_prev[NJ];
     double tau[NJ], accel_cmd[NJ];         /* the command of this control step */
-    double effort[NJ];                     /* saturation; +inf: none */
+    double accel_in[NJ];                   /* the driven filter's input: the acceleration the command asks */
+    double tau_applied[NJ];                /* the drive's torque after its current loop (first-order lag) */
+    double torque_alpha;                   /* that lag's step per physics step, 1 - exp(-2 pi f h); 1: none */
+    double effort[NJ];                     /* effort limits; +inf: none */
+    double velocity[NJ];                   /* velocity limits; +inf: none */
+    double enc_std[NJ], enc_step[NJ], meas_var[NJ], dist_std[NJ], psd[NJ];
+    int64_t effort_count[NJ], effort_first[NJ], velocity_count[NJ], velocity_first[NJ];
+    int clipped;                           /* a command was clipped in this control step */
     sim_rng rng;
 } sim_state;
 
-static void sim_init(sim_state *st, const panda_sim_config *c, const double *q_ref)
+static void sim_init(sim_state *st, const panda_sim_config *c, const double *q_ref, double h)
 {
     const panda_sim_options *const o = &c->options;
     sim_rng_init(&st->rng, o->seed);
     memcpy(st->q, c->q0, sizeof st->q);
     memcpy(st->qd, c->qd0, sizeof st->qd);
+    st->torque_alpha = o->torque_bandwidth > 0.0 ? -expm1(-6.283185307179586 * o->torque_bandwidth * h) : 1.0;
+    st->clipped = 0;
     for (int i = 0; i < NJ; ++i) {
+        st->enc_std[i] = c->encoder_std[i];
+        st->enc_step[i] = c->encoder_step[i];
+        /* The filter's measurement variance: the noise and the quantisation (uniform over one count:
+         * step^2 / 12); the floor keeps S = P + R > 0 for a perfect encoder. */
+        st->meas_var[i] = st->enc_std[i] * st->enc_std[i] + st->enc_step[i] * st->enc_step[i] / 12.0 + 1e-18;
+        st->dist_std[i] = c->disturbance_std[i];
+        st->psd[i] = c->accel_psd[i];
+        st->velocity[i] = c->velocity != NULL && isfinite(c->velocity[i]) ? c->velocity[i] : INFINITY;
+        st->effort_count[i] = st->velocity_count[i] = 0;
+        st->effort_first[i] = st->velocity_first[i] = -1;
+        st->tau_applied[i] = 0.0;
+        st->accel_in[i] = 0.0;
         st->est_q[i] = c->q0[i];
         st->est_v[i] = c->qd0[i];
-        st->P00[i] = o->encoder_std * o->encoder_std + 1e-12;
+        st->P00[i] = st->meas_var[i] + 1e-12;
         st->P01[i] = 0.0;
         st->P11[i] = 1.0;
         st->integral[i] = 0.0;
@@ -207,11 +230,16 @@ static void sim_init(sim_state *st, const panda_sim_config *c, const double *q_r
     }
 }
 
-/* 1. measure: the encoder readings y (noise of encoder_std). */
-static void sim_measure(sim_state *st, const panda_sim_options *o, double y[NJ])
+/* 1. measure: the encoder readings y: the true position plus noise (encoder_std), counted in whole steps of
+ * the resolution (encoder_step; rounded to the nearest count). */
+static void sim_measure(sim_state *st, double y[NJ])
 {
     for (int i = 0; i < NJ; ++i) {
-        y[i] = o->encoder_std > 0.0 ? st->q[i] + o->encoder_std * sim_normal(&st->rng) : st->q[i];
+        double v = st->enc_std[i] > 0.0 ? st->q[i] + st->enc_std[i] * sim_normal(&st->rng) : st->q[i];
+        if (st->enc_step[i] > 0.0) {
+            v = st->enc_step[i] * floor(v / st->enc_step[i] + 0.5);
+        }
+        y[i] = v;
     }
 }
 
@@ -229,10 +257,9 @@ static void sim_estimate(sim_state *st, const panda_sim_options *o, const double
             st->est_v[i] = 0.0;
         }
     } else if (o->kalman == 1 || o->kalman == 2) {
-        /* measurement update of [q, qd] with H = [1 0], R = encoder_std^2 */
-        const double r = o->encoder_std * o->encoder_std + 1e-18;
+        /* measurement update of [q, qd] with H = [1 0], R = the encoder's variance (noise and counts) */
         for (int i = 0; i < NJ; ++i) {
-            const double s = st->P00[i] + r;
+            const double s = st->P00[i] + st->meas_var[i];
             const double k0 = st->P00[i] / s, k1 = st->P01[i] / s;
             const double innovation = y[i] - st->est_q[i];
             st->est_q[i] += k0 * innovation;
@@ -256,7 +283,7 @@ static void sim_estimate(sim_state *st, const panda_sim_options *o, const double
 
 /* 3. control: tau (and accel_cmd) from the estimate and the reference row (qr, vr, ar). */
 static void sim_control(sim_state *st, const panda_sim_config *c, const double *qr, const double *vr,
-                        const double *ar, double T)
+                        const double *ar, double T, int64_t k)
 {
     const panda_sim_options *const o = &c->options;
     if (o->controller == PANDA_SIM_REPORT) {
@@ -300,9 +327,40 @@ static void sim_control(sim_state *st, const panda_sim_config *c, const double *
             st->accel_cmd[i] = 0.0;
         }
     }
+    /* At or past the effort limit: counted (saturate or not), and clipped when the options say so. */
+    st->clipped = 0;
     for (int i = 0; i < NJ; ++i) {
         const double t = st->tau[i], limit = st->effort[i];
-        st->tau[i] = t > limit ? limit : (t < -limit ? -limit : t);
+        if (t >= limit || t <= -limit) {
+            if (st->effort_count[i]++ == 0) {
+                st->effort_first[i] = k;
+            }
+            if (o->saturate) {
+                st->tau[i] = t > 0.0 ? limit : -limit;
+                st->clipped = 1;
+            }
+        }
+    }
+    if (o->kalman != 2) {
+        return;
+    }
+    if (o->controller == PANDA_SIM_COMPUTED_TORQUE && !st->clipped) {
+        memcpy(st->accel_in, st->accel_cmd, sizeof st->accel_in); /* what the torque was computed to give */
+    } else {
+        /* The driven filter's input is the acceleration the applied torque gives on the estimated state: for
+         * computed torque only where a command was clipped (not the acceleration it asked for), for the other
+         * controllers always (they command no acceleration). */
+        panda_forward_dynamics(st->est_q, st->est_v, st->tau, st->accel_in);
+    }
+}
+
+/* The true velocity at or above its limit at control step k: counted per joint. */
+static void sim_check_velocity(sim_state *st, int64_t k)
+{
+    for (int i = 0; i < NJ; ++i) {
+        if (fabs(st->qd[i]) >= st->velocity[i] && st->velocity_count[i]++ == 0) {
+            st->velocity_first[i] = k;
+        }
     }
 }
 
@@ -326,17 +384,21 @@ static int sim_integrate(sim_state *st, const panda_sim_options *o, double T, do
 {
     if (o->controller == PANDA_SIM_REPORT) {
         for (int i = 0; i < NJ; ++i) {
-            const double next = st->u_prev[i] + o->disturbance_std * sim_normal(&st->rng); /* angle = PID output */
+            const double next = st->dist_std[i] > 0.0 ? st->u_prev[i] + st->dist_std[i] * sim_normal(&st->rng)
+                                                      : st->u_prev[i]; /* angle = PID output */
             st->qd[i] = (next - st->q[i]) / T;
             st->q[i] = next;
         }
         return sim_first_non_finite(st->q, st->qd, st->q); /* a PID output that overflowed */
     }
+    const double alpha = st->torque_alpha;
     for (int s = 0; s < o->physics_per_control; ++s) {
         double applied[NJ];
         for (int i = 0; i < NJ; ++i) {
-            applied[i] = o->disturbance_std > 0.0 ? st->tau[i] + o->disturbance_std * sim_normal(&st->rng)
-                                                  : st->tau[i];
+            /* the current loop: a first-order lag of the command, stepped exactly over h (alpha = 1: none) */
+            st->tau_applied[i] += alpha * (st->tau[i] - st->tau_applied[i]);
+            applied[i] = st->dist_std[i] > 0.0 ? st->tau_applied[i] + st->dist_std[i] * sim_normal(&st->rng)
+                                               : st->tau_applied[i];
         }
         sim_step(o->integrator, h, st->q, st->qd, applied);
         if (!all_finite(st->q, NJ) || !all_finite(st->qd, NJ)) {
@@ -369,9 +431,9 @@ static void sim_predict(sim_state *st, const panda_sim_options *o, double T)
     if (o->controller == PANDA_SIM_REPORT || !(o->kalman == 1 || o->kalman == 2)) {
         return;
     }
-    const double qa = o->kalman_accel_psd, driven = o->kalman == 2 ? 1.0 : 0.0;
+    const double driven = o->kalman == 2 ? 1.0 : 0.0;
     for (int i = 0; i < NJ; ++i) {
-        const double u = driven * st->accel_cmd[i];
+        const double u = driven * st->accel_in[i], qa = st->psd[i];
         st->est_q[i] += T * st->est_v[i] + 0.5 * T * T * u;
         st->est_v[i] += T * u;
         const double p00 = st->P00[i] + 2.0 * T * st->P01[i] + T * T * st->P11[i] + qa * T * T * T / 3.0;
@@ -383,14 +445,27 @@ static void sim_predict(sim_state *st, const panda_sim_options *o, double T)
     }
 }
 
-/* The run stops at control step k: code and joint, the staged rows written out. */
-static panda_sim_status sim_stop(int code, int64_t k, int joint, sim_staged *staged, panda_sim_log *log)
+/* The limit counts out to the caller's 4 x NJ array. */
+static void sim_write_clip(const sim_state *st, panda_sim_log *log)
+{
+    for (int i = 0; i < NJ; ++i) {
+        log->clip[i] = st->effort_count[i];
+        log->clip[NJ + i] = st->effort_first[i];
+        log->clip[2 * NJ + i] = st->velocity_count[i];
+        log->clip[3 * NJ + i] = st->velocity_first[i];
+    }
+}
+
+/* The run stops at control step k: code and joint, the staged rows and limit counts written out. */
+static panda_sim_status sim_stop(int code, int64_t k, int joint, sim_staged *staged, const sim_state *st,
+                                       panda_sim_log *log)
 {
     panda_sim_status status;
     status.code = code;
     status.step = k;
     status.joint = joint;
     sim_flush(staged, log);
+    sim_write_clip(st, log);
     return status;
 }
 
@@ -399,12 +474,12 @@ panda_sim_status panda_simulate(const panda_sim_config *c, const double *q_ref, 
 {
     const panda_sim_options *const o = &c->options;
     panda_sim_status status = {0, -1, -1};
+    const double T = o->dt_control, h = o->dt_control / (double)o->physics_per_control;
     sim_state st;
-    sim_init(&st, c, q_ref);
+    sim_init(&st, c, q_ref, h);
     sim_staged staged;
     staged.count = 0;
     staged.first = 0;
-    const double T = o->dt_control, h = o->dt_control / (double)o->physics_per_control;
     for (int64_t k = 0; k < o->control_steps; ++k) {
         if (staged.count == 0) { /* the reference rows of the next block, read in one go */
             const long rows = o->control_steps - k < SIM_LOG_CHUNK ? o->control_steps - k : SIM_LOG_CHUNK;
@@ -416,21 +491,26 @@ panda_sim_status panda_simulate(const panda_sim_config *c, const double *q_ref, 
         const double *qr = staged.q_ref[staged.count], *vr = staged.qd_ref[staged.count];
         const double *ar = staged.qdd_ref[staged.count];
         double y[NJ];
-        sim_measure(&st, o, y);
+        sim_measure(&st, y);
         sim_estimate(&st, o, y, T);
-        sim_control(&st, c, qr, vr, ar, T);
+        sim_control(&st, c, qr, vr, ar, T, k);
+        if (k == 0) {
+            memcpy(st.tau_applied, st.tau, sizeof st.tau); /* the drive starts holding the first command */
+        }
+        sim_check_velocity(&st, k);
         sim_log_row(&staged, &st, y, log);
         /* A non-finite estimate or torque (an overflowing filter, a gain that blows up the command) is
          * divergence whatever the controller and filter: checked after logging, so the row kept shows it. */
         int bad = sim_first_non_finite(st.est_q, st.est_v, st.tau);
         if (bad >= 0 || (bad = sim_integrate(&st, o, T, h)) >= 0) {
-            return sim_stop(PANDA_SIM_DIVERGED, k, bad, &staged, log);
+            return sim_stop(PANDA_SIM_DIVERGED, k, bad, &staged, &st, log);
         }
         if ((bad = sim_outside_limits(&st, c)) >= 0) {
-            return sim_stop(PANDA_SIM_LIMIT, k, bad, &staged, log);
+            return sim_stop(PANDA_SIM_LIMIT, k, bad, &staged, &st, log);
         }
         sim_predict(&st, o, T);
     }
     sim_flush(&staged, log);
+    sim_write_clip(&st, log);
     return status;
 }

@@ -29,13 +29,12 @@ typedef struct {
     int32_t integrator;          /* WELDING7_SIM_RK4 or _SEMI_IMPLICIT_EULER */
     int32_t physics_per_control; /* physics steps per control step (zero-order hold), >= 1 */
     int32_t kalman;              /* 0: raw readings, 1: constant-velocity Kalman, 2: driven by the commanded acceleration, 3: ideal (the controller sees the true state) */
+    int32_t saturate;            /* 1: clip commands at the effort limits (0: count them only) */
     int64_t control_steps;       /* length of the run, in control steps, >= 1 */
     uint64_t seed;               /* noise generator */
     double dt_control;           /* control period [s], > 0 */
-    double encoder_std;          /* encoder noise, standard deviation [rad or m] */
-    double disturbance_std;      /* disturbance torque per physics step [N m] (report mode: added to the angle [rad]) */
+    double torque_bandwidth;     /* the drive's current loop: first-order torque lag's bandwidth [Hz] (0: none) */
     double integral_reset;       /* report mode: reset the integral when it exceeds this (<= 0: never) */
-    double kalman_accel_psd;     /* Kalman process noise: white acceleration spectral density [(rad/s^2)^2 s] */
     double report_a1;            /* report mode's scalar filter: state coefficient */
     double report_q;             /* report mode's scalar filter: process variance */
     double report_r;             /* report mode's scalar filter: measurement variance */
@@ -45,11 +44,20 @@ typedef struct {
     const double *q0, *qd0;    /* initial state [7] */
     const double *kp, *ki, *kd;
     const double *lower, *upper, *effort; /* limits (NULL: none); torques are saturated at +-effort */
+    const double *velocity;    /* velocity limits (NULL: none): samples above them are counted, not stopped */
+    const double *encoder_std; /* per joint: encoder noise, standard deviation [rad or m] */
+    const double *encoder_step; /* per joint: encoder resolution, one count [rad or m] (0: not quantised) */
+    const double *disturbance_std; /* per joint: disturbance per physics step [N m] (report: [rad] on the angle) */
+    const double *accel_psd;   /* per joint: the Kalman filter's process noise [(rad/s^2)^2 s] */
 } welding7_sim_config;
 
 /* Arrays of control_steps x 7, row-major, written at each control instant. */
 typedef struct {
     double *q, *qd, *q_est, *qd_est, *q_meas, *tau;
+    /* Limits hit, per joint (4 x 7): control instants whose command was at the effort limit
+     * (clipped), the first of them (-1: none), instants whose true |qd| was at or above the velocity limit,
+     * the first of them. */
+    int64_t *clip;
 } welding7_sim_log;
 
 typedef struct {

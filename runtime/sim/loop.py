@@ -2,11 +2,14 @@
 
 The loop (``generated/<robot>/<robot>_sim.c``) integrates the generated
 forward dynamics at the physics rate (RK4 or semi-implicit Euler), runs the
-controller at its own rate with zero-order hold, filters noisy encoder
-readings with per-joint Kalman filters, adds Gaussian disturbance torques from
-a seeded generator, saturates torques at the effort limits, and stops on a
-non-finite state or a joint outside its limits. Same seed, same run, bit for
-bit.
+controller at its own rate with zero-order hold, filters noisy, quantised
+encoder readings with per-joint Kalman filters (by default driven by the
+commanded acceleration, their process noise derived from the model: see
+``process_noise``), adds Gaussian disturbance torques from a seeded generator,
+lags the torque through the drive's current loop (optional), saturates torques
+at the effort limits, counts every control instant at an effort or velocity
+limit (``SimResult.limits_hit``; status "saturated"), and stops on a non-finite
+state or a joint outside its position limits. Same seed, same run, bit for bit.
 
 Controllers (``ControlConfig.controller``):
     ``"report"``: the seed report's loop as it ran: a PID whose output is taken
@@ -34,13 +37,23 @@ from ..core.tomlfile import InputError, Number, number_problem
 
 CONTROLLERS = {"report": 0, "pid": 1, "computed-torque": 2, "free": 3}
 INTEGRATORS = {"rk4": 0, "semi-implicit-euler": 1}
-# "none": raw encoder readings and their finite difference; "ideal": the true state (for verification).
+# "none": raw encoder readings and their finite difference; "ideal": the true state (for verification);
+# "driven": the [q, qd] filter whose time update is driven by the acceleration the command asks (computed torque:
+# the commanded acceleration; other controllers: the model's forward dynamics of the torque).
 KALMAN = {"none": 0, "constant-velocity": 1, "driven": 2, "ideal": 3}
 
 # The seed report's PID gains (spec: welding7.md, "Control, as the report ran it").
 REPORT_KP = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
 REPORT_KI = (0.0, 0.1, 0.2, 0.2, 0.2, 0.2, 0.1)
 REPORT_KD = (0.0,) * 7
+# One count of a 20-bit (absolute, single-turn) encoder on the joint [rad].
+ENCODER_20_BIT = 2.0 * math.pi / 2**20
+# The driven filter's floor: its bandwidth (S / (R T))^(1/4) never below 1 Hz, so that it never trusts its model
+# for much longer than a second (a filter that stops listening drifts on any model error).
+_FILTER_MIN_BANDWIDTH = 1.0  # [Hz]
+# The filter's model errors (the acceleration it is not told) follow the motion: slowly varying, not white from
+# step to step; as a white acceleration they are given the motion's time scale (its references change over ~1 s).
+_MODEL_ERROR_CORRELATION = 1.0  # [s]
 
 
 class SimulationError(RuntimeError):
@@ -66,15 +79,19 @@ class ControlConfig:
     control_rate: float = 5000.0
     physics_rate: float | None = None  # None: the control rate
     integrator: str = "rk4"
-    kalman: str = "constant-velocity"
+    kalman: str = "driven"
     kp: tuple[float, ...] | None = None
     ki: tuple[float, ...] | None = None
     kd: tuple[float, ...] | None = None
     bandwidth: float = 5.0
     zeta: float = 1.0
-    encoder_std: float = 1e-4          # [rad or m]
-    disturbance_std: float = 0.0       # [N·m] per physics step (report: [rad] added to the angle)
-    kalman_accel_psd: float = 10.0     # [(rad/s²)² s]
+    # Sensor, disturbance and process noise: one number for every joint or one per joint. The defaults are
+    # runtime/sim/controls/welding7.toml's, where each is argued: a 20-bit joint-side encoder.
+    encoder_std: float | tuple[float, ...] = 3e-6  # [rad or m] noise per reading
+    encoder_resolution: float | tuple[float, ...] = ENCODER_20_BIT  # [rad or m] one count (0: not quantised)
+    disturbance_std: float | tuple[float, ...] = 0.0  # [N·m] per physics step (report: [rad] added to the angle)
+    kalman_accel_psd: float | tuple[float, ...] | None = None  # [(rad/s²)² s]; None: ``process_noise``
+    torque_bandwidth: float = 2000.0   # [Hz] the drive's current loop (first-order torque lag); 0: none
     integral_reset: float = 0.7        # report only
     report_filter: tuple[float, float, float] = (0.5, 5.0, 100.0)  # A, Q, R of the report's filter
     saturate: bool = True              # clamp torques at the effort limits
@@ -110,6 +127,49 @@ class SimResult:
     failed_at: float | None = None
     failed_joint: int | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    limits_hit: tuple[LimitHit, ...] = ()
+    joint_names: tuple[str, ...] = ()
+
+    @property
+    def ran_to_end(self) -> bool:
+        """The run was not stopped (status "ok" or "saturated")."""
+        return self.status in ("ok", "saturated")
+
+    def status_line(self) -> str:
+        """``ok`` (nothing clipped, no limit reached), or what happened: ``saturated: q2 for 3 ms at t = 1.234 s``
+        (the effort limit: samples x control period, first at t), ``q2 at its velocity limit for ...``, and a
+        stopped run's cause; clauses joined by "; "."""
+        dt = float(self.t[1] - self.t[0]) if len(self.t) >= 2 else float(self.config.control_rate) ** -1
+        names = self.joint_names or tuple(f"q{i + 1}" for i in range(self.q.shape[1]))
+        parts = []
+        effort = [(names[i], h) for i, h in enumerate(self.limits_hit) if h.effort_samples]
+        if effort:
+            parts.append("saturated: " + ", ".join(f"{name} for {_ms(h.effort_samples * dt)} at t = "
+                                                   f"{h.effort_first_s:.3f} s" for name, h in effort))
+        velocity = [(names[i], h) for i, h in enumerate(self.limits_hit) if h.velocity_samples]
+        if velocity:
+            parts.append("velocity limit: " + ", ".join(f"{name} for {_ms(h.velocity_samples * dt)} at t = "
+                                                        f"{h.velocity_first_s:.3f} s" for name, h in velocity))
+        if self.status in ("diverged", "limit"):
+            what = "diverged" if self.status == "diverged" else "left its position limits"
+            joint = names[self.failed_joint] if self.failed_joint is not None else "?"
+            parts.insert(0, f"{self.status}: {joint} {what} at t = {self.failed_at:.4f} s")
+        return "; ".join(parts) if parts else "ok"
+
+
+def _ms(seconds: float) -> str:
+    return f"{1e3 * seconds:.3g} ms"
+
+
+@dataclass(frozen=True)
+class LimitHit:
+    """One joint's limits reached in a run: control instants whose command was at (or clipped to) the effort
+    limit and whose true |q̇| was at or above the velocity limit, and the first time of each [s] (None: never)."""
+
+    effort_samples: int = 0
+    effort_first_s: float | None = None
+    velocity_samples: int = 0
+    velocity_first_s: float | None = None
 
 
 class ControlError(InputError):
@@ -151,11 +211,17 @@ _RANGES: dict[str, Number] = {
     "zeta": Number("damping ratio", low=0.0, low_open=True, high=1e3),
     # noise and process-noise magnitudes: 0 is off; the bounds are absurd values, not limits of taste
     # (a subnormal standard deviation is just tiny noise: allowed)
-    "encoder_std": Number("rad or m", low=0.0, high=1e3, allow_subnormal=True),
-    "disturbance_std": Number("N·m or N", low=0.0, high=1e9, allow_subnormal=True),
-    "kalman_accel_psd": Number("(rad/s²)² s", low=0.0, high=1e12, allow_subnormal=True),
+    "torque_bandwidth": Number("Hz", low=0.0, high=1e7),  # 0 is off; 10 MHz is past any current loop
     # <= 0 turns the report's reset off
     "integral_reset": Number("rad", low=-1e12, high=1e12, allow_subnormal=True),
+}
+# The per-joint settings (one number, or one per joint): noise and process-noise magnitudes, 0 is off; the bounds
+# are absurd values, not limits of taste (a subnormal standard deviation is just tiny noise: allowed).
+_PER_JOINT: dict[str, Number] = {
+    "encoder_std": Number("rad or m", low=0.0, high=1e3, allow_subnormal=True),
+    "encoder_resolution": Number("rad or m", low=0.0, high=1e3, allow_subnormal=True),
+    "disturbance_std": Number("N·m or N", low=0.0, high=1e9, allow_subnormal=True),
+    "kalman_accel_psd": Number("(rad/s²)² s", low=0.0, high=1e12, allow_subnormal=True),
 }
 _GAIN_MAX = 1e15  # |gain| beyond any physical loop (a 1 rad error would ask 1e15 N·m); keeps kp·e finite
 _FILTER_A_MAX = 1e3  # |A| of the report's scalar model x = A x: A² P + Q stays finite (P <= R)
@@ -197,6 +263,25 @@ def validate_config(config: ControlConfig, where: str = "ControlConfig", dof: in
         problem = number_problem(raw, spec)
         if problem:
             raise ControlError(where, name, problem.expected, raw, detail=problem.text)
+    for name, spec in _PER_JOINT.items():
+        raw = getattr(config, name)
+        if name == "kalman_accel_psd" and raw is None:
+            continue
+        if isinstance(raw, (list, tuple, np.ndarray)):
+            values = list(raw)
+            if dof is not None and len(values) != dof:
+                raise ControlError(where, name, f"one number or {dof}, one per joint", raw,
+                                   detail=f"expected one number or {dof}, one per joint, got {len(values)}")
+            if not values:
+                raise ControlError(where, name, "one number or one per joint", raw)
+            for k, value in enumerate(values):
+                problem = number_problem(value, spec)
+                if problem:
+                    raise ControlError(where, f"{name}[{k}]", problem.expected, value, detail=problem.text)
+        else:
+            problem = number_problem(raw, spec)
+            if problem:
+                raise ControlError(where, name, problem.expected, raw, detail=problem.text)
     if config.physics_rate is not None:
         ratio = float(config.physics_rate) / float(config.control_rate)
         if ratio < 1 or abs(ratio - round(ratio)) > 1e-4 * ratio:
@@ -252,9 +337,10 @@ def _numbers(value: Any) -> list[float | None] | None:
 
 
 # Fields a file gives as TOML floats (integers accepted) and as arrays of numbers (kept as tuples).
-_FLOAT_FIELDS = ("control_rate", "physics_rate", "bandwidth", "zeta", "encoder_std", "disturbance_std",
-                 "kalman_accel_psd", "integral_reset")
-_ARRAY_FIELDS = ("kp", "ki", "kd", "report_filter")
+_FLOAT_FIELDS = ("control_rate", "physics_rate", "bandwidth", "zeta", "encoder_std", "encoder_resolution",
+                 "disturbance_std", "kalman_accel_psd", "torque_bandwidth", "integral_reset")
+_ARRAY_FIELDS = ("kp", "ki", "kd", "report_filter", "encoder_std", "encoder_resolution", "disturbance_std",
+                 "kalman_accel_psd")
 
 
 def load_control(path: str | Path) -> ControlConfig:
@@ -305,6 +391,50 @@ def default_gains(robot: Robot, config: ControlConfig, q0: np.ndarray) -> tuple[
                 raise ValueError(f"ControlConfig.{name}: expected {n} gains, got {arr.shape[0] if arr.ndim else 1}")
             chosen.append(arr)
     return chosen[0], chosen[1], chosen[2]
+
+
+def per_joint(value: float | Sequence[float], n: int) -> np.ndarray:
+    """A per-joint setting (one number for all joints, or one per joint) as n floats."""
+    a = np.asarray(value, dtype=float)
+    return np.ascontiguousarray(np.full(n, float(a)) if a.ndim == 0 else a.reshape(n))
+
+
+def measurement_variance(config: ControlConfig, n: int) -> np.ndarray:
+    """The encoder's variance per joint [rad² or m²]: its noise and its quantisation (uniform over one count,
+    step² / 12), as the loop's filter uses it."""
+    return per_joint(config.encoder_std, n) ** 2 + per_joint(config.encoder_resolution, n) ** 2 / 12.0 + 1e-18
+
+
+def process_noise(robot: Robot, config: ControlConfig, q0: np.ndarray, qdd_ref: np.ndarray,
+                  dt_control: float, dt_physics: float) -> np.ndarray:
+    """The Kalman filters' process noise per joint [(rad/s²)² s]: ``config.kalman_accel_psd`` if given, else
+    what the filter's model does not know, as a white acceleration's spectral density:
+
+    * the disturbance torque: white per physics step of σ_j [N·m], spectral density σ_j² h, into acceleration
+      through D(q0)⁻¹: S_i = Σ_j (D⁻¹)_ij² σ_j² h;
+    * the model's own error: the driven filter takes the commanded acceleration as held over the control period T
+      while the true acceleration drifts with the motion's jerk j (zero-order hold): an error of RMS |j| T / √3
+      over the period, white at T: S = (max |j| T)² T / 3. The constant-velocity filter knows no acceleration:
+      its error is the reference's acceleration a, taken as white with a 1 s correlation: S = max |a|² · 1 s;
+    * a floor that keeps the filter's bandwidth (S / (R T))^(1/4) at 1 Hz or more (R: the encoder's variance).
+    """
+    n = robot.dof
+    if config.kalman_accel_psd is not None:
+        return per_joint(config.kalman_accel_psd, n)
+    # a non-finite reference is the loop's to name (with its row and joint): left out of the statistics here
+    qdd_ref = np.where(np.isfinite(qdd_ref), qdd_ref, 0.0)
+    q0 = np.where(np.isfinite(q0), q0, 0.0)
+    inverse = np.linalg.inv(robot.mass_matrix(q0))
+    sigma = per_joint(config.disturbance_std, n) if config.controller != "report" else np.zeros(n)
+    disturbance = (inverse**2) @ (sigma**2 * dt_physics)
+    if config.kalman == "driven":
+        jerk = np.max(np.abs(np.diff(qdd_ref, axis=0)), axis=0) / dt_control if len(qdd_ref) > 1 else np.zeros(n)
+        lag = 1.0 / (2.0 * math.pi * config.torque_bandwidth) if config.torque_bandwidth > 0 else 0.0
+        model = (jerk * (dt_control / 2.0 + lag)) ** 2 * _MODEL_ERROR_CORRELATION
+    else:
+        model = np.max(np.abs(qdd_ref), axis=0) ** 2 * _MODEL_ERROR_CORRELATION
+    floor = measurement_variance(config, n) * dt_control * (2.0 * math.pi * _FILTER_MIN_BANDWIDTH) ** 4
+    return np.ascontiguousarray(np.maximum(disturbance + model, floor))
 
 
 def _reference_array(name: str, value: Any, n: int) -> np.ndarray:
@@ -366,26 +496,40 @@ def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.
     a1, rq, rr = config.report_filter
     for name, value in (("controller", CONTROLLERS[config.controller]), ("integrator", INTEGRATORS[config.integrator]),
                         ("physics_per_control", per_control), ("kalman", KALMAN[config.kalman]),
-                        ("control_steps", steps), ("seed", config.seed), ("dt_control", dt_control),
-                        ("encoder_std", config.encoder_std), ("disturbance_std", config.disturbance_std),
-                        ("integral_reset", config.integral_reset), ("kalman_accel_psd", config.kalman_accel_psd),
+                        ("saturate", int(bool(config.saturate))), ("control_steps", steps), ("seed", config.seed),
+                        ("dt_control", dt_control), ("torque_bandwidth", config.torque_bandwidth),
+                        ("integral_reset", config.integral_reset),
                         ("report_a1", a1), ("report_q", rq), ("report_r", rr)):
         options[name] = value
     limits = (robot.lower, robot.upper) if config.check_limits else (None, None)
-    effort = np.array([j.effort for j in robot.joints]) if config.saturate else None
+    # Effort and velocity limits are always given: the loop counts every instant at them; it clips the command
+    # only with ``saturate``.
+    effort = np.ascontiguousarray([j.effort for j in robot.joints], dtype=float)
+    velocity = np.ascontiguousarray([j.velocity for j in robot.joints], dtype=float)
+    psd = process_noise(robot, config, q0, refs[2], dt_control, dt_control / per_control)
+    sensors = [per_joint(getattr(config, name), n) for name in ("encoder_std", "encoder_resolution",
+                                                                "disturbance_std")]
     # One block for the six logs (views of it): numpy backs blocks of 4 MiB and more with huge
     # pages, and on this kind of VM a fresh 4 KiB page costs ~1.5 µs to fault in, 6 ms of a
     # 10 s run at 5 kHz when the six arrays were allocated separately. The loop writes every
     # row it keeps (and checks the inputs).
     outs = list(np.empty((6, steps, n)))
-    code, step, joint = run(options, q0, qd0, kp, ki, kd, limits[0], limits[1], effort, *refs, *outs)
+    clip = np.zeros((4, n), dtype=np.int64)
+    code, step, joint = run(options, q0, qd0, kp, ki, kd, limits[0], limits[1], effort, velocity, *sensors, psd,
+                            *refs, *outs, clip)
     t = np.arange(steps) * dt_control
-    status = {0: "ok", 1: "diverged", 2: "limit"}[code]
+    hits = tuple(LimitHit(int(clip[0, i]), float(clip[1, i] * dt_control) if clip[1, i] >= 0 else None,
+                          int(clip[2, i]), float(clip[3, i] * dt_control) if clip[3, i] >= 0 else None)
+                 for i in range(n))
+    clipped = bool(np.any(clip[0] > 0) or np.any(clip[2] > 0))
+    status = {0: "saturated" if clipped else "ok", 1: "diverged", 2: "limit"}[code]
     kept = steps if code == 0 else step + 1
     result = SimResult(t[:kept], *(o[:kept] for o in outs), *(r[:kept] for r in refs), config=config,
                        status=status, failed_at=None if code == 0 else float(step * dt_control),
                        failed_joint=None if code == 0 else int(joint),
-                       extra={"kp": kp, "ki": ki, "kd": kd})
+                       extra={"kp": kp, "ki": ki, "kd": kd, "kalman_accel_psd": psd,
+                              "measurement_variance": measurement_variance(config, n)},
+                       limits_hit=hits, joint_names=tuple(j.name for j in robot.joints))
     if code != 0 and raise_on_failure:
         name = robot.joints[joint].name
         what = "diverged (non-finite state)" if code == 1 else (

@@ -29,6 +29,10 @@ from .references import reference
 # The seed report's two control rates [Hz]: Ts = 6 ms and 0.2 ms (spec: welding7.md, "Control, as the report ran it").
 REPORT_RATES: tuple[float, float] = (1000.0 / 6.0, 5000.0)
 SETTLE = 0.5  # [s] skipped by the statistics by default
+# The torque noise figure's window [s]: content faster than a 20 ms moving average (~50 Hz and up) is what no
+# motion of an arm this size asks for and what a drive turns into heat and audible chatter.
+NOISE_WINDOW = 0.02
+NOISE_LIMIT = 0.01  # the figure's budget: 1 % of the joint's effort limit
 
 
 @dataclass(frozen=True)
@@ -129,21 +133,64 @@ def overall(result: sim.SimResult, settle: float = SETTLE) -> Overall:
     return Overall(rms(e), float(np.max(np.abs(e))), float(np.max(np.abs(result.tau[keep]))), rms(est), rms(meas))
 
 
+def torque_noise(result: sim.SimResult, settle: float = SETTLE, window: float = NOISE_WINDOW) -> np.ndarray:
+    """The commanded torque's high-frequency content per joint [N·m or N]: RMS over t ≥ ``settle`` of τ minus its
+    centred moving average over ``window`` seconds (round(window × rate) samples, at least 1; samples whose
+    window reaches past either end of the run are left out, so the run's edges do not count as noise)."""
+    _summarize(result, settle)
+    width = max(1, round(window * control_rate(result)))
+    tau = result.tau
+    k = len(tau)
+    if k < width:
+        return np.zeros(tau.shape[1])
+    csum = np.vstack([np.zeros((1, tau.shape[1])), np.cumsum(tau, axis=0)])
+    average = (csum[width:] - csum[:-width]) / width  # average[i] over samples i .. i + width - 1
+    start = (width - 1) // 2  # the sample each window is centred on
+    centre = tau[start:start + len(average)]
+    keep = result.t[start:start + len(average)] >= settle
+    if not np.any(keep):
+        return np.zeros(tau.shape[1])
+    return np.sqrt(np.mean((centre - average)[keep] ** 2, axis=0))
+
+
+def limit_dict(result: sim.SimResult, robot: Robot | None = None) -> dict[str, Any]:
+    """Per joint that reached a limit: samples and first time at the effort and velocity limits (JSON)."""
+    labels = joint_labels(result.q.shape[1], robot)
+    dt = 1.0 / control_rate(result)
+    return {lab.name: {"effort_samples": h.effort_samples, "effort_s": h.effort_samples * dt,
+                       "effort_first_s": h.effort_first_s, "velocity_samples": h.velocity_samples,
+                       "velocity_s": h.velocity_samples * dt, "velocity_first_s": h.velocity_first_s}
+            for lab, h in zip(labels, result.limits_hit, strict=False) if h.effort_samples or h.velocity_samples}
+
+
+def _effort(robot: Robot | None, n: int) -> np.ndarray:
+    if robot is None:
+        return np.full(n, math.nan)
+    return np.array([getattr(j, "effort", math.nan) for j in robot.joints])
+
+
 def summary_dict(result: sim.SimResult, settle: float = SETTLE, robot: Robot | None = None) -> dict[str, Any]:
     """The numbers of ``summary_table`` in SI units [rad or m, N·m or N], for JSON files."""
     labels = joint_labels(result.q.shape[1], robot)
     rows = _summarize(result, settle)
+    noise = torque_noise(result, settle)
+    effort = _effort(robot, len(labels))
     out: dict[str, Any] = {
         "controller": result.config.controller,
         "control_rate_hz": control_rate(result),
         "physics_rate_hz": result.config.physics_rate or result.config.control_rate,
         "status": result.status,
+        "status_line": result.status_line(),
+        "limits_hit": limit_dict(result, robot),
         "duration_s": float(len(result.t) / control_rate(result)),
         "settle_s": settle,
+        "torque_noise_window_s": NOISE_WINDOW,
         "joints": {lab.name: {"rms_error": r.rms_error, "max_error": r.max_error, "peak_torque": r.peak_torque,
                               "rms_estimate_error": r.rms_estimate_error,
-                              "rms_measurement_error": r.rms_measurement_error}
-                   for lab, r in zip(labels, rows, strict=True)},
+                              "rms_measurement_error": r.rms_measurement_error,
+                              "torque_noise": float(v),
+                              "torque_noise_of_effort": float(v / e) if math.isfinite(e) and e > 0 else None}
+                   for lab, r, v, e in zip(labels, rows, noise, effort, strict=True)},
     }
     if len({lab.prismatic for lab in labels}) == 1:
         out["all"] = vars(overall(result, settle))
@@ -167,17 +214,26 @@ def summary_table(result: sim.SimResult, settle: float = SETTLE, robot: Robot | 
     eu = labels[0].error_unit if same else "mrad or mm"
     tu = labels[0].torque_unit if same else "N·m or N"
     header = ["joint", f"RMS error [{eu}]", f"max error [{eu}]", f"peak torque [{tu}]",
+              f"torque noise [{tu}]", "noise/effort [%]",
               f"estimate RMS [{eu}]", f"measurement RMS [{eu}]", "estimate/measurement"]
     rows = []
-    stats = [(lab.name if same else f"{lab.name} [{lab.error_unit}, {lab.torque_unit}]", s)
-             for lab, s in zip(labels, _summarize(result, settle), strict=True)]
+    noise = torque_noise(result, settle)
+    effort = _effort(robot, len(labels))
+    stats: list[tuple[str, Any, float, float]] = [
+        (lab.name if same else f"{lab.name} [{lab.error_unit}, {lab.torque_unit}]", s, v, e)
+        for lab, s, v, e in zip(labels, _summarize(result, settle), noise, effort, strict=True)]
     if same:
-        stats.append(("all", overall(result, settle)))
-    for name, s in stats:
+        stats.append(("all", overall(result, settle), float(np.max(noise)),
+                      float(np.max(100.0 * noise / effort)) if np.all(effort > 0) else math.nan))
+    for i, (name, s, v, e) in enumerate(stats):
+        share = e if i == len(labels) else 100.0 * v / e if e > 0 else math.nan
         ratio = s.rms_estimate_error / s.rms_measurement_error if s.rms_measurement_error > 0 else math.nan
-        rows.append([name, _num(1e3 * s.rms_error), _num(1e3 * s.max_error), _num(s.peak_torque),
-                     _num(1e3 * s.rms_estimate_error), _num(1e3 * s.rms_measurement_error), _num(ratio)])
-    return _markdown(header, rows)
+        rows.append([name, _num(1e3 * s.rms_error), _num(1e3 * s.max_error), _num(s.peak_torque), _num(v),
+                     _num(share), _num(1e3 * s.rms_estimate_error), _num(1e3 * s.rms_measurement_error),
+                     _num(ratio)])
+    text = _markdown(header, rows)
+    return text + (f"\n\nTorque noise: RMS of τ minus its {1e3 * NOISE_WINDOW:g} ms moving average (the all row: "
+                   "the largest). Status: " + result.status_line())
 
 
 def describe(result: sim.SimResult, robot: Robot | None = None) -> str:
@@ -187,12 +243,17 @@ def describe(result: sim.SimResult, robot: Robot | None = None) -> str:
     name = f"{robot.name}: " if robot is not None else ""
     kalman = f"report filter (A, Q, R) = {c.report_filter}" if c.controller == "report" else f"Kalman {c.kalman}"
     seconds = len(result.t) / control_rate(result)
-    line = (f"{name}{c.controller} at {rate_label(control_rate(result))}, {c.integrator} physics at "
-            f"{rate_label(physics)}, {kalman}, encoder σ {c.encoder_std:g}, disturbance σ {c.disturbance_std:g}, "
-            f"seed {c.seed}; {seconds:g} s simulated, status {result.status}")
-    if result.status != "ok":
-        line += f" at t = {result.failed_at:.4f} s (joint {(result.failed_joint or 0) + 1})"
-    return line
+    lag = f", torque lag {c.torque_bandwidth:g} Hz" if c.torque_bandwidth > 0 else ""
+    return (f"{name}{c.controller} at {rate_label(control_rate(result))}, {c.integrator} physics at "
+            f"{rate_label(physics)}, {kalman}, encoder σ {_setting(c.encoder_std)} step "
+            f"{_setting(c.encoder_resolution)}, disturbance σ {_setting(c.disturbance_std)}{lag}, seed {c.seed}; "
+            f"{seconds:g} s simulated, status {result.status_line()}")
+
+
+def _setting(value: Any) -> str:
+    """A per-joint setting: one number, or the list when they differ."""
+    values = np.atleast_1d(np.asarray(value, dtype=float))
+    return f"{values[0]:.3g}" if np.all(values == values[0]) else "[" + ", ".join(f"{v:.3g}" for v in values) + "]"
 
 
 # ---------------------------------------------------------------------------
@@ -235,7 +296,8 @@ class RateComparison:
         better = int(np.sum(self.rms(high) < self.rms(low)))
         n = len(self.labels)
         unit = self.labels[0].error_unit
-        status = [f"{rate_label(r)} {self.results[r].status}" for r in self.rates if self.results[r].status != "ok"]
+        status = [f"{rate_label(r)} {self.results[r].status_line()}" for r in self.rates
+                  if self.results[r].status != "ok"]
         head = f"{self.results[high].config.controller}: "
         if b < a:
             text = (f"{head}{rate_label(high)} tracks better than {rate_label(low)}: RMS error {_num(1e3 * b)} vs "
@@ -244,7 +306,7 @@ class RateComparison:
             text = (f"{head}{rate_label(high)} does NOT track better than {rate_label(low)}: RMS error "
                     f"{_num(1e3 * b)} vs {_num(1e3 * a)} {unit} over all joints (ratio {a / b:.3g}), lower on "
                     f"{better} of {n} joints")
-        return text + (f" (runs stopped early: {', '.join(status)})" if status else "")
+        return text + (f" (not ok: {'; '.join(status)})" if status else "")
 
     def table(self) -> str:
         """Markdown: per joint RMS and max error at both rates and their ratios, peak torque at both rates."""
@@ -253,17 +315,20 @@ class RateComparison:
         eu = self.labels[0].error_unit if same else "mrad or mm"
         lo, hi = rate_label(low), rate_label(high)
         header = ["joint", f"RMS {lo} [{eu}]", f"RMS {hi} [{eu}]", f"RMS {lo}/{hi}", f"max {lo} [{eu}]",
-                  f"max {hi} [{eu}]", f"max {lo}/{hi}", f"peak τ {lo}", f"peak τ {hi}"]
+                  f"max {hi} [{eu}]", f"max {lo}/{hi}", f"peak τ {lo}", f"peak τ {hi}", f"τ noise {lo}",
+                  f"τ noise {hi}"]
         s_lo, s_hi = _summarize(self.results[low], self.settle), _summarize(self.results[high], self.settle)
         stats: list[tuple[str, Any, Any]] = [(lab.name, a, b) for lab, a, b in zip(self.labels, s_lo, s_hi,
                                                                                     strict=True)]
         if same:
             stats.append(("all", overall(self.results[low], self.settle), overall(self.results[high], self.settle)))
+        noise_lo, noise_hi = (torque_noise(self.results[r], self.settle) for r in (low, high))
         rows = []
-        for name, a, b in stats:
+        for i, (name, a, b) in enumerate(stats):
+            n_lo, n_hi = (float(np.max(v)) if i == len(self.labels) else float(v[i]) for v in (noise_lo, noise_hi))
             rows.append([name, _num(1e3 * a.rms_error), _num(1e3 * b.rms_error), _num(a.rms_error / b.rms_error),
                          _num(1e3 * a.max_error), _num(1e3 * b.max_error), _num(a.max_error / b.max_error),
-                         _num(a.peak_torque), _num(b.peak_torque)])
+                         _num(a.peak_torque), _num(b.peak_torque), _num(n_lo), _num(n_hi)])
         return _markdown(header, rows)
 
     def to_dict(self) -> dict[str, Any]:
