@@ -183,7 +183,7 @@ def test_runtime_imports_neither_matplotlib_nor_sympy() -> None:
 
 def test_shipped_control_file_holds_the_spec_values(robot) -> None:
     path = resources.files("armgen.runtime.sim") / "controls" / "welding7.toml"
-    assert path.is_file(), "shipped as package data (pyproject: armgen.runtime.sim controls/*.toml)"
+    assert path.is_file(), "shipped as package data (pyproject: armgen.runtime.sim.controls *.toml)"
     config = sim.load_control(Path(str(path)))
     assert config.report_filter == (0.5, 5.0, 100.0), "the report's filter: A = 0.5, Q = 5, R = 100"
     assert config.integral_reset == 0.7
@@ -193,8 +193,8 @@ def test_shipped_control_file_holds_the_spec_values(robot) -> None:
     np.testing.assert_array_equal(kp, [1, 1, 1, 1, 1, 1, 1])
     np.testing.assert_array_equal(ki, [0, 0.1, 0.2, 0.2, 0.2, 0.2, 0.1])
     np.testing.assert_array_equal(kd, np.zeros(7))
-    assert "controls/*.toml" in tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"][
-        "package-data"]["armgen.runtime.sim"]
+    assert "*.toml" in tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"][
+        "package-data"]["armgen.runtime.sim.controls"]
 
 
 # ---------------------------------------------------------------------------
