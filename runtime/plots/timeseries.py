@@ -24,6 +24,78 @@ from ..sim.summaries import SETTLE, RateComparison, describe, joint_labels, rate
 
 PLOT_POINTS = 4000  # samples per plotted line at most (min/max envelope beyond)
 FORMATS: tuple[str, ...] = ("png", "svg")
+NOISE_WINDOW = 0.02  # [s]: the torque noise figure's moving average (issue 15: RMS of τ minus its 20 ms mean)
+RAW_COLOR = "#9ccf9c"  # the raw commanded torque, drawn light under its moving average
+MEAN_COLOR = "#1b6e1b"
+
+
+# ---------------------------------------------------------------------------
+# Torque signal and noise (numpy only)
+
+
+def _window_samples(t: np.ndarray, window: float) -> int:
+    """The odd number of samples nearest ``window`` seconds at the median sample spacing of ``t`` (>= 1)."""
+    if len(t) < 2:
+        return 1
+    w = max(1, round(window / float(np.median(np.diff(t)))))
+    return w if w % 2 else w + 1
+
+
+def moving_average(t: np.ndarray, y: np.ndarray, window: float = NOISE_WINDOW) -> np.ndarray:
+    """The centred moving average of ``y`` (K,) or (K, n) over ``window`` seconds (an odd number of samples,
+    see ``_window_samples``); near the ends the window shrinks symmetrically, so the length stays K."""
+    y = np.asarray(y, dtype=float)
+    w = _window_samples(np.asarray(t, dtype=float), window)
+    if w == 1 or len(y) < 3:
+        return y.copy()
+    half = w // 2
+    k = len(y)
+    c = np.concatenate([np.zeros((1, *y.shape[1:])), np.cumsum(y, axis=0)])
+    i = np.arange(k)
+    h = np.minimum(half, np.minimum(i, k - 1 - i))  # symmetric at the ends
+    out = (c[i + h + 1] - c[i - h]) / (2 * h + 1).reshape(-1, *([1] * (y.ndim - 1)))
+    return out
+
+
+def torque_noise(t: np.ndarray, tau: np.ndarray, window: float = NOISE_WINDOW) -> np.ndarray:
+    """The torque noise figure per joint: RMS of τ minus its centred ``window``-second moving average, over
+    the samples where the whole window fits, (n,) [N·m or N] for ``tau`` (K, n) (a scalar for (K,)).
+
+    Zero where the window is a single sample (control rates below 1.5 / window: nothing to average).
+    """
+    t = np.asarray(t, dtype=float)
+    tau = np.asarray(tau, dtype=float)
+    w = _window_samples(t, window)
+    if w == 1 or len(tau) < w:
+        return np.zeros(tau.shape[1:]) if tau.ndim > 1 else np.float64(0.0)
+    half = w // 2
+    r = (tau - moving_average(t, tau, window))[half:len(tau) - half]
+    return np.sqrt(np.mean(r * r, axis=0))
+
+
+def draw_torque(ax: Any, t: np.ndarray, tau: np.ndarray, *, effort: float = math.inf, unit: str = "N·m",
+                max_points: int = PLOT_POINTS, label: str = "τ", color: str = MEAN_COLOR,
+                raw_color: str = RAW_COLOR) -> float:
+    """One joint's commanded torque so that the signal shows: the raw samples light (their min/max envelope)
+    under the 20 ms moving average, dark; the noise figure (``torque_noise``) in the legend, also as a
+    share of ``effort`` where it is finite. Returns the noise figure."""
+    noise = float(torque_noise(t, tau))
+    share = f", {100 * noise / effort:.1f} % of limit" if math.isfinite(effort) and effort > 0 else ""
+    ax.plot(*envelope(t, tau, max_points), color=raw_color, lw=0.6, label=f"{label} raw")
+    ax.plot(*envelope(t, moving_average(t, tau), max_points), color=color, lw=1.1,
+            label=f"{label} {1e3 * NOISE_WINDOW:g} ms mean (noise {noise:.3g} {unit}{share})")
+    fit_ylim(ax, tau)
+    return noise
+
+
+def fit_ylim(ax: Any, *series: np.ndarray, pad: float = 0.12) -> None:
+    """Set the y range from the data (not from limit lines drawn later), padded; a limit within it shows."""
+    values = np.concatenate([np.ravel(np.asarray(s, dtype=float)) for s in series])
+    values = values[np.isfinite(values)]
+    lo, hi = (float(values.min()), float(values.max())) if values.size else (0.0, 1.0)
+    margin = pad * max(hi - lo, 1e-6 + 0.02 * max(abs(lo), abs(hi)))
+    ax.set_ylim(lo - margin, hi + margin)
+    ax.set_autoscaley_on(False)
 
 
 # ---------------------------------------------------------------------------
@@ -103,15 +175,17 @@ def plot_result(result: sim.SimResult, stem: str | Path, robot: Robot | None = N
         ax.axhline(0.0, color="0.5", lw=0.5)
         ax.set_ylabel(f"q − q_ref [{lab.error_unit}]")
         ax = axes[i, 2]
-        ax.plot(*envelope(t, result.tau[:, i], max_points), color="tab:green", lw=0.7)
-        if robot is not None and math.isfinite(robot.joints[i].effort):
+        effort = robot.joints[i].effort if robot is not None else math.inf
+        draw_torque(ax, t, result.tau[:, i], effort=effort, unit=lab.torque_unit, max_points=max_points)
+        if math.isfinite(effort):
             for sign in (1, -1):
-                ax.axhline(sign * robot.joints[i].effort, color="0.5", lw=0.6, ls=":")
+                ax.axhline(sign * effort, color="0.5", lw=0.6, ls=":")
+        ax.legend(loc="upper right", fontsize=6)
         ax.set_ylabel(f"τ [{lab.torque_unit}]")
     axes[0, 0].legend(loc="upper right", fontsize=7)
     axes[0, 0].set_title("angle: reference, estimate, true", fontsize=9)
     axes[0, 1].set_title("tracking error (grey: settling, not in the statistics)", fontsize=9)
-    axes[0, 2].set_title("commanded torque (dotted: effort limit)", fontsize=9)
+    axes[0, 2].set_title("commanded torque: raw (light), 20 ms mean (dark); dotted: effort limit", fontsize=9)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     return _save(fig, Path(stem), formats)

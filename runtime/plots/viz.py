@@ -443,8 +443,40 @@ class Scene:
 
     def rgba(self) -> np.ndarray:
         """The rendered image, (H, W, 4) uint8 (draws first)."""
+        if self._background is not None:
+            return self._blit()
         self.draw()
         return np.asarray(self.fig.canvas.buffer_rgba()).copy()
+
+    # -- fast redraws: what never moves (axes, ticks, panes, floor, planned path, seam points) is drawn once
+
+    _background: Any = None
+
+    def _moving(self) -> list[Any]:
+        return [self.boxes, self.markers, self.skeleton, self.joint_axes, self.path_line, self.tool_frame,
+                self.title, self.pose_label]
+
+    def freeze_background(self) -> None:
+        """Draw everything that does not move once and keep it; later ``rgba()`` calls redraw only the robot,
+        the growing path and the labels over it (~10× faster for a 3D scene, whose tick labels dominate).
+        The moving parts are then drawn over the static ones (the robot in front of the seam's points)."""
+        moving = self._moving()
+        for a in moving:
+            a.set_animated(True)
+        self.draw()
+        self._background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
+
+    def _blit(self) -> np.ndarray:
+        canvas = self.fig.canvas
+        canvas.restore_region(self._background)
+        renderer = canvas.get_renderer()
+        for a in self._moving():  # in zorder: the 3D collections project with the axes' fixed camera
+            if not a.get_visible():
+                continue
+            if hasattr(a, "do_3d_projection"):
+                a.do_3d_projection()
+            a.draw(renderer)
+        return np.asarray(canvas.buffer_rgba()).copy()
 
     def project(self, xyz: np.ndarray) -> np.ndarray:
         """Pixel coordinates (N, 2) (column, row from the top-left, as in ``rgba()``) of base-frame points
@@ -548,16 +580,17 @@ def animate(robot: Robot, q: np.ndarray, *, rate: float | None = None, t: np.nda
             path: np.ndarray | None = None, planned: np.ndarray | None = None, points: np.ndarray | None = None,
             bounds: str | np.ndarray = "fit", size: tuple[float, float] = (6.0, 6.0), dpi: float = 80.0,
             title: str | None = None, progress: Callable[[int, int], None] | None = None,
-            **scene: Any) -> Animation:
+            speedup: float = 1.0, **scene: Any) -> Animation:
     """Animate a motion ``q`` (K, n) [rad or m] sampled at ``rate`` [Hz] (or at times ``t`` (K,) [s]).
 
-    Frames are the samples nearest ``fps`` frames per second of motion time (real time); each shows the
+    Frames are the samples nearest ``fps / speedup`` frames per second of motion time, played at ``fps``
+    (``speedup`` 2: twice real time, half the frames); each shows the
     robot and the tool path followed so far (``path`` (K, 3) [m], default the tool positions of ``q``),
     with the ``planned`` path (dashed) and ``points`` (the seam's reference points) throughout.
     Writes ``out`` (a GIF, Pillow) and, when ``mp4`` and an ffmpeg exists, the same frames as H.264 to
     ``out`` with suffix ``.mp4``; without ffmpeg the MP4 is skipped silently (``Animation.skipped`` says so).
     ``bounds="fit"`` frames everything the motion reaches (fixed over the animation). ``progress(done, total)``
-    is called after each frame.
+    is called after each frame. Only the moving parts are redrawn per frame (``Scene.freeze_background``).
     """
     from PIL import Image
 
@@ -566,7 +599,9 @@ def animate(robot: Robot, q: np.ndarray, *, rate: float | None = None, t: np.nda
     times = _times(qb, rate, t)
     if not 1.0 <= fps <= 60.0:
         raise ValueError(f"viz: fps must be in [1, 60], got {fps!r}")
-    idx = frame_indices(times, fps)
+    if not (isinstance(speedup, (int, float)) and 0.01 <= speedup <= 100.0):  # beyond: a still or a blur
+        raise ValueError(f"viz: speedup must be in [0.01, 100] (× real time), got {speedup!r}")
+    idx = frame_indices(times, fps / speedup)
     shapes = link_shapes(robot)
     geom = geometry(robot, qb[idx], shapes)
     path = _path3("path", path)
@@ -597,10 +632,12 @@ def animate(robot: Robot, q: np.ndarray, *, rate: float | None = None, t: np.nda
     s.show_path(len(path) - 1)
     palette = Image.fromarray(s.rgba()[:, :, :3]).quantize(colors=255, method=Image.Quantize.MAXCOVERAGE,
                                                            dither=Image.Dither.NONE)
+    s.freeze_background()
+    pace = f" ({speedup:g}× real time)" if speedup != 1 else ""
     for k, i in enumerate(idx):
         s.set_configuration(qb[i], geom, k)
         s.show_path(int(i))
-        s.title.set_text(f"{title_text}   t = {times[i] - times[0]:6.2f} s")
+        s.title.set_text(f"{title_text}   t = {times[i] - times[0]:6.2f} s{pace}")
         rgba = s.rgba()
         if ffmpeg is not None and pipe is None:
             h, w = rgba.shape[:2]
@@ -680,11 +717,13 @@ def plot_joints(t: np.ndarray, q: np.ndarray, qd: np.ndarray | None = None, tau:
         for c, (name, a) in enumerate(columns):
             ax = axes[i, c]
             y = scales[c] * a[:, i]
-            ax.plot(*timeseries.envelope(t, y, max_points), color=colors[c], lw=0.9)
-            lo, hi = (float(np.min(y)), float(np.max(y))) if len(y) else (0.0, 1.0)
-            pad = 0.12 * max(hi - lo, 1e-6 + 0.02 * max(abs(lo), abs(hi)))
-            ax.set_ylim(lo - pad, hi + pad)  # the data, not the limits, sets the scale; a near limit shows
-            ax.set_autoscaley_on(False)
+            if name == "torque":  # the signal over the light raw samples, and the noise figure
+                effort = limits[2] if limits[2] is not None else math.inf
+                timeseries.draw_torque(ax, t, y, effort=effort, unit=lab.torque_unit, max_points=max_points)
+                ax.legend(loc="upper right", fontsize=6)
+            else:
+                ax.plot(*timeseries.envelope(t, y, max_points), color=colors[c], lw=0.9)
+                timeseries.fit_ylim(ax, y)  # the data, not the limits, sets the scale; a near limit shows
             lim = limits[c]
             if lim is not None and math.isfinite(lim):
                 for sign in (1, -1):

@@ -34,6 +34,8 @@ class Execution:
             whatever the timing (nearest point of the planned polyline within ``window`` seconds).
         axis_error: angle between the simulated and planned torch axes [rad], (K,).
         weld: the instants on weld segments, (K,) bool.
+        path_offset: tip − its nearest point on the planned path [m], (K, 3), base frame: the vector whose
+            length is ``path_error``.
     """
 
     plan: Plan
@@ -45,6 +47,16 @@ class Execution:
     path_error: np.ndarray
     axis_error: np.ndarray
     weld: np.ndarray
+    path_offset: np.ndarray | None = None
+
+    @property
+    def arc_length(self) -> np.ndarray:
+        """Distance travelled along the planned path at each instant [m], (K,): the cumulative length of
+        ``reference`` over the weld instants only (constant across approach moves), 0 at the first weld
+        instant; the abscissa of an error-along-the-seam plot."""
+        steps = np.linalg.norm(np.diff(self.reference, axis=0), axis=1)
+        steps = steps * (self.weld[1:] & self.weld[:-1])
+        return np.concatenate([[0.0], np.cumsum(steps)])
 
     def _stat(self, values: np.ndarray) -> tuple[float, float]:
         v = values[self.weld] if self.weld.any() else values
@@ -79,14 +91,14 @@ class Execution:
                 f"{math.degrees(float(np.max(ax))):.4f}°")
 
 
-def _path_distance(points: np.ndarray, times: np.ndarray, path: np.ndarray, path_rate: float,
-                   window: float) -> np.ndarray:
-    """Distance [m] from each point to the polyline ``path`` (sampled at ``path_rate`` from t = 0), searching
-    the pieces within ``window`` seconds of each point's time."""
+def _path_offset(points: np.ndarray, times: np.ndarray, path: np.ndarray, path_rate: float,
+                 window: float) -> np.ndarray:
+    """Vector [m] from the nearest point of the polyline ``path`` (sampled at ``path_rate`` from t = 0) to
+    each point, (K, 3), searching the pieces within ``window`` seconds of each point's time."""
     w = max(1, math.ceil(window * path_rate))
     last = path.shape[0] - 2
     centre = np.clip(np.round(times * path_rate).astype(int), 0, last)
-    out = np.empty(points.shape[0])
+    out = np.empty((points.shape[0], 3))
     offsets = np.arange(-w, w + 1)
     for lo in range(0, points.shape[0], 1000):
         hi = min(points.shape[0], lo + 1000)
@@ -96,7 +108,8 @@ def _path_distance(points: np.ndarray, times: np.ndarray, path: np.ndarray, path
         ap = points[lo:hi, None, :] - a
         u = np.clip(np.sum(ap * ab, axis=2) / np.maximum(np.sum(ab * ab, axis=2), 1e-30), 0.0, 1.0)
         d = ap - u[..., None] * ab
-        out[lo:hi] = np.sqrt(np.min(np.sum(d * d, axis=2), axis=1))
+        nearest = np.argmin(np.sum(d * d, axis=2), axis=1)
+        out[lo:hi] = d[np.arange(hi - lo), nearest]
     return out
 
 
@@ -147,9 +160,10 @@ def execute(robot: Robot, plan: Plan, controller: str = "computed-torque", rate:
     path = plan.positions[::stride]
     if (plan.positions.shape[0] - 1) % stride:
         path = np.vstack([path, plan.positions[-1]])
-    path_error = _path_distance(tip, result.t, path, plan.rate / stride, window)
+    offset = _path_offset(tip, result.t, path, plan.rate / stride, window)
     cos = np.clip(np.sum(poses[:, :3, 2] * planned[:, :3, 2], axis=1), -1.0, 1.0)
     weld_segments = np.array([seg.label == "weld" for seg in plan.segments])
     return Execution(plan=plan, result=result, rate=rate, tip=tip, reference=reference,
-                     tracking_error=np.linalg.norm(tip - reference, axis=1), path_error=path_error,
-                     axis_error=np.arccos(cos), weld=weld_segments[label_at])
+                     tracking_error=np.linalg.norm(tip - reference, axis=1),
+                     path_error=np.linalg.norm(offset, axis=1), axis_error=np.arccos(cos),
+                     weld=weld_segments[label_at], path_offset=offset)

@@ -92,6 +92,7 @@ from ..core.tomlfile import InputError, Number, Table
 from ..sim import SimResult
 
 RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
+DEFAULT_MARGIN = 10.0  # [%] of rated torque, peak torque and max speed kept in reserve unless told otherwise
 CATALOGUES = Path(__file__).resolve().parent / "catalogues"
 EXAMPLE_CATALOGUE = CATALOGUES / "example_servos.toml"
 
@@ -310,6 +311,8 @@ class Trajectory:
     """A joint trajectory: ``t`` (K,) [s]; ``q``, ``qd``, ``qdd`` (K, n) [rad, rad/s, rad/s² or m, m/s, m/s²].
 
     ``differentiated`` names what was computed from the samples (``"qd"``, ``"qdd"``) rather than given.
+    ``tau`` (K, n) [N·m or N]: the joint torques actually applied (a controller's commanded torque), or None:
+    the joint torque is the inverse dynamics of (q, q̇, q̈) (see ``load_torque``).
     """
 
     t: np.ndarray
@@ -318,10 +321,11 @@ class Trajectory:
     qdd: np.ndarray
     differentiated: tuple[str, ...] = ()
     source: str = "arrays"
+    tau: np.ndarray | None = None
 
     @classmethod
     def from_arrays(cls, t: Any, q: Any, qd: Any | None = None, qdd: Any | None = None, *,
-                    source: str = "arrays") -> Trajectory:
+                    source: str = "arrays", tau: Any | None = None) -> Trajectory:
         """Samples at any (strictly increasing, possibly uneven) times.
 
         Args:
@@ -330,6 +334,8 @@ class Trajectory:
             qd: (K, n) joint speeds, or None: ``numpy.gradient(q, t, edge_order=2)``.
             qdd: (K, n) joint accelerations, or None: ``numpy.gradient(qd, t, edge_order=2)``.
             source: a label for reports.
+            tau: (K, n) joint torques as applied (e.g. a controller's commanded torque) [N·m or N], or None:
+                the inverse dynamics of the motion.
 
         Raises:
             ValueError: wrong shapes, non-finite values, or times not strictly increasing.
@@ -338,7 +344,7 @@ class Trajectory:
         t = np.asarray(t, dtype=float)
         _check_times(t, where)
         arrays: dict[str, np.ndarray] = {}
-        for name, value in (("q", q), ("qd", qd), ("qdd", qdd)):
+        for name, value in (("q", q), ("qd", qd), ("qdd", qdd), ("tau", tau)):
             if value is None:
                 continue
             a = np.asarray(value, dtype=float)
@@ -358,7 +364,7 @@ class Trajectory:
         if "qdd" not in arrays:
             arrays["qdd"] = np.gradient(arrays["qd"], t, axis=0, edge_order=2)
             derived.append("qdd")
-        return cls(t, arrays["q"], arrays["qd"], arrays["qdd"], tuple(derived), source)
+        return cls(t, arrays["q"], arrays["qd"], arrays["qdd"], tuple(derived), source, arrays.get("tau"))
 
     @classmethod
     def from_sim(cls, result: SimResult, source: str = "state", *, allow_failed: bool = False) -> Trajectory:
@@ -367,20 +373,25 @@ class Trajectory:
         Args:
             result: a ``sim.SimResult``.
             source: ``"state"``: the true state q, q̇, with q̈ from differentiating q̇ (see the module
-                docstring); ``"reference"``: q_ref, q̇_ref, q̈_ref as given.
+                docstring), joint torque by inverse dynamics; ``"commanded"``: the same motion with the torque
+                the controller commanded (``result.tau``, after saturation: what the drives must deliver);
+                ``"reference"``: q_ref, q̇_ref, q̈_ref as given, inverse dynamics.
             allow_failed: size the partial run of a simulation that diverged or left its limits.
 
         Raises:
             ValueError: unknown source, or the run failed and ``allow_failed`` is False.
         """
-        if source not in ("state", "reference"):
-            raise ValueError(f"motors.Trajectory.from_sim: source must be 'state' or 'reference', got {source!r}")
+        if source not in ("state", "commanded", "reference"):
+            raise ValueError(f"motors.Trajectory.from_sim: source must be 'state', 'commanded' or 'reference', "
+                             f"got {source!r}")
         if result.status != "ok" and not allow_failed:
             raise ValueError(f"motors.Trajectory.from_sim: the simulation {result.status} at t = "
                              f"{result.failed_at} s (joint {(result.failed_joint or 0) + 1}); sizing a failed run "
                              f"is meaningless (pass allow_failed=True to size its first part)")
         if source == "state":
             return cls.from_arrays(result.t, result.q, result.qd, source="simulation state")
+        if source == "commanded":
+            return cls.from_arrays(result.t, result.q, result.qd, source="commanded torque", tau=result.tau)
         return cls.from_arrays(result.t, result.q_ref, result.qd_ref, result.qdd_ref, source="simulation reference")
 
     @property
@@ -694,7 +705,10 @@ def model_armature(robot: Robot) -> np.ndarray:
 
 
 def load_torque(robot: Robot, trajectory: Trajectory) -> np.ndarray:
-    """τ_load = inverse_dynamics(q, q̇, q̈) − N_model² J_model q̈, shape (K, n) [N·m or N]."""
+    """τ_load = τ − N_model² J_model q̈, shape (K, n) [N·m or N], with τ the trajectory's applied torque
+    (``Trajectory.tau``, e.g. commanded by a controller) or else inverse_dynamics(q, q̇, q̈)."""
+    if trajectory.tau is not None:
+        return trajectory.tau - model_armature(robot) * trajectory.qdd
     tau = np.asarray(robot.inverse_dynamics(trajectory.q, trajectory.qd, trajectory.qdd), dtype=float)
     return tau - model_armature(robot) * trajectory.qdd
 
@@ -726,7 +740,8 @@ def _candidates(pairs: Sequence[tuple[Motor, float]], t: np.ndarray, tau: np.nda
 
 
 def size(robot: Robot, trajectory: Trajectory | SimResult | Sequence[Any], catalogue: Catalogue | str | Path |
-         None = None, *, joints: Sequence[int | str] | None = None, min_margin: float = 0.0) -> SizingResult:
+         None = None, *, joints: Sequence[int | str] | None = None,
+         min_margin: float = DEFAULT_MARGIN) -> SizingResult:
     """Size every joint's motor and gear ratio along a trajectory.
 
     Args:
@@ -736,8 +751,9 @@ def size(robot: Robot, trajectory: Trajectory | SimResult | Sequence[Any], catal
             ``sim.smooth_reference(...)`` or a plan's arrays (missing derivatives are differentiated).
         catalogue: a ``Catalogue``, a catalogue file, or None for the shipped EXAMPLE catalogue.
         joints: which joints to size (0-based indices or names); default all.
-        min_margin: design margin [%] each of RMS, peak and speed must keep to pass (0: at the limit passes;
-            e.g. 20 keeps a fifth of every capacity in reserve). Must be in [0, 100).
+        min_margin: design margin [%] each of RMS, peak and speed must keep to pass (default
+            ``DEFAULT_MARGIN`` = 10; 0: at the limit passes; 20 keeps a fifth of every capacity in reserve).
+            Must be in [0, 100).
 
     Returns:
         A ``SizingResult`` (``to_markdown()``, ``to_json()``, ``ok``, ``joint(name).chosen``).
@@ -791,3 +807,192 @@ def size(robot: Robot, trajectory: Trajectory | SimResult | Sequence[Any], catal
     return SizingResult(robot=robot.name, catalogue=catalogue.source, joints=tuple(results), t=t, tau_load=tau,
                         model_armature=model_armature(robot), trajectory_source=traj.source,
                         differentiated=traj.differentiated, min_margin=float(min_margin))
+
+
+# ---------------------------------------------------------------------------
+# One design against several runs (planned motion, executed runs)
+
+
+@dataclass(frozen=True)
+class JointDesign:
+    """One joint's motor for every run at once.
+
+    Attributes:
+        index, name: the joint's; ``cases``: the run names, in order.
+        chosen: the smallest (motor, ratio) that keeps the margin in every run, as its ``Candidate`` per run;
+            None when nothing does.
+        closest: ``chosen``, or per run the candidate whose worst margin over all runs is largest.
+        required_margin: [%].
+    """
+
+    index: int
+    name: str
+    cases: tuple[str, ...]
+    chosen: dict[str, Candidate] | None
+    closest: dict[str, Candidate]
+    required_margin: float
+
+    @property
+    def ok(self) -> bool:
+        """A catalogue motor and ratio keep the margin in every run."""
+        return self.chosen is not None
+
+    @property
+    def label(self) -> str:
+        """``"EXAMPLE-S400 × 100"``: the chosen (or closest) motor and ratio."""
+        return next(iter(self.closest.values())).label
+
+    def shortfalls(self) -> list[str]:
+        """Where the closest candidate misses the required margin, and by how much (empty when it passes)."""
+        out = []
+        for case, c in self.closest.items():
+            for what, margin in (("RMS torque", c.rms_margin), ("peak torque", c.peak_margin),
+                                 ("speed", c.speed_margin)):
+                if margin < self.required_margin:
+                    out.append(f"{what} margin {margin:.1f} % < {self.required_margin:g} % required in {case} "
+                               f"(short by {self.required_margin - margin:.1f} points)")
+        return out
+
+
+@dataclass(frozen=True)
+class SizingComparison:
+    """Motor sizing against several runs of one task (e.g. the planned motion's inverse dynamics and the
+    torques a controller commanded at each rate), side by side, and one design that holds for all of them.
+
+    Attributes:
+        cases: run name → its own ``SizingResult`` (what that run alone would choose).
+        joints: one ``JointDesign`` per sized joint: the smallest motor × ratio that keeps ``min_margin`` in
+            every run.
+        min_margin: the required margin [%].
+    """
+
+    cases: dict[str, SizingResult]
+    joints: tuple[JointDesign, ...]
+    min_margin: float
+
+    @property
+    def ok(self) -> bool:
+        """Every joint has a motor that keeps the margin in every run."""
+        return all(j.ok for j in self.joints)
+
+    @property
+    def failed(self) -> list[str]:
+        """Names of the joints that fail the margin in some run."""
+        return [j.name for j in self.joints if not j.ok]
+
+    def failure_lines(self) -> list[str]:
+        """``q4: no motor keeps 10 % in every run; closest EXAMPLE-S100 × 80: RMS torque margin ...``."""
+        return [f"{j.name}: no catalogue motor keeps {self.min_margin:g} % in every run; closest {j.label}: "
+                + "; ".join(j.shortfalls()) for j in self.joints if not j.ok]
+
+    def status(self) -> str:
+        """``ok (every joint keeps 10 % ...)`` or ``FAIL: q4 ...``: one line for summaries."""
+        if self.ok:
+            return f"ok: every joint keeps the {self.min_margin:g} % margin in every run ({', '.join(self.cases)})"
+        return "FAIL: " + " | ".join(self.failure_lines())
+
+    def joint(self, name: str | int) -> JointDesign:
+        """A joint's design by name or 0-based index."""
+        for j in self.joints:
+            if j.name == name or j.index == name:
+                return j
+        raise KeyError(f"motors: no sized joint {name!r} (have: {', '.join(j.name for j in self.joints)})")
+
+    def to_markdown(self, details: bool = True) -> str:
+        """The design table (one motor per joint, its margins in every run), the demand per run, what each run
+        alone would choose; with ``details`` each run's full table."""
+        names = list(self.cases)
+        first = self.cases[names[0]]
+        lines = [
+            f"Motor sizing: {first.robot}, catalogue {first.catalogue}, required margin {self.min_margin:g} % on "
+            f"RMS torque (vs rated), peak torque (vs peak) and speed (vs max speed) in every run. "
+            f"Margin = (capacity − demand) / capacity; τ_m = τ_load / (N η) + J_rotor N q̈.",
+            "",
+            "Runs: " + "; ".join(f"**{k}**: {r.trajectory_source}, {r.duration:.4g} s, {r.t.size} samples"
+                                 for k, r in self.cases.items()) + ".",
+            "",
+            "### One motor per joint for every run",
+            "",
+        ]
+        header = ["joint", "motor × ratio", *(f"{k}: margin RMS / peak / speed [%]" for k in names), "result"]
+        lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        for j in self.joints:
+            cells = [j.name, j.label if j.ok else f"none fits (closest {j.label})"]
+            for k in names:
+                c = j.closest[k]
+                cells.append(f"{c.rms_margin:.1f} / {c.peak_margin:.1f} / {c.speed_margin:.1f}")
+            cells.append("PASS" if j.ok else "FAIL: " + "; ".join(j.shortfalls()))
+            lines.append("| " + " | ".join(cells) + " |")
+        lines += ["", "### Demand per run (joint side: τ_load, q̇)", ""]
+        header = ["joint", *(f"{k}: peak / RMS τ [N·m]" for k in names), *(f"{k}: peak q̇ [rad/s]" for k in names)]
+        lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        for j in self.joints:
+            per = [self.cases[k].joint(j.index) for k in names]
+            lines.append("| " + " | ".join([j.name, *(f"{_num(s.peak_torque)} / {_num(s.rms_torque)}" for s in per),
+                                            *(_num(s.peak_speed) for s in per)]) + " |")
+        lines += ["", "### What each run alone would choose", ""]
+        header = ["joint", *names]
+        lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        for j in self.joints:
+            per = [self.cases[k].joint(j.index) for k in names]
+            lines.append("| " + " | ".join([j.name, *(s.chosen.label if s.chosen else f"FAIL (closest "
+                                                      f"{s.closest.label})" for s in per)]) + " |")
+        if not self.ok:
+            lines += [""] + [f"- **{line}**" for line in self.failure_lines()]
+        if details:
+            for k, r in self.cases.items():
+                lines += ["", f"### {k}", "", r.to_markdown().rstrip()]
+        return "\n".join(lines) + "\n"
+
+    def to_dict(self, candidates: bool = False) -> dict[str, Any]:
+        """Everything as plain JSON types (each run's per-candidate lists only with ``candidates``)."""
+        return {
+            "min_margin_pct": self.min_margin, "ok": self.ok, "failed": self.failed,
+            "failures": self.failure_lines(), "status": self.status(),
+            "design": [{"joint": j.name, "index": j.index, "ok": j.ok, "motor": j.label,
+                        "margins": {k: {"rms_pct": c.rms_margin, "peak_pct": c.peak_margin,
+                                        "speed_pct": c.speed_margin} for k, c in j.closest.items()},
+                        "shortfalls": j.shortfalls()} for j in self.joints],
+            "runs": {k: r.to_dict(candidates) for k, r in self.cases.items()},
+        }
+
+    def to_json(self, candidates: bool = False, indent: int | None = 2) -> str:
+        """``to_dict`` as JSON text."""
+        return json.dumps(self.to_dict(candidates), indent=indent, ensure_ascii=False)
+
+
+def compare(robot: Robot, runs: Mapping[str, Trajectory | SimResult | Sequence[Any]],
+            catalogue: Catalogue | str | Path | None = None, *, joints: Sequence[int | str] | None = None,
+            min_margin: float = DEFAULT_MARGIN) -> SizingComparison:
+    """Size the motors against several runs of one task and choose one design for all of them.
+
+    Args:
+        robot: the robot.
+        runs: name → trajectory (as ``size`` takes it), e.g. ``{"planned": (t, q, qd, qdd),
+            "executed 5 kHz": Trajectory.from_sim(result, "commanded")}``; at least one.
+        catalogue, joints, min_margin: as for ``size`` (min_margin default ``DEFAULT_MARGIN`` = 10 %).
+
+    Returns:
+        A ``SizingComparison``: each run's own sizing, and per joint the smallest motor × ratio (selection order
+        as ``size``) whose margins are at least ``min_margin`` in every run, or FAIL with by how much.
+    """
+    if not runs:
+        raise ValueError("motors.compare: expected at least one run (name → trajectory), got none")
+    if catalogue is None:
+        catalogue = example_catalogue()
+    elif not isinstance(catalogue, Catalogue):
+        catalogue = load_catalogue(catalogue)
+    cases = {name: size(robot, traj, catalogue, joints=joints, min_margin=min_margin) for name, traj in runs.items()}
+    names = tuple(cases)
+    first = cases[names[0]]
+    designs = []
+    for js in first.joints:
+        # Every run lists the same (motor, ratio) pairs in the same selection order (see ``size``).
+        per_run = [cases[k].joint(js.index).candidates for k in names]
+        worst = [min(run[p].worst_margin for run in per_run) for p in range(len(js.candidates))]
+        k_ok = next((p for p, w in enumerate(worst) if w >= min_margin), None)
+        k = k_ok if k_ok is not None else int(np.argmax(worst))
+        picked = {name: per_run[r][k] for r, name in enumerate(names)}
+        designs.append(JointDesign(js.index, js.name, names, picked if k_ok is not None else None, picked,
+                                   float(min_margin)))
+    return SizingComparison(cases, tuple(designs), float(min_margin))
