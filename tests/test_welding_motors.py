@@ -109,7 +109,10 @@ def test_sizing_equals_inverse_dynamics_and_the_formula(robot: rt.Robot, traject
             assert c.rms_margin == pytest.approx(100 * (1 - c.rms_torque / m.rated_torque), abs=1e-9)
             assert c.peak_margin == pytest.approx(100 * (1 - c.peak_torque / m.peak_torque), abs=1e-9)
             assert c.speed_margin == pytest.approx(100 * (1 - c.peak_speed / m.max_speed), abs=1e-9)
-            passes = c.rms_torque <= m.rated_torque and c.peak_torque <= m.peak_torque and c.peak_speed <= m.max_speed
+            # The default design margin (10 %) on each of the three, by hand.
+            assert c.required_margin == motors.DEFAULT_MARGIN == 10.0
+            passes = (c.rms_torque <= 0.9 * m.rated_torque and c.peak_torque <= 0.9 * m.peak_torque
+                      and c.peak_speed <= 0.9 * m.max_speed)
             assert c.passes == passes
         # The choice: the passing pair with the smallest rated torque, then the smallest ratio (brute force).
         fits = [c for c in j.candidates if c.passes]
@@ -244,7 +247,7 @@ def test_ratio_choice_follows_the_speed_torque_trade_off(robot: rt.Robot) -> Non
 
 
 def test_design_margin(robot: rt.Robot, trajectory: Any, catalogue: motors.Catalogue) -> None:
-    plain = motors.size(robot, trajectory, catalogue)
+    plain = motors.size(robot, trajectory, catalogue, min_margin=0.0)
     safe = motors.size(robot, trajectory, catalogue, min_margin=20.0)
     for a, b in zip(plain.joints, safe.joints, strict=True):
         assert b.chosen is not None and b.chosen.worst_margin >= 20.0
@@ -460,3 +463,98 @@ def test_catalogue_at_the_range_bounds_sizes_to_finite_margins(tmp_path: Path) -
     for ratio in motor.gear_ratios:
         c = motors.evaluate(motor, ratio, t, np.full(5, 3.0), np.full(5, 2.0), np.full(5, 1.0))
         assert all(math.isfinite(v) for v in (c.rms_margin, c.peak_margin, c.speed_margin))
+
+
+# ---------------------------------------------------------------------------
+# Sizing against commanded torques, several runs side by side, the required margin
+
+
+def _one_motor(rated: float, peak: float, rpm: float = 3000.0, inertia: float = 1e-4, ratio: float = 100.0,
+               eta: float = 0.9) -> motors.Catalogue:
+    return motors.parse_catalogue({"motors": [{"name": "TEST-1", "rated_torque": rated, "peak_torque": peak,
+                                               "max_speed": rpm, "rotor_inertia": inertia, "gear_ratios": [ratio],
+                                               "gearbox_efficiency": eta}]}, "test.toml")
+
+
+def _hand(t: np.ndarray, tau: np.ndarray, qd: np.ndarray, qdd: np.ndarray, rated: float, peak: float,
+          rpm: float, inertia: float = 1e-4, ratio: float = 100.0, eta: float = 0.9) -> tuple[float, float, float]:
+    """RMS / peak / speed margins [%] by the module docstring's formulas, brute force."""
+    tau_m = tau / (ratio * eta) + inertia * ratio * qdd
+    rms = math.sqrt(sum(0.5 * (tau_m[k] ** 2 + tau_m[k + 1] ** 2) * (t[k + 1] - t[k]) for k in range(len(t) - 1))
+                    / (t[-1] - t[0]))
+    speed = ratio * float(np.max(np.abs(qd)))
+    return (100 * (rated - rms) / rated, 100 * (peak - float(np.max(np.abs(tau_m)))) / peak,
+            100 * (rpm * motors.RPM - speed) / (rpm * motors.RPM))
+
+
+def test_commanded_torque_margins_against_a_hand_computation(robot: rt.Robot, trajectory: Any) -> None:
+    t, q, qd, qdd = trajectory
+    planned_tau = robot.inverse_dynamics(q, qd, qdd)
+    rng = np.random.default_rng(3)
+    commanded = planned_tau + rng.normal(0.0, 20.0, planned_tau.shape)  # a chattering controller
+    runs = {"planned": trajectory, "executed": motors.Trajectory.from_arrays(t, q, qd, qdd, tau=commanded,
+                                                                              source="commanded torque")}
+    cat = _one_motor(rated=3.0, peak=9.0)
+    result = motors.compare(robot, runs, cat)
+    assert result.min_margin == 10.0
+    np.testing.assert_array_equal(result.cases["executed"].tau_load, commanded)  # no inverse dynamics
+    for j in result.joints:
+        i = j.index
+        for name, tau in (("planned", planned_tau[:, i]), ("executed", commanded[:, i])):
+            c = j.closest[name]
+            rms, pk, sp = _hand(t, tau, qd[:, i], qdd[:, i], 3.0, 9.0, 3000.0)
+            assert (c.rms_margin, c.peak_margin, c.speed_margin) == pytest.approx((rms, pk, sp), abs=1e-9)
+        ok = min(min(c.rms_margin, c.peak_margin, c.speed_margin) for c in j.closest.values()) >= 10.0
+        assert j.ok == ok
+
+
+def test_a_joint_below_the_margin_fails_and_says_by_how_much(robot: rt.Robot, trajectory: Any) -> None:
+    t, q, qd, qdd = trajectory
+    tau = robot.inverse_dynamics(q, qd, qdd)
+    # Rated torque such that q2's commanded RMS (the planned one × 1.2) leaves exactly 6 % (< 10 %).
+    commanded = 1.2 * tau
+    i = 1
+    inertia, ratio, eta = 1e-4, 100.0, 0.9
+    tau_m = commanded[:, i] / (ratio * eta) + inertia * ratio * qdd[:, i]
+    rms = _rms(tau_m, t)
+    rated = rms / 0.94
+    cat = _one_motor(rated=rated, peak=100 * rated)
+    runs = {"planned": trajectory, "executed 5000 Hz": motors.Trajectory.from_arrays(t, q, qd, qdd, tau=commanded)}
+    result = motors.compare(robot, runs, cat, joints=["q2"])
+    j = result.joint("q2")
+    assert not j.ok and not result.ok and result.failed == ["q2"]
+    assert j.closest["executed 5000 Hz"].rms_margin == pytest.approx(6.0, abs=1e-9)
+    assert j.closest["planned"].rms_margin > 10.0  # planned alone would have passed
+    assert result.cases["planned"].ok and not result.cases["executed 5000 Hz"].ok
+    line = result.failure_lines()[0]
+    assert line.startswith("q2: no catalogue motor keeps 10 % in every run; closest TEST-1 × 100")
+    assert "RMS torque margin 6.0 % < 10 % required in executed 5000 Hz (short by 4.0 points)" in line
+    assert result.status().startswith("FAIL: q2")
+    md = result.to_markdown()
+    assert "| q2 | none fits (closest TEST-1 × 100) |" in md and "short by 4.0 points" in md
+    data = json.loads(result.to_json())
+    assert data["failed"] == ["q2"] and data["min_margin_pct"] == 10.0
+    # A smaller required margin passes the same motor.
+    assert motors.compare(robot, runs, cat, joints=["q2"], min_margin=5.0).ok
+
+
+def test_commanded_trajectory_from_a_simulation(robot: rt.Robot, trajectory: Any) -> None:
+    t, q, qd, qdd = trajectory
+    config = sim.ControlConfig().with_(controller="computed-torque", control_rate=1000.0)
+    result = sim.simulate(robot, config, q, qd, qdd)
+    traj = motors.Trajectory.from_sim(result, "commanded")
+    assert traj.tau is result.tau or np.array_equal(traj.tau, result.tau)
+    np.testing.assert_array_equal(motors.load_torque(robot, traj), result.tau)  # welding7: no armature
+    with pytest.raises(ValueError, match="'state', 'commanded' or 'reference'"):
+        motors.Trajectory.from_sim(result, "commnded")
+
+
+def test_peaks_on_the_pareto_front_equal_brute_force() -> None:
+    rng = np.random.default_rng(0)
+    for k in (3, 50, 5000):
+        x, y = rng.normal(size=k), rng.standard_t(2, size=k)
+        idx = motors._extremes(x, y)
+        for a, b in rng.uniform(0, 3, (40, 2)):
+            assert np.max(np.abs(a * x[idx] + b * y[idx])) == np.max(np.abs(a * x + b * y))
+    x = np.zeros(10)
+    assert np.max(np.abs(x[motors._extremes(x, x)])) == 0.0

@@ -720,22 +720,51 @@ def evaluate(motor: Motor, ratio: float, t: np.ndarray, tau_load: np.ndarray, qd
                        np.asarray(qdd, dtype=float), min_margin)[0]
 
 
+def _extremes(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Indices of the samples that can maximise |a x + b y| for some a, b >= 0: the Pareto front of (x, y)
+    and of (−x, −y) (a sample beaten in both coordinates by another is never the maximum). Exact, and a few
+    dozen samples out of 10⁵, so every candidate's peak costs almost nothing."""
+    keep = []
+    for sx, sy in ((x, y), (-x, -y)):
+        order = np.lexsort((-sy, -sx))  # x descending, ties by y descending
+        ys = sy[order]
+        best = np.maximum.accumulate(ys)
+        front = np.concatenate([[True], ys[1:] > best[:-1]])
+        keep.append(order[front])
+    return np.unique(np.concatenate(keep))
+
+
+def _trapezoid_weights(t: np.ndarray) -> np.ndarray:
+    """w with Σ w y² = trapezoid(y², t) / T (the mean square over the task time)."""
+    dt = np.diff(t)
+    w = np.zeros_like(t)
+    w[:-1] += 0.5 * dt
+    w[1:] += 0.5 * dt
+    return w / (t[-1] - t[0])
+
+
 def _candidates(pairs: Sequence[tuple[Motor, float]], t: np.ndarray, tau: np.ndarray, qd: np.ndarray,
                 qdd: np.ndarray, min_margin: float) -> list[Candidate]:
-    ratio = np.array([r for _, r in pairs])[:, None]
-    eta = np.array([m.gearbox_efficiency for m, _ in pairs])[:, None]
-    inertia = np.array([m.rotor_inertia for m, _ in pairs])[:, None]
-    tau_m = tau[None, :] / (ratio * eta) + inertia * ratio * qdd[None, :]
-    omega = ratio * qd[None, :]
-    peak = np.max(np.abs(tau_m), axis=1)
-    rms = np.sqrt(_trapezoid_mean_square(tau_m, t))
-    speed = np.max(np.abs(omega), axis=1)
-    power = np.max(np.abs(tau_m * omega), axis=1)
+    # τ_m = a τ + b q̈ with a = 1 / (N η) > 0 and b = J N >= 0 per candidate. The mean square is a quadratic
+    # form in (a, b) of three time-weighted moments (the trapezoid rule exactly); the peaks of |τ_m| and of
+    # |τ_m ω_m| = N |a τ q̇ + b q̈ q̇| lie on the samples' Pareto fronts (``_extremes``).
+    ratio = np.array([r for _, r in pairs])
+    a = 1.0 / (ratio * np.array([m.gearbox_efficiency for m, _ in pairs]))
+    b = np.array([m.rotor_inertia for m, _ in pairs]) * ratio
+    w = _trapezoid_weights(t)
+    s_tt, s_tq, s_qq = float(w @ (tau * tau)), float(w @ (tau * qdd)), float(w @ (qdd * qdd))
+    rms = np.sqrt(np.maximum(a * a * s_tt + 2 * a * b * s_tq + b * b * s_qq, 0.0))
+    k = _extremes(tau, qdd)
+    peak = np.max(np.abs(np.outer(a, tau[k]) + np.outer(b, qdd[k])), axis=1)
+    speed = ratio * float(np.max(np.abs(qd)))
+    p_t, p_q = tau * qd, qdd * qd
+    k = _extremes(p_t, p_q)
+    power = ratio * np.max(np.abs(np.outer(a, p_t[k]) + np.outer(b, p_q[k])), axis=1)
     out = []
-    for k, (m, r) in enumerate(pairs):
-        out.append(Candidate(m, float(r), float(peak[k]), float(rms[k]), float(speed[k]), float(power[k]),
-                             _margin(m.rated_torque, float(rms[k])), _margin(m.peak_torque, float(peak[k])),
-                             _margin(m.max_speed, float(speed[k])), min_margin))
+    for i, (m, r) in enumerate(pairs):
+        out.append(Candidate(m, float(r), float(peak[i]), float(rms[i]), float(speed[i]), float(power[i]),
+                             _margin(m.rated_torque, float(rms[i])), _margin(m.peak_torque, float(peak[i])),
+                             _margin(m.max_speed, float(speed[i])), min_margin))
     return out
 
 
@@ -798,7 +827,7 @@ def size(robot: Robot, trajectory: Trajectory | SimResult | Sequence[Any], catal
         results.append(JointSizing(
             index=i, name=info.name, type=info.type,
             peak_torque=float(np.max(np.abs(tau[:, i]))),
-            rms_torque=float(np.sqrt(_trapezoid_mean_square(tau[:, i], t))),
+            rms_torque=float(np.sqrt(_trapezoid_weights(t) @ (tau[:, i] * tau[:, i]))),
             peak_speed=float(np.max(np.abs(traj.qd[:, i]))),
             peak_acceleration=float(np.max(np.abs(traj.qdd[:, i]))),
             peak_power=float(np.max(np.abs(tau[:, i] * traj.qd[:, i]))),
