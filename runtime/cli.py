@@ -1,6 +1,7 @@
 """The ``armgen`` command.
 
-    armgen demo [--out out/] [--seams FILE] the main job: plan, execute and size a weld on welding7
+    armgen demo [--out out/] [--seams FILE] [--margin PCT] [--catalogue FILE]
+                                           the main job: plan, execute and size a weld on welding7
     armgen poses [--robot welding7]       build, print tool poses, Jacobian singular values, D and g
     armgen derive [MODEL ...] [--check]    regenerate generated/ (needs SymPy)
     armgen derive ARM.urdf [--base LINK] [--tip LINK] --out DIR   derive a URDF arm [--kinematics-only]
@@ -8,7 +9,7 @@
     armgen export-urdf ROBOT_OR_FILE       the model as a URDF file on stdout
     armgen info [--robot welding7]         functions, shapes, units
     armgen simulate [--robot welding7] [--controller computed-torque] [--rate 5000] [--duration 10]
-                    [--out out/] [--control FILE] [--physics-rate HZ] [--seed N] [--compare-rates]
+                    [--out out/simulate/] [--csv] [--control FILE] [--physics-rate HZ] [--seed N] [--compare-rates]
                                            closed-loop simulation: summary.md, plots, trajectory
 """
 
@@ -83,6 +84,7 @@ def _info(robot_name: str) -> int:
 CONTROLS_DIR = Path(__file__).resolve().parent / "sim" / "controls"  # <robot>.toml: a robot's default control file
 EXIT_SIMULATION = 1  # the run diverged or left the limits, or the simulator could not be built
 EXIT_CONFIG = 2  # bad control file or arguments (argparse uses 2 as well)
+SIMULATE_OUT = Path("out") / "simulate"  # its own folder: never overwrites the demo's summary and plots in out/
 
 
 def _positive(text: str) -> float:
@@ -92,14 +94,25 @@ def _positive(text: str) -> float:
     return value
 
 
+def _percentage(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and 0 <= value < 100):  # 100 % reserve would leave no capacity to use
+        raise argparse.ArgumentTypeError(f"expected a percentage in [0, 100), got {text!r}")
+    return value
+
+
 def _add_simulate(sub: Any) -> None:
     p = sub.add_parser(
         "simulate", help="closed-loop simulation in compiled C: summary table, plots, trajectory",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Track a smooth joint reference (armgen.runtime.sim.smooth_reference from --home) with the "
                     "compiled closed loop and write, under --out: summary.md and summary.json (per-joint RMS/max "
-                    "tracking error, peak torque, estimate vs measurement), trajectory.npz (every array) and "
-                    "trajectory.csv (t, q, q_ref, tau), tracking.png/.svg and, with --compare-rates, "
+                    "tracking error, peak torque, estimate vs measurement), trajectory.npz (every array, "
+                    "compressed; the viewer plays it), with --csv trajectory.csv (t, q, q_ref, tau), "
+                    "tracking.png/.svg and, with --compare-rates, "
                     "rates.png/.svg. Settings come from --control FILE (default: the robot's shipped control file, "
                     "runtime/sim/controls/<robot>.toml, else armgen.runtime.sim.ControlConfig's defaults); "
                     "--controller, --rate, --physics-rate and --seed override it.",
@@ -111,7 +124,9 @@ def _add_simulate(sub: Any) -> None:
     p.add_argument("--physics-rate", type=_positive, metavar="HZ",
                    help="physics (integration) rate [Hz], a whole multiple of the control rate")
     p.add_argument("--duration", type=_positive, default=10.0, metavar="S", help="simulated time [s] (default 10)")
-    p.add_argument("--out", type=Path, default=Path("out"), metavar="DIR", help="output folder (default out/)")
+    p.add_argument("--out", type=Path, default=SIMULATE_OUT, metavar="DIR",
+                   help="output folder (default out/simulate/, apart from the demo's out/)")
+    p.add_argument("--csv", action="store_true", help="also write trajectory.csv (t, q, q_ref, tau; large)")
     p.add_argument("--control", type=Path, metavar="FILE", help="control file (TOML, ControlConfig fields)")
     p.add_argument("--seed", type=int, metavar="N", help="noise seed (default: the control file's)")
     p.add_argument("--compare-rates", action="store_true",
@@ -206,22 +221,25 @@ def _run(robot: Robot, config: sim.ControlConfig, args: argparse.Namespace, home
     return result, wall
 
 
-def write_trajectory(result: sim.SimResult, robot: Robot, out: Path) -> tuple[Path, Path]:
-    """``trajectory.npz`` (every array of the result, the gains, the config as JSON; SI units) and
-    ``trajectory.csv`` (t [s], q [rad or m], q_ref, tau [N·m or N], one row per control instant)."""
+def write_trajectory(result: sim.SimResult, robot: Robot, out: Path, csv: bool = False) -> tuple[Path, Path | None]:
+    """``trajectory.npz`` (compressed: every array of the result, the gains, the config as JSON; SI units; the
+    viewer's ``--play`` reads it) and, with ``csv``, ``trajectory.csv`` (t [s], q [rad or m], q_ref,
+    tau [N·m or N], one row per control instant); returns both paths (None for the CSV not written)."""
     out.mkdir(parents=True, exist_ok=True)
     arrays = {k: getattr(result, k) for k in ("t", "q", "qd", "q_est", "qd_est", "q_meas", "tau", "q_ref", "qd_ref",
                                                "qdd_ref")}
     npz = out / "trajectory.npz"
-    np.savez(npz, **arrays, **{k: np.asarray(v) for k, v in result.extra.items()},
+    np.savez_compressed(npz, **arrays, **{k: np.asarray(v) for k, v in result.extra.items()},
                         joint_names=np.array(robot.joint_names), status=np.array(result.status),
                         config=np.array(json.dumps(vars(result.config))))
+    if not csv:
+        return npz, None
     names = robot.joint_names
     header = ",".join(["t", *names, *(f"{n}_ref" for n in names), *(f"tau_{n}" for n in names)])
-    csv = out / "trajectory.csv"
-    np.savetxt(csv, np.column_stack([result.t, result.q, result.q_ref, result.tau]), delimiter=",", fmt="%.10g",
+    csv_path = out / "trajectory.csv"
+    np.savetxt(csv_path, np.column_stack([result.t, result.q, result.q_ref, result.tau]), delimiter=",", fmt="%.10g",
                header=header, comments="")
-    return npz, csv
+    return npz, csv_path
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -261,7 +279,7 @@ def _simulate_or_fail(args: argparse.Namespace) -> int:
     except _CliError as exc:
         partial = exc.__cause__.result if isinstance(exc.__cause__, sim.SimulationError) else None
         if partial is not None and len(partial.t):
-            write_trajectory(partial, robot, out)
+            write_trajectory(partial, robot, out, args.csv)
             raise _CliError(f"{exc} (partial trajectory in {out / 'trajectory.npz'})", exc.status) from None
         raise
     comparison = None
@@ -277,7 +295,7 @@ def _simulate_or_fail(args: argparse.Namespace) -> int:
         comparison = sim.compare_rates(robot, results=results, settle=args.settle)
 
     stage(f"writing {out}/ ...")
-    npz, csv = write_trajectory(result, robot, out)
+    npz, csv = write_trajectory(result, robot, out, args.csv)
     plots: list[Path] = []
     if not args.no_plots:
         plots += timeseries.plot_result(result, out / "tracking", robot, settle=args.settle)
@@ -305,7 +323,7 @@ def _simulate_or_fail(args: argparse.Namespace) -> int:
     if comparison is not None:
         lines += [f"## {' vs '.join(sim.rate_label(r) for r in comparison.rates)}", "",
                   comparison.verdict(), "", comparison.table(), ""]
-    files = [p.name for p in (npz, csv, *plots)]
+    files = [p.name for p in (npz, csv, *plots) if p is not None]
     lines += [f"Files: {', '.join(files)}, summary.json", ""]
     (out / "summary.md").write_text("\n".join(lines), encoding="utf-8")
     summary: dict[str, Any] = {"robot": robot.name, "config": vars(config), "wall_s": wall,
@@ -385,6 +403,11 @@ def _main(argv: list[str] | None) -> int:
     demo = sub.add_parser("demo", help="the main job: a weld on welding7, written to --out")
     demo.add_argument("--out", default="out", help="output folder (default out/)")
     demo.add_argument("--seams", default=None, help="a seam file (default: the shipped default seam)")
+    demo.add_argument("--margin", type=_percentage, default=None, metavar="PCT",
+                      help="motor margin required on RMS torque, peak torque and speed in every run "
+                           "(default 10 %%)")
+    demo.add_argument("--catalogue", type=Path, default=None, metavar="FILE",
+                      help="motor catalogue (TOML; default the EXAMPLE catalogue)")
     sub.add_parser("derive", help="regenerate generated/, or derive a model or URDF file (see `armgen derive --help`)")
     sub.add_parser("import", help="a URDF file's chain as a model file: armgen import arm.urdf > arm.toml")
     sub.add_parser("export-urdf", help="a model as a URDF file: armgen export-urdf welding7 > welding7.urdf")
@@ -392,8 +415,10 @@ def _main(argv: list[str] | None) -> int:
     args = parser.parse_args(argv)
     if args.command == "demo":
         from .demo import run  # matplotlib and the planner only for this command
+        from .welding.motors import DEFAULT_MARGIN
 
-        run(args.out, seam_file=args.seams)
+        run(args.out, seam_file=args.seams, catalogue=args.catalogue,
+            margin=DEFAULT_MARGIN if args.margin is None else args.margin)
         return 0
     if args.command == "poses":
         return _poses(args.robot)

@@ -539,7 +539,7 @@ def test_a_joint_below_the_margin_fails_and_says_by_how_much(robot: rt.Robot, tr
 
 
 def test_commanded_trajectory_from_a_simulation(robot: rt.Robot, trajectory: Any) -> None:
-    t, q, qd, qdd = trajectory
+    _, q, qd, qdd = trajectory
     config = sim.ControlConfig().with_(controller="computed-torque", control_rate=1000.0)
     result = sim.simulate(robot, config, q, qd, qdd)
     traj = motors.Trajectory.from_sim(result, "commanded")
