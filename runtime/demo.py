@@ -31,6 +31,7 @@ REPORT_RATE = 1000.0 / 6.0  # the seed report's Ts = 6 ms
 FAST_RATE = 5000.0
 ANIMATION_FPS = 10.0  # GIF playback rate [frames/s]
 ANIMATION_SPEEDUP = 2.0  # × real time: a 22 s weld in an 11 s GIF of ~115 frames (the GIF was half the job)
+PLOT_POINTS = 1500  # samples per plotted line (min/max envelope beyond)
 ANIMATION_SIZE = (5.0, 5.0)  # [in] at 80 dpi: 400 px square, legible and small
 
 
@@ -146,12 +147,15 @@ def run(out: str | Path = "out", *, robot_name: str = "welding7", animation_fps:
                out=out / "weld_path.png", title="tool path followed (5 kHz) and planned (dashed); the seam at "
                "its own scale: seam.png")
     weld.plot_seam(ordered, out / "seam.png")
-    weld.plot_seam_error(ordered, out / "seam_error.png")
+    weld.plot_seam_error(ordered, out / "seam_error.png", max_points=PLOT_POINTS)
     planned_run = sizing.cases["planned"]
-    weld.plot_torques(ordered, out / "torques.png", robot, planned_tau=planned_run.tau_load, planned_t=planned_run.t)
+    weld.plot_torques(ordered, out / "torques.png", robot, planned_tau=planned_run.tau_load, planned_t=planned_run.t,
+                      max_points=PLOT_POINTS)
+    # 1500 points per line: the min/max envelope at a 1200-pixel-wide panel loses nothing visible, and the
+    # 112 k-sample lines drew in ~4 s each at 4000.
     viz.plot_joints(fast.result.t, fast.result.q, fast.result.qd, fast.result.tau, out=out / "joints.png",
-                    robot=robot)
-    timeseries.plot_result(fast.result, out / "tracking", robot, formats=("png",))
+                    robot=robot, max_points=PLOT_POINTS)
+    timeseries.plot_result(fast.result, out / "tracking", robot, formats=("png",), max_points=PLOT_POINTS)
     npz = write_trajectory(out, robot, plan, executions, points)
 
     progress.stage(f"animating the weld ({animation_fps:g} frames per second at {animation_speedup:g}× real time)")

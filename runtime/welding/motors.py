@@ -726,7 +726,7 @@ def _extremes(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     dozen samples out of 10⁵, so every candidate's peak costs almost nothing."""
     keep = []
     for sx, sy in ((x, y), (-x, -y)):
-        order = np.lexsort((-sy, -sx))  # x descending, ties by y descending
+        order = np.argsort(-sx)  # x descending (ties in any order only keep a few samples more)
         ys = sy[order]
         best = np.maximum.accumulate(ys)
         front = np.concatenate([[True], ys[1:] > best[:-1]])
