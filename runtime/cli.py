@@ -381,6 +381,16 @@ _RUN_FAILURES = (CompileError, CacheError, LockTimeoutError, sim.SimulationError
 _USER_ERRORS = (*_RUN_FAILURES, OSError, ManifestError, SeamError, CatalogueError, sim.ControlError)
 
 
+def _version() -> str:
+    """The installed distribution's version (the package's metadata, one source of truth)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("armgen")
+    except metadata.PackageNotFoundError:  # running from a source tree that was never installed
+        return "unknown (not installed)"
+
+
 def _error_text(exc: BaseException) -> str:
     if isinstance(exc, OSError) and exc.filename is not None:
         return f"{exc.filename}: {exc.strerror or exc}"  # "out/: Permission denied", not errno's repr
@@ -390,12 +400,16 @@ def _error_text(exc: BaseException) -> str:
 def _main(argv: list[str] | None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] in ("derive", "import", "export-urdf"):
-        from armgen.derive import pipeline  # SymPy only for these commands
-
+        try:
+            from armgen.derive import pipeline  # SymPy only for these commands
+        except ModuleNotFoundError as exc:  # a base install: the message names the extra to install
+            print(f"armgen {argv[0]}: error: {exc}", file=sys.stderr)
+            return EXIT_CONFIG
         command = {"derive": pipeline.main, "import": pipeline.import_main, "export-urdf": pipeline.export_urdf_main}
         return command[argv[0]](argv[1:])
     parser = argparse.ArgumentParser(prog="armgen", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"armgen {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     for name in ("poses", "info"):
         p = sub.add_parser(name)

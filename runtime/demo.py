@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from . import sim
 from .core.robot import Robot, load
 from .plots import timeseries, viz, weld
 from .welding import execution, motors, planner, seams
@@ -165,7 +166,7 @@ def run(out: str | Path = "out", *, robot_name: str = "welding7", animation_fps:
 
     seam_rows = []
     for rate, ex in executions.items():
-        noise = timeseries.torque_noise(ex.result.t, ex.result.tau)
+        noise = sim.torque_noise(ex.result)  # the summaries' figure (after the settle time), as `simulate` reports
         effort = np.array([j.effort for j in robot.joints])
         seam_rows.append({
             "rate_hz": rate, "path_error_max_mm": ex.max_error_mm, "path_error_rms_mm": ex.rms_error_mm,

@@ -146,6 +146,10 @@ def test_wheel_installs_and_runs_from_another_folder(tmp_path: Path) -> None:
     steps.note(f"base install: site-packages {size:.0f} MB (pip itself {_size_mb(site / 'pip'):.0f} MB); "
                f"largest: {_largest(site)} MB")
 
+    version = steps.run(["armgen", "--version"], work).stdout.strip()
+    if version != "armgen 0.1.0":
+        steps.fail(f"armgen --version printed {version!r}, expected the package's version 'armgen 0.1.0'")
+    steps.note(f"$ armgen --version: {version}")
     help_text = steps.run(["armgen", "--help"], work).stdout
     if "simulate" not in help_text or "derive" not in help_text:
         steps.fail("armgen --help lists neither simulate nor derive")

@@ -8,6 +8,7 @@ from typing import Any
 import armgen.runtime as rt
 import numpy as np
 import pytest
+from armgen.runtime import sim
 from armgen.runtime.plots import timeseries, weld
 from armgen.runtime.welding import execution, planner, seams
 
@@ -31,11 +32,12 @@ def test_torque_noise_against_a_hand_computation() -> None:
     rng = np.random.default_rng(1)
     noise = rng.normal(0.0, 3.0, t.size)
     tau = np.column_stack([10 * np.sin(2 * math.pi * 0.5 * t) + noise, np.full(t.size, 7.0)])
-    got = timeseries.torque_noise(t, tau)
-    # By hand: a centred 101-sample (20.2 ms) mean, residual RMS where the whole window fits.
-    w = 101
+    got = sim.noise_figure(t, tau)
+    # By hand: a 100-sample (20 ms) mean centred on sample 49 of its window, residual RMS where the whole
+    # window fits.
+    w = 100
     mean = np.convolve(tau[:, 0], np.ones(w) / w, mode="valid")
-    resid = tau[w // 2: -(w // 2), 0] - mean
+    resid = tau[(w - 1) // 2: (w - 1) // 2 + len(mean), 0] - mean
     assert got[0] == pytest.approx(math.sqrt(np.mean(resid ** 2)), rel=1e-9)
     assert got[0] == pytest.approx(3.0, rel=0.03)  # white noise passes almost whole; the 0.5 Hz sine does not
     assert got[1] == pytest.approx(0.0, abs=1e-9)
@@ -102,7 +104,7 @@ def test_torque_plot_axes_and_noise_titles(tmp_path, robot, executions) -> None:
     assert len(fig.axes) == robot.dof
     for i, ax in enumerate(fig.axes):
         assert ax.get_ylabel() == f"q{i + 1} τ [N·m]"
-        noise = timeseries.torque_noise(executions[0].result.t, executions[0].result.tau[:, i])
+        noise = sim.noise_figure(executions[0].result.t, executions[0].result.tau[:, i])
         assert f"1000 Hz {noise:.3g} N·m" in ax.get_title(loc="left")
         assert "RMS of τ − 20 ms mean" in ax.get_title(loc="left")
     assert fig.axes[-1].get_xlabel() == "t [s]"

@@ -204,7 +204,7 @@ def test_shipped_control_file_holds_the_spec_values(robot) -> None:
 def test_cli_simulate_end_to_end(tmp_path, capsys, robot) -> None:
     out = tmp_path / "out"
     code = cli.main(["simulate", "--robot", "welding7", "--controller", "computed-torque", "--rate", "5000",
-                     "--duration", "1", "--out", str(out), "--seed", "7", "--compare-rates"])
+                     "--duration", "1", "--out", str(out), "--seed", "7", "--compare-rates", "--csv"])
     captured = capsys.readouterr()
     assert code == 0, captured.err
     names = {p.name for p in out.iterdir()}

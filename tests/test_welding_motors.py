@@ -469,7 +469,7 @@ def test_catalogue_at_the_range_bounds_sizes_to_finite_margins(tmp_path: Path) -
 # Sizing against commanded torques, several runs side by side, the required margin
 
 
-def _one_motor(rated: float, peak: float, rpm: float = 3000.0, inertia: float = 1e-4, ratio: float = 100.0,
+def _single_motor(rated: float, peak: float, rpm: float = 3000.0, inertia: float = 1e-4, ratio: float = 100.0,
                eta: float = 0.9) -> motors.Catalogue:
     return motors.parse_catalogue({"motors": [{"name": "TEST-1", "rated_torque": rated, "peak_torque": peak,
                                                "max_speed": rpm, "rotor_inertia": inertia, "gear_ratios": [ratio],
@@ -494,7 +494,7 @@ def test_commanded_torque_margins_against_a_hand_computation(robot: rt.Robot, tr
     commanded = planned_tau + rng.normal(0.0, 20.0, planned_tau.shape)  # a chattering controller
     runs = {"planned": trajectory, "executed": motors.Trajectory.from_arrays(t, q, qd, qdd, tau=commanded,
                                                                               source="commanded torque")}
-    cat = _one_motor(rated=3.0, peak=9.0)
+    cat = _single_motor(rated=3.0, peak=9.0)
     result = motors.compare(robot, runs, cat)
     assert result.min_margin == 10.0
     np.testing.assert_array_equal(result.cases["executed"].tau_load, commanded)  # no inverse dynamics
@@ -518,7 +518,7 @@ def test_a_joint_below_the_margin_fails_and_says_by_how_much(robot: rt.Robot, tr
     tau_m = commanded[:, i] / (ratio * eta) + inertia * ratio * qdd[:, i]
     rms = _rms(tau_m, t)
     rated = rms / 0.94
-    cat = _one_motor(rated=rated, peak=100 * rated)
+    cat = _single_motor(rated=rated, peak=100 * rated)
     runs = {"planned": trajectory, "executed 5000 Hz": motors.Trajectory.from_arrays(t, q, qd, qdd, tau=commanded)}
     result = motors.compare(robot, runs, cat, joints=["q2"])
     j = result.joint("q2")

@@ -24,7 +24,7 @@ from ..sim.summaries import SETTLE, RateComparison, describe, joint_labels, rate
 
 PLOT_POINTS = 4000  # samples per plotted line at most (min/max envelope beyond)
 FORMATS: tuple[str, ...] = ("png", "svg")
-NOISE_WINDOW = 0.02  # [s]: the torque noise figure's moving average (issue 15: RMS of τ minus its 20 ms mean)
+NOISE_WINDOW = sim.NOISE_WINDOW  # [s]: the torque noise figure's moving average (sim.noise_figure)
 RAW_COLOR = "#9ccf9c"  # the raw commanded torque, drawn light under its moving average
 MEAN_COLOR = "#1b6e1b"
 
@@ -57,29 +57,13 @@ def moving_average(t: np.ndarray, y: np.ndarray, window: float = NOISE_WINDOW) -
     return out
 
 
-def torque_noise(t: np.ndarray, tau: np.ndarray, window: float = NOISE_WINDOW) -> np.ndarray:
-    """The torque noise figure per joint: RMS of τ minus its centred ``window``-second moving average, over
-    the samples where the whole window fits, (n,) [N·m or N] for ``tau`` (K, n) (a scalar for (K,)).
-
-    Zero where the window is a single sample (control rates below 1.5 / window: nothing to average).
-    """
-    t = np.asarray(t, dtype=float)
-    tau = np.asarray(tau, dtype=float)
-    w = _window_samples(t, window)
-    if w == 1 or len(tau) < w:
-        return np.zeros(tau.shape[1:]) if tau.ndim > 1 else np.float64(0.0)
-    half = w // 2
-    r = (tau - moving_average(t, tau, window))[half:len(tau) - half]
-    return np.sqrt(np.mean(r * r, axis=0))
-
-
 def draw_torque(ax: Any, t: np.ndarray, tau: np.ndarray, *, effort: float = math.inf, unit: str = "N·m",
                 max_points: int = PLOT_POINTS, label: str = "τ", color: str = MEAN_COLOR,
                 raw_color: str = RAW_COLOR) -> float:
     """One joint's commanded torque so that the signal shows: the raw samples light (their min/max envelope)
-    under the 20 ms moving average, dark; the noise figure (``torque_noise``) in the legend, also as a
+    under the 20 ms moving average, dark; the noise figure (``sim.noise_figure``) in the legend, also as a
     share of ``effort`` where it is finite. Returns the noise figure."""
-    noise = float(torque_noise(t, tau))
+    noise = float(sim.noise_figure(t, tau))
     share = f", {100 * noise / effort:.1f} % of limit" if math.isfinite(effort) and effort > 0 else ""
     ax.plot(*envelope(t, tau, max_points), color=raw_color, lw=0.6, label=f"{label} raw")
     ax.plot(*envelope(t, moving_average(t, tau), max_points), color=color, lw=1.1,

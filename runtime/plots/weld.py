@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .. import sim
 from ..core.robot import Robot
 from ..sim.summaries import joint_labels, rate_label
 from . import timeseries
@@ -229,7 +230,7 @@ def plot_torques(executions: Sequence[Execution], out: str | Path = "torques.png
             series.append(r.tau[:, i])
         for k, ex in reversed(list(enumerate(executions))):  # the fastest run's mean on top
             r = ex.result
-            noise = float(timeseries.torque_noise(r.t, r.tau[:, i]))
+            noise = float(sim.noise_figure(r.t, r.tau[:, i]))
             share = f" ({_share(noise, effort)} of limit)" if math.isfinite(effort) else ""
             noises.append(f"{rate_label(ex.rate)} {noise:.3g} {lab.torque_unit}{share}")
             ax.plot(*timeseries.envelope(r.t, timeseries.moving_average(r.t, r.tau[:, i]), max_points),

@@ -133,24 +133,32 @@ def overall(result: sim.SimResult, settle: float = SETTLE) -> Overall:
     return Overall(rms(e), float(np.max(np.abs(e))), float(np.max(np.abs(result.tau[keep]))), rms(est), rms(meas))
 
 
-def torque_noise(result: sim.SimResult, settle: float = SETTLE, window: float = NOISE_WINDOW) -> np.ndarray:
-    """The commanded torque's high-frequency content per joint [N·m or N]: RMS over t ≥ ``settle`` of τ minus its
-    centred moving average over ``window`` seconds (round(window × rate) samples, at least 1; samples whose
-    window reaches past either end of the run are left out, so the run's edges do not count as noise)."""
-    _summarize(result, settle)
-    width = max(1, round(window * control_rate(result)))
-    tau = result.tau
-    k = len(tau)
-    if k < width:
-        return np.zeros(tau.shape[1])
+def noise_figure(t: np.ndarray, tau: np.ndarray, window: float = NOISE_WINDOW, settle: float = 0.0) -> np.ndarray:
+    """The torque noise figure of samples ``tau`` (K,) or (K, n) at times ``t`` (K,) [N·m or N]: RMS over
+    t ≥ ``settle`` of τ minus its centred moving average over ``window`` seconds (round(window × rate)
+    samples, at least 1; samples whose window reaches past either end are left out, so the run's edges do
+    not count as noise). The one definition: summaries, plots and the demo all use it."""
+    t, tau = np.asarray(t, dtype=float), np.asarray(tau, dtype=float)
+    one = tau.ndim == 1
+    tau = tau.reshape(len(tau), -1)
+    zero = np.zeros(tau.shape[1])
+    rate = 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    width = max(1, round(window * rate))
+    if len(tau) < width:
+        return zero[0] if one else zero
     csum = np.vstack([np.zeros((1, tau.shape[1])), np.cumsum(tau, axis=0)])
     average = (csum[width:] - csum[:-width]) / width  # average[i] over samples i .. i + width - 1
     start = (width - 1) // 2  # the sample each window is centred on
     centre = tau[start:start + len(average)]
-    keep = result.t[start:start + len(average)] >= settle
-    if not np.any(keep):
-        return np.zeros(tau.shape[1])
-    return np.sqrt(np.mean((centre - average)[keep] ** 2, axis=0))
+    keep = t[start:start + len(average)] >= settle
+    out = np.sqrt(np.mean((centre - average)[keep] ** 2, axis=0)) if np.any(keep) else zero
+    return out[0] if one else out
+
+
+def torque_noise(result: sim.SimResult, settle: float = SETTLE, window: float = NOISE_WINDOW) -> np.ndarray:
+    """``noise_figure`` of a run's commanded torques after ``settle`` seconds, per joint [N·m or N]."""
+    _summarize(result, settle)
+    return noise_figure(result.t, result.tau, window, settle)
 
 
 def limit_dict(result: sim.SimResult, robot: Robot | None = None) -> dict[str, Any]:
