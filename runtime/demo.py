@@ -77,16 +77,21 @@ def _rate_name(rate: float) -> str:
 
 def write_trajectory(out: Path, robot: Robot, plan: planner.Plan,
                      executions: dict[float, execution.Execution], points: np.ndarray) -> Path:
-    """``trajectory.npz`` (compressed): the fast run as the viewer plays it (``t``, ``q``, ``q_ref``, ``path``:
-    the tool tip followed, ``planned``: the planned tool path at <= 1 kHz, ``points``: the seam's points,
-    ``joint_names``) with its ``qd``, ``q_est``, ``tau``, ``path_error``, ``weld``; every other rate's ``t``,
-    ``q``, ``tau``, ``path_error`` as ``r<rate>_*`` (e.g. ``r166.67_tau``). SI units (s, rad, m, N·m)."""
+    """``trajectory.npz`` (compressed): the fast run at <= 1 kHz as the viewer plays it (``t``, ``q``,
+    ``q_ref``, ``path``: the tool tip followed, ``planned``: the planned tool path at <= 1 kHz, ``points``:
+    the seam's points, ``joint_names``) with its ``qd``, ``q_est``, ``tau``, ``path_error``, ``weld``;
+    every other rate's ``t``, ``q``, ``tau``, ``path_error`` as ``r<rate>_*`` (e.g. ``r166.67_tau``).
+    SI units (s, rad, m, N·m)."""
     fast = executions[FAST_RATE]
     r = fast.result
     stride = max(1, round(plan.rate / 1000.0))
+    # The viewer replays at tens of frames per second: the fast run's samples at <= 1 kHz keep every visible
+    # detail in a sixth of the bytes (its 5 kHz float64 arrays compressed to 31 MB: noise does not compress).
+    k = max(1, round(FAST_RATE / 1000.0))
     arrays: dict[str, np.ndarray] = {
-        "t": r.t, "q": r.q, "qd": r.qd, "q_est": r.q_est, "tau": r.tau, "q_ref": r.q_ref, "path": fast.tip,
-        "planned": plan.positions[::stride], "points": points, "path_error": fast.path_error, "weld": fast.weld,
+        "t": r.t[::k], "q": r.q[::k], "qd": r.qd[::k], "q_est": r.q_est[::k], "tau": r.tau[::k],
+        "q_ref": r.q_ref[::k], "path": fast.tip[::k], "planned": plan.positions[::stride], "points": points,
+        "path_error": fast.path_error[::k], "weld": fast.weld[::k],
         "joint_names": np.array(robot.joint_names), "rate_hz": np.array(FAST_RATE), "robot": np.array(robot.name)}
     for rate, ex in executions.items():
         if rate != FAST_RATE:
@@ -171,6 +176,7 @@ def run(out: str | Path = "out", *, robot_name: str = "welding7", animation_fps:
         seam_rows.append({
             "rate_hz": rate, "path_error_max_mm": ex.max_error_mm, "path_error_rms_mm": ex.rms_error_mm,
             "tracking_error_max_mm": ex.max_tracking_mm, "tracking_error_rms_mm": ex.rms_tracking_mm,
+            "status": ex.result.status_line(),  # "ok" only when nothing was clipped and no limit was reached
             "torque_noise": {j: float(v) for j, v in zip(robot.joint_names, noise, strict=True)},
             "torque_noise_pct_of_limit": {j: float(100 * v / e) if math.isfinite(e) else None
                                           for j, v, e in zip(robot.joint_names, noise, effort, strict=True)},
@@ -205,7 +211,8 @@ def run(out: str | Path = "out", *, robot_name: str = "welding7", animation_fps:
 def _markdown(robot: Robot, plan: planner.Plan, summary: dict[str, Any], sizing: motors.SizingComparison) -> str:
     rows = "\n".join(
         f"| {r['rate_hz']:.2f} Hz | {r['path_error_max_mm']:.4f} | {r['path_error_rms_mm']:.4f} | "
-        f"{r['tracking_error_max_mm']:.4f} | {r['tracking_error_rms_mm']:.4f} |" for r in summary["seam_errors"])
+        f"{r['tracking_error_max_mm']:.4f} | {r['tracking_error_rms_mm']:.4f} | {r['status']} |"
+        for r in summary["seam_errors"])
     names = robot.joint_names
     noise_rows = "\n".join(
         f"| {r['rate_hz']:.2f} Hz | " + " | ".join(
@@ -232,8 +239,8 @@ RK4 physics at 5 kHz. Tool-tip error along the seam [mm] (path: distance to the 
 tracking: distance to where the plan is at that instant); plots: `seam.png` (the path in the seam's
 plane, error magnified), `seam_error.png` (error against arc length, both rates):
 
-| control rate | path max | path RMS | tracking max | tracking RMS |
-|---|---|---|---|---|
+| control rate | path max | path RMS | tracking max | tracking RMS | status |
+|---|---|---|---|---|---|
 {rows}
 
 Commanded torque noise per joint, RMS of τ minus its 20 ms moving average [N·m] (share of the

@@ -74,7 +74,7 @@ def test_seam_plot_axes(tmp_path, executions) -> None:
         assert "[mm]" in ax.get_xlabel() and "[mm]" in ax.get_ylabel()
         assert ax.get_aspect() == 1.0
         title = ax.get_title()
-        assert f"{1e3 * np.max(ex.path_error[ex.weld]):.3f} mm" in title and "deviation drawn ×" in title
+        assert f"{1e3 * np.max(ex.path_error[ex.weld]):.2g} mm" in title and "deviation drawn ×" in title
         # the scale bar says the magnification
         bars = [c for c in ax.artists if "mm of error" in str(getattr(c, "txt_label", ""))
                 or "mm of error" in " ".join(t.get_text() for t in c.findobj(lambda o: hasattr(o, "get_text")))]

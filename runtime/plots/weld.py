@@ -157,8 +157,8 @@ def plot_seam(executions: Sequence[Execution], out: str | Path = "seam.png", *, 
         ax.set_xlabel("along the seam x [mm]")
         ax.set_ylabel("across the seam y [mm] (in its plane)")
         ax.grid(True, lw=0.3, color="0.85")
-        ax.set_title(f"{rate_label(ex.rate)}: path error max {1e3 * np.max(ex.path_error[mask]):.3f} mm, "
-                     f"RMS {1e3 * math.sqrt(np.mean(ex.path_error[mask] ** 2)):.3f} mm\n"
+        ax.set_title(f"{rate_label(ex.rate)}: path error max {1e3 * np.max(ex.path_error[mask]):.2g} mm, "
+                     f"RMS {1e3 * math.sqrt(np.mean(ex.path_error[mask] ** 2)):.2g} mm\n"
                      f"deviation drawn × {m:g} (in-plane part)", fontsize=9)
         # Scale bar: a round error, drawn at the magnification (about a tenth of the seam's extent).
         e_bar = _nice(0.1 * extent / m, down=False)
@@ -188,7 +188,7 @@ def plot_seam_error(executions: Sequence[Execution], out: str | Path = "seam_err
         mask = _weld_mask(ex)
         s = 1e3 * ex.arc_length
         e = 1e3 * ex.path_error[mask]
-        label = f"{rate_label(ex.rate)}: path error (max {e.max():.3f} mm, RMS {math.sqrt(np.mean(e * e)):.3f} mm)"
+        label = f"{rate_label(ex.rate)}: path error (max {e.max():.2g} mm, RMS {math.sqrt(np.mean(e * e)):.2g} mm)"
         for r, run in enumerate(_weld_runs(mask)):
             ax.plot(*timeseries.envelope(s[run], 1e3 * ex.path_error[run], max_points), color=color, lw=0.9,
                     label=label if r == 0 else None)
