@@ -75,6 +75,9 @@ class FunctionSpec:
     # Compiled into a second extension module on the first call, not by load(): for the O(n³)
     # Euler–Lagrange outputs, most of a cold build's compile time and needed by few users.
     on_first_call: bool = False
+    # Emit the assignments critical path first (lower.critical_path_order), not in block order:
+    # for a serial chain of divisions that would otherwise start after everything else.
+    schedule: bool = False
 
 
 def flat(matrices: list[se.DenseMatrix]) -> tuple[Expr, ...]:
@@ -325,7 +328,16 @@ def dynamics_functions(chain: Chain, christoffel: bool = True) -> list[FunctionS
 
 def _forward_dynamics(model: RobotModel, q_in: Arg, qd_in: Arg, tau_in: Arg, qdd_in: Arg, trig: tuple[TrigSymbol, ...],
                       D: se.DenseMatrix, h: se.DenseMatrix) -> FunctionSpec:
-    """q̈ = D⁻¹ (τ − h) by an unrolled LDLᵀ factorisation of the generated D (no inverse)."""
+    """q̈ = D⁻¹ (τ − h) by an unrolled tip-to-base LᵀΔL factorisation of the generated D (no inverse).
+
+    D = Lᵀ Δ L with L unit lower triangular, pivots taken from the last joint back to the first
+    (Featherstone's LTDL; Δ_j is the articulated inertia about joint j). For a serial chain the
+    tip's block of D depends on the fewest joint angles (D_nn is often a constant, folded with its
+    reciprocal), so the chain of n divisions can start while the base's entries are still being
+    computed; with the critical-path ordering of the lowering (``schedule``) it overlaps them.
+    Base-to-tip LDLᵀ started from D_11, the deepest entry, and ran its divisions alone at the end:
+    welding7's forward_dynamics 245 -> 166 ns (bench/README.md, Simulation).
+    """
     n = D.rows
     zero = se.Integer(0)
     prelude: list[tuple[se.Symbol, Expr]] = []
@@ -333,12 +345,15 @@ def _forward_dynamics(model: RobotModel, q_in: Arg, qd_in: Arg, tau_in: Arg, qdd
     for a in range(n):
         for b in range(a + 1):
             entry = D[a, b]
-            if entry == 0:
-                d_sym[a, b] = zero
+            if entry.is_Number:
+                d_sym[a, b] = entry  # a constant (D_nn, structural zeros): folds into the steps
             else:
                 s = se.Symbol(f"D{a}_{b}")
                 prelude.append((s, entry))
                 d_sym[a, b] = s
+    for j in range(n):
+        if d_sym[j, j] == 0:
+            raise _singular(model, j)
     rhs = []
     for k in range(n):
         s = se.Symbol(f"r{k}")
@@ -346,40 +361,46 @@ def _forward_dynamics(model: RobotModel, q_in: Arg, qd_in: Arg, tau_in: Arg, qdd
         rhs.append(s)
     steps: list[tuple[se.Symbol, Expr]] = []
     L: dict[tuple[int, int], Expr] = {}
-    E: dict[tuple[int, int], Expr] = {}  # E_ij = L_ij d_j, kept to save a product per term
-    inv_d: list[Expr] = []
+    E: dict[tuple[int, int], Expr] = {}  # E_ji = Δ_j L_ji, kept to save a product per term
+    inv_d: list[Expr] = [zero] * n
 
     def step(name: str, value: Expr) -> Expr:
-        if value == 0:
-            return zero
+        if value == 0 or value.is_Number:
+            return value
         s = se.Symbol(name)
         steps.append((s, value))
         return s
 
-    for j in range(n):
-        dj = step(f"ldl_d{j}", d_sym[j, j] - sum((L[j, k] * E[j, k] for k in range(j)), zero))
+    # Δ_j = D_jj − Σ_{m>j} L_mj E_mj;  E_ji = D_ji − Σ_{m>j} L_mi E_mj (i < j);  L_ji = E_ji / Δ_j.
+    for j in reversed(range(n)):
+        dj = step(f"ldl_d{j}", d_sym[j, j] - sum((L[m, j] * E[m, j] for m in range(j + 1, n)), zero))
         if dj == 0:
-            joint = model.joints[j]
-            raise ModelError(
-                f"{model.name}: joints[{j}] ({joint.name}): no inertia about (or along) this joint's axis, so D(q) "
-                f"is singular for every q and forward dynamics is undefined: the links it moves have no mass off "
-                f"its axis and no rotational inertia about it (mass on the axis does not count). Give the joint a "
-                f"drive.rotor_inertia (reflected through its gear_ratio), or link {j + 1} or a later link inertia "
-                f"about that axis; or derive kinematics only")
-        inv_d.append(step(f"ldl_dinv{j}", 1 / dj))
-        for i in range(j + 1, n):
-            E[i, j] = step(f"ldl_e{i}_{j}", d_sym[i, j] - sum((L[i, k] * E[j, k] for k in range(j)), zero))
-            L[i, j] = step(f"ldl_l{i}_{j}", E[i, j] * inv_d[j])
-    y: list[Expr] = []
-    for i in range(n):
-        y.append(step(f"ldl_y{i}", rhs[i] - sum((L[i, k] * y[k] for k in range(i)), zero)))
-    x: list[Expr] = [zero] * n
+            raise _singular(model, j)
+        inv_d[j] = step(f"ldl_dinv{j}", 1 / dj)
+        for i in range(j):
+            E[j, i] = step(f"ldl_e{j}_{i}", d_sym[j, i] - sum((L[m, i] * E[m, j] for m in range(j + 1, n)), zero))
+            L[j, i] = step(f"ldl_l{j}_{i}", E[j, i] * inv_d[j])
+    # Lᵀ u = r (tip to base), then L x = Δ⁻¹ u (base to tip).
+    u: list[Expr] = [zero] * n
     for i in reversed(range(n)):
-        x[i] = step(f"ldl_x{i}", y[i] * inv_d[i] - sum((L[k, i] * x[k] for k in range(i + 1, n)), zero))
+        u[i] = step(f"ldl_u{i}", rhs[i] - sum((L[m, i] * u[m] for m in range(i + 1, n)), zero))
+    x: list[Expr] = [zero] * n
+    for i in range(n):
+        x[i] = step(f"ldl_x{i}", u[i] * inv_d[i] - sum((L[i, k] * x[k] for k in range(i)), zero))
     return FunctionSpec(
-        "forward_dynamics", "Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve.",
+        "forward_dynamics", "Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled L'DL solve.",
         (q_in, qd_in, tau_in), (Arg("qdd", (n,), qdd_in.unit, "joint accelerations", tuple(x)),),
-        trig, (Block(tuple(prelude)), Block(tuple(steps), cse=False)))
+        trig, (Block(tuple(prelude)), Block(tuple(steps), cse=False)), schedule=True)
+
+
+def _singular(model: RobotModel, j: int) -> ModelError:
+    joint = model.joints[j]
+    return ModelError(
+        f"{model.name}: joints[{j}] ({joint.name}): no inertia about (or along) this joint's axis, so D(q) "
+        f"is singular for every q and forward dynamics is undefined: the links it moves have no mass off "
+        f"its axis and no rotational inertia about it (mass on the axis does not count). Give the joint a "
+        f"drive.rotor_inertia (reflected through its gear_ratio), or link {j + 1} or a later link inertia "
+        f"about that axis; or derive kinematics only")
 
 
 def _kinetic_energy(q_in: Arg, qd_in: Arg, trig: tuple[TrigSymbol, ...], D: se.DenseMatrix) -> FunctionSpec:

@@ -106,6 +106,8 @@ def lower(spec: FunctionSpec, cse_cache: CseCache | None = None) -> Lowered:
             kept.append((sym, expr))
             needed |= expr.free_symbols
     kept.reverse()
+    if spec.schedule:
+        kept = critical_path_order(kept)
     trig = [t for t in spec.trig if t.symbol in needed]
     needed |= {t.q for t in trig}
 
@@ -133,6 +135,60 @@ def lower(spec: FunctionSpec, cse_cache: CseCache | None = None) -> Lowered:
         or any(bool(e.atoms(se.sin, se.cos)) for _, _, e in stores)
     return Lowered(spec, tuple(loads), tuple((s.name, e) for s, e in body), tuple(stores), names, ops,
                    trig_of, nested)
+
+
+# Latencies [cycles] for ordering only (Zen 1 / Skylake ballpark): an add, multiply or FMA ~4, a
+# double division ~13. Only their ratio matters: the division chain is the one to start early.
+_ADD_MUL_CYCLES, _DIV_CYCLES = 4, 13
+
+
+def _latency(expr: se.Basic, ready: dict[se.Basic, int]) -> int:
+    """Cycles until ``expr`` is known, its symbols known after ``ready`` (inputs: 0), as a balanced tree."""
+    if isinstance(expr, se.Symbol):
+        return ready.get(expr, 0)
+    if not expr.args:
+        return 0
+    inner = [_latency(a, ready) for a in expr.args]
+    if isinstance(expr, se.Pow) and expr.args[1] == -1:
+        return max(inner) + _DIV_CYCLES
+    levels = max(1, (len(expr.args) - 1).bit_length()) if isinstance(expr, (se.Add, se.Mul)) else 1
+    return max(inner) + levels * _ADD_MUL_CYCLES
+
+
+def critical_path_order(assigns: list[tuple[se.Symbol, se.Basic]]) -> list[tuple[se.Symbol, se.Basic]]:
+    """The same assignments, most critical first: list scheduling by the longest latency path to an output.
+
+    Straight-line C runs in about source order (the core looks ~200 instructions ahead), so a
+    serial chain of divisions written after the arithmetic that feeds only its last steps (an
+    LDLᵀ after the whole mass matrix) runs alone at the end. Ordering each ready assignment by
+    the latency still ahead of it interleaves the chain with the independent work. Ties keep the
+    given order, so the result is deterministic.
+    """
+    import heapq
+
+    index = {sym: k for k, (sym, _) in enumerate(assigns)}
+    deps = [{index[s] for s in expr.free_symbols if s in index} for _, expr in assigns]
+    users: list[list[int]] = [[] for _ in assigns]
+    for k, ds in enumerate(deps):
+        for d in ds:
+            users[d].append(k)
+    # Own latency of each assignment once its inputs are there, then the longest path to the end.
+    own = [_latency(expr, {}) for _, expr in assigns]
+    tail = [0] * len(assigns)
+    for k in reversed(range(len(assigns))):
+        tail[k] = own[k] + max((tail[u] for u in users[k]), default=0)
+    waiting = [len(ds) for ds in deps]
+    ready = [(-tail[k], k) for k in range(len(assigns)) if not waiting[k]]
+    heapq.heapify(ready)
+    out = []
+    while ready:
+        _, k = heapq.heappop(ready)
+        out.append(assigns[k])
+        for u in users[k]:
+            waiting[u] -= 1
+            if not waiting[u]:
+                heapq.heappush(ready, (-tail[u], u))
+    return out
 
 
 def float_literal(value: float) -> str:

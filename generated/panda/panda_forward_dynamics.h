@@ -20,7 +20,7 @@ extern "C" {
 #define PANDA_DOF 7
 #endif
 
-/* forward_dynamics: Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve.
+/* forward_dynamics: Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled L'DL solve.
  *   in  q[7]: joint coordinates (panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6, panda_joint7) [rad]
  *   in  qd[7]: joint velocities [rad/s]
  *   in  tau[7]: joint torques/forces [N·m]

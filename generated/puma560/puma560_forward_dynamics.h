@@ -20,7 +20,7 @@ extern "C" {
 #define PUMA560_DOF 6
 #endif
 
-/* forward_dynamics: Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve.
+/* forward_dynamics: Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled L'DL solve.
  *   in  q[6]: joint coordinates (q1, q2, q3, q4, q5, q6) [rad]
  *   in  qd[6]: joint velocities [rad/s]
  *   in  tau[6]: joint torques/forces [N·m]

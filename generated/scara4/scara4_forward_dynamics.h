@@ -20,7 +20,7 @@ extern "C" {
 #define SCARA4_DOF 4
 #endif
 
-/* forward_dynamics: Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve.
+/* forward_dynamics: Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled L'DL solve.
  *   in  q[4]: joint coordinates (shoulder, elbow, quill, wrist) [rad (revolute) or m (prismatic): shoulder rad, elbow rad, quill m, wrist rad]
  *   in  qd[4]: joint velocities [rad/s (revolute) or m/s (prismatic): shoulder rad/s, elbow rad/s, quill m/s, wrist rad/s]
  *   in  tau[4]: joint torques/forces [N·m or N]

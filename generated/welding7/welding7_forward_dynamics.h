@@ -20,7 +20,7 @@ extern "C" {
 #define WELDING7_DOF 7
 #endif
 
-/* forward_dynamics: Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve.
+/* forward_dynamics: Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled L'DL solve.
  *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
  *   in  qd[7]: joint velocities [rad/s]
  *   in  tau[7]: joint torques/forces [N·m]

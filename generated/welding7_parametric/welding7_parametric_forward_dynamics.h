@@ -23,7 +23,7 @@ extern "C" {
 #define WELDING7_PARAMETRIC_NUM_PARAMETERS 30 /* p[] taken last: see welding7_parametric.h */
 #endif
 
-/* forward_dynamics: Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve.
+/* forward_dynamics: Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled L'DL solve.
  *   in  q[7]: joint coordinates (q1, q2, q3, q4, q5, q6, q7) [rad]
  *   in  qd[7]: joint velocities [rad/s]
  *   in  tau[7]: joint torques/forces [N·m]

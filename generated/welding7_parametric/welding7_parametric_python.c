@@ -21,7 +21,7 @@ static PyMethodDef methods[] = {
     {"coriolis_vector", (PyCFunction)(void (*)(void))welding7_parametric_py_coriolis_vector, METH_FASTCALL | METH_KEYWORDS, "Coriolis and centrifugal torques C(q, qd) qd, recursive Newton-Euler."},
     {"nonlinear_effects", (PyCFunction)(void (*)(void))welding7_parametric_py_nonlinear_effects, METH_FASTCALL | METH_KEYWORDS, "C(q, qd) qd + g(q) by recursive Newton-Euler (no friction)."},
     {"inverse_dynamics", (PyCFunction)(void (*)(void))welding7_parametric_py_inverse_dynamics, METH_FASTCALL | METH_KEYWORDS, "Joint torques tau = D qdd + C qd + g + friction, recursive Newton-Euler."},
-    {"forward_dynamics", (PyCFunction)(void (*)(void))welding7_parametric_py_forward_dynamics, METH_FASTCALL | METH_KEYWORDS, "Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled LDL' solve."},
+    {"forward_dynamics", (PyCFunction)(void (*)(void))welding7_parametric_py_forward_dynamics, METH_FASTCALL | METH_KEYWORDS, "Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled L'DL solve."},
     {"kinetic_energy", (PyCFunction)(void (*)(void))welding7_parametric_py_kinetic_energy, METH_FASTCALL | METH_KEYWORDS, "Kinetic energy qd' D qd / 2."},
     {"potential_energy", (PyCFunction)(void (*)(void))welding7_parametric_py_potential_energy, METH_FASTCALL | METH_KEYWORDS, "Gravitational potential energy, zero at the base origin."},
     {NULL, NULL, 0, NULL},
