@@ -182,9 +182,10 @@ def agreement(robot: Robot, pm: Any) -> dict[str, Any]:
             "max_abs_tracking_error_rad": float(np.max(np.abs(ours.q - ours.q_ref)))}
 
 
-def timing(robot: Robot, pm: Any, rounds: int, log: Callable[[str], None]) -> dict[str, Any]:
+def timing(robot: Robot, pm: Any, rounds: int, log: Callable[[str], None],
+           mj: MujocoRollout | None = None) -> dict[str, Any]:
     """Interleaved rounds: ``ARMGEN_PER_ROUND`` compiled runs (noise on), one compiled run without noise,
-    one Pinocchio-loop run (noise on)."""
+    one Pinocchio-loop run (noise on), one MuJoCo rollout replaying the first run's torques (with ``mj``)."""
     config = bench_config(noise=True)
     quiet = bench_config(noise=False)
     _, q, qd, qdd = sim.smooth_reference(robot, DURATION, RATE, HOME)
@@ -192,21 +193,113 @@ def timing(robot: Robot, pm: Any, rounds: int, log: Callable[[str], None]) -> di
     loop = PinocchioLoop(pm, robot, config, first.extra["kp"], first.extra["ki"], first.extra["kd"])
     euler = config.with_(integrator="semi-implicit-euler")
     times: dict[str, list[float]] = {"armgen": [], "armgen_no_noise": [], "armgen_euler": [], "pinocchio_python": []}
+    if mj is not None:
+        # The torques the loop applied during step k (zero-order hold over the step), from its state at t = 0.
+        mj.prepare(first.q[0], first.qd[0], first.tau[:-1])
+        replay = mj.run()
+        times["mujoco_rollout"] = []
     for r in range(rounds):
         for _ in range(ARMGEN_PER_ROUND):
             times["armgen"].append(_timed(lambda: sim.simulate(robot, config, q, qd, qdd)))
         times["armgen_no_noise"].append(_timed(lambda: sim.simulate(robot, quiet, q, qd, qdd)))
         times["armgen_euler"].append(_timed(lambda: sim.simulate(robot, euler, q, qd, qdd)))
         times["pinocchio_python"].append(_timed(lambda: loop.run(q, qd, qdd)))
+        if mj is not None:
+            times["mujoco_rollout"].append(_timed(mj.run))
         log(f"  round {r + 1}/{rounds}: armgen {times['armgen'][-1] * 1e3:.1f} ms, Pinocchio loop "
             f"{times['pinocchio_python'][-1]:.2f} s per {DURATION:g} s simulated")
     out: dict[str, Any] = {k: _stats(v) for k, v in times.items()}
+    if mj is not None:
+        # Open loop, so it drifts from the closed loop's path; how far says the two integrate the same arm.
+        one_s = int(RATE)
+        out["mujoco_replay"] = {"max_abs_dq_first_1s_rad": float(np.max(np.abs(replay[:one_s] - first.q[1:one_s + 1]))),
+                                "max_abs_dq_10s_rad": float(np.max(np.abs(replay - first.q[1:len(replay) + 1]))),
+                                "steps": len(replay)}
     out["floor"] = floor()
     ratio = out["pinocchio_python"]["median_s"] / out["armgen"]["median_s"]
     out["ratio_pinocchio_over_armgen"] = ratio
     out["targets"] = {"rtf_at_least_200": out["armgen"]["real_time_factor"] >= TARGET_RTF,
                       "at_least_20x_pinocchio_python": ratio >= TARGET_RATIO}
     return out
+
+
+MJ_CHECK_STATES = 8  # seeded states at which MuJoCo's M and bias forces must match armgen's
+MJ_CHECK_RTOL = 1e-9  # relative to max(1, |armgen|): boundmass/boundinertia add 1e-9 kg, 1e-12 kg·m² to links 5, 6
+MJ_COMPILER = '<mujoco><compiler boundmass="1e-9" boundinertia="1e-12" discardvisual="true"/></mujoco>'
+
+
+class MujocoRollout:
+    """welding7 in MuJoCo, from armgen's URDF export, and its compiled RK4 rollout (``mujoco.rollout``).
+
+    The model: ``armgen.derive.urdf_export.to_urdf`` with a ``<mujoco><compiler>`` element that bounds the
+    massless links 5 and 6 (welding7's wrist; MuJoCo refuses a moving body without mass) to 1e-9 kg and
+    1e-12 kg·m², RK4 at the loop's rate, armgen's gravity, contacts and joint limits disabled (armgen's loop
+    has neither: it checks limits, it does not enforce them), so no constraint solver runs. ``check`` compares
+    its M (mj_fullM) and bias forces (qfrc_bias = C q̇ + g) with armgen's mass_matrix and nonlinear_effects.
+
+    The rollout replays the joint torques armgen's timed loop commanded, one per step, as qfrc_applied
+    (control_spec mjSTATE_QFRC_APPLIED) from armgen's initial state: the same arm, integrator, rate and
+    torque input, in one C call with no Python per step. What it leaves out is the controller and the
+    estimator (one inverse_dynamics, the Kalman filters and the noise per step in armgen's loop), so it is
+    the physics alone: a lower bound on what MuJoCo would need for the full loop.
+    """
+
+    def __init__(self, robot: Robot) -> None:
+        import mujoco
+        from armgen.derive.urdf_export import to_urdf
+
+        self.mujoco = mujoco
+        model = load_model(ROOT / "robots" / "welding7.toml")
+        text = to_urdf(model)
+        head = text.index(">", text.index("<robot")) + 1
+        self.m = mujoco.MjModel.from_xml_string(text[:head] + "\n  " + MJ_COMPILER + text[head:])
+        names = [mujoco.mj_id2name(self.m, mujoco.mjtObj.mjOBJ_JOINT, k) for k in range(self.m.njnt)]
+        if names != [j.name for j in model.joints] or self.m.nv != robot.dof:
+            raise SystemExit(f"bench sim: MuJoCo's joints {names} are not armgen's {[j.name for j in model.joints]}")
+        self.m.opt.timestep = 1.0 / RATE
+        self.m.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
+        self.m.opt.gravity[:] = model.gravity
+        self.m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+        self.d = mujoco.MjData(self.m)
+        self.robot = robot
+        self.spec = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+
+    def check(self) -> dict[str, Any]:
+        """max relative |M_mj − M_armgen| and |qfrc_bias − nonlinear_effects| over seeded states."""
+        mj = self.mujoco
+        rng = np.random.default_rng(7)
+        n = self.robot.dof
+        err_m = err_h = 0.0
+        full = np.zeros((n, n))
+        for _ in range(MJ_CHECK_STATES):
+            q, qd = rng.uniform(-2.0, 2.0, n), rng.uniform(-2.0, 2.0, n)
+            self.d.qpos[:], self.d.qvel[:] = q, qd
+            mj.mj_forward(self.m, self.d)
+            mj.mj_fullM(self.m, self.d, full)
+            ours_m, ours_h = self.robot.mass_matrix(q), self.robot.nonlinear_effects(q, qd)
+            err_m = max(err_m, float(np.max(np.abs(full - ours_m))) / max(1.0, float(np.max(np.abs(ours_m)))))
+            scale_h = max(1.0, float(np.max(np.abs(ours_h))))
+            err_h = max(err_h, float(np.max(np.abs(self.d.qfrc_bias - ours_h))) / scale_h)
+        return {"states": MJ_CHECK_STATES, "max_rel_mass_matrix": err_m, "max_rel_bias": err_h,
+                "tolerance": MJ_CHECK_RTOL, "ok": err_m <= MJ_CHECK_RTOL and err_h <= MJ_CHECK_RTOL}
+
+    def prepare(self, q0: np.ndarray, qd0: np.ndarray, tau: np.ndarray) -> None:
+        """The initial state and the per-step torques (steps × n) of the replay; outputs preallocated."""
+        mj = self.mujoco
+        mj.mj_resetData(self.m, self.d)
+        self.d.qpos[:], self.d.qvel[:] = q0, qd0
+        self.state0 = np.zeros((1, mj.mj_stateSize(self.m, self.spec)))
+        mj.mj_getState(self.m, self.d, self.state0[0], self.spec)
+        self.tau = np.ascontiguousarray(tau[None, :, :], dtype=float)
+        self.out = np.zeros((1, tau.shape[0], self.state0.shape[1]))
+
+    def run(self) -> np.ndarray:
+        """The rollout (one C call); the joint angles after each step (steps × n)."""
+        from mujoco import rollout
+
+        spec = int(self.mujoco.mjtState.mjSTATE_QFRC_APPLIED)
+        rollout.rollout(self.m, self.d, self.state0, self.tau, control_spec=spec, state=self.out)
+        return self.out[0, :, 1:1 + self.m.nq]
 
 
 def floor() -> dict[str, Any] | None:
@@ -251,23 +344,37 @@ def tables(res: dict[str, Any]) -> list[bench_report.Table]:
     for key, label in (("armgen", "armgen: sim.simulate (compiled C loop)"),
                        ("armgen_no_noise", "armgen, encoder noise off"),
                        ("armgen_euler", "armgen, semi-implicit Euler physics (1 forward_dynamics per step)"),
-                       ("pinocchio_python", "Python loop around Pinocchio (pin.aba RK4, pin.rnea computed torque)")):
+                       ("pinocchio_python", "Python loop around Pinocchio (pin.aba RK4, pin.rnea computed torque)"),
+                       ("mujoco_rollout", "MuJoCo compiled RK4 rollout, physics only: armgen's torques replayed "
+                                          "(mujoco.rollout, qfrc_applied)")):
+        if key not in t:
+            continue
         s = t[key]
         rows.append([label, _ms(s["median_s"]), f"{_ms(s['q1_s'])} – {_ms(s['q3_s'])}", str(s["runs"]),
                      f"{s['real_time_factor']:,.1f}×", f"{s['us_per_control_step']:.2f}",
-                     f"{s['median_s'] / t['armgen']['median_s']:.2f}×"])
+                     f"{s['median_s'] / t['armgen']['median_s']:.2f}×", _ms(s["min_s"]),
+                     f"{DURATION / s['min_s']:,.1f}×"])
     f = t["floor"]
     if f is not None:
         floor_s = f["rk4_computed_torque_ns_per_step"] * 1e-9 * DURATION * RATE
         rows.append([f"floor: the dynamics calls alone, 4 forward_dynamics + 1 inverse_dynamics (C single calls, "
                      f"{f['source']}, {f['measured']})", _ms(floor_s), "–", "–",
                      f"{f['real_time_factor_bound']:,.1f}×", f"{f['rk4_computed_torque_ns_per_step'] / 1e3:.2f}",
-                     f"{floor_s / t['armgen']['median_s']:.2f}×"])
+                     f"{floor_s / t['armgen']['median_s']:.2f}×", "–", "–"])
     out: list[bench_report.Table] = [(
         f"Wall time of {DURATION:g} s simulated at {RATE:g} Hz (computed torque + 7 Kalman filters, RK4 at "
         f"{RATE:g} Hz; median over interleaved runs)",
-        ["loop", "median [ms]", "quartiles [ms]", "runs", "real-time factor", "µs per control step", "vs armgen"],
+        ["loop", "median [ms]", "quartiles [ms]", "runs", "real-time factor", "µs per control step", "vs armgen",
+         "fastest run [ms]", "real-time factor, fastest run"],
         rows)]
+    if "mujoco" in res:
+        c, r = res["mujoco"]["check"], t["mujoco_replay"]
+        out.append(("MuJoCo model (armgen's URDF export) against armgen, before timing",
+                    ["states", "max rel |M − mass_matrix|", "max rel |qfrc_bias − nonlinear_effects|", "tolerance",
+                     "ok", "replay max |Δq|, first 1 s [rad]", "replay max |Δq|, 10 s [rad]"],
+                    [[str(c["states"]), f"{c['max_rel_mass_matrix']:.1e}", f"{c['max_rel_bias']:.1e}",
+                      f"{c['tolerance']:.0e}", "yes" if c["ok"] else "NO", f"{r['max_abs_dq_first_1s_rad']:.1e}",
+                      f"{r['max_abs_dq_10s_rad']:.1e}"]]))
     a = res["agreement"]
     out.append(("Agreement, noise off, 10 s (armgen − Pinocchio loop)",
                 ["max abs Δq [rad]", "max abs Δq̇ [rad/s]", "max abs Δq_est [rad]", "max abs Δτ [N·m]",
@@ -297,7 +404,7 @@ def render_markdown(res: dict[str, Any], per_joint: dict[str, str]) -> str:
     s = res["system"]
     st = res["settings"]
     head = [
-        "# armgen benchmark: closed-loop simulation (compiled loop vs Python around Pinocchio)",
+        "# armgen benchmark: closed-loop simulation (compiled loop vs Python around Pinocchio, and MuJoCo)",
         "",
         "Generated by `python -m bench --only sim` (also part of `make bench`); see bench/README.md, section "
         "Simulation.",
@@ -352,7 +459,21 @@ def notes(res: dict[str, Any]) -> list[str]:
         "the simulator reproduces the loop as the spec states it, it does not fix it.",
         "- Peak torque at 5 kHz is set by the encoder noise through the Kalman velocity estimate and K_d: the "
         "torque command is noisier at the higher rate even where it tracks better.",
-        "- Ratios are from one run on a shared machine: compare them, not absolute times across runs.",
+        *([] if "mujoco_rollout" not in t else [
+            f"- MuJoCo {res['mujoco']['version']}: welding7 from armgen's URDF export (links 5 and 6, massless, "
+            "bounded to 1e-9 kg and 1e-12 kg·m² by `<compiler boundmass boundinertia>`), RK4 at "
+            f"{RATE:g} Hz, armgen's gravity, contacts and joint limits disabled (armgen's loop has neither), its M "
+            "and bias forces checked against armgen's mass_matrix and nonlinear_effects first (table above). The "
+            "rollout (`mujoco.rollout`, one C call, one thread) replays the torques of armgen's first timed run "
+            "as qfrc_applied, so it integrates the same arm under the same input, open loop: the physics alone, "
+            "without the controller, the Kalman filters and the noise that armgen's time includes. A closed loop "
+            "in MuJoCo would need a Python callback or a C controller per step on top. Open loop the replay "
+            "follows armgen's path to the drift shown over the first second and leaves it later (no feedback).",
+            "- armgen's compiled loop vs MuJoCo's rollout: "
+            f"{t['mujoco_rollout']['median_s'] / t['armgen']['median_s']:.1f}× faster (medians), for more work "
+            "per step."]),
+        "- The machine is shared: the fastest-run columns are what an unloaded core gives; the median is what "
+        "the targets are judged on. Ratios are from one run: compare them, not absolute times across runs.",
     ]
 
 
@@ -378,8 +499,22 @@ def main(out: Path, log: Callable[[str], None], rounds: int = ROUNDS) -> int:
     if not agree["ok"]:
         print(f"bench sim: the loops DISAGREE: max |Δq| = {agree['max_abs_q']:.3e} rad > {AGREEMENT:g}")
         return 1
+    mj: MujocoRollout | None = None
+    mj_check: dict[str, Any] | None = None
+    try:
+        import mujoco
+    except ImportError:
+        log("sim: mujoco not installed (the bench extra has it): no MuJoCo row")
+    else:
+        mj = MujocoRollout(robot)
+        mj_check = mj.check()
+        log(f"sim: MuJoCo {mujoco.__version__} against armgen: M {mj_check['max_rel_mass_matrix']:.1e}, "
+            f"bias {mj_check['max_rel_bias']:.1e} (relative; tolerance {MJ_CHECK_RTOL:g})")
+        if not mj_check["ok"]:
+            print("bench sim: MuJoCo's model DISAGREES with armgen's (M or bias forces): not timed")
+            return 1
     log(f"sim: timing ({rounds} interleaved rounds) ...")
-    timed = timing(robot, pm, rounds, log)
+    timed = timing(robot, pm, rounds, log, mj)
     comparisons = tracking(robot, log)
     config = bench_config()
     res = {
@@ -393,6 +528,9 @@ def main(out: Path, log: Callable[[str], None], rounds: int = ROUNDS) -> int:
         "agreement": agree,
         "timing": timed,
         "tracking": {k: c.to_dict() for k, c in comparisons.items()},
+        **({"mujoco": {"version": mujoco.__version__, "check": mj_check, "compiler": MJ_COMPILER,
+                       "disabled": ["contact", "limit"], "integrator": "RK4", "timestep_s": 1.0 / RATE}}
+           if mj is not None else {}),
         "report_loop_sign_change_fraction": {f"{r:.4f}": alternation(comparisons["report"].results[r])
                                              for r in comparisons["report"].rates},
     }
