@@ -370,8 +370,9 @@ def tables(res: dict[str, Any]) -> list[bench_report.Table]:
     if "mujoco" in res:
         c, r = res["mujoco"]["check"], t["mujoco_replay"]
         out.append(("MuJoCo model (armgen's URDF export) against armgen, before timing",
-                    ["states", "max rel |M − mass_matrix|", "max rel |qfrc_bias − nonlinear_effects|", "tolerance",
-                     "ok", "replay max |Δq|, first 1 s [rad]", "replay max |Δq|, 10 s [rad]"],
+                    ["states", "max rel. Δ M (mj_fullM − mass_matrix)",
+                     "max rel. Δ bias (qfrc_bias − nonlinear_effects)", "tolerance", "ok",
+                     "replay max abs Δq, first 1 s [rad]", "replay max abs Δq, 10 s [rad]"],
                     [[str(c["states"]), f"{c['max_rel_mass_matrix']:.1e}", f"{c['max_rel_bias']:.1e}",
                       f"{c['tolerance']:.0e}", "yes" if c["ok"] else "NO", f"{r['max_abs_dq_first_1s_rad']:.1e}",
                       f"{r['max_abs_dq_10s_rad']:.1e}"]]))
