@@ -195,7 +195,7 @@ def timing(robot: Robot, pm: Any, rounds: int, log: Callable[[str], None],
     times: dict[str, list[float]] = {"armgen": [], "armgen_no_noise": [], "armgen_euler": [], "pinocchio_python": []}
     if mj is not None:
         # The torques the loop applied during step k (zero-order hold over the step), from its state at t = 0.
-        mj.prepare(first.q[0], first.qd[0], first.tau[:-1])
+        mj.prepare(first.q, first.qd, first.tau)
         replay = mj.run()
         times["mujoco_rollout"] = []
     for r in range(rounds):
@@ -210,11 +210,10 @@ def timing(robot: Robot, pm: Any, rounds: int, log: Callable[[str], None],
             f"{times['pinocchio_python'][-1]:.2f} s per {DURATION:g} s simulated")
     out: dict[str, Any] = {k: _stats(v) for k, v in times.items()}
     if mj is not None:
-        # Open loop, so it drifts from the closed loop's path; how far says the two integrate the same arm.
-        one_s = int(RATE)
-        out["mujoco_replay"] = {"max_abs_dq_first_1s_rad": float(np.max(np.abs(replay[:one_s] - first.q[1:one_s + 1]))),
-                                "max_abs_dq_10s_rad": float(np.max(np.abs(replay - first.q[1:len(replay) + 1]))),
-                                "steps": len(replay)}
+        # How far the open-loop segments stray from the closed loop's path: whether both integrate the same arm.
+        # Step i's state is armgen's sample i + 1 (the last step has no sample to compare with).
+        out["mujoco_replay"] = {"max_abs_dq_rad": float(np.max(np.abs(replay[:-1] - first.q[1:]))),
+                                "steps": len(replay), "segment_steps": MJ_SEGMENT}
     out["floor"] = floor()
     ratio = out["pinocchio_python"]["median_s"] / out["armgen"]["median_s"]
     out["ratio_pinocchio_over_armgen"] = ratio
@@ -225,6 +224,7 @@ def timing(robot: Robot, pm: Any, rounds: int, log: Callable[[str], None],
 
 MJ_CHECK_STATES = 8  # seeded states at which MuJoCo's M and bias forces must match armgen's
 MJ_CHECK_RTOL = 1e-9  # relative to max(1, |armgen|): boundmass/boundinertia add 1e-9 kg, 1e-12 kg·m² to links 5, 6
+MJ_SEGMENT = 5000  # steps (1 s) per rollout segment, each restarted on armgen's state
 MJ_COMPILER = '<mujoco><compiler boundmass="1e-9" boundinertia="1e-12" discardvisual="true"/></mujoco>'
 
 
@@ -283,23 +283,31 @@ class MujocoRollout:
         return {"states": MJ_CHECK_STATES, "max_rel_mass_matrix": err_m, "max_rel_bias": err_h,
                 "tolerance": MJ_CHECK_RTOL, "ok": err_m <= MJ_CHECK_RTOL and err_h <= MJ_CHECK_RTOL}
 
-    def prepare(self, q0: np.ndarray, qd0: np.ndarray, tau: np.ndarray) -> None:
-        """The initial state and the per-step torques (steps × n) of the replay; outputs preallocated."""
+    def prepare(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> None:
+        """Segments of ``MJ_SEGMENT`` steps, each from armgen's state (``q``, ``qd``: K × n at the control
+        instants) at its start, under armgen's torques ``tau`` (K × n, ``tau[k]`` held over step k); outputs
+        preallocated. Open loop the arm falls away from the path within seconds (MuJoCo then resets a blown-up
+        state), so each segment restarts on it: K steps in all, as in armgen's run."""
         mj = self.mujoco
-        mj.mj_resetData(self.m, self.d)
-        self.d.qpos[:], self.d.qvel[:] = q0, qd0
-        self.state0 = np.zeros((1, mj.mj_stateSize(self.m, self.spec)))
-        mj.mj_getState(self.m, self.d, self.state0[0], self.spec)
-        self.tau = np.ascontiguousarray(tau[None, :, :], dtype=float)
-        self.out = np.zeros((1, tau.shape[0], self.state0.shape[1]))
+        steps = len(tau)
+        if steps % MJ_SEGMENT:
+            raise SystemExit(f"bench sim: {steps} steps are not whole segments of {MJ_SEGMENT}")
+        starts = range(0, steps, MJ_SEGMENT)
+        self.state0 = np.zeros((len(starts), mj.mj_stateSize(self.m, self.spec)))
+        for row, k in zip(self.state0, starts, strict=True):
+            mj.mj_resetData(self.m, self.d)
+            self.d.qpos[:], self.d.qvel[:], self.d.time = q[k], qd[k], k / RATE
+            mj.mj_getState(self.m, self.d, row, self.spec)
+        self.tau = np.ascontiguousarray(tau.reshape(len(starts), MJ_SEGMENT, tau.shape[1]), dtype=float)
+        self.out = np.zeros((len(starts), MJ_SEGMENT, self.state0.shape[1]))
 
     def run(self) -> np.ndarray:
-        """The rollout (one C call); the joint angles after each step (steps × n)."""
+        """The rollout (one C call, one thread: one MjData); the joint angles after each step (steps × n)."""
         from mujoco import rollout
 
         spec = int(self.mujoco.mjtState.mjSTATE_QFRC_APPLIED)
         rollout.rollout(self.m, self.d, self.state0, self.tau, control_spec=spec, state=self.out)
-        return self.out[0, :, 1:1 + self.m.nq]
+        return self.out[:, :, 1:1 + self.m.nq].reshape(-1, self.m.nq)
 
 
 def floor() -> dict[str, Any] | None:
@@ -372,10 +380,9 @@ def tables(res: dict[str, Any]) -> list[bench_report.Table]:
         out.append(("MuJoCo model (armgen's URDF export) against armgen, before timing",
                     ["states", "max rel. Δ M (mj_fullM − mass_matrix)",
                      "max rel. Δ bias (qfrc_bias − nonlinear_effects)", "tolerance", "ok",
-                     "replay max abs Δq, first 1 s [rad]", "replay max abs Δq, 10 s [rad]"],
+                     f"replay max abs Δq [rad] (segments of {MJ_SEGMENT / RATE:g} s)"],
                     [[str(c["states"]), f"{c['max_rel_mass_matrix']:.1e}", f"{c['max_rel_bias']:.1e}",
-                      f"{c['tolerance']:.0e}", "yes" if c["ok"] else "NO", f"{r['max_abs_dq_first_1s_rad']:.1e}",
-                      f"{r['max_abs_dq_10s_rad']:.1e}"]]))
+                      f"{c['tolerance']:.0e}", "yes" if c["ok"] else "NO", f"{r['max_abs_dq_rad']:.1e}"]]))
     a = res["agreement"]
     out.append(("Agreement, noise off, 10 s (armgen − Pinocchio loop)",
                 ["max abs Δq [rad]", "max abs Δq̇ [rad/s]", "max abs Δq_est [rad]", "max abs Δτ [N·m]",
@@ -468,8 +475,9 @@ def notes(res: dict[str, Any]) -> list[str]:
             "rollout (`mujoco.rollout`, one C call, one thread) replays the torques of armgen's first timed run "
             "as qfrc_applied, so it integrates the same arm under the same input, open loop: the physics alone, "
             "without the controller, the Kalman filters and the noise that armgen's time includes. A closed loop "
-            "in MuJoCo would need a Python callback or a C controller per step on top. Open loop the replay "
-            "follows armgen's path to the drift shown over the first second and leaves it later (no feedback).",
+            "in MuJoCo would need a Python callback or a C controller per step on top. Open loop the arm falls "
+            f"off the path within seconds, so the 10 s are {MJ_SEGMENT / RATE:g} s segments (one call, a batch), "
+            "each started from armgen's state; the replay then stays on armgen's path (max abs Δq above).",
             "- armgen's compiled loop vs MuJoCo's rollout: "
             f"{t['mujoco_rollout']['median_s'] / t['armgen']['median_s']:.1f}× faster (medians), for more work "
             "per step."]),
