@@ -1,10 +1,10 @@
-"""The ``armgen`` command.
+"""armgen: symbolic models of serial arms, compiled; the welding job on welding7.
 
     armgen demo [--out out/] [--seams FILE] [--margin PCT] [--catalogue FILE]
                                            the main job: plan, execute and size a weld on welding7
     armgen poses [--robot welding7]       build, print tool poses, Jacobian singular values, D and g
-    armgen derive [MODEL ...] [--check]    regenerate generated/ (needs SymPy)
-    armgen derive ARM.urdf [--base LINK] [--tip LINK] --out DIR   derive a URDF arm [--kinematics-only]
+    armgen derive [MODEL ...] [--out DIR]  derive model files into ./generated/<name>/ (needs armgen[derive])
+    armgen derive ARM.urdf [--base LINK] [--tip LINK] [--out DIR]   derive a URDF arm [--kinematics-only]
     armgen import ARM.urdf [--base LINK] [--tip LINK] [--name NAME]   the URDF chain as a model file (TOML)
     armgen export-urdf ROBOT_OR_FILE       the model as a URDF file on stdout
     armgen info [--robot welding7]         functions, shapes, units
@@ -411,8 +411,10 @@ def _main(argv: list[str] | None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"armgen {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
+    helps = {"poses": "tool poses, Jacobian singular values, D(q) and g(q) at the robot's named configurations",
+             "info": "the robot's generated functions: arguments, shapes and units"}
     for name in ("poses", "info"):
-        p = sub.add_parser(name)
+        p = sub.add_parser(name, help=helps[name], description=helps[name])
         p.add_argument("--robot", default="welding7", help="shipped robot name or generated folder")
     demo = sub.add_parser("demo", help="the main job: a weld on welding7, written to --out")
     demo.add_argument("--out", default="out", help="output folder (default out/)")
