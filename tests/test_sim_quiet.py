@@ -108,12 +108,24 @@ def _kalman_numpy(y: np.ndarray, u: np.ndarray, T: float, psd: float, r: float, 
     return est, gains
 
 
+def _riccati_fixed_point(F: np.ndarray, Q: np.ndarray, r: float) -> np.ndarray:
+    """The prior covariance P = F (P - P h hᵀ P / (hᵀ P h + r)) Fᵀ + Q, h = (1, 0), iterated from Q until it
+    stops changing (the discrete algebraic Riccati equation's stabilising solution)."""
+    P = Q.copy()
+    for _ in range(1_000_000):
+        k = P[:, 0] / (P[0, 0] + r)
+        new = F @ (P - np.outer(k, P[0, :])) @ F.T + Q
+        if np.allclose(new, P, rtol=1e-15, atol=0.0):
+            return new
+        P = new
+    raise AssertionError("the Riccati recursion did not converge")
+
+
 def test_driven_filter_matches_an_independent_kalman_filter_and_its_riccati_gain(robot) -> None:
     """The loop's driven filter on its own measurement sequence, against a numpy filter fed the same readings and
     the same input (PID: the forward dynamics of the applied torque on the estimate), and its steady-state gain
-    against scipy's discrete algebraic Riccati solution."""
-    from scipy.linalg import solve_discrete_are
-
+    against the fixed point of the discrete Riccati recursion (iterated to convergence in numpy; SciPy is no
+    dependency)."""
     T, psd = 1e-3, 1e-3
     config = sim.ControlConfig(controller="pid", control_rate=1000.0, kalman="driven", encoder_std=1e-5,
                                encoder_resolution=0.0, kalman_accel_psd=psd, torque_bandwidth=0.0, seed=2)
@@ -123,7 +135,7 @@ def test_driven_filter_matches_an_independent_kalman_filter_and_its_riccati_gain
     r = float(sim.measurement_variance(config, 7)[0])
     F = np.array([[1.0, T], [0.0, 1.0]])
     Q = psd * np.array([[T**3 / 3, T**2 / 2], [T**2 / 2, T]])
-    P = solve_discrete_are(F.T, np.array([[1.0], [0.0]]), Q, np.array([[r]]))  # the prior's covariance
+    P = _riccati_fixed_point(F, Q, r)  # the prior's covariance
     steady = P[:, 0] / (P[0, 0] + r)
     for i in range(7):
         est, gains = _kalman_numpy(result.q_meas[:, i], u[:, i], T, psd, r, (q[0, i], qd[0, i]))

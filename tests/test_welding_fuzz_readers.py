@@ -244,7 +244,9 @@ def _check_control(path: Path, robot: Any) -> None:
         assert exc.result.status in ("diverged", "limit")
         return
     arrays = (result.q, result.qd, result.q_est, result.qd_est, result.tau)
-    assert result.status == "ok" and all(np.all(np.isfinite(a)) for a in arrays), "ok with a non-finite state"
+    # "saturated": ran to the end with a torque clipped or a velocity limit reached (issue 15's honest status)
+    assert result.status in ("ok", "saturated") and all(np.all(np.isfinite(a)) for a in arrays), \
+        "ran to the end with a non-finite state"
 
 
 CONTROL_BASE = tomllib.loads(CONTROL_FILE.read_text(encoding="utf-8"))
