@@ -30,6 +30,7 @@ from __future__ import annotations
 import gc
 import json
 import math
+import re
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -56,11 +57,21 @@ CONTROLLERS = ("report", "pid", "computed-torque")
 
 
 def bench_config(noise: bool = True) -> sim.ControlConfig:
-    """The benchmarked loop: the shipped control file (computed torque, 5 kHz, RK4 at 5 kHz, constant-velocity
-    Kalman, σ_encoder = 1e-4 rad, saturation, limit check); ``noise=False``: encoder σ = 0 (for the agreement run)."""
+    """The loop the Python-around-Pinocchio copy reproduces (``PinocchioLoop``): computed torque, 5 kHz, RK4 at
+    5 kHz, constant-velocity Kalman with process noise 10 (rad/s²)² s, unquantised encoders with σ = 1e-4 rad,
+    no torque lag, saturation, limit check; ``noise=False``: encoder σ = 0 (for the agreement run). The shipped
+    control file's loop (driven filter, 20-bit encoders, 2 kHz current-loop lag) is timed as well, compiled
+    only (``shipped_config``)."""
     config = sim.load_control(CONTROL_FILE).with_(controller="computed-torque", control_rate=RATE, physics_rate=RATE,
-                                                  integrator="rk4", kalman="constant-velocity")
+                                                  integrator="rk4", kalman="constant-velocity", encoder_std=1e-4,
+                                                  encoder_resolution=0.0, kalman_accel_psd=10.0, torque_bandwidth=0.0)
     return config if noise else config.with_(encoder_std=0.0, disturbance_std=0.0)
+
+
+def shipped_config() -> sim.ControlConfig:
+    """The shipped control file's loop at 5 kHz with RK4 at 5 kHz (what `make demo` and `armgen simulate` run)."""
+    return sim.load_control(CONTROL_FILE).with_(controller="computed-torque", control_rate=RATE, physics_rate=RATE,
+                                                integrator="rk4")
 
 
 class PinocchioLoop:
@@ -192,7 +203,9 @@ def timing(robot: Robot, pm: Any, rounds: int, log: Callable[[str], None],
     first = sim.simulate(robot, config, q, qd, qdd)  # warm-up (and the gains)
     loop = PinocchioLoop(pm, robot, config, first.extra["kp"], first.extra["ki"], first.extra["kd"])
     euler = config.with_(integrator="semi-implicit-euler")
-    times: dict[str, list[float]] = {"armgen": [], "armgen_no_noise": [], "armgen_euler": [], "pinocchio_python": []}
+    shipped = shipped_config()
+    times: dict[str, list[float]] = {"armgen": [], "armgen_shipped": [], "armgen_no_noise": [], "armgen_euler": [],
+                                     "pinocchio_python": []}
     if mj is not None:
         # The torques the loop applied during step k (zero-order hold over the step), from its state at t = 0.
         mj.prepare(first.q, first.qd, first.tau)
@@ -201,6 +214,7 @@ def timing(robot: Robot, pm: Any, rounds: int, log: Callable[[str], None],
     for r in range(rounds):
         for _ in range(ARMGEN_PER_ROUND):
             times["armgen"].append(_timed(lambda: sim.simulate(robot, config, q, qd, qdd)))
+        times["armgen_shipped"].append(_timed(lambda: sim.simulate(robot, shipped, q, qd, qdd)))
         times["armgen_no_noise"].append(_timed(lambda: sim.simulate(robot, quiet, q, qd, qdd)))
         times["armgen_euler"].append(_timed(lambda: sim.simulate(robot, euler, q, qd, qdd)))
         times["pinocchio_python"].append(_timed(lambda: loop.run(q, qd, qdd)))
@@ -250,9 +264,10 @@ class MujocoRollout:
 
         self.mujoco = mujoco
         model = load_model(ROOT / "robots" / "welding7.toml")
-        text = to_urdf(model)
-        head = text.index(">", text.index("<robot")) + 1
-        self.m = mujoco.MjModel.from_xml_string(text[:head] + "\n  " + MJ_COMPILER + text[head:])
+        # The export carries its own <mujoco><compiler> (bounding the massless links); the bench's discards the
+        # visuals too, so it replaces that element.
+        text = re.sub(r"<mujoco>.*?</mujoco>", MJ_COMPILER, to_urdf(model), count=1, flags=re.S)
+        self.m = mujoco.MjModel.from_xml_string(text)
         names = [mujoco.mj_id2name(self.m, mujoco.mjtObj.mjOBJ_JOINT, k) for k in range(self.m.njnt)]
         if names != [j.name for j in model.joints] or self.m.nv != robot.dof:
             raise SystemExit(f"bench sim: MuJoCo's joints {names} are not armgen's {[j.name for j in model.joints]}")
@@ -350,6 +365,8 @@ def tables(res: dict[str, Any]) -> list[bench_report.Table]:
     t = res["timing"]
     rows = []
     for key, label in (("armgen", "armgen: sim.simulate (compiled C loop)"),
+                       ("armgen_shipped", "armgen, the shipped control file (driven Kalman on 20-bit encoders, "
+                                          "2 kHz current-loop lag): what the demo runs"),
                        ("armgen_no_noise", "armgen, encoder noise off"),
                        ("armgen_euler", "armgen, semi-implicit Euler physics (1 forward_dynamics per step)"),
                        ("pinocchio_python", "Python loop around Pinocchio (pin.aba RK4, pin.rnea computed torque)"),
