@@ -72,7 +72,8 @@ MALFORMED = [
      "arm.toml: joints: expected an array of tables ([[joints]]), got 5"),
     ("unknown-joint-field", model_text(joint0="lenght = 0.3"),
      "arm.toml: joints[0].lenght: unknown field; expected one of a, alpha, axis, d,"),
-    ("unknown-top-field", model_text(top='colour = "red"'), "arm.toml: colour: unknown field; expected one of angle_unit, base,"),
+    ("unknown-top-field", model_text(top='colour = "red"'),
+     "arm.toml: colour: unknown field; expected one of angle_unit, base,"),
     ("missing-number", model_text(replace=("a = 0.5\n", "")), "arm.toml: joints[0].a: missing; expected a number [m]"),
     ("string-angle", model_text(alpha4='"pi/2"'), 'arm.toml: joints[3].alpha: expected a number [deg], got "pi/2"'),
     ("bool-number", model_text(replace=("a = 0.5", "a = true")),
@@ -98,7 +99,8 @@ MALFORMED = [
     ("box-zero-density", model_text(joint0="link = { box = { size = [0.1, 0.1, 0.1], center = [0, 0, 0], "
                                            "density = 0.0 } }"),
      "arm.toml: joints[0].link.box.density: expected a positive density [kg/m³], got 0.0"),
-    ("inertia-not-realisable", model_text(joint0="link = { mass = 1.0, inertia = { ixx = 1.0, iyy = 1.0, izz = 3.0 } }"),
+    ("inertia-not-realisable",
+     model_text(joint0="link = { mass = 1.0, inertia = { ixx = 1.0, iyy = 1.0, izz = 3.0 } }"),
      "arm.toml: joints[0].link.inertia: not physically realisable"),
     ("inertia-negative", model_text(joint0="link = { mass = 1.0, inertia = { ixx = -1.0, iyy = 1.0, izz = 1.0 } }"),
      "arm.toml: joints[0].link.inertia: expected non-negative diagonal"),
@@ -118,7 +120,8 @@ MALFORMED = [
     ("digit-name", model_text(replace=('name = "arm"', 'name = "7arm"')), "arm.toml: name: expected a C identifier"),
     ("bad-joint-name", model_text(replace=('name = "j2"', 'name = "j 2"')),
      "arm.toml: joints[1].name: expected an identifier (letters, digits, _), got 'j 2'"),
-    ("inertia-indefinite", model_text(joint0="link = { mass = 1.0, inertia = { ixx = 1.0, iyy = 1.0, izz = 1.0, ixy = 2.0 } }"),
+    ("inertia-indefinite",
+     model_text(joint0="link = { mass = 1.0, inertia = { ixx = 1.0, iyy = 1.0, izz = 1.0, ixy = 2.0 } }"),
      "arm.toml: joints[0].link.inertia: not physically realisable"),
     ("duplicate-joint-name", model_text(replace=('name = "j2"', 'name = "q1"')),
      "arm.toml: joints[0].name: duplicate joint name 'q1'"),
@@ -141,7 +144,8 @@ MALFORMED = [
      "arm.toml: gravity[2]: expected a finite number [m/s²], got -inf"),
     ("nan-in-limits", model_text(joint0="limits = { position = [nan, 1.0] }"),
      "arm.toml: joints[0].limits.position[0]: expected a finite number [deg], got nan"),
-    ("nan-in-inertia", model_text(joint0="link = { mass = 1.0, inertia = { ixx = 1.0, iyy = 1.0, izz = nan, ixy = 0.0, ixz = 0.0, iyz = 0.0 } }"),
+    ("nan-in-inertia",
+     model_text(joint0="link = { mass = 1.0, inertia = { ixx = 1.0, iyy = 1.0, izz = nan, ixy = 0.0 } }"),
      "arm.toml: joints[0].link.inertia.izz: expected a finite number [kg·m²], got nan"),
 ]
 
@@ -175,7 +179,8 @@ def test_not_utf8_and_missing_file(tmp_path):
 def test_indefinite_inertia_tensor_is_refused(tmp_path):
     """Diagonal (1, 1, 1) with Ixy = 2: eigenvalues 3, 1, -1 — not an inertia of any body."""
     path = tmp_path / "arm.toml"
-    path.write_text(model_text(joint0="link = { mass = 1.0, inertia = { ixx = 1.0, iyy = 1.0, izz = 1.0, ixy = 2.0 } }"))
+    path.write_text(model_text(
+        joint0="link = { mass = 1.0, inertia = { ixx = 1.0, iyy = 1.0, izz = 1.0, ixy = 2.0 } }"))
     assert np.linalg.eigvalsh([[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]).min() < 0
     with pytest.raises(ModelError, match=r"arm\.toml: joints\[0\]\.link\.inertia: "):
         load_model(path)
@@ -382,7 +387,8 @@ HOSTILE = [
     ("gear-1e300", model_text(joint0="drive = { gear_ratio = 1e300 }"),
      f"arm.toml: joints[0].drive.gear_ratio: expected a finite number [motor turns per joint turn] {SANE}"),
     ("gear-tiny", model_text(joint0="drive = { gear_ratio = 1e-6 }"),
-     "arm.toml: joints[0].drive.gear_ratio: expected a ratio with |ratio| >= 0.001 (negative: the motor turns the other way), got 1e-06"),
+     "arm.toml: joints[0].drive.gear_ratio: expected a ratio with |ratio| >= 0.001 (negative: the motor turns the "
+     "other way), got 1e-06"),
     ("rotor-1e300", model_text(joint0="drive = { rotor_inertia = 1e300 }"),
      f"arm.toml: joints[0].drive.rotor_inertia: expected a finite number [kg·m²] {SANE}"),
     ("elementary-value-1e300", model_text(top='elementary = [{ op = "Tx", value = 1e300 }]'),
