@@ -3,7 +3,7 @@
 One test, in order: build the wheel from the working tree's files (a copy, so build/ and *.egg-info never
 land in the checkout), create a venv, install the wheel with its base dependencies from this machine's
 package index (pip's own configuration), measure site-packages, then from a folder outside the repository
-run ``armgen --help`` and a short ``armgen simulate`` (the base install's job), check that ``armgen derive``
+run ``armgen --help`` and ``armgen demo`` (the base install's main job), check that ``armgen derive``
 without the derive extra says what to install, add ``armgen[derive]`` (with constraints/generated.txt),
 derive a two-joint model into ./generated/<name>/ and load() and call it. A fresh compile cache, so the
 installed package's own generated C is compiled. Skipped only when no package index answers.
@@ -154,13 +154,13 @@ def test_wheel_installs_and_runs_from_another_folder(tmp_path: Path) -> None:
     if "simulate" not in help_text or "derive" not in help_text:
         steps.fail("armgen --help lists neither simulate nor derive")
 
-    # The base install's job, from another folder (the demo takes a minute: a short simulation instead).
-    out = work / "sim-out"
-    steps.run(["armgen", "simulate", "--robot", "welding7", "--duration", "0.2", "--settle", "0.05",
-               "--out", str(out)], work)
-    for name in ("summary.md", "trajectory.npz"):
+    # The base install's main job, from another folder (about 15-20 s: plan, two executions, motors, plots, GIF):
+    # the wheel once crashed here on a plotting module the base install lacked.
+    out = work / "demo-out"
+    steps.run(["armgen", "demo", "--out", str(out)], work)
+    for name in ("summary.md", "motors.md", "seam.png", "seam_error.png", "torques.png", "weld.gif", "trajectory.npz"):
         if not (out / name).is_file():
-            steps.fail(f"armgen simulate wrote no {name} into {out}: {sorted(p.name for p in out.iterdir())}")
+            steps.fail(f"armgen demo wrote no {name} into {out}: {sorted(p.name for p in out.iterdir())}")
 
     (work / "my.toml").write_text(TWO_JOINTS, encoding="utf-8")
     # Without the derive extra: one line naming what to install, exit 1 or 2, no traceback.
