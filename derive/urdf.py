@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import NoReturn
 
 import numpy as np
-from armgen.runtime.core.spatial import rpy_from_matrix
+from armgen.runtime.core.spatial import axis_rotation, cos_sin, rpy_from_matrix
 from armgen.runtime.core.tomlfile import show
 
 from .model import (
@@ -436,17 +436,8 @@ def _unit(vector: list[float]) -> tuple[float, float, float]:
 # Transforms (exact where the angles are multiples of π/2)
 
 
-def _cs(angle: float) -> tuple[float, float]:
-    """(cos, sin), exact at multiples of π/2 (as kinematics.trig)."""
-    quarter = angle / _QUARTER
-    k = round(quarter)
-    if abs(quarter - k) < 1e-12:
-        return [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)][k % 4]
-    return math.cos(angle), math.sin(angle)
-
-
 def _rotation(rpy: tuple[float, float, float]) -> np.ndarray:
-    (cr, sr), (cp, sp), (cy, sy) = (_cs(a) for a in rpy)
+    (cr, sr), (cp, sp), (cy, sy) = (cos_sin(a) for a in rpy)
     rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
     ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
     rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
@@ -467,9 +458,7 @@ def _motion(joint: _Joint, value: float) -> np.ndarray:
     if joint.type == "prismatic":
         out[:3, 3] = k * value
     elif value != 0.0:
-        c, s = _cs(value)
-        skew = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-        out[:3, :3] = c * np.eye(3) + s * skew + (1 - c) * np.outer(k, k)
+        out[:3, :3] = axis_rotation(k, value)
     return out
 
 

@@ -41,6 +41,7 @@ from collections.abc import Iterable, Sequence
 from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
+from armgen.runtime.core.spatial import axis_rotation, cos_sin
 
 from .model import Inertial, Joint, Pose, RobotModel, as_placed, validate
 
@@ -54,7 +55,6 @@ UNSET_ANGULAR_SPEED = 1e4  # [rad/s]: inside ANGULAR_SPEED's 1e6 deg/s (~17,453 
 UNSET_LINEAR_SPEED = 1000.0  # [m/s]: LINEAR_SPEED's bound
 UNSET_EFFORT = 1e10  # [N·m or N]: TORQUE's and FORCE's bound
 
-_QUARTER_TOL = 1e-12  # an angle this close (in quarter turns) to a multiple of 90° gets exact 0/±1 trig
 
 
 def _num(value: float) -> str:
@@ -67,29 +67,12 @@ def _nums(values: Iterable[float]) -> str:
     return " ".join(_num(v) for v in values)
 
 
-def _cos_sin(angle: float) -> tuple[float, float]:
-    """(cos, sin) of an angle [rad], exact at multiples of 90° (as derive.kinematics.trig), so that a
-    quarter-turn DH alpha or offset leaves exact zeros in the exported origins and box poses."""
-    quarter = angle / (math.pi / 2)
-    k = round(quarter)
-    if abs(quarter - k) < _QUARTER_TOL:
-        return [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)][k % 4]
-    return math.cos(angle), math.sin(angle)
-
-
-def _rot(axis: Sequence[float], angle: float) -> np.ndarray:
-    """Rotation about the unit ``axis`` by ``angle`` (Rodrigues)."""
-    c, s = _cos_sin(angle)
-    k = np.array(axis, dtype=float)
-    skew = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return c * np.eye(3) + s * skew + (1.0 - c) * np.outer(k, k)
-
-
 def _matrix(pose: Pose) -> np.ndarray:
     """4×4 of a ``Pose``: ``T(xyz) Rz(yaw) Ry(pitch) Rx(roll)``, exact at quarter turns."""
     roll, pitch, yaw = pose.rpy
     out = np.eye(4)
-    out[:3, :3] = _rot((0, 0, 1), yaw) @ _rot((0, 1, 0), pitch) @ _rot((1, 0, 0), roll)
+    out[:3, :3] = (axis_rotation((0, 0, 1), yaw) @ axis_rotation((0, 1, 0), pitch)
+                   @ axis_rotation((1, 0, 0), roll))
     out[:3, 3] = pose.xyz
     return out
 
@@ -110,7 +93,7 @@ def _rpy(rot: np.ndarray) -> tuple[float, float, float]:
     # Exact trig only where atan2 gave the very float of a quarter turn (what a reader snaps too); near one,
     # the true cos/sin, so that the roll and pitch below fit the yaw every reader computes.
     quarter = round(yaw / (math.pi / 2))
-    cy, sy = _cos_sin(yaw) if yaw == quarter * (math.pi / 2) else (math.cos(yaw), math.sin(yaw))
+    cy, sy = cos_sin(yaw) if yaw == quarter * (math.pi / 2) else (math.cos(yaw), math.sin(yaw))
     m = np.array([[cy, sy, 0.0], [-sy, cy, 0.0], [0.0, 0.0, 1.0]]) @ r  # Ry(pitch) Rx(roll)
     pitch = math.atan2(-m[2, 0], m[0, 0])
     roll = math.atan2(-m[1, 2], m[1, 1])
@@ -124,7 +107,7 @@ def _post(model: RobotModel, joint: Joint) -> np.ndarray:
     out = np.eye(4)
     if joint.placed or model.convention != "standard":
         return out
-    out[:3, :3] = _rot((1, 0, 0), joint.alpha)
+    out[:3, :3] = axis_rotation((1, 0, 0), joint.alpha)
     out[:3, 3] = (joint.a, 0.0, joint.d if joint.type == "revolute" else 0.0)
     return out
 
@@ -157,7 +140,7 @@ def _joint_origin(joint: Joint) -> tuple[np.ndarray, tuple[float, float, float]]
     frame = _matrix(joint.origin)
     if joint.type == "prismatic":  # origin · T(offset · axis): only the translation moves
         return frame[:3, 3] + frame[:3, :3] @ (joint.offset * np.array(joint.axis)), joint.origin.rpy
-    return frame[:3, 3], _rpy(frame[:3, :3] @ _rot(joint.axis, joint.offset))
+    return frame[:3, 3], _rpy(frame[:3, :3] @ axis_rotation(joint.axis, joint.offset))
 
 
 def _inertial(link: Inertial) -> list[str]:

@@ -60,6 +60,7 @@ __all__ = [
     "dh_forward",
     "dh_jacobian",
     "elementary_forward",
+    "friction",
     "joint_matrix",
     "pinocchio_model",
     "pose_matrix",
@@ -266,6 +267,18 @@ def _pin_joint(jtype: str, axis: Sequence[float]):  # -> pin.JointModel
         return getattr(pin, f"JointModel{kind}{_COORDINATE_AXES[key]}")()
     unaligned = pin.JointModelRevoluteUnaligned if kind == "R" else pin.JointModelPrismaticUnaligned
     return unaligned(np.array(key))
+
+
+def friction(model: RobotModel, qd: np.ndarray) -> np.ndarray:
+    """The model's joint friction at joint velocities ``qd`` (n,) [N·m or N]: viscous, plus Coulomb ``coulomb``
+    against q̇ > 0 and ``coulomb_negative`` (else ``coulomb``) against q̇ < 0, none at rest. What armgen's
+    inverse dynamics adds and Pinocchio's rnea (and URDF readers') leave out."""
+    drives = [j.drive for j in model.joints]
+    viscous = np.array([d.viscous for d in drives])
+    positive = np.array([d.coulomb for d in drives])
+    negative = np.array([d.coulomb if d.coulomb_negative is None else d.coulomb_negative for d in drives])
+    qd = np.asarray(qd, dtype=float)
+    return viscous * qd + np.where(qd > 0, positive, 0.0) - np.where(qd < 0, negative, 0.0)
 
 
 def pinocchio_model(model: RobotModel):  # -> tuple[pin.Model, int]

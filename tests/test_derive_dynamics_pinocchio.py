@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from armgen.testing.references import pinocchio_model
+from armgen.testing.references import friction, pinocchio_model
 
 from tests.helpers import BACKENDS, random_q
 
@@ -30,16 +30,6 @@ def _states(robot, seed: int):
         yield random_q(rng, robot), rng.uniform(-2.0, 2.0, robot.dof), rng.uniform(-3.0, 3.0, robot.dof)
 
 
-def _friction(model, qd: np.ndarray) -> np.ndarray:
-    """The model's joint friction (viscous, Coulomb with its two directions), which Pinocchio's rnea leaves out."""
-    out = np.zeros(len(qd))
-    for i, (joint, v) in enumerate(zip(model.joints, qd, strict=True)):
-        drive = joint.drive
-        negative = drive.coulomb if drive.coulomb_negative is None else drive.coulomb_negative
-        out[i] = drive.viscous * v + (drive.coulomb if v > 0 else -negative if v < 0 else 0.0)
-    return out
-
-
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_dynamics_match_pinocchio(robot_case, backend: str) -> None:
     """Every case's D, g, h, C, tau, qdd against Pinocchio; a model's drive terms (puma560's, from the
@@ -54,14 +44,14 @@ def test_dynamics_match_pinocchio(robot_case, backend: str) -> None:
         mass = np.triu(crba) + np.triu(crba, 1).T
         gravity = pin.computeGeneralizedGravity(pm, data, q)
         nle = pin.nonLinearEffects(pm, data, q, qd)
-        tau = pin.rnea(pm, data, q, qd, qdd) + _friction(model, qd)
+        tau = pin.rnea(pm, data, q, qd, qdd) + friction(model, qd)
         _close(robot.mass_matrix(q), mass, f"{model.name} mass_matrix vs crba")
         _close(robot.gravity_vector(q), gravity, f"{model.name} gravity_vector vs computeGeneralizedGravity")
         _close(robot.nonlinear_effects(q, qd), nle, f"{model.name} nonlinear_effects vs nonLinearEffects")
         _close(robot.coriolis_vector(q, qd), nle - gravity, f"{model.name} coriolis_vector vs nle - g")
         _close(robot.coriolis_matrix(q, qd) @ qd + gravity, nle, f"{model.name} C(q, qd) qd + g vs nle")
         _close(robot.inverse_dynamics(q, qd, qdd), tau, f"{model.name} inverse_dynamics vs rnea")
-        _close(robot.forward_dynamics(q, qd, tau), pin.aba(pm, data, q, qd, tau - _friction(model, qd)),
+        _close(robot.forward_dynamics(q, qd, tau), pin.aba(pm, data, q, qd, tau - friction(model, qd)),
                f"{model.name} forward vs aba")
         _close(robot.kinetic_energy(q, qd), 0.5 * qd @ mass @ qd, f"{model.name} kinetic_energy")
 
@@ -83,12 +73,10 @@ def test_rotor_inertia_and_friction_match_pinocchio_plus_friction(derived, weldi
     pm, _ = pinocchio_model(model)
     pm.armature = np.array([j.drive.reflected_inertia for j in joints])
     data = pm.createData()
-    viscous = np.array([j.drive.viscous for j in joints])
-    coulomb = np.array([j.drive.coulomb for j in joints])
     for q, qd, qdd in _states(robot, seed=11):
         crba = pin.crba(pm, data, q)
         mass = np.triu(crba) + np.triu(crba, 1).T
         _close(robot.mass_matrix(q), mass, "mass_matrix with armature")
-        tau = mass @ qdd + pin.nonLinearEffects(pm, data, q, qd) + viscous * qd + coulomb * np.sign(qd)
+        tau = mass @ qdd + pin.nonLinearEffects(pm, data, q, qd) + friction(model, qd)
         _close(robot.inverse_dynamics(q, qd, qdd), tau, "inverse_dynamics with armature and friction")
         _close(robot.forward_dynamics(q, qd, tau), qdd, "forward_dynamics with armature and friction")

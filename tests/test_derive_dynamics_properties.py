@@ -13,6 +13,7 @@ import pytest
 from armgen.derive import ModelError, RobotBuilder
 from armgen.derive.model import Drive
 from armgen.derive.pipeline import derive_model
+from armgen.testing.references import friction
 
 from tests.helpers import BACKENDS, random_q
 
@@ -76,40 +77,29 @@ def test_gravity_is_gradient_of_potential_energy(robot_case) -> None:
     assert _rel(robot.gravity_vector(q), grad) < 1e-7
 
 
-def _friction(robot, qd: np.ndarray) -> np.ndarray:
-    """The model's joint friction from its manifest (viscous; Coulomb, with its negative-direction value)."""
-    out = np.zeros(robot.dof)
-    for i, (joint, v) in enumerate(zip(robot.manifest["model"]["joints"], qd, strict=True)):
-        drive = joint.get("drive") or {}
-        coulomb = drive.get("coulomb", 0.0)
-        negative = drive.get("coulomb_negative", coulomb)
-        out[i] = drive.get("viscous", 0.0) * v + (coulomb if v > 0 else -negative if v < 0 else 0.0)
-    return out
-
-
 def test_newton_euler_equals_euler_lagrange(robot_case) -> None:
     """tau by RNEA = D qdd + C qd + g (+ the drive's friction) assembled from the Euler-Lagrange functions;
     forward inverts inverse."""
-    _, robots = robot_case
+    model, robots = robot_case
     for backend in BACKENDS:
         robot = robots[backend]
         for seed in range(3):
             q, qd, qdd = _state(robot, 10 + seed)
             el = (robot.mass_matrix(q) @ qdd + robot.coriolis_matrix(q, qd) @ qd + robot.gravity_vector(q)
-                  + _friction(robot, qd))
+                  + friction(model, qd))
             tau = robot.inverse_dynamics(q, qd, qdd)
             assert _rel(tau, el) < 1e-11
-            assert _rel(robot.nonlinear_effects(q, qd), el - robot.mass_matrix(q) @ qdd - _friction(robot, qd)) < 1e-11
+            assert _rel(robot.nonlinear_effects(q, qd), el - robot.mass_matrix(q) @ qdd - friction(model, qd)) < 1e-11
             assert _rel(robot.forward_dynamics(q, qd, tau), qdd) < 1e-9
 
 
 def test_power_balance(robot_case) -> None:
     """d(T + P)/dt = (tau - friction) . qd along any motion: the power the drives put in, less what
     friction takes (puma560 has the Toolbox's)."""
-    _, robots = robot_case
+    model, robots = robot_case
     robot = robots["c"]
     q, qd, qdd = _state(robot, 4)
-    tau = robot.inverse_dynamics(q, qd, qdd) - _friction(robot, qd)
+    tau = robot.inverse_dynamics(q, qd, qdd) - friction(model, qd)
 
     def energy(t: float) -> float:
         qt, qdt = q + qd * t + 0.5 * qdd * t * t, qd + qdd * t

@@ -32,7 +32,7 @@ from armgen.derive.urdf_export import (
     to_urdf,
 )
 from armgen.runtime.core.spatial import pose as pose_4x4
-from armgen.testing.references import random_model
+from armgen.testing.references import friction, random_model
 
 from tests.helpers import REPO
 
@@ -150,11 +150,6 @@ def _drive_terms(model: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray,
             np.array([d.coulomb for d in drives]), np.array(negative))
 
 
-def _friction(model: RobotModel, qd: np.ndarray) -> np.ndarray:
-    _, viscous, positive, negative = _drive_terms(model)
-    return viscous * qd + np.where(qd > 0, positive, 0.0) - np.where(qd < 0, negative, 0.0)
-
-
 @pytest.mark.parametrize("name", list(MODELS))
 def test_pinocchio_from_the_urdf_matches_the_generated_functions(name: str, robots) -> None:
     model, robot = MODELS[name], robots[name]
@@ -169,7 +164,7 @@ def test_pinocchio_from_the_urdf_matches_the_generated_functions(name: str, robo
         crba = pin.crba(pm, data, pq)
         mass = np.triu(crba) + np.triu(crba, 1).T
         tau = pin.rnea(pm, data, pq, qd, qdd)
-        drive = armature * qdd + _friction(model, qd)
+        drive = armature * qdd + friction(model, qd)
         errors = {
             "tool_pose": _err(robot.tool_pose(q), data.oMf[tool].homogeneous),
             "mass_matrix": _err(robot.mass_matrix(q), mass + np.diag(armature)),
@@ -178,7 +173,7 @@ def test_pinocchio_from_the_urdf_matches_the_generated_functions(name: str, robo
         }
         # aba (no armature, no friction): armgen's forward dynamics reaches the same q̈ from τ plus its drive terms.
         qdd_pin = pin.aba(pm, data, pq, qd, tau)
-        drive_pin = armature * qdd_pin + _friction(model, qd)
+        drive_pin = armature * qdd_pin + friction(model, qd)
         errors["forward_dynamics"] = _err(robot.forward_dynamics(q, qd, tau + drive_pin), qdd_pin)
         for key, value in errors.items():
             worst[key] = max(worst.get(key, 0.0), value)

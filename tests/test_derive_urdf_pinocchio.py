@@ -28,6 +28,7 @@ import pytest
 from armgen.derive.emit import write_tree
 from armgen.derive.pipeline import derive_model
 from armgen.derive.urdf import UrdfImport, read_urdf, reads_urdf
+from armgen.testing.references import friction
 
 ROBOTS_DATA = Path(str(importlib.metadata.distribution("example-robot-data").locate_file(
     "cmeel.prefix/share/example-robot-data/robots")))
@@ -97,8 +98,6 @@ def _errors(robot, result: UrdfImport, pm: pin.Model, frame: int, seed: int = 0)
     """The largest error per function, relative to max(1, |Pinocchio's value|) at each state."""
     data = pm.createData()
     model = result.model
-    viscous = np.array([j.drive.viscous for j in model.joints])
-    coulomb = np.array([j.drive.coulomb for j in model.joints])
     lo = np.where(np.isfinite(robot.lower), robot.lower, -math.pi)
     hi = np.where(np.isfinite(robot.upper), robot.upper, math.pi)
     rng = np.random.default_rng(seed)
@@ -106,7 +105,7 @@ def _errors(robot, result: UrdfImport, pm: pin.Model, frame: int, seed: int = 0)
     for _ in range(STATES):
         q, qd, qdd = rng.uniform(lo, hi), rng.uniform(-1.5, 1.5, model.dof), rng.uniform(-3.0, 3.0, model.dof)
         qp = _pin_q(pm, q)
-        friction = viscous * qd + coulomb * np.sign(qd)
+        drag = friction(model, qd)
         pin.framesForwardKinematics(pm, data, qp)
         pose = data.oMf[frame].homogeneous.copy()
         jac = pin.computeFrameJacobian(pm, data, qp, frame, pin.LOCAL_WORLD_ALIGNED)
@@ -118,8 +117,8 @@ def _errors(robot, result: UrdfImport, pm: pin.Model, frame: int, seed: int = 0)
                     "inverse_dynamics": tau, "forward_dynamics": pin.aba(pm, data, qp, qd, tau)}
         actual = {"tool_pose": robot.tool_pose(q), "jacobian": robot.jacobian(q), "mass_matrix": robot.mass_matrix(q),
                   "gravity_vector": robot.gravity_vector(q),
-                  "inverse_dynamics": robot.inverse_dynamics(q, qd, qdd) - friction,
-                  "forward_dynamics": robot.forward_dynamics(q, qd, tau + friction)}
+                  "inverse_dynamics": robot.inverse_dynamics(q, qd, qdd) - drag,
+                  "forward_dynamics": robot.forward_dynamics(q, qd, tau + drag)}
         for name in FUNCTIONS:
             scale = max(1.0, float(np.max(np.abs(expected[name]))))
             err = float(np.max(np.abs(np.asarray(actual[name]) - expected[name]))) / scale

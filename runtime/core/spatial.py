@@ -11,7 +11,28 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["pose", "rotation_rpy", "rpy_from_matrix"]
+__all__ = ["QUARTER_TOL", "axis_rotation", "cos_sin", "pose", "rotation_rpy", "rpy_from_matrix"]
+
+
+QUARTER_TOL = 1e-12  # an angle this close (in quarter turns) to a multiple of 90° gets exact 0/±1 trig
+
+
+def cos_sin(angle: float) -> tuple[float, float]:
+    """(cos, sin) of ``angle`` [rad], exactly 0 and ±1 within ``QUARTER_TOL`` quarter turns of a multiple of 90°
+    (as derive.kinematics.trig does symbolically), so quarter-turn products keep exact zeros."""
+    quarter = angle / (math.pi / 2)
+    k = round(quarter)
+    if abs(quarter - k) < QUARTER_TOL:
+        return [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)][k % 4]
+    return math.cos(angle), math.sin(angle)
+
+
+def axis_rotation(axis: Sequence[float], angle: float) -> np.ndarray:
+    """(3, 3) rotation about the unit ``axis`` by ``angle`` [rad] (Rodrigues, trig by ``cos_sin``)."""
+    c, s = cos_sin(angle)
+    k = np.array(axis, dtype=float)
+    skew = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return c * np.eye(3) + s * skew + (1.0 - c) * np.outer(k, k)
 
 
 def rotation_rpy(rpy: Sequence[float]) -> np.ndarray:
