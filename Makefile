@@ -14,14 +14,18 @@ help:  ## list the targets
 # constraints/generated.txt: the exact versions generated/ is made with (derive, check-generated, tests).
 CONSTRAINTS := constraints/generated.txt
 
+# setuptools prints a generic note at every editable install ("be careful with folders named like the
+# package"): armgen maps its top-level folders into the armgen namespace, there is no such folder.
+PIP := PYTHONWARNINGS="ignore:Editable installation" $(PY) -m pip
+
 $(STAMP): pyproject.toml $(CONSTRAINTS)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -c $(CONSTRAINTS) -e '.[test,dev]'
+	$(PIP) install --quiet --upgrade pip
+	$(PIP) install --quiet -c $(CONSTRAINTS) -e '.[test,dev]'
 	touch $@
 
 $(BENCH_STAMP): $(STAMP)
-	$(PY) -m pip install --quiet -c $(CONSTRAINTS) -e '.[test,dev,bench]'
+	$(PIP) install --quiet -c $(CONSTRAINTS) -e '.[test,dev,bench]'
 	touch $@
 
 setup: $(STAMP)  ## create .venv and install armgen with its derive, test and dev (ruff) extras

@@ -89,6 +89,8 @@ def test_rpy_round_trip():
         T = viz.pose([0.1, 0.2, 0.3], rpy)
         assert np.allclose(viz.rpy_from_matrix(T), rpy, atol=1e-9)
     assert "x  1400.0" in viz.pose_text(viz.pose([1.4, 0, 0.8], [0, 0, 0]))
+    two_lines = viz.pose_text(viz.pose([1.4, 0, 0.8], [0, 0, 0]), "\n")
+    assert two_lines.splitlines()[0].endswith("mm") and two_lines.splitlines()[1].startswith("roll")
 
 
 def test_render_shows_the_robot_where_its_links_project(robot, tmp_path):

@@ -157,6 +157,15 @@ def test_plots_are_written_headless(tmp_path, noisy_result, comparison, robot) -
         timeseries.plot_result(noisy_result, tmp_path / "x", formats=("jpg",))
 
 
+def test_error_axis_reads_in_micro_units_when_the_error_is_that_small() -> None:
+    revolute, prismatic = timeseries.JointLabel("q1"), timeseries.JointLabel("d3", prismatic=True)
+    assert timeseries.error_scale(np.array([0.0, 3e-6, -4.9e-5]), revolute) == (1e6, "µrad")
+    assert timeseries.error_scale(np.array([2e-6]), prismatic) == (1e6, "µm")
+    assert timeseries.error_scale(np.array([-5e-5, 1e-6]), revolute) == (1e3, "mrad")
+    assert timeseries.error_scale(np.array([1e-3]), prismatic) == (1e3, "mm")
+    assert timeseries.error_scale(np.zeros(0), revolute) == (1e6, "µrad")
+
+
 def test_envelope_keeps_the_extremes_in_time_order() -> None:
     rng = np.random.default_rng(0)
     t = np.arange(100_003) * 1e-4

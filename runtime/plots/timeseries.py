@@ -20,7 +20,7 @@ import numpy as np
 
 from .. import sim
 from ..core.robot import Robot
-from ..sim.summaries import SETTLE, RateComparison, describe, joint_labels, rate_label
+from ..sim.summaries import SETTLE, JointLabel, RateComparison, describe, joint_labels, rate_label
 
 PLOT_POINTS = 4000  # samples per plotted line at most (min/max envelope beyond)
 FORMATS: tuple[str, ...] = ("png", "svg")
@@ -130,11 +130,20 @@ def _save(fig: Any, stem: Path, formats: Sequence[str]) -> list[Path]:
     return paths
 
 
+def error_scale(error: np.ndarray, label: JointLabel) -> tuple[float, str]:
+    """SI error [rad or m] → the unit it reads in: mrad/mm, or µrad/µm below 0.05 mrad (a 5 kHz run's
+    errors are a few µrad: in mrad every tick label would be 0.00x)."""
+    peak = float(np.max(np.abs(error), initial=0.0))
+    if peak < 5e-5:
+        return 1e6, "µm" if label.prismatic else "µrad"
+    return 1e3, label.error_unit
+
+
 def plot_result(result: sim.SimResult, stem: str | Path, robot: Robot | None = None, *,
                 formats: Sequence[str] = FORMATS, settle: float = SETTLE,
                 max_points: int = PLOT_POINTS) -> list[Path]:
     """One row per joint: reference / estimate / true angle [deg or mm], tracking error q − q_ref
-    [mrad or mm], commanded torque [N·m or N] (± the effort limit when ``robot`` is given).
+    [mrad or mm, µrad or µm when that small], commanded torque [N·m or N] (± the effort limit when ``robot`` is given).
 
     Writes ``<stem>.png`` and ``<stem>.svg`` (``formats``); returns the paths.
     Lines longer than ``max_points`` are drawn as their min/max envelope.
@@ -153,11 +162,13 @@ def plot_result(result: sim.SimResult, stem: str | Path, robot: Robot | None = N
         ax.plot(*envelope(t, s * result.q[:, i], max_points), color="tab:blue", lw=0.8, label="true")
         ax.set_ylabel(f"{lab.name} [{lab.position_unit}]")
         ax = axes[i, 1]
-        ax.plot(*envelope(t, 1e3 * (result.q[:, i] - result.q_ref[:, i]), max_points), color="tab:red", lw=0.7)
+        error = result.q[:, i] - result.q_ref[:, i]
+        scale, unit = error_scale(error, lab)
+        ax.plot(*envelope(t, scale * error, max_points), color="tab:red", lw=0.7)
         if settle > 0:
             ax.axvspan(0, min(settle, t[-1] if len(t) else settle), color="0.9", lw=0)
         ax.axhline(0.0, color="0.5", lw=0.5)
-        ax.set_ylabel(f"q − q_ref [{lab.error_unit}]")
+        ax.set_ylabel(f"q − q_ref [{unit}]")
         ax = axes[i, 2]
         effort = robot.joints[i].effort if robot is not None else math.inf
         draw_torque(ax, t, result.tau[:, i], effort=effort, unit=lab.torque_unit, max_points=max_points)
@@ -169,7 +180,8 @@ def plot_result(result: sim.SimResult, stem: str | Path, robot: Robot | None = N
     axes[0, 0].legend(loc="upper right", fontsize=7)
     axes[0, 0].set_title("angle: reference, estimate, true", fontsize=9)
     axes[0, 1].set_title("tracking error (grey: settling, not in the statistics)", fontsize=9)
-    axes[0, 2].set_title("commanded torque: raw (light), 20 ms mean (dark); dotted: effort limit", fontsize=9)
+    axes[0, 2].set_title("commanded torque: raw (light), 20 ms mean (dark);\nthe effort limit dotted where in range",
+                         fontsize=9)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     return _save(fig, Path(stem), formats)

@@ -67,11 +67,12 @@ BOX_FACES = np.array([[0, 4, 6, 2], [1, 3, 7, 5], [0, 1, 5, 4], [2, 6, 7, 3], [0
 # Geometry (numpy only)
 
 
-def pose_text(base_T_tool: np.ndarray) -> str:
-    """``x 1400.0  y 0.0  z 800.0 mm | roll 0.0  pitch 90.0  yaw 0.0 deg``: the tool pose in the base frame."""
+def pose_text(base_T_tool: np.ndarray, sep: str = " | ") -> str:
+    """``x 1400.0  y 0.0  z 800.0 mm | roll 0.0  pitch 90.0  yaw 0.0 deg``: the tool pose in the base frame
+    (``sep`` between position and orientation: a newline for a narrow figure)."""
     p = 1000.0 * np.asarray(base_T_tool)[:3, 3]
     r = np.degrees(rpy_from_matrix(base_T_tool))
-    return (f"x {p[0]:7.1f}  y {p[1]:7.1f}  z {p[2]:7.1f} mm | "
+    return (f"x {p[0]:7.1f}  y {p[1]:7.1f}  z {p[2]:7.1f} mm{sep}"
             f"roll {r[0]:6.1f}  pitch {r[1]:6.1f}  yaw {r[2]:6.1f} deg")
 
 
@@ -389,7 +390,11 @@ class Scene:
                     markeredgewidth=0.5, zorder=8)
         self.title = self.fig.text(0.02, 0.975, title or f"{robot.name}", fontsize=9, va="top")
         self.pose_label = self.fig.text(0.02, 0.015, "", fontsize=8, family="monospace", visible=show_pose)
-        self.fig.subplots_adjust(left=0.0, right=1.0, bottom=0.04, top=0.97)
+        # A figure narrower than the one-line pose (~90 monospace characters at 8 pt, 6.5 in) gets it in two
+        # lines, above the bottom margin's axis labels rather than over them.
+        self._pose_sep = " | " if self.fig.get_figwidth() >= 6.5 else "\n     "
+        bottom = 0.04 if self._pose_sep == " | " or not show_pose else 0.1
+        self.fig.subplots_adjust(left=0.0, right=0.96, bottom=bottom, top=0.97)
         self.set_configuration(self.q)
         self.show_path(None if self.path is None else len(self.path) - 1)
 
@@ -417,7 +422,7 @@ class Scene:
         T = geom.tool[frame]
         self.tool_frame.set_segments([[T[:3, 3], T[:3, 3] + self.arrow * T[:3, k]] for k in range(3)])
         self.base_T_tool = T
-        self.pose_label.set_text("tool " + pose_text(T))
+        self.pose_label.set_text("tool " + pose_text(T, self._pose_sep))
 
     def show_path(self, upto: int | None) -> None:
         """Draw the followed ``path`` up to sample ``upto`` (None: none of it)."""
