@@ -17,6 +17,7 @@ import math
 from typing import Any
 
 import numpy as np
+from armgen.runtime.core.spatial import pose  # the runtime's own builder: same floats
 
 from .lower import float_literal
 from .model import RobotModel
@@ -60,20 +61,6 @@ def structure_error(model: RobotModel) -> str | None:
     return None
 
 
-def _pose(xyz: Any, rpy: Any) -> np.ndarray:
-    """``T(xyz) Rz(yaw) Ry(pitch) Rx(roll)``, computed as the runtime computes it."""
-    roll, pitch, yaw = (float(v) for v in rpy)
-    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw),
-                              math.sin(yaw))
-    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    out = np.eye(4)
-    out[:3, :3] = rz @ ry @ rx
-    out[:3, 3] = [float(v) for v in xyz]
-    return out
-
-
 def _inv(t: np.ndarray) -> np.ndarray:
     out = np.eye(4)
     out[:3, :3] = t[:3, :3].T
@@ -91,8 +78,8 @@ def template_context(model: RobotModel) -> dict[str, Any] | None:
     alpha = [j.alpha for j in joints]
     d = [j.d for j in joints]
     off = [j.offset for j in joints]
-    base = _pose(model.base.xyz, model.base.rpy)
-    tool = _pose(model.tool.xyz, model.tool.rpy)
+    base = pose(model.base.xyz, model.base.rpy)
+    tool = pose(model.tool.xyz, model.tool.rpy)
     base_inv = _inv(base)
     a7_fixed = np.eye(4)
     ca7, sa7 = math.cos(alpha[6]), math.sin(alpha[6])

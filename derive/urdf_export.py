@@ -41,7 +41,8 @@ from collections.abc import Iterable, Sequence
 from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
-from armgen.runtime.core.spatial import axis_rotation, cos_sin
+from armgen.runtime.core import spatial
+from armgen.runtime.core.spatial import axis_rotation
 
 from .model import Inertial, Joint, Pose, RobotModel, as_placed, validate
 
@@ -69,35 +70,13 @@ def _nums(values: Iterable[float]) -> str:
 
 def _matrix(pose: Pose) -> np.ndarray:
     """4×4 of a ``Pose``: ``T(xyz) Rz(yaw) Ry(pitch) Rx(roll)``, exact at quarter turns."""
-    roll, pitch, yaw = pose.rpy
-    out = np.eye(4)
-    out[:3, :3] = (axis_rotation((0, 0, 1), yaw) @ axis_rotation((0, 1, 0), pitch)
-                   @ axis_rotation((1, 0, 0), roll))
-    out[:3, 3] = pose.xyz
-    return out
+    return spatial.pose(pose.xyz, pose.rpy)
 
 
 def _rpy(rot: np.ndarray) -> tuple[float, float, float]:
-    """(roll, pitch, yaw) of a rotation, ``R = Rz(yaw) Ry(pitch) Rx(roll)``, that recompose ``R`` to
-    rounding even near gimbal lock (pitch ±90°).
-
-    ``spatial.rpy_from_matrix`` takes cos(pitch) < 1e-9 as locked (roll 0), so its angles rebuild such an R
-    only to ~cos(pitch) (1e-9, beyond the 1e-10 the export is tested to). Here yaw is taken first
-    (ill-determined there, but any value will do) and roll and pitch from ``Rz(yaw)ᵀ R = Ry(pitch) Rx(roll)``,
-    whose entries stay of order 1 (Shoemake's method, as Eigen's eulerAngles). Rounding residue (< 1e-15) of an
-    exact quarter-turn product is cleared first, so 90° stays exactly π/2.
-    """
-    r = np.where(np.abs(rot) < 1e-15, 0.0, np.asarray(rot, dtype=float)[:3, :3])
-    r = np.where(np.abs(np.abs(r) - 1.0) < 1e-15, np.sign(r), r)
-    yaw = math.atan2(r[1, 0], r[0, 0])
-    # Exact trig only where atan2 gave the very float of a quarter turn (what a reader snaps too); near one,
-    # the true cos/sin, so that the roll and pitch below fit the yaw every reader computes.
-    quarter = round(yaw / (math.pi / 2))
-    cy, sy = cos_sin(yaw) if yaw == quarter * (math.pi / 2) else (math.cos(yaw), math.sin(yaw))
-    m = np.array([[cy, sy, 0.0], [-sy, cy, 0.0], [0.0, 0.0, 1.0]]) @ r  # Ry(pitch) Rx(roll)
-    pitch = math.atan2(-m[2, 0], m[0, 0])
-    roll = math.atan2(-m[1, 2], m[1, 1])
-    return roll + 0.0, pitch + 0.0, yaw + 0.0  # + 0.0: no -0.0
+    """(roll, pitch, yaw) of a rotation that recompose it to rounding (``spatial.rpy_from_matrix``)."""
+    roll, pitch, yaw = spatial.rpy_from_matrix(rot)
+    return float(roll), float(pitch), float(yaw)
 
 
 def _post(model: RobotModel, joint: Joint) -> np.ndarray:

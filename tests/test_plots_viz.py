@@ -93,6 +93,20 @@ def test_rpy_round_trip():
     assert two_lines.splitlines()[0].endswith("mm") and two_lines.splitlines()[1].startswith("roll")
 
 
+def test_rpy_recomposes_at_and_near_gimbal_lock():
+    # At pitch ±90° (and within 1e-12 of it) the angles are not unique, but they must rebuild R to rounding;
+    # quarter turns give exact entries both ways.
+    rng = np.random.default_rng(2)
+    for sign in (1.0, -1.0):
+        for dp in (0.0, 1e-12, 1e-9, 1e-6):
+            rpy = (rng.uniform(-np.pi, np.pi), sign * (np.pi / 2 - dp), rng.uniform(-np.pi, np.pi))
+            R = viz.pose([0, 0, 0], rpy)[:3, :3]
+            assert np.abs(viz.pose([0, 0, 0], viz.rpy_from_matrix(R))[:3, :3] - R).max() < 1e-14, rpy
+    R = viz.pose([0, 0, 0], [np.pi / 2, 0.0, -np.pi / 2])[:3, :3]
+    assert set(np.unique(R)) <= {-1.0, 0.0, 1.0}
+    assert tuple(viz.rpy_from_matrix(R)) == (np.pi / 2, 0.0, -np.pi / 2)
+
+
 def test_render_shows_the_robot_where_its_links_project(robot, tmp_path):
     scene = viz.Scene(robot, HOME, bounds="fit", dpi=100)
     rgb = scene.rgba()[..., :3]

@@ -36,10 +36,10 @@ def axis_rotation(axis: Sequence[float], angle: float) -> np.ndarray:
 
 
 def rotation_rpy(rpy: Sequence[float]) -> np.ndarray:
-    """``Rz(yaw) Ry(pitch) Rx(roll)``, (3, 3), for rpy = (roll, pitch, yaw) [rad]."""
+    """``Rz(yaw) Ry(pitch) Rx(roll)``, (3, 3), for rpy = (roll, pitch, yaw) [rad]; trig by ``cos_sin``, so
+    quarter-turn angles give exact 0/±1 entries."""
     roll, pitch, yaw = (float(v) for v in rpy)
-    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), \
-        math.sin(yaw)
+    (cr, sr), (cp, sp), (cy, sy) = cos_sin(roll), cos_sin(pitch), cos_sin(yaw)
     rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
     ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
     rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
@@ -56,10 +56,23 @@ def pose(xyz: Sequence[float], rpy: Sequence[float]) -> np.ndarray:
 
 
 def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
-    """(roll, pitch, yaw) [rad] with ``R = Rz(yaw) Ry(pitch) Rx(roll)``; pitch in [−π/2, π/2]. At pitch = ±π/2
-    (gimbal lock) roll is set to 0 and yaw carries the whole rotation about z."""
-    R = np.asarray(R, dtype=float)[:3, :3]
-    pitch = math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
-    if math.hypot(R[0, 0], R[1, 0]) < 1e-9:
-        return np.array([0.0, pitch, math.atan2(-R[0, 1], R[1, 1])])
-    return np.array([math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])])
+    """(roll, pitch, yaw) [rad] with ``R = Rz(yaw) Ry(pitch) Rx(roll)``, pitch in [−π/2, π/2], that recompose
+    ``R`` to rounding even at and near gimbal lock (pitch ±90°).
+
+    Yaw is taken first (at lock ill-determined: any value will do, and atan2 gives 0 there), then roll and
+    pitch from ``Rz(yaw)ᵀ R = Ry(pitch) Rx(roll)``, whose entries stay of order 1 (Shoemake's method, as
+    Eigen's eulerAngles): a locked-pitch test with a threshold would rebuild R only to that threshold.
+    Rounding residue (< 1e-15) of an exact quarter-turn product is cleared first, so 90° stays exactly π/2.
+    """
+    r = np.asarray(R, dtype=float)[:3, :3]
+    r = np.where(np.abs(r) < 1e-15, 0.0, r)
+    r = np.where(np.abs(np.abs(r) - 1.0) < 1e-15, np.sign(r), r)
+    yaw = math.atan2(r[1, 0], r[0, 0])
+    # Exact trig only where atan2 gave the very float of a quarter turn (what a reader snaps too); near one,
+    # the true cos/sin, so that the roll and pitch below fit the yaw every reader computes.
+    quarter = round(yaw / (math.pi / 2))
+    cy, sy = cos_sin(yaw) if yaw == quarter * (math.pi / 2) else (math.cos(yaw), math.sin(yaw))
+    m = np.array([[cy, sy, 0.0], [-sy, cy, 0.0], [0.0, 0.0, 1.0]]) @ r  # Ry(pitch) Rx(roll)
+    pitch = math.atan2(-m[2, 0], m[0, 0])
+    roll = math.atan2(-m[1, 2], m[1, 1])
+    return np.array([roll, pitch, yaw]) + 0.0  # + 0.0: no -0.0
