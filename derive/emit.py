@@ -208,7 +208,7 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
 # The numeric IK's options after the target and q0: the fields of <robot>_ik_options (<robot>_ik.h), in its order,
 # which the binding takes by position or by these names (armgen.runtime.kinematics.ik passes them by name).
 IK_OPTIONS = ("task", "max_iterations", "restarts", "tolerance", "lambda_min", "time_limit", "lower", "upper",
-              "q_rest", "null_gain", "seed")
+              "q_rest", "null_gain", "seed")  # + "p" (the model parameters) for a parametric build
 # The simulator's scalar options (<robot>_sim.h's <robot>_sim_options, in this order): C type and meaning.
 # The extension builds the numpy dtype Python fills from this struct's offsetof layout (<robot>_python_sim.c),
 # so the only Python mirror is the field names armgen.runtime.sim.loop sets.
@@ -269,18 +269,19 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         "q_unit": functions[0]["inputs"][0]["unit"] if functions else "",
         "parameters": [{"index": k, "name": p.name, "value": float_literal(p.value), "unit": p.unit}
                        for k, p in enumerate(parameters)],
-        # The compiled IK solver needs tool_pose and jacobian of q alone (not a parametric build).
+        # The compiled IK solver and simulator; a parametric build's take p (the last argument of every
+        # generated function) in their options and config, and pass it through.
         "revolute_mask": sum(1 << i for i, j in enumerate(model.joints) if j.type == "revolute"),
-        "ik": not parameters and {"tool_pose", "jacobian"} <= {f["name"] for f in functions},
-        "sim": not parameters and {"forward_dynamics", "inverse_dynamics", "gravity_vector"}
-        <= {f["name"] for f in functions},
+        "parametric": bool(parameters),
+        "ik": {"tool_pose", "tool_pose_jacobian"} <= {f["name"] for f in functions},
+        "sim": {"forward_dynamics", "inverse_dynamics", "gravity_vector"} <= {f["name"] for f in functions},
         # Closed-form IK for welding7-type arms (derive/analytic_ik.py checks the structure), geometry as literals.
         "ika": None if parameters or "tool_pose" not in {f["name"] for f in functions}
         else analytic_ik.template_context(model),
     }
     context["ik_analytic"] = context["ika"] is not None
     context["sim_options"] = _sim_options(prefix)
-    context["ik_options"] = list(IK_OPTIONS)
+    context["ik_options"] = list(IK_OPTIONS) + (["p"] if parameters else [])
     context["kernels_guard"] = f"ARMGEN_{model.name.upper()}_KERNELS_H"
     env = _environment()
 

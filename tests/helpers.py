@@ -88,3 +88,25 @@ def derive_and_build(model: Any, out: Path, kinematics_only: bool = False) -> Pa
     write_tree(derive_files(model, kinematics_only=kinematics_only), out)
     load(out, backend="c")
     return out
+
+
+def model_at(model: Any, values: dict[str, float], name: str) -> Any:
+    """``model`` (welding7's structure) rebuilt with a parametric build's parameter values by name (``a<i>``,
+    ``d<i>``, ``link<i>_mass``, ``_com_<axis>``, ``_I<axis><axis>``; a length or centre of mass it does not name
+    is 0, as in the parametric build): an independent build (other constants folded) to check it against."""
+    import dataclasses
+
+    from armgen.derive.model import Inertial
+
+    joints = []
+    for i, joint in enumerate(model.joints):
+        tag = f"link{i + 1}"
+        link = joint.link
+        if link.mass:
+            com = tuple(values.get(f"{tag}_com_{ax}", 0.0) for ax in "xyz")
+            diag = [values[f"{tag}_I{ax}{ax}"] for ax in "xyz"]
+            inertia = ((diag[0], 0.0, 0.0), (0.0, diag[1], 0.0), (0.0, 0.0, diag[2]))
+            link = Inertial(mass=values[f"{tag}_mass"], com=com, inertia=inertia)  # type: ignore[arg-type]
+        joints.append(dataclasses.replace(joint, a=values.get(f"a{i + 1}", 0.0), d=values.get(f"d{i + 1}", 0.0),
+                                          link=link))
+    return dataclasses.replace(model, name=name, joints=tuple(joints), elementary=())

@@ -7,14 +7,12 @@ independent build: different constants folded at derive time).
 
 from __future__ import annotations
 
-import dataclasses
-
 import armgen.runtime as rt
 import numpy as np
 import pytest
-from armgen.derive.model import Inertial, RobotModel
+from armgen.derive.model import RobotModel
 
-from tests.helpers import random_q
+from tests.helpers import model_at, random_q
 
 STATE_FUNCTIONS = {
     "tool_pose": 1, "jacobian": 1, "mass_matrix": 1, "gravity_vector": 1, "coriolis_matrix": 2,
@@ -62,19 +60,7 @@ def test_changed_parameters_equal_a_fresh_derive(parametric, welding7_model: Rob
         if key.endswith(("_Iyy", "_Izz")):
             scale[key] = scale[key[:-3] + "Ixx"]
     p = parametric.nominal_parameters * np.array([scale[k] for k in parametric.parameters])
-    value = dict(zip(parametric.parameters, p, strict=True))
-    joints = []
-    for i, joint in enumerate(welding7_model.joints):
-        tag = f"link{i + 1}"
-        link = joint.link
-        if link.mass:
-            com = tuple(value.get(f"{tag}_com_{ax}", 0.0) for ax in "xyz")
-            diag = [value[f"{tag}_I{ax}{ax}"] for ax in "xyz"]
-            inertia = ((diag[0], 0.0, 0.0), (0.0, diag[1], 0.0), (0.0, 0.0, diag[2]))
-            link = Inertial(mass=value[f"{tag}_mass"], com=com, inertia=inertia)  # type: ignore[arg-type]
-        joints.append(dataclasses.replace(joint, a=value.get(f"a{i + 1}", 0.0), d=value.get(f"d{i + 1}", 0.0),
-                                          link=link))
-    model = dataclasses.replace(welding7_model, name="welding7_changed", joints=tuple(joints), elementary=())
+    model = model_at(welding7_model, dict(zip(parametric.parameters, p, strict=True)), "welding7_changed")
     fresh = derived(model)["c"]
     for name, count in STATE_FUNCTIONS.items():
         args = _args(fresh, 9, count)

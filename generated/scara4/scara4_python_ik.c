@@ -4,16 +4,18 @@
 /* CPython binding of the numeric IK (scara4_ik.c). */
 #include "scara4_python.h"
 
+#define JOINT_WHAT "[rad or m per joint]"
+
 /* An optional float64 vector of n values (NULL for None) in *out (a new reference): q_rest
- * (finite) or a joint limit (`infinite_ok`: +-inf stands for no limit, NaN is refused). */
+ * (finite) or a joint limit (`infinite_ok`: +-inf stands for no limit, NaN is refused); `what`
+ * for the messages. */
 static int
-optional_vector(PyObject *obj, const char *arg, npy_intp n, int infinite_ok, PyArrayObject **out)
+optional_vector(PyObject *obj, const char *arg, npy_intp n, int infinite_ok, const char *what, PyArrayObject **out)
 {
     *out = NULL;
     if (obj == Py_None) {
         return 0;
     }
-    const char *what = "[rad or m per joint]";
     PyArrayObject *arr = as_real(obj, "ik.solve", arg, what);
     if (arr == NULL) {
         return -1;
@@ -327,7 +329,7 @@ scara4_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *
     }
     npy_intp count = 1, count_q = 1;
     int batched = 0, batched_q = 0;
-    PyArrayObject *targets = NULL, *q0 = NULL, *lower = NULL, *upper = NULL, *rest = NULL;
+    PyArrayObject *targets = NULL, *q0 = NULL, *lower = NULL, *upper = NULL, *rest = NULL, *params = NULL;
     PyObject *q = NULL, *success = NULL, *iterations = NULL, *restart = NULL, *residual = NULL;
     scara4_ik_options o;
     long long task, max_iterations, restarts;
@@ -360,9 +362,9 @@ scara4_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *
                      (Py_ssize_t)count_q, batched ? " or one row per target" : " for one target");
         goto fail;
     }
-    if (optional_vector(opt[6], "lower", 4, 1, &lower) < 0
-        || optional_vector(opt[7], "upper", 4, 1, &upper) < 0
-        || optional_vector(opt[8], "q_rest", 4, 0, &rest) < 0) {
+    if (optional_vector(opt[6], "lower", 4, 1, JOINT_WHAT, &lower) < 0
+        || optional_vector(opt[7], "upper", 4, 1, JOINT_WHAT, &upper) < 0
+        || optional_vector(opt[8], "q_rest", 4, 0, JOINT_WHAT, &rest) < 0) {
         goto fail;
     }
     if ((lower == NULL) != (upper == NULL)) {
@@ -394,6 +396,7 @@ scara4_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *
         Py_XDECREF(lower);
         Py_XDECREF(upper);
         Py_XDECREF(rest);
+        Py_XDECREF(params);
         return Py_BuildValue("(NNdii)", q, PyBool_FromLong(r.success), r.residual, r.iterations, r.restart);
     }
     {
@@ -431,6 +434,7 @@ scara4_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *
     Py_XDECREF(lower);
     Py_XDECREF(upper);
     Py_XDECREF(rest);
+    Py_XDECREF(params);
     return Py_BuildValue("(NNNNN)", q, success, residual, iterations, restart);
 fail:
     Py_XDECREF(targets);
@@ -438,6 +442,7 @@ fail:
     Py_XDECREF(lower);
     Py_XDECREF(upper);
     Py_XDECREF(rest);
+    Py_XDECREF(params);
     Py_XDECREF(q);
     Py_XDECREF(success);
     Py_XDECREF(iterations);

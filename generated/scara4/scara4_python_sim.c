@@ -77,12 +77,13 @@ scara4_sim_options_dtype(void)
  *          velocity|None, encoder_std, encoder_step, disturbance_std, accel_psd,
  *          q_ref, qd_ref, qdd_ref, out_q, out_qd, out_q_est, out_qd_est, out_q_meas, out_tau, out_clip (int64, 4 x n))
  *   -> (code, step, joint). Called by armgen.runtime.sim, which documents the API. */
+#define NARGS 24
 PyObject *
 scara4_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     (void)self;
-    if (nargs != 24) {
-        PyErr_Format(PyExc_TypeError, "simulate() takes 24 arguments, got %zd (use armgen.runtime.sim)", nargs);
+    if (nargs != NARGS) {
+        PyErr_Format(PyExc_TypeError, "simulate() takes %d arguments, got %zd (use armgen.runtime.sim)", NARGS, nargs);
         return NULL;
     }
     scara4_sim_config c;

@@ -73,5 +73,7 @@
 #include "welding7_parametric_forward_dynamics.h"
 #include "welding7_parametric_kinetic_energy.h"
 #include "welding7_parametric_potential_energy.h"
+#include "welding7_parametric_ik.h"
+#include "welding7_parametric_sim.h"
 
 #endif /* ARMGEN_WELDING7_PARAMETRIC_H */

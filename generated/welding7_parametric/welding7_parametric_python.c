@@ -24,6 +24,8 @@ static PyMethodDef methods[] = {
     {"forward_dynamics", (PyCFunction)(void (*)(void))welding7_parametric_py_forward_dynamics, METH_FASTCALL | METH_KEYWORDS, "Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled L'DL solve."},
     {"kinetic_energy", (PyCFunction)(void (*)(void))welding7_parametric_py_kinetic_energy, METH_FASTCALL | METH_KEYWORDS, "Kinetic energy qd' D qd / 2."},
     {"potential_energy", (PyCFunction)(void (*)(void))welding7_parametric_py_potential_energy, METH_FASTCALL | METH_KEYWORDS, "Gravitational potential energy, zero at the base origin."},
+    {"ik", (PyCFunction)(void (*)(void))welding7_parametric_py_ik, METH_FASTCALL | METH_KEYWORDS, "Numeric IK (see armgen.runtime.ik.solve)."},
+    {"simulate", (PyCFunction)(void (*)(void))welding7_parametric_py_simulate, METH_FASTCALL, "Simulation (see armgen.runtime.sim)."},
     {NULL, NULL, 0, NULL},
 };
 
@@ -41,6 +43,13 @@ PyInit__armgen_welding7_parametric(void)
         return NULL;
     }
     if (PyModule_AddStringConstant(mod, "inputs_sha256", "4bb9313f6a5fac18f7aea9653f269c32ecf96434e21826f27a56c5b43fe2d5fb") < 0) {
+        Py_DECREF(mod);
+        return NULL;
+    }
+    /* The simulator's options record type, from welding7_parametric_sim_options' layout (armgen.runtime.sim fills it). */
+    PyObject *dtype = welding7_parametric_sim_options_dtype();
+    if (dtype == NULL || PyModule_AddObject(mod, "sim_options_dtype", dtype) < 0) {
+        Py_XDECREF(dtype);
         Py_DECREF(mod);
         return NULL;
     }

@@ -13,6 +13,7 @@ with a leading ``N``. Matrices are row-major numpy arrays.
 
 from __future__ import annotations
 
+import copy
 import importlib.util
 import math
 import sys
@@ -110,8 +111,59 @@ class Robot:
         self.parameters = tuple(p["name"] for p in manifest.get("parameters", []))
         self.parameter_units = tuple(p["unit"] for p in manifest.get("parameters", []))
         self.nominal_parameters = np.array([p["value"] for p in manifest.get("parameters", [])], dtype=float)
+        self._calls = dict(calls)
         for name, call in calls.items():
             setattr(self, name, call)
+
+    # A parametric build bound to one parameter vector (``at``); None: unbound (or not a parametric build).
+    bound_parameters: np.ndarray | None = None
+
+    @property
+    def parametric(self) -> bool:
+        """Whether this is a parametric build: its functions take the model parameters ``p`` last."""
+        return len(self.parameters) > 0
+
+    def at(self, p: Any) -> Robot:
+        """This parametric build bound to the model parameters ``p``, shape ``(len(robot.parameters),)`` in
+        ``robot.parameters``' order and ``robot.parameter_units`` (``robot.nominal_parameters``: the model file's).
+
+        The view is a ``Robot`` like a folded build: each generated function that takes ``p`` is a function of
+        the other inputs (``view.tool_pose(q)``; a batch ``(N, n)`` gets ``p`` for every row), and ``ik.solve``,
+        ``sim.simulate``, the welding planner and the analytic IK pass ``p`` to the compiled solvers, so they run
+        unchanged on it. ``p`` is copied (read-only in ``view.bound_parameters``); ``view.at(p2)`` rebinds.
+
+        Raises:
+            TypeError: not a parametric build, or ``p`` is not an array of real numbers.
+            ValueError: ``p`` has the wrong shape or a non-finite entry (named with its parameter and unit).
+        """
+        if not self.parametric:
+            raise TypeError(f"Robot.at: {self.name} is not a parametric build (its functions take no p); derive "
+                            f"the model with its parameters (e.g. generated/welding7_parametric)")
+        n = len(self.parameters)
+        try:
+            arr = np.asarray(p)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"Robot.at: p cannot be read as an array of numbers ({exc}); expected {n} model "
+                            f"parameters ({', '.join(self.parameters[:4])}, ...)") from None
+        if arr.dtype.kind not in "fiu":
+            raise TypeError(f"Robot.at: p has dtype {arr.dtype}, expected {n} real numbers (the model parameters "
+                            f"{', '.join(self.parameters[:4])}, ...)")
+        if arr.shape != (n,):
+            raise ValueError(f"Robot.at: p has shape {arr.shape}, expected ({n},): one value per model parameter "
+                             f"({', '.join(self.parameters[:4])}, ...; robot.parameters names them)")
+        values = np.array(arr, dtype=float)
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(f"Robot.at: p[{i}] ({self.parameters[i]} [{self.parameter_units[i]}]) is "
+                             f"{float(values[i])!r}, expected a finite value")
+        values.flags.writeable = False
+        view = copy.copy(self)
+        view.bound_parameters = values
+        for info in self.functions.values():
+            if info.inputs and info.inputs[-1].name == "p":
+                setattr(view, info.name, _Bound(self._calls[info.name], info, values))
+        return view
 
     @property
     def joint_names(self) -> list[str]:
@@ -151,10 +203,45 @@ class Robot:
         return out
 
     def __repr__(self) -> str:
-        return f"<armgen Robot {self.name}: {self.dof} joints, backend {self.backend}, {len(self.functions)} functions>"
+        bound = "" if self.bound_parameters is None else ", bound to p"
+        return (f"<armgen Robot {self.name}: {self.dof} joints, backend {self.backend}, {len(self.functions)} "
+                f"functions{bound}>")
 
     def __dir__(self) -> list[str]:
         return sorted(set(super().__dir__()) | set(self.functions))
+
+
+class _Bound:
+    """A generated function of a parametric build with its last input, ``p``, bound (``Robot.at``)."""
+
+    def __init__(self, call: Callable[..., Any], info: FunctionInfo, p: np.ndarray) -> None:
+        self.__name__ = info.name
+        self.__doc__ = info.doc
+        self._call, self._p, self._first = call, p, info.inputs[0]
+        self._names = [a.name for a in info.inputs[:-1]]
+        self._rows: dict[int, np.ndarray] = {}  # p repeated for batches of N rows, by N (the last few)
+
+    def __call__(self, *args: Any) -> Any:
+        if len(args) != len(self._names):
+            raise TypeError(f"{self.__name__}() of a robot bound to p takes {len(self._names)} argument(s) "
+                            f"({', '.join(self._names)}), got {len(args)}")
+        first = args[0]
+        shape = getattr(first, "shape", None)
+        if shape is None:
+            shape = np.shape(first)
+        if len(shape) == 2:  # a batch: one row of p per configuration
+            rows = self._rows.get(shape[0])
+            if rows is None:
+                if len(self._rows) > 8:
+                    self._rows.clear()
+                rows = np.ascontiguousarray(np.broadcast_to(self._p, (shape[0], self._p.shape[0])))
+                rows.flags.writeable = False
+                self._rows[shape[0]] = rows
+            return self._call(*args, rows)
+        return self._call(*args, self._p)
+
+    def __repr__(self) -> str:
+        return f"<armgen function {self.__name__} (bound to p)>"
 
 
 # Labels of the poses a robot without [configurations] gets (``Robot.poses``, ``Robot.home``).

@@ -80,7 +80,8 @@ def solve(robot: Robot, base_T_target: np.ndarray, q0: np.ndarray | None = None,
             masked array, a non-real dtype); the message names the argument.
         ValueError: bad task, shapes, values (non-finite, out of range, not a rigid transform:
             the message names the argument, the entry or the batch index, and what is wrong).
-        RuntimeError: the robot was not built with the compiled IK (CasADi backend, parametric build).
+        RuntimeError: the robot was not built with the compiled IK (CasADi backend).
+        ValueError: a parametric build not bound to its parameters (use ``robot.at(p)``).
 
     The compiled extension checks every other argument (so this wrapper stays thin: about 1 µs of
     a solve is Python).
@@ -91,7 +92,7 @@ def solve(robot: Robot, base_T_target: np.ndarray, q0: np.ndarray | None = None,
         ik = robot.ik
     except AttributeError:
         raise RuntimeError(f"ik.solve: {robot.name} (backend {robot.backend}) has no compiled IK solver; "
-                           f"load it with backend='c' (parametric builds have none)") from None
+                           f"load it with backend='c'") from None
     code = TASKS.get(task) if isinstance(task, str) else None
     if code is None:
         raise ValueError(f"ik.solve: task must be one of {', '.join(map(repr, TASKS))}, got {task!r}")
@@ -101,9 +102,17 @@ def solve(robot: Robot, base_T_target: np.ndarray, q0: np.ndarray | None = None,
         q0 = _mid_range(robot)
     lower, upper = (robot._lower, robot._upper) if limits else (None, None)
     # The options by name: the fields of <robot>_ik_options (<robot>_ik.h), which the binding parses into it.
-    result = ik(base_T_target, q0, task=code, max_iterations=max_iterations, restarts=restarts, tolerance=tolerance,
-                lambda_min=lambda_min, time_limit=time_limit, lower=lower, upper=upper, q_rest=q_rest,
-                null_gain=null_gain, seed=seed)
+    if robot.parametric:  # its solver takes the model parameters too: those the robot is bound to
+        if robot.bound_parameters is None:
+            raise ValueError(f"ik.solve: {robot.name} is a parametric build; bind its model parameters first: "
+                             f"ik.solve(robot.at(p), ...) (robot.at(robot.nominal_parameters) for the model file's)")
+        result = ik(base_T_target, q0, task=code, max_iterations=max_iterations, restarts=restarts,
+                    tolerance=tolerance, lambda_min=lambda_min, time_limit=time_limit, lower=lower, upper=upper,
+                    q_rest=q_rest, null_gain=null_gain, seed=seed, p=robot.bound_parameters)
+    else:
+        result = ik(base_T_target, q0, task=code, max_iterations=max_iterations, restarts=restarts,
+                    tolerance=tolerance, lambda_min=lambda_min, time_limit=time_limit, lower=lower, upper=upper,
+                    q_rest=q_rest, null_gain=null_gain, seed=seed)
     return IKResult(*result)
 
 

@@ -601,7 +601,14 @@ class AnalyticIK:
                  compiled: bool | None = None) -> None:
         self.robot = robot
         own_geometry = geometry is None
-        if p is None and robot is not None and len(getattr(robot, "parameters", ())):
+        bound = getattr(robot, "bound_parameters", None)  # a parametric build bound to p (Robot.at)
+        self._bound = bound is not None  # its functions take q alone
+        if bound is not None and p is not None and not np.array_equal(np.asarray(p, dtype=float), bound):
+            raise ValueError("AnalyticIK: robot is bound to model parameters (Robot.at) and a different p was given; "
+                             "give one of them")
+        if p is None and bound is not None:
+            p = bound
+        elif p is None and robot is not None and len(getattr(robot, "parameters", ())):
             p = robot.nominal_parameters  # a parametric build at its nominal values
         self.p = None if p is None else np.array(p, dtype=float)
         if geometry is None:
@@ -633,7 +640,7 @@ class AnalyticIK:
         self._fk: Callable[[np.ndarray], np.ndarray]
         if robot is None:
             self._fk = g.forward
-        elif self.p is None:
+        elif self.p is None or self._bound:
             self._fk = robot.tool_pose
         else:
             params = self.p
@@ -1140,7 +1147,7 @@ class AnalyticIK:
             span = (g.upper - g.lower)[lim]
             return (np.minimum(q[:, lim] - g.lower[lim], g.upper[lim] - q[:, lim]) / span).min(axis=-1)
         assert self.robot is not None
-        if self.p is None:
+        if self.p is None or self._bound:
             jac = np.asarray(self.robot.jacobian(q))
         else:
             jac = np.asarray(self.robot.jacobian(q, np.broadcast_to(self.p, (q.shape[0], self.p.shape[0]))))

@@ -466,7 +466,8 @@ def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.
     """Run the compiled loop over a reference sampled at the control rate.
 
     Args:
-        robot: loaded with the C backend (the loop is compiled with it).
+        robot: loaded with the C backend (the loop is compiled with it); a parametric build bound to its
+            model parameters (``robot.at(p)``): plant and controller both use them.
         config: controller, rates, gains, noise (``ControlConfig``).
         q_ref, qd_ref, qdd_ref: (K, n) reference at the K control instants [rad, rad/s, rad/s²].
         q0, qd0: initial state (default: the reference's first sample).
@@ -478,6 +479,9 @@ def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.
         raise RuntimeError(f"sim.simulate: {robot.name} (backend {robot.backend}) has no compiled simulator; "
                            f"load it with backend='c'")
     n = robot.dof
+    if robot.parametric and robot.bound_parameters is None:
+        raise ValueError(f"sim.simulate: {robot.name} is a parametric build; bind its model parameters first: "
+                         f"sim.simulate(robot.at(p), ...) (robot.at(robot.nominal_parameters) for the model file's)")
     validate_config(config, "ControlConfig", n)
     refs = [_reference_array(name, a, n) for name, a in (("q_ref", q_ref), ("qd_ref", qd_ref), ("qdd_ref", qdd_ref))]
     for name, a in zip(("qd_ref", "qdd_ref"), refs[1:], strict=True):
@@ -515,8 +519,9 @@ def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.
     # row it keeps (and checks the inputs).
     outs = list(np.empty((6, steps, n)))
     clip = np.zeros((4, n), dtype=np.int64)
+    params = () if robot.bound_parameters is None else (robot.bound_parameters,)  # a parametric build's p, last
     code, step, joint = run(options, q0, qd0, kp, ki, kd, limits[0], limits[1], effort, velocity, *sensors, psd,
-                            *refs, *outs, clip)
+                            *refs, *outs, clip, *params)
     t = np.arange(steps) * dt_control
     hits = tuple(LimitHit(int(clip[0, i]), float(clip[1, i] * dt_control) if clip[1, i] >= 0 else None,
                           int(clip[2, i]), float(clip[3, i] * dt_control) if clip[3, i] >= 0 else None)

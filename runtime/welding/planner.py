@@ -562,7 +562,7 @@ class _Planner:
     def _wrist(self) -> tuple[int, float] | None:
         """(joint, q at which it is singular mod π) for welding7-type arms, else None."""
         try:
-            geometry = Geometry.from_manifest(self.robot.manifest)
+            geometry = Geometry.from_manifest(self.robot.manifest, getattr(self.robot, "bound_parameters", None))
         except Exception:  # another structure: no known wrist singularity
             return None
         return 5, -geometry.offset[5]
