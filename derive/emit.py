@@ -322,6 +322,8 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
                        "ik_analytic": ("ik_analytic", "Closed-form IK (see armgen.runtime.ik_analytic).")}
     main_bindings = [binding(f["name"], f["doc"]) for f in main_functions]
     main_bindings += [binding(name, doc, name == "ik") for name, doc in (solver_bindings[part] for part in solvers)]
+    if "sim" in solvers:
+        main_bindings.append(binding("simulate_batch", "Many rollouts per call (see armgen.runtime.sim).", False))
     later_bindings = [binding(f["name"], f["doc"]) for f in later_functions]
     glue_context = {"bindings": main_bindings + later_bindings, "python_guard": f"ARMGEN_{model.name.upper()}_PYTHON_H"}
     files.append(rendered(f"{prefix}python.h", "c/python.h.jinja", **glue_context))

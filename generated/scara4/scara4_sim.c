@@ -13,6 +13,7 @@
 #include "scara4.h"
 
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 #define NJ 4
@@ -23,9 +24,13 @@
  * method needs a log and a square root. Its tables live in the generator (built per run,
  * ~2 us): no global state. */
 typedef struct {
-    unsigned long long state;
     long long kn[128]; /* |hz| < kn[i]: inside layer i's rectangle */
     double wn[128], fn[128];
+} sim_ziggurat;
+
+typedef struct {
+    unsigned long long state;
+    const sim_ziggurat *z; /* the tables, shared by every rollout of a call */
 } sim_rng;
 
 static unsigned long long sim_next(sim_rng *g)
@@ -44,12 +49,17 @@ static double sim_uniform(sim_rng *g)
     return ((double)(sim_next(g) >> 11) + 0.5) * (1.0 / 9007199254740992.0);
 }
 
-static void sim_rng_init(sim_rng *g, unsigned long long seed)
+static void sim_rng_init(sim_rng *r, unsigned long long seed, const sim_ziggurat *z)
+{
+    r->state = seed * 0x9E3779B97F4A7C15ULL + 0x2545F4914F6CDD1DULL;
+    r->z = z;
+}
+
+static void sim_ziggurat_init(sim_ziggurat *g)
 {
     const double m1 = 2147483648.0, vn = 9.91256303526217e-3;
     double dn = 3.442619855899, tn = dn;
     const double q = vn / exp(-0.5 * dn * dn);
-    g->state = seed * 0x9E3779B97F4A7C15ULL + 0x2545F4914F6CDD1DULL;
     g->kn[0] = (long long)(dn / q * m1);
     g->kn[1] = 0;
     g->wn[0] = q / m1;
@@ -68,11 +78,12 @@ static void sim_rng_init(sim_rng *g, unsigned long long seed)
 /* A standard normal. */
 static double sim_normal(sim_rng *g)
 {
+    const sim_ziggurat *const z = g->z;
     for (;;) {
         const long long hz = (long long)(int)(unsigned)(sim_next(g) >> 32); /* signed 32-bit */
         const int iz = (int)(hz & 127);
-        const double x = (double)hz * g->wn[iz];
-        if ((hz < 0 ? -hz : hz) < g->kn[iz]) {
+        const double x = (double)hz * z->wn[iz];
+        if ((hz < 0 ? -hz : hz) < z->kn[iz]) {
             return x; /* inside the rectangle */
         }
         if (iz == 0) { /* the tail beyond r = 3.44262 */
@@ -84,7 +95,7 @@ static double sim_normal(sim_rng *g)
             } while (yt + yt < xt * xt);
             return hz > 0 ? r + xt : -r - xt;
         }
-        if (g->fn[iz] + sim_uniform(g) * (g->fn[iz - 1] - g->fn[iz]) < exp(-0.5 * x * x)) {
+        if (z->fn[iz] + sim_uniform(g) * (z->fn[iz - 1] - z->fn[iz]) < exp(-0.5 * x * x)) {
             return x; /* the wedge */
         }
     }
@@ -116,401 +127,1246 @@ static void sim_flush(sim_staged *st, scara4_sim_log *log)
     st->count = 0;
 }
 
-static int all_finite(const double *x, int n)
-{
-    for (int i = 0; i < n; ++i) {
-        if (!isfinite(x[i])) {
-            return 0;
-        }
-    }
-    return 1;
-}
-
-/* The first joint whose value in any of a, b, c is NaN or infinite, -1 if none. */
-static int sim_first_non_finite(const double a[NJ], const double b[NJ], const double c[NJ])
-{
-    for (int i = 0; i < NJ; ++i) {
-        if (!isfinite(a[i]) || !isfinite(b[i]) || !isfinite(c[i])) {
-            return i;
-        }
-    }
-    return -1;
-}
-
-/* One physics step of length h under constant torque tau. */
-static void sim_step(int integrator, double h, double q[NJ], double qd[NJ], const double tau[NJ])
-{
-    double a[NJ];
-    if (integrator == SCARA4_SIM_SEMI_IMPLICIT_EULER) {
-        scara4_forward_dynamics(q, qd, tau, a);
-        for (int i = 0; i < NJ; ++i) {
-            qd[i] += h * a[i];
-            q[i] += h * qd[i];
-        }
-        return;
-    }
-    double k1v[NJ], k2v[NJ], k3v[NJ], k4v[NJ], k2q[NJ], k3q[NJ], k4q[NJ], qt[NJ], vt[NJ];
-    scara4_forward_dynamics(q, qd, tau, k1v);
-    for (int i = 0; i < NJ; ++i) {
-        qt[i] = q[i] + 0.5 * h * qd[i];
-        vt[i] = qd[i] + 0.5 * h * k1v[i];
-        k2q[i] = vt[i];
-    }
-    scara4_forward_dynamics(qt, vt, tau, k2v);
-    for (int i = 0; i < NJ; ++i) {
-        qt[i] = q[i] + 0.5 * h * k2q[i];
-        vt[i] = qd[i] + 0.5 * h * k2v[i];
-        k3q[i] = vt[i];
-    }
-    scara4_forward_dynamics(qt, vt, tau, k3v);
-    for (int i = 0; i < NJ; ++i) {
-        qt[i] = q[i] + h * k3q[i];
-        vt[i] = qd[i] + h * k3v[i];
-        k4q[i] = vt[i];
-    }
-    scara4_forward_dynamics(qt, vt, tau, k4v);
-    for (int i = 0; i < NJ; ++i) {
-        q[i] += h / 6.0 * (qd[i] + 2.0 * k2q[i] + 2.0 * k3q[i] + k4q[i]);
-        qd[i] += h / 6.0 * (k1v[i] + 2.0 * k2v[i] + 2.0 * k3v[i] + k4v[i]);
-    }
-}
-
-/* The loop's state between control instants: the plant, the estimator, the controller's memory. */
+/* The loop, written once over a lane dimension: every quantity of the state is [NJ][L], one column per
+ * rollout, and every step is a loop over the joints and the lanes with the same arithmetic in each. Emitted
+ * twice: L = 1 for scara4_simulate (one rollout: exactly the scalar loop), L = SIM_GROUP for
+ * scara4_simulate_batch, whose independent rollouts the compiler vectorises across (structure of arrays)
+ * and whose model calls are one batch call of the generated functions for the group (their lane kernels). So
+ * a rollout computes the same in a batch as alone, up to the model calls' rounding (the lane kernels are
+ * vector code under -ffast-math). The options that shape the loop (controller, integrator, kalman, rates,
+ * length) are shared by the lanes; the rest (gains, noise, seeds, current loop, start, parameters) is per lane. */
 typedef struct {
-    double q[NJ], qd[NJ];                  /* the plant */
-    double est_q[NJ], est_v[NJ];           /* the estimate the controller sees */
-    double P00[NJ], P01[NJ], P11[NJ];      /* Kalman: per joint P = [[p00, p01], [p01, p11]] */
-    double p_report[NJ];                   /* report mode: its scalar filter's variance */
-    double integral[NJ], prev_error[NJ], u_prev[NJ];
-    double tau[NJ], accel_cmd[NJ];         /* the command of this control step */
-    double accel_in[NJ];                   /* the driven filter's input: the acceleration the command asks */
-    double tau_applied[NJ];                /* the drive's torque after its current loop (first-order lag) */
-    double torque_alpha;                   /* that lag's step per physics step, 1 - exp(-2 pi f h); 1: none */
-    double effort[NJ];                     /* effort limits; +inf: none */
-    double velocity[NJ];                   /* velocity limits; +inf: none */
-    double enc_std[NJ], enc_step[NJ], meas_var[NJ], dist_std[NJ], psd[NJ];
-    int64_t effort_count[NJ], effort_first[NJ], velocity_count[NJ], velocity_first[NJ];
-    int clipped;                           /* a command was clipped in this control step */
-    sim_rng rng;
-} sim_state;
-
-static void sim_init(sim_state *st, const scara4_sim_config *c, const double *q_ref, double h)
+    double q[NJ][1], qd[NJ][1];                 /* the plant */
+    double est_q[NJ][1], est_v[NJ][1];          /* the estimate the controller sees */
+    double P00[NJ][1], P01[NJ][1], P11[NJ][1]; /* Kalman: per joint P = [[p00, p01], [p01, p11]] */
+    double p_report[NJ][1];                           /* report mode: its scalar filter's variance */
+    double integral[NJ][1], prev_error[NJ][1], u_prev[NJ][1];
+    double tau[NJ][1], accel_cmd[NJ][1];        /* the command of this control step */
+    double accel_in[NJ][1];      /* the driven filter's input: the acceleration the command asks */
+    double tau_applied[NJ][1];   /* the drive's torque after its current loop (first-order lag) */
+    double applied[NJ][1];       /* what the plant sees: tau_applied plus the disturbance */
+    double y[NJ][1];             /* this step's encoder readings */
+    double kp[NJ][1], ki[NJ][1], kd[NJ][1];
+    double effort[NJ][1], velocity[NJ][1];      /* limits; +inf: none */
+    double lower[NJ][1], upper[NJ][1];          /* position limits; -+inf: none */
+    double enc_std[NJ][1], enc_step[NJ][1], meas_var[NJ][1], dist_std[NJ][1], psd[NJ][1];
+    double torque_alpha[1];      /* the lag's step per physics step, 1 - exp(-2 pi f h); 1: none */
+    double integral_reset[1], report_a1[1], report_q[1], report_r[1];
+    int saturate[1], clipped[1];
+    int64_t effort_count[NJ][1], effort_first[NJ][1], velocity_count[NJ][1], velocity_first[NJ][1];
+    sim_rng rng[1];
+    /* RK4's stages */
+    double k1v[NJ][1], k2v[NJ][1], k3v[NJ][1], k4v[NJ][1];
+    double k2q[NJ][1], k3q[NJ][1], k4q[NJ][1], qt[NJ][1], vt[NJ][1];
+} sim_one;
+/* The lanes' state from their configurations (cfg[l]), their first reference rows (q_ref[l]) and h. */
+static void sim_one_init(sim_one *st, const scara4_sim_config *const *cfg, const double *const *q_ref,
+                     double h, const sim_ziggurat *z)
 {
-    const scara4_sim_options *const o = &c->options;
-    sim_rng_init(&st->rng, o->seed);
-    memcpy(st->q, c->q0, sizeof st->q);
-    memcpy(st->qd, c->qd0, sizeof st->qd);
-    st->torque_alpha = o->torque_bandwidth > 0.0 ? -expm1(-6.283185307179586 * o->torque_bandwidth * h) : 1.0;
-    st->clipped = 0;
-    for (int i = 0; i < NJ; ++i) {
-        st->enc_std[i] = c->encoder_std[i];
-        st->enc_step[i] = c->encoder_step[i];
-        /* The filter's measurement variance: the noise and the quantisation (uniform over one count:
-         * step^2 / 12); the floor keeps S = P + R > 0 for a perfect encoder. */
-        st->meas_var[i] = st->enc_std[i] * st->enc_std[i] + st->enc_step[i] * st->enc_step[i] / 12.0 + 1e-18;
-        st->dist_std[i] = c->disturbance_std[i];
-        st->psd[i] = c->accel_psd[i];
-        st->velocity[i] = c->velocity != NULL && isfinite(c->velocity[i]) ? c->velocity[i] : INFINITY;
-        st->effort_count[i] = st->velocity_count[i] = 0;
-        st->effort_first[i] = st->velocity_first[i] = -1;
-        st->tau_applied[i] = 0.0;
-        st->accel_in[i] = 0.0;
-        st->est_q[i] = c->q0[i];
-        st->est_v[i] = c->qd0[i];
-        st->P00[i] = st->meas_var[i] + 1e-12;
-        st->P01[i] = 0.0;
-        st->P11[i] = 1.0;
-        st->integral[i] = 0.0;
-        st->prev_error[i] = q_ref[i] - c->q0[i];
-        st->u_prev[i] = c->q0[i];
-        st->tau[i] = 0.0;
-        st->accel_cmd[i] = 0.0;
-        st->effort[i] = c->effort != NULL && isfinite(c->effort[i]) ? c->effort[i] : INFINITY;
-        st->p_report[i] = 1.0; /* report mode: model x = A1 x, no dynamics */
+    for (int l = 0; l < 1; ++l) {
+        const scara4_sim_config *c = cfg[l];
+        const scara4_sim_options *o = &c->options;
+        sim_rng_init(&st->rng[l], o->seed, z);
+        st->torque_alpha[l] = o->torque_bandwidth > 0.0 ? -expm1(-6.283185307179586 * o->torque_bandwidth * h) : 1.0;
+        st->clipped[l] = 0;
+        st->saturate[l] = o->saturate;
+        st->integral_reset[l] = o->integral_reset;
+        st->report_a1[l] = o->report_a1;
+        st->report_q[l] = o->report_q;
+        st->report_r[l] = o->report_r;
+        for (int i = 0; i < NJ; ++i) {
+            st->q[i][l] = c->q0[i];
+            st->qd[i][l] = c->qd0[i];
+            st->kp[i][l] = c->kp[i];
+            st->ki[i][l] = c->ki[i];
+            st->kd[i][l] = c->kd[i];
+            st->enc_std[i][l] = c->encoder_std[i];
+            st->enc_step[i][l] = c->encoder_step[i];
+            /* The filter's measurement variance: the noise and the quantisation (uniform over one count:
+             * step^2 / 12); the floor keeps S = P + R > 0 for a perfect encoder. */
+            st->meas_var[i][l] = c->encoder_std[i] * c->encoder_std[i]
+                                 + c->encoder_step[i] * c->encoder_step[i] / 12.0 + 1e-18;
+            st->dist_std[i][l] = c->disturbance_std[i];
+            st->psd[i][l] = c->accel_psd[i];
+            st->velocity[i][l] = c->velocity != NULL && isfinite(c->velocity[i]) ? c->velocity[i] : INFINITY;
+            st->effort[i][l] = c->effort != NULL && isfinite(c->effort[i]) ? c->effort[i] : INFINITY;
+            st->lower[i][l] = c->lower != NULL && c->upper != NULL ? c->lower[i] : -INFINITY;
+            st->upper[i][l] = c->lower != NULL && c->upper != NULL ? c->upper[i] : INFINITY;
+            st->effort_count[i][l] = st->velocity_count[i][l] = 0;
+            st->effort_first[i][l] = st->velocity_first[i][l] = -1;
+            st->tau_applied[i][l] = 0.0;
+            st->accel_in[i][l] = 0.0;
+            st->est_q[i][l] = c->q0[i];
+            st->est_v[i][l] = c->qd0[i];
+            st->P00[i][l] = st->meas_var[i][l] + 1e-12;
+            st->P01[i][l] = 0.0;
+            st->P11[i][l] = 1.0;
+            st->integral[i][l] = 0.0;
+            st->prev_error[i][l] = q_ref[l][i] - c->q0[i];
+            st->u_prev[i][l] = c->q0[i];
+            st->tau[i][l] = 0.0;
+            st->accel_cmd[i][l] = 0.0;
+            st->p_report[i][l] = 1.0; /* report mode: model x = A1 x, no dynamics */
+        }
     }
 }
 
 /* 1. measure: the encoder readings y: the true position plus noise (encoder_std), counted in whole steps of
- * the resolution (encoder_step; rounded to the nearest count). */
-static void sim_measure(sim_state *st, double y[NJ])
+ * the resolution (encoder_step; rounded to the nearest count). Each lane draws from its own generator, joint
+ * after joint. */
+static void sim_one_measure(sim_one *st)
 {
     for (int i = 0; i < NJ; ++i) {
-        double v = st->enc_std[i] > 0.0 ? st->q[i] + st->enc_std[i] * sim_normal(&st->rng) : st->q[i];
-        if (st->enc_step[i] > 0.0) {
-            v = st->enc_step[i] * floor(v / st->enc_step[i] + 0.5);
+        for (int l = 0; l < 1; ++l) {
+            double v = st->enc_std[i][l] > 0.0 ? st->q[i][l] + st->enc_std[i][l] * sim_normal(&st->rng[l]) : st->q[i][l];
+            if (st->enc_step[i][l] > 0.0) {
+                v = st->enc_step[i][l] * floor(v / st->enc_step[i][l] + 0.5);
+            }
+            st->y[i][l] = v;
         }
-        y[i] = v;
     }
 }
 
-/* 2. estimate from y (one branch per step, then loops over the joints that vectorise). */
-static void sim_estimate(sim_state *st, const scara4_sim_options *o, const double y[NJ], double T)
+/* 2. estimate from y (one branch per step, then loops that vectorise). */
+static void sim_one_estimate(sim_one *st, const scara4_sim_options *o, double T)
 {
     if (o->controller == SCARA4_SIM_REPORT) {
         /* The report: prior = the PID output, P = A1 P A1 + Q, then the measurement update. */
         for (int i = 0; i < NJ; ++i) {
-            const double xp = st->u_prev[i];
-            double pp = o->report_a1 * st->p_report[i] * o->report_a1 + o->report_q;
-            const double gain = pp / (pp + o->report_r);
-            st->est_q[i] = xp + gain * (y[i] - xp);
-            st->p_report[i] = (1.0 - gain) * pp;
-            st->est_v[i] = 0.0;
+            for (int l = 0; l < 1; ++l) {
+                const double xp = st->u_prev[i][l];
+                double pp = st->report_a1[l] * st->p_report[i][l] * st->report_a1[l] + st->report_q[l];
+                const double gain = pp / (pp + st->report_r[l]);
+                st->est_q[i][l] = xp + gain * (st->y[i][l] - xp);
+                st->p_report[i][l] = (1.0 - gain) * pp;
+                st->est_v[i][l] = 0.0;
+            }
         }
     } else if (o->kalman == 1 || o->kalman == 2) {
         /* measurement update of [q, qd] with H = [1 0], R = the encoder's variance (noise and counts) */
         for (int i = 0; i < NJ; ++i) {
-            const double s = st->P00[i] + st->meas_var[i];
-            const double k0 = st->P00[i] / s, k1 = st->P01[i] / s;
-            const double innovation = y[i] - st->est_q[i];
-            st->est_q[i] += k0 * innovation;
-            st->est_v[i] += k1 * innovation;
-            const double p00 = (1.0 - k0) * st->P00[i], p01 = (1.0 - k0) * st->P01[i];
-            const double p11 = st->P11[i] - k1 * st->P01[i];
-            st->P00[i] = p00;
-            st->P01[i] = p01;
-            st->P11[i] = p11;
+            for (int l = 0; l < 1; ++l) {
+                const double s = st->P00[i][l] + st->meas_var[i][l];
+                const double k0 = st->P00[i][l] / s, k1 = st->P01[i][l] / s;
+                const double innovation = st->y[i][l] - st->est_q[i][l];
+                st->est_q[i][l] += k0 * innovation;
+                st->est_v[i][l] += k1 * innovation;
+                const double p00 = (1.0 - k0) * st->P00[i][l], p01 = (1.0 - k0) * st->P01[i][l];
+                const double p11 = st->P11[i][l] - k1 * st->P01[i][l];
+                st->P00[i][l] = p00;
+                st->P01[i][l] = p01;
+                st->P11[i][l] = p11;
+            }
         }
     } else if (o->kalman == 3) {
         memcpy(st->est_q, st->q, sizeof st->q); /* ideal: the true state, no sensor (verification runs) */
         memcpy(st->est_v, st->qd, sizeof st->qd);
     } else {
         for (int i = 0; i < NJ; ++i) {
-            st->est_v[i] = (y[i] - st->est_q[i]) / T; /* raw: finite difference of readings */
-            st->est_q[i] = y[i];
+            for (int l = 0; l < 1; ++l) {
+                st->est_v[i][l] = (st->y[i][l] - st->est_q[i][l]) / T; /* raw: finite difference of readings */
+                st->est_q[i][l] = st->y[i][l];
+            }
         }
     }
 }
 
-/* 3. control: tau (and accel_cmd) from the estimate and the reference row (qr, vr, ar). */
-static void sim_control(sim_state *st, const scara4_sim_config *c, const double *qr, const double *vr,
-                        const double *ar, double T, int64_t k)
+/* 3. control: tau (and accel_cmd) from the estimate and each lane's reference row (qr[l], vr[l], ar[l]): the
+ * control law, then the model call it needs (computed torque: D(q) a + C(q, qd) qd + g(q) (+ the model's
+ * friction and rotor inertia) in one Newton-Euler pass, cheaper than forming D and multiplying; PID: g(q)
+ * added), then the effort limits and the driven filter's input. */
+static void sim_one_control(sim_one *st, const scara4_sim_options *o, const double *const *qr,
+                        const double *const *vr, const double *const *ar, double T, int64_t k)
 {
-    const scara4_sim_options *const o = &c->options;
     if (o->controller == SCARA4_SIM_REPORT) {
         for (int i = 0; i < NJ; ++i) {
-            const double error = qr[i] - st->est_q[i];
-            if (o->integral_reset > 0.0 && st->integral[i] > o->integral_reset) {
-                st->integral[i] = 0.0; /* the report's crude anti-windup */
+            for (int l = 0; l < 1; ++l) {
+                const double error = qr[l][i] - st->est_q[i][l];
+                if (st->integral_reset[l] > 0.0 && st->integral[i][l] > st->integral_reset[l]) {
+                    st->integral[i][l] = 0.0; /* the report's crude anti-windup */
+                }
+                st->integral[i][l] += st->ki[i][l] * T / 2.0 * (error + st->prev_error[i][l]);
+                const double u = st->kp[i][l] * error + st->integral[i][l]
+                                 + st->kd[i][l] * (error - st->prev_error[i][l]) / T;
+                st->prev_error[i][l] = error;
+                st->u_prev[i][l] = u;
+                st->tau[i][l] = 0.0;
             }
-            st->integral[i] += c->ki[i] * T / 2.0 * (error + st->prev_error[i]);
-            const double u = c->kp[i] * error + st->integral[i] + c->kd[i] * (error - st->prev_error[i]) / T;
-            st->prev_error[i] = error;
-            st->u_prev[i] = u;
-            st->tau[i] = 0.0;
         }
         return;
     }
-    double e[NJ], ed[NJ];
-    for (int i = 0; i < NJ; ++i) {
-        e[i] = qr[i] - st->est_q[i];
-        ed[i] = vr[i] - st->est_v[i];
-    }
     if (o->controller == SCARA4_SIM_FREE) {
-        for (int i = 0; i < NJ; ++i) {
-            st->tau[i] = 0.0;
-            st->accel_cmd[i] = 0.0;
-        }
+        memset(st->tau, 0, sizeof st->tau);
+        memset(st->accel_cmd, 0, sizeof st->accel_cmd);
     } else if (o->controller == SCARA4_SIM_COMPUTED_TORQUE) {
         for (int i = 0; i < NJ; ++i) {
-            st->integral[i] += e[i] * T;
-            st->accel_cmd[i] = ar[i] + c->kd[i] * ed[i] + c->kp[i] * e[i] + c->ki[i] * st->integral[i];
+            for (int l = 0; l < 1; ++l) {
+                const double e = qr[l][i] - st->est_q[i][l], ed = vr[l][i] - st->est_v[i][l];
+                st->integral[i][l] += e * T;
+                st->accel_cmd[i][l] = ar[l][i] + st->kd[i][l] * ed + st->kp[i][l] * e + st->ki[i][l] * st->integral[i][l];
+            }
         }
-        /* D(q) a + C(q, qd) qd + g(q) (+ the model's friction and rotor inertia) in one
-         * Newton-Euler pass: cheaper than forming D and multiplying. */
-        scara4_inverse_dynamics(st->est_q, st->est_v, st->accel_cmd, st->tau);
+    scara4_inverse_dynamics((double *)st->est_q, (double *)st->est_v, (double *)st->accel_cmd, (double *)st->tau);
+
     } else { /* PID + gravity compensation */
-        double g[NJ];
-        scara4_gravity_vector(st->est_q, g);
         for (int i = 0; i < NJ; ++i) {
-            st->integral[i] += e[i] * T;
-            st->tau[i] = c->kp[i] * e[i] + c->ki[i] * st->integral[i] + c->kd[i] * ed[i] + g[i];
-            st->accel_cmd[i] = 0.0;
+            for (int l = 0; l < 1; ++l) {
+                const double e = qr[l][i] - st->est_q[i][l], ed = vr[l][i] - st->est_v[i][l];
+                st->integral[i][l] += e * T;
+                st->tau[i][l] = st->kp[i][l] * e + st->ki[i][l] * st->integral[i][l] + st->kd[i][l] * ed;
+                st->accel_cmd[i][l] = 0.0;
+            }
+        }
+    scara4_gravity_vector((double *)st->est_q, (double *)st->applied);
+
+        for (int i = 0; i < NJ; ++i) {
+            for (int l = 0; l < 1; ++l) {
+                st->tau[i][l] += st->applied[i][l];
+            }
         }
     }
     /* At or past the effort limit: counted (saturate or not), and clipped when the options say so. */
-    st->clipped = 0;
+    int any_clipped = 0;
+    for (int l = 0; l < 1; ++l) {
+        st->clipped[l] = 0;
+    }
     for (int i = 0; i < NJ; ++i) {
-        const double t = st->tau[i], limit = st->effort[i];
-        if (t >= limit || t <= -limit) {
-            if (st->effort_count[i]++ == 0) {
-                st->effort_first[i] = k;
-            }
-            if (o->saturate) {
-                st->tau[i] = t > 0.0 ? limit : -limit;
-                st->clipped = 1;
+        for (int l = 0; l < 1; ++l) {
+            const double t = st->tau[i][l], limit = st->effort[i][l];
+            if (t >= limit || t <= -limit) {
+                if (st->effort_count[i][l]++ == 0) {
+                    st->effort_first[i][l] = k;
+                }
+                if (st->saturate[l]) {
+                    st->tau[i][l] = t > 0.0 ? limit : -limit;
+                    st->clipped[l] = 1;
+                    any_clipped = 1;
+                }
             }
         }
     }
     if (o->kalman != 2) {
         return;
     }
-    if (o->controller == SCARA4_SIM_COMPUTED_TORQUE && !st->clipped) {
-        memcpy(st->accel_in, st->accel_cmd, sizeof st->accel_in); /* what the torque was computed to give */
+    if (o->controller == SCARA4_SIM_COMPUTED_TORQUE) {
+        /* what the torque was computed to give; where a command was clipped, the acceleration the applied
+         * torque gives on the estimated state (not the one it asked for) */
+        memcpy(st->accel_in, st->accel_cmd, sizeof st->accel_in);
+        if (!any_clipped) {
+            return;
+        }
+        for (int l = 0; l < 1; ++l) {
+            if (st->clipped[l]) {
+                double eq[NJ], ev[NJ], et[NJ], a[NJ];
+                for (int i = 0; i < NJ; ++i) {
+                    eq[i] = st->est_q[i][l];
+                    ev[i] = st->est_v[i][l];
+                    et[i] = st->tau[i][l];
+                }
+                scara4_forward_dynamics(eq, ev, et, a);
+                for (int i = 0; i < NJ; ++i) {
+                    st->accel_in[i][l] = a[i];
+                }
+            }
+        }
     } else {
-        /* The driven filter's input is the acceleration the applied torque gives on the estimated state: for
-         * computed torque only where a command was clipped (not the acceleration it asked for), for the other
-         * controllers always (they command no acceleration). */
-        scara4_forward_dynamics(st->est_q, st->est_v, st->tau, st->accel_in);
+        /* the other controllers command no acceleration: always the one the applied torque gives */
+    scara4_forward_dynamics((double *)st->est_q, (double *)st->est_v, (double *)st->tau, (double *)st->accel_in);
+
     }
 }
 
 /* The true velocity at or above its limit at control step k: counted per joint. */
-static void sim_check_velocity(sim_state *st, int64_t k)
+static void sim_one_check_velocity(sim_one *st, int64_t k)
 {
     for (int i = 0; i < NJ; ++i) {
-        if (fabs(st->qd[i]) >= st->velocity[i] && st->velocity_count[i]++ == 0) {
-            st->velocity_first[i] = k;
+        for (int l = 0; l < 1; ++l) {
+            if (fabs(st->qd[i][l]) >= st->velocity[i][l] && st->velocity_count[i][l]++ == 0) {
+                st->velocity_first[i][l] = k;
+            }
         }
     }
 }
 
-/* 4. log this control instant (staged on the stack, written out every SIM_LOG_CHUNK steps). */
-static void sim_log_row(sim_staged *staged, const sim_state *st, const double y[NJ], scara4_sim_log *log)
+/* The first joint of lane l whose value in any of a, b, c is NaN or infinite, -1 if none. */
+static int sim_one_first_non_finite(double a[NJ][1], double b[NJ][1], double c[NJ][1], int l)
 {
-    memcpy(staged->q[staged->count], st->q, sizeof st->q);
-    memcpy(staged->qd[staged->count], st->qd, sizeof st->qd);
-    memcpy(staged->q_est[staged->count], st->est_q, sizeof st->est_q);
-    memcpy(staged->qd_est[staged->count], st->est_v, sizeof st->est_v);
-    memcpy(staged->q_meas[staged->count], y, sizeof st->q);
-    memcpy(staged->tau[staged->count], st->tau, sizeof st->tau);
-    if (++staged->count == SIM_LOG_CHUNK) {
-        sim_flush(staged, log);
+    for (int i = 0; i < NJ; ++i) {
+        if (!isfinite(a[i][l]) || !isfinite(b[i][l]) || !isfinite(c[i][l])) {
+            return i;
+        }
+    }
+    return -1;
+}
+
+/* Whether any value of any lane in a, b, c is NaN or infinite: x - x is 0 for every finite x and NaN
+ * otherwise, so one sum tells (vector code, no branch per value). */
+static int sim_one_any_non_finite(double a[NJ][1], double b[NJ][1], double c[NJ][1])
+{
+    double acc[1] = {0.0};
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < 1; ++l) {
+            acc[l] += (a[i][l] - a[i][l]) + (b[i][l] - b[i][l]) + (c[i][l] - c[i][l]);
+        }
+    }
+    double all = 0.0;
+    for (int l = 0; l < 1; ++l) {
+        all += acc[l];
+    }
+    return all != 0.0;
+}
+
+/* One physics step of length h under the held torques `applied`, every lane (RK4 or semi-implicit Euler). */
+static void sim_one_step(sim_one *st, int integrator, double h)
+{
+    if (integrator == SCARA4_SIM_SEMI_IMPLICIT_EULER) {
+    scara4_forward_dynamics((double *)st->q, (double *)st->qd, (double *)st->applied, (double *)st->k1v);
+
+        for (int i = 0; i < NJ; ++i) {
+            for (int l = 0; l < 1; ++l) {
+                st->qd[i][l] += h * st->k1v[i][l];
+                st->q[i][l] += h * st->qd[i][l];
+            }
+        }
+        return;
+    }
+    scara4_forward_dynamics((double *)st->q, (double *)st->qd, (double *)st->applied, (double *)st->k1v);
+
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < 1; ++l) {
+            st->qt[i][l] = st->q[i][l] + 0.5 * h * st->qd[i][l];
+            st->vt[i][l] = st->qd[i][l] + 0.5 * h * st->k1v[i][l];
+            st->k2q[i][l] = st->vt[i][l];
+        }
+    }
+    scara4_forward_dynamics((double *)st->qt, (double *)st->vt, (double *)st->applied, (double *)st->k2v);
+
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < 1; ++l) {
+            st->qt[i][l] = st->q[i][l] + 0.5 * h * st->k2q[i][l];
+            st->vt[i][l] = st->qd[i][l] + 0.5 * h * st->k2v[i][l];
+            st->k3q[i][l] = st->vt[i][l];
+        }
+    }
+    scara4_forward_dynamics((double *)st->qt, (double *)st->vt, (double *)st->applied, (double *)st->k3v);
+
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < 1; ++l) {
+            st->qt[i][l] = st->q[i][l] + h * st->k3q[i][l];
+            st->vt[i][l] = st->qd[i][l] + h * st->k3v[i][l];
+            st->k4q[i][l] = st->vt[i][l];
+        }
+    }
+    scara4_forward_dynamics((double *)st->qt, (double *)st->vt, (double *)st->applied, (double *)st->k4v);
+
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < 1; ++l) {
+            st->q[i][l] += h / 6.0 * (st->qd[i][l] + 2.0 * st->k2q[i][l] + 2.0 * st->k3q[i][l] + st->k4q[i][l]);
+            st->qd[i][l] += h / 6.0 * (st->k1v[i][l] + 2.0 * st->k2v[i][l] + 2.0 * st->k3v[i][l] + st->k4v[i][l]);
+        }
     }
 }
 
-/* 5. integrate the plant over one control period (zero-order hold): the first joint whose state is not
- * finite, -1 if none. */
-static int sim_integrate(sim_state *st, const scara4_sim_options *o, double T, double h)
+/* 5. integrate the plant over one control period (zero-order hold). bad[l]: the first joint of lane l whose
+ * state became non-finite (-1: none; lanes already bad are left as they are). */
+static void sim_one_integrate(sim_one *st, const scara4_sim_options *o, double T, double h, int bad[1])
 {
     if (o->controller == SCARA4_SIM_REPORT) {
         for (int i = 0; i < NJ; ++i) {
-            const double next = st->dist_std[i] > 0.0 ? st->u_prev[i] + st->dist_std[i] * sim_normal(&st->rng)
-                                                      : st->u_prev[i]; /* angle = PID output */
-            st->qd[i] = (next - st->q[i]) / T;
-            st->q[i] = next;
+            for (int l = 0; l < 1; ++l) {
+                const double next = st->dist_std[i][l] > 0.0
+                                    ? st->u_prev[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l])
+                                    : st->u_prev[i][l]; /* angle = PID output */
+                st->qd[i][l] = (next - st->q[i][l]) / T;
+                st->q[i][l] = next;
+            }
         }
-        return sim_first_non_finite(st->q, st->qd, st->q); /* a PID output that overflowed */
-    }
-    const double alpha = st->torque_alpha;
-    for (int s = 0; s < o->physics_per_control; ++s) {
-        double applied[NJ];
-        for (int i = 0; i < NJ; ++i) {
-            /* the current loop: a first-order lag of the command, stepped exactly over h (alpha = 1: none) */
-            st->tau_applied[i] += alpha * (st->tau[i] - st->tau_applied[i]);
-            applied[i] = st->dist_std[i] > 0.0 ? st->tau_applied[i] + st->dist_std[i] * sim_normal(&st->rng)
-                                               : st->tau_applied[i];
-        }
-        sim_step(o->integrator, h, st->q, st->qd, applied);
-        if (!all_finite(st->q, NJ) || !all_finite(st->qd, NJ)) {
-            for (int i = 0; i < NJ; ++i) {
-                if (!isfinite(st->q[i]) || !isfinite(st->qd[i])) {
-                    return i;
+        if (sim_one_any_non_finite(st->q, st->qd, st->q)) { /* a PID output that overflowed */
+            for (int l = 0; l < 1; ++l) {
+                if (bad[l] < 0) {
+                    bad[l] = sim_one_first_non_finite(st->q, st->qd, st->q, l);
                 }
             }
         }
+        return;
     }
-    return -1;
+    for (int s = 0; s < o->physics_per_control; ++s) {
+        /* the current loop: a first-order lag of the command, stepped exactly over h (alpha = 1: none); then the
+         * disturbance, drawn after the step's readings */
+        for (int i = 0; i < NJ; ++i) {
+            for (int l = 0; l < 1; ++l) {
+                st->tau_applied[i][l] += st->torque_alpha[l] * (st->tau[i][l] - st->tau_applied[i][l]);
+                st->applied[i][l] = st->dist_std[i][l] > 0.0
+                                    ? st->tau_applied[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l])
+                                    : st->tau_applied[i][l];
+            }
+        }
+        sim_one_step(st, o->integrator, h);
+        if (sim_one_any_non_finite(st->q, st->qd, st->q)) {
+            for (int l = 0; l < 1; ++l) {
+                if (bad[l] < 0) {
+                    bad[l] = sim_one_first_non_finite(st->q, st->qd, st->q, l);
+                }
+            }
+            return; /* one rollout: nothing left to step */
+        }
+    }
 }
 
-/* The first joint outside its position limits, -1 if none (or no limits). */
-static int sim_outside_limits(const sim_state *st, const scara4_sim_config *c)
+/* The first joint of lane l outside its position limits, -1 if none (or no limits: +-inf). */
+static int sim_one_outside_limits(sim_one *st, int l)
 {
-    if (c->lower != NULL && c->upper != NULL) {
-        for (int i = 0; i < NJ; ++i) {
-            if (st->q[i] < c->lower[i] || st->q[i] > c->upper[i]) {
-                return i;
-            }
+    for (int i = 0; i < NJ; ++i) {
+        if (st->q[i][l] < st->lower[i][l] || st->q[i][l] > st->upper[i][l]) {
+            return i;
         }
     }
     return -1;
 }
 
-/* 6. Kalman time update to the next control instant (constant velocity, or driven by accel_cmd). */
-static void sim_predict(sim_state *st, const scara4_sim_options *o, double T)
+/* 6. Kalman time update to the next control instant (constant velocity, or driven by accel_in). */
+static void sim_one_predict(sim_one *st, const scara4_sim_options *o, double T)
 {
     if (o->controller == SCARA4_SIM_REPORT || !(o->kalman == 1 || o->kalman == 2)) {
         return;
     }
     const double driven = o->kalman == 2 ? 1.0 : 0.0;
     for (int i = 0; i < NJ; ++i) {
-        const double u = driven * st->accel_in[i], qa = st->psd[i];
-        st->est_q[i] += T * st->est_v[i] + 0.5 * T * T * u;
-        st->est_v[i] += T * u;
-        const double p00 = st->P00[i] + 2.0 * T * st->P01[i] + T * T * st->P11[i] + qa * T * T * T / 3.0;
-        const double p01 = st->P01[i] + T * st->P11[i] + qa * T * T / 2.0;
-        const double p11 = st->P11[i] + qa * T;
-        st->P00[i] = p00;
-        st->P01[i] = p01;
-        st->P11[i] = p11;
+        for (int l = 0; l < 1; ++l) {
+            const double u = driven * st->accel_in[i][l], qa = st->psd[i][l];
+            st->est_q[i][l] += T * st->est_v[i][l] + 0.5 * T * T * u;
+            st->est_v[i][l] += T * u;
+            const double p00 = st->P00[i][l] + 2.0 * T * st->P01[i][l] + T * T * st->P11[i][l] + qa * T * T * T / 3.0;
+            const double p01 = st->P01[i][l] + T * st->P11[i][l] + qa * T * T / 2.0;
+            const double p11 = st->P11[i][l] + qa * T;
+            st->P00[i][l] = p00;
+            st->P01[i][l] = p01;
+            st->P11[i][l] = p11;
+        }
     }
 }
 
-/* The limit counts out to the caller's 4 x NJ array. */
-static void sim_write_clip(const sim_state *st, scara4_sim_log *log)
+/* 4. log lane l's row of this control instant into its staging block (row `row`). */
+static void sim_one_stage_row(const sim_one *st, int l, sim_staged *staged, int row)
 {
     for (int i = 0; i < NJ; ++i) {
-        log->clip[i] = st->effort_count[i];
-        log->clip[NJ + i] = st->effort_first[i];
-        log->clip[2 * NJ + i] = st->velocity_count[i];
-        log->clip[3 * NJ + i] = st->velocity_first[i];
+        staged->q[row][i] = st->q[i][l];
+        staged->qd[row][i] = st->qd[i][l];
+        staged->q_est[row][i] = st->est_q[i][l];
+        staged->qd_est[row][i] = st->est_v[i][l];
+        staged->q_meas[row][i] = st->y[i][l];
+        staged->tau[row][i] = st->tau[i][l];
     }
 }
 
-/* The run stops at control step k: code and joint, the staged rows and limit counts written out. */
-static scara4_sim_status sim_stop(int code, int64_t k, int joint, sim_staged *staged, const sim_state *st,
-                                       scara4_sim_log *log)
+/* Lane l's limit counts out to its log's 4 x NJ array. */
+static void sim_one_write_clip(const sim_one *st, int l, scara4_sim_log *log)
 {
-    scara4_sim_status status;
-    status.code = code;
-    status.step = k;
-    status.joint = joint;
-    sim_flush(staged, log);
-    sim_write_clip(st, log);
-    return status;
+    for (int i = 0; i < NJ; ++i) {
+        log->clip[i] = st->effort_count[i][l];
+        log->clip[NJ + i] = st->effort_first[i][l];
+        log->clip[2 * NJ + i] = st->velocity_count[i][l];
+        log->clip[3 * NJ + i] = st->velocity_first[i][l];
+    }
 }
+
+/* Run the lanes to the end: lane l is rollout cfg[l] with references (q_ref[l], ...), log logs[l] and status
+ * status[l]; a lane with live[l] = 0 is computed (it fills the group) but neither logged nor reported. */
+static void sim_one_run(sim_one *st, sim_staged *staged, const scara4_sim_config *const *cfg,
+                    const double *const *q_ref, const double *const *qd_ref, const double *const *qdd_ref,
+                    scara4_sim_log *const *logs, scara4_sim_status *const *status, int live[1],
+                    const sim_ziggurat *z)
+{
+    const scara4_sim_options *const o = &cfg[0]->options; /* what the lanes share */
+    const double T = o->dt_control, h = o->dt_control / (double)o->physics_per_control;
+    sim_one_init(st, cfg, q_ref, h, z);
+    int running = 0;
+    for (int l = 0; l < 1; ++l) {
+        running += live[l];
+        if (live[l]) {
+            status[l]->code = SCARA4_SIM_OK;
+            status[l]->step = -1;
+            status[l]->joint = -1;
+        }
+        staged[l].first = 0;
+        staged[l].count = 0;
+    }
+    int row = 0; /* the staging row of this step, the same for every lane */
+    for (int64_t k = 0; k < o->control_steps && running > 0; ++k) {
+        const double *qr[1], *vr[1], *ar[1];
+        for (int l = 0; l < 1; ++l) {
+            if (row == 0) { /* the reference rows of the next block, read in one go */
+                const long rows = o->control_steps - k < SIM_LOG_CHUNK ? o->control_steps - k : SIM_LOG_CHUNK;
+                const size_t bytes = sizeof(double) * NJ * (size_t)rows;
+                memcpy(staged[l].q_ref, q_ref[l] + NJ * k, bytes);
+                memcpy(staged[l].qd_ref, qd_ref[l] + NJ * k, bytes);
+                memcpy(staged[l].qdd_ref, qdd_ref[l] + NJ * k, bytes);
+            }
+            qr[l] = staged[l].q_ref[row];
+            vr[l] = staged[l].qd_ref[row];
+            ar[l] = staged[l].qdd_ref[row];
+        }
+        sim_one_measure(st);
+        sim_one_estimate(st, o, T);
+        sim_one_control(st, o, qr, vr, ar, T, k);
+        if (k == 0) {
+            memcpy(st->tau_applied, st->tau, sizeof st->tau); /* the drive starts holding the first command */
+        }
+        sim_one_check_velocity(st, k);
+        int bad[1];
+        for (int l = 0; l < 1; ++l) {
+            bad[l] = -1;
+            if (live[l]) {
+                sim_one_stage_row(st, l, &staged[l], row);
+                staged[l].count = row + 1;
+            }
+        }
+        /* A non-finite estimate or torque (an overflowing filter, a gain that blows up the command) is
+         * divergence whatever the controller and filter: checked after logging, so the row kept shows it. */
+        if (sim_one_any_non_finite(st->est_q, st->est_v, st->tau)) {
+            for (int l = 0; l < 1; ++l) {
+                bad[l] = sim_one_first_non_finite(st->est_q, st->est_v, st->tau, l);
+            }
+        }
+        int stopped = 0;
+        for (int l = 0; l < 1; ++l) {
+            stopped |= live[l] && bad[l] >= 0;
+        }
+        if (!stopped || 1 > 1) {
+            sim_one_integrate(st, o, T, h, bad);
+        }
+        for (int l = 0; l < 1; ++l) {
+            if (!live[l]) {
+                continue;
+            }
+            int code = SCARA4_SIM_OK, joint = bad[l];
+            if (joint >= 0) {
+                code = SCARA4_SIM_DIVERGED;
+            } else if ((joint = sim_one_outside_limits(st, l)) >= 0) {
+                code = SCARA4_SIM_LIMIT;
+            }
+            if (code != SCARA4_SIM_OK) {
+                status[l]->code = code;
+                status[l]->step = k;
+                status[l]->joint = joint;
+                sim_flush(&staged[l], logs[l]);
+                sim_one_write_clip(st, l, logs[l]);
+                live[l] = 0;
+                --running;
+            }
+        }
+        sim_one_predict(st, o, T);
+        if (++row == SIM_LOG_CHUNK) {
+            for (int l = 0; l < 1; ++l) {
+                if (live[l]) {
+                    sim_flush(&staged[l], logs[l]);
+                } else {
+                    staged[l].first += SIM_LOG_CHUNK;
+                }
+            }
+            row = 0;
+        }
+    }
+    for (int l = 0; l < 1; ++l) {
+        if (live[l]) {
+            sim_flush(&staged[l], logs[l]);
+            sim_one_write_clip(st, l, logs[l]);
+        }
+    }
+}
+
 
 scara4_sim_status scara4_simulate(const scara4_sim_config *c, const double *q_ref, const double *qd_ref,
                                             const double *qdd_ref, scara4_sim_log *log)
 {
-    const scara4_sim_options *const o = &c->options;
     scara4_sim_status status = {0, -1, -1};
-    const double T = o->dt_control, h = o->dt_control / (double)o->physics_per_control;
-    sim_state st;
-    sim_init(&st, c, q_ref, h);
+    scara4_sim_status *status_of[1] = {&status};
+    scara4_sim_log *log_of[1] = {log};
+    int live[1] = {1};
+    sim_ziggurat z;
+    sim_ziggurat_init(&z);
+    sim_one st;
     sim_staged staged;
-    staged.count = 0;
-    staged.first = 0;
-    for (int64_t k = 0; k < o->control_steps; ++k) {
-        if (staged.count == 0) { /* the reference rows of the next block, read in one go */
-            const long rows = o->control_steps - k < SIM_LOG_CHUNK ? o->control_steps - k : SIM_LOG_CHUNK;
-            const size_t bytes = sizeof(double) * NJ * (size_t)rows;
-            memcpy(staged.q_ref, q_ref + NJ * k, bytes);
-            memcpy(staged.qd_ref, qd_ref + NJ * k, bytes);
-            memcpy(staged.qdd_ref, qdd_ref + NJ * k, bytes);
+    sim_one_run(&st, &staged, &c, &q_ref, &qd_ref, &qdd_ref, log_of, status_of, live, &z);
+    return status;
+}
+
+/* Many rollouts per call: SIM_GROUP rollouts in lockstep (lanes), the group's model calls one batch call. */
+#ifndef ARMGEN_SIM_GROUP
+#define ARMGEN_SIM_GROUP 8
+#endif
+#define SIM_GROUP ARMGEN_SIM_GROUP
+typedef struct {
+    double q[NJ][SIM_GROUP], qd[NJ][SIM_GROUP];                 /* the plant */
+    double est_q[NJ][SIM_GROUP], est_v[NJ][SIM_GROUP];          /* the estimate the controller sees */
+    double P00[NJ][SIM_GROUP], P01[NJ][SIM_GROUP], P11[NJ][SIM_GROUP]; /* Kalman: per joint P = [[p00, p01], [p01, p11]] */
+    double p_report[NJ][SIM_GROUP];                           /* report mode: its scalar filter's variance */
+    double integral[NJ][SIM_GROUP], prev_error[NJ][SIM_GROUP], u_prev[NJ][SIM_GROUP];
+    double tau[NJ][SIM_GROUP], accel_cmd[NJ][SIM_GROUP];        /* the command of this control step */
+    double accel_in[NJ][SIM_GROUP];      /* the driven filter's input: the acceleration the command asks */
+    double tau_applied[NJ][SIM_GROUP];   /* the drive's torque after its current loop (first-order lag) */
+    double applied[NJ][SIM_GROUP];       /* what the plant sees: tau_applied plus the disturbance */
+    double y[NJ][SIM_GROUP];             /* this step's encoder readings */
+    double kp[NJ][SIM_GROUP], ki[NJ][SIM_GROUP], kd[NJ][SIM_GROUP];
+    double effort[NJ][SIM_GROUP], velocity[NJ][SIM_GROUP];      /* limits; +inf: none */
+    double lower[NJ][SIM_GROUP], upper[NJ][SIM_GROUP];          /* position limits; -+inf: none */
+    double enc_std[NJ][SIM_GROUP], enc_step[NJ][SIM_GROUP], meas_var[NJ][SIM_GROUP], dist_std[NJ][SIM_GROUP], psd[NJ][SIM_GROUP];
+    double torque_alpha[SIM_GROUP];      /* the lag's step per physics step, 1 - exp(-2 pi f h); 1: none */
+    double integral_reset[SIM_GROUP], report_a1[SIM_GROUP], report_q[SIM_GROUP], report_r[SIM_GROUP];
+    int saturate[SIM_GROUP], clipped[SIM_GROUP];
+    int64_t effort_count[NJ][SIM_GROUP], effort_first[NJ][SIM_GROUP], velocity_count[NJ][SIM_GROUP], velocity_first[NJ][SIM_GROUP];
+    sim_rng rng[SIM_GROUP];
+    /* the model calls' rows, one per lane (the generated batch forms' layout) */
+    double row_a[SIM_GROUP][NJ], row_b[SIM_GROUP][NJ], row_c[SIM_GROUP][NJ], row_out[SIM_GROUP][NJ];
+    /* RK4's stages */
+    double k1v[NJ][SIM_GROUP], k2v[NJ][SIM_GROUP], k3v[NJ][SIM_GROUP], k4v[NJ][SIM_GROUP];
+    double k2q[NJ][SIM_GROUP], k3q[NJ][SIM_GROUP], k4q[NJ][SIM_GROUP], qt[NJ][SIM_GROUP], vt[NJ][SIM_GROUP];
+} sim_group;
+/* The lanes' state from their configurations (cfg[l]), their first reference rows (q_ref[l]) and h. */
+static void sim_group_init(sim_group *st, const scara4_sim_config *const *cfg, const double *const *q_ref,
+                     double h, const sim_ziggurat *z)
+{
+    for (int l = 0; l < SIM_GROUP; ++l) {
+        const scara4_sim_config *c = cfg[l];
+        const scara4_sim_options *o = &c->options;
+        sim_rng_init(&st->rng[l], o->seed, z);
+        st->torque_alpha[l] = o->torque_bandwidth > 0.0 ? -expm1(-6.283185307179586 * o->torque_bandwidth * h) : 1.0;
+        st->clipped[l] = 0;
+        st->saturate[l] = o->saturate;
+        st->integral_reset[l] = o->integral_reset;
+        st->report_a1[l] = o->report_a1;
+        st->report_q[l] = o->report_q;
+        st->report_r[l] = o->report_r;
+        for (int i = 0; i < NJ; ++i) {
+            st->q[i][l] = c->q0[i];
+            st->qd[i][l] = c->qd0[i];
+            st->kp[i][l] = c->kp[i];
+            st->ki[i][l] = c->ki[i];
+            st->kd[i][l] = c->kd[i];
+            st->enc_std[i][l] = c->encoder_std[i];
+            st->enc_step[i][l] = c->encoder_step[i];
+            /* The filter's measurement variance: the noise and the quantisation (uniform over one count:
+             * step^2 / 12); the floor keeps S = P + R > 0 for a perfect encoder. */
+            st->meas_var[i][l] = c->encoder_std[i] * c->encoder_std[i]
+                                 + c->encoder_step[i] * c->encoder_step[i] / 12.0 + 1e-18;
+            st->dist_std[i][l] = c->disturbance_std[i];
+            st->psd[i][l] = c->accel_psd[i];
+            st->velocity[i][l] = c->velocity != NULL && isfinite(c->velocity[i]) ? c->velocity[i] : INFINITY;
+            st->effort[i][l] = c->effort != NULL && isfinite(c->effort[i]) ? c->effort[i] : INFINITY;
+            st->lower[i][l] = c->lower != NULL && c->upper != NULL ? c->lower[i] : -INFINITY;
+            st->upper[i][l] = c->lower != NULL && c->upper != NULL ? c->upper[i] : INFINITY;
+            st->effort_count[i][l] = st->velocity_count[i][l] = 0;
+            st->effort_first[i][l] = st->velocity_first[i][l] = -1;
+            st->tau_applied[i][l] = 0.0;
+            st->accel_in[i][l] = 0.0;
+            st->est_q[i][l] = c->q0[i];
+            st->est_v[i][l] = c->qd0[i];
+            st->P00[i][l] = st->meas_var[i][l] + 1e-12;
+            st->P01[i][l] = 0.0;
+            st->P11[i][l] = 1.0;
+            st->integral[i][l] = 0.0;
+            st->prev_error[i][l] = q_ref[l][i] - c->q0[i];
+            st->u_prev[i][l] = c->q0[i];
+            st->tau[i][l] = 0.0;
+            st->accel_cmd[i][l] = 0.0;
+            st->p_report[i][l] = 1.0; /* report mode: model x = A1 x, no dynamics */
         }
-        const double *qr = staged.q_ref[staged.count], *vr = staged.qd_ref[staged.count];
-        const double *ar = staged.qdd_ref[staged.count];
-        double y[NJ];
-        sim_measure(&st, y);
-        sim_estimate(&st, o, y, T);
-        sim_control(&st, c, qr, vr, ar, T, k);
+    }
+}
+
+/* 1. measure: the encoder readings y: the true position plus noise (encoder_std), counted in whole steps of
+ * the resolution (encoder_step; rounded to the nearest count). Each lane draws from its own generator, joint
+ * after joint. */
+static void sim_group_measure(sim_group *st)
+{
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            double v = st->enc_std[i][l] > 0.0 ? st->q[i][l] + st->enc_std[i][l] * sim_normal(&st->rng[l]) : st->q[i][l];
+            if (st->enc_step[i][l] > 0.0) {
+                v = st->enc_step[i][l] * floor(v / st->enc_step[i][l] + 0.5);
+            }
+            st->y[i][l] = v;
+        }
+    }
+}
+
+/* 2. estimate from y (one branch per step, then loops that vectorise). */
+static void sim_group_estimate(sim_group *st, const scara4_sim_options *o, double T)
+{
+    if (o->controller == SCARA4_SIM_REPORT) {
+        /* The report: prior = the PID output, P = A1 P A1 + Q, then the measurement update. */
+        for (int i = 0; i < NJ; ++i) {
+            for (int l = 0; l < SIM_GROUP; ++l) {
+                const double xp = st->u_prev[i][l];
+                double pp = st->report_a1[l] * st->p_report[i][l] * st->report_a1[l] + st->report_q[l];
+                const double gain = pp / (pp + st->report_r[l]);
+                st->est_q[i][l] = xp + gain * (st->y[i][l] - xp);
+                st->p_report[i][l] = (1.0 - gain) * pp;
+                st->est_v[i][l] = 0.0;
+            }
+        }
+    } else if (o->kalman == 1 || o->kalman == 2) {
+        /* measurement update of [q, qd] with H = [1 0], R = the encoder's variance (noise and counts) */
+        for (int i = 0; i < NJ; ++i) {
+            for (int l = 0; l < SIM_GROUP; ++l) {
+                const double s = st->P00[i][l] + st->meas_var[i][l];
+                const double k0 = st->P00[i][l] / s, k1 = st->P01[i][l] / s;
+                const double innovation = st->y[i][l] - st->est_q[i][l];
+                st->est_q[i][l] += k0 * innovation;
+                st->est_v[i][l] += k1 * innovation;
+                const double p00 = (1.0 - k0) * st->P00[i][l], p01 = (1.0 - k0) * st->P01[i][l];
+                const double p11 = st->P11[i][l] - k1 * st->P01[i][l];
+                st->P00[i][l] = p00;
+                st->P01[i][l] = p01;
+                st->P11[i][l] = p11;
+            }
+        }
+    } else if (o->kalman == 3) {
+        memcpy(st->est_q, st->q, sizeof st->q); /* ideal: the true state, no sensor (verification runs) */
+        memcpy(st->est_v, st->qd, sizeof st->qd);
+    } else {
+        for (int i = 0; i < NJ; ++i) {
+            for (int l = 0; l < SIM_GROUP; ++l) {
+                st->est_v[i][l] = (st->y[i][l] - st->est_q[i][l]) / T; /* raw: finite difference of readings */
+                st->est_q[i][l] = st->y[i][l];
+            }
+        }
+    }
+}
+
+/* 3. control: tau (and accel_cmd) from the estimate and each lane's reference row (qr[l], vr[l], ar[l]): the
+ * control law, then the model call it needs (computed torque: D(q) a + C(q, qd) qd + g(q) (+ the model's
+ * friction and rotor inertia) in one Newton-Euler pass, cheaper than forming D and multiplying; PID: g(q)
+ * added), then the effort limits and the driven filter's input. */
+static void sim_group_control(sim_group *st, const scara4_sim_options *o, const double *const *qr,
+                        const double *const *vr, const double *const *ar, double T, int64_t k)
+{
+    if (o->controller == SCARA4_SIM_REPORT) {
+        for (int i = 0; i < NJ; ++i) {
+            for (int l = 0; l < SIM_GROUP; ++l) {
+                const double error = qr[l][i] - st->est_q[i][l];
+                if (st->integral_reset[l] > 0.0 && st->integral[i][l] > st->integral_reset[l]) {
+                    st->integral[i][l] = 0.0; /* the report's crude anti-windup */
+                }
+                st->integral[i][l] += st->ki[i][l] * T / 2.0 * (error + st->prev_error[i][l]);
+                const double u = st->kp[i][l] * error + st->integral[i][l]
+                                 + st->kd[i][l] * (error - st->prev_error[i][l]) / T;
+                st->prev_error[i][l] = error;
+                st->u_prev[i][l] = u;
+                st->tau[i][l] = 0.0;
+            }
+        }
+        return;
+    }
+    if (o->controller == SCARA4_SIM_FREE) {
+        memset(st->tau, 0, sizeof st->tau);
+        memset(st->accel_cmd, 0, sizeof st->accel_cmd);
+    } else if (o->controller == SCARA4_SIM_COMPUTED_TORQUE) {
+        for (int i = 0; i < NJ; ++i) {
+            for (int l = 0; l < SIM_GROUP; ++l) {
+                const double e = qr[l][i] - st->est_q[i][l], ed = vr[l][i] - st->est_v[i][l];
+                st->integral[i][l] += e * T;
+                st->accel_cmd[i][l] = ar[l][i] + st->kd[i][l] * ed + st->kp[i][l] * e + st->ki[i][l] * st->integral[i][l];
+            }
+        }
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->row_a[l][i] = st->est_q[i][l];
+            st->row_b[l][i] = st->est_v[i][l];
+            st->row_c[l][i] = st->accel_cmd[i][l];
+        }
+    }
+    scara4_inverse_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->tau[i][l] = st->row_out[l][i];
+        }
+    }
+
+    } else { /* PID + gravity compensation */
+        for (int i = 0; i < NJ; ++i) {
+            for (int l = 0; l < SIM_GROUP; ++l) {
+                const double e = qr[l][i] - st->est_q[i][l], ed = vr[l][i] - st->est_v[i][l];
+                st->integral[i][l] += e * T;
+                st->tau[i][l] = st->kp[i][l] * e + st->ki[i][l] * st->integral[i][l] + st->kd[i][l] * ed;
+                st->accel_cmd[i][l] = 0.0;
+            }
+        }
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->row_a[l][i] = st->est_q[i][l];
+        }
+    }
+    scara4_gravity_vector_batch(SIM_GROUP, &st->row_a[0][0], &st->row_out[0][0]);
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->applied[i][l] = st->row_out[l][i];
+        }
+    }
+
+        for (int i = 0; i < NJ; ++i) {
+            for (int l = 0; l < SIM_GROUP; ++l) {
+                st->tau[i][l] += st->applied[i][l];
+            }
+        }
+    }
+    /* At or past the effort limit: counted (saturate or not), and clipped when the options say so. */
+    int any_clipped = 0;
+    for (int l = 0; l < SIM_GROUP; ++l) {
+        st->clipped[l] = 0;
+    }
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            const double t = st->tau[i][l], limit = st->effort[i][l];
+            if (t >= limit || t <= -limit) {
+                if (st->effort_count[i][l]++ == 0) {
+                    st->effort_first[i][l] = k;
+                }
+                if (st->saturate[l]) {
+                    st->tau[i][l] = t > 0.0 ? limit : -limit;
+                    st->clipped[l] = 1;
+                    any_clipped = 1;
+                }
+            }
+        }
+    }
+    if (o->kalman != 2) {
+        return;
+    }
+    if (o->controller == SCARA4_SIM_COMPUTED_TORQUE) {
+        /* what the torque was computed to give; where a command was clipped, the acceleration the applied
+         * torque gives on the estimated state (not the one it asked for) */
+        memcpy(st->accel_in, st->accel_cmd, sizeof st->accel_in);
+        if (!any_clipped) {
+            return;
+        }
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            if (st->clipped[l]) {
+                double eq[NJ], ev[NJ], et[NJ], a[NJ];
+                for (int i = 0; i < NJ; ++i) {
+                    eq[i] = st->est_q[i][l];
+                    ev[i] = st->est_v[i][l];
+                    et[i] = st->tau[i][l];
+                }
+                scara4_forward_dynamics(eq, ev, et, a);
+                for (int i = 0; i < NJ; ++i) {
+                    st->accel_in[i][l] = a[i];
+                }
+            }
+        }
+    } else {
+        /* the other controllers command no acceleration: always the one the applied torque gives */
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->row_a[l][i] = st->est_q[i][l];
+            st->row_b[l][i] = st->est_v[i][l];
+            st->row_c[l][i] = st->tau[i][l];
+        }
+    }
+    scara4_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->accel_in[i][l] = st->row_out[l][i];
+        }
+    }
+
+    }
+}
+
+/* The true velocity at or above its limit at control step k: counted per joint. */
+static void sim_group_check_velocity(sim_group *st, int64_t k)
+{
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            if (fabs(st->qd[i][l]) >= st->velocity[i][l] && st->velocity_count[i][l]++ == 0) {
+                st->velocity_first[i][l] = k;
+            }
+        }
+    }
+}
+
+/* The first joint of lane l whose value in any of a, b, c is NaN or infinite, -1 if none. */
+static int sim_group_first_non_finite(double a[NJ][SIM_GROUP], double b[NJ][SIM_GROUP], double c[NJ][SIM_GROUP], int l)
+{
+    for (int i = 0; i < NJ; ++i) {
+        if (!isfinite(a[i][l]) || !isfinite(b[i][l]) || !isfinite(c[i][l])) {
+            return i;
+        }
+    }
+    return -1;
+}
+
+/* Whether any value of any lane in a, b, c is NaN or infinite: x - x is 0 for every finite x and NaN
+ * otherwise, so one sum tells (vector code, no branch per value). */
+static int sim_group_any_non_finite(double a[NJ][SIM_GROUP], double b[NJ][SIM_GROUP], double c[NJ][SIM_GROUP])
+{
+    double acc[SIM_GROUP] = {0.0};
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            acc[l] += (a[i][l] - a[i][l]) + (b[i][l] - b[i][l]) + (c[i][l] - c[i][l]);
+        }
+    }
+    double all = 0.0;
+    for (int l = 0; l < SIM_GROUP; ++l) {
+        all += acc[l];
+    }
+    return all != 0.0;
+}
+
+/* One physics step of length h under the held torques `applied`, every lane (RK4 or semi-implicit Euler). */
+static void sim_group_step(sim_group *st, int integrator, double h)
+{
+    if (integrator == SCARA4_SIM_SEMI_IMPLICIT_EULER) {
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->row_a[l][i] = st->q[i][l];
+            st->row_b[l][i] = st->qd[i][l];
+            st->row_c[l][i] = st->applied[i][l];
+        }
+    }
+    scara4_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->k1v[i][l] = st->row_out[l][i];
+        }
+    }
+
+        for (int i = 0; i < NJ; ++i) {
+            for (int l = 0; l < SIM_GROUP; ++l) {
+                st->qd[i][l] += h * st->k1v[i][l];
+                st->q[i][l] += h * st->qd[i][l];
+            }
+        }
+        return;
+    }
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->row_a[l][i] = st->q[i][l];
+            st->row_b[l][i] = st->qd[i][l];
+            st->row_c[l][i] = st->applied[i][l];
+        }
+    }
+    scara4_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->k1v[i][l] = st->row_out[l][i];
+        }
+    }
+
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->qt[i][l] = st->q[i][l] + 0.5 * h * st->qd[i][l];
+            st->vt[i][l] = st->qd[i][l] + 0.5 * h * st->k1v[i][l];
+            st->k2q[i][l] = st->vt[i][l];
+        }
+    }
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->row_a[l][i] = st->qt[i][l];
+            st->row_b[l][i] = st->vt[i][l];
+            st->row_c[l][i] = st->applied[i][l];
+        }
+    }
+    scara4_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->k2v[i][l] = st->row_out[l][i];
+        }
+    }
+
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->qt[i][l] = st->q[i][l] + 0.5 * h * st->k2q[i][l];
+            st->vt[i][l] = st->qd[i][l] + 0.5 * h * st->k2v[i][l];
+            st->k3q[i][l] = st->vt[i][l];
+        }
+    }
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->row_a[l][i] = st->qt[i][l];
+            st->row_b[l][i] = st->vt[i][l];
+            st->row_c[l][i] = st->applied[i][l];
+        }
+    }
+    scara4_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->k3v[i][l] = st->row_out[l][i];
+        }
+    }
+
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->qt[i][l] = st->q[i][l] + h * st->k3q[i][l];
+            st->vt[i][l] = st->qd[i][l] + h * st->k3v[i][l];
+            st->k4q[i][l] = st->vt[i][l];
+        }
+    }
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->row_a[l][i] = st->qt[i][l];
+            st->row_b[l][i] = st->vt[i][l];
+            st->row_c[l][i] = st->applied[i][l];
+        }
+    }
+    scara4_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->k4v[i][l] = st->row_out[l][i];
+        }
+    }
+
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            st->q[i][l] += h / 6.0 * (st->qd[i][l] + 2.0 * st->k2q[i][l] + 2.0 * st->k3q[i][l] + st->k4q[i][l]);
+            st->qd[i][l] += h / 6.0 * (st->k1v[i][l] + 2.0 * st->k2v[i][l] + 2.0 * st->k3v[i][l] + st->k4v[i][l]);
+        }
+    }
+}
+
+/* 5. integrate the plant over one control period (zero-order hold). bad[l]: the first joint of lane l whose
+ * state became non-finite (-1: none; lanes already bad are left as they are). */
+static void sim_group_integrate(sim_group *st, const scara4_sim_options *o, double T, double h, int bad[SIM_GROUP])
+{
+    if (o->controller == SCARA4_SIM_REPORT) {
+        for (int i = 0; i < NJ; ++i) {
+            for (int l = 0; l < SIM_GROUP; ++l) {
+                const double next = st->dist_std[i][l] > 0.0
+                                    ? st->u_prev[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l])
+                                    : st->u_prev[i][l]; /* angle = PID output */
+                st->qd[i][l] = (next - st->q[i][l]) / T;
+                st->q[i][l] = next;
+            }
+        }
+        if (sim_group_any_non_finite(st->q, st->qd, st->q)) { /* a PID output that overflowed */
+            for (int l = 0; l < SIM_GROUP; ++l) {
+                if (bad[l] < 0) {
+                    bad[l] = sim_group_first_non_finite(st->q, st->qd, st->q, l);
+                }
+            }
+        }
+        return;
+    }
+    for (int s = 0; s < o->physics_per_control; ++s) {
+        /* the current loop: a first-order lag of the command, stepped exactly over h (alpha = 1: none); then the
+         * disturbance, drawn after the step's readings */
+        for (int i = 0; i < NJ; ++i) {
+            for (int l = 0; l < SIM_GROUP; ++l) {
+                st->tau_applied[i][l] += st->torque_alpha[l] * (st->tau[i][l] - st->tau_applied[i][l]);
+                st->applied[i][l] = st->dist_std[i][l] > 0.0
+                                    ? st->tau_applied[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l])
+                                    : st->tau_applied[i][l];
+            }
+        }
+        sim_group_step(st, o->integrator, h);
+        if (sim_group_any_non_finite(st->q, st->qd, st->q)) {
+            for (int l = 0; l < SIM_GROUP; ++l) {
+                if (bad[l] < 0) {
+                    bad[l] = sim_group_first_non_finite(st->q, st->qd, st->q, l);
+                }
+            }
+        }
+    }
+}
+
+/* The first joint of lane l outside its position limits, -1 if none (or no limits: +-inf). */
+static int sim_group_outside_limits(sim_group *st, int l)
+{
+    for (int i = 0; i < NJ; ++i) {
+        if (st->q[i][l] < st->lower[i][l] || st->q[i][l] > st->upper[i][l]) {
+            return i;
+        }
+    }
+    return -1;
+}
+
+/* 6. Kalman time update to the next control instant (constant velocity, or driven by accel_in). */
+static void sim_group_predict(sim_group *st, const scara4_sim_options *o, double T)
+{
+    if (o->controller == SCARA4_SIM_REPORT || !(o->kalman == 1 || o->kalman == 2)) {
+        return;
+    }
+    const double driven = o->kalman == 2 ? 1.0 : 0.0;
+    for (int i = 0; i < NJ; ++i) {
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            const double u = driven * st->accel_in[i][l], qa = st->psd[i][l];
+            st->est_q[i][l] += T * st->est_v[i][l] + 0.5 * T * T * u;
+            st->est_v[i][l] += T * u;
+            const double p00 = st->P00[i][l] + 2.0 * T * st->P01[i][l] + T * T * st->P11[i][l] + qa * T * T * T / 3.0;
+            const double p01 = st->P01[i][l] + T * st->P11[i][l] + qa * T * T / 2.0;
+            const double p11 = st->P11[i][l] + qa * T;
+            st->P00[i][l] = p00;
+            st->P01[i][l] = p01;
+            st->P11[i][l] = p11;
+        }
+    }
+}
+
+/* 4. log lane l's row of this control instant into its staging block (row `row`). */
+static void sim_group_stage_row(const sim_group *st, int l, sim_staged *staged, int row)
+{
+    for (int i = 0; i < NJ; ++i) {
+        staged->q[row][i] = st->q[i][l];
+        staged->qd[row][i] = st->qd[i][l];
+        staged->q_est[row][i] = st->est_q[i][l];
+        staged->qd_est[row][i] = st->est_v[i][l];
+        staged->q_meas[row][i] = st->y[i][l];
+        staged->tau[row][i] = st->tau[i][l];
+    }
+}
+
+/* Lane l's limit counts out to its log's 4 x NJ array. */
+static void sim_group_write_clip(const sim_group *st, int l, scara4_sim_log *log)
+{
+    for (int i = 0; i < NJ; ++i) {
+        log->clip[i] = st->effort_count[i][l];
+        log->clip[NJ + i] = st->effort_first[i][l];
+        log->clip[2 * NJ + i] = st->velocity_count[i][l];
+        log->clip[3 * NJ + i] = st->velocity_first[i][l];
+    }
+}
+
+/* Run the lanes to the end: lane l is rollout cfg[l] with references (q_ref[l], ...), log logs[l] and status
+ * status[l]; a lane with live[l] = 0 is computed (it fills the group) but neither logged nor reported. */
+static void sim_group_run(sim_group *st, sim_staged *staged, const scara4_sim_config *const *cfg,
+                    const double *const *q_ref, const double *const *qd_ref, const double *const *qdd_ref,
+                    scara4_sim_log *const *logs, scara4_sim_status *const *status, int live[SIM_GROUP],
+                    const sim_ziggurat *z)
+{
+    const scara4_sim_options *const o = &cfg[0]->options; /* what the lanes share */
+    const double T = o->dt_control, h = o->dt_control / (double)o->physics_per_control;
+    sim_group_init(st, cfg, q_ref, h, z);
+    int running = 0;
+    for (int l = 0; l < SIM_GROUP; ++l) {
+        running += live[l];
+        if (live[l]) {
+            status[l]->code = SCARA4_SIM_OK;
+            status[l]->step = -1;
+            status[l]->joint = -1;
+        }
+        staged[l].first = 0;
+        staged[l].count = 0;
+    }
+    int row = 0; /* the staging row of this step, the same for every lane */
+    for (int64_t k = 0; k < o->control_steps && running > 0; ++k) {
+        const double *qr[SIM_GROUP], *vr[SIM_GROUP], *ar[SIM_GROUP];
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            if (row == 0) { /* the reference rows of the next block, read in one go */
+                const long rows = o->control_steps - k < SIM_LOG_CHUNK ? o->control_steps - k : SIM_LOG_CHUNK;
+                const size_t bytes = sizeof(double) * NJ * (size_t)rows;
+                memcpy(staged[l].q_ref, q_ref[l] + NJ * k, bytes);
+                memcpy(staged[l].qd_ref, qd_ref[l] + NJ * k, bytes);
+                memcpy(staged[l].qdd_ref, qdd_ref[l] + NJ * k, bytes);
+            }
+            qr[l] = staged[l].q_ref[row];
+            vr[l] = staged[l].qd_ref[row];
+            ar[l] = staged[l].qdd_ref[row];
+        }
+        sim_group_measure(st);
+        sim_group_estimate(st, o, T);
+        sim_group_control(st, o, qr, vr, ar, T, k);
         if (k == 0) {
-            memcpy(st.tau_applied, st.tau, sizeof st.tau); /* the drive starts holding the first command */
+            memcpy(st->tau_applied, st->tau, sizeof st->tau); /* the drive starts holding the first command */
         }
-        sim_check_velocity(&st, k);
-        sim_log_row(&staged, &st, y, log);
+        sim_group_check_velocity(st, k);
+        int bad[SIM_GROUP];
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            bad[l] = -1;
+            if (live[l]) {
+                sim_group_stage_row(st, l, &staged[l], row);
+                staged[l].count = row + 1;
+            }
+        }
         /* A non-finite estimate or torque (an overflowing filter, a gain that blows up the command) is
          * divergence whatever the controller and filter: checked after logging, so the row kept shows it. */
-        int bad = sim_first_non_finite(st.est_q, st.est_v, st.tau);
-        if (bad >= 0 || (bad = sim_integrate(&st, o, T, h)) >= 0) {
-            return sim_stop(SCARA4_SIM_DIVERGED, k, bad, &staged, &st, log);
+        if (sim_group_any_non_finite(st->est_q, st->est_v, st->tau)) {
+            for (int l = 0; l < SIM_GROUP; ++l) {
+                bad[l] = sim_group_first_non_finite(st->est_q, st->est_v, st->tau, l);
+            }
         }
-        if ((bad = sim_outside_limits(&st, c)) >= 0) {
-            return sim_stop(SCARA4_SIM_LIMIT, k, bad, &staged, &st, log);
+        int stopped = 0;
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            stopped |= live[l] && bad[l] >= 0;
         }
-        sim_predict(&st, o, T);
+        if (!stopped || SIM_GROUP > 1) {
+            sim_group_integrate(st, o, T, h, bad);
+        }
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            if (!live[l]) {
+                continue;
+            }
+            int code = SCARA4_SIM_OK, joint = bad[l];
+            if (joint >= 0) {
+                code = SCARA4_SIM_DIVERGED;
+            } else if ((joint = sim_group_outside_limits(st, l)) >= 0) {
+                code = SCARA4_SIM_LIMIT;
+            }
+            if (code != SCARA4_SIM_OK) {
+                status[l]->code = code;
+                status[l]->step = k;
+                status[l]->joint = joint;
+                sim_flush(&staged[l], logs[l]);
+                sim_group_write_clip(st, l, logs[l]);
+                live[l] = 0;
+                --running;
+            }
+        }
+        sim_group_predict(st, o, T);
+        if (++row == SIM_LOG_CHUNK) {
+            for (int l = 0; l < SIM_GROUP; ++l) {
+                if (live[l]) {
+                    sim_flush(&staged[l], logs[l]);
+                } else {
+                    staged[l].first += SIM_LOG_CHUNK;
+                }
+            }
+            row = 0;
+        }
     }
-    sim_flush(&staged, log);
-    sim_write_clip(&st, log);
-    return status;
+    for (int l = 0; l < SIM_GROUP; ++l) {
+        if (live[l]) {
+            sim_flush(&staged[l], logs[l]);
+            sim_group_write_clip(st, l, logs[l]);
+        }
+    }
+}
+
+
+int scara4_simulate_batch(int count, const scara4_sim_config *configs, const double *const *q_ref,
+                               const double *const *qd_ref, const double *const *qdd_ref, scara4_sim_log *logs,
+                               scara4_sim_status *status)
+{
+    if (count < 1) {
+        return 0;
+    }
+    sim_group *st = (sim_group *)malloc(sizeof *st);
+    sim_staged *staged = (sim_staged *)malloc(sizeof *staged * SIM_GROUP);
+    if (st == NULL || staged == NULL) {
+        free(st);
+        free(staged);
+        return -1;
+    }
+    sim_ziggurat z;
+    sim_ziggurat_init(&z);
+    for (int first = 0; first < count; first += SIM_GROUP) {
+        const scara4_sim_config *cfg[SIM_GROUP];
+        const double *qr[SIM_GROUP], *vr[SIM_GROUP], *ar[SIM_GROUP];
+        scara4_sim_log *log_of[SIM_GROUP];
+        scara4_sim_status *status_of[SIM_GROUP];
+        int live[SIM_GROUP];
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            const int r = first + l < count ? first + l : count - 1; /* a last, partial group repeats its last */
+            cfg[l] = &configs[r];
+            qr[l] = q_ref[r];
+            vr[l] = qd_ref[r];
+            ar[l] = qdd_ref[r];
+            log_of[l] = &logs[r];
+            status_of[l] = &status[r];
+            live[l] = first + l < count;
+        }
+        sim_group_run(st, staged, cfg, qr, vr, ar, log_of, status_of, live, &z);
+    }
+    free(st);
+    free(staged);
+    return 0;
 }

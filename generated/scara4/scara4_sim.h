@@ -70,6 +70,15 @@ typedef struct {
 scara4_sim_status scara4_simulate(const scara4_sim_config *config, const double *q_ref,
                                             const double *qd_ref, const double *qdd_ref, scara4_sim_log *log);
 
+/* Many rollouts in one call: count configurations (each with its own options, gains, noise, start), the
+ * references and logs of rollout r at q_ref[r], ..., logs[r] (the same arrays may serve several), each run as
+ * scara4_simulate runs it (its status in status[r]), their model calls batched across rollouts. They must
+ * share controller, integrator, kalman, physics_per_control, control_steps and dt_control. Returns 0, or -1 when
+ * the working memory cannot be allocated (nothing run). */
+int scara4_simulate_batch(int count, const scara4_sim_config *configs, const double *const *q_ref,
+                               const double *const *qd_ref, const double *const *qdd_ref, scara4_sim_log *logs,
+                               scara4_sim_status *status);
+
 #ifdef __cplusplus
 }
 #endif

@@ -70,6 +70,15 @@ typedef struct {
 welding7_sim_status welding7_simulate(const welding7_sim_config *config, const double *q_ref,
                                             const double *qd_ref, const double *qdd_ref, welding7_sim_log *log);
 
+/* Many rollouts in one call: count configurations (each with its own options, gains, noise, start), the
+ * references and logs of rollout r at q_ref[r], ..., logs[r] (the same arrays may serve several), each run as
+ * welding7_simulate runs it (its status in status[r]), their model calls batched across rollouts. They must
+ * share controller, integrator, kalman, physics_per_control, control_steps and dt_control. Returns 0, or -1 when
+ * the working memory cannot be allocated (nothing run). */
+int welding7_simulate_batch(int count, const welding7_sim_config *configs, const double *const *q_ref,
+                               const double *const *qd_ref, const double *const *qdd_ref, welding7_sim_log *logs,
+                               welding7_sim_status *status);
+
 #ifdef __cplusplus
 }
 #endif

@@ -21,6 +21,7 @@ from .loop import (
     per_joint,
     process_noise,
     simulate,
+    simulate_batch,
     summarize,
     validate_config,
 )
@@ -86,6 +87,7 @@ __all__ = [
     "reference",
     "references",
     "simulate",
+    "simulate_batch",
     "smooth_reference",
     "summaries",
     "summarize",

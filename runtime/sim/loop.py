@@ -461,32 +461,34 @@ def _state_array(name: str, value: Any, n: int) -> np.ndarray:
     return a
 
 
-def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray, *,
-             q0: np.ndarray | None = None, qd0: np.ndarray | None = None, raise_on_failure: bool = True) -> SimResult:
-    """Run the compiled loop over a reference sampled at the control rate.
+@dataclass
+class _Run:
+    """One rollout's arrays for the compiled loop (``_prepare``), in the binding's order."""
 
-    Args:
-        robot: loaded with the C backend (the loop is compiled with it); a parametric build bound to its
-            model parameters (``robot.at(p)``): plant and controller both use them.
-        config: controller, rates, gains, noise (``ControlConfig``).
-        q_ref, qd_ref, qdd_ref: (K, n) reference at the K control instants [rad, rad/s, rad/s²].
-        q0, qd0: initial state (default: the reference's first sample).
-        raise_on_failure: raise ``SimulationError`` naming the time and joint when the
-            run diverges or leaves the limits (else return the partial result).
-    """
-    run = getattr(robot, "simulate", None)
-    if run is None:
-        raise RuntimeError(f"sim.simulate: {robot.name} (backend {robot.backend}) has no compiled simulator; "
-                           f"load it with backend='c'")
+    options: np.ndarray  # one record of the extension's sim_options_dtype
+    q0: np.ndarray
+    qd0: np.ndarray
+    gains: tuple[np.ndarray, np.ndarray, np.ndarray]
+    limits: tuple[np.ndarray | None, np.ndarray | None]
+    effort: np.ndarray
+    velocity: np.ndarray
+    sensors: list[np.ndarray]  # encoder_std, encoder_step, disturbance_std
+    psd: np.ndarray
+    refs: list[np.ndarray]
+    steps: int
+    dt_control: float
+    extra: dict[str, Any]
+
+
+def _prepare(robot: Robot, config: ControlConfig, q_ref: Any, qd_ref: Any, qdd_ref: Any, q0: Any, qd0: Any,
+             where: str, module: Any) -> _Run:
+    """Check one rollout's inputs and make the arrays the compiled loop takes."""
     n = robot.dof
-    if robot.parametric and robot.bound_parameters is None:
-        raise ValueError(f"sim.simulate: {robot.name} is a parametric build; bind its model parameters first: "
-                         f"sim.simulate(robot.at(p), ...) (robot.at(robot.nominal_parameters) for the model file's)")
     validate_config(config, "ControlConfig", n)
     refs = [_reference_array(name, a, n) for name, a in (("q_ref", q_ref), ("qd_ref", qd_ref), ("qdd_ref", qdd_ref))]
     for name, a in zip(("qd_ref", "qdd_ref"), refs[1:], strict=True):
         if a.shape != refs[0].shape:
-            raise ValueError(f"sim.simulate: {name} has shape {a.shape}, expected {refs[0].shape} like q_ref")
+            raise ValueError(f"{where}: {name} has shape {a.shape}, expected {refs[0].shape} like q_ref")
     steps = refs[0].shape[0]
     q0 = refs[0][0].copy() if q0 is None else _state_array("q0", q0, n)
     qd0 = refs[1][0].copy() if qd0 is None else _state_array("qd0", qd0, n)
@@ -495,8 +497,8 @@ def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.
     per_control = round(physics / config.control_rate)
     dt_control = per_control / physics  # e.g. 166.6667 Hz with 5 kHz physics: exactly 30 steps, 6 ms
     # The C struct <robot>_sim_options as one numpy record: the extension builds its dtype from the struct's
-    # layout (the module is the binding's __self__), fields set by name, integers as integers (seed: uint64).
-    options = np.zeros((), dtype=run.__self__.sim_options_dtype)
+    # layout, fields set by name, integers as integers (seed: uint64).
+    options = np.zeros((), dtype=module.sim_options_dtype)
     a1, rq, rr = config.report_filter
     for name, value in (("controller", CONTROLLERS[config.controller]), ("integrator", INTEGRATORS[config.integrator]),
                         ("physics_per_control", per_control), ("kalman", KALMAN[config.kalman]),
@@ -513,15 +515,15 @@ def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.
     psd = process_noise(robot, config, q0, refs[2], dt_control, dt_control / per_control)
     sensors = [per_joint(getattr(config, name), n) for name in ("encoder_std", "encoder_resolution",
                                                                 "disturbance_std")]
-    # One block for the six logs (views of it): numpy backs blocks of 4 MiB and more with huge
-    # pages, and on this kind of VM a fresh 4 KiB page costs ~1.5 µs to fault in, 6 ms of a
-    # 10 s run at 5 kHz when the six arrays were allocated separately. The loop writes every
-    # row it keeps (and checks the inputs).
-    outs = list(np.empty((6, steps, n)))
-    clip = np.zeros((4, n), dtype=np.int64)
-    params = () if robot.bound_parameters is None else (robot.bound_parameters,)  # a parametric build's p, last
-    code, step, joint = run(options, q0, qd0, kp, ki, kd, limits[0], limits[1], effort, velocity, *sensors, psd,
-                            *refs, *outs, clip, *params)
+    extra = {"kp": kp, "ki": ki, "kd": kd, "kalman_accel_psd": psd,
+             "measurement_variance": measurement_variance(config, n)}
+    return _Run(options, q0, qd0, (kp, ki, kd), limits, effort, velocity, sensors, psd, refs, steps, dt_control, extra)
+
+
+def _result(robot: Robot, config: ControlConfig, run: _Run, outs: list[np.ndarray], clip: np.ndarray, code: int,
+            step: int, joint: int, raise_on_failure: bool) -> SimResult:
+    """The SimResult of one rollout from the loop's logs and status (``SimulationError`` if asked)."""
+    dt_control, steps, n = run.dt_control, run.steps, robot.dof
     t = np.arange(steps) * dt_control
     hits = tuple(LimitHit(int(clip[0, i]), float(clip[1, i] * dt_control) if clip[1, i] >= 0 else None,
                           int(clip[2, i]), float(clip[3, i] * dt_control) if clip[3, i] >= 0 else None)
@@ -529,11 +531,9 @@ def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.
     clipped = bool(np.any(clip[0] > 0) or np.any(clip[2] > 0))
     status = {0: "saturated" if clipped else "ok", 1: "diverged", 2: "limit"}[code]
     kept = steps if code == 0 else step + 1
-    result = SimResult(t[:kept], *(o[:kept] for o in outs), *(r[:kept] for r in refs), config=config,
+    result = SimResult(t[:kept], *(o[:kept] for o in outs), *(r[:kept] for r in run.refs), config=config,
                        status=status, failed_at=None if code == 0 else float(step * dt_control),
-                       failed_joint=None if code == 0 else int(joint),
-                       extra={"kp": kp, "ki": ki, "kd": kd, "kalman_accel_psd": psd,
-                              "measurement_variance": measurement_variance(config, n)},
+                       failed_joint=None if code == 0 else int(joint), extra=run.extra,
                        limits_hit=hits, joint_names=tuple(j.name for j in robot.joints))
     if code != 0 and raise_on_failure:
         name = robot.joints[joint].name
@@ -542,6 +542,156 @@ def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.
         raise SimulationError(f"simulation stopped at t = {step * dt_control:.4f} s: joint {joint + 1} "
                               f"({name}) {what}", result)
     return result
+
+
+def _loop(robot: Robot, where: str) -> Any:
+    """The robot's compiled loop (its extension module), or a clear error."""
+    run = getattr(robot, "simulate", None)
+    if run is None:
+        raise RuntimeError(f"{where}: {robot.name} (backend {robot.backend}) has no compiled simulator; "
+                           f"load it with backend='c'")
+    return run
+
+
+def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray, *,
+             q0: np.ndarray | None = None, qd0: np.ndarray | None = None, raise_on_failure: bool = True) -> SimResult:
+    """Run the compiled loop over a reference sampled at the control rate.
+
+    Args:
+        robot: loaded with the C backend (the loop is compiled with it); a parametric build bound to its
+            model parameters (``robot.at(p)``): plant and controller both use them.
+        config: controller, rates, gains, noise (``ControlConfig``).
+        q_ref, qd_ref, qdd_ref: (K, n) reference at the K control instants [rad, rad/s, rad/s²].
+        q0, qd0: initial state (default: the reference's first sample).
+        raise_on_failure: raise ``SimulationError`` naming the time and joint when the
+            run diverges or leaves the limits (else return the partial result).
+    """
+    run = _loop(robot, "sim.simulate")
+    if robot.parametric and robot.bound_parameters is None:
+        raise ValueError(f"sim.simulate: {robot.name} is a parametric build; bind its model parameters first: "
+                         f"sim.simulate(robot.at(p), ...) (robot.at(robot.nominal_parameters) for the model file's)")
+    r = _prepare(robot, config, q_ref, qd_ref, qdd_ref, q0, qd0, "sim.simulate", run.__self__)
+    # One block for the six logs (views of it): numpy backs blocks of 4 MiB and more with huge
+    # pages, and on this kind of VM a fresh 4 KiB page costs ~1.5 µs to fault in, 6 ms of a
+    # 10 s run at 5 kHz when the six arrays were allocated separately. The loop writes every
+    # row it keeps (and checks the inputs).
+    outs = list(np.empty((6, r.steps, robot.dof)))
+    clip = np.zeros((4, robot.dof), dtype=np.int64)
+    params = () if robot.bound_parameters is None else (robot.bound_parameters,)  # a parametric build's p, last
+    code, step, joint = run(r.options, r.q0, r.qd0, *r.gains, *r.limits, r.effort, r.velocity, *r.sensors, r.psd,
+                            *r.refs, *outs, clip, *params)
+    return _result(robot, config, r, outs, clip, code, step, joint, raise_on_failure)
+
+
+# The fields of ControlConfig that every rollout of a batch shares (the loops advance in lockstep).
+BATCH_SHARED = ("controller", "integrator", "kalman", "control_rate", "physics_rate", "check_limits")
+
+
+def simulate_batch(robot: Robot, configs: ControlConfig | Sequence[ControlConfig], q_ref: np.ndarray,
+                   qd_ref: np.ndarray, qdd_ref: np.ndarray, *, p: np.ndarray | None = None,
+                   q0: np.ndarray | None = None, qd0: np.ndarray | None = None,
+                   raise_on_failure: bool = False) -> list[SimResult]:
+    """K rollouts in one call into the compiled loop: each as ``simulate`` runs it (same results to rounding:
+    ≤ 1e-12), their model calls batched across rollouts (the generated batch forms, vector code over
+    ARMGEN_LANES rollouts), so K rollouts take much less than K times one.
+
+    Args:
+        robot: as for ``simulate``; a parametric build unbound (then ``p`` gives each rollout's parameters)
+            or bound (every rollout at its ``bound_parameters``).
+        configs: one ``ControlConfig`` for every rollout, or one per rollout (e.g. seeds, gains, noise,
+            current-loop bandwidth); they must agree on ``BATCH_SHARED`` (controller, integrator, kalman, the
+            rates, check_limits).
+        q_ref, qd_ref, qdd_ref: (T, n) for every rollout, or (K, T, n) one per rollout [rad, rad/s, rad/s²].
+        p: a parametric build's model parameters, (K, len(robot.parameters)) one row per rollout, or
+            (len(robot.parameters),) for all; None: the robot's bound parameters.
+        q0, qd0: initial states, (n,) for all or (K, n); default each reference's first sample.
+        raise_on_failure: raise ``SimulationError`` for the first rollout that diverged or left its limits
+            (default: every rollout's result is returned, its ``status`` says how it ended).
+
+    Returns:
+        K ``SimResult``, in rollout order.
+
+    Raises:
+        ValueError: K cannot be made out (configs, p, references and starts give different counts), a shared
+            field differs (named with the rollout), a bad shape or value (as ``simulate``).
+    """
+    run = _loop(robot, "sim.simulate_batch")
+    module = run.__self__
+    where = "sim.simulate_batch"
+    counts: dict[str, int] = {}
+    if not isinstance(configs, ControlConfig):
+        configs = list(configs)
+        counts["configs"] = len(configs)
+    arrays = {"q_ref": np.asarray(q_ref), "qd_ref": np.asarray(qd_ref), "qdd_ref": np.asarray(qdd_ref)}
+    for name, a in arrays.items():
+        if a.ndim == 3:
+            counts[name] = a.shape[0]
+    starts = {"q0": q0, "qd0": qd0}
+    for name, value in starts.items():
+        if value is not None and np.ndim(value) == 2:
+            counts[name] = np.shape(value)[0]
+    base = robot
+    if robot.parametric and p is not None:
+        if robot.bound_parameters is not None:
+            raise ValueError(f"{where}: robot is bound to model parameters (Robot.at) and p was given; give one")
+        if np.ndim(p) == 2:
+            counts["p"] = np.shape(p)[0]
+    elif p is not None:
+        raise ValueError(f"{where}: p given, but {robot.name} is not a parametric build (its functions take no p)")
+    elif robot.parametric and robot.bound_parameters is None:
+        raise ValueError(f"{where}: {robot.name} is a parametric build; give p (one row per rollout) or bind its "
+                         f"model parameters first: robot.at(p)")
+    sizes = set(counts.values())
+    if len(sizes) > 1:
+        raise ValueError(f"{where}: the rollouts' counts differ: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    count = sizes.pop() if sizes else 1
+    if count < 1:
+        raise ValueError(f"{where}: no rollouts (K = 0); expected at least one")
+    per_config = [configs] * count if isinstance(configs, ControlConfig) else configs
+    for k, config in enumerate(per_config):
+        validate_config(config, f"ControlConfig (rollout {k})", robot.dof)
+        for name in BATCH_SHARED:
+            if getattr(config, name) != getattr(per_config[0], name):
+                raise ValueError(f"{where}: rollout {k} has {name} = {getattr(config, name)!r}, rollout 0 "
+                                 f"{getattr(per_config[0], name)!r}; a batch shares {', '.join(BATCH_SHARED)}")
+    if robot.parametric and p is not None:
+        rows = np.broadcast_to(np.asarray(p), (count, len(robot.parameters))) if np.ndim(p) == 1 else np.asarray(p)
+        views = [base.at(row) for row in rows]
+    else:
+        views = [base] * count
+
+    runs = []
+    for k in range(count):
+        refs = [a[k] if a.ndim == 3 else a for a in arrays.values()]
+        starts_k = [None if v is None else (np.asarray(v)[k] if np.ndim(v) == 2 else v) for v in starts.values()]
+        runs.append(_prepare(views[k], per_config[k], *refs, *starts_k, f"{where} (rollout {k})", module))
+    steps = runs[0].steps
+    for k, r in enumerate(runs):
+        if r.steps != steps:
+            raise ValueError(f"{where}: rollout {k}'s reference has {r.steps} rows, rollout 0's {steps}; a batch "
+                             "shares its length")
+    n = robot.dof
+    options = np.zeros(count, dtype=module.sim_options_dtype)
+    for k, r in enumerate(runs):
+        options[k] = r.options
+
+    def stacked(get: Any) -> np.ndarray:
+        return np.ascontiguousarray(np.stack([get(r) for r in runs]), dtype=float)
+
+    shared_refs = [np.asarray(a).ndim == 2 for a in arrays.values()]
+    refs = [runs[0].refs[i] if shared_refs[i] else stacked(lambda r, i=i: r.refs[i]) for i in range(3)]
+    outs = list(np.empty((6, count, steps, n)))
+    clip = np.zeros((count, 4, n), dtype=np.int64)
+    status = np.zeros((count, 3), dtype=np.int64)
+    limits = runs[0].limits
+    # a parametric build's p, one row per rollout, last
+    params = (np.ascontiguousarray(np.stack([v.bound_parameters for v in views])),) if robot.parametric else ()
+    module.simulate_batch(options, stacked(lambda r: r.q0), stacked(lambda r: r.qd0),
+                          *(stacked(lambda r, i=i: r.gains[i]) for i in range(3)), *limits, runs[0].effort,
+                          runs[0].velocity, *(stacked(lambda r, i=i: r.sensors[i]) for i in range(3)),
+                          stacked(lambda r: r.psd), *refs, *outs, clip, status, *params)
+    return [_result(views[k], per_config[k], runs[k], [o[k] for o in outs], clip[k], int(status[k, 0]),
+                    int(status[k, 1]), int(status[k, 2]), raise_on_failure) for k in range(count)]
 
 
 @dataclass(frozen=True)
