@@ -11,6 +11,9 @@
     armgen simulate [--robot welding7] [--controller computed-torque] [--rate 5000] [--duration 10]
                     [--out out/simulate/] [--csv] [--control FILE] [--physics-rate HZ] [--seed N] [--compare-rates]
                                            closed-loop simulation: summary.md, plots, trajectory
+    armgen sweep STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--batch N] [--limit N]
+                                           a design study on Dask: results.csv, summary.md, Pareto and
+                                           sensitivity plots; resumes an interrupted study
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from .core.manifest import ManifestError
 from .core.robot import Robot, load
 from .kinematics.ik_analytic import IKError
 from .plots import timeseries
+from .sweep.study import StudyError
 from .welding.motors import CatalogueError
 from .welding.planner import PlanningError
 from .welding.seams import SeamError
@@ -358,6 +362,58 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"not JSON: {type(value).__name__}")
 
 
+# ---------------------------------------------------------------------------
+# armgen sweep
+
+
+def _whole_number(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
+
+
+def _add_sweep(sub: Any) -> None:
+    p = sub.add_parser(
+        "sweep", help="a design study: many variants of the weld on a local or remote Dask cluster",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Run every variant of a study file (TOML: the robot, the seams, the axes to vary, grid / "
+                    "random / Latin hypercube; format: armgen.runtime.sweep.study) on Dask: plan every seam "
+                    "(IK), execute at the control rates, size the motors, one row per variant. Writes under "
+                    "--out: results.csv (every row, written as batches finish: an interrupted study resumes "
+                    "from there), summary.md (best variants per objective, Pareto set, failures), pareto.png "
+                    "and sensitivity_<axis>.png. Needs armgen[sweep] (dask, distributed).",
+        epilog="exit status: 0 every variant finished (pass or fail); 1 some variants are still to do "
+               "(interrupted, --limit) or errored; 2 bad study file or arguments")
+    p.add_argument("study", type=Path, help="the study file (TOML)")
+    p.add_argument("--out", type=Path, default=None, help="results folder (default out/sweep/<study name>/)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="a running Dask scheduler (tcp://host:8786); default: a local cluster")
+    p.add_argument("--workers", type=_whole_number, default=None,
+                   help="local worker processes (default: the cores, at most 2)")
+    p.add_argument("--batch", type=_whole_number, default=None, metavar="N", help="variants per task")
+    p.add_argument("--limit", type=_whole_number, default=None, metavar="N",
+                   help="evaluate at most N variants in this run (run again to go on)")
+    p.add_argument("--no-plots", action="store_true", help="summary.md without the plots")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from .sweep import runner, study  # Dask only for this command
+
+    s = study.load(args.study)
+    run = runner.run_study(s, args.out, scheduler=args.scheduler, workers=args.workers, batch_size=args.batch,
+                           limit=args.limit, progress=None if args.quiet else sys.stderr, plots=not args.no_plots)
+    counts = run.counts()
+    print(f"{s.name}: {len(run.rows)}/{s.count} variants finished ({run.evaluated} now, {run.resumed} before): "
+          f"{counts['pass']} pass, {counts['fail']} fail, {counts['error']} error; {run.wall_s:.1f} s")
+    print(f"wrote {', '.join(p.name for p in run.files)} in {run.out}/")
+    return 0 if not run.interrupted and counts["error"] == 0 else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     """The command line; returns the exit status: 0, 1 for a run that failed, 2 for bad input.
 
@@ -378,7 +434,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 _RUN_FAILURES = (CompileError, CacheError, LockTimeoutError, sim.SimulationError, PlanningError, IKError)
-_USER_ERRORS = (*_RUN_FAILURES, OSError, ManifestError, SeamError, CatalogueError, sim.ControlError)
+_USER_ERRORS = (*_RUN_FAILURES, OSError, ManifestError, SeamError, CatalogueError, sim.ControlError, StudyError)
 
 
 def _version() -> str:
@@ -428,6 +484,7 @@ def _main(argv: list[str] | None) -> int:
     sub.add_parser("import", help="a URDF file's chain as a model file: armgen import arm.urdf > arm.toml")
     sub.add_parser("export-urdf", help="a model as a URDF file: armgen export-urdf welding7 > welding7.urdf")
     _add_simulate(sub)
+    _add_sweep(sub)
     args = parser.parse_args(argv)
     if args.command == "demo":
         from .demo import run  # matplotlib and the planner only for this command
@@ -440,6 +497,8 @@ def _main(argv: list[str] | None) -> int:
         return _poses(args.robot)
     if args.command == "simulate":
         return _simulate(args)
+    if args.command == "sweep":
+        return _sweep(args)
     return _info(args.robot)
 
 

@@ -1,0 +1,143 @@
+"""The results folder of a study: rows written atomically, read back, merged.
+
+Layout (``OUT`` is ``out/sweep/<study name>/`` unless told otherwise)::
+
+    OUT/study.json           the study as run (its fingerprint, axes, fixed settings)
+    OUT/parts/part-*.csv     one file per finished batch, each written whole (temp file + os.replace)
+    OUT/results.csv          every finished row, in variant order (rewritten whole as parts arrive)
+    OUT/summary.md, OUT/*.png   the report (``report.write_report``)
+
+The parts are what a resumed study trusts: a row is finished when its part file exists, and an interrupted
+write leaves only a temp file, which is ignored (and removed by the next run). Values in the files are as
+Python writes them (floats by ``repr``: they read back bit for bit); ``read_rows`` turns them back into
+numbers, booleans and strings.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+__all__ = ["HEAD", "TAIL", "columns", "merge", "parse_value", "read_parts", "read_rows", "write_csv",
+           "write_json", "write_text"]
+
+HEAD = ("variant", "key", "status", "reason")
+TAIL = ("error", "eval_s", "worker")
+PARTS = "parts"
+
+
+def write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically: a temp file in the same folder, then ``os.replace``."""
+    write_bytes(path, text.encode("utf-8"))
+
+
+def write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as stream:
+            stream.write(data)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def write_json(path: Path, data: Any) -> None:
+    write_text(path, json.dumps(data, indent=1, ensure_ascii=False, default=_json_default) + "\n")
+
+
+def _json_default(value: Any) -> Any:
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    raise TypeError(f"not JSON: {type(value).__name__}")
+
+
+def columns(rows: Iterable[dict[str, Any]], axes: Sequence[str] = ()) -> list[str]:
+    """The header for ``rows``: ``HEAD``, the axes, every other field in first-seen order, ``TAIL``."""
+    seen = dict.fromkeys([*HEAD, *axes])
+    for row in rows:
+        seen.update(dict.fromkeys(k for k in row if k not in TAIL))
+    return [*seen, *TAIL]
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ("nan" if math.isnan(value) else repr(value))
+    return str(value)
+
+
+def to_csv(rows: Sequence[dict[str, Any]], axes: Sequence[str] = ()) -> str:
+    header = columns(rows, axes)
+    stream = io.StringIO()
+    writer = csv.writer(stream, lineterminator="\n")
+    writer.writerow(header)
+    for row in rows:
+        writer.writerow([_cell(row.get(k)) for k in header])
+    return stream.getvalue()
+
+
+def write_csv(path: Path, rows: Sequence[dict[str, Any]], axes: Sequence[str] = ()) -> None:
+    """``rows`` as CSV at ``path``, atomically."""
+    write_text(path, to_csv(rows, axes))
+
+
+def parse_value(text: str) -> Any:
+    """A CSV cell back as Python data: "" -> None, True/False, int, float, else the string."""
+    if text == "":
+        return None
+    if text in ("True", "False"):
+        return text == "True"
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def read_rows(path: Path) -> list[dict[str, Any]]:
+    """The rows of one CSV file, values parsed (``parse_value``)."""
+    with path.open(newline="", encoding="utf-8") as stream:
+        return [{k: parse_value(v) for k, v in row.items()} for row in csv.DictReader(stream)]
+
+
+def read_parts(out: Path) -> list[dict[str, Any]]:
+    """Every finished row under ``out/parts`` (temp files of an interrupted write are removed)."""
+    folder = out / PARTS
+    if not folder.is_dir():
+        return []
+    rows: list[dict[str, Any]] = []
+    for path in sorted(folder.iterdir()):
+        if path.name.startswith(".") and path.name.endswith(".tmp"):
+            path.unlink(missing_ok=True)  # a write that never finished: its batch was not finished either
+        elif path.suffix == ".csv":
+            rows += read_rows(path)
+    return rows
+
+
+def merge(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per key (the last one seen), in variant order."""
+    by_key = {row["key"]: row for row in rows}
+    return sorted(by_key.values(), key=lambda r: (r.get("variant") is None, r.get("variant") or 0))
+
+
+def part_path(out: Path, rows: Sequence[dict[str, Any]]) -> Path:
+    first = min(int(r["variant"]) for r in rows)
+    return out / PARTS / f"part-{first:07d}-{rows[0]['key'][:8]}.csv"
