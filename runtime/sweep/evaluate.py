@@ -98,23 +98,21 @@ def model_parameters(study: Study, values: dict[str, Any]) -> np.ndarray | None:
 
 
 def _fold_payload(study: Study, names: list[str], p: np.ndarray, payload: float) -> None:
-    robot = robot_for(study)
-    model = robot.manifest["model"]
-    n = len(model["joints"])
-    link = model["joints"][-1]["link"]
-    tag = f"link{n}"
+    link = study.last_link
+    tag = f"link{study.dof}"  # the parametric build's names: link<i>_mass, link<i>_com_x, link<i>_Ixx, ...
 
     def value(key: str, fixed: float) -> float:
         return float(p[names.index(key)]) if key in names else fixed
 
-    mass = value(f"{tag}_mass", float(link["mass"]))
-    com = np.array([value(f"{tag}_com_{ax}", float(c)) for ax, c in zip("xyz", link["com"], strict=True)])
-    inertia = np.array(link["inertia"], dtype=float)
+    mass = value(f"{tag}_mass", float(link.get("mass", 0.0)))
+    fixed_com = link.get("com", (0.0, 0.0, 0.0))
+    com = np.array([value(f"{tag}_com_{ax}", float(c)) for ax, c in zip("xyz", fixed_com, strict=True)])
+    inertia = np.array(link.get("inertia", np.zeros((3, 3))), dtype=float)
     for i, ax in enumerate("xyz"):
         inertia[i, i] = value(f"{tag}_I{ax}{ax}", inertia[i, i])
     for (i, j), pair in (((0, 1), "xy"), ((0, 2), "xz"), ((1, 2), "yz")):
         inertia[i, j] = inertia[j, i] = value(f"{tag}_I{pair}", inertia[i, j])
-    at = np.array(model["tool"]["xyz"], dtype=float)  # the tool frame's origin in the last link's frame [m]
+    at = np.array(study.tool_xyz, dtype=float)  # the tool frame's origin in the last link's frame [m]
     total = mass + payload
     new_com = (mass * com + payload * at) / total
 
@@ -132,7 +130,7 @@ def _fold_payload(study: Study, names: list[str], p: np.ndarray, payload: float)
             p[names.index(key)] = after
         elif abs(after - before) > 1e-12 * max(1.0, abs(before)):
             raise UnsupportedError(f"payload: {study.robot_name} does not take {key} as a parameter, and a "
-                              f"{payload:g} kg payload at the tool changes it ({before:.6g} -> {after:.6g})")
+                                   f"{payload:g} kg payload at the tool changes it ({before:.6g} -> {after:.6g})")
 
 
 def bind(robot: Robot, p: np.ndarray | None) -> Robot:

@@ -261,6 +261,7 @@ _PANELS = (("path_error_max_mm", "max path error [mm]"), ("motor_mass_kg", "tota
 def plot_sensitivity(study: Study, axis: Axis, rows: Sequence[dict[str, Any]], path: Path) -> Path:
     """Each objective against one axis: every variant a dot (pass filled, fail hollow), the median per level."""
     from matplotlib.figure import Figure
+    from matplotlib.ticker import NullFormatter
 
     fig = Figure(figsize=(12.0, 3.4))
     panels = fig.subplots(1, len(_PANELS))
@@ -275,11 +276,13 @@ def plot_sensitivity(study: Study, axis: Axis, rows: Sequence[dict[str, Any]], p
     # levels for the median line: the distinct values (a grid, choices) or ten quantile bins (a range)
     finite = np.isfinite(pos)
     distinct = np.unique(pos[finite])
-    if categorical or len(distinct) <= 12:
+    if categorical or axis.values is not None or axis.levels is not None:
         bins = [(v, pos == v) for v in distinct]
-    else:
-        edges = np.quantile(pos[finite], np.linspace(0, 1, 11))
+    elif finite.sum() >= 10:  # a range drawn at random: medians over quantile bins of >= 5 variants
+        edges = np.quantile(pos[finite], np.linspace(0, 1, min(10, int(finite.sum()) // 5) + 1))
         bins = [((lo + hi) / 2, finite & (pos >= lo) & (pos <= hi)) for lo, hi in itertools.pairwise(edges)]
+    else:
+        bins = []
     for ax, (key, label) in zip(panels, _PANELS, strict=True):
         if key == "pass":
             xs = [b for b, m in bins if m.any()]
@@ -306,6 +309,7 @@ def plot_sensitivity(study: Study, axis: Axis, rows: Sequence[dict[str, Any]], p
             ax.set_xticklabels([str(v)[:14] for v in levels], rotation=20, fontsize=8)
         elif axis.scale == "log" or (len(distinct) > 1 and distinct[0] > 0 and distinct[-1] / distinct[0] > 50):
             ax.set_xscale("log")
+            ax.xaxis.set_minor_formatter(NullFormatter())  # 2x10^0, 3x10^0, ... overlap on a narrow panel
         ax.grid(True, alpha=0.3)
     panels[0].legend(fontsize=7, loc="best")
     fig.suptitle(f"{study.name}: sensitivity to {axis.label} ({len(rows)} variants)")

@@ -8,7 +8,8 @@ Layout (``OUT`` is ``out/sweep/<study name>/`` unless told otherwise)::
     OUT/summary.md, OUT/*.png   the report (``report.write_report``)
 
 The parts are what a resumed study trusts: a row is finished when its part file exists, and an interrupted
-write leaves only a temp file, which is ignored (and removed by the next run). Values in the files are as
+write leaves only a temp file, which is ignored (and removed by the next run). One run per results folder at a
+time. Values in the files are as
 Python writes them (floats by ``repr``: they read back bit for bit); ``read_rows`` turns them back into
 numbers, booleans and strings.
 """
@@ -25,8 +26,8 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["HEAD", "TAIL", "columns", "merge", "parse_value", "read_parts", "read_rows", "write_csv",
-           "write_json", "write_text"]
+__all__ = ["HEAD", "TAIL", "cell", "columns", "merge", "parse_value", "read_parts", "read_rows", "remove_unfinished",
+           "write_csv", "write_json", "write_text"]
 
 HEAD = ("variant", "key", "status", "reason")
 TAIL = ("error", "eval_s", "worker")
@@ -73,7 +74,7 @@ def columns(rows: Iterable[dict[str, Any]], axes: Sequence[str] = ()) -> list[st
     return [*seen, *TAIL]
 
 
-def _cell(value: Any) -> str:
+def cell(value: Any) -> str:
     if value is None:
         return ""
     if isinstance(value, float):
@@ -87,7 +88,7 @@ def to_csv(rows: Sequence[dict[str, Any]], axes: Sequence[str] = ()) -> str:
     writer = csv.writer(stream, lineterminator="\n")
     writer.writerow(header)
     for row in rows:
-        writer.writerow([_cell(row.get(k)) for k in header])
+        writer.writerow([cell(row.get(k)) for k in header])
     return stream.getvalue()
 
 
@@ -119,17 +120,27 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
 
 
 def read_parts(out: Path) -> list[dict[str, Any]]:
-    """Every finished row under ``out/parts`` (temp files of an interrupted write are removed)."""
+    """Every finished row under ``out/parts`` (only whole part files: a temp file is a write under way, or one
+    that never finished)."""
     folder = out / PARTS
     if not folder.is_dir():
         return []
     rows: list[dict[str, Any]] = []
-    for path in sorted(folder.iterdir()):
-        if path.name.startswith(".") and path.name.endswith(".tmp"):
-            path.unlink(missing_ok=True)  # a write that never finished: its batch was not finished either
-        elif path.suffix == ".csv":
-            rows += read_rows(path)
+    for path in sorted(folder.glob("part-*.csv")):
+        rows += read_rows(path)
     return rows
+
+
+def remove_unfinished(out: Path) -> int:
+    """Remove the temp files that interrupted writes left under ``out`` (their batches were not finished
+    either); returns how many. Only for a run that owns ``out`` (one run per results folder at a time)."""
+    count = 0
+    for folder in (out, out / PARTS):
+        if folder.is_dir():
+            for path in folder.glob(".*.tmp"):
+                path.unlink(missing_ok=True)
+                count += 1
+    return count
 
 
 def merge(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:

@@ -147,6 +147,7 @@ def run_study(study: Study | str | Path, out: str | Path | None = None, *, sched
         study = load_study(study)
     out = Path(out) if out is not None else default_out(study)
     out.mkdir(parents=True, exist_ok=True)
+    results.remove_unfinished(out)
     results.write_json(out / "study.json", study.to_dict())
     variants = study.variants()
     wanted = {v.key for v in variants}

@@ -10,8 +10,8 @@ nothing in it is evaluated). Paths are relative to the study file::
     catalogue = "example"            # motor catalogue: "example" (EXAMPLE entries) or a catalogue file
     control = "default"              # base control file: "default" (the robot's shipped one, else
                                      # sim.ControlConfig's defaults) or a control file
-    rates = [5000.0, 166.67]         # [Hz] control rates each variant is executed at (a control_rate axis
-                                     # replaces them: one rate per variant)
+    rates = [5000.0, 166.67]         # [Hz] control rates each variant is executed at (default: physics_rate
+                                     # and the report's 166.67 Hz; a control_rate axis replaces them)
     physics_rate = 5000.0            # [Hz] plan and plant integration rate
     margin = 10.0                    # [%] motor margin required (RMS torque, peak torque, speed)
     max_path_error = 0.5             # [mm] pass/fail: tool-path error along the seam, at every rate
@@ -67,6 +67,7 @@ METHODS = ("grid", "random", "lhs")
 CONTROLS = Path(__file__).resolve().parents[1] / "sim" / "controls"
 SHIPPED_SEAM = "default"
 SHIPPED_CATALOGUE = "example"
+REPORT_RATE = 1000.0 / 6.0  # [Hz] the seed report's control rate (as the demo's)
 
 # name -> unit of the axes that are not model parameters. The control fields are checked as sim.validate_config
 # checks them (every value applied to the base control config at load time).
@@ -201,6 +202,9 @@ class Study:
     axes: tuple[Axis, ...]
     fingerprint: str = ""
     description: str = ""
+    dof: int = 0
+    last_link: dict[str, Any] = field(default_factory=dict)  # the manifest's last link (payload axes)
+    tool_xyz: tuple[float, ...] = (0.0, 0.0, 0.0)  # the tool frame's origin in the last link's frame [m]
     _variants: list[Variant] = field(default_factory=list, repr=False, compare=False)
 
     @property
@@ -337,7 +341,9 @@ def parse(data: dict[str, Any], where: str, base: Path, default_name: str = "stu
         control_source = control_text
 
     physics_rate = top.number("physics_rate", _RATE, 5000.0)
-    rates = top.vector("rates", None, _RATE, (5000.0, 1000.0 / 6.0))
+    # default: the demo's pair, the physics rate and the seed report's 166.67 Hz (Ts = 6 ms)
+    rates = top.vector("rates", None, _RATE, tuple(dict.fromkeys(r for r in (physics_rate, REPORT_RATE)
+                                                                  if r <= physics_rate)))
     if not rates:
         raise top.fail("rates", "at least one control rate [Hz]", [])
     for k, r in enumerate(rates):
@@ -386,7 +392,9 @@ def parse(data: dict[str, Any], where: str, base: Path, default_name: str = "stu
                  catalogues=catalogues, control=control, control_source=control_source, rates=tuple(rates),
                  physics_rate=physics_rate, margin=margin, max_path_error=max_path_error,
                  allow_saturation=allow_saturation, method=method, samples=samples or 0, seed=seed,
-                 axes=tuple(axes), fingerprint=fingerprint, description=description)
+                 axes=tuple(axes), fingerprint=fingerprint, description=description,
+                 dof=int(manifest["dof"]), last_link=dict(manifest["model"]["joints"][-1]["link"]),
+                 tool_xyz=tuple(float(x) for x in manifest["model"].get("tool", {}).get("xyz", (0.0, 0.0, 0.0))))
 
 
 def _whole(table: Table, key: str, low: int, high: int, default: int | None) -> int | None:
@@ -411,7 +419,7 @@ def _axis(table: Table, method: str, parameters: Sequence[str], units: Sequence[
         extra = (f"; or a parameter of this parametric build: {', '.join(parameters)}" if parameters else
                  "; model parameters need a parametric build (robot = \"welding7_parametric\")")
         raise table.error("name", f"unknown axis {name!r}; expected one of {', '.join(AXES)}{extra}")
-    if name == "payload" and not {"link7_mass", "link7_com_x", "link7_com_y", "link7_com_z"} & set(parameters):
+    if name == "payload" and not any(p.endswith("_mass") for p in parameters):
         raise table.error("name", "a payload axis needs a parametric build with the last link's mass and centre "
                                   "of mass as parameters (robot = \"welding7_parametric\")")
     integer = name == "seed"
