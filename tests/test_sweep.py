@@ -263,3 +263,40 @@ def test_cli_refuses_a_bad_study_file(tmp_path, capsys) -> None:
     assert cli.main(["sweep", str(path)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("armgen: error: study.toml: sampling.method: expected one of 'grid', 'random', 'lhs'")
+
+
+def test_parametric_variants_match_the_bound_robot_and_fail_where_unreachable(tmp_path) -> None:
+    from armgen.runtime.core.robot import load
+    from armgen.runtime.welding import execution, motors, planner, seams
+
+    s = study.load(_write(tmp_path, 'robot = "welding7_parametric"\nseams = "seam.toml"\nphysics_rate = 1000.0\n'
+                                    'rates = [1000.0]\n[[axes]]\nname = "a3"\nvalues = [0.1, 0.5]\n'
+                                    '[[axes]]\nname = "payload"\nvalues = [4.0]'))
+    short, long = (evaluate.evaluate_variant(s, v) for v in s.variants())
+    assert short["status"] == "fail" and short["reason"].startswith("plan: start: seam 'short-line'")
+    assert short["reachable"] is False
+    # the same design by hand: a3 = 0.5 m, and 4 kg at the tool folded into link 7 (its centre of mass moves
+    # along z from -0.1 m towards the tool at 0: m c / (m + 4); inertia about the new centre by parallel axes)
+    robot = load("welding7_parametric")
+    names = list(robot.parameters)
+    p = np.array(robot.nominal_parameters, dtype=float)
+    p[names.index("a3")] = 0.5
+    m, c = p[names.index("link7_mass")], p[names.index("link7_com_z")]
+    c_new = m * c / (m + 4.0)
+    for axis in ("xx", "yy"):
+        p[names.index(f"link7_I{axis}")] += m * (c - c_new) ** 2 + 4.0 * c_new**2
+    p[names.index("link7_mass")], p[names.index("link7_com_z")] = m + 4.0, c_new
+    view = robot.at(p)
+    plan = planner.plan(view, seams.loads(SEAM), rate=1000.0)
+    ex = execution.execute(view, plan, rate=1000.0, config=s.control, physics_rate=1000.0)
+    sizing = motors.compare(view, {"planned": (plan.t, plan.q, plan.qd, plan.qdd),
+                                   "executed": motors.Trajectory.from_sim(ex.result, "commanded", allow_failed=True)},
+                            motors.example_catalogue(), min_margin=s.margin)
+    assert long["path_error_max_mm"] == pytest.approx(ex.max_error_mm, rel=1e-9)
+    assert long["peak_torque_q2_Nm"] == pytest.approx(float(np.max(np.abs(ex.result.tau[:, 1]))), rel=1e-9)
+    assert long["motor_q2"] == sizing.joint("q2").label and long["motors_ok"] == sizing.ok
+    mass = sum(next(iter(j.closest.values())).motor.mass for j in sizing.joints)
+    assert long["motor_mass_kg"] == pytest.approx(mass)
+    # and the payload is felt: q2 needs more torque than at the nominal link 7
+    nominal = evaluate.evaluate_variant(s, study.Variant(9, "k", {"a3": 0.5}))
+    assert long["peak_torque_q2_Nm"] > nominal["peak_torque_q2_Nm"] + 5.0

@@ -209,7 +209,7 @@ def _evaluate(study: Study, values: dict[str, Any], row: dict[str, Any]) -> None
 
     plan = _plan(study, robot, p)
     if isinstance(plan, planner.PlanningError):
-        row["reachable"] = plan.reason != "unreachable"
+        row["reachable"] = plan.reason not in ("unreachable", "start")  # "start": no IK solution at a seam start
         _fail(row, [f"plan: {plan.reason or 'failed'}: {plan}"])
         return
     row["reachable"] = True

@@ -150,8 +150,12 @@ def run_study(study: Study | str | Path, out: str | Path | None = None, *, sched
     results.remove_unfinished(out)
     results.write_json(out / "study.json", study.to_dict())
     variants = study.variants()
-    wanted = {v.key for v in variants}
-    done = {row["key"]: row for row in results.read_parts(out) if row.get("key") in wanted}
+    index = {v.key: v.index for v in variants}
+    done = {}
+    for row in results.read_parts(out):
+        if row.get("key") in index:  # a row of this study (rows of an earlier version of it stay in parts/)
+            row["variant"] = index[row["key"]]  # the key is the variant; its place is this study's
+            done[row["key"]] = row
     todo = [v for v in variants if v.key not in done]
     if limit is not None:
         todo = todo[:max(0, limit)]
