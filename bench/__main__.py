@@ -56,10 +56,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--quick", action="store_true", help="few samples, for trying the bench out (noisier)")
     p.add_argument("--no-pinocchio-cpp", action="store_true",
                    help="skip Pinocchio C++ (its first build takes minutes; later runs use bench/.cache)")
-    p.add_argument("--only", choices=["functions", "ik", "sim", "load", "scaling"],
+    p.add_argument("--only", choices=["functions", "ik", "sim", "load", "scaling", "sweep"],
                    help="only the function groups (kinematics, dynamics), only the IK benchmark, only the "
-                        "simulation benchmark, only the cold first load or only the scaling benchmark "
-                        "(default: all but scaling)")
+                        "simulation benchmark, only the cold first load, only the scaling benchmark or only the "
+                        "design-study benchmark on Dask (default: all but scaling and sweep)")
     p.add_argument("--scaling", action="store_true",
                    help="include the scaling benchmark in a full run (opt-in: its first run takes ~40 min)")
     p.add_argument("--scaling-n", type=lambda s: [int(x) for x in s.split(",")], default=list(scaling.NS),
@@ -77,6 +77,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                    help=f"interleaved rounds of the simulation benchmark (default {sim_bench.ROUNDS}; at least 5)")
     p.add_argument("--ik-n", type=int, default=ik.N_DEFAULT,
                    help=f"IK targets per robot (default {ik.N_DEFAULT}; --quick: 1000)")
+    p.add_argument("--sweep-n", type=int, default=8, help="variants per round of the sweep benchmark (default 8)")
+    p.add_argument("--sweep-rounds", type=int, default=3, help="rounds of the sweep benchmark (default 3)")
     p.add_argument("--out", type=Path, default=RESULTS_DIR, help="results folder (default bench/results)")
     args = p.parse_args(argv)
     if args.quick:
@@ -135,6 +137,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.only in (None, "load"):
         phase("cold first load (welding7 and a 7-joint chain, empty compile cache) ...")
         status |= load_bench.run(args, phase)
+    if args.only == "sweep":
+        from . import sweep as sweep_bench  # Dask only here
+
+        phase(f"design-study benchmark (variants per second, direct vs 1 and 2 Dask workers, "
+              f"{args.sweep_n} variants x {args.sweep_rounds} rounds) ...")
+        status |= sweep_bench.main(args.out, phase, args.sweep_n, args.sweep_rounds)
     if args.only == "scaling" or (args.only is None and args.scaling):
         phase(f"scaling benchmark (random chains n = {', '.join(map(str, args.scaling_n))}) ...")
         status |= scaling.run(args, phase, args.out)

@@ -37,7 +37,7 @@ from ..welding import execution, motors, planner, seams
 from .study import Study, Variant
 
 __all__ = ["PLAN_CACHE", "UnsupportedError", "bind", "evaluate_batch", "evaluate_variant", "model_parameters",
-           "snap_rate"]
+           "robot_for", "snap_rate", "warm"]
 
 PLAN_CACHE = 2  # plans kept per process (a 22 s plan at 5 kHz is ~40 MB)
 _ROBOTS: dict[str, Robot] = {}
@@ -56,6 +56,12 @@ def robot_for(study: Study) -> Robot:
     if robot is None:
         robot = _ROBOTS[study.robot] = load(study.robot, backend="c")
     return robot
+
+
+def warm(study: Study) -> str:
+    """Load the study's robot into this process's cache (``client.run(warm, study)`` on every worker); returns
+    its name."""
+    return robot_for(study).name
 
 
 def _seams(study: Study) -> list[seams.Seam]:
