@@ -85,6 +85,7 @@ def _on(address: str, s: study.Study, folder: Path) -> tuple[float, list[dict[st
 
 
 def main(out: Path, phase: Callable[[str], None], n: int = N, rounds: int = ROUNDS) -> int:
+    import dask
     from distributed import Client, LocalCluster
 
     s0 = _study(n, 0)
@@ -93,7 +94,8 @@ def main(out: Path, phase: Callable[[str], None], n: int = N, rounds: int = ROUN
     start_s: dict[str, float] = {}
     for workers in (1, 2):
         started = time.perf_counter()
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        with dask.config.set(runner.LOCAL_WORKER_CONFIG):  # the workers run_study starts, configured the same
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
         with Client(cluster) as client:
             client.run(evaluate.warm, s0)  # every worker loads the robot (its per-process cache)
         clusters[workers] = cluster

@@ -162,6 +162,18 @@ def test_pareto_mask_against_brute_force() -> None:
         assert mask[i] == (np.all(np.isfinite(a)) and not dominated)
 
 
+def test_a_variant_that_raises_is_a_row_and_the_batch_goes_on(tmp_path) -> None:
+    s = study.load(_write(tmp_path, GRID))
+    good = s.variants()[0]
+    # made in Python, past the file's checks: the simulator refuses the bandwidth
+    bad = study.Variant(99, "bad", {**good.values, "bandwidth": -1.0})
+    rows = evaluate.evaluate_batch(s, [bad, good])
+    assert rows[0]["status"] == "error" and rows[0]["variant"] == 99
+    assert rows[0]["error"].startswith("ControlError: ControlConfig: bandwidth: expected a number in (0, 100000] "
+                                       "[Hz], got -1") and "(at loop.py:" in rows[0]["error"]
+    assert rows[1]["status"] in ("pass", "fail") and rows[1]["path_error_max_mm"] > 0
+
+
 # ---------------------------------------------------------------------------
 # On Dask
 

@@ -7,8 +7,10 @@ the end, a text progress bar goes to stderr, and the report is written at the en
 robot once (``evaluate``'s per-process cache; ``load`` compiles into the per-user cache, so a cluster compiles
 at most once per machine) and keeps the last plans. An interrupted study (Ctrl-C, a killed process, a lost
 cluster) resumes where it stopped when run again with the same ``out``: finished variants are not redone. A
-variant that fails is a row (``status`` fail or error), and a task that kills its worker is recorded as an
-error for its variants: neither stops the study.
+variant that fails is a row (``status`` fail or error), and a task that kills its worker at every try (Dask's
+``KilledWorker``) is recorded as an error for its variants: neither stops the study. A task that fails in any
+other way (the variants' own exceptions are rows already, so this is the cluster: a worker that cannot import
+armgen, a lost scheduler) stops the study with that error, recording nothing for its variants.
 
 Local clusters: ``workers`` processes of one thread each (the loop and the planner are single-threaded C and
 numpy; Dask's nanny sets OMP/MKL/OpenBLAS to one thread in each).
@@ -36,6 +38,13 @@ DEFAULT_WORKERS = min(os.cpu_count() or 1, 2) if os.cpu_count() else 1
 MAX_BATCH = 16  # variants per task at most: a lost task loses at most this many (~10-20 s of work)
 TASKS_PER_WORKER = 4  # at least this many tasks per worker when there are enough variants (load balance)
 FLUSH_S = 5.0  # results.csv is rewritten at most this often while parts arrive
+# Dask starts its workers with MALLOC_TRIM_THRESHOLD_=65536, so that glibc hands freed memory back at once. Set at
+# all, it also stops glibc's dynamic mmap threshold: every array of a variant (a 22 s run at 5 kHz: 100 k rows)
+# is a fresh mmap whose pages fault in one by one, 3 million faults and +100 % time per variant on this VM
+# (bench/results/sweep.md). The local workers run with glibc's defaults, as a plain process does; a remote
+# cluster's workers are the user's to start (README: DASK_DISTRIBUTED__NANNY__PRE_SPAWN_ENVIRON__
+# MALLOC_TRIM_THRESHOLD_=None).
+LOCAL_WORKER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 
 
 @dataclass
@@ -196,16 +205,18 @@ def _run_on_dask(study: Study, todo: list[Variant], out: Path, axes: list[str], 
                  scheduler: str | None, workers: int | None, batch_size: int | None,
                  progress: TextIO | None) -> None:
     try:
+        import dask
         from distributed import Client, LocalCluster, as_completed
-        from distributed.client import FutureCancelledError
+        from distributed.scheduler import KilledWorker
     except ImportError as exc:  # a base install
         raise ModuleNotFoundError("armgen sweep runs on Dask: pip install 'armgen[sweep]' (dask, distributed)",
                                   name="distributed") from exc
     cluster = None
     if scheduler is None:
         n = workers or DEFAULT_WORKERS
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR)
+        with dask.config.set(LOCAL_WORKER_CONFIG):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                   silence_logs=logging.ERROR)
         client = Client(cluster)
     else:
         client = Client(scheduler, timeout="30s")
@@ -228,9 +239,14 @@ def _run_on_dask(study: Study, todo: list[Variant], out: Path, axes: list[str], 
                 group = futures.pop(future)
                 if future.status == "error":
                     exc = future.exception()
-                    if isinstance(exc, FutureCancelledError):
-                        raise exc
-                    rows = [_task_error(v, exc) for v in group]
+                    if not isinstance(exc, KilledWorker):
+                        # evaluate_batch turns every variant's own exception into its row: a task that fails
+                        # as a whole is the cluster's problem (a worker without armgen, a lost scheduler).
+                        # Nothing is recorded for its variants: they run when the study resumes.
+                        raise RuntimeError(f"armgen sweep: a task of {len(group)} variant(s) failed on the cluster "
+                                           f"({type(exc).__name__}: {exc}); nothing recorded for them (do the "
+                                           f"workers import armgen and see the robot?)") from exc
+                    rows = [_task_error(v, exc) for v in group]  # the variant killed its worker at every try
                 else:
                     rows = future.result()
                 results.write_csv(results.part_path(out, rows), rows, axes)
