@@ -19,6 +19,7 @@ the machine (shared) is recorded before and after every timed run.
 
 from __future__ import annotations
 
+import math
 import os
 import statistics
 import tempfile
@@ -71,6 +72,15 @@ def _load() -> float:
     return os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
 
 
+def _busy_s() -> float:
+    """CPU time spent by everything on the machine so far (all cores, not idle or iowait) [s]; NaN off Linux."""
+    try:
+        fields = [float(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    except (OSError, ValueError):
+        return float("nan")
+    return (sum(fields) - fields[3] - (fields[4] if len(fields) > 4 else 0.0)) / os.sysconf("SC_CLK_TCK")
+
+
 def _direct(s: study.Study) -> tuple[float, list[dict[str, Any]]]:
     evaluate._PLANS.clear()
     started = time.perf_counter()
@@ -103,6 +113,7 @@ def main(out: Path, phase: Callable[[str], None], n: int = N, rounds: int = ROUN
         phase(f"sweep: a local cluster of {workers} worker(s) started and warm in {start_s[str(workers)]:.1f} s")
     ways = ("direct", "1 worker", "2 workers")
     times: dict[str, list[float]] = {w: [] for w in ways}
+    cpu: dict[str, list[float]] = {w: [] for w in ways}  # the variants' own CPU time (process_time) per run
     loads: list[dict[str, Any]] = []
     agree = True
     try:
@@ -112,16 +123,23 @@ def main(out: Path, phase: Callable[[str], None], n: int = N, rounds: int = ROUN
                 rows: dict[str, list[dict[str, Any]]] = {}
                 order = ways[r % 3:] + ways[:r % 3]  # rotate: a burst of load elsewhere hits each way in turn
                 for way in order:
-                    before = _load()
+                    before, busy = _load(), _busy_s()
                     if way == "direct":
                         t, rows[way] = _direct(s)
                     else:
                         workers = 1 if way == "1 worker" else 2
                         t, rows[way] = _on(clusters[workers].scheduler_address, s, Path(tmp) / f"{r}-{workers}")
+                    busy = _busy_s() - busy
                     times[way].append(t)
-                    loads.append({"round": r, "way": way, "load_before": before, "load_after": _load(), "s": t})
-                    phase(f"sweep: round {r + 1}/{rounds}, {way}: {n} variants in {t:.2f} s "
-                          f"(load average {before:.1f} -> {_load():.1f})")
+                    ours = sum(float(row.get("cpu_s") or 0.0) for row in rows[way])
+                    cores = 1 if way != "2 workers" else 2
+                    cpu[way].append(ours)
+                    loads.append({"round": r, "way": way, "load_before": before, "load_after": _load(), "s": t,
+                                  "variants_cpu_s": ours, "machine_busy_s": busy,
+                                  "others_cpu_s": busy - ours, "efficiency": ours / (cores * t)})
+                    phase(f"sweep: round {r + 1}/{rounds}, {way}: {n} variants in {t:.2f} s, their CPU "
+                          f"{ours:.2f} s ({100 * ours / (cores * t):.0f} % of {cores} core(s)); machine busy "
+                          f"{busy:.1f} CPU-s, load average {before:.1f} -> {_load():.1f}")
                 # the same rows three ways (the cluster's read back from CSV: compare what it wrote)
                 direct = {row["key"]: row for row in rows["direct"]}
                 for way in ways[1:]:
@@ -142,6 +160,8 @@ def main(out: Path, phase: Callable[[str], None], n: int = N, rounds: int = ROUN
         "times_s": times, "median_s": med, "throughput_per_s": {w: n / med[w] for w in ways},
         "per_variant_s": {w: med[w] / n for w in ways},
         "overhead": med["1 worker"] / med["direct"] - 1.0, "scaling": med["1 worker"] / med["2 workers"],
+        "variants_cpu_s": cpu, "median_variant_cpu_s": {w: statistics.median(v) / n for w, v in cpu.items()},
+        "efficiency": {w: statistics.median(x["efficiency"] for x in loads if x["way"] == w) for w in ways},
         "cluster_start_s": start_s, "loads": loads, "rows_agree": agree, "last_round_status": statuses,
         "targets": {"scaling": TARGET_SCALING, "overhead": TARGET_OVERHEAD},
     }
@@ -158,7 +178,9 @@ def render(res: dict[str, Any]) -> str:
     med, thr = res["median_s"], res["throughput_per_s"]
     loads = [x["load_before"] for x in res["loads"]] + [x["load_after"] for x in res["loads"]]
     rows = [f"| {w} | {med[w]:.2f} | {thr[w]:.3f} | {med[w] / res['n']:.3f} | "
+            f"{res['median_variant_cpu_s'][w]:.3f} | {100 * res['efficiency'][w]:.0f} % | "
             + ", ".join(f"{t:.2f}" for t in res["times_s"][w]) + " |" for w in med]
+    others = [x["others_cpu_s"] / x["s"] for x in res["loads"] if math.isfinite(x["others_cpu_s"])]
     ok = {k: "met" if v else "**not met**" for k, v in res["met"].items()}
     return "\n".join([
         "# Design studies on Dask (`python -m bench --only sweep`)",
@@ -171,8 +193,9 @@ def render(res: dict[str, Any]) -> str:
         f"beforehand (start: 1 worker {res['cluster_start_s']['1']:.1f} s, 2 workers "
         f"{res['cluster_start_s']['2']:.1f} s).",
         "",
-        "| way | median [s] | variants/s | s per variant | rounds [s] |",
-        "|---|---|---|---|---|",
+        "| way | median [s] | variants/s | s per variant | CPU s per variant | CPU share the workers got | "
+        "rounds [s] |",
+        "|---|---|---|---|---|---|---|",
         *rows,
         "",
         f"- scaling 1 -> 2 workers: **{res['scaling']:.2f}x** (target >= {res['targets']['scaling']}x: "
@@ -180,8 +203,10 @@ def render(res: dict[str, Any]) -> str:
         f"- overhead per variant, 1 worker against direct: **{100 * res['overhead']:+.1f} %** (target <= "
         f"{100 * res['targets']['overhead']:.0f} %: {ok['overhead']})",
         f"- machine load average (1 min) before/after the timed runs: {min(loads):.1f} to {max(loads):.1f} "
-        f"on {sysinfo['logical_cpus']} CPUs (other jobs share them: a load above 2 leaves the 2 workers less "
-        f"than a core each)",
+        f"on {sysinfo['logical_cpus']} CPUs; other jobs (and the scheduler, client and nanny processes) used "
+        + (f"{min(others):.2f} to {max(others):.2f} cores during the timed runs" if others else "? cores")
+        + " (/proc/stat busy time less the variants' own CPU time). 'CPU share the workers got': the variants' "
+        "CPU time / (workers x wall time); on cores of its own a worker gets ~100 %",
         f"- the rows agree between the three ways: {'yes' if res['rows_agree'] else '**NO**'}; last round: "
         + ", ".join(f"{v} {k}" for k, v in res["last_round_status"].items()),
         "",

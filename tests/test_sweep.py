@@ -68,7 +68,7 @@ def _write(folder: Path, text: str, name: str = "study.toml") -> Path:
 def _same(row: dict, direct: dict) -> None:
     """A row from the cluster (read back from CSV) equals the direct run's as written, bit for bit where numeric."""
     for key, raw in direct.items():
-        if key in ("eval_s", "worker"):
+        if key in ("eval_s", "cpu_s", "worker"):
             continue
         value = results.parse_value(results.cell(raw))
         got = row.get(key)

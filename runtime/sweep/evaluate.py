@@ -177,7 +177,7 @@ def _rate_text(rate: float) -> str:
 def evaluate_variant(study: Study, variant: Variant) -> dict[str, Any]:
     """Run one variant; returns its row (see ``columns`` for the fields). Never raises for the variant's own
     failures (status ``fail`` or ``error``)."""
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     row: dict[str, Any] = {"variant": variant.index, "key": variant.key, **variant.values}
     try:
         _evaluate(study, variant.values, row)
@@ -188,6 +188,7 @@ def evaluate_variant(study: Study, variant: Variant) -> dict[str, Any]:
         row["reason"] = f"{type(exc).__name__}: {exc}".strip()
         row["error"] = f"{type(exc).__name__}: {exc}{where}"
     row["eval_s"] = time.perf_counter() - started
+    row["cpu_s"] = time.process_time() - cpu  # below eval_s where other jobs share the cores
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     return row
 

@@ -30,7 +30,7 @@ __all__ = ["HEAD", "TAIL", "cell", "columns", "merge", "parse_value", "read_part
            "write_csv", "write_json", "write_text"]
 
 HEAD = ("variant", "key", "status", "reason")
-TAIL = ("error", "eval_s", "worker")
+TAIL = ("error", "eval_s", "cpu_s", "worker")
 PARTS = "parts"
 
 
