@@ -338,59 +338,78 @@ def _forward_dynamics(model: RobotModel, q_in: Arg, qd_in: Arg, tau_in: Arg, qdd
     Base-to-tip LDLᵀ started from D_11, the deepest entry, and ran its divisions alone at the end:
     welding7's forward_dynamics 245 -> 166 ns (bench/README.md, Simulation).
     """
-    n = D.rows
-    zero = se.Integer(0)
-    prelude: list[tuple[se.Symbol, Expr]] = []
-    d_sym: dict[tuple[int, int], Expr] = {}
-    for a in range(n):
-        for b in range(a + 1):
-            entry = D[a, b]
-            if entry.is_Number:
-                d_sym[a, b] = entry  # a constant (D_nn, structural zeros): folds into the steps
-            else:
-                s = se.Symbol(f"D{a}_{b}")
-                prelude.append((s, entry))
-                d_sym[a, b] = s
-    for j in range(n):
-        if d_sym[j, j] == 0:
-            raise _singular(model, j)
+    ldl = UnrolledLDL(model, D)
+    prelude = ldl.prelude
     rhs = []
-    for k in range(n):
+    for k in range(D.rows):
         s = se.Symbol(f"r{k}")
         prelude.append((s, tau_in.values[k] - h[k]))  # r = tau - h
         rhs.append(s)
-    steps: list[tuple[se.Symbol, Expr]] = []
-    L: dict[tuple[int, int], Expr] = {}
-    E: dict[tuple[int, int], Expr] = {}  # E_ji = Δ_j L_ji, kept to save a product per term
-    inv_d: list[Expr] = [zero] * n
+    x = ldl.solve(rhs, "ldl_u", "ldl_x")
+    steps = ldl.steps
+    return FunctionSpec(
+        "forward_dynamics", "Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled L'DL solve.",
+        (q_in, qd_in, tau_in), (Arg("qdd", (D.rows,), qdd_in.unit, "joint accelerations", tuple(x)),),
+        trig, (Block(tuple(prelude)), Block(tuple(steps), cse=False)), schedule=True)
 
-    def step(name: str, value: Expr) -> Expr:
+
+class UnrolledLDL:
+    """Tip-to-base D = Lᵀ Δ L of a symbolic D, unrolled (see ``_forward_dynamics``); solves reuse it.
+
+    ``prelude``: the assignments D_ab = entry (constants folded, for a CSE'd block); ``steps``: the
+    factorisation, then every ``solve`` (verbatim: already minimal, exact 0s and 1s folded).
+    """
+
+    def __init__(self, model: RobotModel, D: se.DenseMatrix) -> None:
+        n = self.n = D.rows
+        zero = se.Integer(0)
+        self.prelude: list[tuple[se.Symbol, Expr]] = []
+        d_sym: dict[tuple[int, int], Expr] = {}
+        for a in range(n):
+            for b in range(a + 1):
+                entry = D[a, b]
+                if entry.is_Number:
+                    d_sym[a, b] = entry  # a constant (D_nn, structural zeros): folds into the steps
+                else:
+                    s = se.Symbol(f"D{a}_{b}")
+                    self.prelude.append((s, entry))
+                    d_sym[a, b] = s
+        for j in range(n):
+            if d_sym[j, j] == 0:
+                raise _singular(model, j)
+        self.steps: list[tuple[se.Symbol, Expr]] = []
+        L: dict[tuple[int, int], Expr] = {}
+        E: dict[tuple[int, int], Expr] = {}  # E_ji = Δ_j L_ji, kept to save a product per term
+        self.inv_d: list[Expr] = [zero] * n
+        # Δ_j = D_jj − Σ_{m>j} L_mj E_mj;  E_ji = D_ji − Σ_{m>j} L_mi E_mj (i < j);  L_ji = E_ji / Δ_j.
+        for j in reversed(range(n)):
+            dj = self.step(f"ldl_d{j}", d_sym[j, j] - sum((L[m, j] * E[m, j] for m in range(j + 1, n)), zero))
+            if dj == 0:
+                raise _singular(model, j)
+            self.inv_d[j] = self.step(f"ldl_dinv{j}", 1 / dj)
+            for i in range(j):
+                E[j, i] = self.step(f"ldl_e{j}_{i}",
+                                    d_sym[j, i] - sum((L[m, i] * E[m, j] for m in range(j + 1, n)), zero))
+                L[j, i] = self.step(f"ldl_l{j}_{i}", E[j, i] * self.inv_d[j])
+        self.L = L
+
+    def step(self, name: str, value: Expr) -> Expr:
         if value == 0 or value.is_Number:
             return value
         s = se.Symbol(name)
-        steps.append((s, value))
+        self.steps.append((s, value))
         return s
 
-    # Δ_j = D_jj − Σ_{m>j} L_mj E_mj;  E_ji = D_ji − Σ_{m>j} L_mi E_mj (i < j);  L_ji = E_ji / Δ_j.
-    for j in reversed(range(n)):
-        dj = step(f"ldl_d{j}", d_sym[j, j] - sum((L[m, j] * E[m, j] for m in range(j + 1, n)), zero))
-        if dj == 0:
-            raise _singular(model, j)
-        inv_d[j] = step(f"ldl_dinv{j}", 1 / dj)
-        for i in range(j):
-            E[j, i] = step(f"ldl_e{j}_{i}", d_sym[j, i] - sum((L[m, i] * E[m, j] for m in range(j + 1, n)), zero))
-            L[j, i] = step(f"ldl_l{j}_{i}", E[j, i] * inv_d[j])
-    # Lᵀ u = r (tip to base), then L x = Δ⁻¹ u (base to tip).
-    u: list[Expr] = [zero] * n
-    for i in reversed(range(n)):
-        u[i] = step(f"ldl_u{i}", rhs[i] - sum((L[m, i] * u[m] for m in range(i + 1, n)), zero))
-    x: list[Expr] = [zero] * n
-    for i in range(n):
-        x[i] = step(f"ldl_x{i}", u[i] * inv_d[i] - sum((L[i, k] * x[k] for k in range(i)), zero))
-    return FunctionSpec(
-        "forward_dynamics", "Joint accelerations qdd = D^-1 (tau - C qd - g - friction), unrolled L'DL solve.",
-        (q_in, qd_in, tau_in), (Arg("qdd", (n,), qdd_in.unit, "joint accelerations", tuple(x)),),
-        trig, (Block(tuple(prelude)), Block(tuple(steps), cse=False)), schedule=True)
+    def solve(self, rhs: list[Expr], u_name: str, x_name: str) -> list[Expr]:
+        """x = D⁻¹ rhs: Lᵀ u = rhs (tip to base), then L x = Δ⁻¹ u (base to tip); steps named u_name{i}, x_name{i}."""
+        n, L, zero = self.n, self.L, se.Integer(0)
+        u: list[Expr] = [zero] * n
+        for i in reversed(range(n)):
+            u[i] = self.step(f"{u_name}{i}", rhs[i] - sum((L[m, i] * u[m] for m in range(i + 1, n)), zero))
+        x: list[Expr] = [zero] * n
+        for i in range(n):
+            x[i] = self.step(f"{x_name}{i}", u[i] * self.inv_d[i] - sum((L[i, k] * x[k] for k in range(i)), zero))
+        return x
 
 
 def _singular(model: RobotModel, j: int) -> ModelError:

@@ -21,6 +21,7 @@ from armgen.runtime.core.build import LockTimeoutError
 
 from . import emit
 from . import kinematics as kin
+from .derivatives import derivative_functions
 from .functions import FunctionSpec, dynamics_functions, kinematics_functions, velocity_functions, with_parameters
 from .kinematics import Chain
 from .lower import CseCache, Lowered, lower
@@ -143,6 +144,7 @@ def derive_model(model: RobotModel, log: Callable[[str], None] | None = None, *,
     if dynamics:
         specs += dynamics_functions(chain, christoffel=christoffel)
         t = stage("dynamics", t, "cse")
+    specs += derivative_functions(chain, dynamics=dynamics)
     specs = with_parameters(chain, specs)
     cse_cache: CseCache = {}
     lowered: list[Lowered] = [lower(s, cse_cache) for s in specs]

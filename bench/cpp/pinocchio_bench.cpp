@@ -18,6 +18,9 @@
 // usage: pinocchio_bench MODEL INPUT_DIR N SAMPLES SAMPLE_NS DUMP OUT_DIR NAME...
 //   NAME: tool_pose jacobian mass_matrix nonlinear_effects gravity_vector
 //         inverse_dynamics forward_dynamics
+//         inverse_dynamics_derivatives forward_dynamics_derivatives (issue 18: computeRNEADerivatives and
+//         computeABADerivatives, with the viscous term's derivative added as armgen's have it; Coulomb's is 0
+//         away from q̇ = 0)
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -25,11 +28,13 @@
 #include <vector>
 
 #include "pinocchio/algorithm/aba.hpp"
+#include "pinocchio/algorithm/aba-derivatives.hpp"
 #include "pinocchio/algorithm/crba.hpp"
 #include "pinocchio/algorithm/frames.hpp"
 #include "pinocchio/algorithm/jacobian.hpp"
 #include "pinocchio/algorithm/kinematics.hpp"
 #include "pinocchio/algorithm/rnea.hpp"
+#include "pinocchio/algorithm/rnea-derivatives.hpp"
 #include "pinocchio/multibody.hpp"
 
 
@@ -59,6 +64,7 @@ struct Context {
     Eigen::MatrixXd jac;
     const Friction *friction;
     Eigen::VectorXd tau_in;  // τ − friction for aba (allocated once, outside the timed loop)
+    Eigen::MatrixXd d0, d1, d2;  // derivative outputs (allocated once)
     double acc = 0.0;
 };
 
@@ -186,6 +192,34 @@ inline double eval(Context &c, long k, double *out)
             dst = M;
         }
         return d.M(0, 0);
+    } else if constexpr (Which == 7) {  // inverse_dynamics_derivatives: (dtau_dq, dtau_dqd), row-major
+        pinocchio::computeRNEADerivatives(m, d, row(c.q, k, n), row(c.qd, k, n), row(c.qdd, k, n), c.d0, c.d1, c.d2);
+        if (c.friction->on) c.d1.diagonal() += c.friction->viscous;
+        if (out) {
+            Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> a(out, n, n), b(out + n * n, n, n);
+            a = c.d0;
+            b = c.d1;
+        }
+        return c.d0(0, 0) + c.d1(0, 0);
+    } else if constexpr (Which == 8) {  // forward_dynamics_derivatives: (dqdd_dq, dqdd_dqd, dqdd_dtau = D^-1)
+        if (c.friction->on) {
+            c.tau_in = row(c.tau, k, n);
+            add_friction(*c.friction, row(c.qd, k, n), -1.0, c.tau_in);
+            pinocchio::computeABADerivatives(m, d, row(c.q, k, n), row(c.qd, k, n), c.tau_in, c.d0, c.d1, c.d2);
+            c.d2.triangularView<Eigen::StrictlyLower>() = c.d2.transpose().triangularView<Eigen::StrictlyLower>();
+            c.d1.noalias() -= c.d2 * c.friction->viscous.asDiagonal();  // τ − b q̇ enters through D^-1
+        } else {
+            pinocchio::computeABADerivatives(m, d, row(c.q, k, n), row(c.qd, k, n), row(c.tau, k, n), c.d0, c.d1, c.d2);
+            c.d2.triangularView<Eigen::StrictlyLower>() = c.d2.transpose().triangularView<Eigen::StrictlyLower>();
+        }
+        if (out) {
+            Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> a(out, n, n),
+                b(out + n * n, n, n), e(out + 2 * n * n, n, n);
+            a = c.d0;
+            b = c.d1;
+            e = c.d2;
+        }
+        return c.d0(0, 0) + c.d1(0, 0) + c.d2(0, 0);
     } else {
         const Eigen::VectorXd *r = nullptr;
         if constexpr (Which == 3) {
@@ -229,7 +263,7 @@ double runner(long reps, void *ctx)
 struct Entry {
     const char *name;
     bench_runner run;
-    int out_size;  // in units: 0 = 16, 1 = 6n, 2 = n*n, 3 = n
+    int out_size;  // in units: 0 = 16, 1 = 6n, 2 = n*n, 3 = n, 4 = 2n*n, 5 = 3n*n
     void (*dump)(Context &, long, double *);
 };
 
@@ -244,6 +278,8 @@ const Entry kEntries[] = {
     {"gravity_vector", runner<4>, 3, dump<4>},
     {"inverse_dynamics", runner<5>, 3, dump<5>},
     {"forward_dynamics", runner<6>, 3, dump<6>},
+    {"inverse_dynamics_derivatives", runner<7>, 4, dump<7>},
+    {"forward_dynamics_derivatives", runner<8>, 5, dump<8>},
 };
 
 }  // namespace
@@ -281,6 +317,9 @@ int main(int argc, char **argv)
     c.jac = Eigen::MatrixXd::Zero(6, n);
     c.friction = &friction;
     c.tau_in = Eigen::VectorXd::Zero(n);
+    c.d0 = Eigen::MatrixXd::Zero(n, n);
+    c.d1 = Eigen::MatrixXd::Zero(n, n);
+    c.d2 = Eigen::MatrixXd::Zero(n, n);
     if (dump_count > kCycle) {
         std::fprintf(stderr, "DUMP must be <= %ld\n", kCycle);
         return 2;
@@ -296,7 +335,7 @@ int main(int argc, char **argv)
             std::fprintf(stderr, "unknown function %s\n", argv[a]);
             return 2;
         }
-        int sizes[] = {16, 6 * n, n * n, n};
+        int sizes[] = {16, 6 * n, n * n, n, 2 * n * n, 3 * n * n};
         int size = sizes[e->out_size];
         std::vector<double> out((size_t)(dump_count * size));
         for (long k = 0; k < dump_count; ++k) e->dump(c, k, out.data() + k * size);
