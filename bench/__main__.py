@@ -56,9 +56,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--quick", action="store_true", help="few samples, for trying the bench out (noisier)")
     p.add_argument("--no-pinocchio-cpp", action="store_true",
                    help="skip Pinocchio C++ (its first build takes minutes; later runs use bench/.cache)")
-    p.add_argument("--only", choices=["functions", "ik", "sim", "load", "scaling"],
+    p.add_argument("--only", choices=["functions", "ik", "sim", "load", "scaling", "derivatives", "topp"],
                    help="only the function groups (kinematics, dynamics), only the IK benchmark, only the "
-                        "simulation benchmark, only the cold first load or only the scaling benchmark "
+                        "simulation benchmark, only the cold first load, only the scaling benchmark, only the "
+                        "dynamics derivatives or only the time-optimal transit (issue 18) "
                         "(default: all but scaling)")
     p.add_argument("--scaling", action="store_true",
                    help="include the scaling benchmark in a full run (opt-in: its first run takes ~40 min)")
@@ -135,6 +136,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.only in (None, "load"):
         phase("cold first load (welding7 and a 7-joint chain, empty compile cache) ...")
         status |= load_bench.run(args, phase)
+    if args.only in (None, "derivatives"):
+        from . import derivatives
+
+        phase("dynamics derivatives (armgen C vs CasADi SX jacobian C vs Pinocchio C++) ...")
+        status |= derivatives.run(args, phase)
     if args.only == "scaling" or (args.only is None and args.scaling):
         phase(f"scaling benchmark (random chains n = {', '.join(map(str, args.scaling_n))}) ...")
         status |= scaling.run(args, phase, args.out)
