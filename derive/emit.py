@@ -162,7 +162,7 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
     ]
     outputs = [
         {"name": a.name, "size": a.size, "shape": list(a.shape), "unit": a.unit, "doc": a.doc,
-         "storage": a.storage}
+         "storage": a.storage, "casadi_rows": a.size // a.shape[-1] if len(a.shape) >= 2 else a.size}
         for a in spec.outputs
     ]
     py_outputs: dict[str, list[str]] = {a.name: [] for a in spec.outputs}

@@ -3,8 +3,11 @@ robot: panda (7 joints)  functions: tool_pose, jacobian, tool_pose_jacobian, lin
 armgen 0.1.0  sympy 1.14.0  symengine 0.15.0  casadi 3.8.2  inputs sha256: 8b18e06eae10b3b8b1a3e7e98513b75f8bba8ddfdb9162481c4e5db7e043c4f7
 
 CasADi SX Functions of panda, the same operations as panda.c.
-Every input and output is a dense column vector; matrices are flattened
-row-major (C order), as in the C code. ``build()`` returns them by name.
+Inputs are dense column vectors. Outputs keep their shape: a vector is a
+column, an (r, c) matrix is an r x c SX matrix (``T[i, j]`` is numpy's
+``T[i, j]``), an (n, r, c) array is the n matrices stacked, (n*r) x c
+(``A[k*r + i, j]`` is numpy's ``A[k, i, j]``). The C code stores the same
+entries row-major (C order). ``build()`` returns the Functions by name.
 """
 
 import casadi as ca
@@ -71,7 +74,8 @@ def tool_pose() -> ca.Function:
     t34 = -c7*t30 - s7*t33
     t35 = c7*t33 - s7*t30
     t36 = c6*t31 - s6*t32
-    base_T_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 4 x 4: reshape fills column-major, hence the transpose
+    base_T_tool = ca.densify(ca.reshape(ca.vertcat(
         0.7071067811865476*t14 - 0.7071067811865475*t13,
         0.7071067811865475*t14 + 0.7071067811865476*t13,
         -t15,
@@ -88,7 +92,7 @@ def tool_pose() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    ))
+    ), 4, 4).T)
     return ca.Function(
         "tool_pose",
         [q],
@@ -184,7 +188,8 @@ def jacobian() -> ca.Function:
     t62 = t59 - t57
     t63 = c5*t48 - s5*t49
     t64 = t59 - t58
-    base_J_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 6 x 7: reshape fills column-major, hence the transpose
+    base_J_tool = ca.densify(ca.reshape(ca.vertcat(
         -t17,
         c1*t29,
         t0*t36 - c2*t30,
@@ -227,7 +232,7 @@ def jacobian() -> ca.Function:
         t21,
         -t41,
         -t26,
-    ))
+    ), 7, 6).T)
     return ca.Function(
         "jacobian",
         [q],
@@ -339,7 +344,8 @@ def tool_pose_jacobian() -> ca.Function:
     t75 = t23 - t19
     t76 = t23 - t21
     t77 = t23 - t22
-    base_T_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 4 x 4: reshape fills column-major, hence the transpose
+    base_T_tool = ca.densify(ca.reshape(ca.vertcat(
         0.7071067811865476*t13 - 0.7071067811865475*t12,
         0.7071067811865475*t13 + 0.7071067811865476*t12,
         t15,
@@ -356,8 +362,9 @@ def tool_pose_jacobian() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    ))
-    base_J_tool = ca.densify(ca.vertcat(
+    ), 4, 4).T)
+    # row-major entries -> 6 x 7: reshape fills column-major, hence the transpose
+    base_J_tool = ca.densify(ca.reshape(ca.vertcat(
         -t43,
         c1*t65,
         t25*t67 - c2*t66,
@@ -400,7 +407,7 @@ def tool_pose_jacobian() -> ca.Function:
         t48,
         -t47,
         t54,
-    ))
+    ), 7, 6).T)
     return ca.Function(
         "tool_pose_jacobian",
         [q],
@@ -473,7 +480,8 @@ def link_poses() -> ca.Function:
     t36 = c6*t19 - s6*t27
     t37 = c6*t30 + s6*t22
     t38 = c6*t22 - s6*t30
-    base_T_link = ca.densify(ca.vertcat(
+    # row-major entries -> 28 x 4: reshape fills column-major, hence the transpose
+    base_T_link = ca.densify(ca.reshape(ca.vertcat(
         c1,
         t0,
         0.0,
@@ -586,7 +594,7 @@ def link_poses() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    ))
+    ), 4, 28).T)
     return ca.Function(
         "link_poses",
         [q],
@@ -770,7 +778,8 @@ def jacobian_derivative() -> ca.Function:
     t143 = t123*t78 - t120*t25
     t144 = t134 - ((t14*t64 - t1*t80)*qd5 + (t2*t83 - t41*t65)*qd4 + (t25*t80 - t14*t78)*qd6 + (t51*t62 - c2*t86)*qd3 + t100*t57 - qd1*t74)
     t145 = t131*t68 - t128*t5
-    base_Jdot_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 6 x 7: reshape fills column-major, hence the transpose
+    base_Jdot_tool = ca.densify(ca.reshape(ca.vertcat(
         -t61,
         c1*t88 - t58*t89,
         t52*t97 + t62*t92 - c2*t94 - t87*t96,
@@ -813,7 +822,7 @@ def jacobian_derivative() -> ca.Function:
         t114,
         t122,
         t130,
-    ))
+    ), 7, 6).T)
     return ca.Function(
         "jacobian_derivative",
         [q, qd],
@@ -1336,7 +1345,8 @@ def mass_matrix() -> ca.Function:
     t221 = 9.3569097314605e-05*c6 + c7*t220 + s7*t218 - 0.00010375891721868492*s6 - 0.13160593599999998*t216
     t222 = 0.0013603544171612299*s7 - 0.0017208742976286557*c7 - 0.088
     t223 = -0.0009653051699191117*s7 - 0.001255536598272898*c7
-    D = ca.densify(ca.vertcat(
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    D = ca.densify(ca.reshape(ca.vertcat(
         0.009213163777211224 - (0.002031994566*t0 + 0.003925*s2 - 0.02811790221726315*c2 - t63)*c2 - (0.003925*c2 + c3*t66 - 0.007969902217263151*s2 - 0.018579714719999998*t0 - 0.316*(c3*t74 + s3*t75) - s3*t73)*s2,
         t76,
         t63,
@@ -1386,7 +1396,7 @@ def mass_matrix() -> ca.Function:
         t215,
         t223,
         0.006684151967360946,
-    ))
+    ), 7, 7).T)
     return ca.Function(
         "mass_matrix",
         [q],
@@ -4487,7 +4497,8 @@ def christoffel_symbols() -> ca.Function:
     c_7_7_5 = (1.0/2.0)*(2.0*t2761 + 2.0*t2762 + 2.0*t2763 + 2.9910439999999996*t2760 - t2765)
     c_7_7_6 = (1.0/2.0)*(2.9910439999999996*t2789 - 2.0*t2790 - 2.0*t2791 - 2.0*t2792 - t2794)
     c_7_7_7 = (1.0/2.0)*(2.9910439999999996*t2796 - (1.4955219999999998*t2796 - t2795 - t2797 - t2798) - 2.0*t2795 - 2.0*t2797 - 2.0*t2798)
-    c = ca.densify(ca.vertcat(
+    # row-major entries -> 49 x 7: reshape fills column-major, hence the transpose
+    c = ca.densify(ca.reshape(ca.vertcat(
         c_1_1_1,
         c_1_1_2,
         c_1_1_3,
@@ -4831,7 +4842,7 @@ def christoffel_symbols() -> ca.Function:
         c_7_7_5,
         c_7_7_6,
         c_7_7_7,
-    ))
+    ), 7, 49).T)
     return ca.Function(
         "christoffel_symbols",
         [q],
@@ -7832,7 +7843,8 @@ def coriolis_matrix() -> ca.Function:
     c_7_7_5 = (1.0/2.0)*(2.0*t2761 + 2.0*t2762 + 2.0*t2763 + 2.9910439999999996*t2760 - t2765)
     c_7_7_6 = (1.0/2.0)*(2.9910439999999996*t2789 - 2.0*t2790 - 2.0*t2791 - 2.0*t2792 - t2794)
     c_7_7_7 = (1.0/2.0)*(2.9910439999999996*t2796 - (1.4955219999999998*t2796 - t2795 - t2797 - t2798) - 2.0*t2795 - 2.0*t2797 - 2.0*t2798)
-    C = ca.densify(ca.vertcat(
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    C = ca.densify(ca.reshape(ca.vertcat(
         c_1_1_1*qd1 + c_1_2_1*qd2 + c_1_3_1*qd3 + c_1_4_1*qd4 + c_1_5_1*qd5 + c_1_6_1*qd6 + c_1_7_1*qd7,
         c_1_2_1*qd1 + c_2_2_1*qd2 + c_2_3_1*qd3 + c_2_4_1*qd4 + c_2_5_1*qd5 + c_2_6_1*qd6 + c_2_7_1*qd7,
         c_1_3_1*qd1 + c_2_3_1*qd2 + c_3_3_1*qd3 + c_3_4_1*qd4 + c_3_5_1*qd5 + c_3_6_1*qd6 + c_3_7_1*qd7,
@@ -7882,7 +7894,7 @@ def coriolis_matrix() -> ca.Function:
         c_1_5_7*qd1 + c_2_5_7*qd2 + c_3_5_7*qd3 + c_4_5_7*qd4 + c_5_5_7*qd5 + c_5_6_7*qd6 + c_5_7_7*qd7,
         c_1_6_7*qd1 + c_2_6_7*qd2 + c_3_6_7*qd3 + c_4_6_7*qd4 + c_5_6_7*qd5 + c_6_6_7*qd6 + c_6_7_7*qd7,
         c_1_7_7*qd1 + c_2_7_7*qd2 + c_3_7_7*qd3 + c_4_7_7*qd4 + c_5_7_7*qd5 + c_6_7_7*qd6 + c_7_7_7*qd7,
-    ))
+    ), 7, 7).T)
     return ca.Function(
         "coriolis_matrix",
         [q, qd],
@@ -9449,7 +9461,8 @@ def tool_pose_derivative() -> ca.Function:
     t83 = t24 - t23
     t84 = t74 - (t64 + t73)
     t85 = t45 - t44
-    base_dT_tool_dq = ca.densify(ca.vertcat(
+    # row-major entries -> 28 x 4: reshape fills column-major, hence the transpose
+    base_dT_tool_dq = ca.densify(ca.reshape(ca.vertcat(
         -t14,
         -t15,
         t16,
@@ -9562,7 +9575,7 @@ def tool_pose_derivative() -> ca.Function:
         0.0,
         0.0,
         0.0,
-    ))
+    ), 4, 28).T)
     return ca.Function(
         "tool_pose_derivative",
         [q],
@@ -10968,7 +10981,8 @@ def inverse_dynamics_derivatives() -> ca.Function:
     t1356 = c5*t1349 - 0.384*t1355 - s5*t1348 - t1354
     t1357 = -c4*t1354 - t1355*t448 - t1356
     t1358 = c4*t1355 - s4*t1353
-    dtau_dq = ca.densify(ca.vertcat(
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    dtau_dq = ca.densify(ca.reshape(ca.vertcat(
         0.0,
         (0.0022610063699999997*(qd2*t204 + t326 - 0.003141*qdd2 - 0.003495*t201) + 0.003925*t26 + 0.018579714719999998*t210 + 0.316*(c3*t321 + s3*t316) + qd2*t331 + s3*t371 + t385*t5 - 0.007962*t201 - 0.010254*qdd2 - c3*t384)*c2 + (0.003141*t31 - 0.02872*t26 - t20*t204 - t208*t5)*t429 + c2*t451 + t10*t450 + t187*t188 + t198*t200 + t26*t437 + t31*t438 + t390*t391 + t452*t453 - (0.003925*t201 + 0.01083*t218 + 0.088844724872*t320 + t3*t373 + t430 + t431 - 0.000704*qdd2 - 0.002031994566*t210 - 0.0022610063699999997*(0.02872*qdd2 + t389 + t45 - qd2*t208 - t387) - 0.011396*t217 - 0.012805*t212 - 0.02811*t26 - 0.0825*t319 - 0.126729164208*t315 - qd2*t436 - s2*t428 - t12*t367)*s2 - t0*t427 - t428*t53 - t428*t55 - t439*t440 - t441*t442,
         c2*t555 + t10*t454 + t10*t563 + t188*t565 + t200*t566 - (-t371 - t567)*t0 - t0*t564,
@@ -11018,8 +11032,9 @@ def inverse_dynamics_derivatives() -> ca.Function:
         t702,
         t768,
         t805,
-    ))
-    dtau_dqd = ca.densify(ca.vertcat(
+    ), 7, 7).T)
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    dtau_dqd = ca.densify(ca.reshape(ca.vertcat(
         (c2*t203 + c2*t204 + s2*t205 - t206*t53 - t206*t55 - t209)*t429 + 0.003 + 2.0*t438*t453 + c2*t927 + t10*t937 + t188*t941 + t200*t940 + t391*t938 - 2.0*t437*t440 - t0*t939 - t442*t929,
         (0.006282*t20 + 0.05744*t5)*t429 + 0.0008338722058927999*t453 + c2*t1066 + t10*t1053 + t1018*t200 + t1062 + t1064*t188 + t1067 + t942 - t0*t1061 - t1063 - t1065*t442 - t943,
         c2*t1164 + t10*t1161 + t1163*t200 + t1165*t188 - t0*t1154,
@@ -11069,7 +11084,7 @@ def inverse_dynamics_derivatives() -> ca.Function:
         t1279,
         t1313,
         0.003 + t1341,
-    ))
+    ), 7, 7).T)
     return ca.Function(
         "inverse_dynamics_derivatives",
         [q, qd, qdd],
@@ -13285,7 +13300,8 @@ def forward_dynamics_derivatives() -> ca.Function:
     ix3_6 = -(ix3_0*ldl_l6_0 + ix3_1*ldl_l6_1 + ix3_2*ldl_l6_2 + ix3_3*ldl_l6_3 + ix3_4*ldl_l6_4 + ix3_5*ldl_l6_5)
     ix4_6 = -(ix4_0*ldl_l6_0 + ix4_1*ldl_l6_1 + ix4_2*ldl_l6_2 + ix4_3*ldl_l6_3 + ix4_4*ldl_l6_4 + ix4_5*ldl_l6_5)
     ix5_6 = -(ix5_0*ldl_l6_0 + ix5_1*ldl_l6_1 + ix5_2*ldl_l6_2 + ix5_3*ldl_l6_3 + ix5_4*ldl_l6_4 + ix5_5*ldl_l6_5)
-    dqdd_dq = ca.densify(ca.vertcat(
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    dqdd_dq = ca.densify(ca.reshape(ca.vertcat(
         0.0,
         sx1_0,
         sx2_0,
@@ -13335,8 +13351,9 @@ def forward_dynamics_derivatives() -> ca.Function:
         sx4_6,
         sx5_6,
         sx6_6,
-    ))
-    dqdd_dqd = ca.densify(ca.vertcat(
+    ), 7, 7).T)
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    dqdd_dqd = ca.densify(ca.reshape(ca.vertcat(
         sx7_0,
         sx8_0,
         sx9_0,
@@ -13386,8 +13403,9 @@ def forward_dynamics_derivatives() -> ca.Function:
         sx11_6,
         sx12_6,
         sx13_6,
-    ))
-    dqdd_dtau = ca.densify(ca.vertcat(
+    ), 7, 7).T)
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    dqdd_dtau = ca.densify(ca.reshape(ca.vertcat(
         ix0_0,
         ix1_0,
         ix2_0,
@@ -13437,7 +13455,7 @@ def forward_dynamics_derivatives() -> ca.Function:
         ix4_6,
         ix5_6,
         ix6_6,
-    ))
+    ), 7, 7).T)
     return ca.Function(
         "forward_dynamics_derivatives",
         [q, qd, tau],

@@ -3,8 +3,11 @@ robot: puma560 (6 joints)  functions: tool_pose, jacobian, tool_pose_jacobian, l
 armgen 0.1.0  sympy 1.14.0  symengine 0.15.0  casadi 3.8.2  inputs sha256: fe4d18b67774468a3bf367d34f56825bf070f0cd72903a2e6d605681509702b4
 
 CasADi SX Functions of puma560, the same operations as puma560.c.
-Every input and output is a dense column vector; matrices are flattened
-row-major (C order), as in the C code. ``build()`` returns them by name.
+Inputs are dense column vectors. Outputs keep their shape: a vector is a
+column, an (r, c) matrix is an r x c SX matrix (``T[i, j]`` is numpy's
+``T[i, j]``), an (n, r, c) array is the n matrices stacked, (n*r) x c
+(``A[k*r + i, j]`` is numpy's ``A[k, i, j]``). The C code stores the same
+entries row-major (C order). ``build()`` returns the Functions by name.
 """
 
 import casadi as ca
@@ -55,7 +58,8 @@ def tool_pose() -> ca.Function:
     t21 = t2 - t0
     t22 = c4*t19
     t23 = c5*t22 + s5*t21
-    base_T_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 4 x 4: reshape fills column-major, hence the transpose
+    base_T_tool = ca.densify(ca.reshape(ca.vertcat(
         c6*t10 - s6*t5,
         -c6*t5 - s6*t10,
         c5*t8 - s5*t9,
@@ -72,7 +76,7 @@ def tool_pose() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    ))
+    ), 4, 4).T)
     return ca.Function(
         "tool_pose",
         [q],
@@ -145,7 +149,8 @@ def jacobian() -> ca.Function:
     t42 = 0.0
     t43 = c5*t33 - (c4*t40 - s1*s4)*s5
     t44 = -c1
-    base_J_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 6 x 6: reshape fills column-major, hence the transpose
+    base_J_tool = ca.densify(ca.reshape(ca.vertcat(
         t12,
         -(c1*t17),
         -(c1*t21),
@@ -182,7 +187,7 @@ def jacobian() -> ca.Function:
         t14,
         t26,
         t30,
-    ))
+    ), 6, 6).T)
     return ca.Function(
         "jacobian",
         [q],
@@ -264,7 +269,8 @@ def tool_pose_jacobian() -> ca.Function:
     t48 = t16 - t15
     t49 = 0.0
     t50 = -c1
-    base_T_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 4 x 4: reshape fills column-major, hence the transpose
+    base_T_tool = ca.densify(ca.reshape(ca.vertcat(
         c6*t10 - s6*t5,
         -c6*t5 - s6*t10,
         t11,
@@ -281,8 +287,9 @@ def tool_pose_jacobian() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    ))
-    base_J_tool = ca.densify(ca.vertcat(
+    ), 4, 4).T)
+    # row-major entries -> 6 x 6: reshape fills column-major, hence the transpose
+    base_J_tool = ca.densify(ca.reshape(ca.vertcat(
         t41,
         -(c1*t42),
         -(c1*t43),
@@ -319,7 +326,7 @@ def tool_pose_jacobian() -> ca.Function:
         t31,
         t30,
         t34,
-    ))
+    ), 6, 6).T)
     return ca.Function(
         "tool_pose_jacobian",
         [q],
@@ -389,7 +396,8 @@ def link_poses() -> ca.Function:
     t36 = c5*t19 - s5*t27
     t37 = c5*t30 + s5*t22
     t38 = c5*t22 - s5*t30
-    base_T_link = ca.densify(ca.vertcat(
+    # row-major entries -> 24 x 4: reshape fills column-major, hence the transpose
+    base_T_link = ca.densify(ca.reshape(ca.vertcat(
         c1,
         0.0,
         s1,
@@ -486,7 +494,7 @@ def link_poses() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    ))
+    ), 4, 24).T)
     return ca.Function(
         "link_poses",
         [q],
@@ -611,7 +619,8 @@ def jacobian_derivative() -> ca.Function:
     t87 = t26*t67 - t49*t70
     t88 = t82 - t81
     t89 = t24*t74 - t43*t77
-    base_Jdot_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 6 x 6: reshape fills column-major, hence the transpose
+    base_Jdot_tool = ca.densify(ca.reshape(ca.vertcat(
         -t38,
         t34*t55 - c1*t54,
         t31*t55 - c1*t56,
@@ -648,7 +657,7 @@ def jacobian_derivative() -> ca.Function:
         t63,
         t69,
         t76,
-    ))
+    ), 6, 6).T)
     return ca.Function(
         "jacobian_derivative",
         [q, qd],
@@ -779,7 +788,8 @@ def mass_matrix() -> ca.Function:
     t100 = 0.00024216*(s6*s6)
     t101 = 0.00024216*(c6*c6)
     t102 = 4e-05*c5
-    D = ca.densify(ca.vertcat(
+    # row-major entries -> 6 x 6: reshape fills column-major, hence the transpose
+    D = ca.densify(ca.reshape(ca.vertcat(
         (0.10439999999999999*t0 + 1.03055875*s2 + c3*t50 - s3*t42)*s2 + (0.4318*(4.8*t3 + t34) + 1.42455875*c2 + c3*t42 + s3*t50 - 1.1832*t0)*c2 + 1.134029968642,
         t52,
         t51,
@@ -816,7 +826,7 @@ def mass_matrix() -> ca.Function:
         t102,
         0.0,
         0.19410450566800005,
-    ))
+    ), 6, 6).T)
     return ca.Function(
         "mass_matrix",
         [q],
@@ -2252,7 +2262,8 @@ def christoffel_symbols() -> ca.Function:
     c_6_6_4 = (0.18*t1223 + 2.0*t1224 + 2.0*t1225 + 2.0*t1226 - t1228)*(1.0/2.0)
     c_6_6_5 = (0.18*t1254 + 2.0*t1255 + 2.0*t1256 + 2.0*t1257 - t1259)*(1.0/2.0)
     c_6_6_6 = (0.18*t1261 + 2.0*t1262 + 2.0*t1263 + 2.0*t1264 - (0.09*t1261 + t1262 + t1263 + t1264))*(1.0/2.0)
-    c = ca.densify(ca.vertcat(
+    # row-major entries -> 36 x 6: reshape fills column-major, hence the transpose
+    c = ca.densify(ca.reshape(ca.vertcat(
         c_1_1_1,
         c_1_1_2,
         c_1_1_3,
@@ -2469,7 +2480,7 @@ def christoffel_symbols() -> ca.Function:
         c_6_6_4,
         c_6_6_5,
         c_6_6_6,
-    ))
+    ), 6, 36).T)
     return ca.Function(
         "christoffel_symbols",
         [q],
@@ -3874,7 +3885,8 @@ def coriolis_matrix() -> ca.Function:
     c_6_6_4 = (0.18*t1223 + 2.0*t1224 + 2.0*t1225 + 2.0*t1226 - t1228)*(1.0/2.0)
     c_6_6_5 = (0.18*t1254 + 2.0*t1255 + 2.0*t1256 + 2.0*t1257 - t1259)*(1.0/2.0)
     c_6_6_6 = (0.18*t1261 + 2.0*t1262 + 2.0*t1263 + 2.0*t1264 - (0.09*t1261 + t1262 + t1263 + t1264))*(1.0/2.0)
-    C = ca.densify(ca.vertcat(
+    # row-major entries -> 6 x 6: reshape fills column-major, hence the transpose
+    C = ca.densify(ca.reshape(ca.vertcat(
         c_1_1_1*qd1 + c_1_2_1*qd2 + c_1_3_1*qd3 + c_1_4_1*qd4 + c_1_5_1*qd5 + c_1_6_1*qd6,
         c_1_2_1*qd1 + c_2_2_1*qd2 + c_2_3_1*qd3 + c_2_4_1*qd4 + c_2_5_1*qd5 + c_2_6_1*qd6,
         c_1_3_1*qd1 + c_2_3_1*qd2 + c_3_3_1*qd3 + c_3_4_1*qd4 + c_3_5_1*qd5 + c_3_6_1*qd6,
@@ -3911,7 +3923,7 @@ def coriolis_matrix() -> ca.Function:
         c_1_4_6*qd1 + c_2_4_6*qd2 + c_3_4_6*qd3 + c_4_4_6*qd4 + c_4_5_6*qd5 + c_4_6_6*qd6,
         c_1_5_6*qd1 + c_2_5_6*qd2 + c_3_5_6*qd3 + c_4_5_6*qd4 + c_5_5_6*qd5 + c_5_6_6*qd6,
         c_1_6_6*qd1 + c_2_6_6*qd2 + c_3_6_6*qd3 + c_4_6_6*qd4 + c_5_6_6*qd5 + c_6_6_6*qd6,
-    ))
+    ), 6, 6).T)
     return ca.Function(
         "coriolis_matrix",
         [q, qd],
@@ -4979,7 +4991,8 @@ def tool_pose_derivative() -> ca.Function:
     t62 = t18 + t19
     t63 = 0.0
     t64 = 0.0
-    base_dT_tool_dq = ca.densify(ca.vertcat(
+    # row-major entries -> 24 x 4: reshape fills column-major, hence the transpose
+    base_dT_tool_dq = ca.densify(ca.reshape(ca.vertcat(
         -t11,
         -t12,
         -t13,
@@ -5076,7 +5089,7 @@ def tool_pose_derivative() -> ca.Function:
         0.0,
         0.0,
         0.0,
-    ))
+    ), 4, 24).T)
     return ca.Function(
         "tool_pose_derivative",
         [q],
@@ -5825,7 +5838,8 @@ def inverse_dynamics_derivatives() -> ca.Function:
     t704 = 0.0013*t11 + t610
     t705 = 0.0004*t545
     t706 = 4e-05*t598
-    dtau_dq = ca.densify(ca.vertcat(
+    # row-major entries -> 6 x 6: reshape fills column-major, hence the transpose
+    dtau_dq = ca.densify(ca.reshape(ca.vertcat(
         0.0,
         (0.006*t31 + t269*t274 + t270*t272 + t61 - 0.068*t26)*t292 + (0.015000000000000013*t25 + 0.10439999999999999*t276 + 0.13*t159 + c3*t263 - 3.9585*(0.068*qdd2 + qd2*t270 + t187 + t268 - 0.2275*t159) - s3*t289)*c2 + (0.0203*t134 + 0.0213*t38 + 0.15005*t141 + 0.78792*t140 + t157 + t6)*t2 + (0.066*t34 + c4*t300 + s4*t306 + t307 - 0.15005*t298 - 0.336*t295 - 0.78792*t303)*t293 + 0.13*s2*t31 + 0.524*c2*t26 + t134*t315 + t295*t314 + t316*t317 - (0.4318*(4.8*t261 + t285) + 0.524*t31 + 3.9585*(t185 + t308 + t310 - 0.006*qdd2 - qd2*t274) + c3*t289 + s3*t263 - 0.40900000000000003*t30 - 1.1832*t276)*s2 - 0.015000000000000013*qd2*t291 - 0.40900000000000003*qd2*t290 - t312*t313,
         (0.0203*t359 + 0.0213*t321 + 0.15005*t360 + 0.78792*t361 + t362 + t6)*t2 + (0.066*t169 + c4*t354 + s4*t348 + t307 - 0.15005*t355 - 0.336*t356 - 0.78792*t319)*t293 + (c2*t263 - s2*t289)*c3 + t314*t356 + t315*t359 - (c2*t289 + s2*t263)*s3,
@@ -5862,8 +5876,9 @@ def inverse_dynamics_derivatives() -> ca.Function:
         4e-05*t397,
         4e-05*t427,
         0.0,
-    ))
-    dtau_dqd = ca.densify(ca.vertcat(
+    ), 6, 6).T)
+    # row-major entries -> 6 x 6: reshape fills column-major, hence the transpose
+    dtau_dqd = ca.densify(ca.reshape(ca.vertcat(
         (0.006*t24 + s2*t533 + t275 - 0.2275*t290 - 0.2275*t291 - t271)*t292 + (0.0203*t531 + 0.0213*t484 + 0.15005*t530 + 0.78792*t527 + t532 - 0.01999999999999999*t485)*t2 + (0.06599999999999999*t474 + 0.066*t466 + c4*t522 + s4*t516 - 0.15005*t510 - 0.336*t523 - 0.78792*t472)*t293 + 5.801821767950799 + t314*t523 + t315*t531 + t317*t534 - 0.788*s2*t24 - t313*t526,
         (0.012*t269 + 0.136*t272)*t292 + (0.0203*t605 + 0.15005*t609 + 0.78792*t608 + t606 + t611)*t2 + (0.132*t4 + c4*t601 + s4*t591 - 0.15005*t581 - 0.336*t592 - 0.78792*t539)*t293 + 0.047502*t29 + t314*t592 + t315*t605 + t317*t535 - t602,
         (0.0203*t634 + 0.15005*t636 + 0.78792*t607 + t611 + t635)*t2 + (0.17904*t4 + c4*t631 + s4*t626 - 0.15005*t627 - 0.78792*t538)*t293 + t315*t634 - 0.2901696*c2*t4,
@@ -5900,7 +5915,7 @@ def inverse_dynamics_derivatives() -> ca.Function:
         -(4e-05*t656),
         4e-05*t412,
         0.2158232532732,
-    ))
+    ), 6, 6).T)
     return ca.Function(
         "inverse_dynamics_derivatives",
         [q, qd, qdd],
@@ -7180,7 +7195,8 @@ def forward_dynamics_derivatives() -> ca.Function:
     ix3_5 = -(ix3_0*ldl_l5_0 + ix3_1*ldl_l5_1 + ix3_2*ldl_l5_2 + ix3_3*ldl_l5_3)
     ix4_5 = -(ix4_0*ldl_l5_0 + ix4_1*ldl_l5_1 + ix4_2*ldl_l5_2 + ix4_3*ldl_l5_3)
     ix5_4 = -(ix5_0*ldl_l4_0 + ix5_1*ldl_l4_1 + ix5_2*ldl_l4_2)
-    dqdd_dq = ca.densify(ca.vertcat(
+    # row-major entries -> 6 x 6: reshape fills column-major, hence the transpose
+    dqdd_dq = ca.densify(ca.reshape(ca.vertcat(
         0.0,
         sx1_0,
         sx2_0,
@@ -7217,8 +7233,9 @@ def forward_dynamics_derivatives() -> ca.Function:
         sx3_5,
         sx4_5,
         sx5_5,
-    ))
-    dqdd_dqd = ca.densify(ca.vertcat(
+    ), 6, 6).T)
+    # row-major entries -> 6 x 6: reshape fills column-major, hence the transpose
+    dqdd_dqd = ca.densify(ca.reshape(ca.vertcat(
         sx6_0,
         sx7_0,
         sx8_0,
@@ -7255,8 +7272,9 @@ def forward_dynamics_derivatives() -> ca.Function:
         sx9_5,
         sx10_5,
         sx11_5,
-    ))
-    dqdd_dtau = ca.densify(ca.vertcat(
+    ), 6, 6).T)
+    # row-major entries -> 6 x 6: reshape fills column-major, hence the transpose
+    dqdd_dtau = ca.densify(ca.reshape(ca.vertcat(
         ix0_0,
         ix1_0,
         ix2_0,
@@ -7293,7 +7311,7 @@ def forward_dynamics_derivatives() -> ca.Function:
         ix3_5,
         ix4_5,
         ix5_5,
-    ))
+    ), 6, 6).T)
     return ca.Function(
         "forward_dynamics_derivatives",
         [q, qd, tau],

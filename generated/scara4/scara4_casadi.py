@@ -3,8 +3,11 @@ robot: scara4 (4 joints)  functions: tool_pose, jacobian, tool_pose_jacobian, li
 armgen 0.1.0  sympy 1.14.0  symengine 0.15.0  casadi 3.8.2  inputs sha256: fe149908a2eb95ca7f41082d6954d0a548173e675252e65dcb56bc4777a15a68
 
 CasADi SX Functions of scara4, the same operations as scara4.c.
-Every input and output is a dense column vector; matrices are flattened
-row-major (C order), as in the C code. ``build()`` returns them by name.
+Inputs are dense column vectors. Outputs keep their shape: a vector is a
+column, an (r, c) matrix is an r x c SX matrix (``T[i, j]`` is numpy's
+``T[i, j]``), an (n, r, c) array is the n matrices stacked, (n*r) x c
+(``A[k*r + i, j]`` is numpy's ``A[k, i, j]``). The C code stores the same
+entries row-major (C order). ``build()`` returns the Functions by name.
 """
 
 import casadi as ca
@@ -38,7 +41,8 @@ def tool_pose() -> ca.Function:
     t12 = t11*t4 - t9
     t13 = t11*t3
     t14 = t13 + t6
-    base_T_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 4 x 4: reshape fills column-major, hence the transpose
+    base_T_tool = ca.densify(ca.reshape(ca.vertcat(
         c4*t10 + s4*t7,
         c4*t7 - s4*t10,
         0.0,
@@ -55,7 +59,7 @@ def tool_pose() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    ))
+    ), 4, 4).T)
     return ca.Function(
         "tool_pose",
         [q],
@@ -87,7 +91,8 @@ def jacobian() -> ca.Function:
     t10 = (-t3 - t4)*t2 + t1*t5
     t11 = 0.1 + t9
     t12 = t10 + t11
-    base_J_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 6 x 4: reshape fills column-major, hence the transpose
+    base_J_tool = ca.densify(ca.reshape(ca.vertcat(
         -(t0 + t6),
         -(t8 - t7),
         0.0,
@@ -112,7 +117,7 @@ def jacobian() -> ca.Function:
         1.0,
         0.0,
         -1.0,
-    ))
+    ), 4, 6).T)
     return ca.Function(
         "jacobian",
         [q],
@@ -158,7 +163,8 @@ def tool_pose_jacobian() -> ca.Function:
     t20 = t19 - 0.05
     t21 = 0.275*t17 + 0.275*t6
     t22 = t20 + t21
-    base_T_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 4 x 4: reshape fills column-major, hence the transpose
+    base_T_tool = ca.densify(ca.reshape(ca.vertcat(
         c4*t10 + s4*t7,
         c4*t7 - s4*t10,
         0.0,
@@ -175,8 +181,9 @@ def tool_pose_jacobian() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    ))
-    base_J_tool = ca.densify(ca.vertcat(
+    ), 4, 4).T)
+    # row-major entries -> 6 x 4: reshape fills column-major, hence the transpose
+    base_J_tool = ca.densify(ca.reshape(ca.vertcat(
         -(t19 + t21),
         -(t22 - t20),
         0.0,
@@ -201,7 +208,7 @@ def tool_pose_jacobian() -> ca.Function:
         1.0,
         0.0,
         -1.0,
-    ))
+    ), 4, 6).T)
     return ca.Function(
         "tool_pose_jacobian",
         [q],
@@ -244,7 +251,8 @@ def link_poses() -> ca.Function:
     t17 = t5*t7 - t10
     t18 = 0.275*t12 + 0.275*t15 + t6
     t19 = -(0.05 + q3)
-    base_T_link = ca.densify(ca.vertcat(
+    # row-major entries -> 16 x 4: reshape fills column-major, hence the transpose
+    base_T_link = ca.densify(ca.reshape(ca.vertcat(
         t0,
         t3,
         0.0,
@@ -309,7 +317,7 @@ def link_poses() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    ))
+    ), 4, 16).T)
     return ca.Function(
         "link_poses",
         [q],
@@ -348,7 +356,8 @@ def jacobian_derivative() -> ca.Function:
     t14 = t12 + t13
     t15 = -(t11 + t13)*qd1 - (t14 - t12)*qd2
     t16 = t15
-    base_Jdot_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 6 x 4: reshape fills column-major, hence the transpose
+    base_Jdot_tool = ca.densify(ca.reshape(ca.vertcat(
         -t10,
         -(t10 - qd1*t0),
         0.0,
@@ -373,7 +382,7 @@ def jacobian_derivative() -> ca.Function:
         0.0,
         0.0,
         0.0,
-    ))
+    ), 4, 6).T)
     return ca.Function(
         "jacobian_derivative",
         [q, qd],
@@ -402,7 +411,8 @@ def mass_matrix() -> ca.Function:
     t7 = 0.4*(c4*t5 + s4*t3)
     t8 = 2.1195*t3 + c4*t6 + s4*t7
     t9 = -(0.275*t8 + 0.6510000000000001*t2 - 0.027417925)
-    D = ca.densify(ca.vertcat(
+    # row-major entries -> 4 x 4: reshape fills column-major, hence the transpose
+    D = ca.densify(ca.reshape(ca.vertcat(
         0.325*((2.0538375*t4 + c4*t7 - s4*t6)*t4 - (4.2*t2 + t8)*t0) + 0.58740525 + t9,
         t9,
         0.0,
@@ -419,7 +429,7 @@ def mass_matrix() -> ca.Function:
         -0.0001,
         0.0,
         0.0001,
-    ))
+    ), 4, 4).T)
     return ca.Function(
         "mass_matrix",
         [q],
@@ -538,7 +548,8 @@ def christoffel_symbols() -> ca.Function:
     c_4_4_2 = 0.4*t40
     c_4_4_3 = 0.0
     c_4_4_4 = 0.0
-    c = ca.densify(ca.vertcat(
+    # row-major entries -> 16 x 4: reshape fills column-major, hence the transpose
+    c = ca.densify(ca.reshape(ca.vertcat(
         c_1_1_1,
         c_1_1_2,
         c_1_1_3,
@@ -603,7 +614,7 @@ def christoffel_symbols() -> ca.Function:
         c_4_4_2,
         c_4_4_3,
         c_4_4_4,
-    ))
+    ), 4, 16).T)
     return ca.Function(
         "christoffel_symbols",
         [q],
@@ -709,7 +720,8 @@ def coriolis_matrix() -> ca.Function:
     c_4_4_2 = 0.4*t40
     c_4_4_3 = 0.0
     c_4_4_4 = 0.0
-    C = ca.densify(ca.vertcat(
+    # row-major entries -> 4 x 4: reshape fills column-major, hence the transpose
+    C = ca.densify(ca.reshape(ca.vertcat(
         c_1_1_1*qd1 + c_1_2_1*qd2 + c_1_3_1*qd3 + c_1_4_1*qd4,
         c_1_2_1*qd1 + c_2_2_1*qd2 + c_2_3_1*qd3 + c_2_4_1*qd4,
         c_1_3_1*qd1 + c_2_3_1*qd2 + c_3_3_1*qd3 + c_3_4_1*qd4,
@@ -726,7 +738,7 @@ def coriolis_matrix() -> ca.Function:
         c_1_2_4*qd1 + c_2_2_4*qd2 + c_2_3_4*qd3 + c_2_4_4*qd4,
         c_1_3_4*qd1 + c_2_3_4*qd2 + c_3_3_4*qd3 + c_3_4_4*qd4,
         c_1_4_4*qd1 + c_2_4_4*qd2 + c_3_4_4*qd3 + c_4_4_4*qd4,
-    ))
+    ), 4, 4).T)
     return ca.Function(
         "coriolis_matrix",
         [q, qd],
@@ -1040,7 +1052,8 @@ def tool_pose_derivative() -> ca.Function:
     t26 = t16 + t25
     t27 = 0.1 + t23
     t28 = t24 + t27
-    base_dT_tool_dq = ca.densify(ca.vertcat(
+    # row-major entries -> 16 x 4: reshape fills column-major, hence the transpose
+    base_dT_tool_dq = ca.densify(ca.reshape(ca.vertcat(
         t12,
         t14,
         0.0,
@@ -1105,7 +1118,7 @@ def tool_pose_derivative() -> ca.Function:
         0.0,
         0.0,
         0.0,
-    ))
+    ), 4, 16).T)
     return ca.Function(
         "tool_pose_derivative",
         [q],
@@ -1183,7 +1196,8 @@ def inverse_dynamics_derivatives() -> ca.Function:
     t50 = c4*t48 + s4*t49 - 1.377675*t46
     t51 = 0.4231500000000001*t46 - 0.275*t50
     t52 = 0.07150000000000001*t45
-    dtau_dq = ca.densify(ca.vertcat(
+    # row-major entries -> 4 x 4: reshape fills column-major, hence the transpose
+    dtau_dq = ca.densify(ca.reshape(ca.vertcat(
         0.0,
         (-0.325*(2.1195*t25 + t27*t36 + t31*t35) - 1.3650000000000002*(t24 - 0.15500000000000003*t23))*t3 + (0.13*t32 + 0.6888375*t21 + 1.3650000000000002*(t20 - 0.15500000000000003*t19) - 0.13*t28)*t6 + 2.0538375*t2*t9 + t33*t34 + t38 - 1.3650000000000002*t13*t6 - t15*t17 - t37*t7,
         0.0,
@@ -1200,8 +1214,9 @@ def inverse_dynamics_derivatives() -> ca.Function:
         0.0,
         0.0,
         0.0,
-    ))
-    dtau_dqd = ca.densify(ca.vertcat(
+    ), 4, 4).T)
+    # row-major entries -> 4 x 4: reshape fills column-major, hence the transpose
+    dtau_dqd = ca.densify(ca.reshape(ca.vertcat(
         0.6888375*t2*t44 + t34*t49 + t51 - 0.4231500000000001*t45 - t17*t48 - t50*t7,
         -(c4*c4)*t52 - (s4*s4)*t52 - 0.8020106250000001*t45,
         0.0,
@@ -1218,7 +1233,7 @@ def inverse_dynamics_derivatives() -> ca.Function:
         0.0,
         0.0,
         0.0,
-    ))
+    ), 4, 4).T)
     return ca.Function(
         "inverse_dynamics_derivatives",
         [q, qd, qdd],
@@ -1371,7 +1386,8 @@ def forward_dynamics_derivatives() -> ca.Function:
     sx5_3 = -(-1.0*sx5_0 - 1.0*sx5_1)
     ix0_3 = -(-1.0*ix0_0 - 1.0*ix0_1)
     ix1_3 = -(-1.0*ix1_0 - 1.0*ix1_1)
-    dqdd_dq = ca.densify(ca.vertcat(
+    # row-major entries -> 4 x 4: reshape fills column-major, hence the transpose
+    dqdd_dq = ca.densify(ca.reshape(ca.vertcat(
         0.0,
         sx1_0,
         0.0,
@@ -1388,8 +1404,9 @@ def forward_dynamics_derivatives() -> ca.Function:
         sx1_3,
         0.0,
         sx3_3,
-    ))
-    dqdd_dqd = ca.densify(ca.vertcat(
+    ), 4, 4).T)
+    # row-major entries -> 4 x 4: reshape fills column-major, hence the transpose
+    dqdd_dqd = ca.densify(ca.reshape(ca.vertcat(
         sx4_0,
         sx5_0,
         0.0,
@@ -1406,8 +1423,9 @@ def forward_dynamics_derivatives() -> ca.Function:
         sx5_3,
         0.0,
         0.0,
-    ))
-    dqdd_dtau = ca.densify(ca.vertcat(
+    ), 4, 4).T)
+    # row-major entries -> 4 x 4: reshape fills column-major, hence the transpose
+    dqdd_dtau = ca.densify(ca.reshape(ca.vertcat(
         ix0_0,
         ix1_0,
         0.0,
@@ -1424,7 +1442,7 @@ def forward_dynamics_derivatives() -> ca.Function:
         ix1_3,
         0.0,
         ix3_3,
-    ))
+    ), 4, 4).T)
     return ca.Function(
         "forward_dynamics_derivatives",
         [q, qd, tau],

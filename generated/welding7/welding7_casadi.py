@@ -3,8 +3,11 @@ robot: welding7 (7 joints)  functions: tool_pose, jacobian, tool_pose_jacobian, 
 armgen 0.1.0  sympy 1.14.0  symengine 0.15.0  casadi 3.8.2  inputs sha256: 7fcf5666c52b59c482f1b7b41429e295ba2cc75f2357f2cadf4c5d359a2e3009
 
 CasADi SX Functions of welding7, the same operations as welding7.c.
-Every input and output is a dense column vector; matrices are flattened
-row-major (C order), as in the C code. ``build()`` returns them by name.
+Inputs are dense column vectors. Outputs keep their shape: a vector is a
+column, an (r, c) matrix is an r x c SX matrix (``T[i, j]`` is numpy's
+``T[i, j]``), an (n, r, c) array is the n matrices stacked, (n*r) x c
+(``A[k*r + i, j]`` is numpy's ``A[k, i, j]``). The C code stores the same
+entries row-major (C order). ``build()`` returns the Functions by name.
 """
 
 import casadi as ca
@@ -73,7 +76,8 @@ def tool_pose() -> ca.Function:
     t36 = c5*t34 + s5*t31
     t37 = s6*t36
     t38 = c6*t36
-    base_T_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 4 x 4: reshape fills column-major, hence the transpose
+    base_T_tool = ca.densify(ca.reshape(ca.vertcat(
         c7*t13 - s7*t11,
         -c7*t11 - s7*t13,
         t14,
@@ -90,7 +94,7 @@ def tool_pose() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    ))
+    ), 4, 4).T)
     return ca.Function(
         "tool_pose",
         [q],
@@ -181,7 +185,8 @@ def jacobian() -> ca.Function:
     t57 = s5*t49 - c5*t46
     t58 = t56 - t55
     t59 = -s1
-    base_J_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 6 x 7: reshape fills column-major, hence the transpose
+    base_J_tool = ca.densify(ca.reshape(ca.vertcat(
         -t20,
         c1*t32,
         c1*t37,
@@ -224,7 +229,7 @@ def jacobian() -> ca.Function:
         0.0,
         t40,
         t28,
-    ))
+    ), 7, 6).T)
     return ca.Function(
         "jacobian",
         [q],
@@ -321,7 +326,8 @@ def tool_pose_jacobian() -> ca.Function:
     t60 = t38 - (t35 + t36)
     t61 = t22 - (t19 + t20)
     t62 = -s1
-    base_T_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 4 x 4: reshape fills column-major, hence the transpose
+    base_T_tool = ca.densify(ca.reshape(ca.vertcat(
         c7*t13 - s7*t11,
         -c7*t11 - s7*t13,
         t14,
@@ -338,8 +344,9 @@ def tool_pose_jacobian() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    ))
-    base_J_tool = ca.densify(ca.vertcat(
+    ), 4, 4).T)
+    # row-major entries -> 6 x 7: reshape fills column-major, hence the transpose
+    base_J_tool = ca.densify(ca.reshape(ca.vertcat(
         -t38,
         c1*t56,
         c1*t57,
@@ -382,7 +389,7 @@ def tool_pose_jacobian() -> ca.Function:
         0.0,
         t45,
         t48,
-    ))
+    ), 7, 6).T)
     return ca.Function(
         "tool_pose_jacobian",
         [q],
@@ -466,7 +473,8 @@ def link_poses() -> ca.Function:
     t47 = c1*s6 + c6*t40
     t48 = s6*t42
     t49 = c6*t42
-    base_T_link = ca.densify(ca.vertcat(
+    # row-major entries -> 28 x 4: reshape fills column-major, hence the transpose
+    base_T_link = ca.densify(ca.reshape(ca.vertcat(
         c1,
         0.0,
         t0,
@@ -579,7 +587,7 @@ def link_poses() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    ))
+    ), 4, 28).T)
     return ca.Function(
         "link_poses",
         [q],
@@ -742,7 +750,8 @@ def jacobian_derivative() -> ca.Function:
     t121 = t107*t18 - t111*t62
     t122 = -t115
     t123 = -t81
-    base_Jdot_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 6 x 7: reshape fills column-major, hence the transpose
+    base_Jdot_tool = ca.densify(ca.reshape(ca.vertcat(
         -t54,
         c1*t80 - t50*t81,
         c1*t82 - t46*t81,
@@ -785,7 +794,7 @@ def jacobian_derivative() -> ca.Function:
         t94,
         t104,
         t109,
-    ))
+    ), 7, 6).T)
     return ca.Function(
         "jacobian_derivative",
         [q, qd],
@@ -1177,7 +1186,8 @@ def mass_matrix() -> ca.Function:
     t109 = -(c7*t106 + s7*t107)
     t110 = 0.035859375000000006*(s7*s7)
     t111 = 0.035859375000000006*(c7*c7)
-    D = ca.densify(ca.vertcat(
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    D = ca.densify(ca.reshape(ca.vertcat(
         -((c3*t35 + s3*t36 - 0.4*(13.5*t2 + t25) - 0.8325*c2)*c2 + (c3*t36 - 0.022500000000000006*s2 - s3*t35)*s2 - 0.03825000000000001),
         t47,
         t46,
@@ -1227,7 +1237,7 @@ def mass_matrix() -> ca.Function:
         t43,
         0.0,
         0.0008437500000000002,
-    ))
+    ), 7, 7).T)
     return ca.Function(
         "mass_matrix",
         [q],
@@ -2354,7 +2364,8 @@ def christoffel_symbols() -> ca.Function:
     c_7_7_5 = (1.0/2.0)*(4.05*t831 + t860)
     c_7_7_6 = (1.0/2.0)*(2.0*t855 + 2.0*t856 + 2.0*t857 + 4.05*t854 - t859)
     c_7_7_7 = (1.0/2.0)*(2.0*t862 + 2.0*t863 + 2.0*t864 + 4.05*t861 - (2.025*t861 + t862 + t863 + t864))
-    c = ca.densify(ca.vertcat(
+    # row-major entries -> 49 x 7: reshape fills column-major, hence the transpose
+    c = ca.densify(ca.reshape(ca.vertcat(
         c_1_1_1,
         c_1_1_2,
         c_1_1_3,
@@ -2698,7 +2709,7 @@ def christoffel_symbols() -> ca.Function:
         c_7_7_5,
         c_7_7_6,
         c_7_7_7,
-    ))
+    ), 7, 49).T)
     return ca.Function(
         "christoffel_symbols",
         [q],
@@ -3778,7 +3789,8 @@ def coriolis_matrix() -> ca.Function:
     c_7_7_5 = (1.0/2.0)*(4.05*t831 + t860)
     c_7_7_6 = (1.0/2.0)*(2.0*t855 + 2.0*t856 + 2.0*t857 + 4.05*t854 - t859)
     c_7_7_7 = (1.0/2.0)*(2.0*t862 + 2.0*t863 + 2.0*t864 + 4.05*t861 - (2.025*t861 + t862 + t863 + t864))
-    C = ca.densify(ca.vertcat(
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    C = ca.densify(ca.reshape(ca.vertcat(
         c_1_1_1*qd1 + c_1_2_1*qd2 + c_1_3_1*qd3 + c_1_4_1*qd4 + c_1_5_1*qd5 + c_1_6_1*qd6 + c_1_7_1*qd7,
         c_1_2_1*qd1 + c_2_2_1*qd2 + c_2_3_1*qd3 + c_2_4_1*qd4 + c_2_5_1*qd5 + c_2_6_1*qd6 + c_2_7_1*qd7,
         c_1_3_1*qd1 + c_2_3_1*qd2 + c_3_3_1*qd3 + c_3_4_1*qd4 + c_3_5_1*qd5 + c_3_6_1*qd6 + c_3_7_1*qd7,
@@ -3828,7 +3840,7 @@ def coriolis_matrix() -> ca.Function:
         c_1_5_7*qd1 + c_2_5_7*qd2 + c_3_5_7*qd3 + c_4_5_7*qd4 + c_5_5_7*qd5 + c_5_6_7*qd6 + c_5_7_7*qd7,
         c_1_6_7*qd1 + c_2_6_7*qd2 + c_3_6_7*qd3 + c_4_6_7*qd4 + c_5_6_7*qd5 + c_6_6_7*qd6 + c_6_7_7*qd7,
         c_1_7_7*qd1 + c_2_7_7*qd2 + c_3_7_7*qd3 + c_4_7_7*qd4 + c_5_7_7*qd5 + c_6_7_7*qd6 + c_7_7_7*qd7,
-    ))
+    ), 7, 7).T)
     return ca.Function(
         "coriolis_matrix",
         [q, qd],
@@ -4938,7 +4950,8 @@ def tool_pose_derivative() -> ca.Function:
     t77 = t74 - (t63 + t73)
     t78 = t45 - t44
     t79 = t25 - (t22 + t23)
-    base_dT_tool_dq = ca.densify(ca.vertcat(
+    # row-major entries -> 28 x 4: reshape fills column-major, hence the transpose
+    base_dT_tool_dq = ca.densify(ca.reshape(ca.vertcat(
         -t15,
         -t16,
         -t17,
@@ -5051,7 +5064,7 @@ def tool_pose_derivative() -> ca.Function:
         0.0,
         0.0,
         0.0,
-    ))
+    ), 4, 28).T)
     return ca.Function(
         "tool_pose_derivative",
         [q],
@@ -5864,7 +5877,8 @@ def inverse_dynamics_derivatives() -> ca.Function:
     t763 = -(c6*t689)
     t764 = t762 + t763
     t765 = t761 + t764
-    dtau_dq = ca.densify(ca.vertcat(
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    dtau_dq = ca.densify(ca.reshape(ca.vertcat(
         0.0,
         (0.27*t10 + 0.29250000000000004*t11 + c3*t157 + s3*t150 - 0.4*(13.5*t156 + t152) - 2.7*(-0.2*t10 - 0.2*t11))*s2 + c2*t260 + t165*t166 - (0.022500000000000006*t168 + c4*t259 - s4*t258)*t167 - (0.022500000000000006*t5 + c3*t150 - s3*t157)*c2 - (0.29250000000000004*t163 + c4*t258 + s4*t259 + t262 - 2.7*t165 - t260)*t261 - 0.022500000000000006*s2*t11 - 0.81*qd1*qd2*t70 - 0.8325*c2*t161,
         (c2*t157 + s2*t150)*s3 + c2*t294 + t166*t264 - (0.022500000000000006*t27 + c4*t301 - s4*t302)*t167 - (0.29250000000000004*t263 + c4*t302 + s4*t301 + t262 - 2.7*t264 - t294)*t261 - (c2*t150 - s2*t157)*c3,
@@ -5914,8 +5928,9 @@ def inverse_dynamics_derivatives() -> ca.Function:
         t363,
         t388,
         0.0,
-    ))
-    dtau_dqd = ca.densify(ca.vertcat(
+    ), 7, 7).T)
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    dtau_dqd = ca.densify(ca.reshape(ca.vertcat(
         c2*t546 + t166*t501 - (0.022500000000000006*t506 + c4*t554 - s4*t553)*t167 - (0.29250000000000004*t497 + c4*t553 + s4*t554 - 0.27*t500 - 2.7*t501 - t546)*t261 - t2*t555,
         c2*t590 + t166*t558 - (c4*t604 + s4*t606 + t607 - 2.7*t558 - t590)*t261 - (c4*t606 + t609 - s4*t604)*t167 - t608,
         c2*t620 + t166*t557 - (c4*t626 + s4*t627 + t607 - 2.7*t557 - t620)*t261 - (c4*t627 + t609 - s4*t626)*t167,
@@ -5965,7 +5980,7 @@ def inverse_dynamics_derivatives() -> ca.Function:
         t744,
         t679,
         0.0,
-    ))
+    ), 7, 7).T)
     return ca.Function(
         "inverse_dynamics_derivatives",
         [q, qd, qdd],
@@ -7424,7 +7439,8 @@ def forward_dynamics_derivatives() -> ca.Function:
     ix3_5 = -(ix3_0*ldl_l5_0 + ix3_1*ldl_l5_1 + ix3_2*ldl_l5_2 + ix3_3*ldl_l5_3)
     ix4_5 = -(ix4_0*ldl_l5_0 + ix4_1*ldl_l5_1 + ix4_2*ldl_l5_2 + ix4_3*ldl_l5_3)
     ix6_5 = -(ix6_0*ldl_l5_0 + ix6_1*ldl_l5_1 + ix6_2*ldl_l5_2 + ix6_3*ldl_l5_3)
-    dqdd_dq = ca.densify(ca.vertcat(
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    dqdd_dq = ca.densify(ca.reshape(ca.vertcat(
         0.0,
         sx1_0,
         sx2_0,
@@ -7474,8 +7490,9 @@ def forward_dynamics_derivatives() -> ca.Function:
         sx4_6,
         sx5_6,
         sx6_6,
-    ))
-    dqdd_dqd = ca.densify(ca.vertcat(
+    ), 7, 7).T)
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    dqdd_dqd = ca.densify(ca.reshape(ca.vertcat(
         sx7_0,
         sx8_0,
         sx9_0,
@@ -7525,8 +7542,9 @@ def forward_dynamics_derivatives() -> ca.Function:
         sx11_6,
         sx12_6,
         sx13_6,
-    ))
-    dqdd_dtau = ca.densify(ca.vertcat(
+    ), 7, 7).T)
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    dqdd_dtau = ca.densify(ca.reshape(ca.vertcat(
         ix0_0,
         ix1_0,
         ix2_0,
@@ -7576,7 +7594,7 @@ def forward_dynamics_derivatives() -> ca.Function:
         ix4_6,
         ix5_6,
         ix6_6,
-    ))
+    ), 7, 7).T)
     return ca.Function(
         "forward_dynamics_derivatives",
         [q, qd, tau],

@@ -3,8 +3,11 @@ robot: welding7_parametric (7 joints)  functions: tool_pose, jacobian, tool_pose
 armgen 0.1.0  sympy 1.14.0  symengine 0.15.0  casadi 3.8.2  inputs sha256: 4bb9313f6a5fac18f7aea9653f269c32ecf96434e21826f27a56c5b43fe2d5fb
 
 CasADi SX Functions of welding7_parametric, the same operations as welding7_parametric.c.
-Every input and output is a dense column vector; matrices are flattened
-row-major (C order), as in the C code. ``build()`` returns them by name.
+Inputs are dense column vectors. Outputs keep their shape: a vector is a
+column, an (r, c) matrix is an r x c SX matrix (``T[i, j]`` is numpy's
+``T[i, j]``), an (n, r, c) array is the n matrices stacked, (n*r) x c
+(``A[k*r + i, j]`` is numpy's ``A[k, i, j]``). The C code stores the same
+entries row-major (C order). ``build()`` returns the Functions by name.
 """
 
 import casadi as ca
@@ -79,7 +82,8 @@ def tool_pose() -> ca.Function:
     t36 = c5*t34 + s5*t31
     t37 = s6*t36
     t38 = c6*t36
-    base_T_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 4 x 4: reshape fills column-major, hence the transpose
+    base_T_tool = ca.densify(ca.reshape(ca.vertcat(
         c7*t14 - s7*t12,
         -c7*t12 - s7*t14,
         t15,
@@ -96,7 +100,7 @@ def tool_pose() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    ))
+    ), 4, 4).T)
     return ca.Function(
         "tool_pose",
         [q, p],
@@ -193,7 +197,8 @@ def jacobian() -> ca.Function:
     t57 = s5*t49 - c5*t46
     t58 = t56 - t55
     t59 = -s1
-    base_J_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 6 x 7: reshape fills column-major, hence the transpose
+    base_J_tool = ca.densify(ca.reshape(ca.vertcat(
         -t19,
         c1*t31,
         c1*t36,
@@ -236,7 +241,7 @@ def jacobian() -> ca.Function:
         0.0,
         t39,
         t27,
-    ))
+    ), 7, 6).T)
     return ca.Function(
         "jacobian",
         [q, p],
@@ -342,7 +347,8 @@ def tool_pose_jacobian() -> ca.Function:
     t63 = t40 - t39
     t64 = t22 - t21
     t65 = -s1
-    base_T_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 4 x 4: reshape fills column-major, hence the transpose
+    base_T_tool = ca.densify(ca.reshape(ca.vertcat(
         c7*t14 - s7*t12,
         -c7*t12 - s7*t14,
         t15,
@@ -359,8 +365,9 @@ def tool_pose_jacobian() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    ))
-    base_J_tool = ca.densify(ca.vertcat(
+    ), 4, 4).T)
+    # row-major entries -> 6 x 7: reshape fills column-major, hence the transpose
+    base_J_tool = ca.densify(ca.reshape(ca.vertcat(
         -t40,
         c1*t59,
         c1*t60,
@@ -403,7 +410,7 @@ def tool_pose_jacobian() -> ca.Function:
         0.0,
         t47,
         t50,
-    ))
+    ), 7, 6).T)
     return ca.Function(
         "tool_pose_jacobian",
         [q, p],
@@ -494,7 +501,8 @@ def link_poses() -> ca.Function:
     t48 = c1*s6 + c6*t41
     t49 = s6*t43
     t50 = c6*t43
-    base_T_link = ca.densify(ca.vertcat(
+    # row-major entries -> 28 x 4: reshape fills column-major, hence the transpose
+    base_T_link = ca.densify(ca.reshape(ca.vertcat(
         c1,
         0.0,
         t0,
@@ -607,7 +615,7 @@ def link_poses() -> ca.Function:
         0.0,
         0.0,
         1.0,
-    ))
+    ), 4, 28).T)
     return ca.Function(
         "link_poses",
         [q, p],
@@ -778,7 +786,8 @@ def jacobian_derivative() -> ca.Function:
     t123 = t116 - ((t28*t72 - t30*t97)*qd6 + t119)
     t124 = -t117
     t125 = -t82
-    base_Jdot_tool = ca.densify(ca.vertcat(
+    # row-major entries -> 6 x 7: reshape fills column-major, hence the transpose
+    base_Jdot_tool = ca.densify(ca.reshape(ca.vertcat(
         -t54,
         c1*t81 - t51*t82,
         c1*t83 - t47*t82,
@@ -821,7 +830,7 @@ def jacobian_derivative() -> ca.Function:
         t95,
         t106,
         t110,
-    ))
+    ), 7, 6).T)
     return ca.Function(
         "jacobian_derivative",
         [q, qd, p],
@@ -1250,7 +1259,8 @@ def mass_matrix() -> ca.Function:
     t114 = t28*t69 + t79
     t115 = t81 - t28*t65
     t116 = -(c7*t114 + s7*t115)
-    D = ca.densify(ca.vertcat(
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    D = ca.densify(ca.reshape(ca.vertcat(
         -((c3*t38 + s3*t40 - (c2*p_link2_com_x + t1)*p_link2_mass*t39 - (t24 + t3)*p_a2 - c2*p_link2_Iyy)*c2 + (c3*t40 - p_link2_Ixx*s2 - s3*t38)*s2 - p_link1_Iyy),
         t50,
         t49,
@@ -1300,7 +1310,7 @@ def mass_matrix() -> ca.Function:
         t46,
         0.0,
         p_link7_Izz,
-    ))
+    ), 7, 7).T)
     return ca.Function(
         "mass_matrix",
         [q, p],
@@ -2480,7 +2490,8 @@ def christoffel_symbols() -> ca.Function:
     c_7_7_5 = (1.0/2.0)*(2.0*t823 + t852)
     c_7_7_6 = (1.0/2.0)*(2.0*t843 + 2.0*t847 + 2.0*t848 + 2.0*t849 - t851)
     c_7_7_7 = (1.0/2.0)*(2.0*t853 + 2.0*t854 + 2.0*t855 + 2.0*t856 - (t853 + t854 + t855 + t856))
-    c = ca.densify(ca.vertcat(
+    # row-major entries -> 49 x 7: reshape fills column-major, hence the transpose
+    c = ca.densify(ca.reshape(ca.vertcat(
         c_1_1_1,
         c_1_1_2,
         c_1_1_3,
@@ -2824,7 +2835,7 @@ def christoffel_symbols() -> ca.Function:
         c_7_7_5,
         c_7_7_6,
         c_7_7_7,
-    ))
+    ), 7, 49).T)
     return ca.Function(
         "christoffel_symbols",
         [q, p],
@@ -3922,7 +3933,8 @@ def coriolis_matrix() -> ca.Function:
     c_7_7_5 = (1.0/2.0)*(2.0*t823 + t852)
     c_7_7_6 = (1.0/2.0)*(2.0*t843 + 2.0*t847 + 2.0*t848 + 2.0*t849 - t851)
     c_7_7_7 = (1.0/2.0)*(2.0*t853 + 2.0*t854 + 2.0*t855 + 2.0*t856 - (t853 + t854 + t855 + t856))
-    C = ca.densify(ca.vertcat(
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    C = ca.densify(ca.reshape(ca.vertcat(
         c_1_1_1*qd1 + c_1_2_1*qd2 + c_1_3_1*qd3 + c_1_4_1*qd4 + c_1_5_1*qd5 + c_1_6_1*qd6 + c_1_7_1*qd7,
         c_1_2_1*qd1 + c_2_2_1*qd2 + c_2_3_1*qd3 + c_2_4_1*qd4 + c_2_5_1*qd5 + c_2_6_1*qd6 + c_2_7_1*qd7,
         c_1_3_1*qd1 + c_2_3_1*qd2 + c_3_3_1*qd3 + c_3_4_1*qd4 + c_3_5_1*qd5 + c_3_6_1*qd6 + c_3_7_1*qd7,
@@ -3972,7 +3984,7 @@ def coriolis_matrix() -> ca.Function:
         c_1_5_7*qd1 + c_2_5_7*qd2 + c_3_5_7*qd3 + c_4_5_7*qd4 + c_5_5_7*qd5 + c_5_6_7*qd6 + c_5_7_7*qd7,
         c_1_6_7*qd1 + c_2_6_7*qd2 + c_3_6_7*qd3 + c_4_6_7*qd4 + c_5_6_7*qd5 + c_6_6_7*qd6 + c_6_7_7*qd7,
         c_1_7_7*qd1 + c_2_7_7*qd2 + c_3_7_7*qd3 + c_4_7_7*qd4 + c_5_7_7*qd5 + c_6_7_7*qd6 + c_7_7_7*qd7,
-    ))
+    ), 7, 7).T)
     return ca.Function(
         "coriolis_matrix",
         [q, qd, p],
@@ -5288,7 +5300,8 @@ def tool_pose_derivative() -> ca.Function:
     t78 = t75 - t74
     t79 = t45 - t44
     t80 = t24 - (t21 + t22)
-    base_dT_tool_dq = ca.densify(ca.vertcat(
+    # row-major entries -> 28 x 4: reshape fills column-major, hence the transpose
+    base_dT_tool_dq = ca.densify(ca.reshape(ca.vertcat(
         -t16,
         -t17,
         -t18,
@@ -5401,7 +5414,7 @@ def tool_pose_derivative() -> ca.Function:
         0.0,
         0.0,
         0.0,
-    ))
+    ), 4, 28).T)
     return ca.Function(
         "tool_pose_derivative",
         [q, p],
@@ -6277,7 +6290,8 @@ def inverse_dynamics_derivatives() -> ca.Function:
     t801 = -(c6*t734)
     t802 = p_a4*t799 + t801
     t803 = p_a3*t800 + t802
-    dtau_dq = ca.densify(ca.vertcat(
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    dtau_dq = ca.densify(ca.reshape(ca.vertcat(
         0.0,
         (c3*t161 + p_link2_Iyy*t10 + p_link2_Izz*t9 + s3*t167 - (t133 + t24)*p_a2 - (t22 - p_link2_com_x*t10 - p_link2_com_x*t9)*t162 - p_link2_Ixx*t9)*s2 + c2*t162*t177 + t171*t172*t173 + t187*t81 + t265*t81 - (c3*t167 + p_link2_Ixx*t5 + p_link2_Iyy*t3 - p_link2_Izz*t3 - s3*t161)*c2 - (c4*t286 + p_link3_Iyy*t180 + s4*t290 + t293 - p_a3*t265 - t158*t187)*t291 - (c4*t290 + p_link3_Ixx*t195 + t268 - s4*t286)*t266 - t10*t294 - t170*t171*t76 - t174*t176,
         (c2*t161 + s2*t167)*s3 + t297*t81 + t323*t81 - (c2*t167 - s2*t161)*c3 - (c4*t330 + p_link3_Ixx*t13 + t268 - s4*t331)*t266 - (c4*t331 + p_link3_Iyy*t295 + s4*t330 + t293 - p_a3*t323 - t158*t297)*t291,
@@ -6327,8 +6341,9 @@ def inverse_dynamics_derivatives() -> ca.Function:
         t390,
         t418,
         t437,
-    ))
-    dtau_dqd = ca.densify(ca.vertcat(
+    ), 7, 7).T)
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    dtau_dqd = ca.densify(ca.reshape(ca.vertcat(
         c2*p_link2_Ixx*t8 + t534*t81 + t579*t81 - (c4*t586 + p_link3_Ixx*t532 + p_link3_Iyy*t529 + s4*t587 - p_a3*t579 - t158*t534 - t164*t531)*t291 - (c4*t587 + p_link3_Ixx*t537 + t267*t536 - s4*t586)*t266 - t162*t552*t8 - t176*t8 - t525*t8 - t526*t8,
         c2*qd1*t294 + t624*t81 + t626*t81 - (c4*t644 + t649 - s4*t647)*t266 - (c4*t647 + s4*t644 + t648 - p_a3*t624 - t158*t626)*t291 - t176*t588 - t525*t588 - t526*t588 - t628,
         t650*t81 + t663*t81 - (c4*t669 + s4*t670 + t648 - p_a3*t663 - t158*t650)*t291 - (c4*t670 + t649 - s4*t669)*t266,
@@ -6378,7 +6393,7 @@ def inverse_dynamics_derivatives() -> ca.Function:
         t706,
         t722,
         0.0,
-    ))
+    ), 7, 7).T)
     return ca.Function(
         "inverse_dynamics_derivatives",
         [q, qd, qdd, p],
@@ -7940,7 +7955,8 @@ def forward_dynamics_derivatives() -> ca.Function:
     ix4_6 = -(ix4_0*ldl_l6_0 + ix4_1*ldl_l6_1 + ix4_2*ldl_l6_2 + ix4_3*ldl_l6_3 + ix4_4*ldl_l6_4)
     ix5_6 = -(ix5_0*ldl_l6_0 + ix5_1*ldl_l6_1 + ix5_2*ldl_l6_2 + ix5_3*ldl_l6_3 + ix5_4*ldl_l6_4)
     ix6_5 = -(ix6_0*ldl_l5_0 + ix6_1*ldl_l5_1 + ix6_2*ldl_l5_2 + ix6_3*ldl_l5_3 + ix6_4*ldl_l5_4)
-    dqdd_dq = ca.densify(ca.vertcat(
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    dqdd_dq = ca.densify(ca.reshape(ca.vertcat(
         0.0,
         sx1_0,
         sx2_0,
@@ -7990,8 +8006,9 @@ def forward_dynamics_derivatives() -> ca.Function:
         sx4_6,
         sx5_6,
         sx6_6,
-    ))
-    dqdd_dqd = ca.densify(ca.vertcat(
+    ), 7, 7).T)
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    dqdd_dqd = ca.densify(ca.reshape(ca.vertcat(
         sx7_0,
         sx8_0,
         sx9_0,
@@ -8041,8 +8058,9 @@ def forward_dynamics_derivatives() -> ca.Function:
         sx11_6,
         sx12_6,
         sx13_6,
-    ))
-    dqdd_dtau = ca.densify(ca.vertcat(
+    ), 7, 7).T)
+    # row-major entries -> 7 x 7: reshape fills column-major, hence the transpose
+    dqdd_dtau = ca.densify(ca.reshape(ca.vertcat(
         ix0_0,
         ix1_0,
         ix2_0,
@@ -8092,7 +8110,7 @@ def forward_dynamics_derivatives() -> ca.Function:
         ix4_6,
         ix5_6,
         ix6_6,
-    ))
+    ), 7, 7).T)
     return ca.Function(
         "forward_dynamics_derivatives",
         [q, qd, tau, p],

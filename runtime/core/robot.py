@@ -110,8 +110,24 @@ class Robot:
         self.parameters = tuple(p["name"] for p in manifest.get("parameters", []))
         self.parameter_units = tuple(p["unit"] for p in manifest.get("parameters", []))
         self.nominal_parameters = np.array([p["value"] for p in manifest.get("parameters", [])], dtype=float)
+        self._casadi_functions: dict[str, Any] | None = None
         for name, call in calls.items():
             setattr(self, name, call)
+
+    def casadi(self, name: str) -> Any:
+        """The generated CasADi SX ``casadi.Function`` ``name`` (either backend; needs the casadi package),
+        for building optimisation problems (``casadi.Opti``, ``nlpsol``) on the robot's functions.
+
+        Its inputs and outputs are named as the manifest's (``f(q=q)["base_T_tool"]``, or positionally).
+        Inputs are columns; an (r, c) output is an r x c matrix, ``T[i, j]`` as numpy's; an (n, r, c)
+        output is its n matrices stacked, (n*r) x c. Same operations as the C code.
+        """
+        if name not in self.functions:
+            raise KeyError(f"{self.name}: no generated function {name!r}; the robot has: "
+                           f"{', '.join(self.functions)}")
+        if self._casadi_functions is None:
+            self._casadi_functions = casadi_functions(self.path, self.manifest)
+        return self._casadi_functions[name]
 
     @property
     def joint_names(self) -> list[str]:
@@ -359,6 +375,12 @@ def check_input(value: Any, func: str, arg: str, n: int, what: str) -> tuple[np.
 
 
 def _casadi_calls(path: Path, manifest: dict[str, Any]) -> dict[str, Callable[..., Any]]:
+    functions = casadi_functions(path, manifest)
+    return {f["name"]: _CasadiCall(functions[f["name"]], _function_info(f)) for f in manifest["functions"]}
+
+
+def casadi_functions(path: Path, manifest: dict[str, Any]) -> dict[str, Any]:
+    """The ``casadi.Function`` of every generated function, from ``<robot>_casadi.py``, by name."""
     name = f"{manifest['robot']}_casadi.py"
     source = path / name
     digest = manifest["files"].get(name)
@@ -375,8 +397,7 @@ def _casadi_calls(path: Path, manifest: dict[str, Any]) -> dict[str, Callable[..
         raise ModuleNotFoundError("load(backend='casadi'): the CasADi backend needs the casadi package: "
                                   "pip install 'armgen[casadi]' (or install a C compiler for the C backend)",
                                   name="casadi") from None
-    functions = module.build()
-    return {f["name"]: _CasadiCall(functions[f["name"]], _function_info(f)) for f in manifest["functions"]}
+    return module.build()
 
 
 class _CasadiCall:
@@ -388,6 +409,8 @@ class _CasadiCall:
         self._info = info
         self._buffer, self._eval = function.buffer()
         self._sizes_in = [math.prod(a.shape) for a in info.inputs]
+        # An r x c output matrix fills its buffer column-major (CasADi's storage); a column is any order.
+        self._columns_out = [function.size2_out(k) for k in range(len(info.outputs))]
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         info = self._info
@@ -424,7 +447,10 @@ class _CasadiCall:
             if bad.size:
                 raise FloatingPointError(f"{info.name}: {a.name} is not finite for finite inputs (configuration "
                                          f"{int(bad[0]) // out.shape[1]}): {info.non_finite_hint}")
-        outs = [out.reshape(count0, *a.shape) for out, a in zip(flat_outs, info.outputs, strict=True)]
+        outs = [(out if cols == 1 else np.ascontiguousarray(out.reshape(count0, cols, out.shape[1] // cols)
+                                                           .transpose(0, 2, 1)))
+                .reshape(count0, *a.shape) for out, a, cols in zip(flat_outs, info.outputs, self._columns_out,
+                                                                   strict=True)]
         # out[0, ...]: a 0-d array for a scalar output, as the C backend returns (out[0] is a numpy scalar)
         results = [out if batched0 else out[0, ...] for out in outs]
         return results[0] if len(results) == 1 else tuple(results)
