@@ -1,0 +1,1 @@
+"""Motion timing: time-optimal path parameterisation under velocity, acceleration and torque limits (``topp``)."""
