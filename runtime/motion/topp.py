@@ -122,7 +122,7 @@ class Parameterisation:
         dt = tau - self.t[i]
         sd0 = np.sqrt(self.x[i])
         s = self.s[i] + sd0 * dt + 0.5 * self.u[i] * dt * dt
-        sd = sd0 + self.u[i] * dt
+        sd = np.maximum(sd0 + self.u[i] * dt, 0.0)  # (rounding at a stop)
         return np.minimum(s, self.s[-1]), sd / scale, self.u[i] / (scale * scale)
 
 
@@ -206,7 +206,8 @@ def parameterise(robot: Robot, s: np.ndarray, q: np.ndarray, dq: np.ndarray, ddq
                    np.hstack([-np.where(lower, t, -np.inf), -lo_s[:-1, None]])], axis=1)
     K = np.empty((count, 2))
     if not lo_s[-1] - 1e-9 <= x_end <= hi_s[-1] * (1 + 1e-9) + 1e-12:
-        raise TOPPError(f"parameterise: the end state (s' squared = {x_end:g}) violates the limits", count - 1)
+        raise TOPPError(f"parameterise: the end state (s' squared = {x_end:g}) violates the limits: "
+                        f"{_why(c_[-1], limits)}", count - 1)
     K[-1] = (x_end, x_end)
     kl = kh = x_end
     for i in range(count - 2, -1, -1):

@@ -19,6 +19,14 @@ trajectory sampled at the control rate, ready for ``sim.simulate``:
    duration is rounded up to whole samples by lengthening the ramps (the
    cruise speed stays exact). So every reference point is a sample, reached
    at rest, and the woven path passes through it (the weave is zero there).
+   Transits (``transit_timing="topp"``, the default) are timed time-optimally
+   instead, under the joint velocity and acceleration bounds and
+   ``transit_torque_scale`` × each joint's effort limit, with the torques from
+   the generated dynamics (``armgen.runtime.motion.topp``, TOPP-RA); where
+   that cannot be done (gravity alone over the torque bound, a robot without
+   dynamics), and with ``transit_timing="quintic"``, a quintic in time over
+   the straight joint path, its duration from the speed and acceleration
+   bounds alone.
 3. **Poses** per sample: ``base_T_tool`` from the seam geometry (the woven
    tip position; the orientation from the travel direction, the surface
    normal and the torch angles, see ``seams``).
@@ -76,11 +84,13 @@ import numpy as np
 from ..core.robot import Robot
 from ..kinematics import ik, ik_analytic
 from ..kinematics.ik_analytic import Geometry, IKError
+from ..motion import topp
 from .seams import Seam
 
 __all__ = ["Plan", "PlannerConfig", "PlanningError", "Segment", "plan"]
 
 LABELS = ("approach", "weld", "retract", "transit")
+TRANSIT_TIMINGS = ("topp", "quintic")
 
 
 class PlanningError(ValueError):
@@ -130,6 +140,13 @@ class PlannerConfig:
         max_retime: how many times the plan may be redone with slower segments.
         tolerance: IK residual tolerance (m and rad together, see ``ik.solve``).
         transit_scale: fraction of the speed and acceleration bounds used by joint-space transits.
+        transit_timing: ``"topp"``: transits time-optimal under those bounds and the torque bound below
+            (falling back to ``"quintic"`` with a note where that cannot be done); ``"quintic"``: a quintic
+            in time whose duration the speed and acceleration bounds give (torques not considered).
+        transit_torque_scale: fraction of each joint's effort limit a ``"topp"`` transit may use (the rest is
+            the feedback controller's margin).
+        topp_points_per_radian: grid points of a ``"topp"`` transit per radian of its largest joint change
+            (at least 50, at most 1000).
     """
 
     rate: float = 5000.0
@@ -149,10 +166,17 @@ class PlannerConfig:
     max_retime: int = 4
     tolerance: float = 1e-10
     transit_scale: float = 0.5
+    transit_timing: str = "topp"
+    transit_torque_scale: float = 0.8
+    topp_points_per_radian: float = 100.0
 
     def __post_init__(self) -> None:
+        if self.transit_timing not in TRANSIT_TIMINGS:
+            raise ValueError(f"PlannerConfig.transit_timing: expected one of {', '.join(TRANSIT_TIMINGS)}, "
+                             f"got {self.transit_timing!r}")
         for name in ("rate", "velocity_scale", "max_linear_acceleration", "max_angular_speed",
-                     "max_angular_acceleration", "knot_period", "flip_threshold", "tolerance", "transit_scale"):
+                     "max_angular_acceleration", "knot_period", "flip_threshold", "tolerance", "transit_scale",
+                     "transit_torque_scale", "topp_points_per_radian"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                     or value <= 0:
@@ -427,6 +451,7 @@ class _Spec:
     s: float = 0.0  # seam arc length of a move or corner [m]
     duration: float = 0.0  # transit [s], before slowdown
     slowdown: float = 1.0
+    timing: str = "quintic"  # transit: "topp" (time-optimal, torque-limited) or "quintic"
 
 
 @dataclass
@@ -538,6 +563,7 @@ class _Planner:
             raise RuntimeError(f"planner: {robot.name} (backend {robot.backend}) has no compiled IK; load it with "
                                "backend='c'")
         self.robot, self.seams, self.config = robot, list(seams), config
+        self.resample = False  # set by transit_progress: a "topp" transit needs more samples than allotted
         n = robot.dof
         self.n = n
         self.lower, self.upper = robot.lower, robot.upper
@@ -782,6 +808,38 @@ class _Planner:
                          f"IK branch flip: joint {i + 1} jumps by {self._deg(i, step[i])} in one sample "
                          f"(threshold {self._deg(i, self.flip[i])})", i)
 
+    def transit_limits(self) -> topp.Limits:
+        """The bounds of a ``"topp"`` transit: ``transit_scale`` of the speed and acceleration bounds,
+        ``transit_torque_scale`` of the effort limits."""
+        c = self.config
+        return topp.Limits(self.vmax * c.transit_scale, self.amax * c.transit_scale,
+                           np.array([j.effort for j in self.robot.joints]) * c.transit_torque_scale)
+
+    def time_transit(self, q0: np.ndarray, q1: np.ndarray) -> topp.Parameterisation:
+        """The time-optimal parameterisation of the straight joint path q0 → q1, rest to rest."""
+        points = topp.grid_points(q0, q1, self.config.topp_points_per_radian)
+        return topp.time_optimal_line(self.robot, q0, q1, self.transit_limits(), points)[0]
+
+    def transit_progress(self, spec: _Spec, samples: _Samples, j: int, q0: np.ndarray, q1: np.ndarray
+                         ) -> np.ndarray:
+        """Path fraction (0..1] of each transit sample after the first: the time-optimal profile of the
+        actual path (× its slowdown, rounded up to whole samples), or the quintic. Where the actual path
+        (from where the previous seam ended, not the seam start the estimate used) needs another number of
+        samples, ``spec.duration`` is set to its time and ``self.resample`` asks ``plan`` for another pass."""
+        k0, k1 = samples.bounds[j]
+        steps = k1 - k0
+        rate = self.config.rate
+        if spec.timing == "topp" and np.any(q1 != q0):
+            profile = self.time_transit(q0, q1)
+            if max(1, math.ceil(profile.duration * spec.slowdown * rate - 1e-9)) != steps:
+                spec.duration = profile.duration
+                self.resample = True
+            scale = max(1.0, steps / (profile.duration * rate))
+            s, sd, _ = profile.sample(np.arange(1, steps + 1) / rate, scale)
+            samples.speeds[j] = float(np.max(sd) * np.max(np.abs(q1 - q0)))
+            return s
+        return _quintic(np.arange(1, steps + 1) / steps)
+
     def solve(self, samples: _Samples, specs: list[_Spec], q_starts: list[np.ndarray],
               q_rests: list[np.ndarray]) -> np.ndarray:
         """Joint positions of every sample (K, n); fills the transit samples' poses by forward kinematics."""
@@ -796,7 +854,7 @@ class _Planner:
             if j == 0:
                 q[0] = q_starts[spec.seam]
             if spec.kind == "transit":  # joint space, from wherever the previous seam ended
-                x = _quintic(np.arange(1, k1 - k0 + 1) / (k1 - k0))[:, None]
+                x = self.transit_progress(spec, samples, j, q[k0], q_starts[spec.seam])[:, None]
                 q[k0 + 1:k1 + 1] = q[k0] + x * (q_starts[spec.seam] - q[k0])
                 transit[k0:k1 + 1] = True
                 samples.poses[k0 + 1:k1 + 1] = self.robot.tool_pose(q[k0 + 1:k1 + 1])
@@ -921,6 +979,8 @@ def plan(robot: Robot, seams: Seam | Sequence[Seam], config: PlannerConfig | Non
     specs: list[_Spec] = []
     q_starts: list[np.ndarray] = []
     q_rests: list[np.ndarray] = []
+    notes: list[str] = []
+    quintic: dict[int, float] = {}  # spec index of a "topp" transit -> the quintic's duration, for its note
     for i, seam in enumerate(items):
         seam_specs = _seam_specs(seam, i, config)
         first = seam_specs[0]
@@ -938,16 +998,31 @@ def plan(robot: Robot, seams: Seam | Sequence[Seam], config: PlannerConfig | Non
             vmax = planner.vmax * config.transit_scale
             amax = planner.amax * config.transit_scale
             duration = max(0.5, float(np.max(np.maximum(1.875 * dq / vmax, np.sqrt(5.7735 * dq / amax)))))
-            specs.append(_Spec("transit", "transit", i, -1, float(np.max(dq)), 0.0, 0.0, duration=duration))
+            timing = "quintic"
+            if config.transit_timing == "topp" and np.any(dq):
+                try:
+                    if "mass_matrix" not in robot.functions:
+                        raise topp.TOPPError(f"{robot.name} has no generated dynamics")
+                    optimal = planner.time_transit(q_starts[-1], q0).duration
+                    timing = "topp"
+                    quintic[len(specs)] = duration
+                    duration = optimal
+                except topp.TOPPError as exc:
+                    notes.append(f"transit to seam {i} ({seam.name!r}): quintic {duration:.3f} s, not "
+                                 f"time-optimal: {exc}")
+            specs.append(_Spec("transit", "transit", i, -1, float(np.max(dq)), 0.0, 0.0, duration=duration,
+                               timing=timing))
         q_starts.append(q0)
         q_rests.append(q0 if config.q_rest is None else np.asarray(config.q_rest, dtype=float))
         specs += seam_specs
     passes = 0
-    notes: list[str] = []
     while True:
         passes += 1
         samples = _sample(specs, items, config.rate)
+        planner.resample = False
         q = planner.solve(samples, specs, q_starts, q_rests)
+        if planner.resample and passes <= config.max_retime + 2:
+            continue  # a time-optimal transit's actual path needs more samples than its estimate
         qd, qdd, factors, why = planner.check(samples, specs, q)
         if max(factors) <= 1.0 + 1e-9:
             break
@@ -971,6 +1046,8 @@ def plan(robot: Robot, seams: Seam | Sequence[Seam], config: PlannerConfig | Non
         Segment(spec.label, "corner" if spec.kind == "corner" else spec.kind, spec.seam, spec.piece, k0, k1,
                 k0 / config.rate, k1 / config.rate, spec.length, samples.speeds[j], spec.slowdown)
         for j, (spec, (k0, k1)) in enumerate(zip(specs, samples.bounds, strict=True)))
+    notes += [f"transit to seam {segments[j].seam} ({items[segments[j].seam].name!r}): time-optimal "
+              f"{segments[j].t1 - segments[j].t0:.3f} s (quintic: {d:.3f} s)" for j, d in quintic.items()]
     return Plan(robot=robot.name, rate=config.rate, t=samples.t, q=q, qd=qd, qdd=qdd, base_T_tool=samples.poses,
                 centre=samples.centre, s=samples.s, segment=samples.segment, segments=segments, seams=tuple(items),
                 q_rest=np.array(q_rests), planning_time=time.perf_counter() - started, passes=passes,
