@@ -141,6 +141,11 @@ def main(argv: list[str] | None = None) -> int:
 
         phase("dynamics derivatives (armgen C vs CasADi SX jacobian C vs Pinocchio C++) ...")
         status |= derivatives.run(args, phase)
+    if args.only in (None, "topp"):
+        from . import topp
+
+        phase("time-optimal transit (armgen motion.topp vs toppra vs the quintic, simulated) ...")
+        status |= topp.run(args, phase)
     if args.only == "scaling" or (args.only is None and args.scaling):
         phase(f"scaling benchmark (random chains n = {', '.join(map(str, args.scaling_n))}) ...")
         status |= scaling.run(args, phase, args.out)
