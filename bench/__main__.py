@@ -56,10 +56,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--quick", action="store_true", help="few samples, for trying the bench out (noisier)")
     p.add_argument("--no-pinocchio-cpp", action="store_true",
                    help="skip Pinocchio C++ (its first build takes minutes; later runs use bench/.cache)")
-    p.add_argument("--only", choices=["functions", "ik", "sim", "load", "scaling", "sweep"],
+    p.add_argument("--only", choices=["functions", "ik", "sim", "load", "scaling", "derivatives", "topp", "sweep"],
                    help="only the function groups (kinematics, dynamics), only the IK benchmark, only the "
-                        "simulation benchmark, only the cold first load, only the scaling benchmark or only the "
-                        "design-study benchmark on Dask (default: all but scaling and sweep)")
+                        "simulation benchmark, only the cold first load, only the scaling benchmark, only the "
+                        "dynamics derivatives, only the time-optimal transit or only the design-study benchmark "
+                        "on Dask (default: all but scaling and sweep)")
     p.add_argument("--scaling", action="store_true",
                    help="include the scaling benchmark in a full run (opt-in: its first run takes ~40 min)")
     p.add_argument("--scaling-n", type=lambda s: [int(x) for x in s.split(",")], default=list(scaling.NS),
@@ -137,6 +138,16 @@ def main(argv: list[str] | None = None) -> int:
     if args.only in (None, "load"):
         phase("cold first load (welding7 and a 7-joint chain, empty compile cache) ...")
         status |= load_bench.run(args, phase)
+    if args.only in (None, "derivatives"):
+        from . import derivatives
+
+        phase("dynamics derivatives (armgen C vs CasADi SX jacobian C vs Pinocchio C++) ...")
+        status |= derivatives.run(args, phase)
+    if args.only in (None, "topp"):
+        from . import topp
+
+        phase("time-optimal transit (armgen motion.topp vs toppra vs the quintic, simulated) ...")
+        status |= topp.run(args, phase)
     if args.only == "sweep":
         from . import sweep as sweep_bench  # Dask only here
 
