@@ -255,12 +255,14 @@ class Dynamics:
 
     # -- Recursive Newton–Euler ---------------------------------------------------
 
-    def rnea(self, qd: list[Expr] | None, qdd: list[Expr] | None, gravity: bool = True) -> Matrix:
-        """τ = D q̈ + C q̇ + g by recursive Newton–Euler (no friction), shape (n, 1).
+    def link_motion(self, qd: list[Expr] | None, qdd: list[Expr] | None, gravity: bool = True
+                    ) -> tuple[list[tuple[Matrix, Matrix, Matrix]], list[Matrix], list[Matrix], bool]:
+        """The forward pass of ``rnea``: per link (ω, ω̇, v̇ of the frame origin), in link-frame axes, with gravity
+        as a base acceleration -g; and (rotations of ``local``, p* of the recursion, standard-DH form?).
 
         ``qd``/``qdd`` None means zero. Link-frame recursion: standard DH after
         Luh, Walker and Paul (joint i on z of frame i-1), modified DH after
-        Craig (joint i on z of frame i).
+        Craig (joint i on z of frame i). ``identification.regressor`` shares it.
         """
         n = self.n
         zero = se.Integer(0)
@@ -276,7 +278,7 @@ class Dynamics:
         # as modified DH rows do: Craig's recursion with that axis for z (validate keeps them out of
         # standard-DH chains).
         standard = self.model.convention == "standard" and not any(j.placed for j in self.model.joints)
-        rots, pstars, forces, moments = [], [], [], []
+        motions, rots, pstars = [], [], []
         for i, joint in enumerate(self.model.joints):
             local = self.chain.local[i]
             r = rotation(local)  # frame i axes in frame i-1
@@ -309,12 +311,26 @@ class Dynamics:
                     w, wd = w_rot, wd_rot
                     vd = vd + 2 * cross(w, z * qd[i]) + z * qdd[i]
                 pstar = p
+            motions.append((w, wd, vd))
+            rots.append(r)
+            pstars.append(pstar)
+        return motions, rots, pstars, standard
+
+    def rnea(self, qd: list[Expr] | None, qdd: list[Expr] | None, gravity: bool = True) -> Matrix:
+        """τ = D q̈ + C q̇ + g by recursive Newton–Euler (no friction), shape (n, 1).
+
+        ``qd``/``qdd`` None means zero; the forward pass is ``link_motion``.
+        """
+        n = self.n
+        zero = se.Integer(0)
+        z_axis = vec((0.0, 0.0, 1.0))
+        motions, rots, pstars, standard = self.link_motion(qd, qdd, gravity)
+        forces, moments = [], []
+        for i, (w, wd, vd) in enumerate(motions):
             m, com, inertia = self.chain.inertial(i)
             acc = cross(wd, com) + cross(w, cross(w, com)) + vd
             forces.append(acc * m)
             moments.append(inertia * wd + cross(w, inertia * w))
-            rots.append(r)
-            pstars.append(pstar)
         tau = [zero] * n
         f = vec((0.0, 0.0, 0.0))
         nn = vec((0.0, 0.0, 0.0))

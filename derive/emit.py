@@ -246,8 +246,9 @@ def inputs_sha256(model: RobotModel) -> str:
 
 
 def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] | None = None,
-           parameters: Sequence[Parameter] = ()) -> list[GeneratedFile]:
-    """All generated files of one robot, as text (nothing is written).
+           parameters: Sequence[Parameter] = (), manifest_extra: dict[str, Any] | None = None) -> list[GeneratedFile]:
+    """All generated files of one robot, as text (nothing is written). ``manifest_extra``: further top-level
+    manifest entries (identification's parameter sets).
 
     The model is validated again here (a ``RobotModel`` can be made without the reader), so that
     every name printed into code is an identifier whatever the caller did.
@@ -351,7 +352,8 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
               for part in solvers]
     units += [{"source": source, "flags": "glue", "headers": headers, "module": unit_module}
               for source, unit_module in glue_units]
-    files.append(GeneratedFile("manifest.json", _manifest(model, functions, digest, files, parameters, units)))
+    files.append(GeneratedFile("manifest.json", _manifest(model, functions, digest, files, parameters, units,
+                                                           manifest_extra or {})))
     return files
 
 
@@ -361,7 +363,7 @@ def _normalise(text: str) -> str:
 
 
 def _manifest(model: RobotModel, functions: list[dict[str, Any]], digest: str, files: list[GeneratedFile],
-              parameters: Sequence[Parameter], units: list[dict[str, Any]]) -> str:
+              parameters: Sequence[Parameter], units: list[dict[str, Any]], extra: dict[str, Any]) -> str:
     manifest = {
         "generated_by": "armgen derive (`make derive`); do not edit by hand",
         "robot": model.name,
@@ -395,6 +397,7 @@ def _manifest(model: RobotModel, functions: list[dict[str, Any]], digest: str, f
         # flags class of each (math: fast-math; solver: no fast-math; glue: the CPython module), the
         # generated headers it includes (part of its cache key) and the extension module it is linked into.
         "units": units,
+        **extra,
     }
     # The runtime (armgen.runtime.manifest.canonical_sha256) recomputes this to refuse a manifest edited by hand.
     canonical = json.dumps(manifest, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)

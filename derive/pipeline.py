@@ -142,12 +142,20 @@ def derive_model(model: RobotModel, log: Callable[[str], None] | None = None, *,
     t = stage("check", t, "dynamics" if dynamics else "cse")
     if dynamics:
         specs += dynamics_functions(chain, christoffel=christoffel)
-        t = stage("dynamics", t, "cse")
+        t = stage("dynamics", t, "regressor" if not parametric else "cse")
+    extra: dict[str, Any] = {}
+    if dynamics and not parametric:  # regressor, base parameters (their structure depends on the lengths)
+        from .identification import identification_functions
+
+        ident = identification_functions(chain)
+        specs += ident.specs
+        extra = ident.manifest
+        t = stage("regressor", t, "cse")
     specs = with_parameters(chain, specs)
     cse_cache: CseCache = {}
     lowered: list[Lowered] = [lower(s, cse_cache) for s in specs]
     t = stage("cse", t, "render")
-    files = emit.render(model, specs, lowered, parameters=chain.params)
+    files = emit.render(model, specs, lowered, parameters=chain.params, manifest_extra=extra)
     stage("render", t)
     return files
 

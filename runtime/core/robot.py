@@ -28,6 +28,7 @@ import numpy as np
 
 from . import build
 from . import manifest as manifest_mod
+from . import parameters as parameters_mod
 
 ROOT = Path(__file__).resolve().parents[2]  # runtime/core/robot.py -> the repository (or installed) root
 GENERATED = ROOT / "generated"
@@ -110,8 +111,23 @@ class Robot:
         self.parameters = tuple(p["name"] for p in manifest.get("parameters", []))
         self.parameter_units = tuple(p["unit"] for p in manifest.get("parameters", []))
         self.nominal_parameters = np.array([p["value"] for p in manifest.get("parameters", [])], dtype=float)
+        # Identification (regressor, base_regressor): the standard and base parameter sets, None without them.
+        self.parameter_sets = parameters_mod.read(manifest, str(path))
+        sets = self.parameter_sets
+        self.dynamic_parameters = sets.nominal if sets else None
+        self.dynamic_parameter_names = sets.names if sets else ()
+        self.base_parameters = sets.base_nominal if sets else None
+        self.base_parameter_names = sets.base_names if sets else ()
+        self.standard_to_base = sets.standard_to_base if sets else None
         for name, call in calls.items():
             setattr(self, name, call)
+
+    def to_base_parameters(self, dynamic_parameters: Any) -> np.ndarray:
+        """Base parameters K π of standard parameters π, shape (p,) or (N, p) (``standard_to_base``)."""
+        if self.parameter_sets is None:
+            raise AttributeError(f"{self.name}: no base parameters in this build (a kinematics-only or parametric "
+                                 f"build): derive it with its dynamics")
+        return self.parameter_sets.to_base(dynamic_parameters)
 
     @property
     def joint_names(self) -> list[str]:
