@@ -59,8 +59,10 @@ Expr = se.Basic
 # Pinocchio's order of a link's ten parameters (Inertia.toDynamicParameters).
 LINK_PARAMETERS = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 # A column is dependent when, after removing its projection on the kept columns, less than this fraction of
-# its norm is left; independent columns of the shipped robots leave > 1e-3, dependent ones < 1e-13.
-RANK_TOLERANCE = 1e-8
+# its norm is left; independent columns of the shipped robots leave > 1e-3, dependent ones < 1e-13. A geometry
+# within rounding of a special one (URDF angles 1e-12 off a quarter turn) leaves directions at ~1e-8 that no
+# experiment identifies: below the tolerance, so they fold like exact dependencies.
+RANK_TOLERANCE = 1e-6
 # A column whose norm is below this fraction of the largest column's (or exactly zero) is unidentifiable.
 ZERO_COLUMN = 1e-10
 # |β − snapped| below this (times max(1, |β|)) snaps a coefficient to a number with at most eight decimals
@@ -277,7 +279,11 @@ def base_parameters(model: RobotModel, params: list[DynamicParameter], stacked: 
         if left > RANK_TOLERANCE:
             basis.append(v / left)
             kept.append(k)
-    rank = int(np.linalg.matrix_rank(stacked, tol=RANK_TOLERANCE * np.linalg.norm(stacked, 2)))
+    # The rank of the same column-normalised matrix the selection saw (columns of very different units: kg,
+    # kg·m², N·m·s), to the same relative tolerance.
+    identifiable = [k for k in range(p) if k not in unidentifiable]
+    normalised = stacked[:, identifiable] / norms[identifiable]
+    rank = int(np.linalg.matrix_rank(normalised, tol=RANK_TOLERANCE * np.linalg.norm(normalised, 2)))
     if rank != len(kept):
         raise ValueError(f"{model.name}: base parameters: the column selection kept {len(kept)} columns but the "
                          f"stacked regressor has numerical rank {rank}: a borderline-dependent column (tolerance "
@@ -291,8 +297,12 @@ def base_parameters(model: RobotModel, params: list[DynamicParameter], stacked: 
         k_matrix[row, col] = 1.0
     for col in unidentifiable:
         k_matrix[:, col] = 0.0
-    residual = float(np.max(np.abs(stacked - w_kept @ k_matrix)) / max(np.max(np.abs(stacked)), 1e-300))
-    if residual > 1e-8:
+    # Per column, relative to its norm: exact dependencies leave rounding, a folded near-dependency up to the
+    # rank tolerance; snapping adds at most SNAP_TOLERANCE.
+    # (The unidentifiable columns are below ZERO_COLUMN of the largest by definition.)
+    misfit = np.linalg.norm(stacked - w_kept @ k_matrix, axis=0)[identifiable] / norms[identifiable]
+    residual = float(np.max(misfit, initial=0.0))
+    if residual > 10 * RANK_TOLERANCE:
         raise ValueError(f"{model.name}: base parameters: Y_base K misses Y by {residual:.3g} (relative); "
                          f"the regrouping is not exact")
     names, expressions = [], []
