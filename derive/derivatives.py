@@ -114,8 +114,8 @@ def _tau_jacobians(chain: Chain, qd: list[se.Symbol], qdd: list[Expr], prefix: s
 
 def derivative_functions(chain: Chain, dynamics: bool = True) -> list[FunctionSpec]:
     """``tool_pose_derivative``; with ``dynamics``, ``inverse_dynamics_derivatives`` and
-    ``forward_dynamics_derivatives`` (on first call: they are the largest units after the Christoffel
-    symbols)."""
+    ``forward_dynamics_derivatives``, compiled on the first call of either into their own extension
+    (``<module>_derivatives``): they are the largest units after the Christoffel symbols."""
     specs = [_tool_pose_derivative(chain)]
     if dynamics:
         specs += [_inverse_dynamics_derivatives(chain), _forward_dynamics_derivatives(chain)]
@@ -148,7 +148,7 @@ def _inverse_dynamics_derivatives(chain: Chain) -> FunctionSpec:
              tuple(dq[i][k] for i in range(n) for k in range(n))),
          Arg("dtau_dqd", (n, n), f"{effort} per joint unit/s", "dtau_dqd[i, k] = d tau_i / d qd_k (viscous b on "
              "the diagonal)", tuple(dqd[i][k] for i in range(n) for k in range(n)))),
-        tuple(chain.trig), on_first_call=True)
+        tuple(chain.trig), on_first_call="derivatives")
 
 
 def _forward_dynamics_derivatives(chain: Chain) -> FunctionSpec:
@@ -206,7 +206,7 @@ def _forward_dynamics_derivatives(chain: Chain) -> FunctionSpec:
         tuple(chain.trig),
         (Block(tuple(prelude)), Block(tuple(factor), cse=False), Block(tuple(assigns)),
          Block(tuple(ldl.steps), cse=False)),
-        on_first_call=True, schedule=True)
+        on_first_call="derivatives", schedule=True)
 
 
 def _tool_pose_derivative(chain: Chain) -> FunctionSpec:

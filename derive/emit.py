@@ -151,6 +151,14 @@ def _lane_plan(low: Lowered, loads: list[dict[str, Any]], assigns: list[dict[str
     return {"angles": angles, "trig": trig, "rest": rest, "loads": [ld for ld in loads if ld["local"] in read]}
 
 
+def later_suffix(on_first_call: bool | str) -> str:
+    """The extension-module suffix of a function: "" (the main one, load()), "_on_first_call" (True) or
+    "_<name>" (its own, a group compiled on first call)."""
+    if not on_first_call:
+        return ""
+    return "_on_first_call" if on_first_call is True else f"_{on_first_call}"
+
+
 def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str, Any]:
     spec = low.spec
     c_print = CPrinter(low.names)
@@ -298,7 +306,7 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         files.append(rendered(header, "c/function.h.jinja", f={**f, "guard": guard}))
         files.append(rendered(f"{prefix}{f['name']}.c", "c/function.c.jinja", f=f))
         units.append({"source": f"{prefix}{f['name']}.c", "flags": "math", "headers": [header, f"{prefix}kernels.h"],
-                      "module": f"{context['module']}_on_first_call" if f["on_first_call"] else context["module"]})
+                      "module": context["module"] + later_suffix(f["on_first_call"])})
     # The glue and the solvers include <robot>.h, hence every header. Solvers: no fast-math (limits, infinities).
     solvers = [part for part in ("ik", "sim", "ik_analytic") if context[part]]
     for part in solvers:
@@ -311,7 +319,9 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
     main_functions = [f for f in functions if not f["on_first_call"]]
     later_functions = [f for f in functions if f["on_first_call"]]
     module = context["module"]
-    later_module = f"{module}_on_first_call"
+    later_groups: dict[str, list[dict[str, Any]]] = {}  # "_on_first_call" or "_<name>" -> its functions
+    for f in later_functions:
+        later_groups.setdefault(later_suffix(f["on_first_call"]), []).append(f)
 
     def binding(name: str, doc: str, keywords: bool = True) -> dict[str, Any]:
         return {"name": name, "c_name": f"{prefix}py_{name}", "keywords": keywords, "doc": doc}
@@ -334,13 +344,14 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
     files.append(rendered(f"{prefix}python.c", "c/python_module.c.jinja",
                           **{**glue_context, "bindings": main_bindings}))
     glue_units.append((f"{prefix}python.c", module))
-    if later_functions:
-        files.append(rendered(f"{prefix}python_on_first_call_functions.c", "c/python_functions.c.jinja",
-                              functions=later_functions))
-        files.append(rendered(f"{prefix}python_on_first_call.c", "c/python_module.c.jinja",
-                              **{**glue_context, "bindings": later_bindings, "module": later_module, "sim": False}))
-        glue_units += [(f"{prefix}python_on_first_call_functions.c", later_module),
-                       (f"{prefix}python_on_first_call.c", later_module)]
+    for suffix, group in later_groups.items():
+        group_names = {f["name"] for f in group}
+        files.append(rendered(f"{prefix}python{suffix}_functions.c", "c/python_functions.c.jinja", functions=group))
+        files.append(rendered(f"{prefix}python{suffix}.c", "c/python_module.c.jinja",
+                              **{**glue_context, "bindings": [b for b in later_bindings if b["name"] in group_names],
+                                 "module": module + suffix, "sim": False}))
+        glue_units += [(f"{prefix}python{suffix}_functions.c", module + suffix),
+                       (f"{prefix}python{suffix}.c", module + suffix)]
     files.append(rendered(f"{prefix}casadi.py", "casadi/functions.py.jinja"))
     names = [f.name for f in files]
     clash = sorted({n for n in names if names.count(n) > 1})
@@ -381,8 +392,9 @@ def _manifest(model: RobotModel, functions: list[dict[str, Any]], digest: str, f
                 "ops": f["ops"],
                 "non_finite_hint": f["singular_hint"],
                 # The extension module holding its binding: python_module, compiled by load(), or
-                # python_module + "_on_first_call", compiled when one of its functions is first called.
-                "module": f"_armgen_{model.name}_on_first_call" if f["on_first_call"] else f"_armgen_{model.name}",
+                # python_module + "_on_first_call" (or "_<name>"), compiled when one of its functions is first
+                # called.
+                "module": f"_armgen_{model.name}" + later_suffix(f["on_first_call"]),
                 "inputs": [{k: a[k] for k in ("name", "shape", "unit", "doc", "what")} for a in f["inputs"]],
                 "outputs": [{k: a[k] for k in ("name", "shape", "unit", "doc")} for a in f["outputs"]],
             }

@@ -73,8 +73,10 @@ class FunctionSpec:
     trig: tuple[TrigSymbol, ...] = ()
     blocks: tuple[Block, ...] = ()
     # Compiled into a second extension module on the first call, not by load(): for the O(n³)
-    # Euler–Lagrange outputs, most of a cold build's compile time and needed by few users.
-    on_first_call: bool = False
+    # Euler–Lagrange outputs, most of a cold build's compile time and needed by few users. A name instead
+    # of True: an extension of its own, <module>_<name>, so that one group's first call does not compile
+    # another's (the dynamics derivatives: "derivatives").
+    on_first_call: bool | str = False
     # Emit the assignments critical path first (lower.critical_path_order), not in block order:
     # for a serial chain of divisions that would otherwise start after everything else.
     schedule: bool = False

@@ -154,3 +154,17 @@ def test_derivative_batches_match_single_calls(welding7, backend: str) -> None:
             for b, s in zip(batch, getattr(robot, name)(q[k], qd[k], x[k]), strict=True):
                 np.testing.assert_allclose(b[k], s, rtol=1e-13, atol=1e-12)
     assert robot.tool_pose_derivative(q).shape == (5, 7, 4, 4)
+
+
+def test_derivatives_have_their_own_first_call_extension(welding7) -> None:
+    """The derivatives compile on their first call into _armgen_<robot>_derivatives, apart from the
+    Christoffel symbols' extension (calling one group does not compile the other); tool_pose_derivative is
+    in the main one."""
+    modules = {f["name"]: f["module"] for f in welding7["c"].manifest["functions"]}
+    assert modules["inverse_dynamics_derivatives"] == modules["forward_dynamics_derivatives"] \
+        == "_armgen_welding7_derivatives"
+    assert modules["christoffel_symbols"] == "_armgen_welding7_on_first_call"
+    assert modules["tool_pose_derivative"] == modules["tool_pose"] == "_armgen_welding7"
+    units = {u["source"]: u["module"] for u in welding7["c"].manifest["units"]}
+    assert units["welding7_forward_dynamics_derivatives.c"] == "_armgen_welding7_derivatives"
+    assert units["welding7_python_derivatives.c"] == "_armgen_welding7_derivatives"

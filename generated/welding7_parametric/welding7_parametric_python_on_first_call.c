@@ -12,8 +12,6 @@
 static PyMethodDef methods[] = {
     {"christoffel_symbols", (PyCFunction)(void (*)(void))welding7_parametric_py_christoffel_symbols, METH_FASTCALL | METH_KEYWORDS, "Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j)."},
     {"coriolis_matrix", (PyCFunction)(void (*)(void))welding7_parametric_py_coriolis_matrix, METH_FASTCALL | METH_KEYWORDS, "Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i]."},
-    {"inverse_dynamics_derivatives", (PyCFunction)(void (*)(void))welding7_parametric_py_inverse_dynamics_derivatives, METH_FASTCALL | METH_KEYWORDS, "Partial derivatives of inverse_dynamics tau(q, qd, qdd): dtau/dq and dtau/dqd (dtau/dqdd is mass_matrix D); Coulomb friction's derivative is taken as 0, at qd = 0 too."},
-    {"forward_dynamics_derivatives", (PyCFunction)(void (*)(void))welding7_parametric_py_forward_dynamics_derivatives, METH_FASTCALL | METH_KEYWORDS, "Partial derivatives of forward_dynamics qdd(q, qd, tau): dqdd/dq = -D^-1 dtau/dq, dqdd/dqd = -D^-1 dtau/dqd (at qdd = forward_dynamics), dqdd/dtau = D^-1; Coulomb friction's derivative taken as 0."},
     {NULL, NULL, 0, NULL},
 };
 

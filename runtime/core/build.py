@@ -431,7 +431,7 @@ def build_extension(gen_dir: Path, manifest_bytes: bytes, manifest: dict, cc: li
     root = cache_root()
     key = cache_key(manifest_bytes, cc)
     module = module or manifest["python_module"]
-    later = module.removeprefix(manifest["python_module"])  # "" or "_on_first_call"
+    later = module.removeprefix(manifest["python_module"])  # "", "_on_first_call" or "_<name>"
     entry = root / f"{manifest['robot']}{later}-{key}"
     library = None if rebuild else _valid_entry(entry)
     if library is not None:

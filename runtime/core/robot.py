@@ -275,9 +275,11 @@ def load(robot: str | Path = "welding7", *, backend: str | None = None) -> Robot
             except ImportError as exc:
                 raise build.CompileError(f"{library}: built from {path} but cannot be imported: {exc}") from None
         main = manifest["python_module"]
-        later = _LaterModule(path, manifest_bytes, manifest, cc)
+        later: dict[str, _LaterModule] = {}  # one per extension compiled on first call
         calls = {f["name"]: getattr(module, f["name"]) if f.get("module", main) == main
-                 else _OnFirstCall(f["name"], later) for f in manifest["functions"]}
+                 else _OnFirstCall(f["name"], later.setdefault(f["module"], _LaterModule(path, manifest_bytes,
+                                                                                         manifest, cc)))
+                 for f in manifest["functions"]}
         if manifest.get("ik"):
             calls["ik"] = module.ik  # raw solver; armgen.runtime.kinematics.ik.solve is the API
         if manifest.get("sim"):
@@ -286,8 +288,9 @@ def load(robot: str | Path = "welding7", *, backend: str | None = None) -> Robot
 
 
 class _LaterModule:
-    """The extension of the functions compiled on first call (the manifest's functions whose ``module``
-    is not ``python_module``: the O(n³) Euler–Lagrange outputs), built and imported once, when needed."""
+    """One extension of functions compiled on first call (the manifest's functions whose ``module`` is
+    not ``python_module``: the O(n³) Euler–Lagrange outputs in ``<module>_on_first_call``, the dynamics
+    derivatives in ``<module>_derivatives``), built and imported once, when one of them is first called."""
 
     def __init__(self, path: Path, manifest_bytes: bytes, manifest: dict[str, Any], cc: list[str]) -> None:
         self._args = (path, manifest_bytes, manifest, cc)
