@@ -3,10 +3,11 @@
 ``inverse_dynamics_derivatives`` against ``pin.computeRNEADerivatives`` and ``forward_dynamics_derivatives``
 against ``pin.computeABADerivatives`` (Pinocchio built from the same model, its ``armature`` the reflected
 rotor inertia; the drive's viscous friction, which Pinocchio does not have, added to its derivative: b on
-∂τ/∂q̇'s diagonal, −D⁻¹ b for ∂q̈/∂q̇), for welding7, scara4, puma560 and the seeded random chains
-(``robot_case``), and a random chain of placed joints. Central finite differences of the generated
-``inverse_dynamics``, ``forward_dynamics`` and ``tool_pose`` (which the derivatives share no code with)
-for welding7 with asymmetric Coulomb friction, in both backends. Batch calls against single ones.
+∂τ/∂q̇'s diagonal, −D⁻¹ b for ∂q̈/∂q̇), for welding7, scara4, puma560, six of the seeded random chains of
+``RANDOM_CASES`` (n = 3, 5, 7, standard and modified DH) and a random chain of placed joints. Central
+finite differences of the generated ``inverse_dynamics``, ``forward_dynamics`` and ``tool_pose`` (which the
+derivatives share no code with) for welding7 with asymmetric Coulomb friction, in both backends. Batch
+calls against single ones.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import pinocchio as pin
 import pytest
 from armgen.testing.references import friction, pinocchio_model, random_placed_model
 
-from tests.helpers import BACKENDS, random_q
+from tests.helpers import BACKENDS, RANDOM_CASES, random_case_id, random_q
 
 RTOL = 1e-9
 FD_STEP = 1e-6
@@ -61,11 +62,23 @@ def _check_against_pinocchio(model, robot, seed: int, states: int = 3) -> None:
         _close(got[2] / scale, minv / scale, f"{model.name} dqdd_dtau vs Minv")
 
 
-def test_derivatives_match_pinocchio(robot_case) -> None:
-    """Every robot_case in the C backend; the shipped ones in the CasADi backend as well."""
-    model, robots = robot_case
-    for backend in BACKENDS if model.name in ("welding7", "scara4", "puma560") else ("c",):
-        _check_against_pinocchio(model, robots[backend], seed=18)
+@pytest.mark.parametrize("name", ["welding7", "scara4", "puma560"])
+def test_derivatives_match_pinocchio(name: str, request) -> None:
+    """The shipped robots (puma560 with its drive terms), both backends."""
+    model = request.getfixturevalue(f"{name}_model")
+    for robot in request.getfixturevalue(name).values():
+        _check_against_pinocchio(model, robot, seed=18)
+
+
+# Random chains of RANDOM_CASES (the robot_case builds): odd n, both conventions. Each compiles its
+# derivatives extension on the first call (an 8-joint chain: seconds), so not all fourteen.
+DERIVATIVE_CASES = [c for c in RANDOM_CASES if c[0] in (3, 5, 7)]
+
+
+@pytest.mark.parametrize("case", DERIVATIVE_CASES, ids=[random_case_id(c) for c in DERIVATIVE_CASES])
+def test_derivatives_of_random_chains_match_pinocchio(random_robot, case) -> None:
+    model, robots = random_robot(case)
+    _check_against_pinocchio(model, robots["c"], seed=18)
 
 
 def test_derivatives_of_placed_joints_match_pinocchio(derived) -> None:
