@@ -90,6 +90,13 @@ def lower(spec: FunctionSpec, cse_cache: CseCache | None = None) -> Lowered:
 
     for block in spec.blocks:
         if block.cse:
+            # The block's CSE temporaries are emitted before all of its assignments, so an expression may not
+            # use a symbol the same block assigns (put such a chain in a cse=False block, or inline it).
+            own = {sym for sym, _ in block.assigns}
+            for sym, e in block.assigns:
+                if inner := sorted(x.name for x in se.sympify(e).free_symbols & own):
+                    raise ValueError(f"{spec.name}: a CSE'd block assigns {sym} from {', '.join(inner)}, which "
+                                     f"the same block assigns")
             values = run_cse([se.sympify(e) for _, e in block.assigns])
             assigns.extend((sym, v) for (sym, _), v in zip(block.assigns, values, strict=True))
         else:

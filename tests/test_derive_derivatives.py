@@ -181,3 +181,21 @@ def test_derivatives_have_their_own_first_call_extension(welding7) -> None:
     units = {u["source"]: u["module"] for u in welding7["c"].manifest["units"]}
     assert units["welding7_forward_dynamics_derivatives.c"] == "_armgen_welding7_derivatives"
     assert units["welding7_python_derivatives.c"] == "_armgen_welding7_derivatives"
+
+
+def test_a_cse_block_may_not_use_its_own_symbols() -> None:
+    """The chained forward-mode program is inlined before lowering: a CSE'd block's temporaries are emitted
+    before all of its assignments, so a block using its own symbols would print them before they exist."""
+    import symengine as se
+    from armgen.derive.derivatives import inline
+    from armgen.derive.functions import Arg, Block, FunctionSpec
+    from armgen.derive.lower import lower
+
+    x, a, b = se.symbols("x a b")
+    chain = ((a, x * x + 1), (b, a * a * x + a))
+    out = Arg("y", (), "1", "y", (b + a,))
+    with pytest.raises(ValueError, match=r"f: a CSE'd block assigns b from a, which the same block assigns"):
+        lower(FunctionSpec("f", "", (Arg("x", (), "1", "x", (x,)),), (out,), (), (Block(chain),)))
+    (y,) = inline(list(chain), [b + a])
+    assert lower(FunctionSpec("f", "", (Arg("x", (), "1", "x", (x,)),), (Arg("y", (), "1", "y", (y,)),))).ops > 0
+    assert float(y.subs({x: 2.0})) == (5.0 * 5.0 * 2.0 + 5.0) + 5.0
