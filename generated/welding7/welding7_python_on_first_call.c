@@ -14,8 +14,6 @@ static PyMethodDef methods[] = {
     {"coriolis_matrix", (PyCFunction)(void (*)(void))welding7_py_coriolis_matrix, METH_FASTCALL | METH_KEYWORDS, "Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i]."},
     {"regressor", (PyCFunction)(void (*)(void))welding7_py_regressor, METH_FASTCALL | METH_KEYWORDS, "Dynamic regressor Y(q, qd, qdd): inverse_dynamics = Y @ dynamic_parameters (10 inertial parameters per link, Pinocchio's order, then the drives)."},
     {"base_regressor", (PyCFunction)(void (*)(void))welding7_py_base_regressor, METH_FASTCALL | METH_KEYWORDS, "Base regressor: inverse_dynamics = Y_base @ base_parameters (the independent columns of regressor)."},
-    {"inverse_dynamics_derivatives", (PyCFunction)(void (*)(void))welding7_py_inverse_dynamics_derivatives, METH_FASTCALL | METH_KEYWORDS, "Partial derivatives of inverse_dynamics tau(q, qd, qdd): dtau/dq and dtau/dqd (dtau/dqdd is mass_matrix D); Coulomb friction's derivative is taken as 0, at qd = 0 too."},
-    {"forward_dynamics_derivatives", (PyCFunction)(void (*)(void))welding7_py_forward_dynamics_derivatives, METH_FASTCALL | METH_KEYWORDS, "Partial derivatives of forward_dynamics qdd(q, qd, tau): dqdd/dq = -D^-1 dtau/dq, dqdd/dqd = -D^-1 dtau/dqd (at qdd = forward_dynamics), dqdd/dtau = D^-1; Coulomb friction's derivative taken as 0."},
     {NULL, NULL, 0, NULL},
 };
 
