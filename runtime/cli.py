@@ -31,6 +31,7 @@ from . import sim
 from .core.build import CacheError, CompileError, LockTimeoutError
 from .core.manifest import ManifestError
 from .core.robot import Robot, load
+from .identification import command as identify_command
 from .kinematics.ik_analytic import IKError
 from .plots import timeseries
 from .welding.motors import CatalogueError
@@ -428,6 +429,7 @@ def _main(argv: list[str] | None) -> int:
     sub.add_parser("import", help="a URDF file's chain as a model file: armgen import arm.urdf > arm.toml")
     sub.add_parser("export-urdf", help="a model as a URDF file: armgen export-urdf welding7 > welding7.urdf")
     _add_simulate(sub)
+    identify_command.add_parser(sub)
     args = parser.parse_args(argv)
     if args.command == "demo":
         from .demo import run  # matplotlib and the planner only for this command
@@ -440,6 +442,8 @@ def _main(argv: list[str] | None) -> int:
         return _poses(args.robot)
     if args.command == "simulate":
         return _simulate(args)
+    if args.command == "identify":
+        return identify_command.run(args)
     return _info(args.robot)
 
 

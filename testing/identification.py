@@ -13,7 +13,6 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
-
 from armgen.derive.kinematics import pose_matrix
 from armgen.derive.model import Inertial, RobotModel
 

@@ -245,9 +245,9 @@ def optimise_excitation(robot: Robot, *, period: float = 10.0, harmonics: int = 
             break
         x0 = x0 * 0.8
     initial = math.exp(objective(x0)[0])
-    result = scipy.optimize.minimize(objective, x0, jac=True, method="SLSQP",
-                                     constraints=[{"type": "ineq", "fun": lambda x: lin0 + lin @ x, "jac": lambda x: lin},
-                                                  {"type": "ineq", "fun": torque_constraints, "jac": torque_jacobian}],
+    linear = {"type": "ineq", "fun": lambda x: lin0 + lin @ x, "jac": lambda x: lin}
+    torque = {"type": "ineq", "fun": torque_constraints, "jac": torque_jacobian}
+    result = scipy.optimize.minimize(objective, x0, jac=True, method="SLSQP", constraints=[linear, torque],
                                      options={"maxiter": max_iterations, "ftol": 1e-7})
     x = result.x if feasible(result.x, 1e-7) else x0  # never return an infeasible series
     excitation = series(x)
