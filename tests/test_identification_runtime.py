@@ -19,8 +19,16 @@ import pytest
 from armgen.derive.identification import dynamic_parameters
 from armgen.runtime import cli, sim
 from armgen.runtime.identification import FourierExcitation, optimise_excitation, write_reference
-from armgen.runtime.identification.estimate import (DataError, JointLog, _from_log_cholesky, _to_log_cholesky,
-                                                    identify, link_parameters, pseudo_inertia, read_log)
+from armgen.runtime.identification.estimate import (
+    DataError,
+    JointLog,
+    _from_log_cholesky,
+    _to_log_cholesky,
+    identify,
+    link_parameters,
+    pseudo_inertia,
+    read_log,
+)
 from armgen.runtime.identification.report import validate, write_report
 from armgen.testing.identification import derive_to, perturbed_model
 
@@ -77,7 +85,7 @@ def test_reference_files_round_trip(welding7, excitation, tmp_path) -> None:
     table = np.loadtxt(csv, delimiter=",", skiprows=1)
     assert table.shape[1] == 1 + 3 * robot.dof
     assert open(csv).readline().startswith("t,q1,q2")
-    with pytest.raises(ValueError, match="expected a .npz or .csv"):
+    with pytest.raises(ValueError, match=r"expected a \.npz or \.csv"):
         write_reference(tmp_path / "exc.txt", robot, excitation.excitation, 200.0)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["exc.csv", "exc.npz"]  # no temporaries left
 
@@ -117,7 +125,7 @@ def test_read_log_names_the_problem(welding7, tmp_path) -> None:
     robot = welding7["c"]
     t = np.arange(100) * 1e-3
     np.savez(tmp_path / "no_tau.npz", t=t, q=np.zeros((100, 7)))
-    with pytest.raises(DataError, match="no_tau.npz: tau: missing"):
+    with pytest.raises(DataError, match=r"no_tau\.npz: tau: missing"):
         read_log(tmp_path / "no_tau.npz", robot)
     np.savez(tmp_path / "shape.npz", t=t, q=np.zeros((100, 6)), tau=np.zeros((100, 7)))
     with pytest.raises(DataError, match=r"shape.npz: q: expected shape \(100, 7\), got \(100, 6\)"):
@@ -143,7 +151,7 @@ def plant(welding7_model, tmp_path_factory):
 
 
 def _simulated_log(plant_robot, excitation: FourierExcitation, periods: int) -> tuple[JointLog, sim.SimResult]:
-    t, q, qd, qdd = excitation.sample(sim.effective_rate(CONFIG), periods)
+    _, q, qd, qdd = excitation.sample(sim.effective_rate(CONFIG), periods)
     result = sim.simulate(plant_robot, CONFIG, q, qd, qdd)
     assert result.status == "ok", result.status_line()
     return JointLog(result.t, result.q_meas, result.tau, "simulated"), result
@@ -192,7 +200,7 @@ def test_end_to_end_identifies_the_perturbed_plant(welding7, excitation, plant, 
 
 def test_cli_identify_writes_the_report(welding7, excitation, plant, tmp_path, capsys) -> None:
     _, plant_robot = plant
-    log, result = _simulated_log(plant_robot, excitation.excitation, periods=2)
+    _, result = _simulated_log(plant_robot, excitation.excitation, periods=2)
     np.savez(tmp_path / "log.npz", t=result.t, q=result.q, q_meas=result.q_meas, tau=result.tau)
     robot_dir = str(welding7["c"].path)
     status = cli.main(["identify", "--robot", robot_dir, "--data", str(tmp_path / "log.npz"), "--validation",
