@@ -35,6 +35,7 @@ from armgen.runtime import build, load
 
 from . import CACHE_DIR, RESULTS_DIR, ROOT, charness, ik, pinocchio_cpp, pybench, report, scaling, system
 from . import load as load_bench
+from . import regressor as regressor_bench
 from . import sim as sim_bench
 from .casadi_ref import SXModel, generate_c, reference_function
 from .functions import FUNCTIONS, Selected, make_inputs, others, select, throughput_entry, unlisted
@@ -56,7 +57,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--quick", action="store_true", help="few samples, for trying the bench out (noisier)")
     p.add_argument("--no-pinocchio-cpp", action="store_true",
                    help="skip Pinocchio C++ (its first build takes minutes; later runs use bench/.cache)")
-    p.add_argument("--only", choices=["functions", "ik", "sim", "load", "scaling"],
+    p.add_argument("--only", choices=["functions", "ik", "sim", "load", "scaling", "regressor"],
                    help="only the function groups (kinematics, dynamics), only the IK benchmark, only the "
                         "simulation benchmark, only the cold first load or only the scaling benchmark "
                         "(default: all but scaling)")
@@ -135,6 +136,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.only in (None, "load"):
         phase("cold first load (welding7 and a 7-joint chain, empty compile cache) ...")
         status |= load_bench.run(args, phase)
+    if args.only in (None, "regressor"):
+        phase(f"regressor benchmark ({args.robot}: generated C vs Pinocchio C++ computeJointTorqueRegressor) ...")
+        regressor_bench.run(args.robot, args.samples, args.sample_ms, args.quick, args.out)
     if args.only == "scaling" or (args.only is None and args.scaling):
         phase(f"scaling benchmark (random chains n = {', '.join(map(str, args.scaling_n))}) ...")
         status |= scaling.run(args, phase, args.out)

@@ -56,7 +56,8 @@ def cxx() -> list[str]:
 
 def cache_path() -> Path:
     """Where the binary for the current source, compiler and versions lives."""
-    sources = [BENCH_DIR / "cpp" / "pinocchio_bench.cpp", BENCH_DIR / "c" / "bench_timing.h"]
+    sources = [BENCH_DIR / "cpp" / "pinocchio_bench.cpp", BENCH_DIR / "cpp" / "pin_model.hpp",
+               BENCH_DIR / "c" / "bench_timing.h"]
     cc = cxx()
     try:
         version = subprocess.run([*cc, "--version"], capture_output=True, text=True, check=False).stdout
