@@ -206,7 +206,7 @@ def test_cli_identify_writes_the_report(welding7, excitation, plant, tmp_path, c
     status = cli.main(["identify", "--robot", robot_dir, "--data", str(tmp_path / "log.npz"), "--validation",
                        str(tmp_path / "log.npz"), "--cutoff", "3", "--out", str(tmp_path / "out")])
     out = capsys.readouterr().out
-    assert status == 0 and "62 base parameters" in out and "validation torque RMS (wls)" in out
+    assert status == 0 and "62 base parameters" in out and "under 5 %" in out and "validation torque RMS (wls)" in out
     assert (tmp_path / "out" / "report.md").exists()
     np.savez(tmp_path / "bad.npz", t=result.t, q=result.q)
     assert cli.main(["identify", "--robot", robot_dir, "--data", str(tmp_path / "bad.npz")]) == 2

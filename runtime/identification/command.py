@@ -72,9 +72,11 @@ def run(args: argparse.Namespace) -> int:
     except (DataError, ValueError, ModuleNotFoundError) as exc:
         print(f"armgen identify: error: {exc}", file=sys.stderr)
         return 2
-    rel = 100 * result.best.std / np.maximum(np.abs(result.best.theta), 1e-300)
+    best = result.best
+    well = int(np.sum(best.std < 0.05 * np.abs(best.theta)))
     print(f"{report}: {len(result.names)} base parameters from {result.samples} samples, cond(W_b) "
-          f"{result.condition:.4g}; median relative standard deviation {np.median(rel):.3g} %")
+          f"{result.condition:.4g}; {well} with σ under 5 % of their value (the others are small or zero: see the "
+          f"report's 95 % intervals)")
     if validation is not None:
         for key in ("nominal", "wls"):
             print(f"  validation torque RMS ({key}): " + ", ".join(f"{v:.3g}" for v in validation.rms[key]))
