@@ -212,3 +212,13 @@ def test_cli_identify_writes_the_report(welding7, excitation, plant, tmp_path, c
     assert cli.main(["identify", "--robot", robot_dir, "--data", str(tmp_path / "bad.npz")]) == 2
     assert "tau: missing" in capsys.readouterr().err
     assert math.isfinite(float(out.split("cond(W_b) ")[1].split(";")[0]))
+
+
+def test_without_scipy_the_error_names_the_extra(monkeypatch) -> None:
+    import sys
+
+    from armgen.runtime.identification.excitation import require_scipy
+
+    monkeypatch.setitem(sys.modules, "scipy.optimize", None)
+    with pytest.raises(ModuleNotFoundError, match=r"pip install 'armgen\[identify\]'"):
+        require_scipy()
