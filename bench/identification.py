@@ -24,10 +24,11 @@ from armgen.runtime import load, sim
 from armgen.runtime.identification import optimise_excitation
 from armgen.runtime.identification.estimate import JointLog, identify
 from armgen.runtime.identification.report import Z95, validate, write_report
-from armgen.testing.identification import derive_to, perturbed_model
+from armgen.testing.identification import derive_to, perturbed_model, welding7_ranges
 
 from . import RESULTS_DIR, ROOT
 
+LOWER, UPPER = welding7_ranges()
 CONFIG = sim.ControlConfig(controller="computed-torque", control_rate=1000.0, bandwidth=10.0, disturbance_std=0.2,
                            seed=3)
 
@@ -40,7 +41,7 @@ def main(out: Path = RESULTS_DIR, iterations: int = 60) -> dict:
         plant = load(derive_to(model, Path(tmp)))
         truth = nominal.to_base_parameters(np.array([p.value for p in dynamic_parameters(model)]))
         design = optimise_excitation(nominal, period=10.0, harmonics=5, samples=100, max_iterations=iterations,
-                                     torque_fraction=0.7, position_margin=0.1)
+                                     torque_fraction=0.7, position_margin=0.1, lower=LOWER, upper=UPPER)
         print(f"excitation: cond {design.initial_condition:.4g} -> {design.condition:.4g} in {design.iterations} "
               f"iterations ({time.monotonic() - start:.0f} s)", flush=True)
 
@@ -52,7 +53,7 @@ def main(out: Path = RESULTS_DIR, iterations: int = 60) -> dict:
         log = log_of(design.excitation, 3, "simulated excitation (3 periods)")
         result = identify(nominal, log, cutoff=3.0, physical=True)
         other = optimise_excitation(nominal, period=10.0, harmonics=5, samples=100, max_iterations=3, seed=9,
-                                    torque_fraction=0.7, position_margin=0.1)
+                                    torque_fraction=0.7, position_margin=0.1, lower=LOWER, upper=UPPER)
         validation = validate(nominal, result, log_of(other.excitation, 1, "simulated validation trajectory"))
     report = write_report(result, out / "identification", nominal, validation=validation, truth=truth)
     wls = result.best

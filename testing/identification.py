@@ -53,3 +53,17 @@ def derive_to(model: RobotModel, out: Path) -> Path:
     folder = Path(out) / model.name
     write_tree(derive_model(model, christoffel=False), folder)
     return folder
+
+
+# welding7's wrist (Ry q5, Rz q6, Rx q7) locks at q6 = ±90°: q5 and q7 turn about one axis, D(q) is near singular
+# (cond ~1e6: link 6 is small) and no closed loop follows a reference through it. Excitations stay within ±63°.
+WELDING7_Q6_RANGE = 1.1  # [rad]
+
+
+def welding7_ranges() -> tuple[list[float], list[float]]:
+    """(lower, upper) [rad] for ``optimise_excitation`` on welding7: its limits, q6 kept off the wrist lock."""
+    inf = float("inf")
+    lower = [-inf] * 7
+    upper = [inf] * 7
+    lower[5], upper[5] = -WELDING7_Q6_RANGE, WELDING7_Q6_RANGE
+    return lower, upper

@@ -120,6 +120,8 @@ def test_regressor_equals_pinocchio_and_inverse_dynamics(case, backend: str) -> 
         _close(y[:, :10 * n], _pinocchio_regressor(model, pm, data, q[k], qd[k], qdd[k]),
                f"{model.name} inertial columns vs computeJointTorqueRegressor")
         _close(y[:, 10 * n:], _drive_columns(robot, qd[k], qdd[k]), f"{model.name} drive columns")
+        _close(robot.base_regressor(q[k], qd[k], qdd[k]), y[:, list(robot.parameter_sets.base_columns)],
+               f"{model.name} base_regressor vs the kept columns")
 
 
 def test_base_parameters_rank_and_regrouping(case) -> None:

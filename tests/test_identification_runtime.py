@@ -30,8 +30,9 @@ from armgen.runtime.identification.estimate import (
     read_log,
 )
 from armgen.runtime.identification.report import validate, write_report
-from armgen.testing.identification import derive_to, perturbed_model
+from armgen.testing.identification import derive_to, perturbed_model, welding7_ranges
 
+LOWER, UPPER = welding7_ranges()
 CONFIG = sim.ControlConfig(controller="computed-torque", control_rate=1000.0, bandwidth=10.0, disturbance_std=0.2,
                            seed=3)
 
@@ -40,7 +41,7 @@ CONFIG = sim.ControlConfig(controller="computed-torque", control_rate=1000.0, ba
 def excitation(welding7):
     """A short optimised excitation of the nominal welding7 (3 s period, 3 harmonics, a few iterations)."""
     return optimise_excitation(welding7["c"], period=3.0, harmonics=3, samples=40, max_iterations=8,
-                               torque_fraction=0.7, position_margin=0.1)
+                               torque_fraction=0.7, position_margin=0.1, lower=LOWER, upper=UPPER)
 
 
 def test_fourier_series_starts_at_rest_is_periodic_and_differentiates(welding7) -> None:
@@ -181,7 +182,7 @@ def test_end_to_end_identifies_the_perturbed_plant(welding7, excitation, plant, 
     assert np.all(physical.standard[10 * n:] >= 0)
     # a second trajectory: the identified model predicts its torques far better than the nominal one
     other = optimise_excitation(robot, period=3.0, harmonics=3, samples=40, max_iterations=2, seed=9,
-                                torque_fraction=0.7, position_margin=0.1)
+                                torque_fraction=0.7, position_margin=0.1, lower=LOWER, upper=UPPER)
     val_log, _ = _simulated_log(plant_robot, other.excitation, periods=1)
     validation = validate(robot, result, val_log)
     assert np.all(validation.rms["wls"] < 0.2 * validation.rms["nominal"] + 0.05)

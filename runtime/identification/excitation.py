@@ -132,7 +132,8 @@ def optimise_excitation(robot: Robot, *, period: float = 10.0, harmonics: int = 
                         q_start: np.ndarray | None = None, position_margin: float = 0.05,
                         velocity_fraction: float = 0.6, torque_fraction: float = 0.8,
                         acceleration: float | np.ndarray | None = None, seed: int = 0, max_iterations: int = 100,
-                        amplitude: float = 0.3) -> ExcitationResult:
+                        amplitude: float = 0.3, lower: np.ndarray | None = None, upper: np.ndarray | None = None
+                        ) -> ExcitationResult:
     """An excitation trajectory minimising cond(W_b) under the robot's limits (module docstring).
 
     Args:
@@ -146,6 +147,8 @@ def optimise_excitation(robot: Robot, *, period: float = 10.0, harmonics: int = 
         velocity_fraction, torque_fraction: of the velocity and effort limits (an unlimited velocity: 3 rad/s or
             1 m/s); ``acceleration``: |q̈| bound [rad/s² or m/s²] (default 4 x the velocity bound, per second).
         seed: of the random start; ``amplitude``: its joint velocity amplitude as a fraction of the bound.
+        lower, upper: narrower position ranges than the limits [rad or m] (each within them), e.g. to keep a
+            spherical wrist off its singularity, where D(q) is near singular and a closed loop cannot follow.
 
     Raises:
         ValueError: a bad argument, or a start pose outside the limits.
@@ -165,8 +168,14 @@ def optimise_excitation(robot: Robot, *, period: float = 10.0, harmonics: int = 
         raise ValueError(f"optimise_excitation: samples: {samples} instants x {n} joints give fewer rows than the "
                          f"{b} base parameters")
     start = np.array(robot.home()[1] if q_start is None else q_start, dtype=float)
-    lower = np.where(np.isfinite(robot.lower), robot.lower + position_margin, -np.inf)
-    upper = np.where(np.isfinite(robot.upper), robot.upper - position_margin, np.inf)
+    lo = robot.lower if lower is None else np.maximum(robot.lower, np.asarray(lower, dtype=float))
+    hi = robot.upper if upper is None else np.minimum(robot.upper, np.asarray(upper, dtype=float))
+    if lo.shape != (n,) or hi.shape != (n,) or np.any(lo >= hi):
+        raise ValueError(f"optimise_excitation: lower, upper: expected {n} ranges with lower < upper, got "
+                         f"{np.asarray(lower).tolist() if lower is not None else None}, "
+                         f"{np.asarray(upper).tolist() if upper is not None else None}")
+    lower = np.where(np.isfinite(lo), lo + position_margin, -np.inf)
+    upper = np.where(np.isfinite(hi), hi - position_margin, np.inf)
     if start.shape != (n,) or np.any(start < lower) or np.any(start > upper):
         raise ValueError(f"optimise_excitation: q_start: expected {n} positions within the limits less the margin "
                          f"{position_margin}, got {start.tolist()}")
