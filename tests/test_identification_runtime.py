@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from armgen.derive.identification import dynamic_parameters
 from armgen.runtime import cli, sim
-from armgen.runtime.identification import FourierExcitation, optimise_excitation, write_reference
+from armgen.runtime.identification import FourierExcitation, optimise_excitation, read_reference, write_reference
 from armgen.runtime.identification.estimate import (
     DataError,
     JointLog,
@@ -39,9 +39,10 @@ CONFIG = sim.ControlConfig(controller="computed-torque", control_rate=1000.0, ba
 
 @pytest.fixture(scope="module")
 def excitation(welding7):
-    """A short optimised excitation of the nominal welding7 (3 s period, 3 harmonics, a few iterations)."""
+    """A short optimised excitation of the nominal welding7 (3 s period, 3 harmonics, a few iterations); its q6 stays
+    within -38°..31°, off the wrist lock at ±90°, without ``welding7_ranges`` (the validation trajectory uses them)."""
     return optimise_excitation(welding7["c"], period=3.0, harmonics=3, samples=40, max_iterations=8,
-                               torque_fraction=0.7, position_margin=0.1, lower=LOWER, upper=UPPER)
+                               torque_fraction=0.7, position_margin=0.1)
 
 
 def test_fourier_series_starts_at_rest_is_periodic_and_differentiates(welding7) -> None:
@@ -85,6 +86,9 @@ def test_reference_files_round_trip(welding7, excitation, tmp_path) -> None:
         np.testing.assert_allclose(q, excitation.excitation.evaluate(t)[0])
     table = np.loadtxt(csv, delimiter=",", skiprows=1)
     assert table.shape[1] == 1 + 3 * robot.dof
+    for path in (npz, csv):
+        t, q, qd, qdd = read_reference(path)
+        np.testing.assert_allclose(np.hstack([q, qd, qdd]), np.hstack(excitation.excitation.evaluate(t)), atol=1e-9)
     assert open(csv).readline().startswith("t,q1,q2")
     with pytest.raises(ValueError, match=r"expected a \.npz or \.csv"):
         write_reference(tmp_path / "exc.txt", robot, excitation.excitation, 200.0)
@@ -169,8 +173,10 @@ def test_end_to_end_identifies_the_perturbed_plant(welding7, excitation, plant, 
     wls = result.best
     scale = np.abs(truth).max()
     error = np.abs(wls.theta - truth)
-    # every parameter within 6 σ (+ a floor for those the short run barely sees); the nominal model is far off
-    assert np.all(error <= 6 * wls.std + 1e-3 * scale), np.max((error - 1e-3 * scale) / wls.std)
+    # every parameter within 10 σ (+ a floor for those the short run barely sees): the least-squares σ take the
+    # rows as independent, and closed-loop noise (the disturbance moves q̈ too) and the filter's correlated
+    # residuals make them 2-3x too small (bench.identification: median |error| / σ 2.2); the nominal is far off
+    assert np.all(error <= 10 * wls.std + 1e-3 * scale), np.max((error - 1e-3 * scale) / wls.std)
     big = np.abs(truth) > 0.05 * scale
     assert np.max(error[big] / np.abs(truth[big])) < 0.1
     assert np.max(np.abs(robot.base_parameters - truth)[big] / np.abs(truth[big])) > 0.15

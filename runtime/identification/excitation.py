@@ -308,3 +308,18 @@ def write_reference(path: str | Path, robot: Robot, excitation: FourierExcitatio
         raise ValueError(f"write_reference: {path}: expected a .npz or .csv file name")
     _atomic(path, write)
     return path
+
+
+def read_reference(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(t, q_ref, qd_ref, qdd_ref) of a reference ``write_reference`` wrote (``.npz`` or ``.csv``), ready for
+    ``sim.simulate(robot, config, q_ref, qd_ref, qdd_ref)`` (sampled at the loop's control rate)."""
+    path = Path(path)
+    if path.suffix == ".npz":
+        with np.load(path, allow_pickle=False) as data:
+            return data["t"], data["q_ref"], data["qd_ref"], data["qdd_ref"]
+    table = np.atleast_2d(np.loadtxt(path, delimiter=",", skiprows=1))
+    n = (table.shape[1] - 1) // 3
+    if table.shape[1] != 1 + 3 * n or n == 0:
+        raise ValueError(f"read_reference: {path}: expected columns t, n positions, n velocities, n accelerations; "
+                         f"got {table.shape[1]} columns")
+    return table[:, 0], table[:, 1:1 + n], table[:, 1 + n:1 + 2 * n], table[:, 1 + 2 * n:]
