@@ -193,14 +193,15 @@ def test_end_to_end_identifies_the_perturbed_plant(welding7, excitation, plant, 
     validation = validate(robot, result, val_log)
     assert np.all(validation.rms["wls"] < 0.2 * validation.rms["nominal"] + 0.05)
     assert np.all(validation.rms["physical"] < 0.5 * validation.rms["nominal"] + 0.05)
-    report = write_report(result, tmp_path / "report", robot, validation=validation, truth=truth)
+    report = write_report(result, tmp_path / "report", robot, validation=validation, truth=truth,
+                          formats=("png",))
     text = report.read_text()
     assert "| 2 | `mx2R` = 0.4*m2 + mx2" in text and "## Torque prediction on a validation log" in text
     assert {p.name for p in report.parent.iterdir()} >= {"report.md", "parameters.csv", "result.json",
                                                         "parameters.png", "validation.png"}
     summary = json.loads((report.parent / "result.json").read_text())
     assert summary["estimates"]["wls"]["theta"] == pytest.approx(wls.theta.tolist())
-    write_report(result, tmp_path / "report", robot)  # replaced whole: no validation left from the first
+    write_report(result, tmp_path / "report", robot, formats=("png",))  # replaced whole: no validation plot left
     assert not (tmp_path / "report" / "validation.png").exists()
     assert [p.name for p in tmp_path.iterdir()] == ["report"]
 
