@@ -142,8 +142,12 @@ def run(robot_name: str = "welding7", samples: int = 61, sample_ms: float = 2.0,
     for v in timing["variants"]:
         lines.append(f"| {v['name']} | {v['median_ns']:.1f} | {v['q1_ns']:.1f} | {v['q3_ns']:.1f} | "
                      f"{v['min_ns']:.1f} |")
-    lines += ["", f"armgen is **{theirs / ours:.2f}x** Pinocchio's time ratio (Pinocchio / armgen) on this run; "
-              f"armgen's regressor is {result['ops']} operations after CSE.", "",
+    min_ratio = (by_name["pinocchio_cpp/computeJointTorqueRegressor"]["min_ns"]
+                 / by_name["armgen_c/regressor"]["min_ns"])
+    lines += ["", f"Pinocchio takes **{theirs / ours:.2f}x** armgen's time on this run (medians; minima "
+              f"{min_ratio:.2f}x); armgen's regressor is {result['ops']} operations after CSE. On a shared "
+              f"machine armgen's samples spread more (q1 to q3) than Pinocchio's; its minimum is the uncontended "
+              f"cost.", "",
               f"Agreement on {DUMP} seeded states: armgen Y π vs Pinocchio Y π (+ drives) {worst_tau:.2g}, vs "
               f"armgen's inverse_dynamics {worst_id:.2g}, Pinocchio C++ vs its Python binding {worst_pin:.2g} "
               f"(torque scale {scale:.3g} N·m).", "",
