@@ -146,8 +146,7 @@ def run(robot_name: str = "welding7", samples: int = 61, sample_ms: float = 2.0,
                  / by_name["armgen_c/regressor"]["min_ns"])
     lines += ["", f"Pinocchio takes **{theirs / ours:.2f}x** armgen's time on this run (medians; minima "
               f"{min_ratio:.2f}x); armgen's regressor is {result['ops']} operations after CSE. On a shared "
-              f"machine armgen's samples spread more (q1 to q3) than Pinocchio's; its minimum is the uncontended "
-              f"cost.", "",
+              f"machine the samples spread (q1 to q3: other jobs); the minima are the uncontended costs.", "",
               f"Agreement on {DUMP} seeded states: armgen Y π vs Pinocchio Y π (+ drives) {worst_tau:.2g}, vs "
               f"armgen's inverse_dynamics {worst_id:.2g}, Pinocchio C++ vs its Python binding {worst_pin:.2g} "
               f"(torque scale {scale:.3g} N·m).", "",
