@@ -83,6 +83,14 @@ class Robot:
     joints: tuple[JointInfo, ...]
     manifest: dict[str, Any]
     path: Path
+    # Identification (manifest dynamic_parameters / base_parameters; None or () in a build without them):
+    # nominal standard parameters π (p,), base parameters K π (b,), K (b × p), and their names.
+    parameter_sets: parameters_mod.ParameterSets | None
+    dynamic_parameters: np.ndarray | None
+    dynamic_parameter_names: tuple[str, ...]
+    base_parameters: np.ndarray | None
+    base_parameter_names: tuple[str, ...]
+    standard_to_base: np.ndarray | None
 
     def __init__(self, path: Path, manifest: dict[str, Any], calls: dict[str, Callable[..., Any]],
                  backend: str) -> None:
