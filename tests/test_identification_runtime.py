@@ -173,10 +173,10 @@ def test_end_to_end_identifies_the_perturbed_plant(welding7, excitation, plant, 
     wls = result.best
     scale = np.abs(truth).max()
     error = np.abs(wls.theta - truth)
-    # every parameter within 10 σ (+ a floor for those the short run barely sees): the least-squares σ take the
-    # rows as independent, and closed-loop noise (the disturbance moves q̈ too) and the filter's correlated
-    # residuals make them 2-3x too small (bench.identification: median |error| / σ 2.2); the nominal is far off
-    assert np.all(error <= 10 * wls.std + 1e-3 * scale), np.max((error - 1e-3 * scale) / wls.std)
+    # every parameter within 5 σ (+ a floor for those the short run barely sees); σ allows for the residuals'
+    # correlation (bench.identification: median |error| / σ 0.82, 55 of 62 inside the 95 % interval)
+    assert np.all(error <= 5 * wls.std + 1e-3 * scale), np.max((error - 1e-3 * scale) / wls.std)
+    assert np.median(error / wls.std) < 2.0
     big = np.abs(truth) > 0.05 * scale
     assert np.max(error[big] / np.abs(truth[big])) < 0.1
     assert np.max(np.abs(robot.base_parameters - truth)[big] / np.abs(truth[big])) > 0.15

@@ -184,7 +184,9 @@ def stack(robot: Robot, data: Processed) -> tuple[np.ndarray, np.ndarray]:
 
 def _least_squares(w: np.ndarray, y: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """θ, std(θ), residual RMS per joint of min Σ ((W θ − y)_kj w_j)²; cov = (WᵀΣ⁻¹W)⁻¹ scaled by the weighted
-    residual variance (1 when the weights are the true 1/σ_j)."""
+    residual variance (1 when the weights are the true 1/σ_j), inflated by (1 + ρ)/(1 − ρ), ρ the residuals' mean
+    lag-one autocorrelation over time: filtered residuals are not independent from row to row, and taking them
+    so understates σ (the variance of a mean of AR(1) noise)."""
     k, n, b = w.shape
     a = (w * weights[None, :, None]).reshape(k * n, b)
     r = (y * weights[None, :]).reshape(k * n)
@@ -192,6 +194,11 @@ def _least_squares(w: np.ndarray, y: np.ndarray, weights: np.ndarray) -> tuple[n
     residual = (w @ theta - y)
     dof = max(1, k * n - b)
     variance = float(np.sum((residual * weights) ** 2)) / dof
+    if k > 2:
+        e = residual - residual.mean(axis=0)
+        rho = float(np.mean(np.sum(e[1:] * e[:-1], axis=0) / np.maximum(np.sum(e * e, axis=0), 1e-300)))
+        rho = min(max(rho, 0.0), 0.95)
+        variance *= (1.0 + rho) / (1.0 - rho)
     gram_inv = np.linalg.pinv(a.T @ a)
     std = np.sqrt(np.maximum(np.diag(gram_inv) * variance, 0.0))
     return theta, std, np.sqrt(np.mean(residual**2, axis=0))
