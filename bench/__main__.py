@@ -35,6 +35,7 @@ from armgen.runtime import build, load
 
 from . import CACHE_DIR, RESULTS_DIR, ROOT, charness, ik, pinocchio_cpp, pybench, report, scaling, system
 from . import load as load_bench
+from . import regressor as regressor_bench
 from . import sim as sim_bench
 from .casadi_ref import SXModel, generate_c, reference_function
 from .functions import FUNCTIONS, Selected, make_inputs, others, select, throughput_entry, unlisted
@@ -56,11 +57,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--quick", action="store_true", help="few samples, for trying the bench out (noisier)")
     p.add_argument("--no-pinocchio-cpp", action="store_true",
                    help="skip Pinocchio C++ (its first build takes minutes; later runs use bench/.cache)")
-    p.add_argument("--only", choices=["functions", "ik", "sim", "load", "scaling", "derivatives", "topp", "sweep"],
+    p.add_argument("--only", choices=["functions", "ik", "sim", "load", "scaling", "derivatives", "topp", "regressor",
+                                      "sweep"],
                    help="only the function groups (kinematics, dynamics), only the IK benchmark, only the "
                         "simulation benchmark, only the cold first load, only the scaling benchmark, only the "
-                        "dynamics derivatives, only the time-optimal transit or only the design-study benchmark "
-                        "on Dask (default: all but scaling and sweep)")
+                        "dynamics derivatives, only the time-optimal transit, only the regressor or only the "
+                        "design-study benchmark on Dask (default: all but scaling and sweep)")
     p.add_argument("--scaling", action="store_true",
                    help="include the scaling benchmark in a full run (opt-in: its first run takes ~40 min)")
     p.add_argument("--scaling-n", type=lambda s: [int(x) for x in s.split(",")], default=list(scaling.NS),
@@ -154,6 +156,9 @@ def main(argv: list[str] | None = None) -> int:
         phase(f"design-study benchmark (variants per second, direct vs 1 and 2 Dask workers, "
               f"{args.sweep_n} variants x {args.sweep_rounds} rounds) ...")
         status |= sweep_bench.main(args.out, phase, args.sweep_n, args.sweep_rounds)
+    if args.only in (None, "regressor"):
+        phase(f"regressor benchmark ({args.robot}: generated C vs Pinocchio C++ computeJointTorqueRegressor) ...")
+        regressor_bench.run(args.robot, args.samples, args.sample_ms, args.quick, args.out)
     if args.only == "scaling" or (args.only is None and args.scaling):
         phase(f"scaling benchmark (random chains n = {', '.join(map(str, args.scaling_n))}) ...")
         status |= scaling.run(args, phase, args.out)

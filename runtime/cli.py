@@ -34,6 +34,7 @@ from . import sim
 from .core.build import CacheError, CompileError, LockTimeoutError
 from .core.manifest import ManifestError
 from .core.robot import Robot, load
+from .identification import command as identify_command
 from .kinematics.ik_analytic import IKError
 from .plots import timeseries
 from .sweep.study import StudyError
@@ -485,6 +486,7 @@ def _main(argv: list[str] | None) -> int:
     sub.add_parser("export-urdf", help="a model as a URDF file: armgen export-urdf welding7 > welding7.urdf")
     _add_simulate(sub)
     _add_sweep(sub)
+    identify_command.add_parser(sub)
     args = parser.parse_args(argv)
     if args.command == "demo":
         from .demo import run  # matplotlib and the planner only for this command
@@ -499,6 +501,8 @@ def _main(argv: list[str] | None) -> int:
         return _simulate(args)
     if args.command == "sweep":
         return _sweep(args)
+    if args.command == "identify":
+        return identify_command.run(args)
     return _info(args.robot)
 
 
