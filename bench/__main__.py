@@ -16,6 +16,8 @@ derives for tens of minutes; later runs reuse bench/.cache/scaling).
 Then the simulation benchmark (``bench.sim``: the compiled closed loop vs the
 same loop in Python around Pinocchio, and the tracking table at 166.67 Hz and
 5 kHz), written to ``sim.md``/``sim.json``; ``--only sim`` runs only that.
+Then the batched-rollouts benchmark (``bench.rollouts``: ``sim.simulate_batch`` vs one-at-a-time
+``sim.simulate`` of the same variants), ``rollouts.md``/``.json``; ``--only rollouts`` runs only that.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from armgen.runtime import build, load
 
 from . import CACHE_DIR, RESULTS_DIR, ROOT, charness, ik, pinocchio_cpp, pybench, report, scaling, system
 from . import load as load_bench
+from . import rollouts as rollouts_bench
 from . import sim as sim_bench
 from .casadi_ref import SXModel, generate_c, reference_function
 from .functions import FUNCTIONS, Selected, make_inputs, others, select, throughput_entry, unlisted
@@ -56,10 +59,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--quick", action="store_true", help="few samples, for trying the bench out (noisier)")
     p.add_argument("--no-pinocchio-cpp", action="store_true",
                    help="skip Pinocchio C++ (its first build takes minutes; later runs use bench/.cache)")
-    p.add_argument("--only", choices=["functions", "ik", "sim", "load", "scaling"],
+    p.add_argument("--only", choices=["functions", "ik", "sim", "rollouts", "load", "scaling"],
                    help="only the function groups (kinematics, dynamics), only the IK benchmark, only the "
-                        "simulation benchmark, only the cold first load or only the scaling benchmark "
-                        "(default: all but scaling)")
+                        "simulation benchmark, only the batched rollouts, only the cold first load or only the "
+                        "scaling benchmark (default: all but scaling)")
     p.add_argument("--scaling", action="store_true",
                    help="include the scaling benchmark in a full run (opt-in: its first run takes ~40 min)")
     p.add_argument("--scaling-n", type=lambda s: [int(x) for x in s.split(",")], default=list(scaling.NS),
@@ -132,6 +135,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.only in (None, "sim"):
         phase("simulation benchmark (welding7, 10 s at 5 kHz: compiled loop vs Pinocchio in Python) ...")
         status |= sim_bench.main(args.out, phase, args.sim_rounds)
+    if args.only in (None, "rollouts"):
+        phase("rollouts benchmark (sim.simulate_batch vs one-at-a-time sim.simulate, K = 8 and 16) ...")
+        status |= rollouts_bench.main(args.out, phase)
     if args.only in (None, "load"):
         phase("cold first load (welding7 and a 7-joint chain, empty compile cache) ...")
         status |= load_bench.run(args, phase)

@@ -111,6 +111,8 @@ def _arg_what(model: RobotModel, arg_name: str, doc: str, unit: str) -> str:
     return f"{doc} of {model.name} [{unit}]"
 
 
+# The functions the simulator's batch calls lane-major (<function>_soa, templates/c/function.c.jinja).
+SIM_SOA_FUNCTIONS = ("forward_dynamics", "inverse_dynamics", "gravity_vector")
 # Functions with more operations get the plain batch loop: bounds the vector kernels' compile time.
 LANE_MAX_OPS = 3000
 
@@ -185,6 +187,7 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
         elif not isinstance(expr, se.Number):  # constants are written as themselves
             first[expr] = st
     copied = {(c["arg"], c["index"]) for c in copies}
+    lanes = _lane_plan(low, loads, assigns)
     return {
         "name": spec.name,
         "doc": spec.doc,
@@ -199,7 +202,9 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
         "stores": stores,
         "c_stores": [st for st in stores if (st["arg"], st["index"]) not in copied],
         "c_copies": copies,
-        "lanes": _lane_plan(low, loads, assigns),
+        "lanes": lanes,
+        # a lane-major entry (<function>_soa) for the simulator's batch of rollouts, where the function has lanes
+        "soa": lanes is not None and spec.name in SIM_SOA_FUNCTIONS,
         "py_outputs": py_outputs,
         "singular_hint": SINGULAR_HINTS.get(spec.name, "overflow in the generated expressions"),
     }
@@ -280,6 +285,7 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         else analytic_ik.template_context(model),
     }
     context["ik_analytic"] = context["ika"] is not None
+    context["soa_functions"] = [f["name"] for f in functions if f["soa"]]
     context["sim_options"] = _sim_options(prefix)
     context["ik_options"] = list(IK_OPTIONS) + (["p"] if parameters else [])
     context["kernels_guard"] = f"ARMGEN_{model.name.upper()}_KERNELS_H"

@@ -137,18 +137,20 @@ void panda_gravity_vector(const double q[7], double g[7])
     g[6] = (0.025247068692827765*t67 - 0.019957855994472223*t68 - 0.025247068692827765*t66 - s6*t65)*c7 - (0.019957855994472223*t67 + 0.025247068692827765*s6*t64 + 0.025247068692827765*t68 - 0.019957855994472223*t66)*s7;
 }
 #if ARMGEN_LANES > 1
-/* gravity_vector of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void panda_gravity_vector_lanes(const double *q, double *g)
+/* gravity_vector of ARMGEN_LANES configurations, lane-major: entry k of each input and output for lane l at
+ * [k * stride + l] (stride >= ARMGEN_LANES), the layout of the lane kernel's own arrays, so a caller that
+ * keeps its state lane-major (the simulator's batch) calls it without transposing. */
+void panda_gravity_vector_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT g)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_out_g[7][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
     double armgen_angle[6 * ARMGEN_LANES];
     double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
-    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
-        }
-    }
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
@@ -253,6 +255,38 @@ static void panda_gravity_vector_lanes(const double *q, double *g)
         armgen_out_g[5][armgen_l] = (1.7050241616318902*t59 + 1.7050241616318902*t60 + 2.2744244919379497*t62 + 2.2744244919379497*t63 + t5*t64 - s7*t65)*c6 - (2.2744244919379497*t59 + 2.2744244919379497*t60 + t5*t61 - 1.7050241616318902*t62 - 1.7050241616318902*t63 - t4*t61)*s6;
         armgen_out_g[6][armgen_l] = (0.025247068692827765*t67 - 0.019957855994472223*t68 - 0.025247068692827765*t66 - s6*t65)*c7 - (0.019957855994472223*t67 + 0.025247068692827765*s6*t64 + 0.025247068692827765*t68 - 0.019957855994472223*t66)*s7;
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[7];
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_g[7];
+                panda_gravity_vector(one_q, one_g);
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    armgen_out_g[armgen_i][armgen_l] = one_g[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(g + armgen_i * stride, armgen_out_g[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* gravity_vector of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void panda_gravity_vector_lanes(const double *q, double *g)
+{
+    double armgen_in_q[7][ARMGEN_LANES];
+    double armgen_out_g[7][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
+        }
+    }
+    panda_gravity_vector_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_out_g[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
         armgen_transpose8(&armgen_out_g[armgen_i][0], g + armgen_i, 7);
@@ -265,12 +299,19 @@ static void panda_gravity_vector_lanes(const double *q, double *g)
             g[armgen_l * 7 + armgen_i] = armgen_out_g[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                panda_gravity_vector(q + armgen_l * 7, g + armgen_l * 7);
-            }
-        }
+}
+#elif 1
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void panda_gravity_vector_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT g)
+{
+    double one_q[7];
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_g[7];
+    panda_gravity_vector(one_q, one_g);
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        g[armgen_i * stride] = one_g[armgen_i];
     }
 }
 #endif

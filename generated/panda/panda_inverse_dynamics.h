@@ -28,6 +28,16 @@ extern "C" {
  * The batch form takes `count` configurations one after another (row-major (count, n) arrays). */
 void panda_inverse_dynamics(const double q[7], const double qd[7], const double qdd[7], double tau[7]);
 void panda_inverse_dynamics_batch(size_t count, const double *q, const double *qd, const double *qdd, double *tau);
+#ifndef ARMGEN_RESTRICT
+#ifdef __cplusplus
+#define ARMGEN_RESTRICT __restrict
+#else
+#define ARMGEN_RESTRICT restrict
+#endif
+#endif
+/* The same for ARMGEN_LANES configurations (<robot>_sim_lanes()) in lane-major layout: entry k of every input and
+ * output for lane l at [k * stride + l], stride >= ARMGEN_LANES (the simulator's batch of rollouts). */
+void panda_inverse_dynamics_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, const double *ARMGEN_RESTRICT qdd, double *ARMGEN_RESTRICT tau);
 
 #ifdef __cplusplus
 }

@@ -131,6 +131,14 @@ ARMGEN_INLINE double armgen_cos(double x)
 #endif
 #endif
 
+#ifndef ARMGEN_RESTRICT /* the lane-major kernels' pointers (also in the function headers that declare them) */
+#ifdef __cplusplus
+#define ARMGEN_RESTRICT __restrict
+#else
+#define ARMGEN_RESTRICT restrict
+#endif
+#endif
+
 #if ARMGEN_LANES > 1
 /* n rounded up to a whole number of lane groups */
 #define ARMGEN_ROUND_UP(n) (((n) + ARMGEN_LANES - 1) / ARMGEN_LANES * ARMGEN_LANES)

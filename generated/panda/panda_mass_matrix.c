@@ -337,18 +337,17 @@ void panda_mass_matrix(const double q[7], double D[49])
     D[47] = D[41];
 }
 #if ARMGEN_LANES > 1
-/* mass_matrix of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void panda_mass_matrix_lanes(const double *q, double *D)
+static void panda_mass_matrix_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT D)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_out_D[49][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
     double armgen_angle[6 * ARMGEN_LANES];
     double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
-    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
-        }
-    }
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
@@ -650,6 +649,38 @@ static void panda_mass_matrix_lanes(const double *q, double *D)
         armgen_out_D[47][armgen_l] = t223;
         armgen_out_D[48][armgen_l] = 0.006684151967360946;
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[7];
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_D[49];
+                panda_mass_matrix(one_q, one_D);
+                for (int armgen_i = 0; armgen_i < 49; ++armgen_i) {
+                    armgen_out_D[armgen_i][armgen_l] = one_D[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 49; ++armgen_i) {
+        memcpy(D + armgen_i * stride, armgen_out_D[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* mass_matrix of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void panda_mass_matrix_lanes(const double *q, double *D)
+{
+    double armgen_in_q[7][ARMGEN_LANES];
+    double armgen_out_D[49][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
+        }
+    }
+    panda_mass_matrix_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_out_D[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 48; armgen_i += 8) {
         armgen_transpose8(&armgen_out_D[armgen_i][0], D + armgen_i, 49);
@@ -662,12 +693,19 @@ static void panda_mass_matrix_lanes(const double *q, double *D)
             D[armgen_l * 49 + armgen_i] = armgen_out_D[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                panda_mass_matrix(q + armgen_l * 7, D + armgen_l * 49);
-            }
-        }
+}
+#elif 0
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void panda_mass_matrix_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT D)
+{
+    double one_q[7];
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_D[49];
+    panda_mass_matrix(one_q, one_D);
+    for (size_t armgen_i = 0; armgen_i < 49; ++armgen_i) {
+        D[armgen_i * stride] = one_D[armgen_i];
     }
 }
 #endif

@@ -73,18 +73,17 @@ void panda_potential_energy(const double q[7], double P[1])
     P[0] = 12.026530260000001*(0.041065*t3 + 0.345563*t4 + t9 - 0.011953*t5) + 13.915816577215201 + 14.671070819999999*(0.0013603544171612299*(-c7*t3 - s7*t7) + 0.0017208742976286557*(c7*t7 - s7*t3) + 0.088*t7 + t10 - 0.1004852811486558*t6) + 16.34890455*(0.010517*t3 + 0.060149*t7 + t10 - 0.014117*t6) + 31.67260524*(0.039252*t0 + 0.249498*c2 + 0.333 - 0.027518*t1) + 35.19724995*(0.104419*t4 + t8 - 0.027454*t0 - 0.05317*t2) + 6.346344060000001*(0.003141*s2 + 0.02872*c2 + 0.333);
 }
 #if ARMGEN_LANES > 1
-/* potential_energy of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void panda_potential_energy_lanes(const double *q, double *P)
+static void panda_potential_energy_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT P)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_out_P[1][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
     double armgen_angle[6 * ARMGEN_LANES];
     double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
-    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
-        }
-    }
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
@@ -125,6 +124,38 @@ static void panda_potential_energy_lanes(const double *q, double *P)
         const double t10 = 0.384*t4 + t9;
         armgen_out_P[0][armgen_l] = 12.026530260000001*(0.041065*t3 + 0.345563*t4 + t9 - 0.011953*t5) + 13.915816577215201 + 14.671070819999999*(0.0013603544171612299*(-c7*t3 - s7*t7) + 0.0017208742976286557*(c7*t7 - s7*t3) + 0.088*t7 + t10 - 0.1004852811486558*t6) + 16.34890455*(0.010517*t3 + 0.060149*t7 + t10 - 0.014117*t6) + 31.67260524*(0.039252*t0 + 0.249498*c2 + 0.333 - 0.027518*t1) + 35.19724995*(0.104419*t4 + t8 - 0.027454*t0 - 0.05317*t2) + 6.346344060000001*(0.003141*s2 + 0.02872*c2 + 0.333);
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[7];
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_P[1];
+                panda_potential_energy(one_q, one_P);
+                for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+                    armgen_out_P[armgen_i][armgen_l] = one_P[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+        memcpy(P + armgen_i * stride, armgen_out_P[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* potential_energy of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void panda_potential_energy_lanes(const double *q, double *P)
+{
+    double armgen_in_q[7][ARMGEN_LANES];
+    double armgen_out_P[1][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
+        }
+    }
+    panda_potential_energy_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_out_P[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
         armgen_transpose8(&armgen_out_P[armgen_i][0], P + armgen_i, 1);
@@ -137,12 +168,19 @@ static void panda_potential_energy_lanes(const double *q, double *P)
             P[armgen_l * 1 + armgen_i] = armgen_out_P[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                panda_potential_energy(q + armgen_l * 7, P + armgen_l * 1);
-            }
-        }
+}
+#elif 0
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void panda_potential_energy_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT P)
+{
+    double one_q[7];
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_P[1];
+    panda_potential_energy(one_q, one_P);
+    for (size_t armgen_i = 0; armgen_i < 1; ++armgen_i) {
+        P[armgen_i * stride] = one_P[armgen_i];
     }
 }
 #endif

@@ -54,5 +54,11 @@ PyInit__armgen_panda(void)
         Py_DECREF(mod);
         return NULL;
     }
+    /* simulate_batch's rollouts per lockstep group, and the generated functions' vector lanes */
+    if (PyModule_AddIntConstant(mod, "sim_group", panda_sim_group()) < 0
+        || PyModule_AddIntConstant(mod, "lanes", panda_sim_lanes()) < 0) {
+        Py_DECREF(mod);
+        return NULL;
+    }
     return mod;
 }

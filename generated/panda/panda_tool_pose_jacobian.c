@@ -205,19 +205,18 @@ void panda_tool_pose_jacobian(const double q[7], double base_T_tool[16], double 
     base_J_tool[41] = base_T_tool[10];
 }
 #if ARMGEN_LANES > 1
-/* tool_pose_jacobian of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void panda_tool_pose_jacobian_lanes(const double *q, double *base_T_tool, double *base_J_tool)
+static void panda_tool_pose_jacobian_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT base_T_tool, double *ARMGEN_RESTRICT base_J_tool)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_out_base_T_tool[16][ARMGEN_LANES];
     double armgen_out_base_J_tool[42][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
     double armgen_angle[7 * ARMGEN_LANES];
     double armgen_sin_lanes[7 * ARMGEN_LANES], armgen_cos_lanes[7 * ARMGEN_LANES];
-    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
-        }
-    }
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
@@ -385,6 +384,46 @@ static void panda_tool_pose_jacobian_lanes(const double *q, double *base_T_tool,
         armgen_out_base_J_tool[40][armgen_l] = -t47;
         armgen_out_base_J_tool[41][armgen_l] = t54;
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[7];
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_base_T_tool[16];
+                double one_base_J_tool[42];
+                panda_tool_pose_jacobian(one_q, one_base_T_tool, one_base_J_tool);
+                for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+                    armgen_out_base_T_tool[armgen_i][armgen_l] = one_base_T_tool[armgen_i];
+                }
+                for (int armgen_i = 0; armgen_i < 42; ++armgen_i) {
+                    armgen_out_base_J_tool[armgen_i][armgen_l] = one_base_J_tool[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+        memcpy(base_T_tool + armgen_i * stride, armgen_out_base_T_tool[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 42; ++armgen_i) {
+        memcpy(base_J_tool + armgen_i * stride, armgen_out_base_J_tool[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* tool_pose_jacobian of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void panda_tool_pose_jacobian_lanes(const double *q, double *base_T_tool, double *base_J_tool)
+{
+    double armgen_in_q[7][ARMGEN_LANES];
+    double armgen_out_base_T_tool[16][ARMGEN_LANES];
+    double armgen_out_base_J_tool[42][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
+        }
+    }
+    panda_tool_pose_jacobian_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_out_base_T_tool[0][0], &armgen_out_base_J_tool[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
         armgen_transpose8(&armgen_out_base_T_tool[armgen_i][0], base_T_tool + armgen_i, 16);
@@ -409,12 +448,23 @@ static void panda_tool_pose_jacobian_lanes(const double *q, double *base_T_tool,
             base_J_tool[armgen_l * 42 + armgen_i] = armgen_out_base_J_tool[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[6 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                panda_tool_pose_jacobian(q + armgen_l * 7, base_T_tool + armgen_l * 16, base_J_tool + armgen_l * 42);
-            }
-        }
+}
+#elif 0
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void panda_tool_pose_jacobian_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT base_T_tool, double *ARMGEN_RESTRICT base_J_tool)
+{
+    double one_q[7];
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_base_T_tool[16];
+    double one_base_J_tool[42];
+    panda_tool_pose_jacobian(one_q, one_base_T_tool, one_base_J_tool);
+    for (size_t armgen_i = 0; armgen_i < 16; ++armgen_i) {
+        base_T_tool[armgen_i * stride] = one_base_T_tool[armgen_i];
+    }
+    for (size_t armgen_i = 0; armgen_i < 42; ++armgen_i) {
+        base_J_tool[armgen_i * stride] = one_base_J_tool[armgen_i];
     }
 }
 #endif

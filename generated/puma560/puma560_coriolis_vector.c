@@ -172,24 +172,21 @@ void puma560_coriolis_vector(const double q[6], const double qd[6], double Cqd[6
     Cqd[5] = 4e-05*t85;
 }
 #if ARMGEN_LANES > 1
-/* coriolis_vector of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void puma560_coriolis_vector_lanes(const double *q, const double *qd, double *Cqd)
+static void puma560_coriolis_vector_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, double *ARMGEN_RESTRICT Cqd)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[6][ARMGEN_LANES];
     double armgen_in_qd[6][ARMGEN_LANES];
     double armgen_out_Cqd[6][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        memcpy(armgen_in_qd[armgen_i], qd + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
     double armgen_angle[5 * ARMGEN_LANES];
     double armgen_sin_lanes[5 * ARMGEN_LANES], armgen_cos_lanes[5 * ARMGEN_LANES];
-    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
-        }
-    }
-    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 6 + armgen_i];
-        }
-    }
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
@@ -331,6 +328,48 @@ static void puma560_coriolis_vector_lanes(const double *q, const double *qd, dou
         armgen_out_Cqd[4][armgen_l] = t98;
         armgen_out_Cqd[5][armgen_l] = 4e-05*t85;
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[6];
+                for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_qd[6];
+                for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+                    one_qd[armgen_i] = armgen_in_qd[armgen_i][armgen_l];
+                }
+                double one_Cqd[6];
+                puma560_coriolis_vector(one_q, one_qd, one_Cqd);
+                for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+                    armgen_out_Cqd[armgen_i][armgen_l] = one_Cqd[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        memcpy(Cqd + armgen_i * stride, armgen_out_Cqd[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* coriolis_vector of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void puma560_coriolis_vector_lanes(const double *q, const double *qd, double *Cqd)
+{
+    double armgen_in_q[6][ARMGEN_LANES];
+    double armgen_in_qd[6][ARMGEN_LANES];
+    double armgen_out_Cqd[6][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 6 + armgen_i];
+        }
+    }
+    puma560_coriolis_vector_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_in_qd[0][0], &armgen_out_Cqd[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
         armgen_transpose8(&armgen_out_Cqd[armgen_i][0], Cqd + armgen_i, 6);
@@ -343,12 +382,23 @@ static void puma560_coriolis_vector_lanes(const double *q, const double *qd, dou
             Cqd[armgen_l * 6 + armgen_i] = armgen_out_Cqd[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                puma560_coriolis_vector(q + armgen_l * 6, qd + armgen_l * 6, Cqd + armgen_l * 6);
-            }
-        }
+}
+#elif 0
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void puma560_coriolis_vector_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, double *ARMGEN_RESTRICT Cqd)
+{
+    double one_q[6];
+    for (size_t armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_qd[6];
+    for (size_t armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        one_qd[armgen_i] = qd[armgen_i * stride];
+    }
+    double one_Cqd[6];
+    puma560_coriolis_vector(one_q, one_qd, one_Cqd);
+    for (size_t armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        Cqd[armgen_i * stride] = one_Cqd[armgen_i];
     }
 }
 #endif

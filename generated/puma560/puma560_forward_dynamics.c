@@ -355,30 +355,28 @@ void puma560_forward_dynamics(const double q[6], const double qd[6], const doubl
     qdd[5] = ldl_x5;
 }
 #if ARMGEN_LANES > 1
-/* forward_dynamics of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void puma560_forward_dynamics_lanes(const double *q, const double *qd, const double *tau, double *qdd)
+/* forward_dynamics of ARMGEN_LANES configurations, lane-major: entry k of each input and output for lane l at
+ * [k * stride + l] (stride >= ARMGEN_LANES), the layout of the lane kernel's own arrays, so a caller that
+ * keeps its state lane-major (the simulator's batch) calls it without transposing. */
+void puma560_forward_dynamics_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, const double *ARMGEN_RESTRICT tau, double *ARMGEN_RESTRICT qdd)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[6][ARMGEN_LANES];
     double armgen_in_qd[6][ARMGEN_LANES];
     double armgen_in_tau[6][ARMGEN_LANES];
     double armgen_out_qdd[6][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        memcpy(armgen_in_qd[armgen_i], qd + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        memcpy(armgen_in_tau[armgen_i], tau + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
     double armgen_angle[5 * ARMGEN_LANES];
     double armgen_sin_lanes[5 * ARMGEN_LANES], armgen_cos_lanes[5 * ARMGEN_LANES];
-    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
-        }
-    }
-    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 6 + armgen_i];
-        }
-    }
-    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_tau[armgen_i][armgen_l] = tau[armgen_l * 6 + armgen_i];
-        }
-    }
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
@@ -703,6 +701,58 @@ static void puma560_forward_dynamics_lanes(const double *q, const double *qd, co
         armgen_out_qdd[4][armgen_l] = ldl_x4;
         armgen_out_qdd[5][armgen_l] = ldl_x5;
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[6];
+                for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_qd[6];
+                for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+                    one_qd[armgen_i] = armgen_in_qd[armgen_i][armgen_l];
+                }
+                double one_tau[6];
+                for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+                    one_tau[armgen_i] = armgen_in_tau[armgen_i][armgen_l];
+                }
+                double one_qdd[6];
+                puma560_forward_dynamics(one_q, one_qd, one_tau, one_qdd);
+                for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+                    armgen_out_qdd[armgen_i][armgen_l] = one_qdd[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        memcpy(qdd + armgen_i * stride, armgen_out_qdd[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* forward_dynamics of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void puma560_forward_dynamics_lanes(const double *q, const double *qd, const double *tau, double *qdd)
+{
+    double armgen_in_q[6][ARMGEN_LANES];
+    double armgen_in_qd[6][ARMGEN_LANES];
+    double armgen_in_tau[6][ARMGEN_LANES];
+    double armgen_out_qdd[6][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 6 + armgen_i];
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_tau[armgen_i][armgen_l] = tau[armgen_l * 6 + armgen_i];
+        }
+    }
+    puma560_forward_dynamics_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_in_qd[0][0], &armgen_in_tau[0][0], &armgen_out_qdd[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
         armgen_transpose8(&armgen_out_qdd[armgen_i][0], qdd + armgen_i, 6);
@@ -715,12 +765,27 @@ static void puma560_forward_dynamics_lanes(const double *q, const double *qd, co
             qdd[armgen_l * 6 + armgen_i] = armgen_out_qdd[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                puma560_forward_dynamics(q + armgen_l * 6, qd + armgen_l * 6, tau + armgen_l * 6, qdd + armgen_l * 6);
-            }
-        }
+}
+#elif 1
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void puma560_forward_dynamics_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, const double *ARMGEN_RESTRICT tau, double *ARMGEN_RESTRICT qdd)
+{
+    double one_q[6];
+    for (size_t armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_qd[6];
+    for (size_t armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        one_qd[armgen_i] = qd[armgen_i * stride];
+    }
+    double one_tau[6];
+    for (size_t armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        one_tau[armgen_i] = tau[armgen_i * stride];
+    }
+    double one_qdd[6];
+    puma560_forward_dynamics(one_q, one_qd, one_tau, one_qdd);
+    for (size_t armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        qdd[armgen_i * stride] = one_qdd[armgen_i];
     }
 }
 #endif

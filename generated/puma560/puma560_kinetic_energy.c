@@ -179,24 +179,21 @@ void puma560_kinetic_energy(const double q[6], const double qd[6], double T[1])
     T[0] = ((1.0/2.0)*D1_1*qd2 + D1_0*qd1)*qd2 + ((1.0/2.0)*D2_2*qd3 + D2_0*qd1 + D2_1*qd2)*qd3 + ((1.0/2.0)*D3_3*qd4 + D3_0*qd1 + D3_1*qd2 + D3_2*qd3)*qd4 + ((1.0/2.0)*D4_4*qd5 + D4_0*qd1 + D4_1*qd2 + D4_2*qd3)*qd5 + ((1.0/2.0)*D5_5*qd6 + D5_0*qd1 + D5_1*qd2 + D5_2*qd3 + D5_3*qd4)*qd6 + (1.0/2.0)*(qd1*qd1)*D0_0;
 }
 #if ARMGEN_LANES > 1
-/* kinetic_energy of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void puma560_kinetic_energy_lanes(const double *q, const double *qd, double *T)
+static void puma560_kinetic_energy_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, double *ARMGEN_RESTRICT T)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[6][ARMGEN_LANES];
     double armgen_in_qd[6][ARMGEN_LANES];
     double armgen_out_T[1][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        memcpy(armgen_in_qd[armgen_i], qd + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
     double armgen_angle[5 * ARMGEN_LANES];
     double armgen_sin_lanes[5 * ARMGEN_LANES], armgen_cos_lanes[5 * ARMGEN_LANES];
-    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
-        }
-    }
-    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 6 + armgen_i];
-        }
-    }
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
@@ -345,6 +342,48 @@ static void puma560_kinetic_energy_lanes(const double *q, const double *qd, doub
         const double D5_5 = 0.19410450566800005;
         armgen_out_T[0][armgen_l] = ((1.0/2.0)*D1_1*qd2 + D1_0*qd1)*qd2 + ((1.0/2.0)*D2_2*qd3 + D2_0*qd1 + D2_1*qd2)*qd3 + ((1.0/2.0)*D3_3*qd4 + D3_0*qd1 + D3_1*qd2 + D3_2*qd3)*qd4 + ((1.0/2.0)*D4_4*qd5 + D4_0*qd1 + D4_1*qd2 + D4_2*qd3)*qd5 + ((1.0/2.0)*D5_5*qd6 + D5_0*qd1 + D5_1*qd2 + D5_2*qd3 + D5_3*qd4)*qd6 + (1.0/2.0)*(qd1*qd1)*D0_0;
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[6];
+                for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_qd[6];
+                for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+                    one_qd[armgen_i] = armgen_in_qd[armgen_i][armgen_l];
+                }
+                double one_T[1];
+                puma560_kinetic_energy(one_q, one_qd, one_T);
+                for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+                    armgen_out_T[armgen_i][armgen_l] = one_T[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+        memcpy(T + armgen_i * stride, armgen_out_T[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* kinetic_energy of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void puma560_kinetic_energy_lanes(const double *q, const double *qd, double *T)
+{
+    double armgen_in_q[6][ARMGEN_LANES];
+    double armgen_in_qd[6][ARMGEN_LANES];
+    double armgen_out_T[1][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 6 + armgen_i];
+        }
+    }
+    puma560_kinetic_energy_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_in_qd[0][0], &armgen_out_T[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
         armgen_transpose8(&armgen_out_T[armgen_i][0], T + armgen_i, 1);
@@ -357,12 +396,23 @@ static void puma560_kinetic_energy_lanes(const double *q, const double *qd, doub
             T[armgen_l * 1 + armgen_i] = armgen_out_T[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                puma560_kinetic_energy(q + armgen_l * 6, qd + armgen_l * 6, T + armgen_l * 1);
-            }
-        }
+}
+#elif 0
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void puma560_kinetic_energy_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, double *ARMGEN_RESTRICT T)
+{
+    double one_q[6];
+    for (size_t armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_qd[6];
+    for (size_t armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        one_qd[armgen_i] = qd[armgen_i * stride];
+    }
+    double one_T[1];
+    puma560_kinetic_energy(one_q, one_qd, one_T);
+    for (size_t armgen_i = 0; armgen_i < 1; ++armgen_i) {
+        T[armgen_i * stride] = one_T[armgen_i];
     }
 }
 #endif

@@ -56,18 +56,17 @@ void puma560_potential_energy(const double q[6], double P[1])
     P[0] = 0.8829*(0.032*(c5*t0 - c4*s5*t3) + t5) + 170.694*(0.006*c2 + 0.068*s2 + 0.67183) + 3.3354000000000004*t5 + 47.088*(0.07*t0 + t4 - 0.0203*t3) + 8.0442*(0.45080000000000003*t0 + t4);
 }
 #if ARMGEN_LANES > 1
-/* potential_energy of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void puma560_potential_energy_lanes(const double *q, double *P)
+static void puma560_potential_energy_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT P)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[6][ARMGEN_LANES];
     double armgen_out_P[1][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
     double armgen_angle[4 * ARMGEN_LANES];
     double armgen_sin_lanes[4 * ARMGEN_LANES], armgen_cos_lanes[4 * ARMGEN_LANES];
-    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
-        }
-    }
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
@@ -96,6 +95,38 @@ static void puma560_potential_energy_lanes(const double *q, double *P)
         const double t5 = 0.4318*t0 + t4;
         armgen_out_P[0][armgen_l] = 0.8829*(0.032*(c5*t0 - c4*s5*t3) + t5) + 170.694*(0.006*c2 + 0.068*s2 + 0.67183) + 3.3354000000000004*t5 + 47.088*(0.07*t0 + t4 - 0.0203*t3) + 8.0442*(0.45080000000000003*t0 + t4);
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[6];
+                for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_P[1];
+                puma560_potential_energy(one_q, one_P);
+                for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+                    armgen_out_P[armgen_i][armgen_l] = one_P[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+        memcpy(P + armgen_i * stride, armgen_out_P[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* potential_energy of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void puma560_potential_energy_lanes(const double *q, double *P)
+{
+    double armgen_in_q[6][ARMGEN_LANES];
+    double armgen_out_P[1][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 6 + armgen_i];
+        }
+    }
+    puma560_potential_energy_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_out_P[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
         armgen_transpose8(&armgen_out_P[armgen_i][0], P + armgen_i, 1);
@@ -108,12 +139,19 @@ static void puma560_potential_energy_lanes(const double *q, double *P)
             P[armgen_l * 1 + armgen_i] = armgen_out_P[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                puma560_potential_energy(q + armgen_l * 6, P + armgen_l * 1);
-            }
-        }
+}
+#elif 0
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void puma560_potential_energy_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT P)
+{
+    double one_q[6];
+    for (size_t armgen_i = 0; armgen_i < 6; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_P[1];
+    puma560_potential_energy(one_q, one_P);
+    for (size_t armgen_i = 0; armgen_i < 1; ++armgen_i) {
+        P[armgen_i * stride] = one_P[armgen_i];
     }
 }
 #endif

@@ -190,18 +190,17 @@ void scara4_christoffel_symbols(const double q[4], double c[64])
     c[59] = c[47];
 }
 #if ARMGEN_LANES > 1
-/* christoffel_symbols of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void scara4_christoffel_symbols_lanes(const double *q, double *c)
+static void scara4_christoffel_symbols_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT c)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[4][ARMGEN_LANES];
     double armgen_out_c[64][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
     double armgen_angle[2 * ARMGEN_LANES];
     double armgen_sin_lanes[2 * ARMGEN_LANES], armgen_cos_lanes[2 * ARMGEN_LANES];
-    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
-        }
-    }
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
@@ -364,6 +363,38 @@ static void scara4_christoffel_symbols_lanes(const double *q, double *c)
         armgen_out_c[62][armgen_l] = c_4_4_3;
         armgen_out_c[63][armgen_l] = c_4_4_4;
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[4];
+                for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_c[64];
+                scara4_christoffel_symbols(one_q, one_c);
+                for (int armgen_i = 0; armgen_i < 64; ++armgen_i) {
+                    armgen_out_c[armgen_i][armgen_l] = one_c[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 64; ++armgen_i) {
+        memcpy(c + armgen_i * stride, armgen_out_c[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* christoffel_symbols of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void scara4_christoffel_symbols_lanes(const double *q, double *c)
+{
+    double armgen_in_q[4][ARMGEN_LANES];
+    double armgen_out_c[64][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
+        }
+    }
+    scara4_christoffel_symbols_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_out_c[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 64; armgen_i += 8) {
         armgen_transpose8(&armgen_out_c[armgen_i][0], c + armgen_i, 64);
@@ -376,12 +407,19 @@ static void scara4_christoffel_symbols_lanes(const double *q, double *c)
             c[armgen_l * 64 + armgen_i] = armgen_out_c[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                scara4_christoffel_symbols(q + armgen_l * 4, c + armgen_l * 64);
-            }
-        }
+}
+#elif 0
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void scara4_christoffel_symbols_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT c)
+{
+    double one_q[4];
+    for (size_t armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_c[64];
+    scara4_christoffel_symbols(one_q, one_c);
+    for (size_t armgen_i = 0; armgen_i < 64; ++armgen_i) {
+        c[armgen_i * stride] = one_c[armgen_i];
     }
 }
 #endif

@@ -68,30 +68,28 @@ void scara4_inverse_dynamics(const double q[4], const double qd[4], const double
     tau[3] = t15;
 }
 #if ARMGEN_LANES > 1
-/* inverse_dynamics of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void scara4_inverse_dynamics_lanes(const double *q, const double *qd, const double *qdd, double *tau)
+/* inverse_dynamics of ARMGEN_LANES configurations, lane-major: entry k of each input and output for lane l at
+ * [k * stride + l] (stride >= ARMGEN_LANES), the layout of the lane kernel's own arrays, so a caller that
+ * keeps its state lane-major (the simulator's batch) calls it without transposing. */
+void scara4_inverse_dynamics_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, const double *ARMGEN_RESTRICT qdd, double *ARMGEN_RESTRICT tau)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[4][ARMGEN_LANES];
     double armgen_in_qd[4][ARMGEN_LANES];
     double armgen_in_qdd[4][ARMGEN_LANES];
     double armgen_out_tau[4][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        memcpy(armgen_in_qd[armgen_i], qd + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        memcpy(armgen_in_qdd[armgen_i], qdd + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
     double armgen_angle[2 * ARMGEN_LANES];
     double armgen_sin_lanes[2 * ARMGEN_LANES], armgen_cos_lanes[2 * ARMGEN_LANES];
-    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
-        }
-    }
-    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 4 + armgen_i];
-        }
-    }
-    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_qdd[armgen_i][armgen_l] = qdd[armgen_l * 4 + armgen_i];
-        }
-    }
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
@@ -135,6 +133,58 @@ static void scara4_inverse_dynamics_lanes(const double *q, const double *qd, con
         armgen_out_tau[2][armgen_l] = 2.5195*(qdd3 - 9.81);
         armgen_out_tau[3][armgen_l] = t15;
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[4];
+                for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_qd[4];
+                for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+                    one_qd[armgen_i] = armgen_in_qd[armgen_i][armgen_l];
+                }
+                double one_qdd[4];
+                for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+                    one_qdd[armgen_i] = armgen_in_qdd[armgen_i][armgen_l];
+                }
+                double one_tau[4];
+                scara4_inverse_dynamics(one_q, one_qd, one_qdd, one_tau);
+                for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+                    armgen_out_tau[armgen_i][armgen_l] = one_tau[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        memcpy(tau + armgen_i * stride, armgen_out_tau[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* inverse_dynamics of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void scara4_inverse_dynamics_lanes(const double *q, const double *qd, const double *qdd, double *tau)
+{
+    double armgen_in_q[4][ARMGEN_LANES];
+    double armgen_in_qd[4][ARMGEN_LANES];
+    double armgen_in_qdd[4][ARMGEN_LANES];
+    double armgen_out_tau[4][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 4 + armgen_i];
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_qdd[armgen_i][armgen_l] = qdd[armgen_l * 4 + armgen_i];
+        }
+    }
+    scara4_inverse_dynamics_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_in_qd[0][0], &armgen_in_qdd[0][0], &armgen_out_tau[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
         armgen_transpose8(&armgen_out_tau[armgen_i][0], tau + armgen_i, 4);
@@ -147,12 +197,27 @@ static void scara4_inverse_dynamics_lanes(const double *q, const double *qd, con
             tau[armgen_l * 4 + armgen_i] = armgen_out_tau[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                scara4_inverse_dynamics(q + armgen_l * 4, qd + armgen_l * 4, qdd + armgen_l * 4, tau + armgen_l * 4);
-            }
-        }
+}
+#elif 1
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void scara4_inverse_dynamics_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, const double *ARMGEN_RESTRICT qdd, double *ARMGEN_RESTRICT tau)
+{
+    double one_q[4];
+    for (size_t armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_qd[4];
+    for (size_t armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        one_qd[armgen_i] = qd[armgen_i * stride];
+    }
+    double one_qdd[4];
+    for (size_t armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        one_qdd[armgen_i] = qdd[armgen_i * stride];
+    }
+    double one_tau[4];
+    scara4_inverse_dynamics(one_q, one_qd, one_qdd, one_tau);
+    for (size_t armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        tau[armgen_i * stride] = one_tau[armgen_i];
     }
 }
 #endif

@@ -134,18 +134,17 @@ void scara4_link_poses(const double q[4], double base_T_link[64])
     base_T_link[55] = base_T_link[23];
 }
 #if ARMGEN_LANES > 1
-/* link_poses of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void scara4_link_poses_lanes(const double *q, double *base_T_link)
+static void scara4_link_poses_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT base_T_link)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[4][ARMGEN_LANES];
     double armgen_out_base_T_link[64][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
     double armgen_angle[3 * ARMGEN_LANES];
     double armgen_sin_lanes[3 * ARMGEN_LANES], armgen_cos_lanes[3 * ARMGEN_LANES];
-    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
-        }
-    }
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
@@ -250,6 +249,38 @@ static void scara4_link_poses_lanes(const double *q, double *base_T_link)
         armgen_out_base_T_link[62][armgen_l] = 0.0;
         armgen_out_base_T_link[63][armgen_l] = 1.0;
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[4];
+                for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_base_T_link[64];
+                scara4_link_poses(one_q, one_base_T_link);
+                for (int armgen_i = 0; armgen_i < 64; ++armgen_i) {
+                    armgen_out_base_T_link[armgen_i][armgen_l] = one_base_T_link[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 64; ++armgen_i) {
+        memcpy(base_T_link + armgen_i * stride, armgen_out_base_T_link[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* link_poses of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void scara4_link_poses_lanes(const double *q, double *base_T_link)
+{
+    double armgen_in_q[4][ARMGEN_LANES];
+    double armgen_out_base_T_link[64][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
+        }
+    }
+    scara4_link_poses_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_out_base_T_link[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 64; armgen_i += 8) {
         armgen_transpose8(&armgen_out_base_T_link[armgen_i][0], base_T_link + armgen_i, 64);
@@ -262,12 +293,19 @@ static void scara4_link_poses_lanes(const double *q, double *base_T_link)
             base_T_link[armgen_l * 64 + armgen_i] = armgen_out_base_T_link[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                scara4_link_poses(q + armgen_l * 4, base_T_link + armgen_l * 64);
-            }
-        }
+}
+#elif 0
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void scara4_link_poses_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT base_T_link)
+{
+    double one_q[4];
+    for (size_t armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_base_T_link[64];
+    scara4_link_poses(one_q, one_base_T_link);
+    for (size_t armgen_i = 0; armgen_i < 64; ++armgen_i) {
+        base_T_link[armgen_i * stride] = one_base_T_link[armgen_i];
     }
 }
 #endif

@@ -19,7 +19,27 @@ void scara4_potential_energy(const double q[4], double P[1])
     P[0] = 20.792295*(0.5 + t0) + 3.9240000000000004*(0.36 + t0) + 68.45418000000001;
 }
 #if ARMGEN_LANES > 1
-/* potential_energy of ARMGEN_LANES configurations (arrays as in the batch form). */
+static void scara4_potential_energy_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT P)
+{
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
+    double armgen_in_q[4][ARMGEN_LANES];
+    double armgen_out_P[1][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+        const double q3 = armgen_in_q[2][armgen_l];
+        const double t0 = -(0.05 + q3);
+        armgen_out_P[0][armgen_l] = 20.792295*(0.5 + t0) + 3.9240000000000004*(0.36 + t0) + 68.45418000000001;
+    }
+    for (int armgen_i = 0; armgen_i < 1; ++armgen_i) {
+        memcpy(P + armgen_i * stride, armgen_out_P[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* potential_energy of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
 static void scara4_potential_energy_lanes(const double *q, double *P)
 {
     double armgen_in_q[4][ARMGEN_LANES];
@@ -29,11 +49,7 @@ static void scara4_potential_energy_lanes(const double *q, double *P)
             armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
         }
     }
-    for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-        const double q3 = armgen_in_q[2][armgen_l];
-        const double t0 = -(0.05 + q3);
-        armgen_out_P[0][armgen_l] = 20.792295*(0.5 + t0) + 3.9240000000000004*(0.36 + t0) + 68.45418000000001;
-    }
+    scara4_potential_energy_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_out_P[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
         armgen_transpose8(&armgen_out_P[armgen_i][0], P + armgen_i, 1);
@@ -45,6 +61,20 @@ static void scara4_potential_energy_lanes(const double *q, double *P)
         for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
             P[armgen_l * 1 + armgen_i] = armgen_out_P[armgen_i][armgen_l];
         }
+    }
+}
+#elif 0
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void scara4_potential_energy_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT P)
+{
+    double one_q[4];
+    for (size_t armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_P[1];
+    scara4_potential_energy(one_q, one_P);
+    for (size_t armgen_i = 0; armgen_i < 1; ++armgen_i) {
+        P[armgen_i * stride] = one_P[armgen_i];
     }
 }
 #endif

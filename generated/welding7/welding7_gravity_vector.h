@@ -26,6 +26,16 @@ extern "C" {
  * The batch form takes `count` configurations one after another (row-major (count, n) arrays). */
 void welding7_gravity_vector(const double q[7], double g[7]);
 void welding7_gravity_vector_batch(size_t count, const double *q, double *g);
+#ifndef ARMGEN_RESTRICT
+#ifdef __cplusplus
+#define ARMGEN_RESTRICT __restrict
+#else
+#define ARMGEN_RESTRICT restrict
+#endif
+#endif
+/* The same for ARMGEN_LANES configurations (<robot>_sim_lanes()) in lane-major layout: entry k of every input and
+ * output for lane l at [k * stride + l], stride >= ARMGEN_LANES (the simulator's batch of rollouts). */
+void welding7_gravity_vector_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT g);
 
 #ifdef __cplusplus
 }

@@ -237,24 +237,21 @@ void welding7_jacobian_derivative(const double q[7], const double qd[7], double 
     base_Jdot_tool[32] = base_Jdot_tool[29];
 }
 #if ARMGEN_LANES > 1
-/* jacobian_derivative of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void welding7_jacobian_derivative_lanes(const double *q, const double *qd, double *base_Jdot_tool)
+static void welding7_jacobian_derivative_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, double *ARMGEN_RESTRICT base_Jdot_tool)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_in_qd[7][ARMGEN_LANES];
     double armgen_out_base_Jdot_tool[42][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(armgen_in_qd[armgen_i], qd + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
     double armgen_angle[6 * ARMGEN_LANES];
     double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
-    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
-        }
-    }
-    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 7 + armgen_i];
-        }
-    }
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
@@ -456,6 +453,48 @@ static void welding7_jacobian_derivative_lanes(const double *q, const double *qd
         armgen_out_base_Jdot_tool[40][armgen_l] = t104;
         armgen_out_base_Jdot_tool[41][armgen_l] = t109;
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[7];
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_qd[7];
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    one_qd[armgen_i] = armgen_in_qd[armgen_i][armgen_l];
+                }
+                double one_base_Jdot_tool[42];
+                welding7_jacobian_derivative(one_q, one_qd, one_base_Jdot_tool);
+                for (int armgen_i = 0; armgen_i < 42; ++armgen_i) {
+                    armgen_out_base_Jdot_tool[armgen_i][armgen_l] = one_base_Jdot_tool[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 42; ++armgen_i) {
+        memcpy(base_Jdot_tool + armgen_i * stride, armgen_out_base_Jdot_tool[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* jacobian_derivative of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void welding7_jacobian_derivative_lanes(const double *q, const double *qd, double *base_Jdot_tool)
+{
+    double armgen_in_q[7][ARMGEN_LANES];
+    double armgen_in_qd[7][ARMGEN_LANES];
+    double armgen_out_base_Jdot_tool[42][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 7 + armgen_i];
+        }
+    }
+    welding7_jacobian_derivative_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_in_qd[0][0], &armgen_out_base_Jdot_tool[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 40; armgen_i += 8) {
         armgen_transpose8(&armgen_out_base_Jdot_tool[armgen_i][0], base_Jdot_tool + armgen_i, 42);
@@ -468,12 +507,23 @@ static void welding7_jacobian_derivative_lanes(const double *q, const double *qd
             base_Jdot_tool[armgen_l * 42 + armgen_i] = armgen_out_base_Jdot_tool[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                welding7_jacobian_derivative(q + armgen_l * 7, qd + armgen_l * 7, base_Jdot_tool + armgen_l * 42);
-            }
-        }
+}
+#elif 0
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void welding7_jacobian_derivative_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, double *ARMGEN_RESTRICT base_Jdot_tool)
+{
+    double one_q[7];
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_qd[7];
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        one_qd[armgen_i] = qd[armgen_i * stride];
+    }
+    double one_base_Jdot_tool[42];
+    welding7_jacobian_derivative(one_q, one_qd, one_base_Jdot_tool);
+    for (size_t armgen_i = 0; armgen_i < 42; ++armgen_i) {
+        base_Jdot_tool[armgen_i * stride] = one_base_Jdot_tool[armgen_i];
     }
 }
 #endif

@@ -278,18 +278,17 @@ void welding7_null_space_vector(const double q[7], double n[7])
     n[6] = m012345;
 }
 #if ARMGEN_LANES > 1
-/* null_space_vector of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void welding7_null_space_vector_lanes(const double *q, double *n)
+static void welding7_null_space_vector_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT n)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_out_n[7][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
     double armgen_angle[6 * ARMGEN_LANES];
     double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
-    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
-        }
-    }
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[0], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
@@ -535,6 +534,38 @@ static void welding7_null_space_vector_lanes(const double *q, double *n)
         armgen_out_n[5][armgen_l] = -m012346;
         armgen_out_n[6][armgen_l] = m012345;
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[7];
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_n[7];
+                welding7_null_space_vector(one_q, one_n);
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    armgen_out_n[armgen_i][armgen_l] = one_n[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(n + armgen_i * stride, armgen_out_n[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* null_space_vector of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void welding7_null_space_vector_lanes(const double *q, double *n)
+{
+    double armgen_in_q[7][ARMGEN_LANES];
+    double armgen_out_n[7][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
+        }
+    }
+    welding7_null_space_vector_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_out_n[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
         armgen_transpose8(&armgen_out_n[armgen_i][0], n + armgen_i, 7);
@@ -547,12 +578,19 @@ static void welding7_null_space_vector_lanes(const double *q, double *n)
             n[armgen_l * 7 + armgen_i] = armgen_out_n[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                welding7_null_space_vector(q + armgen_l * 7, n + armgen_l * 7);
-            }
-        }
+}
+#elif 0
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void welding7_null_space_vector_soa(size_t stride, const double *ARMGEN_RESTRICT q, double *ARMGEN_RESTRICT n)
+{
+    double one_q[7];
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_n[7];
+    welding7_null_space_vector(one_q, one_n);
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        n[armgen_i * stride] = one_n[armgen_i];
     }
 }
 #endif

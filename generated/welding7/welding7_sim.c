@@ -11,6 +11,7 @@
  * The whole loop runs here; Python only configures it and reads the arrays.
  */
 #include "welding7.h"
+#include "welding7_kernels.h" /* ARMGEN_LANES, for sim_lanes */
 
 #include <math.h>
 #include <stdlib.h>
@@ -389,7 +390,7 @@ static void sim_one_check_velocity(sim_one *st, int64_t k)
 }
 
 /* The first joint of lane l whose value in any of a, b, c is NaN or infinite, -1 if none. */
-static int sim_one_first_non_finite(double a[NJ][1], double b[NJ][1], double c[NJ][1], int l)
+static int sim_one_first_non_finite(double (*a)[1], double (*b)[1], double (*c)[1], int l)
 {
     for (int i = 0; i < NJ; ++i) {
         if (!isfinite(a[i][l]) || !isfinite(b[i][l]) || !isfinite(c[i][l])) {
@@ -401,7 +402,7 @@ static int sim_one_first_non_finite(double a[NJ][1], double b[NJ][1], double c[N
 
 /* Whether any value of any lane in a, b, c is NaN or infinite: x - x is 0 for every finite x and NaN
  * otherwise, so one sum tells (vector code, no branch per value). */
-static int sim_one_any_non_finite(double a[NJ][1], double b[NJ][1], double c[NJ][1])
+static int sim_one_any_non_finite(double (*a)[1], double (*b)[1], double (*c)[1])
 {
     double acc[1] = {0.0};
     for (int i = 0; i < NJ; ++i) {
@@ -696,6 +697,9 @@ welding7_sim_status welding7_simulate(const welding7_sim_config *c, const double
 #define ARMGEN_SIM_GROUP 8
 #endif
 #define SIM_GROUP ARMGEN_SIM_GROUP
+#if SIM_GROUP % ARMGEN_LANES != 0
+#error "ARMGEN_SIM_GROUP must be a multiple of ARMGEN_LANES"
+#endif
 typedef struct {
     double q[NJ][SIM_GROUP], qd[NJ][SIM_GROUP];                 /* the plant */
     double est_q[NJ][SIM_GROUP], est_v[NJ][SIM_GROUP];          /* the estimate the controller sees */
@@ -869,18 +873,8 @@ static void sim_group_control(sim_group *st, const welding7_sim_options *o, cons
                 st->accel_cmd[i][l] = ar[l][i] + st->kd[i][l] * ed + st->kp[i][l] * e + st->ki[i][l] * st->integral[i][l];
             }
         }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->est_q[i][l];
-            st->row_b[l][i] = st->est_v[i][l];
-            st->row_c[l][i] = st->accel_cmd[i][l];
-        }
-    }
-    welding7_inverse_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->tau[i][l] = st->row_out[l][i];
-        }
+    for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
+        welding7_inverse_dynamics_soa(SIM_GROUP, &st->est_q[0][j], &st->est_v[0][j], &st->accel_cmd[0][j], &st->tau[0][j]);
     }
 
     } else { /* PID + gravity compensation */
@@ -892,16 +886,8 @@ static void sim_group_control(sim_group *st, const welding7_sim_options *o, cons
                 st->accel_cmd[i][l] = 0.0;
             }
         }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->est_q[i][l];
-        }
-    }
-    welding7_gravity_vector_batch(SIM_GROUP, &st->row_a[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->applied[i][l] = st->row_out[l][i];
-        }
+    for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
+        welding7_gravity_vector_soa(SIM_GROUP, &st->est_q[0][j], &st->applied[0][j]);
     }
 
         for (int i = 0; i < NJ; ++i) {
@@ -956,18 +942,8 @@ static void sim_group_control(sim_group *st, const welding7_sim_options *o, cons
         }
     } else {
         /* the other controllers command no acceleration: always the one the applied torque gives */
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->est_q[i][l];
-            st->row_b[l][i] = st->est_v[i][l];
-            st->row_c[l][i] = st->tau[i][l];
-        }
-    }
-    welding7_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->accel_in[i][l] = st->row_out[l][i];
-        }
+    for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
+        welding7_forward_dynamics_soa(SIM_GROUP, &st->est_q[0][j], &st->est_v[0][j], &st->tau[0][j], &st->accel_in[0][j]);
     }
 
     }
@@ -986,7 +962,7 @@ static void sim_group_check_velocity(sim_group *st, int64_t k)
 }
 
 /* The first joint of lane l whose value in any of a, b, c is NaN or infinite, -1 if none. */
-static int sim_group_first_non_finite(double a[NJ][SIM_GROUP], double b[NJ][SIM_GROUP], double c[NJ][SIM_GROUP], int l)
+static int sim_group_first_non_finite(double (*a)[SIM_GROUP], double (*b)[SIM_GROUP], double (*c)[SIM_GROUP], int l)
 {
     for (int i = 0; i < NJ; ++i) {
         if (!isfinite(a[i][l]) || !isfinite(b[i][l]) || !isfinite(c[i][l])) {
@@ -998,7 +974,7 @@ static int sim_group_first_non_finite(double a[NJ][SIM_GROUP], double b[NJ][SIM_
 
 /* Whether any value of any lane in a, b, c is NaN or infinite: x - x is 0 for every finite x and NaN
  * otherwise, so one sum tells (vector code, no branch per value). */
-static int sim_group_any_non_finite(double a[NJ][SIM_GROUP], double b[NJ][SIM_GROUP], double c[NJ][SIM_GROUP])
+static int sim_group_any_non_finite(double (*a)[SIM_GROUP], double (*b)[SIM_GROUP], double (*c)[SIM_GROUP])
 {
     double acc[SIM_GROUP] = {0.0};
     for (int i = 0; i < NJ; ++i) {
@@ -1017,18 +993,8 @@ static int sim_group_any_non_finite(double a[NJ][SIM_GROUP], double b[NJ][SIM_GR
 static void sim_group_step(sim_group *st, int integrator, double h)
 {
     if (integrator == WELDING7_SIM_SEMI_IMPLICIT_EULER) {
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->q[i][l];
-            st->row_b[l][i] = st->qd[i][l];
-            st->row_c[l][i] = st->applied[i][l];
-        }
-    }
-    welding7_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->k1v[i][l] = st->row_out[l][i];
-        }
+    for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
+        welding7_forward_dynamics_soa(SIM_GROUP, &st->q[0][j], &st->qd[0][j], &st->applied[0][j], &st->k1v[0][j]);
     }
 
         for (int i = 0; i < NJ; ++i) {
@@ -1039,18 +1005,8 @@ static void sim_group_step(sim_group *st, int integrator, double h)
         }
         return;
     }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->q[i][l];
-            st->row_b[l][i] = st->qd[i][l];
-            st->row_c[l][i] = st->applied[i][l];
-        }
-    }
-    welding7_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->k1v[i][l] = st->row_out[l][i];
-        }
+    for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
+        welding7_forward_dynamics_soa(SIM_GROUP, &st->q[0][j], &st->qd[0][j], &st->applied[0][j], &st->k1v[0][j]);
     }
 
     for (int i = 0; i < NJ; ++i) {
@@ -1060,18 +1016,8 @@ static void sim_group_step(sim_group *st, int integrator, double h)
             st->k2q[i][l] = st->vt[i][l];
         }
     }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->qt[i][l];
-            st->row_b[l][i] = st->vt[i][l];
-            st->row_c[l][i] = st->applied[i][l];
-        }
-    }
-    welding7_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->k2v[i][l] = st->row_out[l][i];
-        }
+    for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
+        welding7_forward_dynamics_soa(SIM_GROUP, &st->qt[0][j], &st->vt[0][j], &st->applied[0][j], &st->k2v[0][j]);
     }
 
     for (int i = 0; i < NJ; ++i) {
@@ -1081,18 +1027,8 @@ static void sim_group_step(sim_group *st, int integrator, double h)
             st->k3q[i][l] = st->vt[i][l];
         }
     }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->qt[i][l];
-            st->row_b[l][i] = st->vt[i][l];
-            st->row_c[l][i] = st->applied[i][l];
-        }
-    }
-    welding7_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->k3v[i][l] = st->row_out[l][i];
-        }
+    for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
+        welding7_forward_dynamics_soa(SIM_GROUP, &st->qt[0][j], &st->vt[0][j], &st->applied[0][j], &st->k3v[0][j]);
     }
 
     for (int i = 0; i < NJ; ++i) {
@@ -1102,18 +1038,8 @@ static void sim_group_step(sim_group *st, int integrator, double h)
             st->k4q[i][l] = st->vt[i][l];
         }
     }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->qt[i][l];
-            st->row_b[l][i] = st->vt[i][l];
-            st->row_c[l][i] = st->applied[i][l];
-        }
-    }
-    welding7_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->k4v[i][l] = st->row_out[l][i];
-        }
+    for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
+        welding7_forward_dynamics_soa(SIM_GROUP, &st->qt[0][j], &st->vt[0][j], &st->applied[0][j], &st->k4v[0][j]);
     }
 
     for (int i = 0; i < NJ; ++i) {
@@ -1369,4 +1295,14 @@ int welding7_simulate_batch(int count, const welding7_sim_config *configs, const
     free(st);
     free(staged);
     return 0;
+}
+
+int welding7_sim_group(void)
+{
+    return SIM_GROUP;
+}
+
+int welding7_sim_lanes(void)
+{
+    return ARMGEN_LANES;
 }

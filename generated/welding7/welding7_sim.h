@@ -78,6 +78,10 @@ welding7_sim_status welding7_simulate(const welding7_sim_config *config, const d
 int welding7_simulate_batch(int count, const welding7_sim_config *configs, const double *const *q_ref,
                                const double *const *qd_ref, const double *const *qdd_ref, welding7_sim_log *logs,
                                welding7_sim_status *status);
+/* The rollouts simulate_batch advances in lockstep (SIM_GROUP), and the vector lanes of the generated batch
+ * forms on this build (ARMGEN_LANES: 8 with AVX-512, 4 with AVX2, 1 without vectors). */
+int welding7_sim_group(void);
+int welding7_sim_lanes(void);
 
 #ifdef __cplusplus
 }

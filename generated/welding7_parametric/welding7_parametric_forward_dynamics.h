@@ -32,6 +32,16 @@ extern "C" {
  * The batch form takes `count` configurations one after another (row-major (count, n) arrays). */
 void welding7_parametric_forward_dynamics(const double q[7], const double qd[7], const double tau[7], const double p[30], double qdd[7]);
 void welding7_parametric_forward_dynamics_batch(size_t count, const double *q, const double *qd, const double *tau, const double *p, double *qdd);
+#ifndef ARMGEN_RESTRICT
+#ifdef __cplusplus
+#define ARMGEN_RESTRICT __restrict
+#else
+#define ARMGEN_RESTRICT restrict
+#endif
+#endif
+/* The same for ARMGEN_LANES configurations (<robot>_sim_lanes()) in lane-major layout: entry k of every input and
+ * output for lane l at [k * stride + l], stride >= ARMGEN_LANES (the simulator's batch of rollouts). */
+void welding7_parametric_forward_dynamics_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, const double *ARMGEN_RESTRICT tau, const double *ARMGEN_RESTRICT p, double *ARMGEN_RESTRICT qdd);
 
 #ifdef __cplusplus
 }

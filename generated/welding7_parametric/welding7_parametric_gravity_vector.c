@@ -116,24 +116,24 @@ void welding7_parametric_gravity_vector(const double q[7], const double p[30], d
     g[6] = 0.0;
 }
 #if ARMGEN_LANES > 1
-/* gravity_vector of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void welding7_parametric_gravity_vector_lanes(const double *q, const double *p, double *g)
+/* gravity_vector of ARMGEN_LANES configurations, lane-major: entry k of each input and output for lane l at
+ * [k * stride + l] (stride >= ARMGEN_LANES), the layout of the lane kernel's own arrays, so a caller that
+ * keeps its state lane-major (the simulator's batch) calls it without transposing. */
+void welding7_parametric_gravity_vector_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT p, double *ARMGEN_RESTRICT g)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_in_p[30][ARMGEN_LANES];
     double armgen_out_g[7][ARMGEN_LANES];
-    double armgen_angle[5 * ARMGEN_LANES];
-    double armgen_sin_lanes[5 * ARMGEN_LANES], armgen_cos_lanes[5 * ARMGEN_LANES];
     for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
-        }
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
     }
     for (int armgen_i = 0; armgen_i < 30; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_p[armgen_i][armgen_l] = p[armgen_l * 30 + armgen_i];
-        }
+        memcpy(armgen_in_p[armgen_i], p + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
     }
+    double armgen_angle[5 * ARMGEN_LANES];
+    double armgen_sin_lanes[5 * ARMGEN_LANES], armgen_cos_lanes[5 * ARMGEN_LANES];
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
@@ -219,6 +219,48 @@ static void welding7_parametric_gravity_vector_lanes(const double *q, const doub
         armgen_out_g[5][armgen_l] = -((p_d7*t40 + p_link7_com_z*t40)*s6*t11);
         armgen_out_g[6][armgen_l] = 0.0;
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[7];
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_p[30];
+                for (int armgen_i = 0; armgen_i < 30; ++armgen_i) {
+                    one_p[armgen_i] = armgen_in_p[armgen_i][armgen_l];
+                }
+                double one_g[7];
+                welding7_parametric_gravity_vector(one_q, one_p, one_g);
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    armgen_out_g[armgen_i][armgen_l] = one_g[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(g + armgen_i * stride, armgen_out_g[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* gravity_vector of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void welding7_parametric_gravity_vector_lanes(const double *q, const double *p, double *g)
+{
+    double armgen_in_q[7][ARMGEN_LANES];
+    double armgen_in_p[30][ARMGEN_LANES];
+    double armgen_out_g[7][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 30; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_p[armgen_i][armgen_l] = p[armgen_l * 30 + armgen_i];
+        }
+    }
+    welding7_parametric_gravity_vector_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_in_p[0][0], &armgen_out_g[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 0; armgen_i += 8) {
         armgen_transpose8(&armgen_out_g[armgen_i][0], g + armgen_i, 7);
@@ -231,12 +273,23 @@ static void welding7_parametric_gravity_vector_lanes(const double *q, const doub
             g[armgen_l * 7 + armgen_i] = armgen_out_g[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                welding7_parametric_gravity_vector(q + armgen_l * 7, p + armgen_l * 30, g + armgen_l * 7);
-            }
-        }
+}
+#elif 1
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void welding7_parametric_gravity_vector_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT p, double *ARMGEN_RESTRICT g)
+{
+    double one_q[7];
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_p[30];
+    for (size_t armgen_i = 0; armgen_i < 30; ++armgen_i) {
+        one_p[armgen_i] = p[armgen_i * stride];
+    }
+    double one_g[7];
+    welding7_parametric_gravity_vector(one_q, one_p, one_g);
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        g[armgen_i * stride] = one_g[armgen_i];
     }
 }
 #endif

@@ -54,5 +54,11 @@ PyInit__armgen_welding7_parametric(void)
         Py_DECREF(mod);
         return NULL;
     }
+    /* simulate_batch's rollouts per lockstep group, and the generated functions' vector lanes */
+    if (PyModule_AddIntConstant(mod, "sim_group", welding7_parametric_sim_group()) < 0
+        || PyModule_AddIntConstant(mod, "lanes", welding7_parametric_sim_lanes()) < 0) {
+        Py_DECREF(mod);
+        return NULL;
+    }
     return mod;
 }

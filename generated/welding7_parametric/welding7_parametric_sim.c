@@ -11,6 +11,7 @@
  * The whole loop runs here; Python only configures it and reads the arrays.
  */
 #include "welding7_parametric.h"
+#include "welding7_parametric_kernels.h" /* ARMGEN_LANES, for sim_lanes */
 
 #include <math.h>
 #include <stdlib.h>
@@ -157,6 +158,7 @@ typedef struct {
     int64_t effort_count[NJ][1], effort_first[NJ][1], velocity_count[NJ][1], velocity_first[NJ][1];
     sim_rng rng[1];
     double p[1][SIM_NP];         /* each lane's model parameters */
+    double p_soa[SIM_NP][1];     /* the same, lane-major */
     /* RK4's stages */
     double k1v[NJ][1], k2v[NJ][1], k3v[NJ][1], k4v[NJ][1];
     double k2q[NJ][1], k3q[NJ][1], k4q[NJ][1], qt[NJ][1], vt[NJ][1];
@@ -177,6 +179,9 @@ static void sim_one_init(sim_one *st, const welding7_parametric_sim_config *cons
         st->report_q[l] = o->report_q;
         st->report_r[l] = o->report_r;
         memcpy(st->p[l], c->p, sizeof st->p[l]);
+        for (int j = 0; j < SIM_NP; ++j) {
+            st->p_soa[j][l] = c->p[j];
+        }
         for (int i = 0; i < NJ; ++i) {
             st->q[i][l] = c->q0[i];
             st->qd[i][l] = c->qd0[i];
@@ -392,7 +397,7 @@ static void sim_one_check_velocity(sim_one *st, int64_t k)
 }
 
 /* The first joint of lane l whose value in any of a, b, c is NaN or infinite, -1 if none. */
-static int sim_one_first_non_finite(double a[NJ][1], double b[NJ][1], double c[NJ][1], int l)
+static int sim_one_first_non_finite(double (*a)[1], double (*b)[1], double (*c)[1], int l)
 {
     for (int i = 0; i < NJ; ++i) {
         if (!isfinite(a[i][l]) || !isfinite(b[i][l]) || !isfinite(c[i][l])) {
@@ -404,7 +409,7 @@ static int sim_one_first_non_finite(double a[NJ][1], double b[NJ][1], double c[N
 
 /* Whether any value of any lane in a, b, c is NaN or infinite: x - x is 0 for every finite x and NaN
  * otherwise, so one sum tells (vector code, no branch per value). */
-static int sim_one_any_non_finite(double a[NJ][1], double b[NJ][1], double c[NJ][1])
+static int sim_one_any_non_finite(double (*a)[1], double (*b)[1], double (*c)[1])
 {
     double acc[1] = {0.0};
     for (int i = 0; i < NJ; ++i) {
@@ -699,6 +704,9 @@ welding7_parametric_sim_status welding7_parametric_simulate(const welding7_param
 #define ARMGEN_SIM_GROUP 8
 #endif
 #define SIM_GROUP ARMGEN_SIM_GROUP
+#if SIM_GROUP % ARMGEN_LANES != 0
+#error "ARMGEN_SIM_GROUP must be a multiple of ARMGEN_LANES"
+#endif
 typedef struct {
     double q[NJ][SIM_GROUP], qd[NJ][SIM_GROUP];                 /* the plant */
     double est_q[NJ][SIM_GROUP], est_v[NJ][SIM_GROUP];          /* the estimate the controller sees */
@@ -722,6 +730,7 @@ typedef struct {
     /* the model calls' rows, one per lane (the generated batch forms' layout) */
     double row_a[SIM_GROUP][NJ], row_b[SIM_GROUP][NJ], row_c[SIM_GROUP][NJ], row_out[SIM_GROUP][NJ];
     double p[SIM_GROUP][SIM_NP];         /* each lane's model parameters */
+    double p_soa[SIM_NP][SIM_GROUP];     /* the same, lane-major */
     /* RK4's stages */
     double k1v[NJ][SIM_GROUP], k2v[NJ][SIM_GROUP], k3v[NJ][SIM_GROUP], k4v[NJ][SIM_GROUP];
     double k2q[NJ][SIM_GROUP], k3q[NJ][SIM_GROUP], k4q[NJ][SIM_GROUP], qt[NJ][SIM_GROUP], vt[NJ][SIM_GROUP];
@@ -742,6 +751,9 @@ static void sim_group_init(sim_group *st, const welding7_parametric_sim_config *
         st->report_q[l] = o->report_q;
         st->report_r[l] = o->report_r;
         memcpy(st->p[l], c->p, sizeof st->p[l]);
+        for (int j = 0; j < SIM_NP; ++j) {
+            st->p_soa[j][l] = c->p[j];
+        }
         for (int i = 0; i < NJ; ++i) {
             st->q[i][l] = c->q0[i];
             st->qd[i][l] = c->qd0[i];
@@ -874,18 +886,8 @@ static void sim_group_control(sim_group *st, const welding7_parametric_sim_optio
                 st->accel_cmd[i][l] = ar[l][i] + st->kd[i][l] * ed + st->kp[i][l] * e + st->ki[i][l] * st->integral[i][l];
             }
         }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->est_q[i][l];
-            st->row_b[l][i] = st->est_v[i][l];
-            st->row_c[l][i] = st->accel_cmd[i][l];
-        }
-    }
-    welding7_parametric_inverse_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->p[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->tau[i][l] = st->row_out[l][i];
-        }
+    for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
+        welding7_parametric_inverse_dynamics_soa(SIM_GROUP, &st->est_q[0][j], &st->est_v[0][j], &st->accel_cmd[0][j], &st->p_soa[0][j], &st->tau[0][j]);
     }
 
     } else { /* PID + gravity compensation */
@@ -897,16 +899,8 @@ static void sim_group_control(sim_group *st, const welding7_parametric_sim_optio
                 st->accel_cmd[i][l] = 0.0;
             }
         }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->est_q[i][l];
-        }
-    }
-    welding7_parametric_gravity_vector_batch(SIM_GROUP, &st->row_a[0][0], &st->p[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->applied[i][l] = st->row_out[l][i];
-        }
+    for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
+        welding7_parametric_gravity_vector_soa(SIM_GROUP, &st->est_q[0][j], &st->p_soa[0][j], &st->applied[0][j]);
     }
 
         for (int i = 0; i < NJ; ++i) {
@@ -961,18 +955,8 @@ static void sim_group_control(sim_group *st, const welding7_parametric_sim_optio
         }
     } else {
         /* the other controllers command no acceleration: always the one the applied torque gives */
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->est_q[i][l];
-            st->row_b[l][i] = st->est_v[i][l];
-            st->row_c[l][i] = st->tau[i][l];
-        }
-    }
-    welding7_parametric_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->p[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->accel_in[i][l] = st->row_out[l][i];
-        }
+    for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
+        welding7_parametric_forward_dynamics_soa(SIM_GROUP, &st->est_q[0][j], &st->est_v[0][j], &st->tau[0][j], &st->p_soa[0][j], &st->accel_in[0][j]);
     }
 
     }
@@ -991,7 +975,7 @@ static void sim_group_check_velocity(sim_group *st, int64_t k)
 }
 
 /* The first joint of lane l whose value in any of a, b, c is NaN or infinite, -1 if none. */
-static int sim_group_first_non_finite(double a[NJ][SIM_GROUP], double b[NJ][SIM_GROUP], double c[NJ][SIM_GROUP], int l)
+static int sim_group_first_non_finite(double (*a)[SIM_GROUP], double (*b)[SIM_GROUP], double (*c)[SIM_GROUP], int l)
 {
     for (int i = 0; i < NJ; ++i) {
         if (!isfinite(a[i][l]) || !isfinite(b[i][l]) || !isfinite(c[i][l])) {
@@ -1003,7 +987,7 @@ static int sim_group_first_non_finite(double a[NJ][SIM_GROUP], double b[NJ][SIM_
 
 /* Whether any value of any lane in a, b, c is NaN or infinite: x - x is 0 for every finite x and NaN
  * otherwise, so one sum tells (vector code, no branch per value). */
-static int sim_group_any_non_finite(double a[NJ][SIM_GROUP], double b[NJ][SIM_GROUP], double c[NJ][SIM_GROUP])
+static int sim_group_any_non_finite(double (*a)[SIM_GROUP], double (*b)[SIM_GROUP], double (*c)[SIM_GROUP])
 {
     double acc[SIM_GROUP] = {0.0};
     for (int i = 0; i < NJ; ++i) {
@@ -1022,18 +1006,8 @@ static int sim_group_any_non_finite(double a[NJ][SIM_GROUP], double b[NJ][SIM_GR
 static void sim_group_step(sim_group *st, int integrator, double h)
 {
     if (integrator == WELDING7_PARAMETRIC_SIM_SEMI_IMPLICIT_EULER) {
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->q[i][l];
-            st->row_b[l][i] = st->qd[i][l];
-            st->row_c[l][i] = st->applied[i][l];
-        }
-    }
-    welding7_parametric_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->p[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->k1v[i][l] = st->row_out[l][i];
-        }
+    for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
+        welding7_parametric_forward_dynamics_soa(SIM_GROUP, &st->q[0][j], &st->qd[0][j], &st->applied[0][j], &st->p_soa[0][j], &st->k1v[0][j]);
     }
 
         for (int i = 0; i < NJ; ++i) {
@@ -1044,18 +1018,8 @@ static void sim_group_step(sim_group *st, int integrator, double h)
         }
         return;
     }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->q[i][l];
-            st->row_b[l][i] = st->qd[i][l];
-            st->row_c[l][i] = st->applied[i][l];
-        }
-    }
-    welding7_parametric_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->p[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->k1v[i][l] = st->row_out[l][i];
-        }
+    for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
+        welding7_parametric_forward_dynamics_soa(SIM_GROUP, &st->q[0][j], &st->qd[0][j], &st->applied[0][j], &st->p_soa[0][j], &st->k1v[0][j]);
     }
 
     for (int i = 0; i < NJ; ++i) {
@@ -1065,18 +1029,8 @@ static void sim_group_step(sim_group *st, int integrator, double h)
             st->k2q[i][l] = st->vt[i][l];
         }
     }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->qt[i][l];
-            st->row_b[l][i] = st->vt[i][l];
-            st->row_c[l][i] = st->applied[i][l];
-        }
-    }
-    welding7_parametric_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->p[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->k2v[i][l] = st->row_out[l][i];
-        }
+    for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
+        welding7_parametric_forward_dynamics_soa(SIM_GROUP, &st->qt[0][j], &st->vt[0][j], &st->applied[0][j], &st->p_soa[0][j], &st->k2v[0][j]);
     }
 
     for (int i = 0; i < NJ; ++i) {
@@ -1086,18 +1040,8 @@ static void sim_group_step(sim_group *st, int integrator, double h)
             st->k3q[i][l] = st->vt[i][l];
         }
     }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->qt[i][l];
-            st->row_b[l][i] = st->vt[i][l];
-            st->row_c[l][i] = st->applied[i][l];
-        }
-    }
-    welding7_parametric_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->p[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->k3v[i][l] = st->row_out[l][i];
-        }
+    for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
+        welding7_parametric_forward_dynamics_soa(SIM_GROUP, &st->qt[0][j], &st->vt[0][j], &st->applied[0][j], &st->p_soa[0][j], &st->k3v[0][j]);
     }
 
     for (int i = 0; i < NJ; ++i) {
@@ -1107,18 +1051,8 @@ static void sim_group_step(sim_group *st, int integrator, double h)
             st->k4q[i][l] = st->vt[i][l];
         }
     }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->qt[i][l];
-            st->row_b[l][i] = st->vt[i][l];
-            st->row_c[l][i] = st->applied[i][l];
-        }
-    }
-    welding7_parametric_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->p[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->k4v[i][l] = st->row_out[l][i];
-        }
+    for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
+        welding7_parametric_forward_dynamics_soa(SIM_GROUP, &st->qt[0][j], &st->vt[0][j], &st->applied[0][j], &st->p_soa[0][j], &st->k4v[0][j]);
     }
 
     for (int i = 0; i < NJ; ++i) {
@@ -1374,4 +1308,14 @@ int welding7_parametric_simulate_batch(int count, const welding7_parametric_sim_
     free(st);
     free(staged);
     return 0;
+}
+
+int welding7_parametric_sim_group(void)
+{
+    return SIM_GROUP;
+}
+
+int welding7_parametric_sim_lanes(void)
+{
+    return ARMGEN_LANES;
 }

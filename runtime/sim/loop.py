@@ -406,7 +406,8 @@ def measurement_variance(config: ControlConfig, n: int) -> np.ndarray:
 
 
 def process_noise(robot: Robot, config: ControlConfig, q0: np.ndarray, qdd_ref: np.ndarray,
-                  dt_control: float, dt_physics: float) -> np.ndarray:
+                  dt_control: float, dt_physics: float,
+                  peaks: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """The Kalman filters' process noise per joint [(rad/s²)² s]: ``config.kalman_accel_psd`` if given, else
     what the filter's model does not know, as a white acceleration's spectral density:
 
@@ -417,24 +418,33 @@ def process_noise(robot: Robot, config: ControlConfig, q0: np.ndarray, qdd_ref: 
       over the period, white at T: S = (max |j| T)² T / 3. The constant-velocity filter knows no acceleration:
       its error is the reference's acceleration a, taken as white with a 1 s correlation: S = max |a|² · 1 s;
     * a floor that keeps the filter's bandwidth (S / (R T))^(1/4) at 1 Hz or more (R: the encoder's variance).
+
+    ``peaks``: ``reference_peaks(qdd_ref, dt_control)`` when already known (a batch sharing a reference).
     """
     n = robot.dof
     if config.kalman_accel_psd is not None:
         return per_joint(config.kalman_accel_psd, n)
-    # a non-finite reference is the loop's to name (with its row and joint): left out of the statistics here
-    qdd_ref = np.where(np.isfinite(qdd_ref), qdd_ref, 0.0)
+    jerk, accel = reference_peaks(qdd_ref, dt_control) if peaks is None else peaks
     q0 = np.where(np.isfinite(q0), q0, 0.0)
     inverse = np.linalg.inv(robot.mass_matrix(q0))
     sigma = per_joint(config.disturbance_std, n) if config.controller != "report" else np.zeros(n)
     disturbance = (inverse**2) @ (sigma**2 * dt_physics)
     if config.kalman == "driven":
-        jerk = np.max(np.abs(np.diff(qdd_ref, axis=0)), axis=0) / dt_control if len(qdd_ref) > 1 else np.zeros(n)
         lag = 1.0 / (2.0 * math.pi * config.torque_bandwidth) if config.torque_bandwidth > 0 else 0.0
         model = (jerk * (dt_control / 2.0 + lag)) ** 2 * _MODEL_ERROR_CORRELATION
     else:
-        model = np.max(np.abs(qdd_ref), axis=0) ** 2 * _MODEL_ERROR_CORRELATION
+        model = accel**2 * _MODEL_ERROR_CORRELATION
     floor = measurement_variance(config, n) * dt_control * (2.0 * math.pi * _FILTER_MIN_BANDWIDTH) ** 4
     return np.ascontiguousarray(np.maximum(disturbance + model, floor))
+
+
+def reference_peaks(qdd_ref: np.ndarray, dt_control: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint: the reference's largest jerk |Δq̈| / T [rad/s³] and acceleration |q̈| [rad/s²] (``process_noise``);
+    non-finite entries left out (the loop names them, with their row and joint)."""
+    qdd_ref = np.where(np.isfinite(qdd_ref), qdd_ref, 0.0)
+    n = qdd_ref.shape[1]
+    jerk = np.max(np.abs(np.diff(qdd_ref, axis=0)), axis=0) / dt_control if len(qdd_ref) > 1 else np.zeros(n)
+    return jerk, np.max(np.abs(qdd_ref), axis=0)
 
 
 def _reference_array(name: str, value: Any, n: int) -> np.ndarray:
@@ -448,6 +458,19 @@ def _reference_array(name: str, value: Any, n: int) -> np.ndarray:
         raise ValueError(f"sim.simulate: {name} has shape {a.shape}, expected (K, {n}) like q_ref")
     if a.shape[0] == 0:
         raise ValueError(f"sim.simulate: {name} has no rows; expected at least one control instant (K >= 1)")
+    return a
+
+
+def _batch_reference(name: str, value: Any, n: int) -> np.ndarray:
+    """A batch's reference: (T, n) for every rollout or (K, T, n), C-contiguous float64, T >= 1."""
+    try:
+        a = np.ascontiguousarray(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        raise ValueError(f"sim.simulate_batch: {name}: expected a (T, {n}) or (K, T, {n}) array of numbers, got "
+                         f"{type(value).__name__}") from None
+    if a.ndim not in (2, 3) or a.shape[-1] != n or a.shape[-2] == 0:
+        raise ValueError(f"sim.simulate_batch: {name} has shape {a.shape}, expected (T, {n}) or (K, T, {n}) with "
+                         "T >= 1")
     return a
 
 
@@ -481,11 +504,15 @@ class _Run:
 
 
 def _prepare(robot: Robot, config: ControlConfig, q_ref: Any, qd_ref: Any, qdd_ref: Any, q0: Any, qd0: Any,
-             where: str, module: Any) -> _Run:
-    """Check one rollout's inputs and make the arrays the compiled loop takes."""
+             where: str, module: Any, *, validated: bool = False,
+             peaks: dict[tuple[int, float], tuple[np.ndarray, np.ndarray]] | None = None) -> _Run:
+    """Check one rollout's inputs and make the arrays the compiled loop takes. ``validated``: the config has been
+    (``validate_config``); ``peaks``: ``reference_peaks`` by (id of qdd_ref, T), shared by a batch's rollouts."""
     n = robot.dof
-    validate_config(config, "ControlConfig", n)
-    refs = [_reference_array(name, a, n) for name, a in (("q_ref", q_ref), ("qd_ref", qd_ref), ("qdd_ref", qdd_ref))]
+    if not validated:
+        validate_config(config, "ControlConfig", n)
+    refs = [q_ref, qd_ref, qdd_ref] if peaks is not None else \
+        [_reference_array(name, a, n) for name, a in (("q_ref", q_ref), ("qd_ref", qd_ref), ("qdd_ref", qdd_ref))]
     for name, a in zip(("qd_ref", "qdd_ref"), refs[1:], strict=True):
         if a.shape != refs[0].shape:
             raise ValueError(f"{where}: {name} has shape {a.shape}, expected {refs[0].shape} like q_ref")
@@ -512,7 +539,11 @@ def _prepare(robot: Robot, config: ControlConfig, q_ref: Any, qd_ref: Any, qdd_r
     # only with ``saturate``.
     effort = np.ascontiguousarray([j.effort for j in robot.joints], dtype=float)
     velocity = np.ascontiguousarray([j.velocity for j in robot.joints], dtype=float)
-    psd = process_noise(robot, config, q0, refs[2], dt_control, dt_control / per_control)
+    key = (id(refs[2]), dt_control)
+    if peaks is not None and key not in peaks:
+        peaks[key] = reference_peaks(refs[2], dt_control)
+    psd = process_noise(robot, config, q0, refs[2], dt_control, dt_control / per_control,
+                        None if peaks is None else peaks[key])
     sensors = [per_joint(getattr(config, name), n) for name in ("encoder_std", "encoder_resolution",
                                                                 "disturbance_std")]
     extra = {"kp": kp, "ki": ki, "kd": kd, "kalman_accel_psd": psd,
@@ -622,7 +653,8 @@ def simulate_batch(robot: Robot, configs: ControlConfig | Sequence[ControlConfig
     if not isinstance(configs, ControlConfig):
         configs = list(configs)
         counts["configs"] = len(configs)
-    arrays = {"q_ref": np.asarray(q_ref), "qd_ref": np.asarray(qd_ref), "qdd_ref": np.asarray(qdd_ref)}
+    arrays = {name: _batch_reference(name, a, robot.dof)
+              for name, a in (("q_ref", q_ref), ("qd_ref", qd_ref), ("qdd_ref", qdd_ref))}
     for name, a in arrays.items():
         if a.ndim == 3:
             counts[name] = a.shape[0]
@@ -661,10 +693,12 @@ def simulate_batch(robot: Robot, configs: ControlConfig | Sequence[ControlConfig
         views = [base] * count
 
     runs = []
+    peaks: dict[tuple[int, float], tuple[np.ndarray, np.ndarray]] = {}
     for k in range(count):
         refs = [a[k] if a.ndim == 3 else a for a in arrays.values()]
         starts_k = [None if v is None else (np.asarray(v)[k] if np.ndim(v) == 2 else v) for v in starts.values()]
-        runs.append(_prepare(views[k], per_config[k], *refs, *starts_k, f"{where} (rollout {k})", module))
+        runs.append(_prepare(views[k], per_config[k], *refs, *starts_k, f"{where} (rollout {k})", module,
+                             validated=True, peaks=peaks))
     steps = runs[0].steps
     for k, r in enumerate(runs):
         if r.steps != steps:
