@@ -29,31 +29,26 @@ typedef struct {
     double wn[128], fn[128];
 } sim_ziggurat;
 
-typedef struct {
-    unsigned long long state;
-    const sim_ziggurat *z; /* the tables, shared by every rollout of a call */
-} sim_rng;
-
-static unsigned long long sim_next(sim_rng *g)
+/* A generator is its 64-bit state (one per rollout); the tables are shared by every rollout of a call. */
+static unsigned long long sim_next(unsigned long long *state)
 {
-    unsigned long long x = g->state;
+    unsigned long long x = *state;
     x ^= x >> 12;
     x ^= x << 25;
     x ^= x >> 27;
-    g->state = x;
+    *state = x;
     return x * 2685821657736338717ULL;
 }
 
 /* Uniform in (0, 1). */
-static double sim_uniform(sim_rng *g)
+static double sim_uniform(unsigned long long *state)
 {
-    return ((double)(sim_next(g) >> 11) + 0.5) * (1.0 / 9007199254740992.0);
+    return ((double)(sim_next(state) >> 11) + 0.5) * (1.0 / 9007199254740992.0);
 }
 
-static void sim_rng_init(sim_rng *r, unsigned long long seed, const sim_ziggurat *z)
+static unsigned long long sim_seed(unsigned long long seed)
 {
-    r->state = seed * 0x9E3779B97F4A7C15ULL + 0x2545F4914F6CDD1DULL;
-    r->z = z;
+    return seed * 0x9E3779B97F4A7C15ULL + 0x2545F4914F6CDD1DULL;
 }
 
 static void sim_ziggurat_init(sim_ziggurat *g)
@@ -76,12 +71,21 @@ static void sim_ziggurat_init(sim_ziggurat *g)
     }
 }
 
-/* A standard normal. */
-static double sim_normal(sim_rng *g)
+/* The first draw's 32 bits, signed, as the ziggurat reads them. */
+static long long sim_hz(unsigned long long r)
 {
-    const sim_ziggurat *const z = g->z;
+    return (long long)(int)(unsigned)(r >> 32);
+}
+
+/* The rest of a standard normal whose first draw hz fell outside its layer's rectangle (1.2 % of draws): the
+ * tail or the wedge of that draw, then new draws until one is accepted. Out of line: the common case is two
+ * lines, inlined where the normals are drawn. */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static double sim_normal_rest(unsigned long long *state, const sim_ziggurat *z, long long hz)
+{
     for (;;) {
-        const long long hz = (long long)(int)(unsigned)(sim_next(g) >> 32); /* signed 32-bit */
         const int iz = (int)(hz & 127);
         const double x = (double)hz * z->wn[iz];
         if ((hz < 0 ? -hz : hz) < z->kn[iz]) {
@@ -91,15 +95,27 @@ static double sim_normal(sim_rng *g)
             const double r = 3.442619855899;
             double xt, yt;
             do {
-                xt = -log(sim_uniform(g)) / r;
-                yt = -log(sim_uniform(g));
+                xt = -log(sim_uniform(state)) / r;
+                yt = -log(sim_uniform(state));
             } while (yt + yt < xt * xt);
             return hz > 0 ? r + xt : -r - xt;
         }
-        if (z->fn[iz] + sim_uniform(g) * (z->fn[iz - 1] - z->fn[iz]) < exp(-0.5 * x * x)) {
+        if (z->fn[iz] + sim_uniform(state) * (z->fn[iz - 1] - z->fn[iz]) < exp(-0.5 * x * x)) {
             return x; /* the wedge */
         }
+        hz = sim_hz(sim_next(state));
     }
+}
+
+/* A standard normal. */
+static inline double sim_normal(unsigned long long *state, const sim_ziggurat *z)
+{
+    const long long hz = sim_hz(sim_next(state));
+    const int iz = (int)(hz & 127);
+    if ((hz < 0 ? -hz : hz) < z->kn[iz]) {
+        return (double)hz * z->wn[iz]; /* inside the rectangle */
+    }
+    return sim_normal_rest(state, z, hz);
 }
 
 /* The log rows of the last few control steps, and the reference rows of the next ones, moved
@@ -155,7 +171,8 @@ typedef struct {
     double integral_reset[1], report_a1[1], report_q[1], report_r[1];
     int saturate[1], clipped[1];
     int64_t effort_count[NJ][1], effort_first[NJ][1], velocity_count[NJ][1], velocity_first[NJ][1];
-    sim_rng rng[1];
+    unsigned long long rng[1]; /* each lane's generator */
+    const sim_ziggurat *z;
     /* RK4's stages */
     double k1v[NJ][1], k2v[NJ][1], k3v[NJ][1], k4v[NJ][1];
     double k2q[NJ][1], k3q[NJ][1], k4q[NJ][1], qt[NJ][1], vt[NJ][1];
@@ -164,10 +181,11 @@ typedef struct {
 static void sim_one_init(sim_one *st, const puma560_sim_config *const *cfg, const double *const *q_ref,
                      double h, const sim_ziggurat *z)
 {
+    st->z = z;
     for (int l = 0; l < 1; ++l) {
         const puma560_sim_config *c = cfg[l];
         const puma560_sim_options *o = &c->options;
-        sim_rng_init(&st->rng[l], o->seed, z);
+        st->rng[l] = sim_seed(o->seed);
         st->torque_alpha[l] = o->torque_bandwidth > 0.0 ? -expm1(-6.283185307179586 * o->torque_bandwidth * h) : 1.0;
         st->clipped[l] = 0;
         st->saturate[l] = o->saturate;
@@ -214,12 +232,37 @@ static void sim_one_init(sim_one *st, const puma560_sim_config *const *cfg, cons
 
 /* 1. measure: the encoder readings y: the true position plus noise (encoder_std), counted in whole steps of
  * the resolution (encoder_step; rounded to the nearest count). Each lane draws from its own generator, joint
- * after joint. */
+ * after joint, exactly as sim_normal would: the first draw of every lane in one loop (vector code across the
+ * lanes), the few outside their layer's rectangle finished by sim_normal_rest. */
 static void sim_one_measure(sim_one *st)
 {
+    const sim_ziggurat *const z = st->z;
     for (int i = 0; i < NJ; ++i) {
+        double noise[1];
+        long long hz[1];
+        int outside[1], any_outside = 0;
         for (int l = 0; l < 1; ++l) {
-            double v = st->enc_std[i][l] > 0.0 ? st->q[i][l] + st->enc_std[i][l] * sim_normal(&st->rng[l]) : st->q[i][l];
+            const int on = st->enc_std[i][l] > 0.0;
+            unsigned long long x = st->rng[l];
+            x ^= x >> 12;
+            x ^= x << 25;
+            x ^= x >> 27;
+            st->rng[l] = on ? x : st->rng[l]; /* a lane without noise draws nothing */
+            hz[l] = sim_hz(x * 2685821657736338717ULL);
+            const int iz = (int)(hz[l] & 127);
+            noise[l] = (double)hz[l] * z->wn[iz];
+            outside[l] = on && !((hz[l] < 0 ? -hz[l] : hz[l]) < z->kn[iz]);
+            any_outside |= outside[l];
+        }
+        if (any_outside) {
+            for (int l = 0; l < 1; ++l) {
+                if (outside[l]) {
+                    noise[l] = sim_normal_rest(&st->rng[l], z, hz[l]);
+                }
+            }
+        }
+        for (int l = 0; l < 1; ++l) {
+            double v = st->enc_std[i][l] > 0.0 ? st->q[i][l] + st->enc_std[i][l] * noise[l] : st->q[i][l];
             if (st->enc_step[i][l] > 0.0) {
                 v = st->enc_step[i][l] * floor(v / st->enc_step[i][l] + 0.5);
             }
@@ -476,7 +519,7 @@ static void sim_one_integrate(sim_one *st, const puma560_sim_options *o, double 
         for (int i = 0; i < NJ; ++i) {
             for (int l = 0; l < 1; ++l) {
                 const double next = st->dist_std[i][l] > 0.0
-                                    ? st->u_prev[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l])
+                                    ? st->u_prev[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l], st->z)
                                     : st->u_prev[i][l]; /* angle = PID output */
                 st->qd[i][l] = (next - st->q[i][l]) / T;
                 st->q[i][l] = next;
@@ -498,7 +541,7 @@ static void sim_one_integrate(sim_one *st, const puma560_sim_options *o, double 
             for (int l = 0; l < 1; ++l) {
                 st->tau_applied[i][l] += st->torque_alpha[l] * (st->tau[i][l] - st->tau_applied[i][l]);
                 st->applied[i][l] = st->dist_std[i][l] > 0.0
-                                    ? st->tau_applied[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l])
+                                    ? st->tau_applied[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l], st->z)
                                     : st->tau_applied[i][l];
             }
         }
@@ -719,7 +762,8 @@ typedef struct {
     double integral_reset[SIM_GROUP], report_a1[SIM_GROUP], report_q[SIM_GROUP], report_r[SIM_GROUP];
     int saturate[SIM_GROUP], clipped[SIM_GROUP];
     int64_t effort_count[NJ][SIM_GROUP], effort_first[NJ][SIM_GROUP], velocity_count[NJ][SIM_GROUP], velocity_first[NJ][SIM_GROUP];
-    sim_rng rng[SIM_GROUP];
+    unsigned long long rng[SIM_GROUP]; /* each lane's generator */
+    const sim_ziggurat *z;
     /* the model calls' rows, one per lane (the generated batch forms' layout) */
     double row_a[SIM_GROUP][NJ], row_b[SIM_GROUP][NJ], row_c[SIM_GROUP][NJ], row_out[SIM_GROUP][NJ];
     /* RK4's stages */
@@ -730,10 +774,11 @@ typedef struct {
 static void sim_group_init(sim_group *st, const puma560_sim_config *const *cfg, const double *const *q_ref,
                      double h, const sim_ziggurat *z)
 {
+    st->z = z;
     for (int l = 0; l < SIM_GROUP; ++l) {
         const puma560_sim_config *c = cfg[l];
         const puma560_sim_options *o = &c->options;
-        sim_rng_init(&st->rng[l], o->seed, z);
+        st->rng[l] = sim_seed(o->seed);
         st->torque_alpha[l] = o->torque_bandwidth > 0.0 ? -expm1(-6.283185307179586 * o->torque_bandwidth * h) : 1.0;
         st->clipped[l] = 0;
         st->saturate[l] = o->saturate;
@@ -780,12 +825,37 @@ static void sim_group_init(sim_group *st, const puma560_sim_config *const *cfg, 
 
 /* 1. measure: the encoder readings y: the true position plus noise (encoder_std), counted in whole steps of
  * the resolution (encoder_step; rounded to the nearest count). Each lane draws from its own generator, joint
- * after joint. */
+ * after joint, exactly as sim_normal would: the first draw of every lane in one loop (vector code across the
+ * lanes), the few outside their layer's rectangle finished by sim_normal_rest. */
 static void sim_group_measure(sim_group *st)
 {
+    const sim_ziggurat *const z = st->z;
     for (int i = 0; i < NJ; ++i) {
+        double noise[SIM_GROUP];
+        long long hz[SIM_GROUP];
+        int outside[SIM_GROUP], any_outside = 0;
         for (int l = 0; l < SIM_GROUP; ++l) {
-            double v = st->enc_std[i][l] > 0.0 ? st->q[i][l] + st->enc_std[i][l] * sim_normal(&st->rng[l]) : st->q[i][l];
+            const int on = st->enc_std[i][l] > 0.0;
+            unsigned long long x = st->rng[l];
+            x ^= x >> 12;
+            x ^= x << 25;
+            x ^= x >> 27;
+            st->rng[l] = on ? x : st->rng[l]; /* a lane without noise draws nothing */
+            hz[l] = sim_hz(x * 2685821657736338717ULL);
+            const int iz = (int)(hz[l] & 127);
+            noise[l] = (double)hz[l] * z->wn[iz];
+            outside[l] = on && !((hz[l] < 0 ? -hz[l] : hz[l]) < z->kn[iz]);
+            any_outside |= outside[l];
+        }
+        if (any_outside) {
+            for (int l = 0; l < SIM_GROUP; ++l) {
+                if (outside[l]) {
+                    noise[l] = sim_normal_rest(&st->rng[l], z, hz[l]);
+                }
+            }
+        }
+        for (int l = 0; l < SIM_GROUP; ++l) {
+            double v = st->enc_std[i][l] > 0.0 ? st->q[i][l] + st->enc_std[i][l] * noise[l] : st->q[i][l];
             if (st->enc_step[i][l] > 0.0) {
                 v = st->enc_step[i][l] * floor(v / st->enc_step[i][l] + 0.5);
             }
@@ -1058,7 +1128,7 @@ static void sim_group_integrate(sim_group *st, const puma560_sim_options *o, dou
         for (int i = 0; i < NJ; ++i) {
             for (int l = 0; l < SIM_GROUP; ++l) {
                 const double next = st->dist_std[i][l] > 0.0
-                                    ? st->u_prev[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l])
+                                    ? st->u_prev[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l], st->z)
                                     : st->u_prev[i][l]; /* angle = PID output */
                 st->qd[i][l] = (next - st->q[i][l]) / T;
                 st->q[i][l] = next;
@@ -1080,7 +1150,7 @@ static void sim_group_integrate(sim_group *st, const puma560_sim_options *o, dou
             for (int l = 0; l < SIM_GROUP; ++l) {
                 st->tau_applied[i][l] += st->torque_alpha[l] * (st->tau[i][l] - st->tau_applied[i][l]);
                 st->applied[i][l] = st->dist_std[i][l] > 0.0
-                                    ? st->tau_applied[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l])
+                                    ? st->tau_applied[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l], st->z)
                                     : st->tau_applied[i][l];
             }
         }

@@ -438,13 +438,24 @@ def process_noise(robot: Robot, config: ControlConfig, q0: np.ndarray, qdd_ref: 
     return np.ascontiguousarray(np.maximum(disturbance + model, floor))
 
 
+_PEAK_BLOCK = 2048  # rows per block of reference_peaks (115 KB of temporaries for 7 joints)
+
+
 def reference_peaks(qdd_ref: np.ndarray, dt_control: float) -> tuple[np.ndarray, np.ndarray]:
     """Per joint: the reference's largest jerk |Δq̈| / T [rad/s³] and acceleration |q̈| [rad/s²] (``process_noise``);
     non-finite entries left out (the loop names them, with their row and joint)."""
-    qdd_ref = np.where(np.isfinite(qdd_ref), qdd_ref, 0.0)
     n = qdd_ref.shape[1]
-    jerk = np.max(np.abs(np.diff(qdd_ref, axis=0)), axis=0) / dt_control if len(qdd_ref) > 1 else np.zeros(n)
-    return jerk, np.max(np.abs(qdd_ref), axis=0)
+    jerk, accel = np.zeros(n), np.zeros(n)
+    # In blocks of rows (one row overlapping, for the differences): whole-array temporaries of a 10 s, 5 kHz
+    # reference are 2.8 MB each, and every fresh page of them faults in (~1.5 µs per 4 KiB page on this kind of
+    # VM: ~5 ms per simulate for the three); a block's temporaries are reused from the allocator's free lists.
+    for start in range(0, len(qdd_ref), _PEAK_BLOCK):
+        block = qdd_ref[start:start + _PEAK_BLOCK + 1]
+        block = np.where(np.isfinite(block), block, 0.0)
+        np.maximum(accel, np.max(np.abs(block[:_PEAK_BLOCK]), axis=0), out=accel)
+        if len(block) > 1:
+            np.maximum(jerk, np.max(np.abs(np.diff(block, axis=0)), axis=0), out=jerk)
+    return jerk / dt_control, accel
 
 
 def _reference_array(name: str, value: Any, n: int) -> np.ndarray:
