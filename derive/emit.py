@@ -225,6 +225,7 @@ SIM_OPTIONS = (
                           "acceleration, 3: ideal (the controller sees the true state)"),
     ("saturate", "int32_t", "1: clip commands at the effort limits (0: count them only)"),
     ("control_steps", "int64_t", "length of the run, in control steps, >= 1"),
+    ("log_every", "int64_t", "log every log_every-th control step and a stopped run's last (<= 1: every one)"),
     ("seed", "uint64_t", "noise generator"),
     ("dt_control", "double", "control period [s], > 0"),
     ("torque_bandwidth", "double", "the drive's current loop: first-order torque lag's bandwidth [Hz] (0: none)"),

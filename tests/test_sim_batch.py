@@ -102,3 +102,25 @@ def test_batch_inputs_are_checked(robot) -> None:
         sim.simulate_batch(robot, base, *refs, p=np.zeros(30))
     with pytest.raises(ValueError, match=r"welding7_parametric is a parametric build; give p"):
         sim.simulate_batch(rt.load("welding7_parametric"), base, *refs)
+
+
+def test_log_rate_keeps_every_nth_row_and_the_step_a_run_stops_at(robot) -> None:
+    """``log_rate``: the rows of every N-th control step, the same numbers as the full log's; a stopped run also
+    keeps the step it stopped at; limits are still counted at every control step."""
+    base = sim.load_control(CONTROLS).with_(bandwidth=60.0)  # saturates
+    refs = _reference(robot)
+    full, every5 = sim.simulate(robot, base, *refs), sim.simulate(robot, base.with_(log_rate=1000.0), *refs)
+    assert every5.q.shape == (200, 7) and every5.t[1] == pytest.approx(1e-3)
+    for name in (*LOGS, "t", "q_ref", "qdd_ref"):
+        np.testing.assert_array_equal(getattr(every5, name), getattr(full, name)[::5], err_msg=name)
+    assert every5.limits_hit == full.limits_hit and every5.status == full.status == "saturated"
+    wild = base.with_(saturate=False, check_limits=False, kp=(1e15,) * 7, kd=(0.0,) * 7, log_rate=1000.0)
+    stopped = sim.simulate(robot, wild, *refs, raise_on_failure=False)
+    assert stopped.status == "diverged" and stopped.failed_at == pytest.approx(4e-4)
+    np.testing.assert_allclose(stopped.t, [0.0, 4e-4])
+    whole = sim.simulate(robot, wild.with_(log_rate=None), *refs, raise_on_failure=False)
+    np.testing.assert_array_equal(stopped.q, whole.q[[0, 2]])
+    calm = base.with_(log_rate=1000.0, check_limits=False)
+    _assert_same(sim.simulate_batch(robot, [wild, calm], *refs), [stopped, sim.simulate(robot, calm, *refs)])
+    with pytest.raises(sim.ControlError, match=r"log_rate: expected control_rate \(5000.0 Hz\) divided by a whole"):
+        sim.simulate(robot, base.with_(log_rate=3000.0), *refs)

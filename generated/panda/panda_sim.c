@@ -590,7 +590,7 @@ static void sim_one_predict(sim_one *st, const panda_sim_options *o, double T)
     }
 }
 
-/* 4. log lane l's row of this control instant into its staging block (row `row`). */
+/* 4. log lane l's row of this control instant into its staging block (row `row`; kept every log_every steps). */
 static void sim_one_stage_row(const sim_one *st, int l, sim_staged *staged, int row)
 {
     for (int i = 0; i < NJ; ++i) {
@@ -635,7 +635,10 @@ static void sim_one_run(sim_one *st, sim_staged *staged, const panda_sim_config 
         staged[l].first = 0;
         staged[l].count = 0;
     }
-    int row = 0; /* the staging row of this step, the same for every lane */
+    /* the staging rows of this step's reference and log row, the same for every lane; a row is logged every
+     * log_every control steps, and the last one of a rollout that stops */
+    int row = 0, log_row = 0;
+    const int64_t log_every = o->log_every > 1 ? o->log_every : 1;
     for (int64_t k = 0; k < o->control_steps && running > 0; ++k) {
         const double *qr[1], *vr[1], *ar[1];
         for (int l = 0; l < 1; ++l) {
@@ -660,9 +663,8 @@ static void sim_one_run(sim_one *st, sim_staged *staged, const panda_sim_config 
         int bad[1];
         for (int l = 0; l < 1; ++l) {
             bad[l] = -1;
-            if (live[l]) {
-                sim_one_stage_row(st, l, &staged[l], row);
-                staged[l].count = row + 1;
+            if (live[l]) { /* staged every step (kept when logged, or when the rollout stops here) */
+                sim_one_stage_row(st, l, &staged[l], log_row);
             }
         }
         /* A non-finite estimate or torque (an overflowing filter, a gain that blows up the command) is
@@ -693,6 +695,7 @@ static void sim_one_run(sim_one *st, sim_staged *staged, const panda_sim_config 
                 status[l]->code = code;
                 status[l]->step = k;
                 status[l]->joint = joint;
+                staged[l].count = log_row + 1;
                 sim_flush(&staged[l], logs[l]);
                 sim_one_write_clip(st, l, logs[l]);
                 live[l] = 0;
@@ -700,14 +703,17 @@ static void sim_one_run(sim_one *st, sim_staged *staged, const panda_sim_config 
             }
         }
         sim_one_predict(st, o, T);
-        if (++row == SIM_LOG_CHUNK) {
+        if (k % log_every == 0) {
+            ++log_row;
             for (int l = 0; l < 1; ++l) {
-                if (live[l]) {
+                staged[l].count = log_row;
+                if (log_row == SIM_LOG_CHUNK && live[l]) {
                     sim_flush(&staged[l], logs[l]);
-                } else {
-                    staged[l].first += SIM_LOG_CHUNK;
                 }
             }
+            log_row = log_row == SIM_LOG_CHUNK ? 0 : log_row;
+        }
+        if (++row == SIM_LOG_CHUNK) {
             row = 0;
         }
     }
@@ -1198,7 +1204,7 @@ static void sim_group_predict(sim_group *st, const panda_sim_options *o, double 
     }
 }
 
-/* 4. log lane l's row of this control instant into its staging block (row `row`). */
+/* 4. log lane l's row of this control instant into its staging block (row `row`; kept every log_every steps). */
 static void sim_group_stage_row(const sim_group *st, int l, sim_staged *staged, int row)
 {
     for (int i = 0; i < NJ; ++i) {
@@ -1243,7 +1249,10 @@ static void sim_group_run(sim_group *st, sim_staged *staged, const panda_sim_con
         staged[l].first = 0;
         staged[l].count = 0;
     }
-    int row = 0; /* the staging row of this step, the same for every lane */
+    /* the staging rows of this step's reference and log row, the same for every lane; a row is logged every
+     * log_every control steps, and the last one of a rollout that stops */
+    int row = 0, log_row = 0;
+    const int64_t log_every = o->log_every > 1 ? o->log_every : 1;
     for (int64_t k = 0; k < o->control_steps && running > 0; ++k) {
         const double *qr[SIM_GROUP], *vr[SIM_GROUP], *ar[SIM_GROUP];
         for (int l = 0; l < SIM_GROUP; ++l) {
@@ -1268,9 +1277,8 @@ static void sim_group_run(sim_group *st, sim_staged *staged, const panda_sim_con
         int bad[SIM_GROUP];
         for (int l = 0; l < SIM_GROUP; ++l) {
             bad[l] = -1;
-            if (live[l]) {
-                sim_group_stage_row(st, l, &staged[l], row);
-                staged[l].count = row + 1;
+            if (live[l]) { /* staged every step (kept when logged, or when the rollout stops here) */
+                sim_group_stage_row(st, l, &staged[l], log_row);
             }
         }
         /* A non-finite estimate or torque (an overflowing filter, a gain that blows up the command) is
@@ -1301,6 +1309,7 @@ static void sim_group_run(sim_group *st, sim_staged *staged, const panda_sim_con
                 status[l]->code = code;
                 status[l]->step = k;
                 status[l]->joint = joint;
+                staged[l].count = log_row + 1;
                 sim_flush(&staged[l], logs[l]);
                 sim_group_write_clip(st, l, logs[l]);
                 live[l] = 0;
@@ -1308,14 +1317,17 @@ static void sim_group_run(sim_group *st, sim_staged *staged, const panda_sim_con
             }
         }
         sim_group_predict(st, o, T);
-        if (++row == SIM_LOG_CHUNK) {
+        if (k % log_every == 0) {
+            ++log_row;
             for (int l = 0; l < SIM_GROUP; ++l) {
-                if (live[l]) {
+                staged[l].count = log_row;
+                if (log_row == SIM_LOG_CHUNK && live[l]) {
                     sim_flush(&staged[l], logs[l]);
-                } else {
-                    staged[l].first += SIM_LOG_CHUNK;
                 }
             }
+            log_row = log_row == SIM_LOG_CHUNK ? 0 : log_row;
+        }
+        if (++row == SIM_LOG_CHUNK) {
             row = 0;
         }
     }

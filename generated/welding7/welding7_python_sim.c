@@ -56,10 +56,10 @@ welding7_sim_options_dtype(void)
 {
     if (options_descr == NULL) {
         PyObject *spec = Py_BuildValue(
-            "{s:[sssssssssssss],s:[sssssssssssss],s:[nnnnnnnnnnnnn],s:n}",
-            "names", "controller", "integrator", "physics_per_control", "kalman", "saturate", "control_steps", "seed", "dt_control", "torque_bandwidth", "integral_reset", "report_a1", "report_q", "report_r",
-            "formats", "i4", "i4", "i4", "i4", "i4", "i8", "u8", "f8", "f8", "f8", "f8", "f8", "f8",
-            "offsets", (Py_ssize_t)offsetof(welding7_sim_options, controller), (Py_ssize_t)offsetof(welding7_sim_options, integrator), (Py_ssize_t)offsetof(welding7_sim_options, physics_per_control), (Py_ssize_t)offsetof(welding7_sim_options, kalman), (Py_ssize_t)offsetof(welding7_sim_options, saturate), (Py_ssize_t)offsetof(welding7_sim_options, control_steps), (Py_ssize_t)offsetof(welding7_sim_options, seed), (Py_ssize_t)offsetof(welding7_sim_options, dt_control), (Py_ssize_t)offsetof(welding7_sim_options, torque_bandwidth), (Py_ssize_t)offsetof(welding7_sim_options, integral_reset), (Py_ssize_t)offsetof(welding7_sim_options, report_a1), (Py_ssize_t)offsetof(welding7_sim_options, report_q), (Py_ssize_t)offsetof(welding7_sim_options, report_r),
+            "{s:[ssssssssssssss],s:[ssssssssssssss],s:[nnnnnnnnnnnnnn],s:n}",
+            "names", "controller", "integrator", "physics_per_control", "kalman", "saturate", "control_steps", "log_every", "seed", "dt_control", "torque_bandwidth", "integral_reset", "report_a1", "report_q", "report_r",
+            "formats", "i4", "i4", "i4", "i4", "i4", "i8", "i8", "u8", "f8", "f8", "f8", "f8", "f8", "f8",
+            "offsets", (Py_ssize_t)offsetof(welding7_sim_options, controller), (Py_ssize_t)offsetof(welding7_sim_options, integrator), (Py_ssize_t)offsetof(welding7_sim_options, physics_per_control), (Py_ssize_t)offsetof(welding7_sim_options, kalman), (Py_ssize_t)offsetof(welding7_sim_options, saturate), (Py_ssize_t)offsetof(welding7_sim_options, control_steps), (Py_ssize_t)offsetof(welding7_sim_options, log_every), (Py_ssize_t)offsetof(welding7_sim_options, seed), (Py_ssize_t)offsetof(welding7_sim_options, dt_control), (Py_ssize_t)offsetof(welding7_sim_options, torque_bandwidth), (Py_ssize_t)offsetof(welding7_sim_options, integral_reset), (Py_ssize_t)offsetof(welding7_sim_options, report_a1), (Py_ssize_t)offsetof(welding7_sim_options, report_q), (Py_ssize_t)offsetof(welding7_sim_options, report_r),
             "itemsize", (Py_ssize_t)sizeof(welding7_sim_options));
         if (spec == NULL) {
             return NULL;
@@ -125,6 +125,7 @@ welding7_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
         return NULL;
     }
     const npy_intp n = 7, cells = (npy_intp)o->control_steps * n;
+    const npy_intp log_cells = (npy_intp)WELDING7_SIM_LOG_ROWS(o->control_steps, o->log_every) * n;
     c.q0 = exact_array(args[1], "q0", n, 0);
     c.qd0 = exact_array(args[2], "qd0", n, 0);
     c.kp = exact_array(args[3], "kp", n, 0);
@@ -142,12 +143,12 @@ welding7_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     const double *qd_ref = exact_array(args[15], "qd_ref", cells, 0);
     const double *qdd_ref = exact_array(args[16], "qdd_ref", cells, 0);
     welding7_sim_log log;
-    log.q = exact_array(args[17], "out_q", cells, 1);
-    log.qd = exact_array(args[18], "out_qd", cells, 1);
-    log.q_est = exact_array(args[19], "out_q_est", cells, 1);
-    log.qd_est = exact_array(args[20], "out_qd_est", cells, 1);
-    log.q_meas = exact_array(args[21], "out_q_meas", cells, 1);
-    log.tau = exact_array(args[22], "out_tau", cells, 1);
+    log.q = exact_array(args[17], "out_q", log_cells, 1);
+    log.qd = exact_array(args[18], "out_qd", log_cells, 1);
+    log.q_est = exact_array(args[19], "out_q_est", log_cells, 1);
+    log.qd_est = exact_array(args[20], "out_qd_est", log_cells, 1);
+    log.q_meas = exact_array(args[21], "out_q_meas", log_cells, 1);
+    log.tau = exact_array(args[22], "out_tau", log_cells, 1);
     log.clip = exact_int64(args[23], "out_clip", 4 * n);
     if (PyErr_Occurred() || !c.q0 || !c.qd0 || !c.kp || !c.ki || !c.kd || !c.encoder_std || !c.encoder_step
         || !c.disturbance_std || !c.accel_psd || !q_ref || !qd_ref || !qdd_ref
@@ -184,7 +185,7 @@ welding7_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 /* simulate_batch(options (K records of sim_options_dtype), q0, qd0, kp, ki, kd (K x n each), lower|None,
  *                upper|None, effort|None, velocity|None (n each, shared), encoder_std, encoder_step,
  *                disturbance_std, accel_psd (K x n each), q_ref, qd_ref, qdd_ref (steps x n: shared, or
- *                K x steps x n), out_q, out_qd, out_q_est, out_qd_est, out_q_meas, out_tau (K x steps x n),
+ *                K x steps x n), out_q, out_qd, out_q_est, out_qd_est, out_q_meas, out_tau (K x log rows x n),
  *                out_clip (int64, K x 4 x n), out_status (int64, K x 3: code, step, joint)) -> None.
  * K rollouts in one call (welding7_simulate_batch); they share controller, integrator, kalman, the rates and
  * the length. Called by armgen.runtime.sim.simulate_batch, which documents the API. */
@@ -216,13 +217,14 @@ welding7_py_simulate_batch(PyObject *self, PyObject *const *args, Py_ssize_t nar
         }
         if (o->controller != opts[0].controller || o->integrator != opts[0].integrator || o->kalman != opts[0].kalman
             || o->physics_per_control != opts[0].physics_per_control || o->control_steps != opts[0].control_steps
-            || o->dt_control != opts[0].dt_control) {
+            || o->dt_control != opts[0].dt_control || (o->log_every > 1 ? o->log_every : 1) != (opts[0].log_every > 1 ? opts[0].log_every : 1)) {
             PyErr_Format(PyExc_ValueError, "simulate_batch: rollout %zd differs from rollout 0 in controller, "
-                         "integrator, kalman, rates or length, which a batch shares", (Py_ssize_t)r);
+                         "integrator, kalman, rates, length or log rate, which a batch shares", (Py_ssize_t)r);
             return NULL;
         }
     }
     const npy_intp steps = opts[0].control_steps, cells = steps * n;
+    const npy_intp log_cells = (npy_intp)WELDING7_SIM_LOG_ROWS(steps, opts[0].log_every) * n;
     const double *q0 = exact_array(args[1], "q0", count * n, 0), *qd0 = exact_array(args[2], "qd0", count * n, 0);
     const double *kp = exact_array(args[3], "kp", count * n, 0), *ki = exact_array(args[4], "ki", count * n, 0);
     const double *kd = exact_array(args[5], "kd", count * n, 0);
@@ -248,7 +250,7 @@ welding7_py_simulate_batch(PyObject *self, PyObject *const *args, Py_ssize_t nar
     double *outs[6];
     const char *out_names[6] = {"out_q", "out_qd", "out_q_est", "out_qd_est", "out_q_meas", "out_tau"};
     for (int a = 0; a < 6; ++a) {
-        outs[a] = exact_array(args[17 + a], out_names[a], count * cells, 1);
+        outs[a] = exact_array(args[17 + a], out_names[a], count * log_cells, 1);
         if (outs[a] == NULL) {
             return NULL;
         }
@@ -316,12 +318,12 @@ welding7_py_simulate_batch(PyObject *self, PyObject *const *args, Py_ssize_t nar
             ref_rows[a * count + r] = refs[a] + (shared[a] ? 0 : cells * r);
         }
         welding7_sim_log *log = &logs[r];
-        log->q = outs[0] + cells * r;
-        log->qd = outs[1] + cells * r;
-        log->q_est = outs[2] + cells * r;
-        log->qd_est = outs[3] + cells * r;
-        log->q_meas = outs[4] + cells * r;
-        log->tau = outs[5] + cells * r;
+        log->q = outs[0] + log_cells * r;
+        log->qd = outs[1] + log_cells * r;
+        log->q_est = outs[2] + log_cells * r;
+        log->qd_est = outs[3] + log_cells * r;
+        log->q_meas = outs[4] + log_cells * r;
+        log->tau = outs[5] + log_cells * r;
         log->clip = clip + 4 * n * r;
     }
     int rc;

@@ -31,6 +31,7 @@ typedef struct {
     int32_t kalman;              /* 0: raw readings, 1: constant-velocity Kalman, 2: driven by the commanded acceleration, 3: ideal (the controller sees the true state) */
     int32_t saturate;            /* 1: clip commands at the effort limits (0: count them only) */
     int64_t control_steps;       /* length of the run, in control steps, >= 1 */
+    int64_t log_every;           /* log every log_every-th control step and a stopped run's last (<= 1: every one) */
     uint64_t seed;               /* noise generator */
     double dt_control;           /* control period [s], > 0 */
     double torque_bandwidth;     /* the drive's current loop: first-order torque lag's bandwidth [Hz] (0: none) */
@@ -51,7 +52,12 @@ typedef struct {
     const double *accel_psd;   /* per joint: the Kalman filter's process noise [(rad/s^2)^2 s] */
 } welding7_sim_config;
 
-/* Arrays of control_steps x 7, row-major, written at each control instant. */
+/* Arrays of rows x 7, row-major, written at the logged control instants: every log_every-th (k = 0,
+ * log_every, 2 log_every, ...) and, for a run that stops at a step between them, that step: at most
+ * (control_steps - 1) / log_every + 1 rows, one more when log_every > 1 (WELDING7_SIM_LOG_ROWS; log_every
+ * <= 1: every step, control_steps rows). */
+#define WELDING7_SIM_LOG_ROWS(control_steps, log_every) \
+    ((log_every) > 1 ? ((control_steps) - 1) / (log_every) + 2 : (control_steps))
 typedef struct {
     double *q, *qd, *q_est, *qd_est, *q_meas, *tau;
     /* Limits hit, per joint (4 x 7): control instants whose command was at the effort limit

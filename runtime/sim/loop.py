@@ -78,6 +78,10 @@ class ControlConfig:
     controller: str = "computed-torque"
     control_rate: float = 5000.0
     physics_rate: float | None = None  # None: the control rate
+    # [Hz] the rate of the logged samples (SimResult's rows): control_rate / N for a whole N; None: every control
+    # step. The loop runs, counts limits and checks divergence at every control step whatever this is; a run that
+    # stops also logs the step it stopped at.
+    log_rate: float | None = None
     integrator: str = "rk4"
     kalman: str = "driven"
     kp: tuple[float, ...] | None = None
@@ -104,7 +108,8 @@ class ControlConfig:
 
 @dataclass(frozen=True)
 class SimResult:
-    """Arrays at the control instants, shape (K, n) (``t``: (K,) [s]).
+    """Arrays at the logged control instants (every one, or every N-th: ``ControlConfig.log_rate``), shape (K, n)
+    (``t``: (K,) [s]).
 
     ``q``, ``qd``: true state; ``q_est``, ``qd_est``: filter estimates;
     ``q_meas``: encoder readings; ``tau``: commanded torques (after
@@ -206,6 +211,7 @@ _RANGES: dict[str, Number] = {
     # [Hz] a control period over 1000 s is no loop, and none runs faster than 10 MHz (dt = 0.1 µs)
     "control_rate": Number("Hz", low=1e-3, high=1e7),
     "physics_rate": Number("Hz", low=1e-3, high=1e7),
+    "log_rate": Number("Hz", low=0.0, low_open=True, high=1e7),
     # [Hz] closed-loop bandwidth: 100 kHz is past any servo; (2π bandwidth)² stays ~4e11
     "bandwidth": Number("Hz", low=0.0, low_open=True, high=1e5),
     "zeta": Number("damping ratio", low=0.0, low_open=True, high=1e3),
@@ -258,7 +264,7 @@ def validate_config(config: ControlConfig, where: str = "ControlConfig", dof: in
         raise bad("seed", "a whole number >= 0 (below 2^53)")
     for name, spec in _RANGES.items():
         raw = getattr(config, name)
-        if name == "physics_rate" and raw is None:
+        if name in ("physics_rate", "log_rate") and raw is None:
             continue
         problem = number_problem(raw, spec)
         if problem:
@@ -282,6 +288,12 @@ def validate_config(config: ControlConfig, where: str = "ControlConfig", dof: in
             problem = number_problem(raw, spec)
             if problem:
                 raise ControlError(where, name, problem.expected, raw, detail=problem.text)
+    if config.log_rate is not None:
+        every = float(config.control_rate) / float(config.log_rate)
+        if not every <= 2**62 or every < 1 - 1e-9 or abs(every - round(every)) > 1e-6 * every:
+            raise ControlError(where, "log_rate", "control_rate divided by a whole number", config.log_rate,
+                               detail=f"expected control_rate ({config.control_rate} Hz) divided by a whole number "
+                                      f"(1, 2, ...), got {config.log_rate} Hz")
     if config.physics_rate is not None:
         ratio = float(config.physics_rate) / float(config.control_rate)
         if ratio < 1 or abs(ratio - round(ratio)) > 1e-4 * ratio:
@@ -337,7 +349,7 @@ def _numbers(value: Any) -> list[float | None] | None:
 
 
 # Fields a file gives as TOML floats (integers accepted) and as arrays of numbers (kept as tuples).
-_FLOAT_FIELDS = ("control_rate", "physics_rate", "bandwidth", "zeta", "encoder_std", "encoder_resolution",
+_FLOAT_FIELDS = ("control_rate", "physics_rate", "log_rate", "bandwidth", "zeta", "encoder_std", "encoder_resolution",
                  "disturbance_std", "kalman_accel_psd", "torque_bandwidth", "integral_reset")
 _ARRAY_FIELDS = ("kp", "ki", "kd", "report_filter", "encoder_std", "encoder_resolution", "disturbance_std",
                  "kalman_accel_psd")
@@ -495,6 +507,17 @@ def _state_array(name: str, value: Any, n: int) -> np.ndarray:
     return a
 
 
+def log_every(config: ControlConfig) -> int:
+    """Control steps per logged row (``ControlConfig.log_rate``; 1: every step)."""
+    return 1 if config.log_rate is None else round(float(config.control_rate) / float(config.log_rate))
+
+
+def log_rows(steps: int, every: int) -> int:
+    """Rows the loop may write for a run of ``steps`` control steps logged every ``every``: the logged steps, and a
+    stopped run's last step between them (<robot>_sim.h's SIM_LOG_ROWS)."""
+    return (steps - 1) // every + 1 + (1 if every > 1 else 0)
+
+
 @dataclass
 class _Run:
     """One rollout's arrays for the compiled loop (``_prepare``), in the binding's order."""
@@ -541,6 +564,7 @@ def _prepare(robot: Robot, config: ControlConfig, q_ref: Any, qd_ref: Any, qdd_r
     for name, value in (("controller", CONTROLLERS[config.controller]), ("integrator", INTEGRATORS[config.integrator]),
                         ("physics_per_control", per_control), ("kalman", KALMAN[config.kalman]),
                         ("saturate", int(bool(config.saturate))), ("control_steps", steps), ("seed", config.seed),
+                        ("log_every", log_every(config)),
                         ("dt_control", dt_control), ("torque_bandwidth", config.torque_bandwidth),
                         ("integral_reset", config.integral_reset),
                         ("report_a1", a1), ("report_q", rq), ("report_r", rr)):
@@ -566,14 +590,23 @@ def _result(robot: Robot, config: ControlConfig, run: _Run, outs: list[np.ndarra
             step: int, joint: int, raise_on_failure: bool) -> SimResult:
     """The SimResult of one rollout from the loop's logs and status (``SimulationError`` if asked)."""
     dt_control, steps, n = run.dt_control, run.steps, robot.dof
-    t = np.arange(steps) * dt_control
+    every = log_every(config)
     hits = tuple(LimitHit(int(clip[0, i]), float(clip[1, i] * dt_control) if clip[1, i] >= 0 else None,
                           int(clip[2, i]), float(clip[3, i] * dt_control) if clip[3, i] >= 0 else None)
                  for i in range(n))
     clipped = bool(np.any(clip[0] > 0) or np.any(clip[2] > 0))
     status = {0: "saturated" if clipped else "ok", 1: "diverged", 2: "limit"}[code]
-    kept = steps if code == 0 else step + 1
-    result = SimResult(t[:kept], *(o[:kept] for o in outs), *(r[:kept] for r in run.refs), config=config,
+    if every == 1:  # every control step: the rows are the reference's first rows
+        kept = steps if code == 0 else step + 1
+        t, refs = np.arange(kept) * dt_control, [r[:kept] for r in run.refs]
+    else:  # every every-th, and a stopped run's last step
+        last = steps - 1 if code == 0 else step
+        rows = np.arange(0, last + 1, every)
+        if code != 0 and last % every:
+            rows = np.append(rows, last)
+        kept = len(rows)
+        t, refs = rows * dt_control, [r[rows] for r in run.refs]
+    result = SimResult(t, *(o[:kept] for o in outs), *refs, config=config,
                        status=status, failed_at=None if code == 0 else float(step * dt_control),
                        failed_joint=None if code == 0 else int(joint), extra=run.extra,
                        limits_hit=hits, joint_names=tuple(j.name for j in robot.joints))
@@ -617,7 +650,7 @@ def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.
     # pages, and on this kind of VM a fresh 4 KiB page costs ~1.5 µs to fault in, 6 ms of a
     # 10 s run at 5 kHz when the six arrays were allocated separately. The loop writes every
     # row it keeps (and checks the inputs).
-    outs = list(np.empty((6, r.steps, robot.dof)))
+    outs = list(np.empty((6, log_rows(r.steps, log_every(config)), robot.dof)))
     clip = np.zeros((4, robot.dof), dtype=np.int64)
     params = () if robot.bound_parameters is None else (robot.bound_parameters,)  # a parametric build's p, last
     code, step, joint = run(r.options, r.q0, r.qd0, *r.gains, *r.limits, r.effort, r.velocity, *r.sensors, r.psd,
@@ -626,7 +659,7 @@ def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.
 
 
 # The fields of ControlConfig that every rollout of a batch shares (the loops advance in lockstep).
-BATCH_SHARED = ("controller", "integrator", "kalman", "control_rate", "physics_rate", "check_limits")
+BATCH_SHARED = ("controller", "integrator", "kalman", "control_rate", "physics_rate", "log_rate", "check_limits")
 
 
 def simulate_batch(robot: Robot, configs: ControlConfig | Sequence[ControlConfig], q_ref: np.ndarray,
@@ -725,7 +758,7 @@ def simulate_batch(robot: Robot, configs: ControlConfig | Sequence[ControlConfig
 
     shared_refs = [np.asarray(a).ndim == 2 for a in arrays.values()]
     refs = [runs[0].refs[i] if shared_refs[i] else stacked(lambda r, i=i: r.refs[i]) for i in range(3)]
-    outs = list(np.empty((6, count, steps, n)))
+    outs = list(np.empty((6, count, log_rows(steps, log_every(per_config[0])), n)))
     clip = np.zeros((count, 4, n), dtype=np.int64)
     status = np.zeros((count, 3), dtype=np.int64)
     limits = runs[0].limits
