@@ -176,9 +176,6 @@ typedef struct {
     const sim_ziggurat *z;
     double p[1][SIM_NP];         /* each lane's model parameters */
     double p_soa[SIM_NP][1];     /* the same, lane-major */
-    /* RK4's stages */
-    double k1v[NJ][1], k2v[NJ][1], k3v[NJ][1], k4v[NJ][1];
-    double k2q[NJ][1], k3q[NJ][1], k4q[NJ][1], qt[NJ][1], vt[NJ][1];
 } sim_one;
 /* The lanes' state from their configurations (cfg[l]), their first reference rows (q_ref[l]) and h. */
 static void sim_one_init(sim_one *st, const welding7_parametric_sim_config *const *cfg, const double *const *q_ref,
@@ -470,50 +467,53 @@ static int sim_one_any_non_finite(double (*a)[1], double (*b)[1], double (*c)[1]
 /* One physics step of length h under the held torques `applied`, every lane (RK4 or semi-implicit Euler). */
 static void sim_one_step(sim_one *st, int integrator, double h)
 {
+    /* RK4's stages: locals, which the compiler knows no model call writes but the one given them */
+    double k1v[NJ][1], k2v[NJ][1], k3v[NJ][1], k4v[NJ][1];
+    double k2q[NJ][1], k3q[NJ][1], k4q[NJ][1], qt[NJ][1], vt[NJ][1];
     if (integrator == WELDING7_PARAMETRIC_SIM_SEMI_IMPLICIT_EULER) {
-    welding7_parametric_forward_dynamics((double *)st->q, (double *)st->qd, (double *)st->applied, st->p[0], (double *)st->k1v);
+    welding7_parametric_forward_dynamics((double *)st->q, (double *)st->qd, (double *)st->applied, st->p[0], (double *)k1v);
 
         for (int i = 0; i < NJ; ++i) {
             for (int l = 0; l < 1; ++l) {
-                st->qd[i][l] += h * st->k1v[i][l];
+                st->qd[i][l] += h * k1v[i][l];
                 st->q[i][l] += h * st->qd[i][l];
             }
         }
         return;
     }
-    welding7_parametric_forward_dynamics((double *)st->q, (double *)st->qd, (double *)st->applied, st->p[0], (double *)st->k1v);
+    welding7_parametric_forward_dynamics((double *)st->q, (double *)st->qd, (double *)st->applied, st->p[0], (double *)k1v);
 
     for (int i = 0; i < NJ; ++i) {
         for (int l = 0; l < 1; ++l) {
-            st->qt[i][l] = st->q[i][l] + 0.5 * h * st->qd[i][l];
-            st->vt[i][l] = st->qd[i][l] + 0.5 * h * st->k1v[i][l];
-            st->k2q[i][l] = st->vt[i][l];
+            qt[i][l] = st->q[i][l] + 0.5 * h * st->qd[i][l];
+            vt[i][l] = st->qd[i][l] + 0.5 * h * k1v[i][l];
+            k2q[i][l] = vt[i][l];
         }
     }
-    welding7_parametric_forward_dynamics((double *)st->qt, (double *)st->vt, (double *)st->applied, st->p[0], (double *)st->k2v);
+    welding7_parametric_forward_dynamics((double *)qt, (double *)vt, (double *)st->applied, st->p[0], (double *)k2v);
 
     for (int i = 0; i < NJ; ++i) {
         for (int l = 0; l < 1; ++l) {
-            st->qt[i][l] = st->q[i][l] + 0.5 * h * st->k2q[i][l];
-            st->vt[i][l] = st->qd[i][l] + 0.5 * h * st->k2v[i][l];
-            st->k3q[i][l] = st->vt[i][l];
+            qt[i][l] = st->q[i][l] + 0.5 * h * k2q[i][l];
+            vt[i][l] = st->qd[i][l] + 0.5 * h * k2v[i][l];
+            k3q[i][l] = vt[i][l];
         }
     }
-    welding7_parametric_forward_dynamics((double *)st->qt, (double *)st->vt, (double *)st->applied, st->p[0], (double *)st->k3v);
+    welding7_parametric_forward_dynamics((double *)qt, (double *)vt, (double *)st->applied, st->p[0], (double *)k3v);
 
     for (int i = 0; i < NJ; ++i) {
         for (int l = 0; l < 1; ++l) {
-            st->qt[i][l] = st->q[i][l] + h * st->k3q[i][l];
-            st->vt[i][l] = st->qd[i][l] + h * st->k3v[i][l];
-            st->k4q[i][l] = st->vt[i][l];
+            qt[i][l] = st->q[i][l] + h * k3q[i][l];
+            vt[i][l] = st->qd[i][l] + h * k3v[i][l];
+            k4q[i][l] = vt[i][l];
         }
     }
-    welding7_parametric_forward_dynamics((double *)st->qt, (double *)st->vt, (double *)st->applied, st->p[0], (double *)st->k4v);
+    welding7_parametric_forward_dynamics((double *)qt, (double *)vt, (double *)st->applied, st->p[0], (double *)k4v);
 
     for (int i = 0; i < NJ; ++i) {
         for (int l = 0; l < 1; ++l) {
-            st->q[i][l] += h / 6.0 * (st->qd[i][l] + 2.0 * st->k2q[i][l] + 2.0 * st->k3q[i][l] + st->k4q[i][l]);
-            st->qd[i][l] += h / 6.0 * (st->k1v[i][l] + 2.0 * st->k2v[i][l] + 2.0 * st->k3v[i][l] + st->k4v[i][l]);
+            st->q[i][l] += h / 6.0 * (st->qd[i][l] + 2.0 * k2q[i][l] + 2.0 * k3q[i][l] + k4q[i][l]);
+            st->qd[i][l] += h / 6.0 * (k1v[i][l] + 2.0 * k2v[i][l] + 2.0 * k3v[i][l] + k4v[i][l]);
         }
     }
 }
@@ -781,9 +781,6 @@ typedef struct {
     double row_a[SIM_GROUP][NJ], row_b[SIM_GROUP][NJ], row_c[SIM_GROUP][NJ], row_out[SIM_GROUP][NJ];
     double p[SIM_GROUP][SIM_NP];         /* each lane's model parameters */
     double p_soa[SIM_NP][SIM_GROUP];     /* the same, lane-major */
-    /* RK4's stages */
-    double k1v[NJ][SIM_GROUP], k2v[NJ][SIM_GROUP], k3v[NJ][SIM_GROUP], k4v[NJ][SIM_GROUP];
-    double k2q[NJ][SIM_GROUP], k3q[NJ][SIM_GROUP], k4q[NJ][SIM_GROUP], qt[NJ][SIM_GROUP], vt[NJ][SIM_GROUP];
 } sim_group;
 /* The lanes' state from their configurations (cfg[l]), their first reference rows (q_ref[l]) and h. */
 static void sim_group_init(sim_group *st, const welding7_parametric_sim_config *const *cfg, const double *const *q_ref,
@@ -1081,60 +1078,63 @@ static int sim_group_any_non_finite(double (*a)[SIM_GROUP], double (*b)[SIM_GROU
 /* One physics step of length h under the held torques `applied`, every lane (RK4 or semi-implicit Euler). */
 static void sim_group_step(sim_group *st, int integrator, double h)
 {
+    /* RK4's stages: locals, which the compiler knows no model call writes but the one given them */
+    double k1v[NJ][SIM_GROUP], k2v[NJ][SIM_GROUP], k3v[NJ][SIM_GROUP], k4v[NJ][SIM_GROUP];
+    double k2q[NJ][SIM_GROUP], k3q[NJ][SIM_GROUP], k4q[NJ][SIM_GROUP], qt[NJ][SIM_GROUP], vt[NJ][SIM_GROUP];
     if (integrator == WELDING7_PARAMETRIC_SIM_SEMI_IMPLICIT_EULER) {
     for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
-        welding7_parametric_forward_dynamics_soa(SIM_GROUP, &st->q[0][j], &st->qd[0][j], &st->applied[0][j], &st->p_soa[0][j], &st->k1v[0][j]);
+        welding7_parametric_forward_dynamics_soa(SIM_GROUP, &st->q[0][j], &st->qd[0][j], &st->applied[0][j], &st->p_soa[0][j], &k1v[0][j]);
     }
 
         for (int i = 0; i < NJ; ++i) {
             for (int l = 0; l < SIM_GROUP; ++l) {
-                st->qd[i][l] += h * st->k1v[i][l];
+                st->qd[i][l] += h * k1v[i][l];
                 st->q[i][l] += h * st->qd[i][l];
             }
         }
         return;
     }
     for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
-        welding7_parametric_forward_dynamics_soa(SIM_GROUP, &st->q[0][j], &st->qd[0][j], &st->applied[0][j], &st->p_soa[0][j], &st->k1v[0][j]);
+        welding7_parametric_forward_dynamics_soa(SIM_GROUP, &st->q[0][j], &st->qd[0][j], &st->applied[0][j], &st->p_soa[0][j], &k1v[0][j]);
     }
 
     for (int i = 0; i < NJ; ++i) {
         for (int l = 0; l < SIM_GROUP; ++l) {
-            st->qt[i][l] = st->q[i][l] + 0.5 * h * st->qd[i][l];
-            st->vt[i][l] = st->qd[i][l] + 0.5 * h * st->k1v[i][l];
-            st->k2q[i][l] = st->vt[i][l];
+            qt[i][l] = st->q[i][l] + 0.5 * h * st->qd[i][l];
+            vt[i][l] = st->qd[i][l] + 0.5 * h * k1v[i][l];
+            k2q[i][l] = vt[i][l];
         }
     }
     for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
-        welding7_parametric_forward_dynamics_soa(SIM_GROUP, &st->qt[0][j], &st->vt[0][j], &st->applied[0][j], &st->p_soa[0][j], &st->k2v[0][j]);
+        welding7_parametric_forward_dynamics_soa(SIM_GROUP, &qt[0][j], &vt[0][j], &st->applied[0][j], &st->p_soa[0][j], &k2v[0][j]);
     }
 
     for (int i = 0; i < NJ; ++i) {
         for (int l = 0; l < SIM_GROUP; ++l) {
-            st->qt[i][l] = st->q[i][l] + 0.5 * h * st->k2q[i][l];
-            st->vt[i][l] = st->qd[i][l] + 0.5 * h * st->k2v[i][l];
-            st->k3q[i][l] = st->vt[i][l];
+            qt[i][l] = st->q[i][l] + 0.5 * h * k2q[i][l];
+            vt[i][l] = st->qd[i][l] + 0.5 * h * k2v[i][l];
+            k3q[i][l] = vt[i][l];
         }
     }
     for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
-        welding7_parametric_forward_dynamics_soa(SIM_GROUP, &st->qt[0][j], &st->vt[0][j], &st->applied[0][j], &st->p_soa[0][j], &st->k3v[0][j]);
+        welding7_parametric_forward_dynamics_soa(SIM_GROUP, &qt[0][j], &vt[0][j], &st->applied[0][j], &st->p_soa[0][j], &k3v[0][j]);
     }
 
     for (int i = 0; i < NJ; ++i) {
         for (int l = 0; l < SIM_GROUP; ++l) {
-            st->qt[i][l] = st->q[i][l] + h * st->k3q[i][l];
-            st->vt[i][l] = st->qd[i][l] + h * st->k3v[i][l];
-            st->k4q[i][l] = st->vt[i][l];
+            qt[i][l] = st->q[i][l] + h * k3q[i][l];
+            vt[i][l] = st->qd[i][l] + h * k3v[i][l];
+            k4q[i][l] = vt[i][l];
         }
     }
     for (int j = 0; j < SIM_GROUP; j += ARMGEN_LANES) { /* lane-major already: ARMGEN_LANES lanes per call */
-        welding7_parametric_forward_dynamics_soa(SIM_GROUP, &st->qt[0][j], &st->vt[0][j], &st->applied[0][j], &st->p_soa[0][j], &st->k4v[0][j]);
+        welding7_parametric_forward_dynamics_soa(SIM_GROUP, &qt[0][j], &vt[0][j], &st->applied[0][j], &st->p_soa[0][j], &k4v[0][j]);
     }
 
     for (int i = 0; i < NJ; ++i) {
         for (int l = 0; l < SIM_GROUP; ++l) {
-            st->q[i][l] += h / 6.0 * (st->qd[i][l] + 2.0 * st->k2q[i][l] + 2.0 * st->k3q[i][l] + st->k4q[i][l]);
-            st->qd[i][l] += h / 6.0 * (st->k1v[i][l] + 2.0 * st->k2v[i][l] + 2.0 * st->k3v[i][l] + st->k4v[i][l]);
+            st->q[i][l] += h / 6.0 * (st->qd[i][l] + 2.0 * k2q[i][l] + 2.0 * k3q[i][l] + k4q[i][l]);
+            st->qd[i][l] += h / 6.0 * (k1v[i][l] + 2.0 * k2v[i][l] + 2.0 * k3v[i][l] + k4v[i][l]);
         }
     }
 }
