@@ -311,7 +311,12 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
     solvers = [part for part in ("ik", "sim", "ik_analytic") if context[part]]
     for part in solvers:
         files.append(rendered(f"{prefix}{part}.h", f"c/{part}.h.jinja"))
-        files.append(rendered(f"{prefix}{part}.c", f"c/{part}.c.jinja"))
+        files.append(rendered(f"{prefix}{part}.c", f"c/{part}.c.jinja", sim_part="one"))
+    # The simulator's batch (simulate_batch, an eight-lane copy of the loop: several times its compile time) goes
+    # into the extension compiled on first use, as the O(n^3) functions do: load() does not pay for it.
+    batch = "sim" in solvers
+    if batch:
+        files.append(rendered(f"{prefix}sim_batch.c", "c/sim.c.jinja", sim_part="batch"))
     # The CPython glue, one unit per binding group (compiled in parallel): the generated functions, each solver,
     # and the module (method table, init). <robot>_python.h holds the checks they share. Functions marked
     # on_first_call get a second extension, <module>_on_first_call, that the runtime compiles when one of
@@ -329,9 +334,9 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
                        "ik_analytic": ("ik_analytic", "Closed-form IK (see armgen.runtime.ik_analytic).")}
     main_bindings = [binding(f["name"], f["doc"]) for f in main_functions]
     main_bindings += [binding(name, doc, name == "ik") for name, doc in (solver_bindings[part] for part in solvers)]
-    if "sim" in solvers:
-        main_bindings.append(binding("simulate_batch", "Many rollouts per call (see armgen.runtime.sim).", False))
     later_bindings = [binding(f["name"], f["doc"]) for f in later_functions]
+    if batch:
+        later_bindings.append(binding("simulate_batch", "Many rollouts per call (see armgen.runtime.sim).", False))
     glue_context = {"bindings": main_bindings + later_bindings, "python_guard": f"ARMGEN_{model.name.upper()}_PYTHON_H"}
     files.append(rendered(f"{prefix}python.h", "c/python.h.jinja", **glue_context))
     glue_units: list[tuple[str, str]] = []  # (source, module)
@@ -339,7 +344,7 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         files.append(rendered(f"{prefix}python_functions.c", "c/python_functions.c.jinja", functions=main_functions))
         glue_units.append((f"{prefix}python_functions.c", module))
     for part in solvers:
-        files.append(rendered(f"{prefix}python_{part}.c", f"c/python_{part}.c.jinja", **glue_context))
+        files.append(rendered(f"{prefix}python_{part}.c", f"c/python_{part}.c.jinja", **glue_context, sim_part="one"))
         glue_units.append((f"{prefix}python_{part}.c", module))
     files.append(rendered(f"{prefix}python.c", "c/python_module.c.jinja",
                           **{**glue_context, "bindings": main_bindings}))
@@ -347,10 +352,15 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
     if later_functions:
         files.append(rendered(f"{prefix}python_on_first_call_functions.c", "c/python_functions.c.jinja",
                               functions=later_functions))
+        glue_units.append((f"{prefix}python_on_first_call_functions.c", later_module))
+    if batch:
+        files.append(rendered(f"{prefix}python_sim_batch.c", "c/python_sim.c.jinja", **glue_context,
+                              sim_part="batch"))
+        glue_units.append((f"{prefix}python_sim_batch.c", later_module))
+    if later_bindings:
         files.append(rendered(f"{prefix}python_on_first_call.c", "c/python_module.c.jinja",
                               **{**glue_context, "bindings": later_bindings, "module": later_module, "sim": False}))
-        glue_units += [(f"{prefix}python_on_first_call_functions.c", later_module),
-                       (f"{prefix}python_on_first_call.c", later_module)]
+        glue_units.append((f"{prefix}python_on_first_call.c", later_module))
     files.append(rendered(f"{prefix}casadi.py", "casadi/functions.py.jinja"))
     names = [f.name for f in files]
     clash = sorted({n for n in names if names.count(n) > 1})
@@ -359,6 +369,12 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
     headers = sorted(n for n in names if n.endswith(".h"))
     units += [{"source": f"{prefix}{part}.c", "flags": "solver", "headers": headers, "module": module}
               for part in solvers]
+    if batch:
+        units.append({"source": f"{prefix}sim_batch.c", "flags": "solver", "headers": headers, "module": later_module})
+        # the dynamics the batch calls are linked into its extension too (the same objects)
+        for unit in units:
+            if unit["module"] == module and unit["source"] in {f"{prefix}{name}.c" for name in SIM_SOA_FUNCTIONS}:
+                unit["also"] = [later_module]
     units += [{"source": source, "flags": "glue", "headers": headers, "module": unit_module}
               for source, unit_module in glue_units]
     files.append(GeneratedFile("manifest.json", _manifest(model, functions, digest, files, parameters, units)))

@@ -253,9 +253,9 @@ PyObject *panda_py_kinetic_energy(PyObject *self, PyObject *const *args, Py_ssiz
 PyObject *panda_py_potential_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *panda_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *panda_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
-PyObject *panda_py_simulate_batch(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
 PyObject *panda_py_christoffel_symbols(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *panda_py_coriolis_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
+PyObject *panda_py_simulate_batch(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
 /* The numpy dtype of panda_sim_options (its offsetof layout), a new reference; the module's sim_options_dtype. */
 PyObject *panda_sim_options_dtype(void);
 

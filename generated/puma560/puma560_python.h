@@ -252,9 +252,9 @@ PyObject *puma560_py_kinetic_energy(PyObject *self, PyObject *const *args, Py_ss
 PyObject *puma560_py_potential_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *puma560_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *puma560_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
-PyObject *puma560_py_simulate_batch(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
 PyObject *puma560_py_christoffel_symbols(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *puma560_py_coriolis_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
+PyObject *puma560_py_simulate_batch(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
 /* The numpy dtype of puma560_sim_options (its offsetof layout), a new reference; the module's sim_options_dtype. */
 PyObject *puma560_sim_options_dtype(void);
 

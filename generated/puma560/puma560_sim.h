@@ -84,7 +84,10 @@ puma560_sim_status puma560_simulate(const puma560_sim_config *config, const doub
 int puma560_simulate_batch(int count, const puma560_sim_config *configs, const double *const *q_ref,
                                const double *const *qd_ref, const double *const *qdd_ref, puma560_sim_log *logs,
                                puma560_sim_status *status);
-/* The rollouts simulate_batch advances in lockstep (SIM_GROUP), and the vector lanes of the generated batch
+#ifndef ARMGEN_SIM_GROUP
+#define ARMGEN_SIM_GROUP 8 /* rollouts simulate_batch advances in lockstep: a multiple of the lanes (8, 4, 2, 1) */
+#endif
+/* The rollouts simulate_batch advances in lockstep (ARMGEN_SIM_GROUP), and the vector lanes of the generated batch
  * forms on this build (ARMGEN_LANES: 8 with AVX-512, 4 with AVX2, 1 without vectors). */
 int puma560_sim_group(void);
 int puma560_sim_lanes(void);

@@ -25,7 +25,6 @@ static PyMethodDef methods[] = {
     {"potential_energy", (PyCFunction)(void (*)(void))scara4_py_potential_energy, METH_FASTCALL | METH_KEYWORDS, "Gravitational potential energy, zero at the base origin."},
     {"ik", (PyCFunction)(void (*)(void))scara4_py_ik, METH_FASTCALL | METH_KEYWORDS, "Numeric IK (see armgen.runtime.ik.solve)."},
     {"simulate", (PyCFunction)(void (*)(void))scara4_py_simulate, METH_FASTCALL, "Simulation (see armgen.runtime.sim)."},
-    {"simulate_batch", (PyCFunction)(void (*)(void))scara4_py_simulate_batch, METH_FASTCALL, "Many rollouts per call (see armgen.runtime.sim)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -252,9 +252,9 @@ PyObject *scara4_py_kinetic_energy(PyObject *self, PyObject *const *args, Py_ssi
 PyObject *scara4_py_potential_energy(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *scara4_py_ik(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *scara4_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
-PyObject *scara4_py_simulate_batch(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
 PyObject *scara4_py_christoffel_symbols(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
 PyObject *scara4_py_coriolis_matrix(PyObject *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames);
+PyObject *scara4_py_simulate_batch(PyObject *self, PyObject *const *args, Py_ssize_t nargs);
 /* The numpy dtype of scara4_sim_options (its offsetof layout), a new reference; the module's sim_options_dtype. */
 PyObject *scara4_sim_options_dtype(void);
 

@@ -48,11 +48,12 @@ optional_exact(PyObject *obj, const char *arg, npy_intp size)
 }
 
 /* The numpy dtype of scara4_sim_options, built from the struct's own layout (offsetof, sizeof): the one
- * description Python fills by field name (the module's `sim_options_dtype`). A new reference; NULL on error. */
+ * description Python fills by field name (the main module's `sim_options_dtype`; the batch binding in the
+ * first-call extension builds its own, the same, to check the records). A new reference; NULL on error. */
 static PyArray_Descr *options_descr = NULL;
 
-PyObject *
-scara4_sim_options_dtype(void)
+static PyObject *
+options_dtype(void)
 {
     if (options_descr == NULL) {
         PyObject *spec = Py_BuildValue(
@@ -95,6 +96,12 @@ check_options(const scara4_sim_options *o)
         return -1;
     }
     return 0;
+}
+
+PyObject *
+scara4_sim_options_dtype(void)
+{
+    return options_dtype();
 }
 
 /* simulate(options (a record of sim_options_dtype), q0, qd0, kp, ki, kd, lower|None, upper|None, effort|None,
@@ -180,167 +187,4 @@ scara4_py_simulate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     status = scara4_simulate(&c, q_ref, qd_ref, qdd_ref, &log);
     Py_END_ALLOW_THREADS
     return Py_BuildValue("(iLi)", status.code, (long long)status.step, status.joint);
-}
-
-/* simulate_batch(options (K records of sim_options_dtype), q0, qd0, kp, ki, kd (K x n each), lower|None,
- *                upper|None, effort|None, velocity|None (n each, shared), encoder_std, encoder_step,
- *                disturbance_std, accel_psd (K x n each), q_ref, qd_ref, qdd_ref (steps x n: shared, or
- *                K x steps x n), out_q, out_qd, out_q_est, out_qd_est, out_q_meas, out_tau (K x log rows x n),
- *                out_clip (int64, K x 4 x n), out_status (int64, K x 3: code, step, joint)) -> None.
- * K rollouts in one call (scara4_simulate_batch); they share controller, integrator, kalman, the rates and
- * the length. Called by armgen.runtime.sim.simulate_batch, which documents the API. */
-#define NARGS_BATCH 25
-PyObject *
-scara4_py_simulate_batch(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
-{
-    (void)self;
-    if (nargs != NARGS_BATCH) {
-        PyErr_Format(PyExc_TypeError, "simulate_batch() takes %d arguments, got %zd (use armgen.runtime.sim)",
-                     NARGS_BATCH, nargs);
-        return NULL;
-    }
-    PyArrayObject *records = PyArray_Check(args[0]) ? (PyArrayObject *)args[0] : NULL;
-    if (options_descr == NULL || records == NULL || PyArray_NDIM(records) != 1 || PyArray_SIZE(records) < 1
-        || PyArray_SIZE(records) > INT_MAX || !PyArray_ISCARRAY_RO(records)
-        || PyArray_ITEMSIZE(records) != (npy_intp)sizeof(scara4_sim_options)
-        || !PyArray_EquivTypes(PyArray_DESCR(records), options_descr)) {
-        PyErr_SetString(PyExc_TypeError, "simulate_batch: options must be a 1-d array of at least one record of the "
-                        "module's sim_options_dtype (use armgen.runtime.sim)");
-        return NULL;
-    }
-    const npy_intp count = PyArray_SIZE(records), n = 4;
-    const scara4_sim_options *opts = (const scara4_sim_options *)PyArray_DATA(records);
-    for (npy_intp r = 0; r < count; ++r) {
-        const scara4_sim_options *o = &opts[r];
-        if (check_options(o) < 0) {
-            return NULL;
-        }
-        if (o->controller != opts[0].controller || o->integrator != opts[0].integrator || o->kalman != opts[0].kalman
-            || o->physics_per_control != opts[0].physics_per_control || o->control_steps != opts[0].control_steps
-            || o->dt_control != opts[0].dt_control || (o->log_every > 1 ? o->log_every : 1) != (opts[0].log_every > 1 ? opts[0].log_every : 1)) {
-            PyErr_Format(PyExc_ValueError, "simulate_batch: rollout %zd differs from rollout 0 in controller, "
-                         "integrator, kalman, rates, length or log rate, which a batch shares", (Py_ssize_t)r);
-            return NULL;
-        }
-    }
-    const npy_intp steps = opts[0].control_steps, cells = steps * n;
-    const npy_intp log_cells = (npy_intp)SCARA4_SIM_LOG_ROWS(steps, opts[0].log_every) * n;
-    const double *q0 = exact_array(args[1], "q0", count * n, 0), *qd0 = exact_array(args[2], "qd0", count * n, 0);
-    const double *kp = exact_array(args[3], "kp", count * n, 0), *ki = exact_array(args[4], "ki", count * n, 0);
-    const double *kd = exact_array(args[5], "kd", count * n, 0);
-    const double *lower = optional_exact(args[6], "lower", n), *upper = optional_exact(args[7], "upper", n);
-    const double *effort = optional_exact(args[8], "effort", n), *velocity = optional_exact(args[9], "velocity", n);
-    const double *enc = exact_array(args[10], "encoder_std", count * n, 0);
-    const double *step = exact_array(args[11], "encoder_step", count * n, 0);
-    const double *dist = exact_array(args[12], "disturbance_std", count * n, 0);
-    const double *psd = exact_array(args[13], "accel_psd", count * n, 0);
-    if (PyErr_Occurred() || !q0 || !qd0 || !kp || !ki || !kd || !enc || !step || !dist || !psd) {
-        return NULL;
-    }
-    const double *refs[3];
-    int shared[3];
-    const char *ref_names[3] = {"q_ref", "qd_ref", "qdd_ref"};
-    for (int a = 0; a < 3; ++a) {
-        shared[a] = PyArray_Check(args[14 + a]) && PyArray_SIZE((PyArrayObject *)args[14 + a]) == cells;
-        refs[a] = exact_array(args[14 + a], ref_names[a], shared[a] ? cells : count * cells, 0);
-        if (refs[a] == NULL) {
-            return NULL;
-        }
-    }
-    double *outs[6];
-    const char *out_names[6] = {"out_q", "out_qd", "out_q_est", "out_qd_est", "out_q_meas", "out_tau"};
-    for (int a = 0; a < 6; ++a) {
-        outs[a] = exact_array(args[17 + a], out_names[a], count * log_cells, 1);
-        if (outs[a] == NULL) {
-            return NULL;
-        }
-    }
-    int64_t *clip = exact_int64(args[23], "out_clip", count * 4 * n);
-    int64_t *status_out = exact_int64(args[24], "out_status", count * 3);
-    if (clip == NULL || status_out == NULL) {
-        return NULL;
-    }
-    /* Finite inputs only, as simulate checks them (rollout r's entries named). */
-    const double *checked[] = {q0, qd0, kp, ki, kd, enc, step, dist, psd};
-    const char *checked_names[] = {"q0", "qd0", "kp", "ki", "kd", "encoder_std", "encoder_step", "disturbance_std",
-                                   "accel_psd"};
-    const npy_intp widths[] = {n, n, n, n, n, n, n, n, n};
-    for (int a = 0; a < (int)(sizeof widths / sizeof widths[0]); ++a) {
-        const npy_intp bad = first_non_finite(checked[a], count * widths[a]);
-        if (bad >= 0) {
-            PyObject *value = PyFloat_FromDouble(checked[a][bad]);
-            PyErr_Format(PyExc_ValueError, "sim.simulate_batch: %s[%zd, %zd] (rollout %zd) is %R, expected finite "
-                         "values", checked_names[a], (Py_ssize_t)(bad / widths[a]), (Py_ssize_t)(bad % widths[a]),
-                         (Py_ssize_t)(bad / widths[a]), value);
-            Py_XDECREF(value);
-            return NULL;
-        }
-    }
-    for (int a = 0; a < 3; ++a) {
-        const npy_intp size = shared[a] ? cells : count * cells, bad = first_non_finite(refs[a], size);
-        if (bad >= 0) {
-            PyObject *value = PyFloat_FromDouble(refs[a][bad]);
-            PyErr_Format(PyExc_ValueError, "sim.simulate_batch: %s[%zd, %zd] of rollout %zd is %R, expected finite "
-                         "values", ref_names[a], (Py_ssize_t)(bad % cells / n), (Py_ssize_t)(bad % n),
-                         (Py_ssize_t)(shared[a] ? 0 : bad / cells), value);
-            Py_XDECREF(value);
-            return NULL;
-        }
-    }
-    scara4_sim_config *configs = PyMem_Calloc((size_t)count, sizeof *configs);
-    scara4_sim_log *logs = PyMem_Calloc((size_t)count, sizeof *logs);
-    scara4_sim_status *status = PyMem_Calloc((size_t)count, sizeof *status);
-    const double **ref_rows = PyMem_Calloc(3 * (size_t)count, sizeof *ref_rows);
-    if (configs == NULL || logs == NULL || status == NULL || ref_rows == NULL) {
-        PyMem_Free(configs);
-        PyMem_Free(logs);
-        PyMem_Free(status);
-        PyMem_Free(ref_rows);
-        return PyErr_NoMemory();
-    }
-    for (npy_intp r = 0; r < count; ++r) {
-        scara4_sim_config *c = &configs[r];
-        c->options = opts[r];
-        c->q0 = q0 + n * r;
-        c->qd0 = qd0 + n * r;
-        c->kp = kp + n * r;
-        c->ki = ki + n * r;
-        c->kd = kd + n * r;
-        c->lower = lower;
-        c->upper = upper;
-        c->effort = effort;
-        c->velocity = velocity;
-        c->encoder_std = enc + n * r;
-        c->encoder_step = step + n * r;
-        c->disturbance_std = dist + n * r;
-        c->accel_psd = psd + n * r;
-        for (int a = 0; a < 3; ++a) {
-            ref_rows[a * count + r] = refs[a] + (shared[a] ? 0 : cells * r);
-        }
-        scara4_sim_log *log = &logs[r];
-        log->q = outs[0] + log_cells * r;
-        log->qd = outs[1] + log_cells * r;
-        log->q_est = outs[2] + log_cells * r;
-        log->qd_est = outs[3] + log_cells * r;
-        log->q_meas = outs[4] + log_cells * r;
-        log->tau = outs[5] + log_cells * r;
-        log->clip = clip + 4 * n * r;
-    }
-    int rc;
-    Py_BEGIN_ALLOW_THREADS
-    rc = scara4_simulate_batch((int)count, configs, ref_rows, ref_rows + count, ref_rows + 2 * count, logs, status);
-    Py_END_ALLOW_THREADS
-    for (npy_intp r = 0; r < count; ++r) {
-        status_out[3 * r] = status[r].code;
-        status_out[3 * r + 1] = status[r].step;
-        status_out[3 * r + 2] = status[r].joint;
-    }
-    PyMem_Free(configs);
-    PyMem_Free(logs);
-    PyMem_Free(status);
-    PyMem_Free(ref_rows);
-    if (rc != 0) {
-        return PyErr_NoMemory();
-    }
-    Py_RETURN_NONE;
 }

@@ -84,7 +84,10 @@ scara4_sim_status scara4_simulate(const scara4_sim_config *config, const double 
 int scara4_simulate_batch(int count, const scara4_sim_config *configs, const double *const *q_ref,
                                const double *const *qd_ref, const double *const *qdd_ref, scara4_sim_log *logs,
                                scara4_sim_status *status);
-/* The rollouts simulate_batch advances in lockstep (SIM_GROUP), and the vector lanes of the generated batch
+#ifndef ARMGEN_SIM_GROUP
+#define ARMGEN_SIM_GROUP 8 /* rollouts simulate_batch advances in lockstep: a multiple of the lanes (8, 4, 2, 1) */
+#endif
+/* The rollouts simulate_batch advances in lockstep (ARMGEN_SIM_GROUP), and the vector lanes of the generated batch
  * forms on this build (ARMGEN_LANES: 8 with AVX-512, 4 with AVX2, 1 without vectors). */
 int scara4_sim_group(void);
 int scara4_sim_lanes(void);

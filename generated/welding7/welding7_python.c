@@ -27,7 +27,6 @@ static PyMethodDef methods[] = {
     {"ik", (PyCFunction)(void (*)(void))welding7_py_ik, METH_FASTCALL | METH_KEYWORDS, "Numeric IK (see armgen.runtime.ik.solve)."},
     {"simulate", (PyCFunction)(void (*)(void))welding7_py_simulate, METH_FASTCALL, "Simulation (see armgen.runtime.sim)."},
     {"ik_analytic", (PyCFunction)(void (*)(void))welding7_py_ik_analytic, METH_FASTCALL, "Closed-form IK (see armgen.runtime.ik_analytic)."},
-    {"simulate_batch", (PyCFunction)(void (*)(void))welding7_py_simulate_batch, METH_FASTCALL, "Many rollouts per call (see armgen.runtime.sim)."},
     {NULL, NULL, 0, NULL},
 };
 

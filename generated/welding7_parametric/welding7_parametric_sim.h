@@ -85,7 +85,10 @@ welding7_parametric_sim_status welding7_parametric_simulate(const welding7_param
 int welding7_parametric_simulate_batch(int count, const welding7_parametric_sim_config *configs, const double *const *q_ref,
                                const double *const *qd_ref, const double *const *qdd_ref, welding7_parametric_sim_log *logs,
                                welding7_parametric_sim_status *status);
-/* The rollouts simulate_batch advances in lockstep (SIM_GROUP), and the vector lanes of the generated batch
+#ifndef ARMGEN_SIM_GROUP
+#define ARMGEN_SIM_GROUP 8 /* rollouts simulate_batch advances in lockstep: a multiple of the lanes (8, 4, 2, 1) */
+#endif
+/* The rollouts simulate_batch advances in lockstep (ARMGEN_SIM_GROUP), and the vector lanes of the generated batch
  * forms on this build (ARMGEN_LANES: 8 with AVX-512, 4 with AVX2, 1 without vectors). */
 int welding7_parametric_sim_group(void);
 int welding7_parametric_sim_lanes(void);

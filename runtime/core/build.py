@@ -324,6 +324,7 @@ def _units(manifest: dict) -> list[dict]:
     for k, unit in enumerate(units):
         ok = (isinstance(unit, dict) and isinstance(unit.get("source"), str) and unit.get("flags") in UNIT_FLAGS
               and isinstance(unit.get("headers"), list) and isinstance(unit.get("module"), str)
+              and isinstance(unit.get("also", []), list) and all(isinstance(m, str) for m in unit.get("also", []))
               and all(isinstance(n, str) and n in files  # manifest.read: every listed file is a plain name
                       for n in [unit["source"], *unit["headers"]]))
         if not ok:
@@ -368,7 +369,8 @@ def _publish_object(built: Path, entry: Path) -> None:
 
 
 def _compile(gen_dir: Path, manifest: dict, cc: list[str], out_dir: Path, objects_dir: Path, module: str) -> Path:
-    units = [unit for unit in _units(manifest) if unit["module"] == module]
+    # a unit is linked into its module and the modules it lists in "also" (one object, compiled once)
+    units = [unit for unit in _units(manifest) if unit["module"] == module or module in unit.get("also", [])]
     if not units:
         raise manifest_mod.ManifestError(f"{manifest['robot']} manifest.json: no unit is linked into {module}: "
                                          f"regenerate the folder with `armgen derive`")

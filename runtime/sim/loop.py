@@ -764,7 +764,7 @@ def simulate_batch(robot: Robot, configs: ControlConfig | Sequence[ControlConfig
     limits = runs[0].limits
     # a parametric build's p, one row per rollout, last
     params = (np.ascontiguousarray(np.stack([v.bound_parameters for v in views])),) if robot.parametric else ()
-    module.simulate_batch(options, stacked(lambda r: r.q0), stacked(lambda r: r.qd0),
+    robot.simulate_batch(options, stacked(lambda r: r.q0), stacked(lambda r: r.qd0),
                           *(stacked(lambda r, i=i: r.gains[i]) for i in range(3)), *limits, runs[0].effort,
                           runs[0].velocity, *(stacked(lambda r, i=i: r.sensors[i]) for i in range(3)),
                           stacked(lambda r: r.psd), *refs, *outs, clip, status, *params)
