@@ -236,6 +236,12 @@ _PHYSICS_PER_CONTROL_MAX = 10**6  # physics steps per control step (a C int in t
 _SEED_LIMIT = 2**53  # the seed travels to C in a float64: exact below 2^53
 
 
+def _check_seed(config: ControlConfig, where: str) -> None:
+    seed = config.seed
+    if not isinstance(seed, numbers.Integral) or isinstance(seed, (bool, np.bool_)) or not 0 <= seed < _SEED_LIMIT:
+        raise ControlError(where, "seed", "a whole number >= 0 (below 2^53)", seed)
+
+
 def validate_config(config: ControlConfig, where: str = "ControlConfig", dof: int | None = None) -> None:
     """Check every field of ``config`` (type, finiteness, range; gains' length when ``dof`` is given).
 
@@ -259,9 +265,7 @@ def validate_config(config: ControlConfig, where: str = "ControlConfig", dof: in
     for name in ("saturate", "check_limits"):
         if not isinstance(getattr(config, name), (bool, np.bool_)):
             raise bad(name, "true or false")
-    seed = config.seed
-    if not isinstance(seed, numbers.Integral) or isinstance(seed, (bool, np.bool_)) or not 0 <= seed < _SEED_LIMIT:
-        raise bad("seed", "a whole number >= 0 (below 2^53)")
+    _check_seed(config, where)
     for name, spec in _RANGES.items():
         raw = getattr(config, name)
         if name in ("physics_rate", "log_rate") and raw is None:
@@ -724,8 +728,19 @@ def simulate_batch(robot: Robot, configs: ControlConfig | Sequence[ControlConfig
     if count < 1:
         raise ValueError(f"{where}: no rollouts (K = 0); expected at least one")
     per_config = [configs] * count if isinstance(configs, ControlConfig) else configs
+    valid: set[ControlConfig] = set()  # configs checked, seed aside (a batch's usually differ in the seed only)
     for k, config in enumerate(per_config):
-        validate_config(config, f"ControlConfig (rollout {k})", robot.dof)
+        try:
+            key: ControlConfig | None = replace(config, seed=0) if isinstance(config, ControlConfig) else None
+            hash(key)
+        except TypeError:  # a field holding an unhashable value (an array): checked as it is
+            key = None
+        if key is None or key not in valid:
+            validate_config(config, f"ControlConfig (rollout {k})", robot.dof)
+            if key is not None:
+                valid.add(key)
+        else:
+            _check_seed(config, f"ControlConfig (rollout {k})")
         for name in BATCH_SHARED:
             if getattr(config, name) != getattr(per_config[0], name):
                 raise ValueError(f"{where}: rollout {k} has {name} = {getattr(config, name)!r}, rollout 0 "
