@@ -111,6 +111,8 @@ def _arg_what(model: RobotModel, arg_name: str, doc: str, unit: str) -> str:
     return f"{doc} of {model.name} [{unit}]"
 
 
+# The functions the simulator's batch calls lane-major (<function>_soa, templates/c/function.c.jinja).
+SIM_SOA_FUNCTIONS = ("forward_dynamics", "inverse_dynamics", "gravity_vector")
 # Functions with more operations get the plain batch loop: bounds the vector kernels' compile time.
 LANE_MAX_OPS = 3000
 
@@ -193,6 +195,7 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
         elif not isinstance(expr, se.Number):  # constants are written as themselves
             first[expr] = st
     copied = {(c["arg"], c["index"]) for c in copies}
+    lanes = _lane_plan(low, loads, assigns)
     return {
         "name": spec.name,
         "doc": spec.doc,
@@ -207,7 +210,9 @@ def _function_context(model: RobotModel, low: Lowered, prefix: str) -> dict[str,
         "stores": stores,
         "c_stores": [st for st in stores if (st["arg"], st["index"]) not in copied],
         "c_copies": copies,
-        "lanes": _lane_plan(low, loads, assigns),
+        "lanes": lanes,
+        # a lane-major entry (<function>_soa) for the simulator's batch of rollouts, where the function has lanes
+        "soa": lanes is not None and spec.name in SIM_SOA_FUNCTIONS,
         "py_outputs": py_outputs,
         "singular_hint": SINGULAR_HINTS.get(spec.name, "overflow in the generated expressions"),
     }
@@ -228,6 +233,7 @@ SIM_OPTIONS = (
                           "acceleration, 3: ideal (the controller sees the true state)"),
     ("saturate", "int32_t", "1: clip commands at the effort limits (0: count them only)"),
     ("control_steps", "int64_t", "length of the run, in control steps, >= 1"),
+    ("log_every", "int64_t", "log every log_every-th control step and a stopped run's last (<= 1: every one)"),
     ("seed", "uint64_t", "noise generator"),
     ("dt_control", "double", "control period [s], > 0"),
     ("torque_bandwidth", "double", "the drive's current loop: first-order torque lag's bandwidth [Hz] (0: none)"),
@@ -289,6 +295,7 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         else analytic_ik.template_context(model),
     }
     context["ik_analytic"] = context["ika"] is not None
+    context["soa_functions"] = [f["name"] for f in functions if f["soa"]]
     context["sim_options"] = _sim_options(prefix)
     context["ik_options"] = list(IK_OPTIONS) + (["p"] if parameters else [])
     context["kernels_guard"] = f"ARMGEN_{model.name.upper()}_KERNELS_H"
@@ -313,7 +320,12 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
     solvers = [part for part in ("ik", "sim", "ik_analytic") if context[part]]
     for part in solvers:
         files.append(rendered(f"{prefix}{part}.h", f"c/{part}.h.jinja"))
-        files.append(rendered(f"{prefix}{part}.c", f"c/{part}.c.jinja"))
+        files.append(rendered(f"{prefix}{part}.c", f"c/{part}.c.jinja", sim_part="one"))
+    # The simulator's batch (simulate_batch, an eight-lane copy of the loop: several times its compile time) goes
+    # into the extension compiled on first use, as the O(n^3) functions do: load() does not pay for it.
+    batch = "sim" in solvers
+    if batch:
+        files.append(rendered(f"{prefix}sim_batch.c", "c/sim.c.jinja", sim_part="batch"))
     # The CPython glue, one unit per binding group (compiled in parallel): the generated functions, each solver,
     # and the module (method table, init). <robot>_python.h holds the checks they share. Functions marked
     # on_first_call get a second extension, <module>_on_first_call, that the runtime compiles when one of
@@ -324,6 +336,10 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
     later_groups: dict[str, list[dict[str, Any]]] = {}  # "_on_first_call" or "_<name>" -> its functions
     for f in later_functions:
         later_groups.setdefault(later_suffix(f["on_first_call"]), []).append(f)
+    # The simulator's batch joins the extension of the functions marked on_first_call=True.
+    later_module = module + later_suffix(True)
+    if batch:
+        later_groups.setdefault(later_suffix(True), [])
 
     def binding(name: str, doc: str, keywords: bool = True) -> dict[str, Any]:
         return {"name": name, "c_name": f"{prefix}py_{name}", "keywords": keywords, "doc": doc}
@@ -333,9 +349,9 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
                        "ik_analytic": ("ik_analytic", "Closed-form IK (see armgen.runtime.ik_analytic).")}
     main_bindings = [binding(f["name"], f["doc"]) for f in main_functions]
     main_bindings += [binding(name, doc, name == "ik") for name, doc in (solver_bindings[part] for part in solvers)]
-    if "sim" in solvers:
-        main_bindings.append(binding("simulate_batch", "Many rollouts per call (see armgen.runtime.sim).", False))
     later_bindings = [binding(f["name"], f["doc"]) for f in later_functions]
+    if batch:
+        later_bindings.append(binding("simulate_batch", "Many rollouts per call (see armgen.runtime.sim).", False))
     glue_context = {"bindings": main_bindings + later_bindings, "python_guard": f"ARMGEN_{model.name.upper()}_PYTHON_H"}
     files.append(rendered(f"{prefix}python.h", "c/python.h.jinja", **glue_context))
     glue_units: list[tuple[str, str]] = []  # (source, module)
@@ -343,19 +359,27 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         files.append(rendered(f"{prefix}python_functions.c", "c/python_functions.c.jinja", functions=main_functions))
         glue_units.append((f"{prefix}python_functions.c", module))
     for part in solvers:
-        files.append(rendered(f"{prefix}python_{part}.c", f"c/python_{part}.c.jinja", **glue_context))
+        files.append(rendered(f"{prefix}python_{part}.c", f"c/python_{part}.c.jinja", **glue_context, sim_part="one"))
         glue_units.append((f"{prefix}python_{part}.c", module))
     files.append(rendered(f"{prefix}python.c", "c/python_module.c.jinja",
                           **{**glue_context, "bindings": main_bindings}))
     glue_units.append((f"{prefix}python.c", module))
     for suffix, group in later_groups.items():
         group_names = {f["name"] for f in group}
-        files.append(rendered(f"{prefix}python{suffix}_functions.c", "c/python_functions.c.jinja", functions=group))
+        group_module = module + suffix
+        if group:
+            files.append(rendered(f"{prefix}python{suffix}_functions.c", "c/python_functions.c.jinja",
+                                  functions=group))
+            glue_units.append((f"{prefix}python{suffix}_functions.c", group_module))
+        if batch and group_module == later_module:
+            group_names.add("simulate_batch")
+            files.append(rendered(f"{prefix}python_sim_batch.c", "c/python_sim.c.jinja", **glue_context,
+                                  sim_part="batch"))
+            glue_units.append((f"{prefix}python_sim_batch.c", group_module))
         files.append(rendered(f"{prefix}python{suffix}.c", "c/python_module.c.jinja",
                               **{**glue_context, "bindings": [b for b in later_bindings if b["name"] in group_names],
-                                 "module": module + suffix, "sim": False}))
-        glue_units += [(f"{prefix}python{suffix}_functions.c", module + suffix),
-                       (f"{prefix}python{suffix}.c", module + suffix)]
+                                 "module": group_module, "sim": False}))
+        glue_units.append((f"{prefix}python{suffix}.c", group_module))
     files.append(rendered(f"{prefix}casadi.py", "casadi/functions.py.jinja"))
     names = [f.name for f in files]
     clash = sorted({n for n in names if names.count(n) > 1})
@@ -364,6 +388,12 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
     headers = sorted(n for n in names if n.endswith(".h"))
     units += [{"source": f"{prefix}{part}.c", "flags": "solver", "headers": headers, "module": module}
               for part in solvers]
+    if batch:
+        units.append({"source": f"{prefix}sim_batch.c", "flags": "solver", "headers": headers, "module": later_module})
+        # the dynamics the batch calls are linked into its extension too (the same objects)
+        for unit in units:
+            if unit["module"] == module and unit["source"] in {f"{prefix}{name}.c" for name in SIM_SOA_FUNCTIONS}:
+                unit["also"] = [later_module]
     units += [{"source": source, "flags": "glue", "headers": headers, "module": unit_module}
               for source, unit_module in glue_units]
     files.append(GeneratedFile("manifest.json", _manifest(model, functions, digest, files, parameters, units,

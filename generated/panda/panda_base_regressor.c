@@ -911,30 +911,25 @@ void panda_base_regressor(const double q[7], const double qd[7], const double qd
     Y_base[433] = ((double)((qd7) > 0.0) - (double)((qd7) < 0.0));
 }
 #if ARMGEN_LANES > 1
-/* base_regressor of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void panda_base_regressor_lanes(const double *q, const double *qd, const double *qdd, double *Y_base)
+static void panda_base_regressor_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, const double *ARMGEN_RESTRICT qdd, double *ARMGEN_RESTRICT Y_base)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_in_qd[7][ARMGEN_LANES];
     double armgen_in_qdd[7][ARMGEN_LANES];
     double armgen_out_Y_base[434][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(armgen_in_qd[armgen_i], qd + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(armgen_in_qdd[armgen_i], qdd + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
     double armgen_angle[6 * ARMGEN_LANES];
     double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
-    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
-        }
-    }
-    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 7 + armgen_i];
-        }
-    }
-    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_qdd[armgen_i][armgen_l] = qdd[armgen_l * 7 + armgen_i];
-        }
-    }
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
@@ -1813,6 +1808,58 @@ static void panda_base_regressor_lanes(const double *q, const double *qd, const 
         armgen_out_Y_base[432][armgen_l] = qd7;
         armgen_out_Y_base[433][armgen_l] = ((double)((qd7) > 0.0) - (double)((qd7) < 0.0));
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[7];
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_qd[7];
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    one_qd[armgen_i] = armgen_in_qd[armgen_i][armgen_l];
+                }
+                double one_qdd[7];
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    one_qdd[armgen_i] = armgen_in_qdd[armgen_i][armgen_l];
+                }
+                double one_Y_base[434];
+                panda_base_regressor(one_q, one_qd, one_qdd, one_Y_base);
+                for (int armgen_i = 0; armgen_i < 434; ++armgen_i) {
+                    armgen_out_Y_base[armgen_i][armgen_l] = one_Y_base[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 434; ++armgen_i) {
+        memcpy(Y_base + armgen_i * stride, armgen_out_Y_base[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* base_regressor of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void panda_base_regressor_lanes(const double *q, const double *qd, const double *qdd, double *Y_base)
+{
+    double armgen_in_q[7][ARMGEN_LANES];
+    double armgen_in_qd[7][ARMGEN_LANES];
+    double armgen_in_qdd[7][ARMGEN_LANES];
+    double armgen_out_Y_base[434][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 7 + armgen_i];
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_qdd[armgen_i][armgen_l] = qdd[armgen_l * 7 + armgen_i];
+        }
+    }
+    panda_base_regressor_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_in_qd[0][0], &armgen_in_qdd[0][0], &armgen_out_Y_base[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 432; armgen_i += 8) {
         armgen_transpose8(&armgen_out_Y_base[armgen_i][0], Y_base + armgen_i, 434);
@@ -1825,12 +1872,27 @@ static void panda_base_regressor_lanes(const double *q, const double *qd, const 
             Y_base[armgen_l * 434 + armgen_i] = armgen_out_Y_base[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                panda_base_regressor(q + armgen_l * 7, qd + armgen_l * 7, qdd + armgen_l * 7, Y_base + armgen_l * 434);
-            }
-        }
+}
+#elif 0
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void panda_base_regressor_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, const double *ARMGEN_RESTRICT qdd, double *ARMGEN_RESTRICT Y_base)
+{
+    double one_q[7];
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_qd[7];
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        one_qd[armgen_i] = qd[armgen_i * stride];
+    }
+    double one_qdd[7];
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        one_qdd[armgen_i] = qdd[armgen_i * stride];
+    }
+    double one_Y_base[434];
+    panda_base_regressor(one_q, one_qd, one_qdd, one_Y_base);
+    for (size_t armgen_i = 0; armgen_i < 434; ++armgen_i) {
+        Y_base[armgen_i * stride] = one_Y_base[armgen_i];
     }
 }
 #endif

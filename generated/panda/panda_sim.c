@@ -11,12 +11,17 @@
  * The whole loop runs here; Python only configures it and reads the arrays.
  */
 #include "panda.h"
+#include "panda_kernels.h" /* ARMGEN_LANES, for sim_lanes */
 
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #define NJ 7
+#define SIM_GROUP ARMGEN_SIM_GROUP /* simulate_batch's rollouts in lockstep (panda_sim.h) */
+#if SIM_GROUP % ARMGEN_LANES != 0
+#error "ARMGEN_SIM_GROUP must be a multiple of ARMGEN_LANES"
+#endif
 
 /* The run's random numbers: xorshift64* and, for the normals, Marsaglia and Tsang's
  * ziggurat (128 layers; "The ziggurat method for generating random variables", 2000) on
@@ -28,31 +33,26 @@ typedef struct {
     double wn[128], fn[128];
 } sim_ziggurat;
 
-typedef struct {
-    unsigned long long state;
-    const sim_ziggurat *z; /* the tables, shared by every rollout of a call */
-} sim_rng;
-
-static unsigned long long sim_next(sim_rng *g)
+/* A generator is its 64-bit state (one per rollout); the tables are shared by every rollout of a call. */
+static unsigned long long sim_next(unsigned long long *state)
 {
-    unsigned long long x = g->state;
+    unsigned long long x = *state;
     x ^= x >> 12;
     x ^= x << 25;
     x ^= x >> 27;
-    g->state = x;
+    *state = x;
     return x * 2685821657736338717ULL;
 }
 
 /* Uniform in (0, 1). */
-static double sim_uniform(sim_rng *g)
+static double sim_uniform(unsigned long long *state)
 {
-    return ((double)(sim_next(g) >> 11) + 0.5) * (1.0 / 9007199254740992.0);
+    return ((double)(sim_next(state) >> 11) + 0.5) * (1.0 / 9007199254740992.0);
 }
 
-static void sim_rng_init(sim_rng *r, unsigned long long seed, const sim_ziggurat *z)
+static unsigned long long sim_seed(unsigned long long seed)
 {
-    r->state = seed * 0x9E3779B97F4A7C15ULL + 0x2545F4914F6CDD1DULL;
-    r->z = z;
+    return seed * 0x9E3779B97F4A7C15ULL + 0x2545F4914F6CDD1DULL;
 }
 
 static void sim_ziggurat_init(sim_ziggurat *g)
@@ -75,12 +75,21 @@ static void sim_ziggurat_init(sim_ziggurat *g)
     }
 }
 
-/* A standard normal. */
-static double sim_normal(sim_rng *g)
+/* The first draw's 32 bits, signed, as the ziggurat reads them. */
+static long long sim_hz(unsigned long long r)
 {
-    const sim_ziggurat *const z = g->z;
+    return (long long)(int)(unsigned)(r >> 32);
+}
+
+/* The rest of a standard normal whose first draw hz fell outside its layer's rectangle (1.2 % of draws): the
+ * tail or the wedge of that draw, then new draws until one is accepted. Out of line: the common case is two
+ * lines, inlined where the normals are drawn. */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static double sim_normal_rest(unsigned long long *state, const sim_ziggurat *z, long long hz)
+{
     for (;;) {
-        const long long hz = (long long)(int)(unsigned)(sim_next(g) >> 32); /* signed 32-bit */
         const int iz = (int)(hz & 127);
         const double x = (double)hz * z->wn[iz];
         if ((hz < 0 ? -hz : hz) < z->kn[iz]) {
@@ -90,15 +99,27 @@ static double sim_normal(sim_rng *g)
             const double r = 3.442619855899;
             double xt, yt;
             do {
-                xt = -log(sim_uniform(g)) / r;
-                yt = -log(sim_uniform(g));
+                xt = -log(sim_uniform(state)) / r;
+                yt = -log(sim_uniform(state));
             } while (yt + yt < xt * xt);
             return hz > 0 ? r + xt : -r - xt;
         }
-        if (z->fn[iz] + sim_uniform(g) * (z->fn[iz - 1] - z->fn[iz]) < exp(-0.5 * x * x)) {
+        if (z->fn[iz] + sim_uniform(state) * (z->fn[iz - 1] - z->fn[iz]) < exp(-0.5 * x * x)) {
             return x; /* the wedge */
         }
+        hz = sim_hz(sim_next(state));
     }
+}
+
+/* A standard normal. */
+static inline double sim_normal(unsigned long long *state, const sim_ziggurat *z)
+{
+    const long long hz = sim_hz(sim_next(state));
+    const int iz = (int)(hz & 127);
+    if ((hz < 0 ? -hz : hz) < z->kn[iz]) {
+        return (double)hz * z->wn[iz]; /* inside the rectangle */
+    }
+    return sim_normal_rest(state, z, hz);
 }
 
 /* The log rows of the last few control steps, and the reference rows of the next ones, moved
@@ -154,19 +175,18 @@ typedef struct {
     double integral_reset[1], report_a1[1], report_q[1], report_r[1];
     int saturate[1], clipped[1];
     int64_t effort_count[NJ][1], effort_first[NJ][1], velocity_count[NJ][1], velocity_first[NJ][1];
-    sim_rng rng[1];
-    /* RK4's stages */
-    double k1v[NJ][1], k2v[NJ][1], k3v[NJ][1], k4v[NJ][1];
-    double k2q[NJ][1], k3q[NJ][1], k4q[NJ][1], qt[NJ][1], vt[NJ][1];
+    unsigned long long rng[1]; /* each lane's generator */
+    const sim_ziggurat *z;
 } sim_one;
 /* The lanes' state from their configurations (cfg[l]), their first reference rows (q_ref[l]) and h. */
 static void sim_one_init(sim_one *st, const panda_sim_config *const *cfg, const double *const *q_ref,
                      double h, const sim_ziggurat *z)
 {
+    st->z = z;
     for (int l = 0; l < 1; ++l) {
         const panda_sim_config *c = cfg[l];
         const panda_sim_options *o = &c->options;
-        sim_rng_init(&st->rng[l], o->seed, z);
+        st->rng[l] = sim_seed(o->seed);
         st->torque_alpha[l] = o->torque_bandwidth > 0.0 ? -expm1(-6.283185307179586 * o->torque_bandwidth * h) : 1.0;
         st->clipped[l] = 0;
         st->saturate[l] = o->saturate;
@@ -213,12 +233,37 @@ static void sim_one_init(sim_one *st, const panda_sim_config *const *cfg, const 
 
 /* 1. measure: the encoder readings y: the true position plus noise (encoder_std), counted in whole steps of
  * the resolution (encoder_step; rounded to the nearest count). Each lane draws from its own generator, joint
- * after joint. */
+ * after joint, exactly as sim_normal would: the first draw of every lane in one loop (vector code across the
+ * lanes), the few outside their layer's rectangle finished by sim_normal_rest. */
 static void sim_one_measure(sim_one *st)
 {
+    const sim_ziggurat *const z = st->z;
     for (int i = 0; i < NJ; ++i) {
+        double noise[1];
+        long long hz[1];
+        int outside[1], any_outside = 0;
         for (int l = 0; l < 1; ++l) {
-            double v = st->enc_std[i][l] > 0.0 ? st->q[i][l] + st->enc_std[i][l] * sim_normal(&st->rng[l]) : st->q[i][l];
+            const int on = st->enc_std[i][l] > 0.0;
+            unsigned long long x = st->rng[l];
+            x ^= x >> 12;
+            x ^= x << 25;
+            x ^= x >> 27;
+            st->rng[l] = on ? x : st->rng[l]; /* a lane without noise draws nothing */
+            hz[l] = sim_hz(x * 2685821657736338717ULL);
+            const int iz = (int)(hz[l] & 127);
+            noise[l] = (double)hz[l] * z->wn[iz];
+            outside[l] = on && !((hz[l] < 0 ? -hz[l] : hz[l]) < z->kn[iz]);
+            any_outside |= outside[l];
+        }
+        if (any_outside) {
+            for (int l = 0; l < 1; ++l) {
+                if (outside[l]) {
+                    noise[l] = sim_normal_rest(&st->rng[l], z, hz[l]);
+                }
+            }
+        }
+        for (int l = 0; l < 1; ++l) {
+            double v = st->enc_std[i][l] > 0.0 ? st->q[i][l] + st->enc_std[i][l] * noise[l] : st->q[i][l];
             if (st->enc_step[i][l] > 0.0) {
                 v = st->enc_step[i][l] * floor(v / st->enc_step[i][l] + 0.5);
             }
@@ -389,7 +434,7 @@ static void sim_one_check_velocity(sim_one *st, int64_t k)
 }
 
 /* The first joint of lane l whose value in any of a, b, c is NaN or infinite, -1 if none. */
-static int sim_one_first_non_finite(double a[NJ][1], double b[NJ][1], double c[NJ][1], int l)
+static int sim_one_first_non_finite(double (*a)[1], double (*b)[1], double (*c)[1], int l)
 {
     for (int i = 0; i < NJ; ++i) {
         if (!isfinite(a[i][l]) || !isfinite(b[i][l]) || !isfinite(c[i][l])) {
@@ -401,7 +446,7 @@ static int sim_one_first_non_finite(double a[NJ][1], double b[NJ][1], double c[N
 
 /* Whether any value of any lane in a, b, c is NaN or infinite: x - x is 0 for every finite x and NaN
  * otherwise, so one sum tells (vector code, no branch per value). */
-static int sim_one_any_non_finite(double a[NJ][1], double b[NJ][1], double c[NJ][1])
+static int sim_one_any_non_finite(double (*a)[1], double (*b)[1], double (*c)[1])
 {
     double acc[1] = {0.0};
     for (int i = 0; i < NJ; ++i) {
@@ -419,50 +464,53 @@ static int sim_one_any_non_finite(double a[NJ][1], double b[NJ][1], double c[NJ]
 /* One physics step of length h under the held torques `applied`, every lane (RK4 or semi-implicit Euler). */
 static void sim_one_step(sim_one *st, int integrator, double h)
 {
+    /* RK4's stages: locals, which the compiler knows no model call writes but the one given them */
+    double k1v[NJ][1], k2v[NJ][1], k3v[NJ][1], k4v[NJ][1];
+    double k2q[NJ][1], k3q[NJ][1], k4q[NJ][1], qt[NJ][1], vt[NJ][1];
     if (integrator == PANDA_SIM_SEMI_IMPLICIT_EULER) {
-    panda_forward_dynamics((double *)st->q, (double *)st->qd, (double *)st->applied, (double *)st->k1v);
+    panda_forward_dynamics((double *)st->q, (double *)st->qd, (double *)st->applied, (double *)k1v);
 
         for (int i = 0; i < NJ; ++i) {
             for (int l = 0; l < 1; ++l) {
-                st->qd[i][l] += h * st->k1v[i][l];
+                st->qd[i][l] += h * k1v[i][l];
                 st->q[i][l] += h * st->qd[i][l];
             }
         }
         return;
     }
-    panda_forward_dynamics((double *)st->q, (double *)st->qd, (double *)st->applied, (double *)st->k1v);
+    panda_forward_dynamics((double *)st->q, (double *)st->qd, (double *)st->applied, (double *)k1v);
 
     for (int i = 0; i < NJ; ++i) {
         for (int l = 0; l < 1; ++l) {
-            st->qt[i][l] = st->q[i][l] + 0.5 * h * st->qd[i][l];
-            st->vt[i][l] = st->qd[i][l] + 0.5 * h * st->k1v[i][l];
-            st->k2q[i][l] = st->vt[i][l];
+            qt[i][l] = st->q[i][l] + 0.5 * h * st->qd[i][l];
+            vt[i][l] = st->qd[i][l] + 0.5 * h * k1v[i][l];
+            k2q[i][l] = vt[i][l];
         }
     }
-    panda_forward_dynamics((double *)st->qt, (double *)st->vt, (double *)st->applied, (double *)st->k2v);
+    panda_forward_dynamics((double *)qt, (double *)vt, (double *)st->applied, (double *)k2v);
 
     for (int i = 0; i < NJ; ++i) {
         for (int l = 0; l < 1; ++l) {
-            st->qt[i][l] = st->q[i][l] + 0.5 * h * st->k2q[i][l];
-            st->vt[i][l] = st->qd[i][l] + 0.5 * h * st->k2v[i][l];
-            st->k3q[i][l] = st->vt[i][l];
+            qt[i][l] = st->q[i][l] + 0.5 * h * k2q[i][l];
+            vt[i][l] = st->qd[i][l] + 0.5 * h * k2v[i][l];
+            k3q[i][l] = vt[i][l];
         }
     }
-    panda_forward_dynamics((double *)st->qt, (double *)st->vt, (double *)st->applied, (double *)st->k3v);
+    panda_forward_dynamics((double *)qt, (double *)vt, (double *)st->applied, (double *)k3v);
 
     for (int i = 0; i < NJ; ++i) {
         for (int l = 0; l < 1; ++l) {
-            st->qt[i][l] = st->q[i][l] + h * st->k3q[i][l];
-            st->vt[i][l] = st->qd[i][l] + h * st->k3v[i][l];
-            st->k4q[i][l] = st->vt[i][l];
+            qt[i][l] = st->q[i][l] + h * k3q[i][l];
+            vt[i][l] = st->qd[i][l] + h * k3v[i][l];
+            k4q[i][l] = vt[i][l];
         }
     }
-    panda_forward_dynamics((double *)st->qt, (double *)st->vt, (double *)st->applied, (double *)st->k4v);
+    panda_forward_dynamics((double *)qt, (double *)vt, (double *)st->applied, (double *)k4v);
 
     for (int i = 0; i < NJ; ++i) {
         for (int l = 0; l < 1; ++l) {
-            st->q[i][l] += h / 6.0 * (st->qd[i][l] + 2.0 * st->k2q[i][l] + 2.0 * st->k3q[i][l] + st->k4q[i][l]);
-            st->qd[i][l] += h / 6.0 * (st->k1v[i][l] + 2.0 * st->k2v[i][l] + 2.0 * st->k3v[i][l] + st->k4v[i][l]);
+            st->q[i][l] += h / 6.0 * (st->qd[i][l] + 2.0 * k2q[i][l] + 2.0 * k3q[i][l] + k4q[i][l]);
+            st->qd[i][l] += h / 6.0 * (k1v[i][l] + 2.0 * k2v[i][l] + 2.0 * k3v[i][l] + k4v[i][l]);
         }
     }
 }
@@ -475,7 +523,7 @@ static void sim_one_integrate(sim_one *st, const panda_sim_options *o, double T,
         for (int i = 0; i < NJ; ++i) {
             for (int l = 0; l < 1; ++l) {
                 const double next = st->dist_std[i][l] > 0.0
-                                    ? st->u_prev[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l])
+                                    ? st->u_prev[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l], st->z)
                                     : st->u_prev[i][l]; /* angle = PID output */
                 st->qd[i][l] = (next - st->q[i][l]) / T;
                 st->q[i][l] = next;
@@ -497,7 +545,7 @@ static void sim_one_integrate(sim_one *st, const panda_sim_options *o, double T,
             for (int l = 0; l < 1; ++l) {
                 st->tau_applied[i][l] += st->torque_alpha[l] * (st->tau[i][l] - st->tau_applied[i][l]);
                 st->applied[i][l] = st->dist_std[i][l] > 0.0
-                                    ? st->tau_applied[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l])
+                                    ? st->tau_applied[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l], st->z)
                                     : st->tau_applied[i][l];
             }
         }
@@ -546,7 +594,7 @@ static void sim_one_predict(sim_one *st, const panda_sim_options *o, double T)
     }
 }
 
-/* 4. log lane l's row of this control instant into its staging block (row `row`). */
+/* 4. log lane l's row of this control instant into its staging block (row `row`; kept every log_every steps). */
 static void sim_one_stage_row(const sim_one *st, int l, sim_staged *staged, int row)
 {
     for (int i = 0; i < NJ; ++i) {
@@ -591,7 +639,10 @@ static void sim_one_run(sim_one *st, sim_staged *staged, const panda_sim_config 
         staged[l].first = 0;
         staged[l].count = 0;
     }
-    int row = 0; /* the staging row of this step, the same for every lane */
+    /* the staging rows of this step's reference and log row, the same for every lane; a row is logged every
+     * log_every control steps, and the last one of a rollout that stops */
+    int row = 0, log_row = 0;
+    const int64_t log_every = o->log_every > 1 ? o->log_every : 1;
     for (int64_t k = 0; k < o->control_steps && running > 0; ++k) {
         const double *qr[1], *vr[1], *ar[1];
         for (int l = 0; l < 1; ++l) {
@@ -616,9 +667,8 @@ static void sim_one_run(sim_one *st, sim_staged *staged, const panda_sim_config 
         int bad[1];
         for (int l = 0; l < 1; ++l) {
             bad[l] = -1;
-            if (live[l]) {
-                sim_one_stage_row(st, l, &staged[l], row);
-                staged[l].count = row + 1;
+            if (live[l]) { /* staged every step (kept when logged, or when the rollout stops here) */
+                sim_one_stage_row(st, l, &staged[l], log_row);
             }
         }
         /* A non-finite estimate or torque (an overflowing filter, a gain that blows up the command) is
@@ -649,6 +699,7 @@ static void sim_one_run(sim_one *st, sim_staged *staged, const panda_sim_config 
                 status[l]->code = code;
                 status[l]->step = k;
                 status[l]->joint = joint;
+                staged[l].count = log_row + 1;
                 sim_flush(&staged[l], logs[l]);
                 sim_one_write_clip(st, l, logs[l]);
                 live[l] = 0;
@@ -656,14 +707,17 @@ static void sim_one_run(sim_one *st, sim_staged *staged, const panda_sim_config 
             }
         }
         sim_one_predict(st, o, T);
-        if (++row == SIM_LOG_CHUNK) {
+        if (k % log_every == 0) {
+            ++log_row;
             for (int l = 0; l < 1; ++l) {
-                if (live[l]) {
+                staged[l].count = log_row;
+                if (log_row == SIM_LOG_CHUNK && live[l]) {
                     sim_flush(&staged[l], logs[l]);
-                } else {
-                    staged[l].first += SIM_LOG_CHUNK;
                 }
             }
+            log_row = log_row == SIM_LOG_CHUNK ? 0 : log_row;
+        }
+        if (++row == SIM_LOG_CHUNK) {
             row = 0;
         }
     }
@@ -691,682 +745,12 @@ panda_sim_status panda_simulate(const panda_sim_config *c, const double *q_ref, 
     return status;
 }
 
-/* Many rollouts per call: SIM_GROUP rollouts in lockstep (lanes), the group's model calls one batch call. */
-#ifndef ARMGEN_SIM_GROUP
-#define ARMGEN_SIM_GROUP 8
-#endif
-#define SIM_GROUP ARMGEN_SIM_GROUP
-typedef struct {
-    double q[NJ][SIM_GROUP], qd[NJ][SIM_GROUP];                 /* the plant */
-    double est_q[NJ][SIM_GROUP], est_v[NJ][SIM_GROUP];          /* the estimate the controller sees */
-    double P00[NJ][SIM_GROUP], P01[NJ][SIM_GROUP], P11[NJ][SIM_GROUP]; /* Kalman: per joint P = [[p00, p01], [p01, p11]] */
-    double p_report[NJ][SIM_GROUP];                           /* report mode: its scalar filter's variance */
-    double integral[NJ][SIM_GROUP], prev_error[NJ][SIM_GROUP], u_prev[NJ][SIM_GROUP];
-    double tau[NJ][SIM_GROUP], accel_cmd[NJ][SIM_GROUP];        /* the command of this control step */
-    double accel_in[NJ][SIM_GROUP];      /* the driven filter's input: the acceleration the command asks */
-    double tau_applied[NJ][SIM_GROUP];   /* the drive's torque after its current loop (first-order lag) */
-    double applied[NJ][SIM_GROUP];       /* what the plant sees: tau_applied plus the disturbance */
-    double y[NJ][SIM_GROUP];             /* this step's encoder readings */
-    double kp[NJ][SIM_GROUP], ki[NJ][SIM_GROUP], kd[NJ][SIM_GROUP];
-    double effort[NJ][SIM_GROUP], velocity[NJ][SIM_GROUP];      /* limits; +inf: none */
-    double lower[NJ][SIM_GROUP], upper[NJ][SIM_GROUP];          /* position limits; -+inf: none */
-    double enc_std[NJ][SIM_GROUP], enc_step[NJ][SIM_GROUP], meas_var[NJ][SIM_GROUP], dist_std[NJ][SIM_GROUP], psd[NJ][SIM_GROUP];
-    double torque_alpha[SIM_GROUP];      /* the lag's step per physics step, 1 - exp(-2 pi f h); 1: none */
-    double integral_reset[SIM_GROUP], report_a1[SIM_GROUP], report_q[SIM_GROUP], report_r[SIM_GROUP];
-    int saturate[SIM_GROUP], clipped[SIM_GROUP];
-    int64_t effort_count[NJ][SIM_GROUP], effort_first[NJ][SIM_GROUP], velocity_count[NJ][SIM_GROUP], velocity_first[NJ][SIM_GROUP];
-    sim_rng rng[SIM_GROUP];
-    /* the model calls' rows, one per lane (the generated batch forms' layout) */
-    double row_a[SIM_GROUP][NJ], row_b[SIM_GROUP][NJ], row_c[SIM_GROUP][NJ], row_out[SIM_GROUP][NJ];
-    /* RK4's stages */
-    double k1v[NJ][SIM_GROUP], k2v[NJ][SIM_GROUP], k3v[NJ][SIM_GROUP], k4v[NJ][SIM_GROUP];
-    double k2q[NJ][SIM_GROUP], k3q[NJ][SIM_GROUP], k4q[NJ][SIM_GROUP], qt[NJ][SIM_GROUP], vt[NJ][SIM_GROUP];
-} sim_group;
-/* The lanes' state from their configurations (cfg[l]), their first reference rows (q_ref[l]) and h. */
-static void sim_group_init(sim_group *st, const panda_sim_config *const *cfg, const double *const *q_ref,
-                     double h, const sim_ziggurat *z)
+int panda_sim_group(void)
 {
-    for (int l = 0; l < SIM_GROUP; ++l) {
-        const panda_sim_config *c = cfg[l];
-        const panda_sim_options *o = &c->options;
-        sim_rng_init(&st->rng[l], o->seed, z);
-        st->torque_alpha[l] = o->torque_bandwidth > 0.0 ? -expm1(-6.283185307179586 * o->torque_bandwidth * h) : 1.0;
-        st->clipped[l] = 0;
-        st->saturate[l] = o->saturate;
-        st->integral_reset[l] = o->integral_reset;
-        st->report_a1[l] = o->report_a1;
-        st->report_q[l] = o->report_q;
-        st->report_r[l] = o->report_r;
-        for (int i = 0; i < NJ; ++i) {
-            st->q[i][l] = c->q0[i];
-            st->qd[i][l] = c->qd0[i];
-            st->kp[i][l] = c->kp[i];
-            st->ki[i][l] = c->ki[i];
-            st->kd[i][l] = c->kd[i];
-            st->enc_std[i][l] = c->encoder_std[i];
-            st->enc_step[i][l] = c->encoder_step[i];
-            /* The filter's measurement variance: the noise and the quantisation (uniform over one count:
-             * step^2 / 12); the floor keeps S = P + R > 0 for a perfect encoder. */
-            st->meas_var[i][l] = c->encoder_std[i] * c->encoder_std[i]
-                                 + c->encoder_step[i] * c->encoder_step[i] / 12.0 + 1e-18;
-            st->dist_std[i][l] = c->disturbance_std[i];
-            st->psd[i][l] = c->accel_psd[i];
-            st->velocity[i][l] = c->velocity != NULL && isfinite(c->velocity[i]) ? c->velocity[i] : INFINITY;
-            st->effort[i][l] = c->effort != NULL && isfinite(c->effort[i]) ? c->effort[i] : INFINITY;
-            st->lower[i][l] = c->lower != NULL && c->upper != NULL ? c->lower[i] : -INFINITY;
-            st->upper[i][l] = c->lower != NULL && c->upper != NULL ? c->upper[i] : INFINITY;
-            st->effort_count[i][l] = st->velocity_count[i][l] = 0;
-            st->effort_first[i][l] = st->velocity_first[i][l] = -1;
-            st->tau_applied[i][l] = 0.0;
-            st->accel_in[i][l] = 0.0;
-            st->est_q[i][l] = c->q0[i];
-            st->est_v[i][l] = c->qd0[i];
-            st->P00[i][l] = st->meas_var[i][l] + 1e-12;
-            st->P01[i][l] = 0.0;
-            st->P11[i][l] = 1.0;
-            st->integral[i][l] = 0.0;
-            st->prev_error[i][l] = q_ref[l][i] - c->q0[i];
-            st->u_prev[i][l] = c->q0[i];
-            st->tau[i][l] = 0.0;
-            st->accel_cmd[i][l] = 0.0;
-            st->p_report[i][l] = 1.0; /* report mode: model x = A1 x, no dynamics */
-        }
-    }
+    return SIM_GROUP;
 }
 
-/* 1. measure: the encoder readings y: the true position plus noise (encoder_std), counted in whole steps of
- * the resolution (encoder_step; rounded to the nearest count). Each lane draws from its own generator, joint
- * after joint. */
-static void sim_group_measure(sim_group *st)
+int panda_sim_lanes(void)
 {
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            double v = st->enc_std[i][l] > 0.0 ? st->q[i][l] + st->enc_std[i][l] * sim_normal(&st->rng[l]) : st->q[i][l];
-            if (st->enc_step[i][l] > 0.0) {
-                v = st->enc_step[i][l] * floor(v / st->enc_step[i][l] + 0.5);
-            }
-            st->y[i][l] = v;
-        }
-    }
-}
-
-/* 2. estimate from y (one branch per step, then loops that vectorise). */
-static void sim_group_estimate(sim_group *st, const panda_sim_options *o, double T)
-{
-    if (o->controller == PANDA_SIM_REPORT) {
-        /* The report: prior = the PID output, P = A1 P A1 + Q, then the measurement update. */
-        for (int i = 0; i < NJ; ++i) {
-            for (int l = 0; l < SIM_GROUP; ++l) {
-                const double xp = st->u_prev[i][l];
-                double pp = st->report_a1[l] * st->p_report[i][l] * st->report_a1[l] + st->report_q[l];
-                const double gain = pp / (pp + st->report_r[l]);
-                st->est_q[i][l] = xp + gain * (st->y[i][l] - xp);
-                st->p_report[i][l] = (1.0 - gain) * pp;
-                st->est_v[i][l] = 0.0;
-            }
-        }
-    } else if (o->kalman == 1 || o->kalman == 2) {
-        /* measurement update of [q, qd] with H = [1 0], R = the encoder's variance (noise and counts) */
-        for (int i = 0; i < NJ; ++i) {
-            for (int l = 0; l < SIM_GROUP; ++l) {
-                const double s = st->P00[i][l] + st->meas_var[i][l];
-                const double k0 = st->P00[i][l] / s, k1 = st->P01[i][l] / s;
-                const double innovation = st->y[i][l] - st->est_q[i][l];
-                st->est_q[i][l] += k0 * innovation;
-                st->est_v[i][l] += k1 * innovation;
-                const double p00 = (1.0 - k0) * st->P00[i][l], p01 = (1.0 - k0) * st->P01[i][l];
-                const double p11 = st->P11[i][l] - k1 * st->P01[i][l];
-                st->P00[i][l] = p00;
-                st->P01[i][l] = p01;
-                st->P11[i][l] = p11;
-            }
-        }
-    } else if (o->kalman == 3) {
-        memcpy(st->est_q, st->q, sizeof st->q); /* ideal: the true state, no sensor (verification runs) */
-        memcpy(st->est_v, st->qd, sizeof st->qd);
-    } else {
-        for (int i = 0; i < NJ; ++i) {
-            for (int l = 0; l < SIM_GROUP; ++l) {
-                st->est_v[i][l] = (st->y[i][l] - st->est_q[i][l]) / T; /* raw: finite difference of readings */
-                st->est_q[i][l] = st->y[i][l];
-            }
-        }
-    }
-}
-
-/* 3. control: tau (and accel_cmd) from the estimate and each lane's reference row (qr[l], vr[l], ar[l]): the
- * control law, then the model call it needs (computed torque: D(q) a + C(q, qd) qd + g(q) (+ the model's
- * friction and rotor inertia) in one Newton-Euler pass, cheaper than forming D and multiplying; PID: g(q)
- * added), then the effort limits and the driven filter's input. */
-static void sim_group_control(sim_group *st, const panda_sim_options *o, const double *const *qr,
-                        const double *const *vr, const double *const *ar, double T, int64_t k)
-{
-    if (o->controller == PANDA_SIM_REPORT) {
-        for (int i = 0; i < NJ; ++i) {
-            for (int l = 0; l < SIM_GROUP; ++l) {
-                const double error = qr[l][i] - st->est_q[i][l];
-                if (st->integral_reset[l] > 0.0 && st->integral[i][l] > st->integral_reset[l]) {
-                    st->integral[i][l] = 0.0; /* the report's crude anti-windup */
-                }
-                st->integral[i][l] += st->ki[i][l] * T / 2.0 * (error + st->prev_error[i][l]);
-                const double u = st->kp[i][l] * error + st->integral[i][l]
-                                 + st->kd[i][l] * (error - st->prev_error[i][l]) / T;
-                st->prev_error[i][l] = error;
-                st->u_prev[i][l] = u;
-                st->tau[i][l] = 0.0;
-            }
-        }
-        return;
-    }
-    if (o->controller == PANDA_SIM_FREE) {
-        memset(st->tau, 0, sizeof st->tau);
-        memset(st->accel_cmd, 0, sizeof st->accel_cmd);
-    } else if (o->controller == PANDA_SIM_COMPUTED_TORQUE) {
-        for (int i = 0; i < NJ; ++i) {
-            for (int l = 0; l < SIM_GROUP; ++l) {
-                const double e = qr[l][i] - st->est_q[i][l], ed = vr[l][i] - st->est_v[i][l];
-                st->integral[i][l] += e * T;
-                st->accel_cmd[i][l] = ar[l][i] + st->kd[i][l] * ed + st->kp[i][l] * e + st->ki[i][l] * st->integral[i][l];
-            }
-        }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->est_q[i][l];
-            st->row_b[l][i] = st->est_v[i][l];
-            st->row_c[l][i] = st->accel_cmd[i][l];
-        }
-    }
-    panda_inverse_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->tau[i][l] = st->row_out[l][i];
-        }
-    }
-
-    } else { /* PID + gravity compensation */
-        for (int i = 0; i < NJ; ++i) {
-            for (int l = 0; l < SIM_GROUP; ++l) {
-                const double e = qr[l][i] - st->est_q[i][l], ed = vr[l][i] - st->est_v[i][l];
-                st->integral[i][l] += e * T;
-                st->tau[i][l] = st->kp[i][l] * e + st->ki[i][l] * st->integral[i][l] + st->kd[i][l] * ed;
-                st->accel_cmd[i][l] = 0.0;
-            }
-        }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->est_q[i][l];
-        }
-    }
-    panda_gravity_vector_batch(SIM_GROUP, &st->row_a[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->applied[i][l] = st->row_out[l][i];
-        }
-    }
-
-        for (int i = 0; i < NJ; ++i) {
-            for (int l = 0; l < SIM_GROUP; ++l) {
-                st->tau[i][l] += st->applied[i][l];
-            }
-        }
-    }
-    /* At or past the effort limit: counted (saturate or not), and clipped when the options say so. */
-    int any_clipped = 0;
-    for (int l = 0; l < SIM_GROUP; ++l) {
-        st->clipped[l] = 0;
-    }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            const double t = st->tau[i][l], limit = st->effort[i][l];
-            if (t >= limit || t <= -limit) {
-                if (st->effort_count[i][l]++ == 0) {
-                    st->effort_first[i][l] = k;
-                }
-                if (st->saturate[l]) {
-                    st->tau[i][l] = t > 0.0 ? limit : -limit;
-                    st->clipped[l] = 1;
-                    any_clipped = 1;
-                }
-            }
-        }
-    }
-    if (o->kalman != 2) {
-        return;
-    }
-    if (o->controller == PANDA_SIM_COMPUTED_TORQUE) {
-        /* what the torque was computed to give; where a command was clipped, the acceleration the applied
-         * torque gives on the estimated state (not the one it asked for) */
-        memcpy(st->accel_in, st->accel_cmd, sizeof st->accel_in);
-        if (!any_clipped) {
-            return;
-        }
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            if (st->clipped[l]) {
-                double eq[NJ], ev[NJ], et[NJ], a[NJ];
-                for (int i = 0; i < NJ; ++i) {
-                    eq[i] = st->est_q[i][l];
-                    ev[i] = st->est_v[i][l];
-                    et[i] = st->tau[i][l];
-                }
-                panda_forward_dynamics(eq, ev, et, a);
-                for (int i = 0; i < NJ; ++i) {
-                    st->accel_in[i][l] = a[i];
-                }
-            }
-        }
-    } else {
-        /* the other controllers command no acceleration: always the one the applied torque gives */
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->est_q[i][l];
-            st->row_b[l][i] = st->est_v[i][l];
-            st->row_c[l][i] = st->tau[i][l];
-        }
-    }
-    panda_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->accel_in[i][l] = st->row_out[l][i];
-        }
-    }
-
-    }
-}
-
-/* The true velocity at or above its limit at control step k: counted per joint. */
-static void sim_group_check_velocity(sim_group *st, int64_t k)
-{
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            if (fabs(st->qd[i][l]) >= st->velocity[i][l] && st->velocity_count[i][l]++ == 0) {
-                st->velocity_first[i][l] = k;
-            }
-        }
-    }
-}
-
-/* The first joint of lane l whose value in any of a, b, c is NaN or infinite, -1 if none. */
-static int sim_group_first_non_finite(double a[NJ][SIM_GROUP], double b[NJ][SIM_GROUP], double c[NJ][SIM_GROUP], int l)
-{
-    for (int i = 0; i < NJ; ++i) {
-        if (!isfinite(a[i][l]) || !isfinite(b[i][l]) || !isfinite(c[i][l])) {
-            return i;
-        }
-    }
-    return -1;
-}
-
-/* Whether any value of any lane in a, b, c is NaN or infinite: x - x is 0 for every finite x and NaN
- * otherwise, so one sum tells (vector code, no branch per value). */
-static int sim_group_any_non_finite(double a[NJ][SIM_GROUP], double b[NJ][SIM_GROUP], double c[NJ][SIM_GROUP])
-{
-    double acc[SIM_GROUP] = {0.0};
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            acc[l] += (a[i][l] - a[i][l]) + (b[i][l] - b[i][l]) + (c[i][l] - c[i][l]);
-        }
-    }
-    double all = 0.0;
-    for (int l = 0; l < SIM_GROUP; ++l) {
-        all += acc[l];
-    }
-    return all != 0.0;
-}
-
-/* One physics step of length h under the held torques `applied`, every lane (RK4 or semi-implicit Euler). */
-static void sim_group_step(sim_group *st, int integrator, double h)
-{
-    if (integrator == PANDA_SIM_SEMI_IMPLICIT_EULER) {
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->q[i][l];
-            st->row_b[l][i] = st->qd[i][l];
-            st->row_c[l][i] = st->applied[i][l];
-        }
-    }
-    panda_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->k1v[i][l] = st->row_out[l][i];
-        }
-    }
-
-        for (int i = 0; i < NJ; ++i) {
-            for (int l = 0; l < SIM_GROUP; ++l) {
-                st->qd[i][l] += h * st->k1v[i][l];
-                st->q[i][l] += h * st->qd[i][l];
-            }
-        }
-        return;
-    }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->q[i][l];
-            st->row_b[l][i] = st->qd[i][l];
-            st->row_c[l][i] = st->applied[i][l];
-        }
-    }
-    panda_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->k1v[i][l] = st->row_out[l][i];
-        }
-    }
-
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->qt[i][l] = st->q[i][l] + 0.5 * h * st->qd[i][l];
-            st->vt[i][l] = st->qd[i][l] + 0.5 * h * st->k1v[i][l];
-            st->k2q[i][l] = st->vt[i][l];
-        }
-    }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->qt[i][l];
-            st->row_b[l][i] = st->vt[i][l];
-            st->row_c[l][i] = st->applied[i][l];
-        }
-    }
-    panda_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->k2v[i][l] = st->row_out[l][i];
-        }
-    }
-
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->qt[i][l] = st->q[i][l] + 0.5 * h * st->k2q[i][l];
-            st->vt[i][l] = st->qd[i][l] + 0.5 * h * st->k2v[i][l];
-            st->k3q[i][l] = st->vt[i][l];
-        }
-    }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->qt[i][l];
-            st->row_b[l][i] = st->vt[i][l];
-            st->row_c[l][i] = st->applied[i][l];
-        }
-    }
-    panda_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->k3v[i][l] = st->row_out[l][i];
-        }
-    }
-
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->qt[i][l] = st->q[i][l] + h * st->k3q[i][l];
-            st->vt[i][l] = st->qd[i][l] + h * st->k3v[i][l];
-            st->k4q[i][l] = st->vt[i][l];
-        }
-    }
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->row_a[l][i] = st->qt[i][l];
-            st->row_b[l][i] = st->vt[i][l];
-            st->row_c[l][i] = st->applied[i][l];
-        }
-    }
-    panda_forward_dynamics_batch(SIM_GROUP, &st->row_a[0][0], &st->row_b[0][0], &st->row_c[0][0], &st->row_out[0][0]);
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->k4v[i][l] = st->row_out[l][i];
-        }
-    }
-
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            st->q[i][l] += h / 6.0 * (st->qd[i][l] + 2.0 * st->k2q[i][l] + 2.0 * st->k3q[i][l] + st->k4q[i][l]);
-            st->qd[i][l] += h / 6.0 * (st->k1v[i][l] + 2.0 * st->k2v[i][l] + 2.0 * st->k3v[i][l] + st->k4v[i][l]);
-        }
-    }
-}
-
-/* 5. integrate the plant over one control period (zero-order hold). bad[l]: the first joint of lane l whose
- * state became non-finite (-1: none; lanes already bad are left as they are). */
-static void sim_group_integrate(sim_group *st, const panda_sim_options *o, double T, double h, int bad[SIM_GROUP])
-{
-    if (o->controller == PANDA_SIM_REPORT) {
-        for (int i = 0; i < NJ; ++i) {
-            for (int l = 0; l < SIM_GROUP; ++l) {
-                const double next = st->dist_std[i][l] > 0.0
-                                    ? st->u_prev[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l])
-                                    : st->u_prev[i][l]; /* angle = PID output */
-                st->qd[i][l] = (next - st->q[i][l]) / T;
-                st->q[i][l] = next;
-            }
-        }
-        if (sim_group_any_non_finite(st->q, st->qd, st->q)) { /* a PID output that overflowed */
-            for (int l = 0; l < SIM_GROUP; ++l) {
-                if (bad[l] < 0) {
-                    bad[l] = sim_group_first_non_finite(st->q, st->qd, st->q, l);
-                }
-            }
-        }
-        return;
-    }
-    for (int s = 0; s < o->physics_per_control; ++s) {
-        /* the current loop: a first-order lag of the command, stepped exactly over h (alpha = 1: none); then the
-         * disturbance, drawn after the step's readings */
-        for (int i = 0; i < NJ; ++i) {
-            for (int l = 0; l < SIM_GROUP; ++l) {
-                st->tau_applied[i][l] += st->torque_alpha[l] * (st->tau[i][l] - st->tau_applied[i][l]);
-                st->applied[i][l] = st->dist_std[i][l] > 0.0
-                                    ? st->tau_applied[i][l] + st->dist_std[i][l] * sim_normal(&st->rng[l])
-                                    : st->tau_applied[i][l];
-            }
-        }
-        sim_group_step(st, o->integrator, h);
-        if (sim_group_any_non_finite(st->q, st->qd, st->q)) {
-            for (int l = 0; l < SIM_GROUP; ++l) {
-                if (bad[l] < 0) {
-                    bad[l] = sim_group_first_non_finite(st->q, st->qd, st->q, l);
-                }
-            }
-        }
-    }
-}
-
-/* The first joint of lane l outside its position limits, -1 if none (or no limits: +-inf). */
-static int sim_group_outside_limits(sim_group *st, int l)
-{
-    for (int i = 0; i < NJ; ++i) {
-        if (st->q[i][l] < st->lower[i][l] || st->q[i][l] > st->upper[i][l]) {
-            return i;
-        }
-    }
-    return -1;
-}
-
-/* 6. Kalman time update to the next control instant (constant velocity, or driven by accel_in). */
-static void sim_group_predict(sim_group *st, const panda_sim_options *o, double T)
-{
-    if (o->controller == PANDA_SIM_REPORT || !(o->kalman == 1 || o->kalman == 2)) {
-        return;
-    }
-    const double driven = o->kalman == 2 ? 1.0 : 0.0;
-    for (int i = 0; i < NJ; ++i) {
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            const double u = driven * st->accel_in[i][l], qa = st->psd[i][l];
-            st->est_q[i][l] += T * st->est_v[i][l] + 0.5 * T * T * u;
-            st->est_v[i][l] += T * u;
-            const double p00 = st->P00[i][l] + 2.0 * T * st->P01[i][l] + T * T * st->P11[i][l] + qa * T * T * T / 3.0;
-            const double p01 = st->P01[i][l] + T * st->P11[i][l] + qa * T * T / 2.0;
-            const double p11 = st->P11[i][l] + qa * T;
-            st->P00[i][l] = p00;
-            st->P01[i][l] = p01;
-            st->P11[i][l] = p11;
-        }
-    }
-}
-
-/* 4. log lane l's row of this control instant into its staging block (row `row`). */
-static void sim_group_stage_row(const sim_group *st, int l, sim_staged *staged, int row)
-{
-    for (int i = 0; i < NJ; ++i) {
-        staged->q[row][i] = st->q[i][l];
-        staged->qd[row][i] = st->qd[i][l];
-        staged->q_est[row][i] = st->est_q[i][l];
-        staged->qd_est[row][i] = st->est_v[i][l];
-        staged->q_meas[row][i] = st->y[i][l];
-        staged->tau[row][i] = st->tau[i][l];
-    }
-}
-
-/* Lane l's limit counts out to its log's 4 x NJ array. */
-static void sim_group_write_clip(const sim_group *st, int l, panda_sim_log *log)
-{
-    for (int i = 0; i < NJ; ++i) {
-        log->clip[i] = st->effort_count[i][l];
-        log->clip[NJ + i] = st->effort_first[i][l];
-        log->clip[2 * NJ + i] = st->velocity_count[i][l];
-        log->clip[3 * NJ + i] = st->velocity_first[i][l];
-    }
-}
-
-/* Run the lanes to the end: lane l is rollout cfg[l] with references (q_ref[l], ...), log logs[l] and status
- * status[l]; a lane with live[l] = 0 is computed (it fills the group) but neither logged nor reported. */
-static void sim_group_run(sim_group *st, sim_staged *staged, const panda_sim_config *const *cfg,
-                    const double *const *q_ref, const double *const *qd_ref, const double *const *qdd_ref,
-                    panda_sim_log *const *logs, panda_sim_status *const *status, int live[SIM_GROUP],
-                    const sim_ziggurat *z)
-{
-    const panda_sim_options *const o = &cfg[0]->options; /* what the lanes share */
-    const double T = o->dt_control, h = o->dt_control / (double)o->physics_per_control;
-    sim_group_init(st, cfg, q_ref, h, z);
-    int running = 0;
-    for (int l = 0; l < SIM_GROUP; ++l) {
-        running += live[l];
-        if (live[l]) {
-            status[l]->code = PANDA_SIM_OK;
-            status[l]->step = -1;
-            status[l]->joint = -1;
-        }
-        staged[l].first = 0;
-        staged[l].count = 0;
-    }
-    int row = 0; /* the staging row of this step, the same for every lane */
-    for (int64_t k = 0; k < o->control_steps && running > 0; ++k) {
-        const double *qr[SIM_GROUP], *vr[SIM_GROUP], *ar[SIM_GROUP];
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            if (row == 0) { /* the reference rows of the next block, read in one go */
-                const long rows = o->control_steps - k < SIM_LOG_CHUNK ? o->control_steps - k : SIM_LOG_CHUNK;
-                const size_t bytes = sizeof(double) * NJ * (size_t)rows;
-                memcpy(staged[l].q_ref, q_ref[l] + NJ * k, bytes);
-                memcpy(staged[l].qd_ref, qd_ref[l] + NJ * k, bytes);
-                memcpy(staged[l].qdd_ref, qdd_ref[l] + NJ * k, bytes);
-            }
-            qr[l] = staged[l].q_ref[row];
-            vr[l] = staged[l].qd_ref[row];
-            ar[l] = staged[l].qdd_ref[row];
-        }
-        sim_group_measure(st);
-        sim_group_estimate(st, o, T);
-        sim_group_control(st, o, qr, vr, ar, T, k);
-        if (k == 0) {
-            memcpy(st->tau_applied, st->tau, sizeof st->tau); /* the drive starts holding the first command */
-        }
-        sim_group_check_velocity(st, k);
-        int bad[SIM_GROUP];
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            bad[l] = -1;
-            if (live[l]) {
-                sim_group_stage_row(st, l, &staged[l], row);
-                staged[l].count = row + 1;
-            }
-        }
-        /* A non-finite estimate or torque (an overflowing filter, a gain that blows up the command) is
-         * divergence whatever the controller and filter: checked after logging, so the row kept shows it. */
-        if (sim_group_any_non_finite(st->est_q, st->est_v, st->tau)) {
-            for (int l = 0; l < SIM_GROUP; ++l) {
-                bad[l] = sim_group_first_non_finite(st->est_q, st->est_v, st->tau, l);
-            }
-        }
-        int stopped = 0;
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            stopped |= live[l] && bad[l] >= 0;
-        }
-        if (!stopped || SIM_GROUP > 1) {
-            sim_group_integrate(st, o, T, h, bad);
-        }
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            if (!live[l]) {
-                continue;
-            }
-            int code = PANDA_SIM_OK, joint = bad[l];
-            if (joint >= 0) {
-                code = PANDA_SIM_DIVERGED;
-            } else if ((joint = sim_group_outside_limits(st, l)) >= 0) {
-                code = PANDA_SIM_LIMIT;
-            }
-            if (code != PANDA_SIM_OK) {
-                status[l]->code = code;
-                status[l]->step = k;
-                status[l]->joint = joint;
-                sim_flush(&staged[l], logs[l]);
-                sim_group_write_clip(st, l, logs[l]);
-                live[l] = 0;
-                --running;
-            }
-        }
-        sim_group_predict(st, o, T);
-        if (++row == SIM_LOG_CHUNK) {
-            for (int l = 0; l < SIM_GROUP; ++l) {
-                if (live[l]) {
-                    sim_flush(&staged[l], logs[l]);
-                } else {
-                    staged[l].first += SIM_LOG_CHUNK;
-                }
-            }
-            row = 0;
-        }
-    }
-    for (int l = 0; l < SIM_GROUP; ++l) {
-        if (live[l]) {
-            sim_flush(&staged[l], logs[l]);
-            sim_group_write_clip(st, l, logs[l]);
-        }
-    }
-}
-
-
-int panda_simulate_batch(int count, const panda_sim_config *configs, const double *const *q_ref,
-                               const double *const *qd_ref, const double *const *qdd_ref, panda_sim_log *logs,
-                               panda_sim_status *status)
-{
-    if (count < 1) {
-        return 0;
-    }
-    sim_group *st = (sim_group *)malloc(sizeof *st);
-    sim_staged *staged = (sim_staged *)malloc(sizeof *staged * SIM_GROUP);
-    if (st == NULL || staged == NULL) {
-        free(st);
-        free(staged);
-        return -1;
-    }
-    sim_ziggurat z;
-    sim_ziggurat_init(&z);
-    for (int first = 0; first < count; first += SIM_GROUP) {
-        const panda_sim_config *cfg[SIM_GROUP];
-        const double *qr[SIM_GROUP], *vr[SIM_GROUP], *ar[SIM_GROUP];
-        panda_sim_log *log_of[SIM_GROUP];
-        panda_sim_status *status_of[SIM_GROUP];
-        int live[SIM_GROUP];
-        for (int l = 0; l < SIM_GROUP; ++l) {
-            const int r = first + l < count ? first + l : count - 1; /* a last, partial group repeats its last */
-            cfg[l] = &configs[r];
-            qr[l] = q_ref[r];
-            vr[l] = qd_ref[r];
-            ar[l] = qdd_ref[r];
-            log_of[l] = &logs[r];
-            status_of[l] = &status[r];
-            live[l] = first + l < count;
-        }
-        sim_group_run(st, staged, cfg, qr, vr, ar, log_of, status_of, live, &z);
-    }
-    free(st);
-    free(staged);
-    return 0;
+    return ARMGEN_LANES;
 }

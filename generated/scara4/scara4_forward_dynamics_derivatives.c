@@ -221,32 +221,27 @@ void scara4_forward_dynamics_derivatives(const double q[4], const double qd[4], 
     dqdd_dtau[15] = ix3_3;
 }
 #if ARMGEN_LANES > 1
-/* forward_dynamics_derivatives of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void scara4_forward_dynamics_derivatives_lanes(const double *q, const double *qd, const double *tau, double *dqdd_dq, double *dqdd_dqd, double *dqdd_dtau)
+static void scara4_forward_dynamics_derivatives_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, const double *ARMGEN_RESTRICT tau, double *ARMGEN_RESTRICT dqdd_dq, double *ARMGEN_RESTRICT dqdd_dqd, double *ARMGEN_RESTRICT dqdd_dtau)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[4][ARMGEN_LANES];
     double armgen_in_qd[4][ARMGEN_LANES];
     double armgen_in_tau[4][ARMGEN_LANES];
     double armgen_out_dqdd_dq[16][ARMGEN_LANES];
     double armgen_out_dqdd_dqd[16][ARMGEN_LANES];
     double armgen_out_dqdd_dtau[16][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        memcpy(armgen_in_qd[armgen_i], qd + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        memcpy(armgen_in_tau[armgen_i], tau + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
     double armgen_angle[2 * ARMGEN_LANES];
     double armgen_sin_lanes[2 * ARMGEN_LANES], armgen_cos_lanes[2 * ARMGEN_LANES];
-    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
-        }
-    }
-    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 4 + armgen_i];
-        }
-    }
-    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_tau[armgen_i][armgen_l] = tau[armgen_l * 4 + armgen_i];
-        }
-    }
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
     /* sin and cos of every angle first, in one loop: independent chains the core overlaps */
@@ -443,6 +438,74 @@ static void scara4_forward_dynamics_derivatives_lanes(const double *q, const dou
         armgen_out_dqdd_dtau[14][armgen_l] = 0.0;
         armgen_out_dqdd_dtau[15][armgen_l] = ix3_3;
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[4];
+                for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_qd[4];
+                for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+                    one_qd[armgen_i] = armgen_in_qd[armgen_i][armgen_l];
+                }
+                double one_tau[4];
+                for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+                    one_tau[armgen_i] = armgen_in_tau[armgen_i][armgen_l];
+                }
+                double one_dqdd_dq[16];
+                double one_dqdd_dqd[16];
+                double one_dqdd_dtau[16];
+                scara4_forward_dynamics_derivatives(one_q, one_qd, one_tau, one_dqdd_dq, one_dqdd_dqd, one_dqdd_dtau);
+                for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+                    armgen_out_dqdd_dq[armgen_i][armgen_l] = one_dqdd_dq[armgen_i];
+                }
+                for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+                    armgen_out_dqdd_dqd[armgen_i][armgen_l] = one_dqdd_dqd[armgen_i];
+                }
+                for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+                    armgen_out_dqdd_dtau[armgen_i][armgen_l] = one_dqdd_dtau[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+        memcpy(dqdd_dq + armgen_i * stride, armgen_out_dqdd_dq[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+        memcpy(dqdd_dqd + armgen_i * stride, armgen_out_dqdd_dqd[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 16; ++armgen_i) {
+        memcpy(dqdd_dtau + armgen_i * stride, armgen_out_dqdd_dtau[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* forward_dynamics_derivatives of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void scara4_forward_dynamics_derivatives_lanes(const double *q, const double *qd, const double *tau, double *dqdd_dq, double *dqdd_dqd, double *dqdd_dtau)
+{
+    double armgen_in_q[4][ARMGEN_LANES];
+    double armgen_in_qd[4][ARMGEN_LANES];
+    double armgen_in_tau[4][ARMGEN_LANES];
+    double armgen_out_dqdd_dq[16][ARMGEN_LANES];
+    double armgen_out_dqdd_dqd[16][ARMGEN_LANES];
+    double armgen_out_dqdd_dtau[16][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 4 + armgen_i];
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 4 + armgen_i];
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_tau[armgen_i][armgen_l] = tau[armgen_l * 4 + armgen_i];
+        }
+    }
+    scara4_forward_dynamics_derivatives_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_in_qd[0][0], &armgen_in_tau[0][0], &armgen_out_dqdd_dq[0][0], &armgen_out_dqdd_dqd[0][0], &armgen_out_dqdd_dtau[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 16; armgen_i += 8) {
         armgen_transpose8(&armgen_out_dqdd_dq[armgen_i][0], dqdd_dq + armgen_i, 16);
@@ -479,12 +542,35 @@ static void scara4_forward_dynamics_derivatives_lanes(const double *q, const dou
             dqdd_dtau[armgen_l * 16 + armgen_i] = armgen_out_dqdd_dtau[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                scara4_forward_dynamics_derivatives(q + armgen_l * 4, qd + armgen_l * 4, tau + armgen_l * 4, dqdd_dq + armgen_l * 16, dqdd_dqd + armgen_l * 16, dqdd_dtau + armgen_l * 16);
-            }
-        }
+}
+#elif 0
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void scara4_forward_dynamics_derivatives_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, const double *ARMGEN_RESTRICT tau, double *ARMGEN_RESTRICT dqdd_dq, double *ARMGEN_RESTRICT dqdd_dqd, double *ARMGEN_RESTRICT dqdd_dtau)
+{
+    double one_q[4];
+    for (size_t armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_qd[4];
+    for (size_t armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        one_qd[armgen_i] = qd[armgen_i * stride];
+    }
+    double one_tau[4];
+    for (size_t armgen_i = 0; armgen_i < 4; ++armgen_i) {
+        one_tau[armgen_i] = tau[armgen_i * stride];
+    }
+    double one_dqdd_dq[16];
+    double one_dqdd_dqd[16];
+    double one_dqdd_dtau[16];
+    scara4_forward_dynamics_derivatives(one_q, one_qd, one_tau, one_dqdd_dq, one_dqdd_dqd, one_dqdd_dtau);
+    for (size_t armgen_i = 0; armgen_i < 16; ++armgen_i) {
+        dqdd_dq[armgen_i * stride] = one_dqdd_dq[armgen_i];
+    }
+    for (size_t armgen_i = 0; armgen_i < 16; ++armgen_i) {
+        dqdd_dqd[armgen_i * stride] = one_dqdd_dqd[armgen_i];
+    }
+    for (size_t armgen_i = 0; armgen_i < 16; ++armgen_i) {
+        dqdd_dtau[armgen_i * stride] = one_dqdd_dtau[armgen_i];
     }
 }
 #endif

@@ -942,31 +942,26 @@ void welding7_inverse_dynamics_derivatives(const double q[7], const double qd[7]
     dtau_dqd[44] = dtau_dqd[43];
 }
 #if ARMGEN_LANES > 1
-/* inverse_dynamics_derivatives of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void welding7_inverse_dynamics_derivatives_lanes(const double *q, const double *qd, const double *qdd, double *dtau_dq, double *dtau_dqd)
+static void welding7_inverse_dynamics_derivatives_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, const double *ARMGEN_RESTRICT qdd, double *ARMGEN_RESTRICT dtau_dq, double *ARMGEN_RESTRICT dtau_dqd)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_in_qd[7][ARMGEN_LANES];
     double armgen_in_qdd[7][ARMGEN_LANES];
     double armgen_out_dtau_dq[49][ARMGEN_LANES];
     double armgen_out_dtau_dqd[49][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(armgen_in_qd[armgen_i], qd + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(armgen_in_qdd[armgen_i], qdd + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
     double armgen_angle[6 * ARMGEN_LANES];
     double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
-    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
-        }
-    }
-    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 7 + armgen_i];
-        }
-    }
-    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_qdd[armgen_i][armgen_l] = qdd[armgen_l * 7 + armgen_i];
-        }
-    }
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
@@ -1873,6 +1868,66 @@ static void welding7_inverse_dynamics_derivatives_lanes(const double *q, const d
         armgen_out_dtau_dqd[47][armgen_l] = t679;
         armgen_out_dtau_dqd[48][armgen_l] = 0.0;
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[7];
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_qd[7];
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    one_qd[armgen_i] = armgen_in_qd[armgen_i][armgen_l];
+                }
+                double one_qdd[7];
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    one_qdd[armgen_i] = armgen_in_qdd[armgen_i][armgen_l];
+                }
+                double one_dtau_dq[49];
+                double one_dtau_dqd[49];
+                welding7_inverse_dynamics_derivatives(one_q, one_qd, one_qdd, one_dtau_dq, one_dtau_dqd);
+                for (int armgen_i = 0; armgen_i < 49; ++armgen_i) {
+                    armgen_out_dtau_dq[armgen_i][armgen_l] = one_dtau_dq[armgen_i];
+                }
+                for (int armgen_i = 0; armgen_i < 49; ++armgen_i) {
+                    armgen_out_dtau_dqd[armgen_i][armgen_l] = one_dtau_dqd[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 49; ++armgen_i) {
+        memcpy(dtau_dq + armgen_i * stride, armgen_out_dtau_dq[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 49; ++armgen_i) {
+        memcpy(dtau_dqd + armgen_i * stride, armgen_out_dtau_dqd[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* inverse_dynamics_derivatives of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void welding7_inverse_dynamics_derivatives_lanes(const double *q, const double *qd, const double *qdd, double *dtau_dq, double *dtau_dqd)
+{
+    double armgen_in_q[7][ARMGEN_LANES];
+    double armgen_in_qd[7][ARMGEN_LANES];
+    double armgen_in_qdd[7][ARMGEN_LANES];
+    double armgen_out_dtau_dq[49][ARMGEN_LANES];
+    double armgen_out_dtau_dqd[49][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 7 + armgen_i];
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_qdd[armgen_i][armgen_l] = qdd[armgen_l * 7 + armgen_i];
+        }
+    }
+    welding7_inverse_dynamics_derivatives_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_in_qd[0][0], &armgen_in_qdd[0][0], &armgen_out_dtau_dq[0][0], &armgen_out_dtau_dqd[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 48; armgen_i += 8) {
         armgen_transpose8(&armgen_out_dtau_dq[armgen_i][0], dtau_dq + armgen_i, 49);
@@ -1897,12 +1952,31 @@ static void welding7_inverse_dynamics_derivatives_lanes(const double *q, const d
             dtau_dqd[armgen_l * 49 + armgen_i] = armgen_out_dtau_dqd[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                welding7_inverse_dynamics_derivatives(q + armgen_l * 7, qd + armgen_l * 7, qdd + armgen_l * 7, dtau_dq + armgen_l * 49, dtau_dqd + armgen_l * 49);
-            }
-        }
+}
+#elif 0
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void welding7_inverse_dynamics_derivatives_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, const double *ARMGEN_RESTRICT qdd, double *ARMGEN_RESTRICT dtau_dq, double *ARMGEN_RESTRICT dtau_dqd)
+{
+    double one_q[7];
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_qd[7];
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        one_qd[armgen_i] = qd[armgen_i * stride];
+    }
+    double one_qdd[7];
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        one_qdd[armgen_i] = qdd[armgen_i * stride];
+    }
+    double one_dtau_dq[49];
+    double one_dtau_dqd[49];
+    welding7_inverse_dynamics_derivatives(one_q, one_qd, one_qdd, one_dtau_dq, one_dtau_dqd);
+    for (size_t armgen_i = 0; armgen_i < 49; ++armgen_i) {
+        dtau_dq[armgen_i * stride] = one_dtau_dq[armgen_i];
+    }
+    for (size_t armgen_i = 0; armgen_i < 49; ++armgen_i) {
+        dtau_dqd[armgen_i * stride] = one_dtau_dqd[armgen_i];
     }
 }
 #endif

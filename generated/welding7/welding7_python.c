@@ -28,7 +28,6 @@ static PyMethodDef methods[] = {
     {"ik", (PyCFunction)(void (*)(void))welding7_py_ik, METH_FASTCALL | METH_KEYWORDS, "Numeric IK (see armgen.runtime.ik.solve)."},
     {"simulate", (PyCFunction)(void (*)(void))welding7_py_simulate, METH_FASTCALL, "Simulation (see armgen.runtime.sim)."},
     {"ik_analytic", (PyCFunction)(void (*)(void))welding7_py_ik_analytic, METH_FASTCALL, "Closed-form IK (see armgen.runtime.ik_analytic)."},
-    {"simulate_batch", (PyCFunction)(void (*)(void))welding7_py_simulate_batch, METH_FASTCALL, "Many rollouts per call (see armgen.runtime.sim)."},
     {NULL, NULL, 0, NULL},
 };
 
@@ -53,6 +52,12 @@ PyInit__armgen_welding7(void)
     PyObject *dtype = welding7_sim_options_dtype();
     if (dtype == NULL || PyModule_AddObject(mod, "sim_options_dtype", dtype) < 0) {
         Py_XDECREF(dtype);
+        Py_DECREF(mod);
+        return NULL;
+    }
+    /* simulate_batch's rollouts per lockstep group, and the generated functions' vector lanes */
+    if (PyModule_AddIntConstant(mod, "sim_group", welding7_sim_group()) < 0
+        || PyModule_AddIntConstant(mod, "lanes", welding7_sim_lanes()) < 0) {
         Py_DECREF(mod);
         return NULL;
     }

@@ -1340,30 +1340,25 @@ void welding7_regressor(const double q[7], const double qd[7], const double qdd[
     Y[433] = Y[160];
 }
 #if ARMGEN_LANES > 1
-/* regressor of ARMGEN_LANES configurations (arrays as in the batch form). */
-static void welding7_regressor_lanes(const double *q, const double *qd, const double *qdd, double *Y)
+static void welding7_regressor_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, const double *ARMGEN_RESTRICT qdd, double *ARMGEN_RESTRICT Y)
 {
+    /* the lanes' entries into local arrays first: the body's loads and stores then provably never overlap
+     * (through the arguments and an unknown stride they might), so the compiler vectorises it */
     double armgen_in_q[7][ARMGEN_LANES];
     double armgen_in_qd[7][ARMGEN_LANES];
     double armgen_in_qdd[7][ARMGEN_LANES];
     double armgen_out_Y[637][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(armgen_in_q[armgen_i], q + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(armgen_in_qd[armgen_i], qd + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        memcpy(armgen_in_qdd[armgen_i], qdd + armgen_i * stride, sizeof(double) * ARMGEN_LANES);
+    }
     double armgen_angle[6 * ARMGEN_LANES];
     double armgen_sin_lanes[6 * ARMGEN_LANES], armgen_cos_lanes[6 * ARMGEN_LANES];
-    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
-        }
-    }
-    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 7 + armgen_i];
-        }
-    }
-    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            armgen_in_qdd[armgen_i][armgen_l] = qdd[armgen_l * 7 + armgen_i];
-        }
-    }
     memcpy(armgen_angle + 0 * ARMGEN_LANES, armgen_in_q[1], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 1 * ARMGEN_LANES, armgen_in_q[2], sizeof(double) * ARMGEN_LANES);
     memcpy(armgen_angle + 2 * ARMGEN_LANES, armgen_in_q[3], sizeof(double) * ARMGEN_LANES);
@@ -2668,6 +2663,58 @@ static void welding7_regressor_lanes(const double *q, const double *qd, const do
         armgen_out_Y[635][armgen_l] = qd7;
         armgen_out_Y[636][armgen_l] = ((double)((qd7) > 0.0) - (double)((qd7) < 0.0));
     }
+    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
+                double one_q[7];
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    one_q[armgen_i] = armgen_in_q[armgen_i][armgen_l];
+                }
+                double one_qd[7];
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    one_qd[armgen_i] = armgen_in_qd[armgen_i][armgen_l];
+                }
+                double one_qdd[7];
+                for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+                    one_qdd[armgen_i] = armgen_in_qdd[armgen_i][armgen_l];
+                }
+                double one_Y[637];
+                welding7_regressor(one_q, one_qd, one_qdd, one_Y);
+                for (int armgen_i = 0; armgen_i < 637; ++armgen_i) {
+                    armgen_out_Y[armgen_i][armgen_l] = one_Y[armgen_i];
+                }
+            }
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 637; ++armgen_i) {
+        memcpy(Y + armgen_i * stride, armgen_out_Y[armgen_i], sizeof(double) * ARMGEN_LANES);
+    }
+}
+
+/* regressor of ARMGEN_LANES configurations (arrays as in the batch form): transposed into the lane-major
+ * layout, evaluated there, transposed back. */
+static void welding7_regressor_lanes(const double *q, const double *qd, const double *qdd, double *Y)
+{
+    double armgen_in_q[7][ARMGEN_LANES];
+    double armgen_in_qd[7][ARMGEN_LANES];
+    double armgen_in_qdd[7][ARMGEN_LANES];
+    double armgen_out_Y[637][ARMGEN_LANES];
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_q[armgen_i][armgen_l] = q[armgen_l * 7 + armgen_i];
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_qd[armgen_i][armgen_l] = qd[armgen_l * 7 + armgen_i];
+        }
+    }
+    for (int armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
+            armgen_in_qdd[armgen_i][armgen_l] = qdd[armgen_l * 7 + armgen_i];
+        }
+    }
+    welding7_regressor_soa(ARMGEN_LANES, &armgen_in_q[0][0], &armgen_in_qd[0][0], &armgen_in_qdd[0][0], &armgen_out_Y[0][0]);
 #ifdef ARMGEN_TRANSPOSE8
     for (int armgen_i = 0; armgen_i < 632; armgen_i += 8) {
         armgen_transpose8(&armgen_out_Y[armgen_i][0], Y + armgen_i, 637);
@@ -2680,12 +2727,27 @@ static void welding7_regressor_lanes(const double *q, const double *qd, const do
             Y[armgen_l * 637 + armgen_i] = armgen_out_Y[armgen_i][armgen_l];
         }
     }
-    if (armgen_wide) { /* an angle beyond the inline trig's range: its lane by the single call */
-        for (int armgen_l = 0; armgen_l < ARMGEN_LANES; ++armgen_l) {
-            if (0 || !(fabs(armgen_angle[0 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[1 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[2 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[3 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[4 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE) || !(fabs(armgen_angle[5 * ARMGEN_LANES + armgen_l]) < ARMGEN_TRIG_RANGE)) {
-                welding7_regressor(q + armgen_l * 7, qd + armgen_l * 7, qdd + armgen_l * 7, Y + armgen_l * 637);
-            }
-        }
+}
+#elif 0
+/* One lane: the single call on the lane's entries (entry k at [k * stride]). */
+void welding7_regressor_soa(size_t stride, const double *ARMGEN_RESTRICT q, const double *ARMGEN_RESTRICT qd, const double *ARMGEN_RESTRICT qdd, double *ARMGEN_RESTRICT Y)
+{
+    double one_q[7];
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        one_q[armgen_i] = q[armgen_i * stride];
+    }
+    double one_qd[7];
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        one_qd[armgen_i] = qd[armgen_i * stride];
+    }
+    double one_qdd[7];
+    for (size_t armgen_i = 0; armgen_i < 7; ++armgen_i) {
+        one_qdd[armgen_i] = qdd[armgen_i * stride];
+    }
+    double one_Y[637];
+    welding7_regressor(one_q, one_qd, one_qdd, one_Y);
+    for (size_t armgen_i = 0; armgen_i < 637; ++armgen_i) {
+        Y[armgen_i * stride] = one_Y[armgen_i];
     }
 }
 #endif

@@ -31,6 +31,7 @@ typedef struct {
     int32_t kalman;              /* 0: raw readings, 1: constant-velocity Kalman, 2: driven by the commanded acceleration, 3: ideal (the controller sees the true state) */
     int32_t saturate;            /* 1: clip commands at the effort limits (0: count them only) */
     int64_t control_steps;       /* length of the run, in control steps, >= 1 */
+    int64_t log_every;           /* log every log_every-th control step and a stopped run's last (<= 1: every one) */
     uint64_t seed;               /* noise generator */
     double dt_control;           /* control period [s], > 0 */
     double torque_bandwidth;     /* the drive's current loop: first-order torque lag's bandwidth [Hz] (0: none) */
@@ -51,7 +52,12 @@ typedef struct {
     const double *accel_psd;   /* per joint: the Kalman filter's process noise [(rad/s^2)^2 s] */
 } welding7_sim_config;
 
-/* Arrays of control_steps x 7, row-major, written at each control instant. */
+/* Arrays of rows x 7, row-major, written at the logged control instants: every log_every-th (k = 0,
+ * log_every, 2 log_every, ...) and, for a run that stops at a step between them, that step: at most
+ * (control_steps - 1) / log_every + 1 rows, one more when log_every > 1 (WELDING7_SIM_LOG_ROWS; log_every
+ * <= 1: every step, control_steps rows). */
+#define WELDING7_SIM_LOG_ROWS(control_steps, log_every) \
+    ((log_every) > 1 ? ((control_steps) - 1) / (log_every) + 2 : (control_steps))
 typedef struct {
     double *q, *qd, *q_est, *qd_est, *q_meas, *tau;
     /* Limits hit, per joint (4 x 7): control instants whose command was at the effort limit
@@ -78,6 +84,13 @@ welding7_sim_status welding7_simulate(const welding7_sim_config *config, const d
 int welding7_simulate_batch(int count, const welding7_sim_config *configs, const double *const *q_ref,
                                const double *const *qd_ref, const double *const *qdd_ref, welding7_sim_log *logs,
                                welding7_sim_status *status);
+#ifndef ARMGEN_SIM_GROUP
+#define ARMGEN_SIM_GROUP 8 /* rollouts simulate_batch advances in lockstep: a multiple of the lanes (8, 4, 2, 1) */
+#endif
+/* The rollouts simulate_batch advances in lockstep (ARMGEN_SIM_GROUP), and the vector lanes of the generated batch
+ * forms on this build (ARMGEN_LANES: 8 with AVX-512, 4 with AVX2, 1 without vectors). */
+int welding7_sim_group(void);
+int welding7_sim_lanes(void);
 
 #ifdef __cplusplus
 }

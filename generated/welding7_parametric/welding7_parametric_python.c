@@ -27,7 +27,6 @@ static PyMethodDef methods[] = {
     {"tool_pose_derivative", (PyCFunction)(void (*)(void))welding7_parametric_py_tool_pose_derivative, METH_FASTCALL | METH_KEYWORDS, "Partial derivatives of tool_pose: dT_dq[k] = d base_T_tool / d q_k (4x4, last row 0); its translation column is jacobian's column k rows 0-2, its rotation [w_k]x R with w_k jacobian's rows 3-5."},
     {"ik", (PyCFunction)(void (*)(void))welding7_parametric_py_ik, METH_FASTCALL | METH_KEYWORDS, "Numeric IK (see armgen.runtime.ik.solve)."},
     {"simulate", (PyCFunction)(void (*)(void))welding7_parametric_py_simulate, METH_FASTCALL, "Simulation (see armgen.runtime.sim)."},
-    {"simulate_batch", (PyCFunction)(void (*)(void))welding7_parametric_py_simulate_batch, METH_FASTCALL, "Many rollouts per call (see armgen.runtime.sim)."},
     {NULL, NULL, 0, NULL},
 };
 
@@ -52,6 +51,12 @@ PyInit__armgen_welding7_parametric(void)
     PyObject *dtype = welding7_parametric_sim_options_dtype();
     if (dtype == NULL || PyModule_AddObject(mod, "sim_options_dtype", dtype) < 0) {
         Py_XDECREF(dtype);
+        Py_DECREF(mod);
+        return NULL;
+    }
+    /* simulate_batch's rollouts per lockstep group, and the generated functions' vector lanes */
+    if (PyModule_AddIntConstant(mod, "sim_group", welding7_parametric_sim_group()) < 0
+        || PyModule_AddIntConstant(mod, "lanes", welding7_parametric_sim_lanes()) < 0) {
         Py_DECREF(mod);
         return NULL;
     }

@@ -78,6 +78,10 @@ class ControlConfig:
     controller: str = "computed-torque"
     control_rate: float = 5000.0
     physics_rate: float | None = None  # None: the control rate
+    # [Hz] the rate of the logged samples (SimResult's rows): control_rate / N for a whole N; None: every control
+    # step. The loop runs, counts limits and checks divergence at every control step whatever this is; a run that
+    # stops also logs the step it stopped at.
+    log_rate: float | None = None
     integrator: str = "rk4"
     kalman: str = "driven"
     kp: tuple[float, ...] | None = None
@@ -104,7 +108,8 @@ class ControlConfig:
 
 @dataclass(frozen=True)
 class SimResult:
-    """Arrays at the control instants, shape (K, n) (``t``: (K,) [s]).
+    """Arrays at the logged control instants (every one, or every N-th: ``ControlConfig.log_rate``), shape (K, n)
+    (``t``: (K,) [s]).
 
     ``q``, ``qd``: true state; ``q_est``, ``qd_est``: filter estimates;
     ``q_meas``: encoder readings; ``tau``: commanded torques (after
@@ -206,6 +211,7 @@ _RANGES: dict[str, Number] = {
     # [Hz] a control period over 1000 s is no loop, and none runs faster than 10 MHz (dt = 0.1 µs)
     "control_rate": Number("Hz", low=1e-3, high=1e7),
     "physics_rate": Number("Hz", low=1e-3, high=1e7),
+    "log_rate": Number("Hz", low=0.0, low_open=True, high=1e7),
     # [Hz] closed-loop bandwidth: 100 kHz is past any servo; (2π bandwidth)² stays ~4e11
     "bandwidth": Number("Hz", low=0.0, low_open=True, high=1e5),
     "zeta": Number("damping ratio", low=0.0, low_open=True, high=1e3),
@@ -228,6 +234,12 @@ _FILTER_A_MAX = 1e3  # |A| of the report's scalar model x = A x: A² P + Q stays
 _FILTER_QR_MAX = 1e12  # Q, R [rad²] of the report's filter
 _PHYSICS_PER_CONTROL_MAX = 10**6  # physics steps per control step (a C int in the loop)
 _SEED_LIMIT = 2**53  # the seed travels to C in a float64: exact below 2^53
+
+
+def _check_seed(config: ControlConfig, where: str) -> None:
+    seed = config.seed
+    if not isinstance(seed, numbers.Integral) or isinstance(seed, (bool, np.bool_)) or not 0 <= seed < _SEED_LIMIT:
+        raise ControlError(where, "seed", "a whole number >= 0 (below 2^53)", seed)
 
 
 def validate_config(config: ControlConfig, where: str = "ControlConfig", dof: int | None = None) -> None:
@@ -253,12 +265,10 @@ def validate_config(config: ControlConfig, where: str = "ControlConfig", dof: in
     for name in ("saturate", "check_limits"):
         if not isinstance(getattr(config, name), (bool, np.bool_)):
             raise bad(name, "true or false")
-    seed = config.seed
-    if not isinstance(seed, numbers.Integral) or isinstance(seed, (bool, np.bool_)) or not 0 <= seed < _SEED_LIMIT:
-        raise bad("seed", "a whole number >= 0 (below 2^53)")
+    _check_seed(config, where)
     for name, spec in _RANGES.items():
         raw = getattr(config, name)
-        if name == "physics_rate" and raw is None:
+        if name in ("physics_rate", "log_rate") and raw is None:
             continue
         problem = number_problem(raw, spec)
         if problem:
@@ -282,6 +292,12 @@ def validate_config(config: ControlConfig, where: str = "ControlConfig", dof: in
             problem = number_problem(raw, spec)
             if problem:
                 raise ControlError(where, name, problem.expected, raw, detail=problem.text)
+    if config.log_rate is not None:
+        every = float(config.control_rate) / float(config.log_rate)
+        if not every <= 2**62 or every < 1 - 1e-9 or abs(every - round(every)) > 1e-6 * every:
+            raise ControlError(where, "log_rate", "control_rate divided by a whole number", config.log_rate,
+                               detail=f"expected control_rate ({config.control_rate} Hz) divided by a whole number "
+                                      f"(1, 2, ...), got {config.log_rate} Hz")
     if config.physics_rate is not None:
         ratio = float(config.physics_rate) / float(config.control_rate)
         if ratio < 1 or abs(ratio - round(ratio)) > 1e-4 * ratio:
@@ -337,7 +353,7 @@ def _numbers(value: Any) -> list[float | None] | None:
 
 
 # Fields a file gives as TOML floats (integers accepted) and as arrays of numbers (kept as tuples).
-_FLOAT_FIELDS = ("control_rate", "physics_rate", "bandwidth", "zeta", "encoder_std", "encoder_resolution",
+_FLOAT_FIELDS = ("control_rate", "physics_rate", "log_rate", "bandwidth", "zeta", "encoder_std", "encoder_resolution",
                  "disturbance_std", "kalman_accel_psd", "torque_bandwidth", "integral_reset")
 _ARRAY_FIELDS = ("kp", "ki", "kd", "report_filter", "encoder_std", "encoder_resolution", "disturbance_std",
                  "kalman_accel_psd")
@@ -406,7 +422,8 @@ def measurement_variance(config: ControlConfig, n: int) -> np.ndarray:
 
 
 def process_noise(robot: Robot, config: ControlConfig, q0: np.ndarray, qdd_ref: np.ndarray,
-                  dt_control: float, dt_physics: float) -> np.ndarray:
+                  dt_control: float, dt_physics: float,
+                  peaks: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """The Kalman filters' process noise per joint [(rad/s²)² s]: ``config.kalman_accel_psd`` if given, else
     what the filter's model does not know, as a white acceleration's spectral density:
 
@@ -417,24 +434,44 @@ def process_noise(robot: Robot, config: ControlConfig, q0: np.ndarray, qdd_ref: 
       over the period, white at T: S = (max |j| T)² T / 3. The constant-velocity filter knows no acceleration:
       its error is the reference's acceleration a, taken as white with a 1 s correlation: S = max |a|² · 1 s;
     * a floor that keeps the filter's bandwidth (S / (R T))^(1/4) at 1 Hz or more (R: the encoder's variance).
+
+    ``peaks``: ``reference_peaks(qdd_ref, dt_control)`` when already known (a batch sharing a reference).
     """
     n = robot.dof
     if config.kalman_accel_psd is not None:
         return per_joint(config.kalman_accel_psd, n)
-    # a non-finite reference is the loop's to name (with its row and joint): left out of the statistics here
-    qdd_ref = np.where(np.isfinite(qdd_ref), qdd_ref, 0.0)
+    jerk, accel = reference_peaks(qdd_ref, dt_control) if peaks is None else peaks
     q0 = np.where(np.isfinite(q0), q0, 0.0)
     inverse = np.linalg.inv(robot.mass_matrix(q0))
     sigma = per_joint(config.disturbance_std, n) if config.controller != "report" else np.zeros(n)
     disturbance = (inverse**2) @ (sigma**2 * dt_physics)
     if config.kalman == "driven":
-        jerk = np.max(np.abs(np.diff(qdd_ref, axis=0)), axis=0) / dt_control if len(qdd_ref) > 1 else np.zeros(n)
         lag = 1.0 / (2.0 * math.pi * config.torque_bandwidth) if config.torque_bandwidth > 0 else 0.0
         model = (jerk * (dt_control / 2.0 + lag)) ** 2 * _MODEL_ERROR_CORRELATION
     else:
-        model = np.max(np.abs(qdd_ref), axis=0) ** 2 * _MODEL_ERROR_CORRELATION
+        model = accel**2 * _MODEL_ERROR_CORRELATION
     floor = measurement_variance(config, n) * dt_control * (2.0 * math.pi * _FILTER_MIN_BANDWIDTH) ** 4
     return np.ascontiguousarray(np.maximum(disturbance + model, floor))
+
+
+_PEAK_BLOCK = 2048  # rows per block of reference_peaks (115 KB of temporaries for 7 joints)
+
+
+def reference_peaks(qdd_ref: np.ndarray, dt_control: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint: the reference's largest jerk |Δq̈| / T [rad/s³] and acceleration |q̈| [rad/s²] (``process_noise``);
+    non-finite entries left out (the loop names them, with their row and joint)."""
+    n = qdd_ref.shape[1]
+    jerk, accel = np.zeros(n), np.zeros(n)
+    # In blocks of rows (one row overlapping, for the differences): whole-array temporaries of a 10 s, 5 kHz
+    # reference are 2.8 MB each, and every fresh page of them faults in (~1.5 µs per 4 KiB page on this kind of
+    # VM: ~5 ms per simulate for the three); a block's temporaries are reused from the allocator's free lists.
+    for start in range(0, len(qdd_ref), _PEAK_BLOCK):
+        block = qdd_ref[start:start + _PEAK_BLOCK + 1]
+        block = np.where(np.isfinite(block), block, 0.0)
+        np.maximum(accel, np.max(np.abs(block[:_PEAK_BLOCK]), axis=0), out=accel)
+        if len(block) > 1:
+            np.maximum(jerk, np.max(np.abs(np.diff(block, axis=0)), axis=0), out=jerk)
+    return jerk / dt_control, accel
 
 
 def _reference_array(name: str, value: Any, n: int) -> np.ndarray:
@@ -451,6 +488,19 @@ def _reference_array(name: str, value: Any, n: int) -> np.ndarray:
     return a
 
 
+def _batch_reference(name: str, value: Any, n: int) -> np.ndarray:
+    """A batch's reference: (T, n) for every rollout or (K, T, n), C-contiguous float64, T >= 1."""
+    try:
+        a = np.ascontiguousarray(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        raise ValueError(f"sim.simulate_batch: {name}: expected a (T, {n}) or (K, T, {n}) array of numbers, got "
+                         f"{type(value).__name__}") from None
+    if a.ndim not in (2, 3) or a.shape[-1] != n or a.shape[-2] == 0:
+        raise ValueError(f"sim.simulate_batch: {name} has shape {a.shape}, expected (T, {n}) or (K, T, {n}) with "
+                         "T >= 1")
+    return a
+
+
 def _state_array(name: str, value: Any, n: int) -> np.ndarray:
     try:
         a = np.ascontiguousarray(np.asarray(value, dtype=float))
@@ -459,6 +509,17 @@ def _state_array(name: str, value: Any, n: int) -> np.ndarray:
     if a.shape != (n,):
         raise ValueError(f"sim.simulate: {name} has shape {a.shape}, expected ({n},)")
     return a
+
+
+def log_every(config: ControlConfig) -> int:
+    """Control steps per logged row (``ControlConfig.log_rate``; 1: every step)."""
+    return 1 if config.log_rate is None else round(float(config.control_rate) / float(config.log_rate))
+
+
+def log_rows(steps: int, every: int) -> int:
+    """Rows the loop may write for a run of ``steps`` control steps logged every ``every``: the logged steps, and a
+    stopped run's last step between them (<robot>_sim.h's SIM_LOG_ROWS)."""
+    return (steps - 1) // every + 1 + (1 if every > 1 else 0)
 
 
 @dataclass
@@ -481,11 +542,15 @@ class _Run:
 
 
 def _prepare(robot: Robot, config: ControlConfig, q_ref: Any, qd_ref: Any, qdd_ref: Any, q0: Any, qd0: Any,
-             where: str, module: Any) -> _Run:
-    """Check one rollout's inputs and make the arrays the compiled loop takes."""
+             where: str, module: Any, *, validated: bool = False,
+             peaks: dict[tuple[int, float], tuple[np.ndarray, np.ndarray]] | None = None) -> _Run:
+    """Check one rollout's inputs and make the arrays the compiled loop takes. ``validated``: the config has been
+    (``validate_config``); ``peaks``: ``reference_peaks`` by (id of qdd_ref, T), shared by a batch's rollouts."""
     n = robot.dof
-    validate_config(config, "ControlConfig", n)
-    refs = [_reference_array(name, a, n) for name, a in (("q_ref", q_ref), ("qd_ref", qd_ref), ("qdd_ref", qdd_ref))]
+    if not validated:
+        validate_config(config, "ControlConfig", n)
+    refs = [q_ref, qd_ref, qdd_ref] if peaks is not None else \
+        [_reference_array(name, a, n) for name, a in (("q_ref", q_ref), ("qd_ref", qd_ref), ("qdd_ref", qdd_ref))]
     for name, a in zip(("qd_ref", "qdd_ref"), refs[1:], strict=True):
         if a.shape != refs[0].shape:
             raise ValueError(f"{where}: {name} has shape {a.shape}, expected {refs[0].shape} like q_ref")
@@ -503,6 +568,7 @@ def _prepare(robot: Robot, config: ControlConfig, q_ref: Any, qd_ref: Any, qdd_r
     for name, value in (("controller", CONTROLLERS[config.controller]), ("integrator", INTEGRATORS[config.integrator]),
                         ("physics_per_control", per_control), ("kalman", KALMAN[config.kalman]),
                         ("saturate", int(bool(config.saturate))), ("control_steps", steps), ("seed", config.seed),
+                        ("log_every", log_every(config)),
                         ("dt_control", dt_control), ("torque_bandwidth", config.torque_bandwidth),
                         ("integral_reset", config.integral_reset),
                         ("report_a1", a1), ("report_q", rq), ("report_r", rr)):
@@ -512,7 +578,11 @@ def _prepare(robot: Robot, config: ControlConfig, q_ref: Any, qd_ref: Any, qdd_r
     # only with ``saturate``.
     effort = np.ascontiguousarray([j.effort for j in robot.joints], dtype=float)
     velocity = np.ascontiguousarray([j.velocity for j in robot.joints], dtype=float)
-    psd = process_noise(robot, config, q0, refs[2], dt_control, dt_control / per_control)
+    key = (id(refs[2]), dt_control)
+    if peaks is not None and key not in peaks:
+        peaks[key] = reference_peaks(refs[2], dt_control)
+    psd = process_noise(robot, config, q0, refs[2], dt_control, dt_control / per_control,
+                        None if peaks is None else peaks[key])
     sensors = [per_joint(getattr(config, name), n) for name in ("encoder_std", "encoder_resolution",
                                                                 "disturbance_std")]
     extra = {"kp": kp, "ki": ki, "kd": kd, "kalman_accel_psd": psd,
@@ -524,14 +594,23 @@ def _result(robot: Robot, config: ControlConfig, run: _Run, outs: list[np.ndarra
             step: int, joint: int, raise_on_failure: bool) -> SimResult:
     """The SimResult of one rollout from the loop's logs and status (``SimulationError`` if asked)."""
     dt_control, steps, n = run.dt_control, run.steps, robot.dof
-    t = np.arange(steps) * dt_control
+    every = log_every(config)
     hits = tuple(LimitHit(int(clip[0, i]), float(clip[1, i] * dt_control) if clip[1, i] >= 0 else None,
                           int(clip[2, i]), float(clip[3, i] * dt_control) if clip[3, i] >= 0 else None)
                  for i in range(n))
     clipped = bool(np.any(clip[0] > 0) or np.any(clip[2] > 0))
     status = {0: "saturated" if clipped else "ok", 1: "diverged", 2: "limit"}[code]
-    kept = steps if code == 0 else step + 1
-    result = SimResult(t[:kept], *(o[:kept] for o in outs), *(r[:kept] for r in run.refs), config=config,
+    if every == 1:  # every control step: the rows are the reference's first rows
+        kept = steps if code == 0 else step + 1
+        t, refs = np.arange(kept) * dt_control, [r[:kept] for r in run.refs]
+    else:  # every every-th, and a stopped run's last step
+        last = steps - 1 if code == 0 else step
+        rows = np.arange(0, last + 1, every)
+        if code != 0 and last % every:
+            rows = np.append(rows, last)
+        kept = len(rows)
+        t, refs = rows * dt_control, [r[rows] for r in run.refs]
+    result = SimResult(t, *(o[:kept] for o in outs), *refs, config=config,
                        status=status, failed_at=None if code == 0 else float(step * dt_control),
                        failed_joint=None if code == 0 else int(joint), extra=run.extra,
                        limits_hit=hits, joint_names=tuple(j.name for j in robot.joints))
@@ -575,7 +654,7 @@ def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.
     # pages, and on this kind of VM a fresh 4 KiB page costs ~1.5 µs to fault in, 6 ms of a
     # 10 s run at 5 kHz when the six arrays were allocated separately. The loop writes every
     # row it keeps (and checks the inputs).
-    outs = list(np.empty((6, r.steps, robot.dof)))
+    outs = list(np.empty((6, log_rows(r.steps, log_every(config)), robot.dof)))
     clip = np.zeros((4, robot.dof), dtype=np.int64)
     params = () if robot.bound_parameters is None else (robot.bound_parameters,)  # a parametric build's p, last
     code, step, joint = run(r.options, r.q0, r.qd0, *r.gains, *r.limits, r.effort, r.velocity, *r.sensors, r.psd,
@@ -584,7 +663,7 @@ def simulate(robot: Robot, config: ControlConfig, q_ref: np.ndarray, qd_ref: np.
 
 
 # The fields of ControlConfig that every rollout of a batch shares (the loops advance in lockstep).
-BATCH_SHARED = ("controller", "integrator", "kalman", "control_rate", "physics_rate", "check_limits")
+BATCH_SHARED = ("controller", "integrator", "kalman", "control_rate", "physics_rate", "log_rate", "check_limits")
 
 
 def simulate_batch(robot: Robot, configs: ControlConfig | Sequence[ControlConfig], q_ref: np.ndarray,
@@ -622,7 +701,8 @@ def simulate_batch(robot: Robot, configs: ControlConfig | Sequence[ControlConfig
     if not isinstance(configs, ControlConfig):
         configs = list(configs)
         counts["configs"] = len(configs)
-    arrays = {"q_ref": np.asarray(q_ref), "qd_ref": np.asarray(qd_ref), "qdd_ref": np.asarray(qdd_ref)}
+    arrays = {name: _batch_reference(name, a, robot.dof)
+              for name, a in (("q_ref", q_ref), ("qd_ref", qd_ref), ("qdd_ref", qdd_ref))}
     for name, a in arrays.items():
         if a.ndim == 3:
             counts[name] = a.shape[0]
@@ -648,8 +728,19 @@ def simulate_batch(robot: Robot, configs: ControlConfig | Sequence[ControlConfig
     if count < 1:
         raise ValueError(f"{where}: no rollouts (K = 0); expected at least one")
     per_config = [configs] * count if isinstance(configs, ControlConfig) else configs
+    valid: set[ControlConfig] = set()  # configs checked, seed aside (a batch's usually differ in the seed only)
     for k, config in enumerate(per_config):
-        validate_config(config, f"ControlConfig (rollout {k})", robot.dof)
+        try:
+            key: ControlConfig | None = replace(config, seed=0) if isinstance(config, ControlConfig) else None
+            hash(key)
+        except TypeError:  # a field holding an unhashable value (an array): checked as it is
+            key = None
+        if key is None or key not in valid:
+            validate_config(config, f"ControlConfig (rollout {k})", robot.dof)
+            if key is not None:
+                valid.add(key)
+        else:
+            _check_seed(config, f"ControlConfig (rollout {k})")
         for name in BATCH_SHARED:
             if getattr(config, name) != getattr(per_config[0], name):
                 raise ValueError(f"{where}: rollout {k} has {name} = {getattr(config, name)!r}, rollout 0 "
@@ -661,10 +752,12 @@ def simulate_batch(robot: Robot, configs: ControlConfig | Sequence[ControlConfig
         views = [base] * count
 
     runs = []
+    peaks: dict[tuple[int, float], tuple[np.ndarray, np.ndarray]] = {}
     for k in range(count):
         refs = [a[k] if a.ndim == 3 else a for a in arrays.values()]
         starts_k = [None if v is None else (np.asarray(v)[k] if np.ndim(v) == 2 else v) for v in starts.values()]
-        runs.append(_prepare(views[k], per_config[k], *refs, *starts_k, f"{where} (rollout {k})", module))
+        runs.append(_prepare(views[k], per_config[k], *refs, *starts_k, f"{where} (rollout {k})", module,
+                             validated=True, peaks=peaks))
     steps = runs[0].steps
     for k, r in enumerate(runs):
         if r.steps != steps:
@@ -680,13 +773,13 @@ def simulate_batch(robot: Robot, configs: ControlConfig | Sequence[ControlConfig
 
     shared_refs = [np.asarray(a).ndim == 2 for a in arrays.values()]
     refs = [runs[0].refs[i] if shared_refs[i] else stacked(lambda r, i=i: r.refs[i]) for i in range(3)]
-    outs = list(np.empty((6, count, steps, n)))
+    outs = list(np.empty((6, count, log_rows(steps, log_every(per_config[0])), n)))
     clip = np.zeros((count, 4, n), dtype=np.int64)
     status = np.zeros((count, 3), dtype=np.int64)
     limits = runs[0].limits
     # a parametric build's p, one row per rollout, last
     params = (np.ascontiguousarray(np.stack([v.bound_parameters for v in views])),) if robot.parametric else ()
-    module.simulate_batch(options, stacked(lambda r: r.q0), stacked(lambda r: r.qd0),
+    robot.simulate_batch(options, stacked(lambda r: r.q0), stacked(lambda r: r.qd0),
                           *(stacked(lambda r, i=i: r.gains[i]) for i in range(3)), *limits, runs[0].effort,
                           runs[0].velocity, *(stacked(lambda r, i=i: r.sensors[i]) for i in range(3)),
                           stacked(lambda r: r.psd), *refs, *outs, clip, status, *params)
