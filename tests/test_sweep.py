@@ -220,7 +220,10 @@ def test_separate_scheduler_and_workers_interrupted_and_resumed(tmp_path) -> Non
     path = _write(tmp_path, text)
     s = study.load(path)
     n = s.count
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    # the workers with glibc's allocator defaults, as the README says to start them
+    (tmp_path / "no-trim.yaml").write_text("distributed: {nanny: {pre-spawn-environ: {MALLOC_TRIM_THRESHOLD_: null}}}")
+    env = dict(os.environ, PYTHONUNBUFFERED="1", DASK_CONFIG=str(tmp_path / "no-trim.yaml"))
+    env.pop("MALLOC_TRIM_THRESHOLD_", None)
     scheduler_file = tmp_path / "scheduler.json"
     processes = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--no-dashboard",
                                    "--host", "127.0.0.1", "--port", "0", "--scheduler-file", str(scheduler_file)],
@@ -234,6 +237,7 @@ def test_separate_scheduler_and_workers_interrupted_and_resumed(tmp_path) -> Non
         address = __import__("json").loads(scheduler_file.read_text())["address"]
         with distributed.Client(address, timeout="60s") as client:
             client.wait_for_workers(2, timeout=60)
+            assert set(client.run(os.getenv, "MALLOC_TRIM_THRESHOLD_").values()) == {None}
         out = tmp_path / "out"
         command = [sys.executable, "-m", "armgen.runtime.cli", "sweep", str(path), "--out", str(out), "--scheduler",
                    address, "--batch", "1", "--quiet", "--no-plots"]

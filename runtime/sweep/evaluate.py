@@ -266,6 +266,6 @@ def _evaluate(study: Study, values: dict[str, Any], row: dict[str, Any]) -> None
     row["motor_mass_kg"] = total_mass
     row["margin_min_pct"] = float(min(margins)) if margins else math.nan
     if not sizing.ok:
-        reasons.append("motors: " + "; ".join(f"{j.name} no motor keeps {margin:g} % (closest {j.label})"
-                                              for j in sizing.joints if not j.ok))
+        reasons.append("motors: " + ", ".join(f"{j.name} no motor keeps {margin:g} % (closest {j.label})"
+                                              for j in sizing.joints if not j.ok))  # one clause: "; " splits
     _fail(row, reasons)

@@ -107,8 +107,6 @@ def _reason_group(reason: str) -> str:
             groups.append("simulation stopped")
         elif "saturated" in clause:
             groups.append("torque saturated")
-        elif clause.startswith("q") and "no motor keeps" in clause:
-            continue  # the motors clause's own joints, after its first
         else:
             groups.append(clause[:60])
     return " + ".join(dict.fromkeys(groups)) or "?"
@@ -164,8 +162,7 @@ def summary_markdown(study: Study, rows: Sequence[dict[str, Any]], run: StudyRun
                   + " | ".join(a.label for a in study.axes) + " |",
                   "|---|" + "---|" * (len(PARETO) + 1 + len(study.axes))]
         for r in front[:MAX_TABLE]:
-            motor_cols = sorted(k for k in r if k.startswith("motor_q") or (k.startswith("motor_") and k not in
-                                                                           ("motor_mass_kg", "motors_ok")))
+            motor_cols = [k for k in r if k.startswith("motor_") and k != "motor_mass_kg"]  # joint order
             motors_text = ", ".join(f"{k[6:]}: {r[k]}" for k in motor_cols)
             lines.append(f"| {r['variant']} | " + " | ".join(_fmt(r.get(k)) for k in PARETO) + f" | {motors_text} | "
                          + " | ".join(_fmt(r.get(a.name)) for a in study.axes) + " |")

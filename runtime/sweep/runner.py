@@ -41,9 +41,8 @@ FLUSH_S = 5.0  # results.csv is rewritten at most this often while parts arrive
 # Dask starts its workers with MALLOC_TRIM_THRESHOLD_=65536, so that glibc hands freed memory back at once. Set at
 # all, it also stops glibc's dynamic mmap threshold: every array of a variant (a 22 s run at 5 kHz: 100 k rows)
 # is a fresh mmap whose pages fault in one by one, 3 million faults and +100 % time per variant on this VM
-# (bench/results/sweep.md). The local workers run with glibc's defaults, as a plain process does; a remote
-# cluster's workers are the user's to start (README: DASK_DISTRIBUTED__NANNY__PRE_SPAWN_ENVIRON__
-# MALLOC_TRIM_THRESHOLD_=None).
+# (bench/README.md). The local workers run with glibc's defaults, as a plain process does; a remote cluster's
+# workers are the user's to start (the README gives the Dask config file that does the same).
 LOCAL_WORKER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 
 
