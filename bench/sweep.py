@@ -162,6 +162,7 @@ def main(out: Path, phase: Callable[[str], None], n: int = N, rounds: int = ROUN
         "overhead": med["1 worker"] / med["direct"] - 1.0, "scaling": med["1 worker"] / med["2 workers"],
         "variants_cpu_s": cpu, "median_variant_cpu_s": {w: statistics.median(v) / n for w, v in cpu.items()},
         "efficiency": {w: statistics.median(x["efficiency"] for x in loads if x["way"] == w) for w in ways},
+        "cpu_overhead": statistics.median(cpu["1 worker"]) / statistics.median(cpu["direct"]) - 1.0,
         "cluster_start_s": start_s, "loads": loads, "rows_agree": agree, "last_round_status": statuses,
         "targets": {"scaling": TARGET_SCALING, "overhead": TARGET_OVERHEAD},
     }
@@ -202,6 +203,8 @@ def render(res: dict[str, Any]) -> str:
         f"{ok['scaling']})",
         f"- overhead per variant, 1 worker against direct: **{100 * res['overhead']:+.1f} %** (target <= "
         f"{100 * res['targets']['overhead']:.0f} %: {ok['overhead']})",
+        f"- CPU time per variant, 1 worker against direct: {100 * res['cpu_overhead']:+.1f} % (what Dask adds to "
+        f"each variant's own work, whatever the load)",
         f"- machine load average (1 min) before/after the timed runs: {min(loads):.1f} to {max(loads):.1f} "
         f"on {sysinfo['logical_cpus']} CPUs; other jobs (and the scheduler, client and nanny processes) used "
         + (f"{min(others):.2f} to {max(others):.2f} cores during the timed runs" if others else "? cores")
