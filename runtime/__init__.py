@@ -12,7 +12,7 @@ Sub-packages by layer (each imports only those before it; ``make lint`` checks i
 ``core`` (load, Robot, build cache, spatial helpers) ← ``kinematics`` (velocity,
 ik, ik_analytic) ← ``sim`` (loop, references, summaries) ← ``welding`` (seams,
 planner, execution, motors) ← ``plots`` (viz, viewer, timeseries) ← ``demo``
-← ``cli``.
+and ``sweep`` (design studies on Dask: study, evaluate, runner, results, report) ← ``cli``.
 """
 
 from __future__ import annotations
