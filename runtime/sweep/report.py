@@ -137,6 +137,13 @@ def summary_markdown(study: Study, rows: Sequence[dict[str, Any]], run: StudyRun
         lines.append(f"- this run: {run.evaluated} evaluated, {run.resumed} finished before; {run.workers} "
                      f"worker(s) at {run.scheduler or 'a local cluster'}; {run.compute_s:.1f} s "
                      f"({run.evaluated / max(run.compute_s, 1e-9):.2f} variants/s)")
+        cpu = [_number(r, "cpu_s") for r in rows if math.isfinite(_number(r, "cpu_s"))]
+        if cpu and run.evaluated == len(rows) and run.compute_s > 0:  # every row from this run: its CPU share
+            share = sum(cpu) / (max(1, run.workers) * run.compute_s)
+            lines.append(f"- the variants' own CPU time: {sum(cpu):.1f} s, median {float(np.median(cpu)):.3f} s per "
+                         f"variant; the workers got {100 * share:.0f} % of {run.workers} core(s) (other jobs share "
+                         f"the machine where this is well below 100 %; a short study also counts each worker "
+                         f"loading the robot)")
     lines.append("")
     best = best_by_objective(rows)
     lines += ["## Best passing variant per objective", "",

@@ -54,8 +54,9 @@ class StudyRun:
         study, out: the study and its results folder.
         rows: every finished row of this study, in variant order (earlier runs' included).
         resumed: rows that were finished before this run; ``evaluated``: rows evaluated now.
-        wall_s: wall time of this run [s] (cluster start included); ``compute_s``: from the first task
-            submitted to the last row back [s].
+        wall_s: wall time of this run [s] (cluster start and report included); ``start_s``: starting (or
+            connecting to) the cluster [s]; ``compute_s``: from the first task submitted to the last row
+            written [s] (each worker's first task loads the robot).
         workers: worker processes (threads) used; ``scheduler``: its address.
         interrupted: the run stopped before every variant was done (``limit``, Ctrl-C).
         files: the files written.
@@ -67,6 +68,7 @@ class StudyRun:
     resumed: int = 0
     evaluated: int = 0
     wall_s: float = 0.0
+    start_s: float = 0.0
     compute_s: float = 0.0
     workers: int = 0
     scheduler: str = ""
@@ -174,7 +176,6 @@ def run_study(study: Study | str | Path, out: str | Path | None = None, *, sched
         progress.write(f"armgen sweep: {study.name}: {len(variants)} variants, {len(done)} finished before, "
                        f"{len(todo)} to run now -> {out}/\n")
         progress.flush()
-    compute_started = time.perf_counter()
     if todo:
         try:
             _run_on_dask(study, todo, out, axes, run, bar, scheduler, workers, batch_size, progress)
@@ -188,7 +189,6 @@ def run_study(study: Study | str | Path, out: str | Path | None = None, *, sched
             results.write_csv(out / "results.csv", run.rows, axes)
     else:
         results.write_csv(out / "results.csv", run.rows, axes)
-    run.compute_s = time.perf_counter() - compute_started
     run.evaluated = len(run.rows) - run.resumed
     run.interrupted = run.interrupted or len(run.rows) < len(variants)
     run.files.append(out / "results.csv")
@@ -211,6 +211,7 @@ def _run_on_dask(study: Study, todo: list[Variant], out: Path, axes: list[str], 
         raise ModuleNotFoundError("armgen sweep runs on Dask: pip install 'armgen[sweep]' (dask, distributed)",
                                   name="distributed") from exc
     cluster = None
+    started = time.perf_counter()
     if scheduler is None:
         n = workers or DEFAULT_WORKERS
         with dask.config.set(LOCAL_WORKER_CONFIG):
@@ -228,6 +229,8 @@ def _run_on_dask(study: Study, todo: list[Variant], out: Path, axes: list[str], 
             progress.write(f"armgen sweep: running on {where}\n")
             progress.flush()
         # One copy of the study per worker, not one per task (its variant list stays here).
+        run.start_s = time.perf_counter() - started
+        submitted = time.perf_counter()
         shipped = client.scatter(replace(study, _variants=[]), broadcast=True)
         groups = batches(todo, run.workers, batch_size)
         futures = {client.submit(evaluate_batch, shipped, group, pure=False): group for group in groups}
@@ -256,6 +259,7 @@ def _run_on_dask(study: Study, todo: list[Variant], out: Path, axes: list[str], 
                     results.write_csv(out / "results.csv", results.merge(run.rows), axes)
                     last_flush = time.perf_counter()
         finally:
+            run.compute_s = time.perf_counter() - submitted
             client.cancel(list(futures))
     finally:
         client.close()
