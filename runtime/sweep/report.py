@@ -311,7 +311,8 @@ def plot_sensitivity(study: Study, axis: Axis, rows: Sequence[dict[str, Any]], p
         if categorical:
             ax.set_xticks(range(len(levels)))
             ax.set_xticklabels([str(v)[:14] for v in levels], rotation=20, fontsize=8)
-        elif axis.scale == "log" or (len(distinct) > 1 and distinct[0] > 0 and distinct[-1] / distinct[0] > 50):
+        elif axis.scale == "log" or (axis.values is not None and len(distinct) > 1 and distinct[0] > 0
+                                     and distinct[-1] / distinct[0] > 50):  # levels spread over decades
             ax.set_xscale("log")
             ax.xaxis.set_minor_formatter(NullFormatter())  # 2x10^0, 3x10^0, ... overlap on a narrow panel
         ax.grid(True, alpha=0.3)
