@@ -30,6 +30,8 @@ __all__ = ["HEAD", "TAIL", "cell", "columns", "merge", "parse_value", "read_part
            "write_csv", "write_json", "write_text"]
 
 HEAD = ("variant", "key", "status", "reason")
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)  # read back: the process's umask, set again as it was
 TAIL = ("error", "eval_s", "cpu_s", "worker")
 PARTS = "parts"
 
@@ -43,6 +45,7 @@ def write_bytes(path: Path, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_UMASK)  # as open() would make it (mkstemp's files are 0600)
         with os.fdopen(fd, "wb") as stream:
             stream.write(data)
             stream.flush()
