@@ -163,6 +163,9 @@ def main(out: Path, phase: Callable[[str], None], n: int = N, rounds: int = ROUN
         "variants_cpu_s": cpu, "median_variant_cpu_s": {w: statistics.median(v) / n for w, v in cpu.items()},
         "efficiency": {w: statistics.median(x["efficiency"] for x in loads if x["way"] == w) for w in ways},
         "cpu_overhead": statistics.median(cpu["1 worker"]) / statistics.median(cpu["direct"]) - 1.0,
+        # paired in each round (the three ways ran back to back, under about the same load), then the median
+        "round_overhead": [a / b - 1.0 for a, b in zip(times["1 worker"], times["direct"], strict=True)],
+        "round_scaling": [a / b for a, b in zip(times["1 worker"], times["2 workers"], strict=True)],
         "cluster_start_s": start_s, "loads": loads, "rows_agree": agree, "last_round_status": statuses,
         "targets": {"scaling": TARGET_SCALING, "overhead": TARGET_OVERHEAD},
     }
@@ -203,6 +206,11 @@ def render(res: dict[str, Any]) -> str:
         f"{ok['scaling']})",
         f"- overhead per variant, 1 worker against direct: **{100 * res['overhead']:+.1f} %** (target <= "
         f"{100 * res['targets']['overhead']:.0f} %: {ok['overhead']})",
+        f"- paired per round (the ways back to back, about the same load), median: overhead "
+        f"{100 * statistics.median(res['round_overhead']):+.1f} % (rounds: "
+        + ", ".join(f"{100 * x:+.0f} %" for x in res["round_overhead"]) + f"), scaling "
+        f"{statistics.median(res['round_scaling']):.2f}x (rounds: "
+        + ", ".join(f"{x:.2f}x" for x in res["round_scaling"]) + ")",
         f"- CPU time per variant, 1 worker against direct: {100 * res['cpu_overhead']:+.1f} % (what Dask adds to "
         f"each variant's own work, whatever the load)",
         f"- machine load average (1 min) before/after the timed runs: {min(loads):.1f} to {max(loads):.1f} "
