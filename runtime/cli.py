@@ -36,6 +36,7 @@ from .core.manifest import ManifestError
 from .core.robot import Robot, load
 from .kinematics.ik_analytic import IKError
 from .plots import timeseries
+from .sweep.runner import ClusterError
 from .sweep.study import StudyError
 from .welding.motors import CatalogueError
 from .welding.planner import PlanningError
@@ -433,7 +434,7 @@ def main(argv: list[str] | None = None) -> int:
         return status
 
 
-_RUN_FAILURES = (CompileError, CacheError, LockTimeoutError, sim.SimulationError, PlanningError, IKError)
+_RUN_FAILURES = (CompileError, CacheError, LockTimeoutError, sim.SimulationError, PlanningError, IKError, ClusterError)
 _USER_ERRORS = (*_RUN_FAILURES, OSError, ManifestError, SeamError, CatalogueError, sim.ControlError, StudyError)
 
 

@@ -32,7 +32,7 @@ from .evaluate import evaluate_batch
 from .study import Study, Variant
 from .study import load as load_study
 
-__all__ = ["DEFAULT_WORKERS", "StudyRun", "batches", "default_out", "run_study"]
+__all__ = ["DEFAULT_WORKERS", "ClusterError", "StudyRun", "batches", "default_out", "run_study"]
 
 DEFAULT_WORKERS = min(os.cpu_count() or 1, 2) if os.cpu_count() else 1
 MAX_BATCH = 16  # variants per task at most: a lost task loses at most this many (~10-20 s of work)
@@ -44,6 +44,10 @@ FLUSH_S = 5.0  # results.csv is rewritten at most this often while parts arrive
 # (bench/README.md). The local workers run with glibc's defaults, as a plain process does; a remote cluster's
 # workers are the user's to start (the README gives the Dask config file that does the same).
 LOCAL_WORKER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
+
+
+class ClusterError(RuntimeError):
+    """The study cannot run on Dask: no Dask installed, or a task failed as a whole (not one variant's error)."""
 
 
 @dataclass
@@ -208,8 +212,8 @@ def _run_on_dask(study: Study, todo: list[Variant], out: Path, axes: list[str], 
         from distributed import Client, LocalCluster, as_completed
         from distributed.scheduler import KilledWorker
     except ImportError as exc:  # a base install
-        raise ModuleNotFoundError("armgen sweep runs on Dask: pip install 'armgen[sweep]' (dask, distributed)",
-                                  name="distributed") from exc
+        raise ClusterError(f"armgen sweep runs on Dask: pip install 'armgen[sweep]' (dask, distributed); "
+                           f"{exc}") from exc
     cluster = None
     started = time.perf_counter()
     if scheduler is None:
@@ -245,7 +249,7 @@ def _run_on_dask(study: Study, todo: list[Variant], out: Path, axes: list[str], 
                         # evaluate_batch turns every variant's own exception into its row: a task that fails
                         # as a whole is the cluster's problem (a worker without armgen, a lost scheduler).
                         # Nothing is recorded for its variants: they run when the study resumes.
-                        raise RuntimeError(f"armgen sweep: a task of {len(group)} variant(s) failed on the cluster "
+                        raise ClusterError(f"armgen sweep: a task of {len(group)} variant(s) failed on the cluster "
                                            f"({type(exc).__name__}: {exc}); nothing recorded for them (do the "
                                            f"workers import armgen and see the robot?)") from exc
                     rows = [_task_error(v, exc) for v in group]  # the variant killed its worker at every try
