@@ -107,8 +107,6 @@ def _reason_group(reason: str) -> str:
             groups.append("simulation stopped")
         elif "saturated" in clause:
             groups.append("torque saturated")
-        elif clause.startswith("q") and "no motor keeps" in clause:
-            continue  # the motors clause's own joints, after its first
         else:
             groups.append(clause[:60])
     return " + ".join(dict.fromkeys(groups)) or "?"
@@ -139,6 +137,13 @@ def summary_markdown(study: Study, rows: Sequence[dict[str, Any]], run: StudyRun
         lines.append(f"- this run: {run.evaluated} evaluated, {run.resumed} finished before; {run.workers} "
                      f"worker(s) at {run.scheduler or 'a local cluster'}; {run.compute_s:.1f} s "
                      f"({run.evaluated / max(run.compute_s, 1e-9):.2f} variants/s)")
+        cpu = [_number(r, "cpu_s") for r in rows if math.isfinite(_number(r, "cpu_s"))]
+        if cpu and run.evaluated == len(rows) and run.compute_s > 0:  # every row from this run: its CPU share
+            share = sum(cpu) / (max(1, run.workers) * run.compute_s)
+            lines.append(f"- the variants' own CPU time: {sum(cpu):.1f} s, median {float(np.median(cpu)):.3f} s per "
+                         f"variant; the workers got {100 * share:.0f} % of {run.workers} core(s) (other jobs share "
+                         f"the machine where this is well below 100 %; a short study also counts each worker "
+                         f"loading the robot)")
     lines.append("")
     best = best_by_objective(rows)
     lines += ["## Best passing variant per objective", "",
@@ -164,8 +169,7 @@ def summary_markdown(study: Study, rows: Sequence[dict[str, Any]], run: StudyRun
                   + " | ".join(a.label for a in study.axes) + " |",
                   "|---|" + "---|" * (len(PARETO) + 1 + len(study.axes))]
         for r in front[:MAX_TABLE]:
-            motor_cols = sorted(k for k in r if k.startswith("motor_q") or (k.startswith("motor_") and k not in
-                                                                           ("motor_mass_kg", "motors_ok")))
+            motor_cols = [k for k in r if k.startswith("motor_") and k != "motor_mass_kg"]  # joint order
             motors_text = ", ".join(f"{k[6:]}: {r[k]}" for k in motor_cols)
             lines.append(f"| {r['variant']} | " + " | ".join(_fmt(r.get(k)) for k in PARETO) + f" | {motors_text} | "
                          + " | ".join(_fmt(r.get(a.name)) for a in study.axes) + " |")
@@ -307,7 +311,8 @@ def plot_sensitivity(study: Study, axis: Axis, rows: Sequence[dict[str, Any]], p
         if categorical:
             ax.set_xticks(range(len(levels)))
             ax.set_xticklabels([str(v)[:14] for v in levels], rotation=20, fontsize=8)
-        elif axis.scale == "log" or (len(distinct) > 1 and distinct[0] > 0 and distinct[-1] / distinct[0] > 50):
+        elif axis.scale == "log" or (axis.values is not None and len(distinct) > 1 and distinct[0] > 0
+                                     and distinct[-1] / distinct[0] > 50):  # levels spread over decades
             ax.set_xscale("log")
             ax.xaxis.set_minor_formatter(NullFormatter())  # 2x10^0, 3x10^0, ... overlap on a narrow panel
         ax.grid(True, alpha=0.3)

@@ -32,7 +32,7 @@ from .evaluate import evaluate_batch
 from .study import Study, Variant
 from .study import load as load_study
 
-__all__ = ["DEFAULT_WORKERS", "StudyRun", "batches", "default_out", "run_study"]
+__all__ = ["DEFAULT_WORKERS", "ClusterError", "StudyRun", "batches", "default_out", "run_study"]
 
 DEFAULT_WORKERS = min(os.cpu_count() or 1, 2) if os.cpu_count() else 1
 MAX_BATCH = 16  # variants per task at most: a lost task loses at most this many (~10-20 s of work)
@@ -41,10 +41,13 @@ FLUSH_S = 5.0  # results.csv is rewritten at most this often while parts arrive
 # Dask starts its workers with MALLOC_TRIM_THRESHOLD_=65536, so that glibc hands freed memory back at once. Set at
 # all, it also stops glibc's dynamic mmap threshold: every array of a variant (a 22 s run at 5 kHz: 100 k rows)
 # is a fresh mmap whose pages fault in one by one, 3 million faults and +100 % time per variant on this VM
-# (bench/results/sweep.md). The local workers run with glibc's defaults, as a plain process does; a remote
-# cluster's workers are the user's to start (README: DASK_DISTRIBUTED__NANNY__PRE_SPAWN_ENVIRON__
-# MALLOC_TRIM_THRESHOLD_=None).
+# (bench/README.md). The local workers run with glibc's defaults, as a plain process does; a remote cluster's
+# workers are the user's to start (the README gives the Dask config file that does the same).
 LOCAL_WORKER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
+
+
+class ClusterError(RuntimeError):
+    """The study cannot run on Dask: no Dask installed, or a task failed as a whole (not one variant's error)."""
 
 
 @dataclass
@@ -55,8 +58,9 @@ class StudyRun:
         study, out: the study and its results folder.
         rows: every finished row of this study, in variant order (earlier runs' included).
         resumed: rows that were finished before this run; ``evaluated``: rows evaluated now.
-        wall_s: wall time of this run [s] (cluster start included); ``compute_s``: from the first task
-            submitted to the last row back [s].
+        wall_s: wall time of this run [s] (cluster start and report included); ``start_s``: starting (or
+            connecting to) the cluster [s]; ``compute_s``: from the first task submitted to the last row
+            written [s] (each worker's first task loads the robot).
         workers: worker processes (threads) used; ``scheduler``: its address.
         interrupted: the run stopped before every variant was done (``limit``, Ctrl-C).
         files: the files written.
@@ -68,6 +72,7 @@ class StudyRun:
     resumed: int = 0
     evaluated: int = 0
     wall_s: float = 0.0
+    start_s: float = 0.0
     compute_s: float = 0.0
     workers: int = 0
     scheduler: str = ""
@@ -175,7 +180,6 @@ def run_study(study: Study | str | Path, out: str | Path | None = None, *, sched
         progress.write(f"armgen sweep: {study.name}: {len(variants)} variants, {len(done)} finished before, "
                        f"{len(todo)} to run now -> {out}/\n")
         progress.flush()
-    compute_started = time.perf_counter()
     if todo:
         try:
             _run_on_dask(study, todo, out, axes, run, bar, scheduler, workers, batch_size, progress)
@@ -189,7 +193,6 @@ def run_study(study: Study | str | Path, out: str | Path | None = None, *, sched
             results.write_csv(out / "results.csv", run.rows, axes)
     else:
         results.write_csv(out / "results.csv", run.rows, axes)
-    run.compute_s = time.perf_counter() - compute_started
     run.evaluated = len(run.rows) - run.resumed
     run.interrupted = run.interrupted or len(run.rows) < len(variants)
     run.files.append(out / "results.csv")
@@ -209,9 +212,10 @@ def _run_on_dask(study: Study, todo: list[Variant], out: Path, axes: list[str], 
         from distributed import Client, LocalCluster, as_completed
         from distributed.scheduler import KilledWorker
     except ImportError as exc:  # a base install
-        raise ModuleNotFoundError("armgen sweep runs on Dask: pip install 'armgen[sweep]' (dask, distributed)",
-                                  name="distributed") from exc
+        raise ClusterError(f"armgen sweep runs on Dask: pip install 'armgen[sweep]' (dask, distributed); "
+                           f"{exc}") from exc
     cluster = None
+    started = time.perf_counter()
     if scheduler is None:
         n = workers or DEFAULT_WORKERS
         with dask.config.set(LOCAL_WORKER_CONFIG):
@@ -229,6 +233,8 @@ def _run_on_dask(study: Study, todo: list[Variant], out: Path, axes: list[str], 
             progress.write(f"armgen sweep: running on {where}\n")
             progress.flush()
         # One copy of the study per worker, not one per task (its variant list stays here).
+        run.start_s = time.perf_counter() - started
+        submitted = time.perf_counter()
         shipped = client.scatter(replace(study, _variants=[]), broadcast=True)
         groups = batches(todo, run.workers, batch_size)
         futures = {client.submit(evaluate_batch, shipped, group, pure=False): group for group in groups}
@@ -243,7 +249,7 @@ def _run_on_dask(study: Study, todo: list[Variant], out: Path, axes: list[str], 
                         # evaluate_batch turns every variant's own exception into its row: a task that fails
                         # as a whole is the cluster's problem (a worker without armgen, a lost scheduler).
                         # Nothing is recorded for its variants: they run when the study resumes.
-                        raise RuntimeError(f"armgen sweep: a task of {len(group)} variant(s) failed on the cluster "
+                        raise ClusterError(f"armgen sweep: a task of {len(group)} variant(s) failed on the cluster "
                                            f"({type(exc).__name__}: {exc}); nothing recorded for them (do the "
                                            f"workers import armgen and see the robot?)") from exc
                     rows = [_task_error(v, exc) for v in group]  # the variant killed its worker at every try
@@ -257,6 +263,7 @@ def _run_on_dask(study: Study, todo: list[Variant], out: Path, axes: list[str], 
                     results.write_csv(out / "results.csv", results.merge(run.rows), axes)
                     last_flush = time.perf_counter()
         finally:
+            run.compute_s = time.perf_counter() - submitted
             client.cancel(list(futures))
     finally:
         client.close()
