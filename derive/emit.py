@@ -153,6 +153,9 @@ def _lane_plan(low: Lowered, loads: list[dict[str, Any]], assigns: list[dict[str
     return {"angles": angles, "trig": trig, "rest": rest, "loads": [ld for ld in loads if ld["local"] in read]}
 
 
+ROLLOUTS_SUFFIX = "_rollouts"  # the extension of simulate_batch (see armgen.runtime.core.robot)
+
+
 def later_suffix(on_first_call: bool | str) -> str:
     """The extension-module suffix of a function: "" (the main one, load()), "_on_first_call" (True) or
     "_<name>" (its own, a group compiled on first call)."""
@@ -336,10 +339,10 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
     later_groups: dict[str, list[dict[str, Any]]] = {}  # "_on_first_call" or "_<name>" -> its functions
     for f in later_functions:
         later_groups.setdefault(later_suffix(f["on_first_call"]), []).append(f)
-    # The simulator's batch joins the extension of the functions marked on_first_call=True.
-    later_module = module + later_suffix(True)
+    # The simulator's batch is an extension of its own, compiled on the first simulate_batch call.
+    later_module = module + ROLLOUTS_SUFFIX
     if batch:
-        later_groups.setdefault(later_suffix(True), [])
+        later_groups.setdefault(ROLLOUTS_SUFFIX, [])
 
     def binding(name: str, doc: str, keywords: bool = True) -> dict[str, Any]:
         return {"name": name, "c_name": f"{prefix}py_{name}", "keywords": keywords, "doc": doc}

@@ -365,14 +365,14 @@ def identification_functions(chain: Chain) -> Identification:
                      (q_in, qd_in, qdd_in),
                      (Arg("Y", (n, p), unit, "column k multiplies dynamic_parameters[k]",
                           tuple(y[r][c] for r in range(n) for c in range(p))),),
-                     trig, on_first_call=True),
+                     trig, on_first_call="identification"),
         FunctionSpec("base_regressor", "Base regressor: inverse_dynamics = Y_base @ base_parameters "
                                        "(the independent columns of regressor).",
                      (q_in, qd_in, qdd_in),
                      (Arg("Y_base", (n, b), unit.replace("dynamic_parameters", "base_parameters"),
                           "column k multiplies base_parameters[k]",
                           tuple(y[r][c] for r in range(n) for c in base.kept)),),
-                     trig, on_first_call=True),
+                     trig, on_first_call="identification"),
     ]
     # math.fsum: correctly rounded, so the manifest's values do not depend on the BLAS's summation order
     base_nominal = [math.fsum(float(k) * prm.value for k, prm in zip(row, params, strict=True))

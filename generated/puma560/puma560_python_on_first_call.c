@@ -12,9 +12,6 @@
 static PyMethodDef methods[] = {
     {"christoffel_symbols", (PyCFunction)(void (*)(void))puma560_py_christoffel_symbols, METH_FASTCALL | METH_KEYWORDS, "Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j)."},
     {"coriolis_matrix", (PyCFunction)(void (*)(void))puma560_py_coriolis_matrix, METH_FASTCALL | METH_KEYWORDS, "Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i]."},
-    {"regressor", (PyCFunction)(void (*)(void))puma560_py_regressor, METH_FASTCALL | METH_KEYWORDS, "Dynamic regressor Y(q, qd, qdd): inverse_dynamics = Y @ dynamic_parameters (10 inertial parameters per link, Pinocchio's order, then the drives)."},
-    {"base_regressor", (PyCFunction)(void (*)(void))puma560_py_base_regressor, METH_FASTCALL | METH_KEYWORDS, "Base regressor: inverse_dynamics = Y_base @ base_parameters (the independent columns of regressor)."},
-    {"simulate_batch", (PyCFunction)(void (*)(void))puma560_py_simulate_batch, METH_FASTCALL, "Many rollouts per call (see armgen.runtime.sim)."},
     {NULL, NULL, 0, NULL},
 };
 

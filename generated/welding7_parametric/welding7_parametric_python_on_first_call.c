@@ -12,7 +12,6 @@
 static PyMethodDef methods[] = {
     {"christoffel_symbols", (PyCFunction)(void (*)(void))welding7_parametric_py_christoffel_symbols, METH_FASTCALL | METH_KEYWORDS, "Christoffel symbols of the first kind c[i][j][k] (symmetric in i, j)."},
     {"coriolis_matrix", (PyCFunction)(void (*)(void))welding7_parametric_py_coriolis_matrix, METH_FASTCALL | METH_KEYWORDS, "Coriolis/centrifugal matrix C(q, qd), C[k][j] = sum_i c[i][j][k] qd[i]."},
-    {"simulate_batch", (PyCFunction)(void (*)(void))welding7_parametric_py_simulate_batch, METH_FASTCALL, "Many rollouts per call (see armgen.runtime.sim)."},
     {NULL, NULL, 0, NULL},
 };
 

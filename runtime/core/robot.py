@@ -397,7 +397,7 @@ def load(robot: str | Path = "welding7", *, backend: str | None = None) -> Robot
             calls["simulate"] = module.simulate  # raw loop; armgen.runtime.sim is the API
             # the batch of rollouts (armgen.runtime.sim.simulate_batch), in the extension built on first use
             calls["simulate_batch"] = _OnFirstCall("simulate_batch", later.setdefault(
-                f"{main}_on_first_call", _LaterModule(path, manifest_bytes, manifest, cc)))
+                f"{main}_rollouts", _LaterModule(path, manifest_bytes, manifest, cc)))
     return Robot(path, manifest, calls, backend)
 
 
@@ -415,10 +415,10 @@ class _LaterModule:
         with self._lock:
             if self._module is None:
                 path, manifest_bytes, manifest, cc = self._args
-                # a generated function's module from the manifest; a solver's part built on first use
-                # (simulate_batch) is in <python_module>_on_first_call
+                # a generated function's module from the manifest; the simulator's batch (simulate_batch) is
+                # in <python_module>_rollouts
                 module_name = next((f["module"] for f in manifest["functions"] if f["name"] == name),
-                                   f"{manifest['python_module']}_on_first_call")
+                                   f"{manifest['python_module']}_rollouts")
                 with manifest_mod.settled(path):
                     # The folder may have been re-derived since load(): build only from what load() read.
                     if manifest_mod.read(path)[0] != manifest_bytes:
