@@ -151,6 +151,18 @@ def test_payload_folds_into_the_last_link_as_a_point_mass(tmp_path) -> None:
     assert not np.allclose(p, p0)
 
 
+def test_text_columns_survive_the_csv_round_trip(tmp_path) -> None:
+    # A variant key of 16 decimal digits (hex keys are, now and then) must come back as the same string, or a
+    # resumed study no longer recognises the variant and runs it again.
+    row = {"variant": 4, "key": "2250571184379656", "status": "pass", "reason": "", "rates_hz": "1000",
+           "a3": 0.4, "payload": 6, "motors_ok": True, "margin_min_pct": math.nan}
+    results.write_csv(tmp_path / "r.csv", [row], ["a3", "payload"])
+    (back,) = results.read_rows(tmp_path / "r.csv")
+    assert back["key"] == "2250571184379656" and back["rates_hz"] == "1000" and back["status"] == "pass"
+    assert back["reason"] is None and back["a3"] == 0.4 and back["payload"] == 6 and back["motors_ok"] is True
+    assert math.isnan(back["margin_min_pct"])
+
+
 def test_pareto_mask_against_brute_force() -> None:
     rng = np.random.default_rng(3)
     points = rng.integers(0, 6, size=(60, 3)).astype(float)

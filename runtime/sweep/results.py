@@ -116,10 +116,16 @@ def parse_value(text: str) -> Any:
         return text
 
 
+# Columns that are text whatever they look like: a variant key is 16 hex digits, all decimal ones now and then
+# (read back as an int, it matched no variant and the resumed study ran that variant again).
+TEXT_COLUMNS = frozenset({"key", "status", "reason", "error", "worker", "rates_hz", "sim_status"})
+
+
 def read_rows(path: Path) -> list[dict[str, Any]]:
-    """The rows of one CSV file, values parsed (``parse_value``)."""
+    """The rows of one CSV file, values parsed (``parse_value``; ``TEXT_COLUMNS`` stay text)."""
     with path.open(newline="", encoding="utf-8") as stream:
-        return [{k: parse_value(v) for k, v in row.items()} for row in csv.DictReader(stream)]
+        return [{k: (v or None) if k in TEXT_COLUMNS else parse_value(v) for k, v in row.items()}
+                for row in csv.DictReader(stream)]
 
 
 def read_parts(out: Path) -> list[dict[str, Any]]:
