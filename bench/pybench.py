@@ -44,6 +44,18 @@ class PyVariant:
         return (t1 - t0) / (reps * len(args) * self.evals)
 
 
+def wall_time(fn: Callable[[], Any]) -> float:
+    """Seconds of one call of ``fn``, the garbage collector off (collected before), for whole-run timings."""
+    gc.collect()
+    gc.disable()
+    try:
+        start = time.perf_counter()
+        fn()
+        return time.perf_counter() - start
+    finally:
+        gc.enable()
+
+
 def casadi_buffer_call(function: ca.Function, out_size: int) -> Callable[..., Any]:
     """A call of ``function`` through ``Function.buffer()``: set the inputs' memory, evaluate.
 

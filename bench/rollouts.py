@@ -13,8 +13,6 @@ does); the batch is one ``sim.simulate_batch(robot, configs, ..., p=P)``. Both r
 
 from __future__ import annotations
 
-import gc
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -24,6 +22,7 @@ from armgen.runtime import build, load, sim
 
 from . import ROOT, system
 from . import report as bench_report
+from .pybench import wall_time
 
 CONTROL_FILE = ROOT / "runtime" / "sim" / "controls" / "welding7.toml"
 HOME = np.radians([0.0, -30.0, 60.0, -30.0, 45.0, 30.0, 0.0])
@@ -44,17 +43,6 @@ def variants(robot: Any, count: int, seed: int = 19) -> tuple[np.ndarray, list[s
     p[:, robot.parameters.index("link7_mass")] = np.linspace(1.0, 5.0, count)
     base = sim.load_control(CONTROL_FILE)
     return p, [base.with_(seed=k) for k in range(count)]
-
-
-def _timed(fn: Callable[[], Any]) -> float:
-    gc.collect()
-    gc.disable()
-    try:
-        start = time.perf_counter()
-        fn()
-        return time.perf_counter() - start
-    finally:
-        gc.enable()
 
 
 def _stats(times: list[float], count: int) -> dict[str, Any]:
@@ -88,8 +76,8 @@ def measure(count: int, rounds: int, log: Callable[[str], None]) -> dict[str, An
             worst = max(worst, float(np.max(np.abs(x - y) / np.maximum(1.0, np.abs(y)))))
     times: dict[str, list[float]] = {"one_at_a_time": [], "batch": []}
     for r in range(rounds):
-        times["one_at_a_time"].append(_timed(one_at_a_time))
-        times["batch"].append(_timed(batch))
+        times["one_at_a_time"].append(wall_time(one_at_a_time))
+        times["batch"].append(wall_time(batch))
         log(f"  K = {count}, round {r + 1}/{rounds}: one at a time {times['one_at_a_time'][-1] * 1e3:.1f} ms, "
             f"batch {times['batch'][-1] * 1e3:.1f} ms")
     out = {k: _stats(v, count) for k, v in times.items()}

@@ -27,11 +27,9 @@ each controller (report, pid, computed-torque) at 166.67 Hz and 5 kHz.
 
 from __future__ import annotations
 
-import gc
 import json
 import math
 import re
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -43,6 +41,7 @@ from armgen.runtime import Robot, build, load, sim
 from . import ROOT, system
 from . import report as bench_report
 from .pinocchio_ref import pinocchio_model
+from .pybench import wall_time
 
 CONTROL_FILE = ROOT / "runtime" / "sim" / "controls" / "welding7.toml"
 DURATION = 10.0  # [s] simulated per run
@@ -161,17 +160,6 @@ class PinocchioLoop:
         return log
 
 
-def _timed(fn: Callable[[], Any]) -> float:
-    gc.collect()
-    gc.disable()
-    try:
-        start = time.perf_counter()
-        fn()
-        return time.perf_counter() - start
-    finally:
-        gc.enable()
-
-
 def _stats(times: list[float]) -> dict[str, Any]:
     a = np.array(times)
     med = float(np.median(a))
@@ -213,13 +201,13 @@ def timing(robot: Robot, pm: Any, rounds: int, log: Callable[[str], None],
         times["mujoco_rollout"] = []
     for r in range(rounds):
         for _ in range(ARMGEN_PER_ROUND):
-            times["armgen"].append(_timed(lambda: sim.simulate(robot, config, q, qd, qdd)))
-        times["armgen_shipped"].append(_timed(lambda: sim.simulate(robot, shipped, q, qd, qdd)))
-        times["armgen_no_noise"].append(_timed(lambda: sim.simulate(robot, quiet, q, qd, qdd)))
-        times["armgen_euler"].append(_timed(lambda: sim.simulate(robot, euler, q, qd, qdd)))
-        times["pinocchio_python"].append(_timed(lambda: loop.run(q, qd, qdd)))
+            times["armgen"].append(wall_time(lambda: sim.simulate(robot, config, q, qd, qdd)))
+        times["armgen_shipped"].append(wall_time(lambda: sim.simulate(robot, shipped, q, qd, qdd)))
+        times["armgen_no_noise"].append(wall_time(lambda: sim.simulate(robot, quiet, q, qd, qdd)))
+        times["armgen_euler"].append(wall_time(lambda: sim.simulate(robot, euler, q, qd, qdd)))
+        times["pinocchio_python"].append(wall_time(lambda: loop.run(q, qd, qdd)))
         if mj is not None:
-            times["mujoco_rollout"].append(_timed(mj.run))
+            times["mujoco_rollout"].append(wall_time(mj.run))
         log(f"  round {r + 1}/{rounds}: armgen {times['armgen'][-1] * 1e3:.1f} ms, Pinocchio loop "
             f"{times['pinocchio_python'][-1]:.2f} s per {DURATION:g} s simulated")
     out: dict[str, Any] = {k: _stats(v) for k, v in times.items()}
