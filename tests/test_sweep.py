@@ -70,7 +70,7 @@ def _same(row: dict, direct: dict) -> None:
     for key, raw in direct.items():
         if key in ("eval_s", "cpu_s", "worker"):
             continue
-        value = results.parse_value(results.cell(raw))
+        value = results.parse_cell(key, results.cell(raw))
         got = row.get(key)
         if isinstance(value, float):
             assert isinstance(got, (int, float)) and (got == value or (math.isnan(got) and math.isnan(value))), key

@@ -26,8 +26,8 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["HEAD", "TAIL", "cell", "columns", "merge", "parse_value", "read_parts", "read_rows", "remove_unfinished",
-           "write_csv", "write_json", "write_text"]
+__all__ = ["HEAD", "TAIL", "cell", "columns", "merge", "parse_cell", "parse_value", "read_parts", "read_rows",
+           "remove_unfinished", "write_csv", "write_json", "write_text"]
 
 HEAD = ("variant", "key", "status", "reason")
 _UMASK = os.umask(0o022)
@@ -121,11 +121,17 @@ def parse_value(text: str) -> Any:
 TEXT_COLUMNS = frozenset({"key", "status", "reason", "error", "worker", "rates_hz", "sim_status"})
 
 
+def parse_cell(column: str, text: str) -> Any:
+    """The cell ``text`` of ``column`` back as Python data: ``parse_value``, but ``TEXT_COLUMNS`` stay text."""
+    if column in TEXT_COLUMNS:
+        return text or None
+    return parse_value(text)
+
+
 def read_rows(path: Path) -> list[dict[str, Any]]:
-    """The rows of one CSV file, values parsed (``parse_value``; ``TEXT_COLUMNS`` stay text)."""
+    """The rows of one CSV file, values parsed (``parse_cell``)."""
     with path.open(newline="", encoding="utf-8") as stream:
-        return [{k: (v or None) if k in TEXT_COLUMNS else parse_value(v) for k, v in row.items()}
-                for row in csv.DictReader(stream)]
+        return [{k: parse_cell(k, v) for k, v in row.items()} for row in csv.DictReader(stream)]
 
 
 def read_parts(out: Path) -> list[dict[str, Any]]:
