@@ -152,7 +152,13 @@ def test_plots_are_written_headless(tmp_path, noisy_result, comparison, robot) -
     assert [p.name for p in paths] == ["tracking.png", "tracking.svg", "rates.png"]
     for p in paths:
         _check_image(p)
-    assert "matplotlib.pyplot" not in sys.modules, "plots use Figure + the Agg canvas, not pyplot"
+    # pyplot (a GUI backend, global state) is never imported by the plots: checked in a fresh interpreter, since
+    # other packages in this one (toppra) import it.
+    probe = ("import io, sys; from armgen.runtime.plots import timeseries, viz, weld; "
+             "[f.savefig(io.BytesIO(), format='png') for f in (timeseries.figure(2, 2), viz._figure((2, 2), 50))]; "
+             "print('matplotlib.pyplot' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, check=True)
+    assert done.stdout.strip() == "False", "plots use Figure + the Agg canvas, not pyplot"
     with pytest.raises(ValueError, match="format must be one of png, svg"):
         timeseries.plot_result(noisy_result, tmp_path / "x", formats=("jpg",))
 
