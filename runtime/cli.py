@@ -14,6 +14,9 @@
     armgen sweep STUDY.toml [--out DIR] [--scheduler ADDRESS] [--workers N] [--batch N] [--limit N]
                                            a design study on Dask: results.csv, summary.md, Pareto and
                                            sensitivity plots; resumes an interrupted study
+    armgen identify --robot NAME (--data LOG.npz | --excitation OUT.npz) [--out DIR] [--physical]
+                                           identify base parameters from a log (report.md, plots), or design
+                                           the excitation to log (needs armgen[identify])
 """
 
 from __future__ import annotations
