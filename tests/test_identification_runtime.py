@@ -93,6 +93,9 @@ def test_reference_files_round_trip(welding7, excitation, tmp_path) -> None:
     with pytest.raises(ValueError, match=r"expected a \.npz or \.csv"):
         write_reference(tmp_path / "exc.txt", robot, excitation.excitation, 200.0)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["exc.csv", "exc.npz"]  # no temporaries left
+    np.savez(tmp_path / "partial.npz", t=np.zeros(3), q_ref=np.zeros((3, 7)))
+    with pytest.raises(ValueError, match=r"partial\.npz: missing qd_ref, qdd_ref; arrays found: q_ref, t"):
+        read_reference(tmp_path / "partial.npz")
 
 
 def test_noise_free_data_give_the_model_back(welding7, excitation) -> None:
@@ -142,6 +145,11 @@ def test_read_log_names_the_problem(welding7, tmp_path) -> None:
     assert np.all(log.tau == 2.5)
     with pytest.raises(DataError, match="no such log file"):
         read_log(tmp_path / "missing.npz", robot)
+    # Pickled (object) arrays are never loaded: a log file does not run code.
+    np.savez(tmp_path / "objects.npz", t=np.array([object()] * 100, dtype=object), q=np.zeros((100, 7)),
+             tau=np.zeros((100, 7)))
+    with pytest.raises(DataError, match=r"objects\.npz: t: expected an array of numbers"):
+        read_log(tmp_path / "objects.npz", robot)
 
 
 @pytest.fixture(scope="module")

@@ -65,8 +65,14 @@ def read_log(path: str | Path, robot: Robot, torque_constants: np.ndarray | None
         names = set(data.files)
         n = robot.dof
 
+        def read(name: str) -> np.ndarray:
+            try:  # an object array (pickled data) is refused by allow_pickle=False when it is read
+                return np.asarray(data[name], dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise DataError(f"{path}: {name}: expected an array of numbers ({exc})") from None
+
         def array(name: str, shape: tuple[int, ...]) -> np.ndarray:
-            a = np.asarray(data[name], dtype=float)
+            a = read(name)
             if a.shape != shape:
                 raise DataError(f"{path}: {name}: expected shape {shape}, got {a.shape}")
             if not np.all(np.isfinite(a)):
@@ -75,7 +81,7 @@ def read_log(path: str | Path, robot: Robot, torque_constants: np.ndarray | None
 
         if "t" not in names:
             raise DataError(f"{path}: t: missing (sample times [s]); arrays found: {', '.join(sorted(names))}")
-        t = np.asarray(data["t"], dtype=float)
+        t = read("t")
         if t.ndim != 1 or len(t) < 10:
             raise DataError(f"{path}: t: expected a vector of at least 10 sample times, got shape {t.shape}")
         k = len(t)

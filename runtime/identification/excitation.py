@@ -316,6 +316,10 @@ def read_reference(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray
     path = Path(path)
     if path.suffix == ".npz":
         with np.load(path, allow_pickle=False) as data:
+            missing = [k for k in ("t", "q_ref", "qd_ref", "qdd_ref") if k not in data.files]
+            if missing:
+                raise ValueError(f"read_reference: {path}: missing {', '.join(missing)}; arrays found: "
+                                 f"{', '.join(sorted(data.files)) or 'none'}")
             return data["t"], data["q_ref"], data["qd_ref"], data["qdd_ref"]
     table = np.atleast_2d(np.loadtxt(path, delimiter=",", skiprows=1))
     n = (table.shape[1] - 1) // 3
