@@ -166,3 +166,19 @@ def test_quintic_transit_timing_is_unchanged(welding7_c) -> None:
     expected = plan.q[seg.start] + quintic[:, None] * (plan.q[seg.stop] - plan.q[seg.start])
     np.testing.assert_allclose(plan.q[seg.start:seg.stop + 1], expected, atol=1e-12)
     assert not plan.notes
+
+
+def test_limits_and_endpoints_are_checked_and_named(welding7) -> None:
+    robot = welding7["c"]
+    with pytest.raises(ValueError, match="velocity_scale must be a finite number > 0, got -1"):
+        topp.Limits.of(robot, velocity_scale=-1)
+    with pytest.raises(ValueError, match="effort_scale must be a finite number > 0, got nan"):
+        topp.Limits.of(robot, effort_scale=float("nan"))
+    with pytest.raises(ValueError, match=r"acceleration\[0\] is 0.0, expected a bound > 0"):
+        topp.Limits.of(robot, acceleration=0.0)
+    with pytest.raises(ValueError, match=r"acceleration must be a number or \(7,\) bounds"):
+        topp.Limits.of(robot, acceleration=[1.0, 2.0])
+    limits = topp.Limits.of(robot, velocity_scale=0.5, acceleration=5.0)
+    home = robot.configurations["home"]
+    with pytest.raises(ValueError, match=r"q0 must be 7 finite joint positions, got shape \(3,\)"):
+        topp.time_optimal_line(robot, home[:3], home, limits)

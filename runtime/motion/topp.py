@@ -57,13 +57,33 @@ class Limits:
     acceleration: np.ndarray
     effort: np.ndarray
 
+    def __post_init__(self) -> None:
+        shapes = {np.shape(self.velocity), np.shape(self.acceleration), np.shape(self.effort)}
+        if len(shapes) != 1 or len(next(iter(shapes))) != 1:
+            raise ValueError(f"Limits: velocity, acceleration and effort must be (n,) arrays of one n, got shapes "
+                             f"{np.shape(self.velocity)}, {np.shape(self.acceleration)}, {np.shape(self.effort)}")
+        for name in ("velocity", "acceleration", "effort"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            bad = np.flatnonzero(~(value > 0))  # NaN fails too; inf is "no bound"
+            if bad.size:
+                raise ValueError(f"Limits: {name}[{bad[0]}] is {float(value[bad[0]])!r}, expected a bound > 0 "
+                                 f"(inf: none)")
+
     @classmethod
     def of(cls, robot: Robot, *, velocity_scale: float = 1.0, acceleration: float | np.ndarray = np.inf,
            effort_scale: float = 1.0) -> Limits:
-        """The robot's velocity and effort limits (times the scales) and the given acceleration bound(s)."""
+        """The robot's velocity and effort limits (times the scales, each in (0, 1] as a fraction or above it
+        for a model whose limits are conservative) and the given acceleration bound(s)."""
+        for name, scale in (("velocity_scale", velocity_scale), ("effort_scale", effort_scale)):
+            if not (isinstance(scale, (int, float, np.integer, np.floating)) and math.isfinite(scale) and scale > 0):
+                raise ValueError(f"Limits.of: {name} must be a finite number > 0, got {scale!r}")
         n = robot.dof
-        return cls(np.array([j.velocity for j in robot.joints]) * velocity_scale,
-                   np.broadcast_to(np.asarray(acceleration, dtype=float), (n,)).copy(),
+        try:
+            accel = np.broadcast_to(np.asarray(acceleration, dtype=float), (n,)).copy()
+        except ValueError:
+            raise ValueError(f"Limits.of: acceleration must be a number or ({n},) bounds [rad/s² or m/s²], got "
+                             f"shape {np.shape(acceleration)}") from None
+        return cls(np.array([j.velocity for j in robot.joints]) * velocity_scale, accel,
                    np.array([j.effort for j in robot.joints]) * effort_scale)
 
 
@@ -262,6 +282,10 @@ def _why(c: np.ndarray, limits: Limits) -> str:
 def time_optimal_line(robot: Robot, q0: np.ndarray, q1: np.ndarray, limits: Limits, points: int = 200
                       ) -> tuple[Parameterisation, np.ndarray]:
     """``parameterise`` of ``joint_line(q0, q1, points)``, rest to rest; (the parameterisation, Δq = q′)."""
+    for name, value in (("q0", q0), ("q1", q1)):
+        if np.shape(value) != (robot.dof,) or not np.all(np.isfinite(np.asarray(value, dtype=float))):
+            raise ValueError(f"time_optimal_line: {name} must be {robot.dof} finite joint positions, got shape "
+                             f"{np.shape(value)}")
     s, q, dq, ddq = joint_line(q0, q1, points)
     if not np.any(dq[0]):
         raise ValueError("time_optimal_line: q0 == q1, nothing to time")
