@@ -153,7 +153,7 @@ def _lane_plan(low: Lowered, loads: list[dict[str, Any]], assigns: list[dict[str
     return {"angles": angles, "trig": trig, "rest": rest, "loads": [ld for ld in loads if ld["local"] in read]}
 
 
-ROLLOUTS_SUFFIX = "_rollouts"  # the extension of simulate_batch (see armgen.runtime.core.robot)
+ROLLOUTS_SUFFIX = "_rollouts"  # the extension of simulate_batch (its unit in the manifest names it)
 
 
 def later_suffix(on_first_call: bool | str) -> str:
@@ -331,8 +331,8 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
         files.append(rendered(f"{prefix}sim_batch.c", "c/sim.c.jinja", sim_part="batch"))
     # The CPython glue, one unit per binding group (compiled in parallel): the generated functions, each solver,
     # and the module (method table, init). <robot>_python.h holds the checks they share. Functions marked
-    # on_first_call get a second extension, <module>_on_first_call, that the runtime compiles when one of
-    # them is first called: load() compiles only the main one.
+    # on_first_call get extensions of their own, <module><later_suffix>, that the runtime compiles when one
+    # of their functions is first called: load() compiles only the main one.
     main_functions = [f for f in functions if not f["on_first_call"]]
     later_functions = [f for f in functions if f["on_first_call"]]
     module = context["module"]
@@ -340,7 +340,7 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
     for f in later_functions:
         later_groups.setdefault(later_suffix(f["on_first_call"]), []).append(f)
     # The simulator's batch is an extension of its own, compiled on the first simulate_batch call.
-    later_module = module + ROLLOUTS_SUFFIX
+    rollouts_module = module + ROLLOUTS_SUFFIX
     if batch:
         later_groups.setdefault(ROLLOUTS_SUFFIX, [])
 
@@ -374,7 +374,7 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
             files.append(rendered(f"{prefix}python{suffix}_functions.c", "c/python_functions.c.jinja",
                                   functions=group))
             glue_units.append((f"{prefix}python{suffix}_functions.c", group_module))
-        if batch and group_module == later_module:
+        if group_module == rollouts_module:
             group_names.add("simulate_batch")
             files.append(rendered(f"{prefix}python_sim_batch.c", "c/python_sim.c.jinja", **glue_context,
                                   sim_part="batch"))
@@ -392,11 +392,12 @@ def render(model: RobotModel, specs: list[FunctionSpec], lowered: list[Lowered] 
     units += [{"source": f"{prefix}{part}.c", "flags": "solver", "headers": headers, "module": module}
               for part in solvers]
     if batch:
-        units.append({"source": f"{prefix}sim_batch.c", "flags": "solver", "headers": headers, "module": later_module})
+        units.append({"source": f"{prefix}sim_batch.c", "flags": "solver", "headers": headers,
+                      "module": rollouts_module})
         # the dynamics the batch calls are linked into its extension too (the same objects)
         for unit in units:
             if unit["module"] == module and unit["source"] in {f"{prefix}{name}.c" for name in SIM_SOA_FUNCTIONS}:
-                unit["also"] = [later_module]
+                unit["also"] = [rollouts_module]
     units += [{"source": source, "flags": "glue", "headers": headers, "module": unit_module}
               for source, unit_module in glue_units]
     files.append(GeneratedFile("manifest.json", _manifest(model, functions, digest, files, parameters, units,

@@ -387,27 +387,36 @@ def load(robot: str | Path = "welding7", *, backend: str | None = None) -> Robot
                 raise build.CompileError(f"{library}: built from {path} but cannot be imported: {exc}") from None
         main = manifest["python_module"]
         later: dict[str, _LaterModule] = {}  # one per extension compiled on first call
+
+        def on_first_call(name: str, module_name: str) -> _OnFirstCall:
+            if module_name not in later:
+                later[module_name] = _LaterModule(path, manifest_bytes, manifest, cc, module_name)
+            return _OnFirstCall(name, later[module_name])
+
         calls = {f["name"]: getattr(module, f["name"]) if f.get("module", main) == main
-                 else _OnFirstCall(f["name"], later.setdefault(f["module"], _LaterModule(path, manifest_bytes,
-                                                                                         manifest, cc)))
-                 for f in manifest["functions"]}
+                 else on_first_call(f["name"], f["module"]) for f in manifest["functions"]}
         if manifest.get("ik"):
             calls["ik"] = module.ik  # raw solver; armgen.runtime.kinematics.ik.solve is the API
         if manifest.get("sim"):
             calls["simulate"] = module.simulate  # raw loop; armgen.runtime.sim is the API
-            # the batch of rollouts (armgen.runtime.sim.simulate_batch), in the extension built on first use
-            calls["simulate_batch"] = _OnFirstCall("simulate_batch", later.setdefault(
-                f"{main}_rollouts", _LaterModule(path, manifest_bytes, manifest, cc)))
+            # the batch of rollouts (armgen.runtime.sim.simulate_batch): in the extension its unit names
+            batch_source = f"{manifest['c_prefix']}sim_batch.c"
+            batch = next((u["module"] for u in manifest["units"] if u["source"] == batch_source), None)
+            if batch is not None:
+                calls["simulate_batch"] = on_first_call("simulate_batch", batch)
     return Robot(path, manifest, calls, backend)
 
 
 class _LaterModule:
     """One extension of functions compiled on first call (the manifest's functions whose ``module`` is
     not ``python_module``: the O(n³) Euler–Lagrange outputs in ``<module>_on_first_call``, the dynamics
-    derivatives in ``<module>_derivatives``), built and imported once, when one of them is first called."""
+    derivatives in ``<module>_derivatives``, the regressors, the simulator's batch), built and imported once,
+    when one of them is first called."""
 
-    def __init__(self, path: Path, manifest_bytes: bytes, manifest: dict[str, Any], cc: list[str]) -> None:
+    def __init__(self, path: Path, manifest_bytes: bytes, manifest: dict[str, Any], cc: list[str],
+                 module_name: str) -> None:
         self._args = (path, manifest_bytes, manifest, cc)
+        self._module_name = module_name
         self._module: ModuleType | None = None
         self._lock = threading.Lock()
 
@@ -415,10 +424,7 @@ class _LaterModule:
         with self._lock:
             if self._module is None:
                 path, manifest_bytes, manifest, cc = self._args
-                # a generated function's module from the manifest; the simulator's batch (simulate_batch) is
-                # in <python_module>_rollouts
-                module_name = next((f["module"] for f in manifest["functions"] if f["name"] == name),
-                                   f"{manifest['python_module']}_rollouts")
+                module_name = self._module_name
                 with manifest_mod.settled(path):
                     # The folder may have been re-derived since load(): build only from what load() read.
                     if manifest_mod.read(path)[0] != manifest_bytes:
