@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -28,13 +27,12 @@ import casadi as ca
 import numpy as np
 from armgen.derive.model import load_model
 from armgen.runtime import build, load
-from armgen.testing.references import pinocchio_model
 
 from . import BENCH_DIR, CACHE_DIR, ROOT, pinocchio_cpp, system
 from .casadi_ref import SXModel, generate_c, row_major
-from .charness import HARNESS_FLAGS
+from .charness import HARNESS_FLAGS, _run
 from .functions import make_inputs
-from .pinocchio_ref import write_model_text
+from .pinocchio_ref import pinocchio_model, write_model_text
 from .report import write_results
 
 FUNCTIONS = ("inverse_dynamics_derivatives", "forward_dynamics_derivatives")
@@ -62,27 +60,20 @@ def casadi_functions(sx: SXModel) -> list[ca.Function]:
 
 
 
-def _run(cmd: list[str], cwd: Path | None = None) -> str:
-    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, check=False)
-    if proc.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed (exit {proc.returncode}):\n{proc.stdout}{proc.stderr[-4000:]}")
-    return proc.stdout
-
-
 def build_harness(work: Path, gen_dir: Path, prefix: str, n: int, cref_c: Path, cc: list[str]) -> Path:
     """armgen's two units and CasADi's C at ``MATH_FLAGS``, the loop at ``HARNESS_FLAGS``, one binary."""
     objs = []
     for name in FUNCTIONS:
         obj = work / f"armgen_{name}.o"
-        _run([*cc, *build.MATH_FLAGS, f"-I{gen_dir}", "-c", str(gen_dir / f"{prefix}{name}.c"), "-o", str(obj)])
+        _run([*cc, *build.MATH_FLAGS, f"-I{gen_dir}", "-c", str(gen_dir / f"{prefix}{name}.c"), "-o", str(obj)], work)
         objs.append(obj)
-    _run([*cc, *build.MATH_FLAGS, "-c", str(cref_c), "-o", str(work / "cref.o")])
+    _run([*cc, *build.MATH_FLAGS, "-c", str(cref_c), "-o", str(work / "cref.o")], work)
     src = work / "harness.c"
     template = (BENCH_DIR / "c" / "derivatives.c.in").read_text()
     src.write_text(template.replace("@DOF@", str(n)).replace("@P@", prefix))
-    _run([*cc, *HARNESS_FLAGS, f"-I{BENCH_DIR / 'c'}", "-c", str(src), "-o", str(work / "harness.o")])
+    _run([*cc, *HARNESS_FLAGS, f"-I{BENCH_DIR / 'c'}", "-c", str(src), "-o", str(work / "harness.o")], work)
     binary = work / "harness"
-    _run([*cc, str(work / "harness.o"), *map(str, objs), str(work / "cref.o"), "-lm", "-o", str(binary)])
+    _run([*cc, str(work / "harness.o"), *map(str, objs), str(work / "cref.o"), "-lm", "-o", str(binary)], work)
     return binary
 
 
@@ -126,7 +117,7 @@ def run(args: argparse.Namespace, phase: Callable[[str], None]) -> int:
     binary = build_harness(work, gen_dir, prefix, n, cref_c, cc)
     phase("timing armgen C and CasADi SX C ...")
     c_json = json.loads(_run([str(binary), str(work), str(args.samples), str(args.sample_ms * 1e6), str(DUMP),
-                              str(dumps)]))
+                              str(dumps)], work))
     c_times = {v["name"]: v for v in c_json["variants"]}
 
     pin_times: dict[str, Any] = {}
