@@ -194,6 +194,9 @@ class Robot:
         if name not in self.functions:
             raise KeyError(f"{self.name}: no generated function {name!r}; the robot has: "
                            f"{', '.join(self.functions)}")
+        call = self._calls.get(name)
+        if isinstance(call, _CasadiCall):  # the CasADi backend: the Function load() built
+            return call.function
         if self._casadi_functions is None:
             self._casadi_functions = casadi_functions(self.path, self.manifest)
         return self._casadi_functions[name]
@@ -257,7 +260,7 @@ class _Bound:
     def __init__(self, call: Callable[..., Any], info: FunctionInfo, p: np.ndarray) -> None:
         self.__name__ = info.name
         self.__doc__ = info.doc
-        self._call, self._p, self._first = call, p, info.inputs[0]
+        self._call, self._p = call, p
         self._names = [a.name for a in info.inputs[:-1]]
         self._rows: dict[int, np.ndarray] = {}  # p repeated for batches of N rows, by N (the last few)
 
@@ -533,6 +536,7 @@ class _CasadiCall:
         self.__name__ = info.name
         self.__doc__ = info.doc
         self._info = info
+        self.function = function  # the casadi.Function itself (Robot.casadi hands it out)
         self._buffer, self._eval = function.buffer()
         self._sizes_in = [math.prod(a.shape) for a in info.inputs]
         # An r x c output matrix fills its buffer column-major (CasADi's storage); a column is any order.
