@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from armgen.derive.identification import dynamic_parameters
 from armgen.runtime import cli, sim
+from armgen.runtime.core import files
 from armgen.runtime.identification import FourierExcitation, optimise_excitation, read_reference, write_reference
 from armgen.runtime.identification.estimate import (
     DataError,
@@ -93,6 +94,8 @@ def test_reference_files_round_trip(welding7, excitation, tmp_path) -> None:
     with pytest.raises(ValueError, match=r"expected a \.npz or \.csv"):
         write_reference(tmp_path / "exc.txt", robot, excitation.excitation, 200.0)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["exc.csv", "exc.npz"]  # no temporaries left
+    for path in (npz, csv):  # the permissions open() gives, not mkstemp's 0600
+        assert path.stat().st_mode & 0o777 == 0o666 & ~files.umask(), oct(path.stat().st_mode)
     np.savez(tmp_path / "partial.npz", t=np.zeros(3), q_ref=np.zeros((3, 7)))
     with pytest.raises(ValueError, match=r"partial\.npz: missing qd_ref, qdd_ref; arrays found: q_ref, t"):
         read_reference(tmp_path / "partial.npz")
@@ -212,6 +215,7 @@ def test_end_to_end_identifies_the_perturbed_plant(welding7, excitation, plant, 
     write_report(result, tmp_path / "report", robot, formats=("png",))  # replaced whole: no validation plot left
     assert not (tmp_path / "report" / "validation.png").exists()
     assert [p.name for p in tmp_path.iterdir()] == ["report"]
+    assert (tmp_path / "report").stat().st_mode & 0o777 == 0o777 & ~files.umask()  # as mkdir, not mkdtemp's 0700
 
 
 def test_cli_identify_writes_the_report(welding7, excitation, plant, tmp_path, capsys) -> None:

@@ -21,15 +21,15 @@ by ``inverse_dynamics``).
 
 from __future__ import annotations
 
+import io
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..core.files import write_bytes
 from ..core.robot import Robot
 
 
@@ -272,19 +272,6 @@ def optimise_excitation(robot: Robot, *, period: float = 10.0, harmonics: int = 
         margin, int(result.nit), str(result.message))
 
 
-def _atomic(path: Path, write: Any) -> None:
-    """Write through a temporary file in the same folder, then ``os.replace`` (a reader never sees half a file)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def write_reference(path: str | Path, robot: Robot, excitation: FourierExcitation, rate: float, periods: int = 1,
                     ) -> Path:
     """The excitation sampled at ``rate`` [Hz] as a reference: ``.npz`` (t, q_ref, qd_ref, qdd_ref, the
@@ -292,21 +279,18 @@ def write_reference(path: str | Path, robot: Robot, excitation: FourierExcitatio
     written atomically. ``sim.simulate(robot, config, q_ref, qd_ref, qdd_ref)`` runs it as it is."""
     path = Path(path)
     t, q, qd, qdd = excitation.sample(rate, periods)
+    buffer = io.BytesIO()
     if path.suffix == ".npz":
-        def write(tmp: Path) -> None:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, t=t, q_ref=q, qd_ref=qd, qdd_ref=qdd, period=excitation.period, a=excitation.a,
-                         b=excitation.b, q0=excitation.q0, joint_names=np.array(robot.joint_names))
+        np.savez(buffer, t=t, q_ref=q, qd_ref=qd, qdd_ref=qdd, period=excitation.period, a=excitation.a,
+                 b=excitation.b, q0=excitation.q0, joint_names=np.array(robot.joint_names))
     elif path.suffix == ".csv":
         names = robot.joint_names
         header = ",".join(["t", *names, *(f"qd_{j}" for j in names), *(f"qdd_{j}" for j in names)])
-
-        def write(tmp: Path) -> None:
-            np.savetxt(tmp, np.column_stack([t, q, qd, qdd]), delimiter=",", fmt="%.12g", header=header,
-                       comments="")
+        np.savetxt(buffer, np.column_stack([t, q, qd, qdd]), delimiter=",", fmt="%.12g", header=header,
+                   comments="")
     else:
         raise ValueError(f"write_reference: {path}: expected a .npz or .csv file name")
-    _atomic(path, write)
+    write_bytes(path, buffer.getvalue())
     return path
 
 

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.files import umask
 from ..core.robot import Robot
 from ..plots.timeseries import figure
 from .estimate import Identification, JointLog, Processed, process
@@ -61,6 +62,7 @@ def write_report(result: Identification, out: str | Path, robot: Robot, *, valid
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
+        os.chmod(tmp, 0o777 & ~umask())  # as mkdir would make it (mkdtemp's folders are 0700)
         _write(result, tmp, robot, validation, truth, formats)
         _swap_in(tmp, out)
     except BaseException:

@@ -20,43 +20,18 @@ import csv
 import io
 import json
 import math
-import os
-import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from ..core.files import write_bytes, write_text
+
 __all__ = ["HEAD", "TAIL", "cell", "columns", "merge", "parse_cell", "parse_value", "read_parts", "read_rows",
-           "remove_unfinished", "write_csv", "write_json", "write_text"]
+           "remove_unfinished", "write_bytes", "write_csv", "write_json", "write_text"]
 
 HEAD = ("variant", "key", "status", "reason")
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)  # read back: the process's umask, set again as it was
 TAIL = ("error", "eval_s", "cpu_s", "worker")
 PARTS = "parts"
-
-
-def write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically: a temp file in the same folder, then ``os.replace``."""
-    write_bytes(path, text.encode("utf-8"))
-
-
-def write_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        os.fchmod(fd, 0o666 & ~_UMASK)  # as open() would make it (mkstemp's files are 0600)
-        with os.fdopen(fd, "wb") as stream:
-            stream.write(data)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 def write_json(path: Path, data: Any) -> None:
