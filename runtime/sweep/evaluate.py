@@ -33,6 +33,7 @@ import numpy as np
 from .. import sim
 from ..core import tomlfile
 from ..core.robot import Robot, load
+from ..sim.summaries import rate_label
 from ..welding import execution, motors, planner, seams
 from .study import Study, Variant
 
@@ -170,10 +171,6 @@ def _config(study: Study, values: dict[str, Any]) -> sim.ControlConfig:
     return study.control.with_(**changes) if changes else study.control
 
 
-def _rate_text(rate: float) -> str:
-    return f"{rate:.0f} Hz" if abs(rate - round(rate)) < 1e-6 else f"{rate:.2f} Hz"
-
-
 def evaluate_variant(study: Study, variant: Variant) -> dict[str, Any]:
     """Run one variant; returns its row (see ``columns`` for the fields). Never raises for the variant's own
     failures (status ``fail`` or ``error``)."""
@@ -231,7 +228,7 @@ def _evaluate(study: Study, values: dict[str, Any], row: dict[str, Any]) -> None
             ex = execution.execute(robot, plan, config.controller, rate, config=config,
                                    physics_rate=study.physics_rate)
         except sim.SimulationError as exc:
-            _fail(row, [f"simulation at {_rate_text(rate)}: {exc}"])
+            _fail(row, [f"simulation at {rate_label(rate)}: {exc}"])
             row["sim_status"] = exc.result.status_line()
             return
         status = ex.result.status_line()
@@ -239,11 +236,11 @@ def _evaluate(study: Study, values: dict[str, Any], row: dict[str, Any]) -> None
         if worst is None or ex.max_error_mm > worst[0]:
             worst = (ex.max_error_mm, ex.rms_error_mm, ex.max_tracking_mm, rate, status)
         if ex.max_error_mm > study.max_path_error:
-            reasons.append(f"path error {ex.max_error_mm:.3g} mm > {study.max_path_error:g} mm at {_rate_text(rate)}")
+            reasons.append(f"path error {ex.max_error_mm:.3g} mm > {study.max_path_error:g} mm at {rate_label(rate)}")
         if ex.result.status == "saturated" and not study.allow_saturation:
-            reasons.append(f"at {_rate_text(rate)}: {status}")
+            reasons.append(f"at {rate_label(rate)}: {status}")
         peak = np.maximum(peak, np.max(np.abs(ex.result.tau), axis=0))
-        runs[f"executed {_rate_text(rate)}"] = motors.Trajectory.from_sim(ex.result, "commanded", allow_failed=True)
+        runs[f"executed {rate_label(rate)}"] = motors.Trajectory.from_sim(ex.result, "commanded", allow_failed=True)
     assert worst is not None
     # the worst run (largest path error): its errors, rate and status; the RMS is the largest over the runs
     row.update({"path_error_max_mm": worst[0], "path_error_rms_mm": rms, "tracking_error_max_mm": worst[2],

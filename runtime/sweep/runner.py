@@ -189,7 +189,7 @@ def run_study(study: Study | str | Path, out: str | Path | None = None, *, sched
                 progress.write("\narmgen sweep: interrupted; finished variants are kept: run again to resume\n")
         finally:
             bar.close()
-            run.rows = results.merge([*done.values(), *run.rows])
+            run.rows = results.merge(run.rows)  # it starts as the rows done before
             results.write_csv(out / "results.csv", run.rows, axes)
     else:
         results.write_csv(out / "results.csv", run.rows, axes)
@@ -238,7 +238,6 @@ def _run_on_dask(study: Study, todo: list[Variant], out: Path, axes: list[str], 
         shipped = client.scatter(replace(study, _variants=[]), broadcast=True)
         groups = batches(todo, run.workers, batch_size)
         futures = {client.submit(evaluate_batch, shipped, group, pure=False): group for group in groups}
-        pending: list[dict[str, Any]] = []
         last_flush = time.perf_counter()
         try:
             for future in as_completed(futures):
@@ -257,7 +256,6 @@ def _run_on_dask(study: Study, todo: list[Variant], out: Path, axes: list[str], 
                     rows = future.result()
                 results.write_csv(results.part_path(out, rows), rows, axes)
                 run.rows.extend(rows)
-                pending.extend(rows)
                 bar.update(rows)
                 if time.perf_counter() - last_flush >= FLUSH_S:
                     results.write_csv(out / "results.csv", results.merge(run.rows), axes)
