@@ -215,11 +215,16 @@ def ordinary_least_squares(w: np.ndarray, y: np.ndarray) -> Estimate:
     return Estimate("ols", theta, std, rms)
 
 
-def weighted_least_squares(w: np.ndarray, y: np.ndarray) -> Estimate:
-    """Gautier's weighting: each joint's rows by 1/σ_j, σ_j the RMS of that joint's OLS residual."""
-    ols = ordinary_least_squares(w, y)
-    sigma = np.maximum(ols.residual_rms, 1e-12 * max(1.0, float(np.max(np.abs(y)))))
-    theta, std, rms = _least_squares(w, y, 1.0 / sigma)
+def joint_weights(ols: Estimate, y: np.ndarray) -> np.ndarray:
+    """Gautier's weights 1/σ_j, σ_j the RMS of joint j's OLS residual (floored for an exact fit)."""
+    return 1.0 / np.maximum(ols.residual_rms, 1e-12 * max(1.0, float(np.max(np.abs(y)))))
+
+
+def weighted_least_squares(w: np.ndarray, y: np.ndarray, ols: Estimate | None = None) -> Estimate:
+    """Gautier's weighting: each joint's rows by ``joint_weights`` (``ols``: the OLS estimate, if at hand)."""
+    if ols is None:
+        ols = ordinary_least_squares(w, y)
+    theta, std, rms = _least_squares(w, y, joint_weights(ols, y))
     return Estimate("wls", theta, std, rms)
 
 
@@ -342,25 +347,9 @@ def identify(robot: Robot, log: JointLog, *, cutoff: float = 10.0, decimate: int
         raise DataError(f"{log.source}: the data do not excite all {b} base parameters (cond(W_b) = {condition:.3g} "
                         f"over {len(data.t)} samples): use an excitation trajectory (optimise_excitation)")
     ols = ordinary_least_squares(w, y)
-    wls = weighted_least_squares(w, y)
-    estimates = {"ols": ols, "wls": wls}
+    estimates = {"ols": ols, "wls": weighted_least_squares(w, y, ols)}
     if physical:
-        sigma = np.maximum(ols.residual_rms, 1e-12 * max(1.0, float(np.max(np.abs(y)))))
-        estimates["physical"] = physical_estimate(robot, w, y, 1.0 / sigma)
+        estimates["physical"] = physical_estimate(robot, w, y, joint_weights(ols, y))
     sets = robot.parameter_sets
     return Identification(robot.name, sets.base_names, np.array(sets.base_nominal), estimates, condition,
                           len(data.t), data)
-
-
-def predict(robot: Robot, theta: np.ndarray, data: Processed) -> np.ndarray:
-    """Torques τ = Y_b(q, q̇, q̈) θ at processed samples, (K, n) [N·m or N]."""
-    return robot.base_regressor(data.q, data.qd, data.qdd) @ np.asarray(theta, dtype=float)
-
-
-def validation_rms(robot: Robot, theta: np.ndarray, log: JointLog, *, cutoff: float = 10.0, decimate: int | None = None
-                   ) -> tuple[np.ndarray, Processed, np.ndarray]:
-    """(RMS error per joint [N·m or N], the processed validation data, the predicted torques) of ``theta`` on a
-    second log, processed as the identification data were."""
-    data = process(log, cutoff=cutoff, decimate=decimate)
-    tau = predict(robot, theta, data)
-    return np.sqrt(np.mean((tau - data.tau) ** 2, axis=0)), data, tau
