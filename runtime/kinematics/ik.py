@@ -102,17 +102,15 @@ def solve(robot: Robot, base_T_target: np.ndarray, q0: np.ndarray | None = None,
         q0 = _mid_range(robot)
     lower, upper = (robot._lower, robot._upper) if limits else (None, None)
     # The options by name: the fields of <robot>_ik_options (<robot>_ik.h), which the binding parses into it.
+    extra = {}
     if robot.parametric:  # its solver takes the model parameters too: those the robot is bound to
         if robot.bound_parameters is None:
             raise ValueError(f"ik.solve: {robot.name} is a parametric build; bind its model parameters first: "
                              f"ik.solve(robot.at(p), ...) (robot.at(robot.nominal_parameters) for the model file's)")
-        result = ik(base_T_target, q0, task=code, max_iterations=max_iterations, restarts=restarts,
-                    tolerance=tolerance, lambda_min=lambda_min, time_limit=time_limit, lower=lower, upper=upper,
-                    q_rest=q_rest, null_gain=null_gain, seed=seed, p=robot.bound_parameters)
-    else:
-        result = ik(base_T_target, q0, task=code, max_iterations=max_iterations, restarts=restarts,
-                    tolerance=tolerance, lambda_min=lambda_min, time_limit=time_limit, lower=lower, upper=upper,
-                    q_rest=q_rest, null_gain=null_gain, seed=seed)
+        extra["p"] = robot.bound_parameters
+    result = ik(base_T_target, q0, task=code, max_iterations=max_iterations, restarts=restarts,
+                tolerance=tolerance, lambda_min=lambda_min, time_limit=time_limit, lower=lower, upper=upper,
+                q_rest=q_rest, null_gain=null_gain, seed=seed, **extra)
     return IKResult(*result)
 
 

@@ -771,8 +771,7 @@ def simulate_batch(robot: Robot, configs: ControlConfig | Sequence[ControlConfig
     def stacked(get: Any) -> np.ndarray:
         return np.ascontiguousarray(np.stack([get(r) for r in runs]), dtype=float)
 
-    shared_refs = [np.asarray(a).ndim == 2 for a in arrays.values()]
-    refs = [runs[0].refs[i] if shared_refs[i] else stacked(lambda r, i=i: r.refs[i]) for i in range(3)]
+    refs = list(arrays.values())  # (T, n) shared or (K, T, n), already C-contiguous float64 (_batch_reference)
     outs = list(np.empty((6, count, log_rows(steps, log_every(per_config[0])), n)))
     clip = np.zeros((count, 4, n), dtype=np.int64)
     status = np.zeros((count, 3), dtype=np.int64)
