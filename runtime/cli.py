@@ -34,6 +34,8 @@ from typing import Any
 import numpy as np
 
 from . import sim
+from .core.arguments import positive as _positive
+from .core.arguments import whole_number as _whole_number
 from .core.build import CacheError, CompileError, LockTimeoutError
 from .core.manifest import ManifestError
 from .core.robot import Robot, load
@@ -94,13 +96,6 @@ CONTROLS_DIR = Path(__file__).resolve().parent / "sim" / "controls"  # <robot>.t
 EXIT_SIMULATION = 1  # the run diverged or left the limits, or the simulator could not be built
 EXIT_CONFIG = 2  # bad control file or arguments (argparse uses 2 as well)
 SIMULATE_OUT = Path("out") / "simulate"  # its own folder: never overwrites the demo's summary and plots in out/
-
-
-def _positive(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
-    return value
 
 
 def _percentage(text: str) -> float:
@@ -369,16 +364,6 @@ def _json_default(value: Any) -> Any:
 
 # ---------------------------------------------------------------------------
 # armgen sweep
-
-
-def _whole_number(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
-    return value
 
 
 def _add_sweep(sub: Any) -> None:

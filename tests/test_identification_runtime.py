@@ -232,6 +232,13 @@ def test_cli_identify_writes_the_report(welding7, excitation, plant, tmp_path, c
     assert cli.main(["identify", "--robot", robot_dir, "--data", str(tmp_path / "bad.npz")]) == 2
     assert "tau: missing" in capsys.readouterr().err
     assert math.isfinite(float(out.split("cond(W_b) ")[1].split(";")[0]))
+    for option, value, words in (("--rate", "0", "expected a positive number"),
+                                 ("--cutoff", "nan", "expected a positive number, got nan"),
+                                 ("--periods", "0", "expected a whole number >= 1")):
+        with pytest.raises(SystemExit) as exit_info:  # argparse's usage error, naming the option
+            cli.main(["identify", "--robot", robot_dir, "--excitation", str(tmp_path / "e.npz"), option, value])
+        assert exit_info.value.code == 2 and f"argument {option}: {words}" in capsys.readouterr().err
+    assert not (tmp_path / "e.npz").exists()
 
 
 def test_without_scipy_the_error_names_the_extra(monkeypatch) -> None:

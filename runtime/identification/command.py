@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from ..core.arguments import positive, whole_number
+
 
 def add_parser(sub: Any) -> None:
     p = sub.add_parser(
@@ -28,17 +30,18 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--validation", type=Path, metavar="LOG.npz", help="a second log to predict the torques of")
     p.add_argument("--out", type=Path, default=Path("identification"),
                    help="report folder (default ./identification)")
-    p.add_argument("--cutoff", type=float, default=5.0, metavar="HZ",
+    p.add_argument("--cutoff", type=positive, default=5.0, metavar="HZ",
                    help="zero-phase low-pass cutoff for q and tau [Hz] (default 5)")
     p.add_argument("--physical", action="store_true",
                    help="also the physically consistent estimate (positive masses, inertias and drives)")
     p.add_argument("--torque-constants", metavar="K1,K2,...",
                    help="joint-side torque constants [N·m/A] for a log of currents (one, or one per joint)")
-    p.add_argument("--period", type=float, default=10.0, help="excitation: period [s] (default 10)")
-    p.add_argument("--harmonics", type=int, default=5, help="excitation: harmonics per joint (default 5)")
-    p.add_argument("--rate", type=float, default=1000.0, help="excitation: sample rate of the reference [Hz]")
-    p.add_argument("--periods", type=int, default=2, help="excitation: periods written (default 2)")
-    p.add_argument("--iterations", type=int, default=100, help="excitation: optimiser iterations (default 100)")
+    p.add_argument("--period", type=positive, default=10.0, help="excitation: period [s] (default 10)")
+    p.add_argument("--harmonics", type=whole_number, default=5, help="excitation: harmonics per joint (default 5)")
+    p.add_argument("--rate", type=positive, default=1000.0, help="excitation: sample rate of the reference [Hz]")
+    p.add_argument("--periods", type=whole_number, default=2, help="excitation: periods written (default 2)")
+    p.add_argument("--iterations", type=whole_number, default=100,
+                   help="excitation: optimiser iterations (default 100)")
 
 
 def run(args: argparse.Namespace) -> int:
