@@ -163,8 +163,15 @@ def main(argv: list[str] | None = None) -> int:
               f"{args.sweep_n} variants x {args.sweep_rounds} rounds) ...")
         status |= sweep_bench.main(args.out, phase, args.sweep_n, args.sweep_rounds)
     if args.only in (None, "regressor"):
-        phase(f"regressor benchmark ({args.robot}: generated C vs Pinocchio C++ computeJointTorqueRegressor) ...")
-        regressor_bench.run(args.robot, args.samples, args.sample_ms, args.quick, args.out)
+        # Its reference is Pinocchio C++: skipped, as the function tables' column is, without it.
+        if args.no_pinocchio_cpp:
+            phase("regressor benchmark skipped: --no-pinocchio-cpp")
+        elif (why := pinocchio_cpp.available()) is not None:
+            phase(f"regressor benchmark skipped: {why}")
+        else:
+            phase(f"regressor benchmark ({args.robot}: generated C vs Pinocchio C++ computeJointTorqueRegressor) "
+                  "...")
+            regressor_bench.run(args.robot, args.samples, args.sample_ms, args.quick, args.out)
     if args.only == "scaling" or (args.only is None and args.scaling):
         phase(f"scaling benchmark (random chains n = {', '.join(map(str, args.scaling_n))}) ...")
         status |= scaling.run(args, phase, args.out)
