@@ -242,7 +242,7 @@ class Dynamics:
             if joint.drive.viscous:
                 term = term + self.chain.value(joint.drive.viscous, f"viscous{i + 1}", "N·m·s/rad") * v
             drive = joint.drive
-            if drive.coulomb_negative is not None and drive.coulomb_negative != drive.coulomb:
+            if drive.asymmetric_coulomb:
                 # c+ for v > 0, -c- for v < 0, 0 at rest: the mean times sign(v) plus half the difference
                 # times sign(v)² (1 when moving).
                 pos = self.chain.value(drive.coulomb, f"coulomb{i + 1}", "N·m")

@@ -88,11 +88,6 @@ class DynamicParameter:
     kind: str   # one of LINK_PARAMETERS, or "armature", "viscous", "coulomb", "coulomb_negative"
 
 
-def asymmetric_coulomb(model: RobotModel, k: int) -> bool:
-    drive = model.joints[k].drive
-    return drive.coulomb_negative is not None and drive.coulomb_negative != drive.coulomb
-
-
 def dynamic_parameters(model: RobotModel) -> list[DynamicParameter]:
     """The standard parameter vector π with the model's nominal values: 10 per link, then the drives."""
     out: list[DynamicParameter] = []
@@ -115,7 +110,7 @@ def dynamic_parameters(model: RobotModel) -> list[DynamicParameter]:
                                     k, "viscous"))
         effort = "N·m" if revolute else "N"
         out.append(DynamicParameter(f"coulomb{k + 1}", effort, float(drive.coulomb), k, "coulomb"))
-        if asymmetric_coulomb(model, k):
+        if model.joints[k].drive.asymmetric_coulomb:
             out.append(DynamicParameter(f"coulomb_negative{k + 1}", effort, float(drive.coulomb_negative or 0.0), k,
                                         "coulomb_negative"))
     return out
@@ -186,7 +181,8 @@ def regressor_matrix(chain: Chain, dyn: Dynamics | None = None) -> list[list[Exp
         v = st.qd[k]
         term = {"armature": st.qdd[k], "viscous": v}.get(p.kind)
         if term is None:
-            if asymmetric_coulomb(model, k):  # 1 moving forwards (coulomb), -1 moving backwards (coulomb_negative)
+            # 1 moving forwards (coulomb), -1 moving backwards (coulomb_negative)
+            if model.joints[k].drive.asymmetric_coulomb:
                 half = se.Rational(1, 2)
                 term = half * (se.sign(v) + se.sign(v) ** 2) if p.kind == "coulomb" else \
                     half * (se.sign(v) - se.sign(v) ** 2)

@@ -195,6 +195,11 @@ class Drive:
         """Armature on the joint side [kg·m² or kg]."""
         return self.gear_ratio * self.gear_ratio * self.rotor_inertia
 
+    @property
+    def asymmetric_coulomb(self) -> bool:
+        """Whether the Coulomb friction against negative q̇ differs from that against positive q̇."""
+        return self.coulomb_negative is not None and self.coulomb_negative != self.coulomb
+
 
 @dataclass(frozen=True)
 class Pose:
